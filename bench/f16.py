@@ -21,8 +21,8 @@ def _median_time(fn, repeats: int) -> float:
 
 def measure(quick: bool = False) -> dict:
     from models.f16 import NO_FAULT
-    from toolbox.simulate import get_simulator, simulate
-    from toolbox.trim import trim
+    from toolbox.flight.simulate import get_simulator, simulate
+    from toolbox.flight.trim import trim
 
     t0 = time.perf_counter()
     sim = get_simulator()
@@ -34,7 +34,7 @@ def measure(quick: bool = False) -> dict:
     single_s = _median_time(lambda: simulate(op, dur, dt), 3 if quick else 11)
     states_only_s = _median_time(
         lambda: sim.states(op.z, np.tile(op.u, (n, 1)), None, dt), 3 if quick else 11)
-    from toolbox.simulate import Simulator
+    from toolbox.flight.simulate import Simulator
 
     interp = Simulator(op.model, compiled=False)
     interpreted_s = _median_time(

@@ -34,8 +34,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from toolbox.data import load_index
-from toolbox.lppl import (IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls,
+from toolbox.markets.data import load_index
+from toolbox.markets.lppl import (IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls,
                           prepare_window, _LpplsProblem, _fit_problem)
 
 FIT_WINDOW = ("1985-01-02", "1987-10-02")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from toolbox.macro_data import US_PANEL_PATH, build_us_panel, write_panel_csv  # noqa: E402
+from toolbox.markets.macro import US_PANEL_PATH, build_us_panel, write_panel_csv  # noqa: E402
 
 
 def main() -> int:

@@ -17,10 +17,10 @@ from typing import Dict
 import numpy as np
 import pandas as pd
 
-from toolbox.ews import (CompositeOptions, CrashDefinition, EWSOptions, find_crashes, run_ews,
+from toolbox.markets.ews import (CompositeOptions, CrashDefinition, EWSOptions, find_crashes, run_ews,
                          us_indicator_specs, with_klr_thresholds)
-from toolbox.macro_data import load_us_panel
-from toolbox.report import StudyReport
+from toolbox.markets.macro import load_us_panel
+from toolbox.report.document import StudyReport
 
 TITLE = "Early warning system for S&P 500 crashes (source ch. 6)"
 
@@ -95,7 +95,7 @@ def _composite_row(label, res, months=None) -> Dict:
     c = res.composite
     m = c.metrics
     if months is not None:  # in-sample run rescored on the walk-forward months only
-        from toolbox.ews import grid_metrics
+        from toolbox.markets.ews import grid_metrics
         keep = res.labels.index.isin(months)
         sig = np.where(keep, c.signals.to_numpy(), np.nan)
         onset = res.crashes.flags.index.isin(res.crashes.onsets)

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from toolbox.envelope import trim_envelope
-from toolbox.linearize import linearize, modes
-from toolbox.report import StudyReport, study_main
-from toolbox.simulate import Schedule, simulate
-from toolbox.trim import trim
+from toolbox.flight.envelope import trim_envelope
+from toolbox.flight.linearize import linearize, modes
+from toolbox.report.document import StudyReport, study_main
+from toolbox.flight.simulate import Schedule, simulate
+from toolbox.flight.trim import trim
 
 TITLE = "F-16 trim and linearisation over the envelope"
 

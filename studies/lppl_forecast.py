@@ -22,10 +22,10 @@ from typing import Optional
 import numpy as np
 import pandas as pd
 
-from toolbox.data import load_csv, load_index
-from toolbox.lppl import (IndicatorOptions, ThesisOptions, confidence_indicator, decimal_year, fit_lppls,
+from toolbox.markets.data import load_csv, load_index
+from toolbox.markets.lppl import (IndicatorOptions, ThesisOptions, confidence_indicator, decimal_year, fit_lppls,
                           fit_thesis, from_decimal_year, tc_profile)
-from toolbox.report import StudyReport
+from toolbox.report.document import StudyReport
 
 TITLE = "LPPL crash-time forecasts: S&P 500 1987, DJIA 2008, STI 2000 (source ch. 5)"
 

@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from toolbox import campaign as c
-from toolbox.detection import chi2_detect
+from toolbox.fdi import campaign as c
+from toolbox.fdi.detection import chi2_detect
 from toolbox.errors import InputError
 
 

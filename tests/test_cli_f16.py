@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from toolbox.cli import main
-from toolbox.cli.f16 import TRIM_KEYS
+from toolbox.cli.flight import TRIM_KEYS
 
 
 def run(capsys, *argv):

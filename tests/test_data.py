@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toolbox.data import DATA_DIR, load_csv, load_index, window
+from toolbox.markets.data import DATA_DIR, load_csv, load_index, window
 from toolbox.errors import DataError, InputError
 
 

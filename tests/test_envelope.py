@@ -1,6 +1,6 @@
 import numpy as np
 
-from toolbox.envelope import trim_envelope
+from toolbox.flight.envelope import trim_envelope
 
 
 def test_envelope_sweep_marks_untrimmable_points():

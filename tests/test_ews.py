@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from toolbox.errors import DataError, FitError, InputError
-from toolbox.ews import (CompositeOptions, CrashDefinition, EWSOptions, IndicatorSpec, KOfNSpec, Threshold,
+from toolbox.markets.ews import (CompositeOptions, CrashDefinition, EWSOptions, IndicatorSpec, KOfNSpec, Threshold,
                          auroc, composite_index, crash_ahead, crash_flags, episode_onsets, find_crashes,
                          fit_indicator, fit_klr_threshold, fit_weights, grid_metrics, optimise_weights,
                          run_ews, us_indicator_specs, with_klr_thresholds)
@@ -184,7 +184,7 @@ def test_optimised_weights_find_the_informative_indicator():
 
 
 def test_source_and_nsr_weights():
-    from toolbox.ews import GridMetrics
+    from toolbox.markets.ews import GridMetrics
 
     def gm(nsr, det, tot, A=5):
         return GridMetrics(A, 1, 1, 1, 8, tot, det, 0.5, 0.5, nsr, 0.5, 0.5, 0.0, 0.0)
@@ -301,7 +301,7 @@ def test_run_errors():
 
 # ---------------------------------------------------------------- the shipped US panel
 def test_us_panel_in_sample_runs_and_plots(tmp_path):
-    from toolbox.macro_data import load_us_panel
+    from toolbox.markets.macro import load_us_panel
 
     panel = load_us_panel()
     res = run_ews(panel, us_indicator_specs(), "1981-01", "2005-12", EWSOptions())
@@ -318,7 +318,7 @@ def test_us_panel_in_sample_runs_and_plots(tmp_path):
 
 
 def test_walk_forward_no_look_ahead_on_us_panel():
-    from toolbox.macro_data import load_us_panel
+    from toolbox.markets.macro import load_us_panel
 
     panel = load_us_panel()
     t = pd.Period("1995-06", "M")
@@ -350,7 +350,7 @@ def test_walk_forward_can_keep_value_thresholds():
 
 @pytest.mark.parametrize("evaluation", ["in-sample", "walk-forward"])
 def test_user_csv_k_of_n_external_sector(tmp_path, evaluation):
-    from toolbox.macro_data import add_indicators, load_indicator_csv
+    from toolbox.markets.macro import add_indicators, load_indicator_csv
 
     panel = synthetic_panel()
     rng = np.random.default_rng(5)

@@ -2,7 +2,7 @@
 import pandas as pd
 
 from studies import ews as study
-from toolbox.report import Figure, Table
+from toolbox.report.document import Figure, Table
 
 
 def test_study_quick(tmp_path):

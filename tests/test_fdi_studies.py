@@ -3,7 +3,7 @@ they name exist, with the source's figures beside ours."""
 import pandas as pd
 import pytest
 
-from toolbox.report import StudyReport
+from toolbox.report.document import StudyReport
 
 
 def _captions(rep):

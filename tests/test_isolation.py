@@ -6,8 +6,8 @@ import control
 import numpy as np
 import pytest
 
-from toolbox import campaign as c
-from toolbox import isolation as iso
+from toolbox.fdi import campaign as c
+from toolbox.fdi import isolation as iso
 from toolbox.errors import InputError
 
 # Table 5 of the source (inputs, typed from the digest): reduced 9-vector signatures

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from toolbox.errors import InputError
-from toolbox.linearize import lateral, linearize, longitudinal, modes
-from toolbox.trim import trim
+from toolbox.flight.linearize import lateral, linearize, longitudinal, modes
+from toolbox.flight.trim import trim
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toolbox.data import load_index
+from toolbox.markets.data import load_index
 from toolbox.errors import DataError, FitError, InputError
-from toolbox.lppl import (Filters, LpplsBounds, LpplsOptions, ThesisOptions, decimal_year, fft_omega, fit,
+from toolbox.markets.lppl import (Filters, LpplsBounds, LpplsOptions, ThesisOptions, decimal_year, fft_omega, fit,
                           fit_lppls, fit_thesis, from_decimal_year, tc_profile)
 
 START, END = "1985-01-02", "1987-10-02"

@@ -39,7 +39,7 @@ def test_fit_json_thesis(capsys):
 
 
 def test_fit_from_csv_and_text_output(tmp_path, capsys):
-    from toolbox.data import load_index
+    from toolbox.markets.data import load_index
 
     s = load_index("djia").loc["2004-01-02":"2008-09-12"]
     p = tmp_path / "dj.csv"

@@ -5,9 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from toolbox.data import load_index
+from toolbox.markets.data import load_index
 from toolbox.errors import FitError, InputError
-from toolbox.lppl import IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls
+from toolbox.markets.lppl import IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls
 
 SMALL = IndicatorOptions(window=120, smallest=80, outer_step=20, inner_step=20)
 

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from toolbox.lppl import LpplsOptions, decimal_year, fit_lppls, fit_thesis, ThesisOptions
+from toolbox.markets.lppl import LpplsOptions, decimal_year, fit_lppls, fit_thesis, ThesisOptions
 from toolbox.parallel import run_rng
 
 DATES = pd.bdate_range("2001-01-02", periods=500)

@@ -18,9 +18,9 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 import toolbox.cli as cli  # noqa: E402
-from toolbox import reproduce as rp  # noqa: E402
+from toolbox.report import reproduce as rp  # noqa: E402
 from toolbox.errors import InputError  # noqa: E402
-from toolbox.report import (Difference, StudyReport, Text, check_axis_labels,  # noqa: E402
+from toolbox.report.document import (Difference, StudyReport, Text, check_axis_labels,  # noqa: E402
                             format_value, frame_to_html, frame_to_markdown, is_difference,
                             markdown_to_html, shift_headings)
 
@@ -31,7 +31,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from toolbox.report import StudyReport
+from toolbox.report.document import StudyReport
 
 TITLE = "Stand-in detection study"
 CALLS = []
@@ -75,7 +75,7 @@ def run(out_dir, quick=False, progress=None):
 '''
 
 NOFIG = '''
-from toolbox.report import StudyReport
+from toolbox.report.document import StudyReport
 TITLE = "Stand-in study naming a figure it never wrote"
 
 def run(out_dir, quick=False, progress=None):
@@ -298,7 +298,7 @@ def test_interrupt_still_writes_the_report(standins, tmp_path):
 
 
 def _cli(monkeypatch, capsys, argv):
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ["toolbox.cli.reproduce", "toolbox.cli.demo"])
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ["toolbox.cli.report"])
     rc = cli.main(argv)
     cap = capsys.readouterr()
     return rc, cap.out, cap.err

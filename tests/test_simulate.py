@@ -3,9 +3,9 @@ import pytest
 
 from models.f16 import F16Model
 from toolbox.errors import InputError
-from toolbox.faults import ActuatorFault, code_faults
-from toolbox.simulate import Schedule, Simulator, get_simulator, simulate, simulate_batch
-from toolbox.trim import trim
+from toolbox.fdi.faults import ActuatorFault, code_faults
+from toolbox.flight.simulate import Schedule, Simulator, get_simulator, simulate, simulate_batch
+from toolbox.flight.trim import trim
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import pytest
 from models.f16 import F16Model, F16Parameters
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError, TrimError
-from toolbox.trim import trim
+from toolbox.flight.trim import trim
 
 
 def test_source_operating_point():

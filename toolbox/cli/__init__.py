@@ -20,12 +20,10 @@ from toolbox.errors import FaultcastError
 
 #: command modules, in the order their commands appear in ``--help``
 COMMAND_MODULES = [
-    "toolbox.cli.f16",
+    "toolbox.cli.flight",
     "toolbox.cli.fdi",
-    "toolbox.cli.lppl",
-    "toolbox.cli.ews",
-    "toolbox.cli.reproduce",
-    "toolbox.cli.demo",
+    "toolbox.cli.markets",
+    "toolbox.cli.report",
 ]
 
 

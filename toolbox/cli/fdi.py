@@ -18,7 +18,7 @@ import functools
 
 from toolbox.cli import emit_json
 from toolbox.cli import require_subcommand
-from toolbox.cli.f16 import _finite, add_flight_condition, check_output_path, write_csv_atomic
+from toolbox.cli.flight import _finite, add_flight_condition, check_output_path, write_csv_atomic
 from toolbox.errors import InputError
 
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
@@ -75,9 +75,9 @@ def _check_duration(duration_s: float) -> None:
 
 
 def config_from_args(args):
-    """An :class:`toolbox.fdi.FDIConfig` from the flags (validated, no simulation yet)."""
-    from toolbox.fdi import FDIConfig
-    from toolbox.residuals import NoiseModel
+    """An :class:`toolbox.fdi.pipeline.FDIConfig` from the flags (validated, no simulation yet)."""
+    from toolbox.fdi.pipeline import FDIConfig
+    from toolbox.fdi.residuals import NoiseModel
 
     _check_duration(args.duration)
     if not (0 < args.pf < 1):
@@ -99,8 +99,8 @@ def config_from_args(args):
 
 @functools.lru_cache(maxsize=4)
 def cached_calibration(cfg):
-    """:func:`toolbox.fdi.calibrate` once per configuration and process."""
-    from toolbox.fdi import calibrate
+    """:func:`toolbox.fdi.pipeline.calibrate` once per configuration and process."""
+    from toolbox.fdi.pipeline import calibrate
 
     return calibrate(cfg)
 
@@ -124,8 +124,8 @@ def _magnitude(ftype: str, mag) -> float:
 
 # ------------------------------------------------------------------ detect
 def _detect_spec(args):
-    from toolbox.campaign import RunSpec
-    from toolbox.fdi import spec_faults
+    from toolbox.fdi.campaign import RunSpec
+    from toolbox.fdi.pipeline import spec_faults
 
     if args.fault == "none":
         ftype, onset, mag = "none", float("nan"), float("nan")
@@ -146,9 +146,9 @@ def _detect_spec(args):
 
 def detect_result(args) -> dict:
     """Run ``fdi detect``; returns the JSON object (and the per-sample frame in ``_frame``)."""
-    from toolbox.detection import chi2_detect
-    from toolbox.fdi import plant_for, run_batch, simulate_runs
-    from toolbox.residuals import RESIDUAL_OUTPUTS
+    from toolbox.fdi.detection import chi2_detect
+    from toolbox.fdi.pipeline import plant_for, run_batch, simulate_runs
+    from toolbox.fdi.residuals import RESIDUAL_OUTPUTS
 
     cfg = config_from_args(args)
     spec = _detect_spec(args)
@@ -244,8 +244,8 @@ def cmd_detect(args) -> int:
 # ------------------------------------------------------------------ study
 def study_specs(args):
     """The campaign's run specifications (fault runs, then fault-free runs)."""
-    from toolbox.campaign import fault_free_specs, make_specs
-    from toolbox.fdi import spec_faults
+    from toolbox.fdi.campaign import fault_free_specs, make_specs
+    from toolbox.fdi.pipeline import spec_faults
 
     # repeated values name the same runs: keep each once, in the order given
     codes = list(dict.fromkeys(c for c in args.faults if c != "none"))
@@ -279,7 +279,7 @@ def study_specs(args):
 
 
 def study_frame(args):
-    from toolbox.fdi import run_fdi_campaign
+    from toolbox.fdi.pipeline import run_fdi_campaign
 
     cfg = config_from_args(args)
     specs = study_specs(args)
@@ -293,7 +293,7 @@ def study_frame(args):
 def cmd_study(args) -> int:
     if args.csv:
         check_output_path(args.csv, "--csv")
-    from toolbox.campaign import NO_FAULT, false_alarm_summary, summary_json
+    from toolbox.fdi.campaign import NO_FAULT, false_alarm_summary, summary_json
 
     df = study_frame(args)
     if args.csv:

@@ -10,7 +10,7 @@ Two integrators built from the same CasADi model:
   ``mapaccum``-ed over the run; inputs are held constant over each interval.
 
 Commands are absolute (thrust lbf or throttle, surfaces deg) at every sample; the fault
-input comes from :func:`toolbox.faults.fault_input`.
+input comes from :func:`toolbox.fdi.faults.fault_input`.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from models.f16 import N_FAULT, NO_FAULT, F16Model, get_model
 from models.f16.parameters import RAD2DEG
 from toolbox.codegen import compile_function
 from toolbox.errors import InputError
-from toolbox.faults import ActuatorFault, fault_input
+from toolbox.fdi.faults import ActuatorFault, fault_input
 
 CHUNK = 50
 METHODS = ("rk4", "cvodes")

@@ -8,7 +8,7 @@ Contract with a model
     random number from ``toolbox.parallel.run_rng(spec.seed, spec.index)`` so that a run
     depends only on its spec, never on the worker or the number of workers.
     :func:`outcome_from_detection` fills a :class:`RunOutcome` from a
-    :class:`toolbox.detection.DetectionResult`.
+    :class:`toolbox.fdi.detection.DetectionResult`.
 
 A complete synthetic example (a stable linear 3-actuator system with input noise,
 Kalman innovations or open-loop residuals, chi-square detection and residual
@@ -16,15 +16,15 @@ characteristics) is :func:`synthetic_run`; the tests use it, and a real model pl
 the same way:
 
 1. once per flight condition (cached at module level, so every worker builds it once):
-   the linear model -> :func:`toolbox.kalman.observable_subsystem` ->
-   :func:`toolbox.kalman.design_kalman`; fault-free calibration runs with a seed of
-   their own -> ``V`` (:func:`toolbox.detection.estimate_covariance`, or the filter's
-   ``S``) and :func:`toolbox.isolation.thresholds_from_fault_free`;
+   the linear model -> :func:`toolbox.fdi.kalman.observable_subsystem` ->
+   :func:`toolbox.fdi.kalman.design_kalman`; fault-free calibration runs with a seed of
+   their own -> ``V`` (:func:`toolbox.fdi.detection.estimate_covariance`, or the filter's
+   ``S``) and :func:`toolbox.fdi.isolation.thresholds_from_fault_free`;
 2. per run: simulate with ``run_rng(spec.seed, spec.index)``, form the residual
-   ``(n_steps, p)``, call :func:`toolbox.detection.chi2_detect` and
-   :func:`toolbox.isolation.characteristics`, return :func:`outcome_from_detection`;
+   ``(n_steps, p)``, call :func:`toolbox.fdi.detection.chi2_detect` and
+   :func:`toolbox.fdi.isolation.characteristics`, return :func:`outcome_from_detection`;
 3. :func:`run_campaign` over training specs, :func:`signatures_from_campaign`,
-   :func:`toolbox.isolation.build_isolator`, then :func:`run_campaign` over held-out
+   :func:`toolbox.fdi.isolation.build_isolator`, then :func:`run_campaign` over held-out
    specs, :func:`isolate_campaign` and the summaries.
 """
 from __future__ import annotations
@@ -210,13 +210,13 @@ class RunOutcome:
 
 def outcome_from_detection(det, onset_s: Optional[float], *, r_all: Optional[Sequence[int]] = None,
                            isolated_as: str = "", values: Mapping[str, float] = ()) -> RunOutcome:
-    """A :class:`RunOutcome` from a single-run :class:`~toolbox.detection.DetectionResult`.
+    """A :class:`RunOutcome` from a single-run :class:`~toolbox.fdi.detection.DetectionResult`.
 
     ``onset_s`` None or NaN means a fault-free run: the whole armed run is fault-free
     time. Otherwise only the armed samples before the onset are; ``detected`` and
     ``detection_time_s`` refer to the first alarm at or after the onset.
     """
-    from toolbox.detection import count_alarm_episodes, first_crossing
+    from toolbox.fdi.detection import count_alarm_episodes, first_crossing
 
     stat = np.asarray(det.statistic)
     if stat.ndim != 1:
@@ -462,7 +462,7 @@ def false_alarm_summary(df: pd.DataFrame, confidence: float = 0.95,
 def signatures_from_campaign(df: pd.DataFrame, rule: str = "majority",
                              fault_type: Optional[str] = None) -> Dict[str, np.ndarray]:
     """Majority (or "any") signature per fault code from the ``r_all`` column."""
-    from toolbox.isolation import signatures_from_runs
+    from toolbox.fdi.isolation import signatures_from_runs
 
     f = _faulty(df)
     if fault_type is not None:
@@ -562,7 +562,7 @@ SYNTHETIC = SyntheticSystem()
 
 @functools.lru_cache(maxsize=8)
 def _synthetic_parts(system: SyntheticSystem):
-    from toolbox.kalman import design_kalman
+    from toolbox.fdi.kalman import design_kalman
 
     kf = design_kalman(system.statespace(), system.dt_s,
                        input_noise_cov=system.input_noise_std ** 2,
@@ -572,7 +572,7 @@ def _synthetic_parts(system: SyntheticSystem):
 
 def _actuator(system: SyntheticSystem, spec: RunSpec, cmd: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Actual actuator positions (n_steps, 3) from noisy commands, with the spec's fault."""
-    from toolbox.isolation import fault_vector
+    from toolbox.fdi.isolation import fault_vector
 
     u_max = np.asarray(system.u_max)
     pos = np.clip(cmd, -u_max, u_max)
@@ -633,8 +633,8 @@ def _synthetic_calibration(system: SyntheticSystem, residual: str):
     Uses its own seed (2**31 - 1, indices 0..calibration_runs-1), so campaigns never reuse
     these draws; the same in every worker.
     """
-    from toolbox.detection import estimate_covariance
-    from toolbox.isolation import thresholds_from_fault_free
+    from toolbox.fdi.detection import estimate_covariance
+    from toolbox.fdi.isolation import thresholds_from_fault_free
 
     specs = fault_free_specs(2 ** 31 - 1, system.calibration_runs, 30.0, residual)
     R = np.stack([synthetic_residuals(s, system) for s in specs])
@@ -657,8 +657,8 @@ def synthetic_run(spec: RunSpec) -> RunOutcome:
     (open loop); thresholds for the characteristics come from the calibration runs;
     the characteristics are taken from the onset on (whole run if fault-free).
     """
-    from toolbox.detection import chi2_detect
-    from toolbox.isolation import characteristics
+    from toolbox.fdi.detection import chi2_detect
+    from toolbox.fdi.isolation import characteristics
 
     system = SYNTHETIC
     r = synthetic_residuals(spec, system)

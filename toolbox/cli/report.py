@@ -1,4 +1,4 @@
-"""``faultcast reproduce``: run every study and benchmark, write one report."""
+"""``faultcast reproduce`` and ``faultcast demo``: run every study and benchmark, write one report."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +7,7 @@ from typing import Any
 
 from toolbox.errors import InputError
 
-HELP = "run every study of the source and write DIR/report.html and DIR/report.md"
+HELP_REPRODUCE = "run every study of the source and write DIR/report.html and DIR/report.md"
 
 
 def add_arguments(p: argparse.ArgumentParser, *, with_quick: bool = True, with_only: bool = True) -> None:
@@ -24,20 +24,20 @@ def add_arguments(p: argparse.ArgumentParser, *, with_quick: bool = True, with_o
                    help="print one JSON object with the outcome on stdout (nothing else)")
 
 
-def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("reproduce", help=HELP, description=HELP + ".")
+def _register_reproduce(subparsers: Any) -> None:
+    p = subparsers.add_parser("reproduce", help=HELP_REPRODUCE, description=HELP_REPRODUCE + ".")
     add_arguments(p)
     p.set_defaults(func=handle)
 
 
 def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
-    """Run :func:`toolbox.reproduce.reproduce` and report like the CLI does."""
+    """Run :func:`toolbox.report.reproduce.reproduce` and report like the CLI does."""
     if out is None or not str(out).strip():
         raise InputError("--out must name a folder")
     import matplotlib
 
     matplotlib.use("Agg")
-    from toolbox.reproduce import reproduce
+    from toolbox.report.reproduce import reproduce
 
     result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json)
     if as_json:
@@ -55,3 +55,20 @@ def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
 
 def handle(args: argparse.Namespace) -> int:
     return run(args.out, bool(args.quick), args.only, bool(args.json))
+
+HELP_DEMO = "the quick reproduction of the source (same as 'reproduce --quick')"
+
+
+def _register_demo(subparsers: Any) -> None:
+    p = subparsers.add_parser("demo", help=HELP_DEMO, description=HELP_DEMO + ".")
+    add_arguments(p, with_quick=False, with_only=False)
+    p.set_defaults(func=handle_demo)
+
+
+def handle_demo(args: argparse.Namespace) -> int:
+    return run(args.out, True, None, bool(args.json))
+
+
+def register(subparsers: Any) -> None:
+    _register_reproduce(subparsers)
+    _register_demo(subparsers)

@@ -7,10 +7,10 @@
 the Markdown).
 
 A study that raises, returns something other than a
-:class:`~toolbox.report.StudyReport`, names a figure it did not write, or cannot be
+:class:`~toolbox.report.document.StudyReport`, names a figure it did not write, or cannot be
 imported is marked as failed in the report, with the reason; the other studies'
 sections are written all the same. The conventions a study follows are described in
-:mod:`toolbox.report`.
+:mod:`toolbox.report.document`.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from urllib.parse import quote
 import pandas as pd
 
 from toolbox.errors import InputError
-from toolbox.report import (Difference, Figure, StudyReport, Table, Text, frame_to_html,
+from toolbox.report.document import (Difference, Figure, StudyReport, Table, Text, frame_to_html,
                             frame_to_markdown, inline_markdown_to_html, is_difference,
                             mapping_frame, markdown_to_html, shift_headings)
 
@@ -484,7 +484,7 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
 
 def project_root() -> Path:
     """The folder holding ``toolbox/`` (and ``data/`` in a source checkout)."""
-    return Path(__file__).resolve().parent.parent
+    return Path(__file__).resolve().parents[2]
 
 
 def _git_commit(root: Path) -> str:

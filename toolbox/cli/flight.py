@@ -55,7 +55,7 @@ def model_from_args(args, actuators: bool = True):
 
 
 def trim_from_args(args, actuators: bool = True):
-    from toolbox.trim import trim
+    from toolbox.flight.trim import trim
 
     return trim(args.vt, args.alt, gamma_deg=args.gamma, turn_rate_dps=args.turn_rate,
                 pull_up_dps=args.pull_up, model=model_from_args(args, actuators))
@@ -85,7 +85,7 @@ def cmd_trim(args) -> int:
 
 
 def cmd_linearize(args) -> int:
-    from toolbox.linearize import linearize, modes
+    from toolbox.flight.linearize import linearize, modes
 
     op = trim_from_args(args)
     sys = linearize(op, with_actuators=args.with_actuators)
@@ -117,7 +117,7 @@ def read_inputs_csv(path: str, engine: str = "thrust"):
     columns = input_columns(engine)
     import pandas as pd
 
-    from toolbox.simulate import Schedule
+    from toolbox.flight.simulate import Schedule
 
     import csv
 
@@ -198,7 +198,7 @@ def write_csv_atomic(df, path: str, flag: str = "--out") -> None:
 
 
 def cmd_simulate(args) -> int:
-    from toolbox.simulate import simulate, time_grid
+    from toolbox.flight.simulate import simulate, time_grid
 
     time_grid(args.duration, args.dt)  # validate before any work
     check_output_path(args.out)

@@ -21,7 +21,7 @@ def _data_dir() -> Path:
     else where a wheel installs it (``<prefix>/share/faultcast/data``)."""
     import sys
 
-    here = Path(__file__).resolve().parents[1] / "data"
+    here = Path(__file__).resolve().parents[2] / "data"
     if here.is_dir():
         return here
     return Path(sys.prefix) / "share" / "faultcast" / "data"

@@ -34,10 +34,10 @@ from typing import Iterable, Optional, Union
 import numpy as np
 import pandas as pd
 
-from toolbox.data import DATA_DIR
+from toolbox.markets.data import DATA_DIR
 from toolbox.errors import DataError, InputError
 
-#: where the shipped panel lives (the shipped data folder, see toolbox.data.DATA_DIR)
+#: where the shipped panel lives (the shipped data folder, see toolbox.markets.data.DATA_DIR)
 US_PANEL_PATH = DATA_DIR / "us_monthly_panel.csv"
 
 #: columns of the shipped panel, with units and provenance (also in data/README_macro.md)
@@ -287,7 +287,7 @@ def check_monthly_series(s: pd.Series, name: str, start: Optional[str] = None,
     if len(steps) and steps.min() > 1 and np.all(steps % 3 == 0):
         raise DataError(f"{source}: column {name!r}: observations every {int(steps.min())} months "
                         "(wrong frequency: expected monthly; turn quarterly data into monthly with "
-                        "toolbox.macro_data.quarterly_to_monthly)")
+                        "toolbox.markets.macro.quarterly_to_monthly)")
     if np.any(steps > 1):
         i = int(np.flatnonzero(steps > 1)[0])
         raise DataError(f"{source}: row {i + 1 + row_offset}, column {name!r}: gap, month {idx[i] + 1} "

@@ -8,9 +8,9 @@ import pandas as pd
 
 from models.f16 import F16Model, get_model
 from toolbox.errors import InputError, TrimError
-from toolbox.linearize import linearize, modes
+from toolbox.flight.linearize import linearize, modes
 from toolbox.progress import Progress
-from toolbox.trim import trim
+from toolbox.flight.trim import trim
 
 MODE_COLUMNS = {"short period": "sp", "phugoid": "ph", "dutch roll": "dr", "roll": "roll",
                 "spiral": "spiral"}

@@ -1,8 +1,8 @@
 """F-16 actuator-fault detection and isolation campaigns (source ch. 3-4).
 
-Plugs the F-16 plant (:mod:`toolbox.residuals`) into the model-independent harness
-(:mod:`toolbox.campaign`), the chi-square test (:mod:`toolbox.detection`) and signature
-isolation (:mod:`toolbox.isolation`).
+Plugs the F-16 plant (:mod:`toolbox.fdi.residuals`) into the model-independent harness
+(:mod:`toolbox.fdi.campaign`), the chi-square test (:mod:`toolbox.fdi.detection`) and signature
+isolation (:mod:`toolbox.fdi.isolation`).
 
 Workflow::
 
@@ -31,16 +31,16 @@ import numpy as np
 import pandas as pd
 
 from models.f16.parameters import RAD2DEG
-from toolbox.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs,
+from toolbox.fdi.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs,
                               outcome_from_detection, run_campaign)
-from toolbox.detection import chi2_detect, estimate_covariance
+from toolbox.fdi.detection import chi2_detect, estimate_covariance
 from toolbox.errors import InputError
-from toolbox.faults import (ACTUATOR_FAULT_TYPES, DEFAULT_LOCK_FRACTION, FAULT_CODES,
+from toolbox.fdi.faults import (ACTUATOR_FAULT_TYPES, DEFAULT_LOCK_FRACTION, FAULT_CODES,
                             SENSOR_FAULT_TYPES, SensorFault, apply_sensor_faults, code_faults)
-from toolbox.isolation import (ResidualThresholds, build_isolator, characteristics,
+from toolbox.fdi.isolation import (ResidualThresholds, build_isolator, characteristics,
                                signatures_from_runs, thresholds_from_fault_free)
 from toolbox.parallel import run_rng
-from toolbox.residuals import RESIDUAL_OUTPUTS, FDIPlant, NoiseModel
+from toolbox.fdi.residuals import RESIDUAL_OUTPUTS, FDIPlant, NoiseModel
 
 RESIDUAL_KINDS = ("open-loop", "kalman")
 CALIBRATION_SEED = 2 ** 31 - 1
@@ -57,7 +57,7 @@ class FDIConfig:
     ----------
     vt_fps, alt_ft, xcg, engine : flight condition and model (default: the source's)
     gamma_deg, turn_rate_dps, pull_up_dps, heng_slugft2_s : further trim conditions and
-        the engine's angular momentum (see :func:`toolbox.trim.trim`)
+        the engine's angular momentum (see :func:`toolbox.flight.trim.trim`)
     duration_s, dt_s : run length and RK4 step, s
     noise : NoiseModel
         Plant noise (input noise calibrated to the source's +-2 deg phi band by default;
@@ -76,7 +76,7 @@ class FDIConfig:
         time (None: the whole run, as the source; see the isolation study for why a
         short span separates the codes better).
     keep : str
-        Rule for the kept characteristics (see :func:`toolbox.isolation.build_isolator`).
+        Rule for the kept characteristics (see :func:`toolbox.fdi.isolation.build_isolator`).
     negative_bank : bool
         Also train signatures on locks at -0.9 of the limit (a second bank, for faults
         at negative positions and hard-overs to the lower limit). At each alarm every
@@ -127,7 +127,7 @@ class FDIConfig:
 def plant_for(cfg: FDIConfig) -> FDIPlant:
     """The trimmed plant of a configuration (built once per process)."""
     from models.f16 import F16Parameters, get_model
-    from toolbox.trim import trim
+    from toolbox.flight.trim import trim
 
     model = get_model(F16Parameters(xcg=cfg.xcg, heng_slugft2_s=cfg.heng_slugft2_s),
                       cfg.engine, True)
@@ -374,7 +374,7 @@ def run_fdi_campaign(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpe
                      executor=None, workers: Optional[int] = None, batch_size: int = 50,
                      progress: Optional[bool] = None) -> pd.DataFrame:
     """Run a campaign of F-16 fault runs; one tidy row per run (see
-    :func:`toolbox.campaign.run_campaign`)."""
+    :func:`toolbox.fdi.campaign.run_campaign`)."""
     return run_campaign(partial(run_batch, cfg, cal), specs, executor=executor,
                         workers=workers, batch_size=batch_size, progress=progress,
                         desc="fault runs")

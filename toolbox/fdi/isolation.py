@@ -119,7 +119,7 @@ def thresholds_from_fault_free(fault_free: np.ndarray, *, margin: float = 0.1,
     margin : float
         Fraction of the fault-free range added on each side (>= 0).
     """
-    from toolbox.detection import as_residuals
+    from toolbox.fdi.detection import as_residuals
 
     r = as_residuals(fault_free, "fault-free residuals")
     if not np.isfinite(margin) or margin < 0:
@@ -158,7 +158,7 @@ def characteristics(residuals: np.ndarray, thresholds: ResidualThresholds, *,
     -------
     ndarray ``(2p,)`` or ``(n_runs, 2p)``
     """
-    from toolbox.detection import as_residuals
+    from toolbox.fdi.detection import as_residuals
 
     r = as_residuals(residuals)
     p = r.shape[-1]
@@ -485,7 +485,7 @@ def step_response_matrix(sys, dt_s: float, n_steps: int, inputs: Sequence[int]) 
     A continuous model is discretised by zero-order hold (exact for a step held from
     sample 0). Returns ``(n_steps, p, len(inputs))``; sample 0 is the step instant.
     """
-    from toolbox.kalman import discretize_zoh
+    from toolbox.fdi.kalman import discretize_zoh
 
     A, B, C, D = _ss_matrices(sys)
     m = B.shape[1]
@@ -575,7 +575,7 @@ def identify_input_offsets(sys, residuals: np.ndarray, *, dt_s: float, onset_s: 
     horizon_s : float, optional
         Length of the fit span (default: to the end of the run).
     """
-    from toolbox.detection import as_residuals
+    from toolbox.fdi.detection import as_residuals
 
     r = as_residuals(residuals)
     if r.ndim != 2:

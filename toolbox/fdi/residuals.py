@@ -29,8 +29,8 @@ import scipy.linalg as sla
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
-from toolbox.faults import ActuatorFault, fault_input
-from toolbox.simulate import get_simulator, time_grid
+from toolbox.fdi.faults import ActuatorFault, fault_input
+from toolbox.flight.simulate import get_simulator, time_grid
 
 #: the six residual outputs, their plant-state indices and units
 RESIDUAL_OUTPUTS = ("phi", "theta", "psi", "p", "q", "r")
@@ -127,7 +127,7 @@ class FDIPlant:
     @cached_property
     def linear(self):
         """The actuator-augmented linearisation at the operating point."""
-        from toolbox.linearize import linearize
+        from toolbox.flight.linearize import linearize
 
         return linearize(self.op, with_actuators=True)
 
@@ -207,7 +207,7 @@ class FDIPlant:
     @cached_property
     def kalman(self):
         """Steady-state Kalman filter on the linearisation (designed once)."""
-        from toolbox.kalman import design_kalman, observable_subsystem
+        from toolbox.fdi.kalman import design_kalman, observable_subsystem
 
         sys = self.linear
         idx = [sys.state_labels.index(s) for s in RESIDUAL_OUTPUTS]

@@ -2,7 +2,7 @@
 
 A study module exposes ``TITLE`` and ``run(out_dir, quick=False, progress=None)``
 returning a :class:`StudyReport`. The blocks are rendered in order into Markdown and
-HTML by ``faultcast reproduce`` (:mod:`toolbox.reproduce`).
+HTML by ``faultcast reproduce`` (:mod:`toolbox.report.reproduce`).
 
 Conventions a study follows so that the report picks its results up:
 

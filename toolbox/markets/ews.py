@@ -875,7 +875,7 @@ def _values(panel: pd.DataFrame, spec: Spec, months: pd.PeriodIndex) -> pd.DataF
     for c in spec.columns:
         if c not in panel.columns:
             raise DataError(f"indicator {spec.name!r}: column {c!r} not in the panel "
-                            f"(add it with toolbox.macro_data.add_indicators)")
+                            f"(add it with toolbox.markets.macro.add_indicators)")
     return panel.reindex(months)[list(spec.columns)].astype(float)
 
 
