@@ -20,7 +20,8 @@ from toolbox.fdi.campaign import (confusion_matrix, detection_summary, fault_fre
 from toolbox.fdi.detection import chi2_detect
 from toolbox.fdi.faults import FAULT_CODES
 from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
-from toolbox.fdi.isolation import build_isolator, identify_input_offsets
+from toolbox.fdi.identification import identify_input_offsets, identify_with_unknown_onset
+from toolbox.fdi.isolation import build_isolator
 from toolbox.report.document import StudyReport, study_main
 from toolbox.fdi.residuals import RESIDUAL_OUTPUTS
 
@@ -107,44 +108,6 @@ def _threshold_figure(R, cal, cal_source_thr, t):
     return fig
 
 
-def _linear_outputs(plant):
-    """The actuator-augmented linearisation with the six residual outputs (deg, deg/s)."""
-    import control as ct
-
-    from models.f16.parameters import RAD2DEG
-
-    sys = plant.linear
-    idx = [sys.state_labels.index(s) for s in RESIDUAL_OUTPUTS]
-    C = np.zeros((6, sys.nstates))
-    C[np.arange(6), idx] = RAD2DEG
-    return ct.ss(sys.A, sys.B, C, np.zeros((6, sys.ninputs)))
-
-
-def _fit_unknown_onset(lin, r, V, cfg, t_alarm, inputs):
-    """Stuck-position fit with the onset unknown: every sample of the alarm's window is a
-    candidate onset; each is scored by the whitened squared error over the same span
-    (from the window's start to ``IDENT_HORIZON_S`` after the alarm; the model predicts
-    no change before its onset), and the best is kept."""
-    dt, t0 = cfg.sample_s, cfg.sample_s
-    Linv = np.linalg.inv(np.linalg.cholesky(V))
-    z = r @ Linv.T
-    k_start = max(0, int(np.ceil((t_alarm - cfg.window * dt - t0) / dt - 1e-9)))
-    t_end = t_alarm + IDENT_HORIZON_S
-    best, best_sse = None, np.inf
-    for j in range(cfg.window + 1):
-        cand = t_alarm - j * dt
-        if cand < t0:
-            break
-        fit = identify_input_offsets(lin, r, dt_s=dt, onset_s=cand, inputs=inputs, V=V,
-                                     t0_s=t0, horizon_s=t_end - cand)
-        k0 = int(np.ceil((cand - t0) / dt - 1e-9))
-        k1 = min(r.shape[0], k0 + int(round((t_end - cand) / dt)) + 1)
-        sse = fit.rms_fit ** 2 * (k1 - k0) * r.shape[1] + float((z[k_start:k0] ** 2).sum())
-        if sse < best_sse:
-            best, best_sse = fit, sse
-    return best
-
-
 def _run_characteristics(cfg, cal, R, t):
     """R_all of one open-loop residual over ``isolation_span_s`` from time ``t``."""
     from toolbox.fdi.isolation import characteristics
@@ -198,7 +161,7 @@ def _isolate_with_banks(cfg, cal, banks, specs):
 def _identification(cfg, cal, n_per_code):
     """Stuck positions by least squares on the linearisation, from the detection time."""
     plant = plant_for(cfg)
-    lin = _linear_outputs(plant)
+    lin = plant.residual_output_system()
     specs = make_specs(SEED_IDENT, n_per_code, list(CODES), ("lock",), (6.37,), (0.7,),
                        duration_s=cfg.duration_s, residual="open-loop")
     _, R, _ = simulate_runs(cfg, specs)
@@ -216,7 +179,9 @@ def _identification(cfg, cal, n_per_code):
                                              inputs=inputs, V=cal.V("open-loop"),
                                              t0_s=cfg.sample_s, horizon_s=IDENT_HORIZON_S)
             else:
-                res = _fit_unknown_onset(lin, R[i], cal.V("open-loop"), cfg, t_alarm, inputs)
+                res = identify_with_unknown_onset(
+                    lin, R[i], cal.V("open-loop"), dt_s=cfg.sample_s, t0_s=cfg.sample_s,
+                    window=cfg.window, alarm_s=t_alarm, horizon_s=IDENT_HORIZON_S, inputs=inputs)
             est = res.stuck_position(u0)
             for k, e in zip(inputs, est):
                 ch = SURFACES[k - 1]

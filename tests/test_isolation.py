@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from toolbox.fdi import campaign as c
+from toolbox.fdi import identification as ident
 from toolbox.fdi import isolation as iso
 from toolbox.errors import InputError
 
@@ -156,11 +157,11 @@ def test_identify_stuck_positions_from_step_responses():
     sys = control.ss(A, B, np.eye(3), np.zeros((3, 2)))
     dt, onset, n = 0.02, 1.0, 300
     delta = np.array([3.0, -1.5])
-    resp = iso.step_response_matrix(sys, dt, n - 50, [0, 1])
+    resp = ident.step_response_matrix(sys, dt, n - 50, [0, 1])
     rng = np.random.default_rng(3)
     r = 0.01 * rng.standard_normal((n, 3))
     r[50:] += resp @ delta
-    est = iso.identify_input_offsets(sys, r, dt_s=dt, onset_s=onset, inputs=[0, 1],
+    est = ident.identify_input_offsets(sys, r, dt_s=dt, onset_s=onset, inputs=[0, 1],
                                      V=1e-4 * np.eye(3))
     assert np.all(np.abs(est.offset - delta) < 4 * est.std_error)
     assert est.rms_fit == pytest.approx(1.0, abs=0.1)
@@ -169,4 +170,4 @@ def test_identify_stuck_positions_from_step_responses():
     np.testing.assert_allclose(est.effectiveness(u0), 1 + est.offset / u0)
     assert est.to_pandas().shape == (2, 3)
     with pytest.raises(InputError, match="onset"):
-        iso.identify_input_offsets(sys, r, dt_s=dt, onset_s=10.0, inputs=[0])
+        ident.identify_input_offsets(sys, r, dt_s=dt, onset_s=10.0, inputs=[0])

@@ -232,3 +232,14 @@ class FDIPlant:
         """Kalman innovations of measured outputs (B, n, 6) or (n, 6), deviation from
         trim; returns the filter's InnovationResult."""
         return self.kalman.run(np.asarray(Y) - self.nominal[None if np.ndim(Y) == 3 else ...])
+
+    def residual_output_system(self):
+        """The actuator-augmented linearisation with the six residual outputs (deg, deg/s)
+        as outputs: a ``control.StateSpace`` from the actuator commands."""
+        import control as ct
+
+        sys = self.linear
+        idx = [sys.state_labels.index(s) for s in RESIDUAL_OUTPUTS]
+        C = np.zeros((len(idx), sys.nstates))
+        C[np.arange(len(idx)), idx] = RAD2DEG
+        return ct.ss(sys.A, sys.B, C, np.zeros((len(idx), sys.ninputs)))
