@@ -8,21 +8,42 @@ them; see DIGEST.md): ``w_dot = q u - p v + g cos(phi) cos(theta) + Fz/m``,
 State order (nlplant): npos, epos, alt (ft), phi, theta, psi (rad), vt (ft/s), alpha,
 beta (rad), p, q, r (rad/s), and with the Stevens & Lewis engine a 13th state, engine
 power (percent). Controls: thrust (lbf) or throttle (0..1), elevator, aileron, rudder (deg).
+
+The same equations carry either aerodynamic model: the lo-fi textbook tables
+(:mod:`models.f16.aero`) or the hi-fi NASA TP-1538 tables (:mod:`models.f16.hifi`),
+as nlplant does.
 """
 from __future__ import annotations
 
 import casadi as ca
 
-from models.f16 import aero, engine
+from models.f16 import aero, engine, hifi
 from models.f16.atmosphere import air_data
 from models.f16.parameters import RAD2DEG, F16Parameters
 
 
-def derivatives(x, u, prm: F16Parameters, engine_model: str):
+def derivatives(x, u, prm: F16Parameters, engine_model: str, aero_model: str = "lofi",
+                lef_deg=None):
     """State derivative and the 18 outputs for symbolic (or numeric) ``x`` and ``u``.
 
-    Returns ``(xdot, y)``; ``y`` = the 12 rigid-body states, then nx, ny, nz (g),
-    Mach, qbar (psf), ps (psf).
+    Parameters
+    ----------
+    x, u : casadi expression
+        State and controls (see the module docstring).
+    prm : F16Parameters
+    engine_model : {"thrust", "stevens-lewis"}
+    aero_model : {"lofi", "hifi"}
+        Stevens & Lewis textbook tables, or the NASA TP-1538 tables
+        (:mod:`models.f16.hifi`).
+    lef_deg : casadi expression, optional
+        Hi-fi only: the leading-edge-flap deflection, deg; default the steady flap law
+        at ``x`` (:func:`models.f16.hifi.lef_steady_deg`).
+
+    Returns
+    -------
+    tuple
+        ``(xdot, y)``; ``y`` = the 12 rigid-body states, then nx, ny, nz (g), Mach,
+        qbar (psf), ps (psf).
     """
     npos, epos, alt, phi, theta, psi, vt, alpha, beta, p, q, r = (x[i] for i in range(12))
     power_or_thrust, el, ail, rud = u[0], u[1], u[2], u[3]
@@ -41,16 +62,24 @@ def derivatives(x, u, prm: F16Parameters, engine_model: str):
 
     alpha_deg = alpha * RAD2DEG
     beta_deg = beta * RAD2DEG
-    cx, cy, cz, cl, cm, cn, d = aero.coefficients(alpha_deg, beta_deg, el, ail, rud)
-    tvt = 0.5 / vt
-    b2v = prm.b_ft * tvt
-    cq = prm.cbar_ft * q * tvt
-    cxt = cx + cq * d[0]
-    cyt = cy + b2v * (d[1] * r + d[2] * p)
-    czt = cz + cq * d[3]
-    clt = cl + b2v * (d[4] * r + d[5] * p)
-    cmt = cm + cq * d[6] + czt * (prm.xcg_ref - prm.xcg)
-    cnt = cn + b2v * (d[7] * r + d[8] * p) - cyt * (prm.xcg_ref - prm.xcg) * prm.cbar_ft / prm.b_ft
+    if aero_model == "hifi":
+        if lef_deg is None:
+            lef_deg = hifi.lef_steady_deg(alpha_deg, qbar, ps)
+        cxt, cyt, czt, clt, cmt, cnt = hifi.totals(
+            alpha_deg, beta_deg, el, ail, rud, lef_deg, p, q, r, vt, prm.xcg,
+            b_ft=prm.b_ft, cbar_ft=prm.cbar_ft, xcg_ref=prm.xcg_ref)
+    else:
+        cx, cy, cz, cl, cm, cn, d = aero.coefficients(alpha_deg, beta_deg, el, ail, rud)
+        tvt = 0.5 / vt
+        b2v = prm.b_ft * tvt
+        cq = prm.cbar_ft * q * tvt
+        cxt = cx + cq * d[0]
+        cyt = cy + b2v * (d[1] * r + d[2] * p)
+        czt = cz + cq * d[3]
+        clt = cl + b2v * (d[4] * r + d[5] * p)
+        cmt = cm + cq * d[6] + czt * (prm.xcg_ref - prm.xcg)
+        cnt = (cn + b2v * (d[7] * r + d[8] * p)
+               - cyt * (prm.xcg_ref - prm.xcg) * prm.cbar_ft / prm.b_ft)
 
     cbta = ca.cos(beta)
     u_b = vt * ca.cos(alpha) * cbta
