@@ -175,6 +175,8 @@ def test_model_layout_and_steady_flap_law(hifi_model):
     assert m.plant.name_in() == ["z", "cmd", "fault"]
     assert m.plant.name_out() == ["zdot", "y", "surfaces"]
     assert m.dynamics.name_in() == ["x", "u"] and m.dynamics.size_out(1) == (18, 1)
+    assert m.alpha_range_deg == (-20.0, 45.0) and m.beta_range_deg == (-30.0, 30.0)
+    assert F16Model().alpha_range_deg == (-10.0, 45.0)
     x = _level_state(6.0)
     _, qbar, ps, _ = (float(v) for v in AIR_DATA(500.0, 15000.0))
     assert m.lef_deg(x) == pytest.approx(1.38 * 6.0 - 9.05 * qbar / ps + 1.45, abs=1e-12)

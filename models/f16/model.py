@@ -129,6 +129,9 @@ class F16Model:
     data_limits : casadi.Function
         ``(x, u) -> excess``: per entry of :attr:`data_limit_names`, how far (deg) the
         point is outside the aerodynamic data (positive: outside).
+    alpha_range_deg, beta_range_deg : tuple of float
+        The range inside every table: lo-fi alpha -10..45, hi-fi alpha -20..45 (the flap
+        tables end at 45), beta -30..30 deg.
     """
 
     def __init__(self, params: F16Parameters | None = None, engine: str = "thrust",
@@ -234,6 +237,14 @@ class F16Model:
         excess = [value[var] - bound if sense == "upper" else bound - value[var]
                   for var, sense, bound, _, _ in limits]
         self._limits = limits
+        lows = [b for var, sense, b, _, _ in limits if var == "alpha" and sense == "lower"]
+        highs = [b for var, sense, b, _, _ in limits if var == "alpha" and sense == "upper"]
+        #: alpha and beta ranges (deg) inside every aerodynamic table (trim bounds)
+        self.alpha_range_deg = (max(lows), min(highs))
+        self.beta_range_deg = (max(b for var, sense, b, _, _ in limits
+                                   if var == "beta" and sense == "lower"),
+                               min(b for var, sense, b, _, _ in limits
+                                   if var == "beta" and sense == "upper"))
         self.data_limit_names = tuple(
             f"{var} {'above' if sense == 'upper' else 'below'} {bound:g} {unit}"
             for var, sense, bound, unit, _ in limits)
