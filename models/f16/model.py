@@ -287,7 +287,7 @@ class F16Model:
         """Numerical 18 outputs of the bare aircraft."""
         return np.asarray(self.dynamics(x, u)[1]).ravel()
 
-    def envelope_violation(self, x, u=None) -> Optional[str]:
+    def envelope_violation(self, x, u=None, time_s=None) -> Optional[str]:
         """Where a state (or a trajectory) leaves the aerodynamic data, or None.
 
         Parameters
@@ -297,6 +297,8 @@ class F16Model:
         u : array (4,) or (n, 4), optional
             Controls or effective surfaces (the plant's ``surfaces``); without them the
             elevator limits are not checked.
+        time_s : array (n,), optional
+            Sample times, to name the time (s) of the first sample outside.
 
         Returns
         -------
@@ -329,6 +331,8 @@ class F16Model:
         var, sense, bound, unit, what = self._limits[k]
         val = {"alpha": X[i, 7] * RAD2DEG, "beta": X[i, 8] * RAD2DEG, "elevator": U[i, 1]}[var]
         where = f" at sample {i}" if n > 1 else ""
+        if time_s is not None:
+            where = f" at t = {float(np.asarray(time_s, float).ravel()[i]):.6g} s"
         return (f"{var} = {val:.4g} {unit}{where} is {'above' if sense == 'upper' else 'below'} "
                 f"{bound:g} {unit}, the {'upper' if sense == 'upper' else 'lower'} end of "
                 f"{what} ({self.aero} aerodynamics; "
