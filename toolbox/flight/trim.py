@@ -9,8 +9,16 @@ power with the Stevens & Lewis engine). The constraints are the flight condition
   psi_dot = turn rate, and no lateral specific force (ny = 0, coordination);
 * pull-up (instantaneous, wings level): p = r = 0, q = pull-up rate, phi = 0.
 
+Beta, aileron and rudder are unknowns in every trim, wings level included: the hi-fi
+tables (``F16Model(aero="hifi")``) are slightly asymmetric at beta = 0, so their
+wings-level trim has a small sideslip (and aileron, rudder) that a beta = 0 trim would
+miss. With the hi-fi model the leading-edge flap sits at its steady law
+(``lef = 1.38 alpha_deg - 9.05 qbar/ps + 1.45``, 0..25 deg) and is reported as
+``lef_deg``.
+
 Controls are bounded by the actuator limits and alpha, beta by the aerodynamic tables'
-range; the system is square, so IPOPT solves it as a feasibility problem. When it cannot
+range (:attr:`~models.f16.F16Model.alpha_range_deg`: lo-fi -10..45 deg, hi-fi
+-20..45 deg); the system is square, so IPOPT solves it as a feasibility problem. When it cannot
 be met, a second, bounded least-squares NLP finds the closest point, and the bounds that
 bind there are named in the :class:`~toolbox.errors.TrimError`. Both solvers are built
 once per model and reused.
@@ -28,6 +36,7 @@ from models.f16 import F16Model, get_model
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError, TrimError
 
+#: the lo-fi tables' range (the bounds of a model come from its ``alpha_range_deg``)
 ALPHA_RANGE_DEG = (-10.0, 45.0)
 BETA_RANGE_DEG = (-30.0, 30.0)
 XDOT_TOL = 1e-8
@@ -119,8 +128,16 @@ class OperatingPoint:
         """Plant state: aircraft state and actuator positions in equilibrium."""
         return self.model.plant_state(self.x, self.u)
 
+    @property
+    def lef_deg(self) -> Optional[float]:
+        """The leading-edge flap at trim (deg; its steady law), None for the lo-fi model."""
+        if getattr(self.model, "aero", "lofi") != "hifi":
+            return None
+        return self.model.lef_deg(self.x)
+
     def summary(self) -> Dict[str, float]:
-        """Named values in display units (deg, deg/s)."""
+        """Named values in display units (deg, deg/s); ``lef_deg`` is None for the lo-fi
+        model."""
         x, u, y = self.x, self.u, self.y
         d = {
             "vt_fps": x[6], "alt_ft": x[2], "alpha_deg": x[7] * RAD2DEG,
@@ -128,7 +145,7 @@ class OperatingPoint:
             "p_dps": x[9] * RAD2DEG, "q_dps": x[10] * RAD2DEG, "r_dps": x[11] * RAD2DEG,
             "elevator_deg": u[1], "aileron_deg": u[2], "rudder_deg": u[3],
             "nx_g": y[12], "ny_g": y[13], "nz_g": y[14], "mach": y[15], "qbar_psf": y[16],
-            "ps_psf": y[17], "xdot_norm": self.xdot_norm,
+            "ps_psf": y[17], "xdot_norm": self.xdot_norm, "lef_deg": self.lef_deg,
         }
         if self.model.engine == "thrust":
             d["thrust_lbf"] = u[0]
@@ -181,11 +198,14 @@ class _TrimProblem:
         ch = model.channels
         deg = 1.0 / RAD2DEG
         big = 10.0
-        lbw = [ALPHA_RANGE_DEG[0] * deg, BETA_RANGE_DEG[0] * deg, -np.pi / 2 + 1e-3,
+        a_lo, a_hi = getattr(model, "alpha_range_deg", ALPHA_RANGE_DEG)
+        b_lo, b_hi = getattr(model, "beta_range_deg", BETA_RANGE_DEG)
+        lbw = [a_lo * deg, b_lo * deg, -np.pi / 2 + 1e-3,
                -np.pi / 2 + 1e-3, -big, -big, -big] + [c_.min_pos for c_ in ch]
-        ubw = [ALPHA_RANGE_DEG[1] * deg, BETA_RANGE_DEG[1] * deg, np.pi / 2 - 1e-3,
+        ubw = [a_hi * deg, b_hi * deg, np.pi / 2 - 1e-3,
                np.pi / 2 - 1e-3, big, big, big] + [c_.max_pos for c_ in ch]
-        names = ["alpha (table range -10..45 deg)", "beta (table range -30..30 deg)",
+        names = [f"alpha (table range {a_lo:g}..{a_hi:g} deg)",
+                 f"beta (table range {b_lo:g}..{b_hi:g} deg)",
                  "phi", "theta", "p", "q", "r"] + [
             f"{c_.name} ({c_.min_pos:g}..{c_.max_pos:g} {c_.unit})" for c_ in ch]
         if sl:
@@ -250,7 +270,8 @@ def trim(vt_fps: float = 500.0, alt_ft: float = 15000.0, *, gamma_deg: float = 0
     pull_up_dps : float
         Pull-up pitch rate, deg/s.
     model : F16Model, optional
-        Default: the source's model (thrust control, xcg 0.30).
+        Default: the source's model (thrust control, xcg 0.30, lo-fi). With
+        ``F16Model(aero="hifi")`` the flap is at its steady law.
 
     Returns
     -------
