@@ -73,7 +73,8 @@ def linearize(op=None, *, x=None, u=None, model: F16Model | None = None,
     states = list(lay.state_names)
     if with_actuators:
         xs = model.plant_state(x, u)
-        states += [f"{model.channels[i].name}_pos" for i in model.lagged]
+        # actuator positions <channel>_pos, then (hi-fi) the flap states lef_lag, lef
+        states = list(model.plant_state_names)
         inputs = [f"{n}_cmd" for n in lay.input_names]
     else:
         xs = x

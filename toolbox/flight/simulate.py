@@ -127,6 +127,8 @@ class SimulationResult:
             cols[name] = self.surfaces[:, j]
         if self.model.engine == "stevens-lewis":
             cols["power_percent"] = self.z[:, 12]
+        if getattr(self.model, "lef_index", None) is not None:
+            cols["lef_deg"] = self.z[:, self.model.lef_index]
         return pd.DataFrame(cols, index=pd.Index(self.time_s, name="time_s"))
 
     def plot(self, columns: Sequence[str] = ("vt_fps", "alpha_deg", "theta_deg", "q_dps",
@@ -411,6 +413,13 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
     method : {"rk4", "cvodes"}
     simulator : Simulator, optional
         Reuse this one (default: the shared simulator of ``op.model``).
+
+    Raises
+    ------
+    InputError
+        With the hi-fi model, when the run leaves the aerodynamic data (alpha outside
+        -20..45 deg, where the flap tables end, beta outside -30..30 deg, elevator outside
+        -25..25 deg): the message names the variable, the limit and the time.
     """
     t = time_grid(duration_s, dt_s)
     n = t.size - 1
@@ -432,12 +441,17 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
         cmd = cmd + off
     flt = fault_input(tuple(faults), t[:-1], op.model.channels)
     z, y, s = sim.run(op.z, cmd, flt, dt_s)
+    if getattr(op.model, "aero", "lofi") == "hifi":
+        # the hi-fi tables are held at their edges: a run that leaves them is an error
+        msg = op.model.envelope_violation(z, s, time_s=t)
+        if msg is not None:
+            raise InputError(f"the simulation left the aerodynamic data: {msg}")
     return SimulationResult(t, z, y, s, np.vstack([cmd, cmd[-1:]]), op.model)
 
 
 def _batch_worker(job):
-    params, engine, actuators, z0, cmd, flt, dt_s = job
-    sim = get_simulator(get_model(params, engine, actuators), "rk4")
+    params, engine, actuators, aero, lef, z0, cmd, flt, dt_s = job
+    sim = get_simulator(get_model(params, engine, actuators, aero, lef), "rk4")
     return sim.states_batch(z0, cmd, flt, dt_s)
 
 
@@ -484,7 +498,8 @@ def simulate_batch(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
     for b in range(B):
         flt[b] = fault_input(tuple(faults[b]) if faults is not None else (), t[:-1],
                              model.channels)
-    jobs = [(model.params, model.engine, model.with_actuators, op.z, cmd[i:i + block],
+    jobs = [(model.params, model.engine, model.with_actuators, model.aero,
+             model.lef_mode or "dynamic", op.z, cmd[i:i + block],
              flt[i:i + block], dt_s) for i in range(0, B, block)]
     parts = parallel_map(_batch_worker, jobs, executor=executor, workers=workers, chunksize=1,
                          desc="simulate", progress=progress)
