@@ -45,13 +45,23 @@ def add_flight_condition(p: argparse.ArgumentParser) -> None:
                    help="engine angular momentum, slug-ft^2/s")
     m.add_argument("--engine", choices=("thrust", "stevens-lewis"), default="thrust",
                    help="thrust (lbf) as the control, or throttle with the Stevens & Lewis engine")
+    m.add_argument("--aero", choices=("lofi", "hifi"), default="lofi",
+                   help="aerodynamic data: the textbook's lo-fi tables, or the NASA TP-1538 "
+                        "hi-fi tables with the leading-edge flap")
+    m.add_argument("--lef", choices=("dynamic", "hold"), default="dynamic",
+                   help="hi-fi only: the leading-edge flap follows its dynamic law in "
+                        "simulation, or holds its trim value")
 
 
 def model_from_args(args, actuators: bool = True):
     from models.f16 import F16Parameters, get_model
 
     prm = F16Parameters(xcg=args.xcg, heng_slugft2_s=args.heng)
-    return get_model(prm, args.engine, actuators)
+    aero = getattr(args, "aero", "lofi")
+    lef = getattr(args, "lef", "dynamic")
+    if aero == "lofi" and lef != "dynamic":
+        raise InputError("--lef applies to the hi-fi model; add --aero hifi")
+    return get_model(prm, args.engine, actuators, aero, lef)
 
 
 def trim_from_args(args, actuators: bool = True):
@@ -70,15 +80,16 @@ def cmd_trim(args) -> int:
     s = op.summary()
     if args.json:
         extra = {k: s.get(k) for k in ("mach", "qbar_psf", "ps_psf", "nx_g", "ny_g", "nz_g",
-                                        "p_dps", "q_dps", "r_dps", "power_percent")
+                                        "p_dps", "q_dps", "r_dps", "power_percent",
+                                        "lef_deg")
                  if s.get(k) is not None}
         emit_json({k: s.get(k) for k in TRIM_KEYS} | extra
-                  | {"condition": op.condition.kind,
+                  | {"aero": op.model.aero, "condition": op.condition.kind,
                      "solver_status": op.solver_stats.get("return_status")})
         return 0
     print(f"trim: {op.condition.kind} ({op.solver_stats.get('return_status')}, "
           f"{op.solve_time_s * 1e3:.1f} ms)")
-    for k in TRIM_KEYS + ("mach", "qbar_psf", "ps_psf", "nx_g", "nz_g"):
+    for k in TRIM_KEYS + ("lef_deg", "mach", "qbar_psf", "ps_psf", "nx_g", "nz_g"):
         if s.get(k) is not None:
             print(f"  {k:14s} {s[k]: .8g}")
     return 0
@@ -93,8 +104,8 @@ def cmd_linearize(args) -> int:
     eig = eig[np.lexsort((eig.imag, eig.real))]
     if args.json:
         lay = op.model.layout
-        s_units = list(lay.state_units) + [op.model.channels[i].unit for i in op.model.lagged
-                                           ] * bool(args.with_actuators)
+        s_units = list(op.model.plant_state_units if args.with_actuators
+                       else lay.state_units)
         emit_json({"states": list(sys.state_labels), "inputs": list(sys.input_labels),
                    "outputs": list(sys.output_labels), "state_units": s_units,
                    "input_units": list(lay.input_units), "output_units": list(lay.output_units),
