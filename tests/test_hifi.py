@@ -233,3 +233,86 @@ def test_data_limits_name_the_variable_and_limit(hifi_model):
     assert m.envelope_violation(np.r_[x, np.zeros(6)]) is None
     assert dict(zip(m.data_limit_names, np.asarray(m.data_limits(x, u)).ravel()))[
         "alpha above 45 deg"] == pytest.approx(-41.0)
+
+
+# ------------------------------------------------------------------ trim, simulate, CLI
+@pytest.fixture(scope="module")
+def hifi_trim(hifi_model):
+    from toolbox.flight.trim import trim
+
+    return trim(500.0, 15000.0, model=hifi_model)  # xcg 0.30 (the default parameters)
+
+
+def test_hifi_wings_level_trim_balances_the_data(hifi_model, hifi_trim):
+    m, op = hifi_model, hifi_trim
+    assert m.params.xcg == 0.30
+    x, u = op
+    xdot = m.xdot(x, u)
+    assert op.xdot_norm < 1e-8
+    assert np.max(np.abs(xdot[3:12])) < 1e-8 and abs(xdot[2]) < 1e-8
+    s = op.summary()
+    # the flap at its steady law
+    _, qbar, ps, _ = (float(v) for v in AIR_DATA(500.0, 15000.0))
+    alpha_deg, beta_deg = x[7] / D2R, x[8] / D2R
+    assert s["lef_deg"] == pytest.approx(1.38 * alpha_deg - 9.05 * qbar / ps + 1.45, abs=1e-12)
+    # no rates, wings level; the data's asymmetry at beta = 0 needs a small sideslip
+    assert np.all(x[9:12] == pytest.approx(0.0, abs=1e-12)) and abs(x[3]) < 1e-9
+    assert 1e-4 < abs(beta_deg) < 2.0 and abs(s["aileron_deg"]) < 5 and abs(s["rudder_deg"]) < 5
+    assert 0.0 < alpha_deg < 10.0 and 1000.0 < s["thrust_lbf"] < 5000.0
+    assert -10.0 < s["elevator_deg"] < 5.0
+    # weight carried: body-axis Z aerodynamic force balances the weight's component,
+    # recomputed from the tables with the trimmed angles, surfaces and flap
+    f = hifi.coefficient_function()
+    cx, cy, cz, cl, cm, cn = (float(v) for v in f(alpha_deg, beta_deg, u[1], u[2], u[3],
+                                                   s["lef_deg"], 0, 0, 0, 500.0, 0.30))
+    weight = m.params.mass_slug * m.params.g_fps2
+    theta = x[4]
+    assert qbar * 300.0 * cz == pytest.approx(-weight * np.cos(theta), rel=1e-9)
+    assert qbar * 300.0 * cx + u[0] == pytest.approx(weight * np.sin(theta), rel=1e-7)
+    assert cy == pytest.approx(0.0, abs=1e-12)
+    assert cl == pytest.approx(0.0, abs=1e-12) and cm == pytest.approx(0.0, abs=1e-12)
+    assert cn == pytest.approx(0.0, abs=1e-12)
+    assert s["nz_g"] == pytest.approx(np.cos(theta), abs=1e-9)
+    # the plant (dynamic flap) is in equilibrium at the trim's plant state
+    zdot = np.asarray(m.plant(op.z, u, NO_FAULT)[0]).ravel()
+    assert np.max(np.abs(zdot[3:])) < 1e-8
+
+
+def test_lofi_trim_reports_no_flap():
+    from toolbox.flight.trim import trim
+
+    s = trim(500.0, 15000.0).summary()
+    assert s["lef_deg"] is None
+    assert s["thrust_lbf"] == pytest.approx(2120.6214, abs=5e-4)
+
+
+def test_hifi_simulation_holds_trim_and_stops_outside_the_data(hifi_model, hifi_trim):
+    import dataclasses
+
+    from toolbox.flight.simulate import Simulator, simulate
+
+    sim = Simulator(hifi_model, compiled=False)
+    res = simulate(hifi_trim, 2.0, 0.01, simulator=sim)
+    np.testing.assert_allclose(res.z[-1, 2:], res.z[0, 2:], atol=1e-7)  # all but npos, epos
+    df = res.to_pandas()
+    assert df["lef_deg"].iloc[-1] == pytest.approx(hifi_trim.lef_deg, abs=1e-9)
+    x = hifi_trim.x.copy()
+    x[7] = x[4] = 50.0 * D2R
+    with pytest.raises(InputError, match=r"alpha = 50 deg at t = 0 s is above 45 deg"):
+        simulate(dataclasses.replace(hifi_trim, x=x), 0.1, 0.01, simulator=sim)
+
+
+def test_cli_aero_hifi(capsys):
+    import json
+
+    from toolbox.cli import main
+
+    assert main(["trim", "--aero", "hifi", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["aero"] == "hifi" and d["xdot_norm"] < 1e-8
+    assert d["beta_deg"] != 0.0 and d["lef_deg"] > 0.0
+    assert main(["linearize", "--aero", "hifi", "--with-actuators", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["states"][-2:] == ["lef_lag", "lef"] and len(d["state_units"]) == 18
+    assert main(["trim", "--lef", "hold"]) == 2
+    assert "--aero hifi" in capsys.readouterr().err
