@@ -20,3 +20,26 @@ class DataError(FaultcastError, ValueError):
 
 class FitError(FaultcastError):
     """An estimation problem cannot be posed or solved (window too short, ...)."""
+
+
+class OutputError(FaultcastError, OSError):
+    """An output file cannot be written (no space left, not writable...)."""
+
+
+class SimulationError(FaultcastError):
+    """A simulation left the model's valid range or diverged; the message names the
+    time, the variable and the limit."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (see :mod:`toolbox.interrupt`); ``signum`` says which.
+    A ``KeyboardInterrupt`` (not a :class:`FaultcastError`), so no handler of bad input
+    swallows it."""
+
+    def __init__(self, signum: int = 2):
+        super().__init__(f"interrupted by signal {signum}")
+        self.signum = int(signum)
+
+    @property
+    def exit_status(self) -> int:
+        return 128 + self.signum

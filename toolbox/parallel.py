@@ -1,17 +1,62 @@
 """Running many independent jobs: seeds that do not depend on the number of workers,
-and a map over any :class:`concurrent.futures.Executor` (local processes by default,
-a ``dask.distributed`` client's executor works as well).
+chunked maps over local processes or any :class:`concurrent.futures.Executor` (a
+``dask.distributed`` client's executor works as well), results streamed to disk as each
+chunk finishes, and resuming an interrupted run.
+
+The pieces, from low to high level:
+
+:func:`run_rng`
+    The random generator of run ``index`` of a campaign; depends only on
+    ``(seed, index)``.
+:func:`cap_workers`, :func:`available_cores`
+    Local worker counts never exceed the cores this process may use.
+:func:`map_chunks`
+    Apply ``fn(chunk)`` to every chunk of work, in parallel, results in chunk order.
+    With a :class:`ChunkStore` every finished chunk (a DataFrame) is written to disk at
+    once, chunks already on disk are not run again, and the returned frames are always
+    the ones read back from disk (so a resumed run gives exactly what an uninterrupted
+    one gives). On an exception or an interrupt (SIGINT/SIGTERM, see
+    :mod:`toolbox.interrupt`) queued chunks are cancelled and the local worker
+    processes terminated at once; what finished stays on disk.
+:func:`parallel_map`
+    The per-item convenience on top (items grouped into chunks, results per item).
+:class:`ChunkStore`
+    A folder ``DIR`` holding ``manifest.json`` (what is computed: the caller's
+    configuration, the seed, a fingerprint of the work list, the number of chunks,
+    whether the run completed) and ``chunks/chunk-NNNNNN.parquet``, one file per
+    finished chunk, each written to a temporary name and renamed when complete.
+
+Typical streaming use (the F-16 campaign and the LPPL indicator follow it)::
+
+    chunks = chunked(work_items, 50)
+    fp = fingerprint(work_items)
+    store = (ChunkStore.open(d, fp, len(chunks)) if resume
+             else ChunkStore.create(d, config, fp, len(chunks)))
+    frames = map_chunks(fn, chunks, store=store, workers=2, weights=[len(c) for c in chunks])
+    store.mark_complete()
+    result = pd.concat(frames)
+
+``fn`` must be a picklable module-level function (or a ``functools.partial`` of one)
+returning a DataFrame when a store is used; each chunk's result must depend only on
+the chunk (draw random numbers from :func:`run_rng`), never on the worker.
 """
 from __future__ import annotations
 
 import concurrent.futures as cf
+import hashlib
+import json
 import os
-from typing import Any, Callable, List, Optional, Sequence
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
-from toolbox.errors import InputError
+from toolbox import interrupt
+from toolbox.errors import DataError, InputError
 from toolbox.progress import Progress
+
+__all__ = ["run_rng", "available_cores", "default_workers", "cap_workers", "chunked",
+           "fingerprint", "ChunkStore", "map_chunks", "parallel_map", "make_executor"]
 
 
 def run_rng(seed: int, index: int) -> np.random.Generator:
@@ -25,16 +70,283 @@ def run_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
 
 
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def default_workers() -> int:
-    return max(1, os.cpu_count() or 1)
+    return available_cores()
 
 
-def _chunks(n: int, chunksize: int) -> List[range]:
-    return [range(i, min(i + chunksize, n)) for i in range(0, n, chunksize)]
+def cap_workers(requested: Optional[int]) -> tuple:
+    """``(workers, note)``: local worker processes capped at the cores; ``note`` is a
+    one-line explanation when the request was higher (else None)."""
+    cores = available_cores()
+    if requested is None:
+        return cores, None
+    if int(requested) != requested or int(requested) < 1:
+        raise InputError(f"workers must be a whole number >= 1, got {requested}")
+    n = int(requested)
+    if n > cores:
+        return cores, (f"{n} workers requested, using {cores} (the number of cores); "
+                       f"results do not depend on it")
+    return n, None
 
 
-def _run_chunk(fn: Callable[[Any], Any], items: Sequence[Any]) -> List[Any]:
-    return [fn(it) for it in items]
+def chunked(items: Sequence[Any], size: int) -> List[list]:
+    """Consecutive chunks of ``size`` items (the last may be shorter)."""
+    if int(size) < 1:
+        raise InputError(f"chunk size must be at least 1, got {size}")
+    items = list(items)
+    return [items[i:i + int(size)] for i in range(0, len(items), int(size))]
+
+
+def fingerprint(obj: Any) -> str:
+    """A stable short hash of a (repr-able) work description, to check a resume."""
+    return hashlib.sha256(repr(obj).encode()).hexdigest()[:20]
+
+
+# --------------------------------------------------------------------------- store
+class ChunkStore:
+    """Finished chunks of a long computation, one Parquet file each, in a folder.
+
+    Use :meth:`create` for a new run and :meth:`open` to resume one. ``config`` is any
+    JSON-serialisable description (flags, seed) kept in ``manifest.json``.
+    """
+
+    MANIFEST = "manifest.json"
+
+    def __init__(self, path: Path, manifest: Dict[str, Any]):
+        self.path = Path(path)
+        self.manifest = manifest
+
+    # ---- construction
+    @classmethod
+    def create(cls, path, config: Dict[str, Any], fingerprint: str, n_chunks: int,
+               kind: str = "chunks") -> "ChunkStore":
+        """A new store in ``path`` (created; refused if it holds anything)."""
+        p = Path(path)
+        if str(path).strip() == "":
+            raise InputError("the output folder needs a name (got an empty one)")
+        if p.exists() and not p.is_dir():
+            raise InputError(f"output folder {path} is a file")
+        if p.is_dir() and any(p.iterdir()):
+            hint = (" (an earlier run: continue it with --resume)"
+                    if (p / cls.MANIFEST).exists() else "")
+            raise InputError(f"output folder {path} is not empty{hint}; give a new folder")
+        try:
+            (p / "chunks").mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot create output folder {path}: {exc.strerror or exc}") from None
+        manifest = {"kind": kind, "fingerprint": fingerprint, "n_chunks": int(n_chunks),
+                    "complete": False, "config": config}
+        store = cls(p, manifest)
+        store._write_manifest()
+        return store
+
+    @classmethod
+    def read_manifest(cls, path) -> Dict[str, Any]:
+        """The manifest of an existing store (to rebuild its configuration)."""
+        p = Path(path)
+        if not (p / cls.MANIFEST).is_file():
+            raise InputError(f"{path} holds no interrupted run (no {cls.MANIFEST})")
+        try:
+            return json.loads((p / cls.MANIFEST).read_text())
+        except (OSError, ValueError) as exc:
+            raise DataError(f"{path}/{cls.MANIFEST} is unreadable: {exc}") from None
+
+    @classmethod
+    def open(cls, path, fingerprint: str, n_chunks: int) -> "ChunkStore":
+        """An existing store, checked to hold the same work (fingerprint, chunks)."""
+        manifest = cls.read_manifest(path)
+        if manifest.get("fingerprint") != fingerprint or manifest.get("n_chunks") != n_chunks:
+            raise InputError(f"{path} holds a different computation than this one; resume "
+                             f"with the same settings or start a new folder")
+        return cls(Path(path), manifest)
+
+    # ---- contents
+    @property
+    def config(self) -> Dict[str, Any]:
+        return self.manifest.get("config", {})
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.manifest.get("complete"))
+
+    def _chunk_path(self, i: int) -> Path:
+        return self.path / "chunks" / f"chunk-{int(i):06d}.parquet"
+
+    def done(self) -> set:
+        """Indices of the chunks on disk."""
+        out = set()
+        for f in (self.path / "chunks").glob("chunk-*.parquet"):
+            try:
+                out.add(int(f.stem.split("-")[1]))
+            except (IndexError, ValueError):
+                continue
+        return {i for i in out if i < self.manifest["n_chunks"]}
+
+    def write(self, i: int, frame) -> None:
+        """Store chunk ``i`` (a DataFrame) atomically."""
+        import pandas as pd
+
+        if not isinstance(frame, pd.DataFrame):
+            raise InputError(f"a stored chunk must be a DataFrame, got {type(frame).__name__}")
+        final = self._chunk_path(i)
+        tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
+        try:
+            frame.to_parquet(tmp, engine="pyarrow", index=True)
+            os.replace(tmp, final)
+        finally:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+
+    def read(self, i: int):
+        import pandas as pd
+
+        return pd.read_parquet(self._chunk_path(i), engine="pyarrow")
+
+    def mark_complete(self, **extra) -> None:
+        """Record that every chunk finished (and any summary given)."""
+        self.manifest["complete"] = True
+        self.manifest.update(extra)
+        self._write_manifest()
+
+    def _write_manifest(self) -> None:
+        from toolbox.output import write_text
+
+        write_text(json.dumps(self.manifest, indent=1, sort_keys=True, default=str) + "\n",
+                   str(self.path / self.MANIFEST), flag="manifest")
+
+
+# --------------------------------------------------------------------------- executors
+def _worker_init() -> None:
+    interrupt.worker_init()
+    from toolbox import progress
+
+    progress.suppress()
+
+
+def make_executor(workers: int) -> cf.ProcessPoolExecutor:
+    """A local process pool whose workers leave SIGINT to the parent and draw no
+    progress bars of their own."""
+    return cf.ProcessPoolExecutor(max_workers=int(workers), initializer=_worker_init)
+
+
+def _stop_pool(ex: cf.ProcessPoolExecutor) -> None:
+    """Cancel queued work and terminate the pool's processes now."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except Exception:  # pragma: no cover - already gone
+            pass
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.join(timeout=1.0)
+            if p.is_alive():
+                p.kill()
+        except Exception:  # pragma: no cover
+            pass
+
+
+def _as_completed(futs):
+    try:
+        return cf.as_completed(futs)
+    except TypeError:  # futures of another kind: wait in order
+        return iter(futs)
+
+
+def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
+               store: Optional[ChunkStore] = None, executor: Optional[cf.Executor] = None,
+               workers: Optional[int] = None, desc: str = "",
+               progress: Optional[bool] = None,
+               weights: Optional[Sequence[int]] = None) -> List[Any]:
+    """Apply ``fn`` to every chunk and return the results in chunk order.
+
+    Parameters
+    ----------
+    fn : callable
+        Picklable function of one chunk (with ``store``: returning a DataFrame).
+    chunks : sequence
+        The chunks of work (each submitted as one task).
+    store : ChunkStore, optional
+        Stream results to disk: chunks already stored are skipped, each finished chunk
+        is written at once, and every returned frame is the one read back from disk.
+    executor : concurrent.futures.Executor, optional
+        Where to run (e.g. ``distributed.Client(address).get_executor()``). ``None``:
+        in this process when ``workers`` is 1, else a local process pool of
+        ``workers`` processes (capped at the cores and at the number of chunks).
+    workers : int, optional
+        Local processes (default: the cores).
+    desc, progress : str, bool or None
+        Progress bar label; ``None`` draws it only on a terminal.
+    weights : sequence of int, optional
+        Units of each chunk for the progress bar (e.g. runs per chunk; default 1).
+
+    Notes
+    -----
+    On any exception, ``KeyboardInterrupt`` or :class:`toolbox.errors.Interrupted`, queued
+    chunks are cancelled and a local pool's processes terminated before it propagates.
+    """
+    chunks = list(chunks)
+    n = len(chunks)
+    w = [1] * n if weights is None else [int(x) for x in weights]
+    if len(w) != n:
+        raise InputError(f"{len(w)} weights for {n} chunks")
+    results: List[Any] = [None] * n
+    todo = list(range(n))
+    if store is not None:
+        done = store.done()
+        todo = [i for i in todo if i not in done]
+    nw, _ = cap_workers(workers)
+    nw = max(1, min(nw, len(todo) or 1))
+
+    def finish(i, res):
+        if store is not None:
+            store.write(i, res)
+            res = None          # read back below, so resumed and fresh runs agree
+        results[i] = res
+
+    with Progress(sum(w), desc, progress) as bar:
+        pending = set(todo)
+        bar.update(sum(w[i] for i in range(n) if i not in pending))
+        if executor is None and nw == 1:
+            for i in todo:
+                interrupt.check()
+                finish(i, fn(chunks[i]))
+                bar.update(w[i])
+        elif todo:
+            own = executor is None
+            ex = make_executor(nw) if own else executor
+            futs: Dict[Any, int] = {}
+            try:
+                futs = {ex.submit(fn, chunks[i]): i for i in todo}
+                for fut in _as_completed(list(futs)):
+                    interrupt.check()
+                    i = futs[fut]
+                    finish(i, fut.result())
+                    bar.update(w[i])
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                if own:
+                    _stop_pool(ex)
+                    own = False
+                raise
+            finally:
+                if own:
+                    ex.shutdown(wait=True)
+    if store is not None:
+        results = [store.read(i) for i in range(n)]
+    return results
 
 
 def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
@@ -50,12 +362,9 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
     items : sequence
         The work items.
     executor : concurrent.futures.Executor, optional
-        Where to run. ``None`` with ``workers == 1`` runs in this process; ``None``
-        otherwise makes a local :class:`~concurrent.futures.ProcessPoolExecutor`.
-        Any object with ``submit`` returning futures works (e.g.
-        ``distributed.Client(...).get_executor()``).
+        Where to run (see :func:`map_chunks`).
     workers : int, optional
-        Number of local processes (default: the number of cores).
+        Number of local processes (default: the number of cores; capped at the cores).
     chunksize : int, optional
         Items per submitted task (default: about four tasks per worker).
     """
@@ -63,33 +372,23 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
     n = len(items)
     if workers is not None and int(workers) < 1:
         raise InputError(f"workers must be at least 1, got {workers}")
-    nw = int(workers) if workers is not None else default_workers()
+    nw, _ = cap_workers(workers)
     if chunksize is None:
         chunksize = max(1, -(-n // (4 * nw))) if n else 1
-    chunks = _chunks(n, int(chunksize))
-    nw = max(1, min(nw, len(chunks)))  # never more processes than tasks
-    results: List[Any] = [None] * n
-    with Progress(n, desc, progress) as bar:
-        if executor is None and nw == 1:
-            for ch in chunks:
-                for i in ch:
-                    results[i] = fn(items[i])
-                bar.update(len(ch))
-            return results
-        own = executor is None
-        ex = cf.ProcessPoolExecutor(max_workers=nw) if own else executor
-        try:
-            futs = {ex.submit(_run_chunk, fn, [items[i] for i in ch]): ch for ch in chunks}
-            try:
-                done_iter = cf.as_completed(list(futs))
-            except TypeError:  # futures of another kind: wait in order
-                done_iter = iter(futs)
-            for fut in done_iter:
-                ch = futs[fut]
-                for i, r in zip(ch, fut.result()):
-                    results[i] = r
-                bar.update(len(ch))
-        finally:
-            if own:
-                ex.shutdown()
-    return results
+    chunks = chunked(items, int(chunksize)) if n else []
+    parts = map_chunks(partial_apply(fn), chunks, executor=executor, workers=nw, desc=desc,
+                       progress=progress, weights=[len(c) for c in chunks])
+    return [r for part in parts for r in part]
+
+
+class partial_apply:
+    """``fn`` applied to each item of a chunk (picklable)."""
+
+    def __init__(self, fn: Callable[[Any], Any]):
+        self.fn = fn
+
+    def __call__(self, chunk: Iterable[Any]) -> List[Any]:
+        out = []
+        for it in chunk:
+            out.append(self.fn(it))
+        return out

@@ -1,15 +1,26 @@
-"""A small dependency-free progress bar for long runs (written to stderr).
+"""Progress bars for long runs, drawn by tqdm on stderr.
 
-It draws only when stderr is a terminal (or when forced), so ``--json`` output on
-stdout and captured logs stay clean.
+A bar is drawn only when stderr is a terminal (or when forced with ``enabled=True``), so
+``--json`` output on stdout and captured logs stay clean. :class:`Progress` is the one
+interface the toolbox uses (a context manager counting finished units), so every bar
+looks the same.
 """
 from __future__ import annotations
 
 import sys
-import time
 from typing import Iterable, Iterator, Optional, TypeVar
 
 T = TypeVar("T")
+
+__all__ = ["Progress", "track", "suppress"]
+
+#: set in worker processes: only the parent draws (a bar per worker would be drawn twice)
+_SUPPRESSED = {"on": False}
+
+
+def suppress() -> None:
+    """Never draw in this process (worker processes call it)."""
+    _SUPPRESSED["on"] = True
 
 
 class Progress:
@@ -18,55 +29,47 @@ class Progress:
     Parameters
     ----------
     total : int
-        Number of units expected.
+        Number of units expected (runs, fits, grid points...).
     desc : str
         Label printed before the bar.
     enabled : bool or None
-        ``None`` draws only if stderr is a TTY.
+        ``None`` draws only if the stream (stderr) is a terminal.
+    stream : file, optional
+        Where to draw (default: stderr).
+    unit : str
+        Name of a unit in the rate display.
     """
 
-    def __init__(self, total: int, desc: str = "", enabled: Optional[bool] = None, stream=None):
+    def __init__(self, total: int, desc: str = "", enabled: Optional[bool] = None,
+                 stream=None, unit: str = "it"):
         self.total = max(int(total), 0)
         self.desc = desc
         self.stream = stream if stream is not None else sys.stderr
         if enabled is None:
             enabled = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.enabled = enabled
+        self.enabled = bool(enabled) and not _SUPPRESSED["on"]
+        self.unit = unit
         self.done = 0
-        self._t0 = time.perf_counter()
-        self._last = 0.0
+        self._bar = None
 
     def __enter__(self) -> "Progress":
-        self._draw(force=True)
+        if self.enabled:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.total, desc=self.desc or None, file=self.stream,
+                             unit=self.unit, dynamic_ncols=True, leave=True,
+                             mininterval=0.2, smoothing=0.1)
         return self
 
     def __exit__(self, *exc) -> None:
-        self._draw(force=True)
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
     def update(self, n: int = 1) -> None:
-        self.done += n
-        self._draw()
-
-    def _draw(self, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if not force and now - self._last < 0.1 and self.done < self.total:
-            return
-        self._last = now
-        frac = self.done / self.total if self.total else 1.0
-        width = 30
-        fill = int(round(frac * width))
-        elapsed = now - self._t0
-        eta = (elapsed / frac - elapsed) if frac > 0 else float("nan")
-        self.stream.write(
-            f"\r{self.desc} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
-            f" {elapsed:6.1f}s elapsed, eta {eta:5.1f}s "
-        )
-        self.stream.flush()
+        self.done += int(n)
+        if self._bar is not None and n:
+            self._bar.update(int(n))
 
 
 def track(items: Iterable[T], total: Optional[int] = None, desc: str = "",

@@ -40,11 +40,11 @@ import pandas as pd
 from scipy import stats
 
 from toolbox.errors import InputError
-from toolbox.parallel import parallel_map, run_rng
+from toolbox.parallel import run_rng
 
 __all__ = [
     "FAULT_TYPES", "RunSpec", "RunOutcome", "make_specs", "fault_free_specs",
-    "outcome_from_detection", "run_campaign", "clopper_pearson", "poisson_interval",
+    "outcome_from_detection", "run_campaign", "campaign_chunks", "check_specs", "clopper_pearson", "poisson_interval",
     "detection_summary", "isolation_summary", "confusion_matrix", "false_alarm_summary",
     "signatures_from_campaign", "isolate_campaign", "summary_json",
     "SyntheticSystem", "SYNTHETIC", "synthetic_run", "synthetic_run_batch", "synthetic_residuals",
@@ -274,18 +274,64 @@ def _apply(job):
     return _row(spec, fn(spec))
 
 
-def _apply_batch(job):
-    fn, specs = job
-    outs = list(fn(tuple(specs)))
-    if len(outs) != len(specs):
-        raise InputError(f"batch run function returned {len(outs)} outcomes for {len(specs)} specs")
-    return [_row(s, o) for s, o in zip(specs, outs)]
+class _Task:
+    """One task of a campaign: a group of specs -> a DataFrame of their rows (picklable)."""
+
+    def __init__(self, run_fn, batched: bool):
+        self.run_fn = run_fn
+        self.batched = batched
+
+    def __call__(self, specs) -> pd.DataFrame:
+        specs = tuple(specs)
+        if self.batched:
+            outs = list(self.run_fn(specs))
+            if len(outs) != len(specs):
+                raise InputError(f"batch run function returned {len(outs)} outcomes for "
+                                 f"{len(specs)} specs")
+        else:
+            outs = [self.run_fn(s) for s in specs]
+        return pd.DataFrame([_row(s, o) for s, o in zip(specs, outs)])
+
+
+def campaign_chunks(specs: Sequence[RunSpec], batch_size: Optional[int] = None,
+                    chunksize: Optional[int] = None, workers: Optional[int] = None) -> List[list]:
+    """The tasks a campaign is split into (lists of specs, in order).
+
+    With ``batch_size`` each task is ``chunksize`` batches (default one); otherwise
+    ``chunksize`` specs (default about four tasks per worker).
+    """
+    from toolbox.parallel import cap_workers, chunked
+
+    n = len(specs)
+    if batch_size is not None:
+        if int(batch_size) != batch_size or int(batch_size) < 1:
+            raise InputError(f"batch_size must be a positive integer, got {batch_size}")
+        size = int(batch_size) * (1 if chunksize is None else int(chunksize))
+    else:
+        nw, _ = cap_workers(workers)
+        size = int(chunksize) if chunksize is not None else max(1, -(-n // (4 * nw)))
+    return chunked(specs, size)
+
+
+def check_specs(specs: Sequence[RunSpec]) -> List[RunSpec]:
+    """Specs validated for a campaign (RunSpec instances, distinct indices)."""
+    specs = list(specs)
+    if not specs:
+        raise InputError("no runs given")
+    for s in specs:
+        if not isinstance(s, RunSpec):
+            raise InputError(f"specs must be RunSpec instances, got {type(s).__name__}")
+    idx = [s.index for s in specs]
+    if len(set(idx)) != len(idx):
+        raise InputError("run indices must be distinct (same index = same random draws)")
+    return specs
 
 
 def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
                  executor: Optional[cf.Executor] = None, workers: Optional[int] = None,
                  chunksize: Optional[int] = None, desc: str = "campaign",
-                 progress: Optional[bool] = None, batch_size: Optional[int] = None) -> pd.DataFrame:
+                 progress: Optional[bool] = None, batch_size: Optional[int] = None,
+                 store=None) -> pd.DataFrame:
     """Run every spec through ``run_fn`` (in parallel) and return one row per run.
 
     Parameters
@@ -298,11 +344,16 @@ def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
         so results do not depend on how runs are batched.
     specs : sequence of RunSpec
         Runs (indices must be distinct for distinct random draws).
-    executor, workers, chunksize, progress
-        As in :func:`toolbox.parallel.parallel_map` (``chunksize`` counts batches when
-        ``batch_size`` is given; the progress bar then counts batches).
+    executor, workers, progress
+        As in :func:`toolbox.parallel.map_chunks`; the progress bar counts runs.
+    chunksize : int, optional
+        Specs per task; with ``batch_size``, batches per task (default one).
     batch_size : int, optional
         Number of specs passed to ``run_fn`` at once (batch mode).
+    store : toolbox.parallel.ChunkStore, optional
+        Stream every finished task's rows to disk, skip tasks already there (resume);
+        build it with :func:`campaign_chunks` and :func:`toolbox.parallel.fingerprint`
+        of the specs so that a resume checks it continues the same campaign.
 
     Returns
     -------
@@ -310,27 +361,15 @@ def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
         Spec columns, outcome columns and a ``delay_s`` column (detection time minus
         onset), sorted by ``index``.
     """
-    specs = list(specs)
-    if not specs:
-        raise InputError("no runs given")
-    for s in specs:
-        if not isinstance(s, RunSpec):
-            raise InputError(f"specs must be RunSpec instances, got {type(s).__name__}")
-    idx = [s.index for s in specs]
-    if len(set(idx)) != len(idx):
-        raise InputError("run indices must be distinct (same index = same random draws)")
-    if batch_size is None:
-        rows = parallel_map(_apply, [(run_fn, s) for s in specs], executor=executor, workers=workers,
-                            chunksize=chunksize, desc=desc, progress=progress)
-    else:
-        if int(batch_size) != batch_size or int(batch_size) < 1:
-            raise InputError(f"batch_size must be a positive integer, got {batch_size}")
-        bs = int(batch_size)
-        jobs = [(run_fn, tuple(specs[i:i + bs])) for i in range(0, len(specs), bs)]
-        parts = parallel_map(_apply_batch, jobs, executor=executor, workers=workers,
-                             chunksize=chunksize, desc=desc, progress=progress)
-        rows = [r for part in parts for r in part]
-    df = pd.DataFrame(rows).sort_values("index", kind="stable").reset_index(drop=True)
+    from toolbox.parallel import map_chunks
+
+    specs = check_specs(specs)
+    chunks = campaign_chunks(specs, batch_size, chunksize, workers)
+    frames = map_chunks(_Task(run_fn, batch_size is not None), chunks, store=store,
+                        executor=executor, workers=workers, desc=desc, progress=progress,
+                        weights=[len(c) for c in chunks])
+    df = pd.concat(frames, ignore_index=True).sort_values("index", kind="stable")
+    df = df.reset_index(drop=True)
     df["delay_s"] = np.where(df["fault_code"] != NO_FAULT, df["detection_time_s"] - df["onset_s"], np.nan)
     return df
 
@@ -342,7 +381,7 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> Tuple[float, fl
         return (float("nan"), float("nan"))
     a = 1.0 - confidence
     lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    hi = 1.0 if k == n else float(stats.beta.isf(a / 2, k + 1, n - k))
     return lo, hi
 
 
@@ -352,7 +391,7 @@ def poisson_interval(k: int, exposure: float, confidence: float = 0.95) -> Tuple
         return (float("nan"), float("nan"))
     a = 1.0 - confidence
     lo = 0.0 if k == 0 else float(stats.chi2.ppf(a / 2, 2 * k)) / 2
-    hi = float(stats.chi2.ppf(1 - a / 2, 2 * k + 2)) / 2
+    hi = float(stats.chi2.isf(a / 2, 2 * k + 2)) / 2
     return lo / exposure, hi / exposure
 
 

@@ -8,7 +8,7 @@ Windowed test (source ch. 3)
     ``I(k) = sum_{j=k-N+1..k} R(j)' V^-1 R(j)``, chi-square with ``N p`` degrees of
     freedom when ``R`` is zero-mean white Gaussian with covariance ``V``. A fault is
     declared at the first ``k`` (with a full window, at or after the arming time) where
-    ``I(k) > eps``, ``eps = chi2.ppf(1 - Pf, N p)``. ``I(k)`` is undefined (NaN) for the
+    ``I(k) > eps``, ``eps = chi2.isf(Pf, N p)`` (the upper-tail quantile, exact for tiny Pf). ``I(k)`` is undefined (NaN) for the
     first ``N - 1`` samples, where the window is not yet full.
 
 Sequential test
@@ -63,7 +63,12 @@ def chi2_threshold(pf: float, dof: int) -> float:
         raise InputError(f"Pf must lie in (0, 1), got {pf}")
     if int(dof) != dof or int(dof) < 1:
         raise InputError(f"degrees of freedom must be a positive integer, got {dof}")
-    return float(stats.chi2.ppf(1.0 - pf, int(dof)))
+    # the upper tail directly: 1 - pf rounds to 1 below about 1e-16 (ppf would give inf)
+    eps = float(stats.chi2.isf(pf, int(dof)))
+    if not np.isfinite(eps):
+        raise InputError(f"Pf {pf:g} gives no finite chi-square threshold with {int(dof)} "
+                         f"degrees of freedom; choose a larger Pf")
+    return eps
 
 
 def window_samples(window: Optional[int] = None, window_s: Optional[float] = None,
@@ -298,7 +303,7 @@ class DetectionResult:
     statistic : ndarray
         ``I(k)``, shape ``(n_steps,)`` or ``(n_runs, n_steps)``; NaN before the window fills.
     threshold : float
-        ``eps = chi2.ppf(1 - pf, dof)``.
+        ``eps = chi2.isf(pf, dof)``.
     dof : int
         ``N p``.
     pf : float
@@ -378,7 +383,7 @@ def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Opti
         Window length ``N`` in samples, or in seconds (exactly one of them).
     pf : float
         False-alarm probability of one test, in (0, 1); the threshold is
-        ``chi2.ppf(1 - pf, N p)``.
+        ``chi2.isf(pf, N p)``.
     arm_time_s : float
         Crossings before this time are ignored for ``detected``/``detection_time_s``.
     t0_s : float
