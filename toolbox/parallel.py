@@ -92,8 +92,8 @@ def cap_workers(requested: Optional[int]) -> tuple:
         raise InputError(f"workers must be a whole number >= 1, got {requested}")
     n = int(requested)
     if n > cores:
-        return cores, (f"{n} workers requested, using {cores} (the number of cores); "
-                       f"results do not depend on it")
+        return cores, (f"more than the {cores} cores; using {cores} worker processes "
+                       f"(results do not depend on it)")
     return n, None
 
 

@@ -31,9 +31,33 @@ class UsageError(Exception):
     """Raised by the parser instead of printing usage and exiting."""
 
 
+def _default_text(value) -> str:
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    if isinstance(value, (list, tuple)):
+        return " ".join(_default_text(v) for v in value)
+    return str(value)
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Shows a flag's default once: not for required flags, switches or flags without
+    one (None), and not when the help text already states it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if (d is None or d is False or d is argparse.SUPPRESS or d == [] or action.required
+                or not action.option_strings or "default" in text.lower()):
+            return text
+        shown = _default_text(d)
+        if f"({shown})" in text or f"({d})" in text:
+            return text
+        return f"{text} (default: {shown})".replace("%", "%%") if "%" not in text else text
+
+
 class Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
         # negative numbers in e-notation (-1e3) are values, not options
         self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -95,8 +119,15 @@ def emit_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
 
 
+def _version() -> str:
+    import toolbox
+
+    return toolbox.__version__
+
+
 def build_parser() -> Parser:
     parser = Parser(prog="faultcast", description="Fault detection and forecast in dynamical systems.")
+    parser.add_argument("--version", action="version", version=f"faultcast {_version()}")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -110,6 +141,30 @@ def build_parser() -> Parser:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
+    """Run the command line; returns the exit status.
+
+    SIGINT and SIGTERM stop any command at once (exit 130 / 143; see
+    :mod:`toolbox.interrupt`); the previous signal handlers are restored afterwards.
+    """
+    import signal
+
+    from toolbox import interrupt
+
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    interrupt.reset()
+    interrupt.install()
+    try:
+        return _main(argv)
+    finally:
+        interrupt.reset()
+        for sig, h in saved.items():
+            try:
+                signal.signal(sig, h)
+            except (ValueError, TypeError):  # not the main thread / not settable
+                pass
+
+
+def _main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -122,6 +177,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UsageError as exc:
         print(one_line(str(exc)), file=sys.stderr)
         return 2
+    except SystemExit as exc:  # --help, --version
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     except FaultcastError as exc:
         print(f"faultcast: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -129,9 +186,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
         print(f"faultcast: cannot read or write{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("faultcast: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # SIGINT (130) or SIGTERM (143): finished work is kept
+        status = getattr(exc, "exit_status", 130)
+        name = {130: "SIGINT", 143: "SIGTERM"}.get(status, "a signal")
+        print(f"faultcast: interrupted ({name}); stopped", file=sys.stderr)
+        return status
     except Exception as exc:  # a defect, not bad input: one line, or the traceback on request
         if os.environ.get("FAULTCAST_DEBUG"):
             raise

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import argparse
 import functools
+import sys
 
-from toolbox.cli import emit_json
-from toolbox.cli import require_subcommand
-from toolbox.cli.flight import _finite, add_flight_condition, check_output_path, write_csv_atomic
+from toolbox.cli import emit_json, one_line, require_subcommand
+from toolbox.cli.flight import _finite, add_flight_condition
+from toolbox.output import check_output_path, write_csv
 from toolbox.errors import InputError
 
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
@@ -47,21 +48,35 @@ def _fault_type(text: str) -> str:
                                      f"{', '.join(TYPE_CHOICES)})")
 
 
-def _int_at_least(lo: int):
-    """An argparse type: a whole number >= ``lo``."""
+def _int_at_least(lo: int, hi: int = None, what: str = ""):
+    """An argparse type: a whole number >= ``lo`` (and <= ``hi``); ``1e3`` counts as
+    1000."""
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+            try:
+                f = float(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+            if not (f == f and abs(f) != float("inf") and f.is_integer()):
+                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+            v = int(f)
         if v < lo:
             raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{v:,} is too many{what}: at most {hi:,}")
         return v
     return parse
 
 
 _nonneg_int = _int_at_least(0)
 _pos_int = _int_at_least(1)
+#: the most runs one study may ask for (per grid cell, and in total)
+MAX_RUNS = 1_000_000
+_runs_int = _int_at_least(1, MAX_RUNS, " runs")
+_free_runs_int = _int_at_least(0, MAX_RUNS, " runs")
+_workers_int = _int_at_least(1, 4096, " workers")
 
 
 # ------------------------------------------------------------------ configuration
@@ -128,6 +143,8 @@ def _detect_spec(args):
     from toolbox.fdi.pipeline import spec_faults
 
     if args.fault == "none":
+        if args.magnitude is not None:
+            raise InputError("--magnitude needs a fault: --fault none injects nothing")
         ftype, onset, mag = "none", float("nan"), float("nan")
     else:
         ftype = args.type
@@ -183,7 +200,7 @@ def detect_result(args) -> dict:
         "turn_rate_dps": cfg.turn_rate_dps,
         "pull_up_dps": cfg.pull_up_dps,
     }
-    if args.out:
+    if args.out is not None:
         import pandas as pd
 
         Y, R_open, _ = simulate_runs(cfg, [spec])
@@ -209,12 +226,12 @@ def _condition_text(vt, alt, gamma, turn, pull) -> str:
 
 
 def cmd_detect(args) -> int:
-    if args.out:
+    if args.out is not None:
         check_output_path(args.out)
     res = detect_result(args)
     frame = res.pop("_frame", None)
     if frame is not None:
-        write_csv_atomic(frame, args.out)
+        write_csv(frame, args.out)
         res["out"] = str(args.out)
     if args.json:
         emit_json(res)
@@ -248,7 +265,10 @@ def study_specs(args):
     from toolbox.fdi.pipeline import spec_faults
 
     # repeated values name the same runs: keep each once, in the order given
-    codes = list(dict.fromkeys(c for c in args.faults if c != "none"))
+    if "none" in args.faults:
+        raise InputError("--faults takes fault codes (F1..F7); fault-free runs are set with "
+                         "--free-runs N")
+    codes = list(dict.fromkeys(args.faults))
     args.type = list(dict.fromkeys(args.type))
     args.onset = list(dict.fromkeys(args.onset))
     if args.magnitude:
@@ -261,6 +281,12 @@ def study_specs(args):
             raise InputError(f"--onset must be >= 0, got {o:g} s")
         if o >= args.duration:
             raise InputError(f"--onset {o:g} s is not before the end of the {args.duration:g} s run")
+    n_mag = len(args.magnitude) if args.magnitude else 1
+    n_free = args.runs if args.free_runs is None else args.free_runs
+    total = args.runs * len(codes) * len(args.type) * len(onsets) * n_mag + n_free
+    if total > MAX_RUNS:
+        raise InputError(f"{total:,} runs is too many for one study (at most {MAX_RUNS:,}); "
+                         f"fewer --runs or fewer codes, types, onsets and magnitudes")
     specs = []
     if codes:
         for t in args.type:
@@ -269,7 +295,6 @@ def study_specs(args):
             specs += make_specs(args.seed, args.runs, codes, (t,), onsets, mags,
                                 duration_s=args.duration, residual=args.residual,
                                 start_index=len(specs))
-    n_free = args.runs if args.free_runs is None else args.free_runs
     if n_free:
         specs += fault_free_specs(args.seed, n_free, args.duration, args.residual,
                                   start_index=len(specs))
@@ -278,27 +303,99 @@ def study_specs(args):
     return specs
 
 
-def study_frame(args):
-    from toolbox.fdi.pipeline import run_fdi_campaign
+#: study flags that say how to run, not what: never stored with a run, free on resume
+RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "csv", "out", "resume")
+
+
+def _study_settings(args) -> dict:
+    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults"}
+    return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
+
+
+def _apply_resume(args) -> None:
+    """Take the settings of the interrupted run in ``--resume DIR`` (refusing others)."""
+    from toolbox.parallel import ChunkStore
+
+    manifest = ChunkStore.read_manifest(args.resume)
+    if manifest.get("kind") != "fdi study":
+        raise InputError(f"--resume {args.resume} holds no fdi study run")
+    stored = manifest.get("config", {}).get("settings", {})
+    defaults = getattr(args, "_study_defaults", {})
+    for k, v in _study_settings(args).items():
+        if k in stored and v != defaults.get(k) and v != stored[k]:
+            raise InputError(f"--resume takes the settings of {args.resume}; "
+                             f"--{k.replace('_', '-')} differs from that run's "
+                             f"({stored[k]!r}); leave it out or start a new --out folder")
+    for k, v in stored.items():
+        setattr(args, k, v)
+
+
+def _executor(args):
+    """``(executor, workers, client)`` from --scheduler / --workers."""
+    from toolbox.parallel import cap_workers
+
+    if args.scheduler is None:
+        nw, note = cap_workers(args.workers)
+        if note:
+            print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)
+        return None, nw, None
+    if args.workers is not None:
+        raise InputError("--workers sets local processes; with --scheduler the cluster's "
+                         "workers run the study (give one of the two)")
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs dask.distributed (pip install distributed)") from None
+    try:
+        client = Client(args.scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler {args.scheduler}: cannot reach a dask scheduler "
+                         f"there ({one_line(str(exc))})") from None
+    return client.get_executor(), None, client
+
+
+def study_frame(args, store_dir=None, resume=False):
+    from toolbox.fdi.pipeline import campaign_store, run_fdi_campaign
 
     cfg = config_from_args(args)
     specs = study_specs(args)
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {args.workers}")
-    cal = cached_calibration(cfg)
-    return run_fdi_campaign(cfg, cal, specs, workers=args.workers,
-                            progress=None if not args.no_progress else False)
+    store = None
+    if store_dir is not None:
+        store = campaign_store(store_dir, cfg, specs,
+                               {"settings": _study_settings(args), "seed": args.seed},
+                               resume=resume)
+    executor, workers, client = _executor(args)
+    try:
+        progress = None if not args.no_progress and not args.json else False
+        cal = cached_calibration(cfg)
+        df = run_fdi_campaign(cfg, cal, specs, workers=workers, executor=executor,
+                              progress=progress, store=store)
+    finally:
+        if client is not None:
+            client.close()
+    return df, store
 
 
 def cmd_study(args) -> int:
-    if args.csv:
+    if args.resume is not None and args.out is not None:
+        raise InputError("give --out DIR for a new run or --resume DIR to continue one, not both")
+    if args.resume is not None:
+        _apply_resume(args)
+    elif args.runs is None:
+        raise InputError("--runs is required (or --resume DIR to continue a run)")
+    if args.csv is not None:
         check_output_path(args.csv, "--csv")
+    if args.out is not None and str(args.out).strip() == "":
+        raise InputError("--out needs a folder name (got an empty one)")
     from toolbox.fdi.campaign import NO_FAULT, false_alarm_summary, summary_json
 
-    df = study_frame(args)
-    if args.csv:
-        write_csv_atomic(df.set_index("index"), args.csv, "--csv")
+    store_dir = args.resume if args.resume is not None else args.out
+    df, store = study_frame(args, store_dir, resume=args.resume is not None)
     js = summary_json(df)
+    if store is not None:
+        store.mark_complete(summary=js)
+    if args.csv is not None:
+        write_csv(df.set_index("index"), args.csv, "--csv")
     if args.json:
         emit_json(js)
         return 0
@@ -323,7 +420,9 @@ def cmd_study(args) -> int:
               f"{fa['flight_hours']:.2f} h of {fa['runs']} fault-free runs; share of "
               f"non-overlapping windows above the threshold: "
               f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})")
-    if args.csv:
+    if store is not None:
+        print(f"  runs stored in {store.path} (Parquet, one file per batch)")
+    if args.csv is not None:
         print(f"  wrote one row per run to {args.csv}")
     return 0
 
@@ -373,9 +472,10 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_detect)
 
     p = fsub.add_parser("study", help="campaign over fault codes and types plus fault-free runs")
-    p.add_argument("--runs", type=_pos_int, required=True,
-                   help="runs (seeds) per fault code, type, onset and magnitude")
-    p.add_argument("--free-runs", type=_nonneg_int, default=None,
+    p.add_argument("--runs", type=_runs_int, default=None,
+                   help="runs (seeds) per fault code, type, onset and magnitude (required "
+                        "unless --resume)")
+    p.add_argument("--free-runs", type=_free_runs_int, default=None,
                    help="fault-free runs for the false-alarm rate (default: --runs)")
     p.add_argument("--faults", type=_fault_code, nargs="+", default=list(FAULT_CHOICES[:-1]),
                    metavar="CODE", help="fault codes (default F1..F7)")
@@ -383,9 +483,20 @@ def register(sub) -> None:
                    metavar="TYPE", help="fault types (default lock); several give keys CODE/TYPE")
     p.add_argument("--onset", type=_finite, nargs="+", default=[5.0],
                    help="fault onsets, s (5)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: all cores); results do not depend on it")
+    p.add_argument("--workers", type=_workers_int, default=None,
+                   help="local worker processes (default: all cores, never more); results "
+                        "do not depend on it")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a dask.distributed cluster (e.g. tcp://host:8786) instead of "
+                        "local processes; same numbers")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="stream the runs to this new folder as each batch finishes (Parquet, "
+                        "with the settings and seed); an interrupted run continues with "
+                        "--resume DIR")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the interrupted run stored in DIR (its settings are used)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--csv", default=None, help="also write one row per run to this CSV")
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
+    p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})

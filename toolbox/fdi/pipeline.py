@@ -372,9 +372,28 @@ def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> 
 
 def run_fdi_campaign(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec], *,
                      executor=None, workers: Optional[int] = None, batch_size: int = 50,
-                     progress: Optional[bool] = None) -> pd.DataFrame:
+                     progress: Optional[bool] = None, store=None) -> pd.DataFrame:
     """Run a campaign of F-16 fault runs; one tidy row per run (see
-    :func:`toolbox.fdi.campaign.run_campaign`)."""
+    :func:`toolbox.fdi.campaign.run_campaign`; ``store`` streams each finished batch to
+    disk and resumes, see :func:`campaign_store`)."""
     return run_campaign(partial(run_batch, cfg, cal), specs, executor=executor,
                         workers=workers, batch_size=batch_size, progress=progress,
-                        desc="fault runs")
+                        desc="fault runs", store=store)
+
+
+def campaign_store(path, cfg: FDIConfig, specs: Sequence[RunSpec], config: Dict[str, Any],
+                   resume: bool = False, batch_size: int = 50):
+    """A :class:`toolbox.parallel.ChunkStore` for :func:`run_fdi_campaign`: a new folder,
+    or (``resume``) the folder of an interrupted run of the same configuration and specs.
+
+    ``config`` (JSON-serialisable: the flags and seed) is kept in the manifest.
+    """
+    from toolbox.fdi.campaign import campaign_chunks
+    from toolbox.parallel import ChunkStore, fingerprint
+
+    specs = list(specs)
+    n_chunks = len(campaign_chunks(specs, batch_size))
+    fp = fingerprint((cfg, specs, batch_size))
+    if resume:
+        return ChunkStore.open(path, fp, n_chunks)
+    return ChunkStore.create(path, config, fp, n_chunks, kind="fdi study")
