@@ -158,7 +158,8 @@ def modes(sys: ct.StateSpace) -> pd.DataFrame:
     short period, the lower the phugoid (a pair split into real roots is listed as such);
     laterally the fastest real root is the roll mode, the slowest the spiral and the
     complex pair the Dutch roll. Roots with no decoupled counterpart are the altitude
-    (density) mode, with the Stevens & Lewis engine the engine power lag, and in strongly
+    (density) mode, with the Stevens & Lewis engine the engine power lag, with the
+    actuator states each actuator's lag ("elevator actuator", axis "actuator"), and in strongly
     coupled conditions (a steep turn) a "coupled oscillation".
     ``decoupled_real``/``decoupled_imag`` give the decoupled eigenvalue for comparison;
     a large gap means the axes are strongly coupled at this point.
@@ -177,6 +178,8 @@ def modes(sys: ct.StateSpace) -> pd.DataFrame:
     ri, ci = linear_sum_assignment(cost)
     match = dict(zip(ri, ci))
     a_pow = A[labels.index("power"), labels.index("power")] if "power" in labels else None
+    # actuator lags (with_actuators) do not couple back either: roots A[pos, pos]
+    actuators = [(s[:-4], A[j, j]) for j, s in enumerate(labels) if s.endswith("_pos")]
     rows = []
     for i, lam in enumerate(full):
         if i in match:
@@ -186,8 +189,12 @@ def modes(sys: ct.StateSpace) -> pd.DataFrame:
         else:
             dlam = complex(np.nan, np.nan)
             # the engine's power lag does not couple back: its root is A[power, power]
+            act = next((k for k, (_, a) in enumerate(actuators)
+                        if abs(lam - a) <= 1e-6 * max(1.0, abs(a))), None)
             if a_pow is not None and abs(lam - a_pow) <= 1e-6 * max(1.0, abs(a_pow)):
                 mode, axis = "engine power", "engine"
+            elif act is not None:
+                mode, axis = f"{actuators.pop(act)[0]} actuator", "actuator"
             elif lam.imag > 1e-9:
                 mode, axis = "coupled oscillation", "coupled"
             else:

@@ -90,7 +90,9 @@ class FlightCondition:
             return "pull-up"
         if self.turn_rate_dps:
             return "coordinated turn"
-        return "steady climb" if self.gamma_deg else "wings level"
+        if self.gamma_deg:
+            return "steady climb" if self.gamma_deg > 0 else "steady descent"
+        return "wings level"
 
 
 @dataclass(frozen=True)
