@@ -65,7 +65,7 @@ def test_simulate_with_inputs_file(capsys, tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["trim", "--vt", "100"], "binding limit"),
     (["trim", "--vt", "abc"], "not a number"),
-    (["trim", "--alt", "70000"], "alt_ft"),
+    (["trim", "--alt", "70000"], "--alt"),
     (["trim", "--engine", "rocket"], "invalid choice"),
     (["trim", "--turn-rate", "5", "--pull-up", "5"], "not both"),
     (["simulate", "--duration", "-3", "--out", "x.csv"], "duration"),
@@ -81,7 +81,7 @@ def test_bad_inputs_files_name_the_problem(capsys, tmp_path):
     cases = {
         "no_time.csv": ("elevator_deg\n1\n", "no time_s column"),
         "bad_col.csv": ("time_s,flaps_deg\n1,1\n", "unknown column"),
-        "bad_val.csv": ("time_s,elevator_deg\n1,1\n2,abc\n", "row 3"),
+        "bad_val.csv": ("time_s,elevator_deg\n1,1\n2,abc\n", "line 3"),
         "unsorted.csv": ("time_s,elevator_deg\n2,1\n1,1\n", "increase"),
     }
     for name, (text, message) in cases.items():

@@ -46,22 +46,22 @@ def test_result_frame_has_all_outputs_and_actuators(op):
 def test_actuator_limits_rate_and_faults(op):
     # a large step command: the elevator moves at its 60 deg/s rate limit and stops at -25
     u = Schedule((0.5,), ((0.0, -40.0, 0.0, 0.0),))
-    r = simulate(op, 2.0, 0.01, inputs=u)
+    r = simulate(op, 2.0, 0.01, inputs=u, check_envelope=False)
     el = r.surfaces[:, 1]
     rate = np.diff(el) / 0.01
     assert rate.min() == pytest.approx(-60.0, rel=1e-6)
     assert el.min() == pytest.approx(-25.0, abs=1e-9)
     # lock-in-place at 90 % of the limit from 1 s
-    r = simulate(op, 3.0, 0.01, faults=[ActuatorFault("aileron", "lock", 1.0)])
+    r = simulate(op, 3.0, 0.01, faults=[ActuatorFault("aileron", "lock", 1.0)], check_envelope=False)
     assert r.surfaces[-1, 2] == pytest.approx(0.9 * 21.5, abs=1e-6)
     assert np.all(r.surfaces[:100, 2] == pytest.approx(0.0, abs=1e-12))
     # loss of effectiveness halves the elevator the aircraft sees
-    r = simulate(op, 1.0, 0.01, faults=[ActuatorFault("elevator", "loe", 0.5, 0.5)])
+    r = simulate(op, 1.0, 0.01, faults=[ActuatorFault("elevator", "loe", 0.5, 0.5)], check_envelope=False)
     assert r.surfaces[-1, 1] == pytest.approx(0.5 * op.u[1], rel=1e-6)
     # hard-over to the lower limit, float to zero
-    r = simulate(op, 2.0, 0.01, faults=[ActuatorFault("rudder", "hardover", 0.0, -1)])
+    r = simulate(op, 2.0, 0.01, faults=[ActuatorFault("rudder", "hardover", 0.0, -1)], check_envelope=False)
     assert r.surfaces[-1, 3] == pytest.approx(-30.0)
-    r = simulate(op, 2.0, 0.01, faults=[ActuatorFault("elevator", "float", 0.0)])
+    r = simulate(op, 2.0, 0.01, faults=[ActuatorFault("elevator", "float", 0.0)], check_envelope=False)
     assert r.surfaces[-1, 1] == pytest.approx(0.0, abs=1e-9)
 
 

@@ -26,7 +26,7 @@ class OutputError(FaultcastError, OSError):
     """An output file cannot be written (no space left, not writable...)."""
 
 
-class SimulationError(FaultcastError):
+class SimulationError(InputError):
     """A simulation left the model's valid range or diverged; the message names the
     time, the variable and the limit."""
 

@@ -18,7 +18,7 @@ import functools
 import sys
 
 from toolbox.cli import emit_json, one_line, require_subcommand
-from toolbox.cli.flight import _finite, add_flight_condition
+from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
 from toolbox.output import check_output_path, write_csv
 from toolbox.errors import InputError
 
@@ -101,8 +101,7 @@ def config_from_args(args):
         raise InputError(f"--noise-std must be >= 0, got {args.noise_std:g}")
     if args.meas_std < 0:
         raise InputError(f"--meas-std must be >= 0, got {args.meas_std:g}")
-    if not args.vt > 0:
-        raise InputError(f"--vt must be positive, got {args.vt:g} ft/s")
+    check_condition_flags(args)
     noise = NoiseModel(surface_std_deg=args.noise_std, measurement_std=args.meas_std)
     return FDIConfig(vt_fps=float(args.vt), alt_ft=float(args.alt), xcg=float(args.xcg),
                      engine=args.engine, gamma_deg=float(args.gamma),

@@ -3,14 +3,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from toolbox.cli import emit_json
+from toolbox import interrupt
+from toolbox.cli import emit_json, one_line
 from toolbox.errors import DataError, InputError
+from toolbox.output import check_output_path, write_csv
 
 INPUT_COLUMNS = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")
 
@@ -67,6 +67,7 @@ def model_from_args(args, actuators: bool = True):
 def trim_from_args(args, actuators: bool = True):
     from toolbox.flight.trim import trim
 
+    check_condition_flags(args)
     return trim(args.vt, args.alt, gamma_deg=args.gamma, turn_rate_dps=args.turn_rate,
                 pull_up_dps=args.pull_up, model=model_from_args(args, actuators))
 
@@ -121,17 +122,39 @@ def cmd_linearize(args) -> int:
     return 0
 
 
-def read_inputs_csv(path: str, engine: str = "thrust"):
+#: rows read from an inputs file at a time (the file is streamed, never held whole)
+INPUT_CHUNK_ROWS = 200_000
+
+
+def _fields_error(path: str, exc: Exception):
+    import re
+
+    m = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(exc))
+    if m:
+        return DataError(f"inputs file {path}, line {m.group(2)}: {m.group(3)} fields, the "
+                         f"header has {m.group(1)}")
+    return DataError(f"inputs file {path} is not a readable CSV: {one_line(str(exc))}")
+
+
+def read_inputs_csv(path: str, engine: str = "thrust", duration_s: float = None,
+                    dt_s: float = None):
     """A command-offset schedule from a CSV with ``time_s`` and any of the engine's input
     columns (``thrust_lbf`` with the thrust control, ``throttle`` with the Stevens & Lewis
-    engine; then elevator_deg, aileron_deg, rudder_deg)."""
-    columns = input_columns(engine)
+    engine; then elevator_deg, aileron_deg, rudder_deg).
+
+    The file is read in chunks of :data:`INPUT_CHUNK_ROWS` rows. With ``duration_s`` and
+    ``dt_s`` only the rows that set a sample's command are kept (the row in force at each
+    of the run's sample times) and reading stops after the end of the run, so a file of
+    millions of rows costs seconds and little memory. Messages name the file's line
+    (the header is line 1).
+    """
+    import csv
+
     import pandas as pd
 
     from toolbox.flight.simulate import Schedule
 
-    import csv
-
+    columns = input_columns(engine)
     p = Path(path)
     if p.is_dir():
         raise DataError(f"inputs file {path} is a folder, not a CSV file")
@@ -139,73 +162,106 @@ def read_inputs_csv(path: str, engine: str = "thrust"):
         raise DataError(f"inputs file {path} does not exist")
     try:
         with open(p, newline="") as fh:
-            rows = list(csv.reader(fh))
+            header = next(csv.reader(fh), None)
     except UnicodeDecodeError as exc:
         raise DataError(f"inputs file {path} is not a text CSV: {exc}") from None
-    if rows:
-        width = len(rows[0])
-        for i, row in enumerate(rows[1:], start=2):
-            if row and len(row) != width:
-                raise DataError(f"inputs file {path}, row {i}: {len(row)} fields, the header "
-                                f"has {width}")
-    try:
-        df = pd.read_csv(p, index_col=False)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise DataError(f"inputs file {path} is not a readable CSV: {exc}") from None
-    if "time_s" not in df.columns:
+    if not header:
+        raise DataError(f"inputs file {path} is empty (no header line)")
+    header = [h.strip() for h in header]
+    seen = {}
+    for j, h in enumerate(header):
+        if h in seen:
+            raise DataError(f"inputs file {path}: column {h} appears twice (columns "
+                            f"{seen[h] + 1} and {j + 1} of the header)")
+        seen[h] = j
+    if "time_s" not in header:
         raise DataError(f"inputs file {path} has no time_s column")
-    unknown = [c for c in df.columns if c != "time_s" and c not in columns]
+    unknown = [c for c in header if c != "time_s" and c not in columns]
     if unknown:
-        raise DataError(f"inputs file {path}: unknown column(s) {', '.join(map(str, unknown))}; "
+        raise DataError(f"inputs file {path}: unknown column(s) {', '.join(unknown)}; "
                         f"allowed with the {engine} engine: time_s, {', '.join(columns)}")
-    if df.empty:
+    grid = None
+    if duration_s is not None and dt_s is not None:
+        from toolbox.flight.simulate import time_grid
+
+        grid = time_grid(duration_s, dt_s)[:-1]   # the sample times whose command counts
+    keep_t, keep_off = [], []
+    carry = None          # the last row of the previous chunk (time, offsets)
+    line0 = 2             # file line of the chunk's first data row
+    try:
+        reader = pd.read_csv(p, index_col=False, names=header, header=0,
+                             chunksize=INPUT_CHUNK_ROWS, skipinitialspace=True,
+                             low_memory=False)
+        for chunk in reader:
+            interrupt.check()
+            # numeric columns arrive as floats (fast); a column with text is converted
+            # here so the bad cell can be named
+            num = chunk.apply(lambda col: col if col.dtype.kind in "fiu"
+                              else pd.to_numeric(col, errors="coerce"))
+            vals = num.to_numpy(float)
+            bad = ~np.isfinite(vals)
+            if bad.any():
+                r, c = map(int, np.argwhere(bad)[0])
+                raw = chunk.iat[r, c]
+                raise DataError(f"inputs file {path}, line {line0 + r}: {header[c]} is not a "
+                                f"finite number ({'empty' if pd.isna(raw) else raw})")
+            t = num["time_s"].to_numpy()
+            prev = carry[0] if carry is not None else -np.inf
+            d = np.diff(np.r_[prev, t])
+            if (d <= 0).any():
+                r = int(np.argmax(d <= 0))
+                raise DataError(f"inputs file {path}, line {line0 + r}: time_s must increase "
+                                f"strictly")
+            off = np.zeros((len(t), 4))
+            for j, c in enumerate(columns):
+                if c in num:
+                    off[:, j] = num[c].to_numpy()
+            if carry is not None:
+                t = np.r_[carry[0], t]
+                off = np.vstack([carry[1], off])
+            if grid is None:
+                keep_t.append(t[:-1])
+                keep_off.append(off[:-1])
+            else:
+                # row i sets the samples in [t_i, t_{i+1}) (Schedule.sample's rule)
+                lo = np.searchsorted(grid, t[:-1] - 1e-12, side="left")
+                hi = np.searchsorted(grid, t[1:] - 1e-12, side="left")
+                need = lo < hi
+                keep_t.append(t[:-1][need])
+                keep_off.append(off[:-1][need])
+            carry = (t[-1], off[-1])
+            line0 += len(chunk)
+            if grid is not None and t[-1] - 1e-12 > grid[-1]:
+                break   # rows after the end of the run cannot matter
+    except pd.errors.ParserError as exc:
+        raise _fields_error(path, exc) from None
+    except (pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(f"inputs file {path} is not a readable CSV: {one_line(str(exc))}") from None
+    if carry is None:
         raise DataError(f"inputs file {path} has no rows")
-    num = df.apply(pd.to_numeric, errors="coerce")
-    bad = ~np.isfinite(num.to_numpy(float))
-    if bad.any():
-        r, c = map(int, np.argwhere(bad)[0])
-        raise DataError(f"inputs file {path}, row {r + 2}: {df.columns[c]} is not a finite "
-                        f"number ({df.iat[r, c]})")
-    t = num["time_s"].to_numpy()
-    d = np.diff(t)
-    if (d <= 0).any():
-        r = int(np.argmax(d <= 0)) + 1
-        raise DataError(f"inputs file {path}, row {r + 2}: time_s must increase strictly")
-    off = np.zeros((len(t), 4))
-    for j, c in enumerate(columns):
-        if c in num:
-            off[:, j] = num[c].to_numpy()
+    keep_t.append(np.array([carry[0]]))
+    keep_off.append(carry[1][None, :])
+    t = np.concatenate(keep_t)
+    off = np.vstack(keep_off)
     return Schedule(tuple(t), tuple(map(tuple, off)))
 
 
-def check_output_path(path: str, flag: str = "--out") -> None:
-    """Fail early (before any work) when ``path`` cannot take an output file."""
-    out = Path(path)
-    if out.is_dir():
-        raise InputError(f"{flag} {path} is a folder; give a file name")
-    parent = out.parent if str(out.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"{flag} {path}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"{flag} {path}: folder {parent} is not writable")
-
-
-def write_csv_atomic(df, path: str, flag: str = "--out") -> None:
-    """Write a DataFrame to CSV through a temporary file (never a half-written file)."""
-    check_output_path(path, flag)
-    out = Path(path)
-    parent = out.parent if str(out.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=out.name, suffix=".tmp", dir=parent)
-    except OSError as exc:
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    os.close(fd)
-    try:
-        df.to_csv(tmp, float_format="%.10g")
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+def check_condition_flags(args) -> None:
+    """The flight-condition flags checked with their own names (before the library
+    would name its internals)."""
+    if not args.vt > 0:
+        raise InputError(f"--vt must be positive, got {args.vt:g} ft/s")
+    if not 0 <= args.alt <= 50000:
+        raise InputError(f"--alt must be within 0..50,000 ft (the model's atmosphere and "
+                         f"engine tables), got {args.alt:g}")
+    if not abs(args.gamma) < 90:
+        raise InputError(f"--gamma must be within (-90, 90) deg, got {args.gamma:g}")
+    if args.turn_rate and args.pull_up:
+        raise InputError("give --turn-rate or --pull-up, not both (a trim is a coordinated "
+                         "turn or a pull-up)")
+    if not -1.0 < args.xcg < 2.0:
+        raise InputError(f"--xcg is the centre of gravity as a fraction of the mean chord "
+                         f"(0.30 nominal; within -1..2), got {args.xcg:g}")
 
 
 def cmd_simulate(args) -> int:
@@ -213,11 +269,13 @@ def cmd_simulate(args) -> int:
 
     time_grid(args.duration, args.dt)  # validate before any work
     check_output_path(args.out)
-    schedule = read_inputs_csv(args.inputs, args.engine) if args.inputs else None
+    check_condition_flags(args)
+    schedule = (read_inputs_csv(args.inputs, args.engine, args.duration, args.dt)
+                if args.inputs else None)
     op = trim_from_args(args, actuators=not args.no_actuators)
     res = simulate(op, args.duration, args.dt, inputs=schedule, method=args.method)
     df = res.to_pandas()
-    write_csv_atomic(df, args.out)
+    write_csv(df, args.out)
     if args.json:
         last = df.iloc[-1]
         emit_json({"out": str(args.out), "rows": len(df), "duration_s": args.duration,

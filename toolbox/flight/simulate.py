@@ -14,6 +14,7 @@ input comes from :func:`toolbox.fdi.faults.fault_input`.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
@@ -24,10 +25,13 @@ import pandas as pd
 from models.f16 import N_FAULT, NO_FAULT, F16Model, get_model
 from models.f16.parameters import RAD2DEG
 from toolbox.codegen import compile_function
-from toolbox.errors import InputError
+from toolbox import interrupt
+from toolbox.errors import InputError, SimulationError
 from toolbox.fdi.faults import ActuatorFault, fault_input
 
 CHUNK = 50
+#: CVODES integrates this many samples per call, checking the run between calls
+CVODES_SEGMENT = 100
 METHODS = ("rk4", "cvodes")
 #: the most steps one run may take (memory: states, outputs and surfaces per step)
 MAX_STEPS = 2_000_000
@@ -65,7 +69,16 @@ class Schedule:
     @classmethod
     def doublet(cls, channel: int = 1, amplitude: float = 1.0, start_s: float = 1.0,
                 width_s: float = 1.0) -> "Schedule":
-        """A doublet on one channel: +amplitude for ``width_s``, then -amplitude, then 0."""
+        """A doublet on one channel: +amplitude for ``width_s``, then -amplitude, then 0.
+
+        ``channel`` is 0 (thrust or throttle), 1 (elevator), 2 (aileron) or 3 (rudder).
+        """
+        if isinstance(channel, bool) or not isinstance(channel, (int, np.integer)) \
+                or not 0 <= int(channel) <= 3:
+            raise InputError(f"channel must be 0 (thrust), 1 (elevator), 2 (aileron) or "
+                             f"3 (rudder), got {channel!r}")
+        if not (np.isfinite(width_s) and width_s > 0):
+            raise InputError(f"width_s must be positive, got {width_s}")
         rows = np.zeros((3, 4))
         rows[0, channel] = amplitude
         rows[1, channel] = -amplitude
@@ -232,10 +245,38 @@ class Simulator:
         n = cmd.shape[0]
         z0 = np.asarray(z0, float).ravel()
         if self.method == "cvodes":
-            res = self._cvodes(float(dt_s), n)(x0=z0, p=np.vstack([cmd.T, flt.T]))
-            Z = np.asarray(res["xf"]).T
-            return np.vstack([z0, Z])
+            return self._cvodes_run(z0, cmd, flt, float(dt_s))
         return self._rk4(z0, cmd, flt, dt_s, outputs=False)[0]
+
+    def _cvodes_run(self, z0, cmd, flt, dt_s):
+        """CVODES in segments of :data:`CVODES_SEGMENT` samples: between segments the
+        run is checked (it stops with a :class:`SimulationError` where it leaves the
+        aerodynamic data or diverges) and an interrupt is honoured; a CVODES failure is
+        one line, CasADi's dumps are kept off the terminal."""
+        n = cmd.shape[0]
+        Z = np.empty((n + 1, z0.size))
+        Z[0] = z0
+        P = np.vstack([cmd.T, flt.T])
+        t = np.arange(n + 1) * dt_s
+        for a in range(0, n, CVODES_SEGMENT):
+            interrupt.check()
+            b = min(n, a + CVODES_SEGMENT)
+            fun = self._cvodes(dt_s, b - a)
+            with _quiet_native_output() as captured:
+                try:
+                    res = fun(x0=Z[a], p=P[:, a:b])
+                except RuntimeError as exc:
+                    err = exc
+                else:
+                    err = None
+            if err is not None:
+                interrupt.check()
+                raise SimulationError(_cvodes_message(captured(), str(err), t[a], t[b]))
+            Z[a + 1:b + 1] = np.asarray(res["xf"]).T
+            msg = run_violation(self.model, t[:b + 1], Z[:b + 1])
+            if msg is not None:
+                raise SimulationError(msg)
+        return Z
 
     def run(self, z0, commands, faults=None, dt_s: float = 0.01):
         """States ``(n + 1, nz)``, outputs ``(n + 1, 18)`` and surfaces ``(n + 1, 4)``;
@@ -362,6 +403,78 @@ class Simulator:
         return cmd, flt
 
 
+class _quiet_native_output:
+    """Send what native code (CasADi, SUNDIALS) prints to fds 1 and 2 to a temporary
+    file instead of the terminal; calling the context value returns the text."""
+
+    def __enter__(self):
+        import sys
+        import tempfile
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (AttributeError, ValueError, OSError):
+                pass
+        self._tmp = tempfile.TemporaryFile()
+        self._saved = []
+        try:
+            for fd in (1, 2):
+                self._saved.append((fd, os.dup(fd)))
+                os.dup2(self._tmp.fileno(), fd)
+        except OSError:  # no such fds (embedded): nothing to hide
+            self._restore()
+        return self.text
+
+    def _restore(self):
+        for fd, saved in self._saved:
+            os.dup2(saved, fd)
+            os.close(saved)
+        self._saved = []
+
+    def text(self) -> str:
+        self._tmp.seek(0)
+        return self._tmp.read().decode(errors="replace")
+
+    def __exit__(self, *exc):
+        self._restore()
+        return False
+
+
+def _cvodes_message(printed: str, error: str, t0: float, t1: float) -> str:
+    why = next((ln.strip() for ln in (printed + "\n" + error).splitlines()
+                if ln.strip().startswith("At t")), "")
+    code = next((w.strip(".,:'\"()") for w in (printed + " " + error).split()
+                 if w.strip(".,:'\"()").startswith("CV_")), "")
+    detail = "; ".join(x for x in (code, why) if x) or " ".join(error.split())[:200]
+    return (f"CVODES failed between t = {t0:g} and {t1:g} s ({detail}); the aircraft has "
+            f"probably left the model's range: shorten --duration, reduce the inputs or "
+            f"use --method rk4")
+
+
+def run_violation(model: F16Model, time_s: np.ndarray, z: np.ndarray,
+                  surfaces: Optional[np.ndarray] = None) -> Optional[str]:
+    """Where a run leaves the aerodynamic data or diverges (non-finite state), as a
+    message naming the time, the variable and the limit; None when it stays inside."""
+    z = np.asarray(z, float)
+    finite = np.isfinite(z).all(axis=1)
+    k_bad = int(np.argmin(finite)) if not finite.all() else z.shape[0]
+    msg = None
+    if k_bad > 0:
+        msg = model.envelope_violation(z[:k_bad], None if surfaces is None else
+                                       surfaces[:k_bad], time_s=time_s[:k_bad])
+    if msg is not None:
+        return (f"the simulation left the aerodynamic data: {msg}; the model is not valid "
+                f"beyond (shorten --duration or reduce the inputs)")
+    if k_bad < z.shape[0]:
+        names = list(getattr(model, "plant_state_names", ()) or ())
+        j = int(np.argmin(np.isfinite(z[k_bad])))
+        var = names[j] if j < len(names) else f"state {j}"
+        return (f"the simulation diverged: {var} is not finite at t = {time_s[k_bad]:.6g} s "
+                f"(limit: finite values); shorten --duration or reduce the inputs")
+    return None
+
+
 _SIMULATORS: Dict[Tuple[int, str, bool], Tuple[F16Model, Simulator]] = {}
 
 
@@ -396,7 +509,8 @@ def time_grid(duration_s: float, dt_s: float) -> np.ndarray:
 def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
              inputs: Optional[Schedule] = None, offsets: Optional[np.ndarray] = None,
              faults: Iterable[ActuatorFault] = (), method: str = "rk4",
-             simulator: Optional[Simulator] = None) -> SimulationResult:
+             simulator: Optional[Simulator] = None,
+             check_envelope: bool = True) -> SimulationResult:
     """Simulate the plant from a trimmed operating point.
 
     Parameters
@@ -414,12 +528,17 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
     simulator : Simulator, optional
         Reuse this one (default: the shared simulator of ``op.model``).
 
+    check_envelope : bool
+        Stop with an error where the run leaves the aerodynamic data or diverges
+        (default True; False returns the run as computed).
+
     Raises
     ------
-    InputError
-        With the hi-fi model, when the run leaves the aerodynamic data (alpha outside
-        -20..45 deg, where the flap tables end, beta outside -30..30 deg, elevator outside
-        -25..25 deg): the message names the variable, the limit and the time.
+    SimulationError (an InputError)
+        When the run leaves the aerodynamic data (lo-fi: alpha outside -10..45 deg, beta
+        outside -30..30 deg; hi-fi: alpha -20..45 deg, where the flap tables end, beta
+        -30..30 deg, elevator -25..25 deg) or a state becomes non-finite: the message
+        names the variable, the limit and the time. CVODES failures are one line too.
     """
     t = time_grid(duration_s, dt_s)
     n = t.size - 1
@@ -441,11 +560,12 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
         cmd = cmd + off
     flt = fault_input(tuple(faults), t[:-1], op.model.channels)
     z, y, s = sim.run(op.z, cmd, flt, dt_s)
-    if getattr(op.model, "aero", "lofi") == "hifi":
-        # the hi-fi tables are held at their edges: a run that leaves them is an error
-        msg = op.model.envelope_violation(z, s, time_s=t)
+    if check_envelope:
+        # outside the tables (held at their edges in hi-fi, extrapolated in lo-fi) the
+        # model means nothing, and a diverged run is NaN: both are errors, never rows
+        msg = run_violation(op.model, t, z, s)
         if msg is not None:
-            raise InputError(f"the simulation left the aerodynamic data: {msg}")
+            raise SimulationError(msg)
     return SimulationResult(t, z, y, s, np.vstack([cmd, cmd[-1:]]), op.model)
 
 
