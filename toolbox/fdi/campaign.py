@@ -124,6 +124,38 @@ class RunSpec:
         return default
 
 
+def _whole(value, name: str, lo: int) -> int:
+    """A whole number >= ``lo`` (2.0 is 2; 2.5, True and "2" are refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InputError(f"{name} must be a whole number, got {value!r}")
+    if not (np.isfinite(value) and float(value).is_integer()):
+        raise InputError(f"{name} must be a whole number, got {value!r}")
+    if int(value) < lo:
+        raise InputError(f"{name} must be at least {lo}, got {int(value)}")
+    return int(value)
+
+
+def _names(values, name: str) -> List[str]:
+    if isinstance(values, str):
+        return [values]
+    try:
+        out = list(values)
+    except TypeError:
+        raise InputError(f"{name} must be a string or a sequence of strings, got {values!r}") from None
+    if not out or not all(isinstance(v, str) for v in out):
+        raise InputError(f"{name} must be a non-empty sequence of strings, got {values!r}")
+    return out
+
+
+def _numbers(values, name: str) -> List[float]:
+    if np.isscalar(values):
+        return [float(values)]
+    out = [float(v) for v in values]
+    if not out:
+        raise InputError(f"{name} must not be empty")
+    return out
+
+
 def make_specs(seed: int, n_runs: int, fault_codes: Sequence[str], fault_types: Sequence[str] = ("lock",),
                onsets_s: Sequence[float] = (5.0,), magnitudes: Sequence[float] = (float("nan"),),
                duration_s: float = 30.0, residual: str = "kalman", start_index: int = 0,
@@ -131,11 +163,13 @@ def make_specs(seed: int, n_runs: int, fault_codes: Sequence[str], fault_types: 
     """Full grid codes x types x onsets x magnitudes, ``n_runs`` seeds each.
 
     Indices are consecutive from ``start_index`` in grid order (seed varies fastest), so
-    the same arguments always give the same runs.
+    the same arguments always give the same runs. A single string is one code (type,
+    ...): ``fault_codes="F1"`` is ``["F1"]``.
     """
-    if int(n_runs) < 1:
-        raise InputError(f"n_runs must be at least 1, got {n_runs}")
-    specs, i = [], int(start_index)
+    n_runs = _whole(n_runs, "n_runs", 1)
+    fault_codes, fault_types = _names(fault_codes, "fault_codes"), _names(fault_types, "fault_types")
+    onsets_s, magnitudes = _numbers(onsets_s, "onsets_s"), _numbers(magnitudes, "magnitudes")
+    specs, i = [], _whole(start_index, "start_index", 0)
     for code in fault_codes:
         for ftype in fault_types:
             for onset in onsets_s:
@@ -150,8 +184,8 @@ def make_specs(seed: int, n_runs: int, fault_codes: Sequence[str], fault_types: 
 def fault_free_specs(seed: int, n_runs: int, duration_s: float = 30.0, residual: str = "kalman",
                      start_index: int = 0, extra: Tuple[Tuple[str, Any], ...] = ()) -> List[RunSpec]:
     """``n_runs`` fault-free runs with consecutive indices from ``start_index``."""
-    if int(n_runs) < 1:
-        raise InputError(f"n_runs must be at least 1, got {n_runs}")
+    n_runs = _whole(n_runs, "n_runs", 1)
+    start_index = _whole(start_index, "start_index", 0)
     return [RunSpec(int(start_index) + i, int(seed), NO_FAULT, NO_FAULT, float("nan"), float("nan"),
                     float(duration_s), residual, tuple(extra)) for i in range(int(n_runs))]
 

@@ -404,10 +404,12 @@ class Simulator:
 
 
 class _quiet_native_output:
-    """Send what native code (CasADi, SUNDIALS) prints to fds 1 and 2 to a temporary
-    file instead of the terminal; calling the context value returns the text."""
+    """Send what native code prints (SUNDIALS to fds 1 and 2, CasADi through Python's
+    sys.stdout / sys.stderr) to a buffer instead of the terminal; calling the context
+    value returns the text."""
 
     def __enter__(self):
+        import io
         import sys
         import tempfile
 
@@ -416,17 +418,28 @@ class _quiet_native_output:
                 stream.flush()
             except (AttributeError, ValueError, OSError):
                 pass
+        self._py = io.StringIO()
+        self._py_saved = (sys.stdout, sys.stderr)
+        sys.stdout = sys.stderr = self._py
         self._tmp = tempfile.TemporaryFile()
         self._saved = []
         try:
             for fd in (1, 2):
                 self._saved.append((fd, os.dup(fd)))
                 os.dup2(self._tmp.fileno(), fd)
-        except OSError:  # no such fds (embedded): nothing to hide
-            self._restore()
+        except OSError:  # no such fds (embedded): only Python's streams are hidden
+            self._restore_fds()
         return self.text
 
     def _restore(self):
+        import sys
+
+        if getattr(self, "_py_saved", None):
+            sys.stdout, sys.stderr = self._py_saved
+            self._py_saved = None
+        self._restore_fds()
+
+    def _restore_fds(self):
         for fd, saved in self._saved:
             os.dup2(saved, fd)
             os.close(saved)
@@ -434,7 +447,7 @@ class _quiet_native_output:
 
     def text(self) -> str:
         self._tmp.seek(0)
-        return self._tmp.read().decode(errors="replace")
+        return self._py.getvalue() + self._tmp.read().decode(errors="replace")
 
     def __exit__(self, *exc):
         self._restore()
