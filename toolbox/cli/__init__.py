@@ -165,6 +165,8 @@ def main(argv: Optional[List[str]] = None) -> int:
 
 
 def _main(argv: Optional[List[str]] = None) -> int:
+    from toolbox import interrupt
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -173,7 +175,9 @@ def _main(argv: Optional[List[str]] = None) -> int:
             print(f"faultcast: choose a command ({names}); faultcast --help for more",
                   file=sys.stderr)
             return 2
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        interrupt.check()   # a signal a solver swallowed still ends the run as interrupted
+        return status
     except UsageError as exc:
         print(one_line(str(exc)), file=sys.stderr)
         return 2

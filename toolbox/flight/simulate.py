@@ -311,6 +311,8 @@ class Simulator:
             Y = np.empty((nch * CHUNK, self.model.ny))
             S = np.empty((nch * CHUNK, 4))
         for c in range(nch):
+            if c % 20 == 0:
+                interrupt.check()
             a, b = c * CHUNK, (c + 1) * CHUNK
             buf.set_arg(0, memoryview(Z[a]))
             buf.set_arg(1, memoryview(U[a:b]))
@@ -359,6 +361,8 @@ class Simulator:
         buf.set_arg(3, memoryview(dt))
         buf.set_res(0, memoryview(Zc))
         for c in range(nch):
+            if c % 20 == 0:
+                interrupt.check()
             k0 = c * CHUNK
             Uc = np.ascontiguousarray(cmd[:, k0:k0 + CHUNK])
             Fc = np.ascontiguousarray(flt[:, k0:k0 + CHUNK])

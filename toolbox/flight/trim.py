@@ -34,6 +34,7 @@ import numpy as np
 
 from models.f16 import F16Model, get_model
 from models.f16.parameters import RAD2DEG
+from toolbox import interrupt
 from toolbox.errors import InputError, TrimError
 
 #: the lo-fi tables' range (the bounds of a model come from its ``alpha_range_deg``)
@@ -296,6 +297,7 @@ def trim(vt_fps: float = 500.0, alt_ft: float = 15000.0, *, gamma_deg: float = 0
     best = None
     for w0 in prob.guesses(cond):
         sol = prob.feas(x0=w0, p=c, lbx=prob.lbw, ubx=prob.ubw, lbg=zeros, ubg=zeros)
+        interrupt.check()   # CasADi swallows a Ctrl-C during the solve
         w = np.asarray(sol["x"]).ravel()
         gval = np.asarray(prob.g_fun(w, c)[0]).ravel()
         norm = float(np.linalg.norm(gval))
@@ -331,6 +333,7 @@ def _diagnose(prob: _TrimProblem, cond: FlightCondition, c: np.ndarray) -> None:
     lo, hi = prob.relaxed_bounds()
     for w0 in prob.guesses(cond):
         sol = prob.feas(x0=w0, p=c, lbx=lo, ubx=hi, lbg=zeros, ubg=zeros)
+        interrupt.check()   # CasADi swallows a Ctrl-C during the solve
         w = np.asarray(sol["x"]).ravel()
         if np.linalg.norm(np.asarray(prob.g_fun(w, c)[0]).ravel()) < XDOT_TOL:
             viol = []
@@ -349,6 +352,7 @@ def _diagnose(prob: _TrimProblem, cond: FlightCondition, c: np.ndarray) -> None:
     best = None
     for w0 in prob.guesses(cond):
         sol = prob.lsq(x0=w0, p=c, lbx=prob.lbw, ubx=prob.ubw)
+        interrupt.check()   # CasADi swallows a Ctrl-C during the solve
         w = np.asarray(sol["x"]).ravel()
         r = float(np.linalg.norm(np.asarray(prob.g_fun(w, c)[0]).ravel()))
         if best is None or r < best[1]:
