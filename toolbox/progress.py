@@ -18,9 +18,10 @@ __all__ = ["Progress", "track", "suppress"]
 _SUPPRESSED = {"on": False}
 
 
-def suppress() -> None:
-    """Never draw in this process (worker processes call it)."""
-    _SUPPRESSED["on"] = True
+def suppress(on: bool = True) -> None:
+    """Never draw in this process (worker processes, ``--json`` and ``--no-progress``
+    runs call it); ``suppress(False)`` allows bars again."""
+    _SUPPRESSED["on"] = bool(on)
 
 
 class Progress:

@@ -175,7 +175,14 @@ def _main(argv: Optional[List[str]] = None) -> int:
             print(f"faultcast: choose a command ({names}); faultcast --help for more",
                   file=sys.stderr)
             return 2
-        status = int(args.func(args) or 0)
+        from toolbox import progress
+
+        quiet = bool(getattr(args, "json", False) or getattr(args, "no_progress", False))
+        progress.suppress(quiet)        # --json: stdout and stderr stay clean
+        try:
+            status = int(args.func(args) or 0)
+        finally:
+            progress.suppress(False)
         interrupt.check()   # a signal a solver swallowed still ends the run as interrupted
         return status
     except UsageError as exc:

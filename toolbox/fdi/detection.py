@@ -8,8 +8,9 @@ Windowed test (source ch. 3)
     ``I(k) = sum_{j=k-N+1..k} R(j)' V^-1 R(j)``, chi-square with ``N p`` degrees of
     freedom when ``R`` is zero-mean white Gaussian with covariance ``V``. A fault is
     declared at the first ``k`` (with a full window, at or after the arming time) where
-    ``I(k) > eps``, ``eps = chi2.isf(Pf, N p)`` (the upper-tail quantile, exact for tiny Pf). ``I(k)`` is undefined (NaN) for the
-    first ``N - 1`` samples, where the window is not yet full.
+    ``I(k) > eps``, ``eps = chi2.isf(Pf, N p)`` (the upper tail: exact for tiny Pf).
+    ``I(k)`` is undefined (NaN) for the first ``N - 1`` samples, where the window is
+    not yet full.
 
 Sequential test
     Page's CUSUM on the log-likelihood ratio of a covariance inflation of the whitened
