@@ -127,3 +127,16 @@ def test_sigterm_during_a_write_leaves_no_temporary_and_the_old_file(tmp_path):
     p.send_signal(signal.SIGTERM)
     assert p.wait(10) == 143
     assert keep.read_text() == "good\n" and tmp_leftovers(tmp_path) == []
+
+
+def test_dev_stdout_is_written_in_place(tmp_path):
+    cmd = [sys.executable, "-m", "toolbox", "simulate", "--duration", "0.05", "--out",
+           "/dev/stdout"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    piped = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+    assert piped.returncode == 0 and piped.stdout.startswith("time_s,")
+    assert len(piped.stdout.splitlines()) == 6 and "wrote 6 rows" in piped.stderr
+    f = tmp_path / "redirected.csv"
+    with open(f, "w") as fh:                     # the shell's `> redirected.csv`
+        rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=fh, stderr=subprocess.PIPE).returncode
+    assert rc == 0 and f.read_text().startswith("time_s,") and tmp_leftovers(tmp_path) == []

@@ -10,8 +10,9 @@
 * a symlink is written *through*: its target is replaced, the link stays a link;
 * an existing file keeps its permission bits; a new file gets ``0666 & ~umask``
   (like any program that creates a file);
-* character devices and FIFOs (``/dev/stdout``, ``/dev/null``, a named pipe) are
-  written directly, since that is what the user asked for; other kinds of target
+* character devices, FIFOs and paths under ``/dev`` (``/dev/stdout``, ``/dev/null``, a
+  named pipe) are written directly, since that is what the user asked for (with
+  ``/dev/stdout`` the command's summary line goes to stderr); other kinds of target
   (folders, sockets, block devices) are refused;
 * a full device (``/dev/full``, a full disk) is an :class:`~toolbox.errors.OutputError`
   with a one-line "no space left" message (exit status 2 on the command line).
@@ -29,12 +30,26 @@ from typing import Callable, IO, Optional
 
 from toolbox.errors import InputError, OutputError
 
-__all__ = ["check_output_path", "write_file", "write_csv", "write_text"]
+__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "is_stdout"]
+
+
+def is_stdout(path) -> bool:
+    """True when ``path`` names this process's standard output."""
+    if path is None or str(path) == "":
+        return False
+    if str(path) in ("/dev/stdout", "/proc/self/fd/1", "/dev/fd/1"):
+        return True
+    try:
+        return os.path.samestat(os.stat(path), os.fstat(1))
+    except (OSError, ValueError):
+        return False
 
 
 def _resolve(path: str, flag: str) -> Path:
     if path is None or str(path).strip() == "":
         raise InputError(f"{flag} needs a file name (got an empty one)")
+    if str(path).startswith(("/dev/", "/proc/")):
+        return Path(path)       # /dev/stdout may resolve to "pipe:[...]": keep it as given
     return Path(os.path.realpath(os.path.expanduser(str(path))))
 
 
@@ -104,7 +119,9 @@ def write_file(path: str, write: Callable[[IO], None], *, flag: str = "--out",
     target = check_output_path(path, flag)
     mode = "wb" if binary else "w"
     kw = {} if binary else {"newline": "", "encoding": "utf-8"}
-    if _direct(target):
+    # /dev/stdout and friends resolve to whatever fd 1 is (a pipe, a terminal, or the
+    # file the shell opened): always written in place, never replaced
+    if _direct(target) or str(path).startswith(("/dev/", "/proc/")):
         try:
             with open(target, mode, **kw) as fh:
                 write(fh)

@@ -200,7 +200,8 @@ def _main(argv: Optional[List[str]] = None) -> int:
     except KeyboardInterrupt as exc:  # SIGINT (130) or SIGTERM (143): finished work is kept
         status = getattr(exc, "exit_status", 130)
         name = {130: "SIGINT", 143: "SIGTERM"}.get(status, "a signal")
-        print(f"faultcast: interrupted ({name}); stopped", file=sys.stderr)
+        hint = getattr(exc, "hint", None) or "stopped"
+        print(f"faultcast: interrupted ({name}); {hint}", file=sys.stderr)
         return status
     except Exception as exc:  # a defect, not bad input: one line, or the traceback on request
         if os.environ.get("FAULTCAST_DEBUG"):

@@ -369,6 +369,13 @@ def study_frame(args, store_dir=None, resume=False):
         cal = cached_calibration(cfg)
         df = run_fdi_campaign(cfg, cal, specs, workers=workers, executor=executor,
                               progress=progress, store=store)
+    except KeyboardInterrupt as exc:
+        if store is not None:
+            n = len(store.done())
+            exc.hint = (f"{n} of {store.manifest['n_chunks']} batches are stored in "
+                        f"{store.path}; continue with: faultcast fdi study --resume "
+                        f"{store.path}")
+        raise
     finally:
         if client is not None:
             client.close()

@@ -10,7 +10,7 @@ import numpy as np
 from toolbox import interrupt
 from toolbox.cli import emit_json, one_line
 from toolbox.errors import DataError, InputError
-from toolbox.output import check_output_path, write_csv
+from toolbox.output import check_output_path, is_stdout, write_csv
 
 INPUT_COLUMNS = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")
 
@@ -282,8 +282,11 @@ def cmd_simulate(args) -> int:
                    "dt_s": args.dt, "method": args.method,
                    "final": {k: float(v) for k, v in last.items()}})
     else:
+        import sys
+
         print(f"simulated {args.duration:g} s at dt {args.dt:g} s ({args.method}); "
-              f"wrote {len(df)} rows to {args.out}")
+              f"wrote {len(df)} rows to {args.out}",
+              file=sys.stderr if is_stdout(args.out) else sys.stdout)
     return 0
 
 
