@@ -135,7 +135,7 @@ def test_dev_stdout_is_written_in_place(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     piped = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     assert piped.returncode == 0 and piped.stdout.startswith("time_s,")
-    assert len(piped.stdout.splitlines()) == 6 and "wrote 6 rows" in piped.stderr
+    assert len(piped.stdout.splitlines()) == 7 and "wrote 6 rows" in piped.stderr
     f = tmp_path / "redirected.csv"
     with open(f, "w") as fh:                     # the shell's `> redirected.csv`
         rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=fh, stderr=subprocess.PIPE).returncode
