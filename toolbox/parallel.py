@@ -126,9 +126,8 @@ class ChunkStore:
 
     # ---- construction
     @classmethod
-    def create(cls, path, config: Dict[str, Any], fingerprint: str, n_chunks: int,
-               kind: str = "chunks") -> "ChunkStore":
-        """A new store in ``path`` (created; refused if it holds anything)."""
+    def check_new(cls, path) -> None:
+        """Refuse (before any work) a folder that cannot hold a new store."""
         p = Path(path)
         if str(path).strip() == "":
             raise InputError("the output folder needs a name (got an empty one)")
@@ -138,6 +137,16 @@ class ChunkStore:
             hint = (" (an earlier run: continue it with --resume)"
                     if (p / cls.MANIFEST).exists() else "")
             raise InputError(f"output folder {path} is not empty{hint}; give a new folder")
+        parent = p.parent if p.parent != Path("") else Path(".")
+        if not p.exists() and not parent.is_dir():
+            raise InputError(f"output folder {path}: {parent} does not exist")
+
+    @classmethod
+    def create(cls, path, config: Dict[str, Any], fingerprint: str, n_chunks: int,
+               kind: str = "chunks") -> "ChunkStore":
+        """A new store in ``path`` (created; refused if it holds anything)."""
+        p = Path(path)
+        cls.check_new(path)
         try:
             (p / "chunks").mkdir(parents=True, exist_ok=True)
         except OSError as exc:

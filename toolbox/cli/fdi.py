@@ -359,14 +359,25 @@ def study_frame(args, store_dir=None, resume=False):
     cfg = config_from_args(args)
     specs = study_specs(args)
     store = None
+
+    def open_store():
+        return campaign_store(store_dir, cfg, specs,
+                              {"settings": _study_settings(args), "seed": args.seed},
+                              resume=resume)
+
     if store_dir is not None:
-        store = campaign_store(store_dir, cfg, specs,
-                               {"settings": _study_settings(args), "seed": args.seed},
-                               resume=resume)
+        if resume:
+            store = open_store()              # checked to hold this very campaign
+        else:
+            from toolbox.parallel import ChunkStore
+
+            ChunkStore.check_new(store_dir)   # before any work; created once calibrated
     executor, workers, client = _executor(args)
     try:
         progress = None if not args.no_progress and not args.json else False
         cal = cached_calibration(cfg)
+        if store_dir is not None and store is None:
+            store = open_store()
         df = run_fdi_campaign(cfg, cal, specs, workers=workers, executor=executor,
                               progress=progress, store=store)
     except KeyboardInterrupt as exc:
