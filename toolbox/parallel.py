@@ -277,7 +277,7 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
                store: Optional[ChunkStore] = None, executor: Optional[cf.Executor] = None,
                workers: Optional[int] = None, desc: str = "",
                progress: Optional[bool] = None,
-               weights: Optional[Sequence[int]] = None) -> List[Any]:
+               weights: Optional[Sequence[int]] = None, unit: str = "it") -> List[Any]:
     """Apply ``fn`` to every chunk and return the results in chunk order.
 
     Parameters
@@ -299,6 +299,8 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
         Progress bar label; ``None`` draws it only on a terminal.
     weights : sequence of int, optional
         Units of each chunk for the progress bar (e.g. runs per chunk; default 1).
+    unit : str
+        Name of a unit on the bar ("run", "fit").
 
     Notes
     -----
@@ -324,7 +326,7 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
             res = None          # read back below, so resumed and fresh runs agree
         results[i] = res
 
-    with Progress(sum(w), desc, progress) as bar:
+    with Progress(sum(w), desc, progress, unit=unit) as bar:
         pending = set(todo)
         bar.update(sum(w[i] for i in range(n) if i not in pending))
         if executor is None and nw == 1:
@@ -361,7 +363,8 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
 def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
                  executor: Optional[cf.Executor] = None, workers: Optional[int] = None,
                  chunksize: Optional[int] = None, desc: str = "",
-                 progress: Optional[bool] = None) -> List[Any]:
+                 progress: Optional[bool] = None, weights: Optional[Sequence[int]] = None,
+                 unit: str = "it") -> List[Any]:
     """Apply ``fn`` to every item, in parallel, and return the results in item order.
 
     Parameters
@@ -376,6 +379,8 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
         Number of local processes (default: the number of cores; capped at the cores).
     chunksize : int, optional
         Items per submitted task (default: about four tasks per worker).
+    weights, unit : sequence of int, str, optional
+        Units of each item on the progress bar (e.g. runs per block) and their name.
     """
     items = list(items)
     n = len(items)
@@ -385,8 +390,15 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
     if chunksize is None:
         chunksize = max(1, -(-n // (4 * nw))) if n else 1
     chunks = chunked(items, int(chunksize)) if n else []
+    iw = [1] * n if weights is None else [int(x) for x in weights]
+    if len(iw) != n:
+        raise InputError(f"{len(iw)} weights for {n} items")
+    cw, k = [], 0
+    for c in chunks:
+        cw.append(sum(iw[k:k + len(c)]))
+        k += len(c)
     parts = map_chunks(partial_apply(fn), chunks, executor=executor, workers=nw, desc=desc,
-                       progress=progress, weights=[len(c) for c in chunks])
+                       progress=progress, weights=cw, unit=unit)
     return [r for part in parts for r in part]
 
 

@@ -55,11 +55,21 @@ class Progress:
 
     def __enter__(self) -> "Progress":
         if self.enabled:
+            import os
+
             from tqdm import tqdm
 
+            try:
+                cols, rows = os.get_terminal_size(self.stream.fileno())
+            except (AttributeError, OSError, ValueError):
+                cols, rows = 0, 0
+            # a terminal that reports no size (0 x 0) would hide tqdm's bar entirely
+            size = {"dynamic_ncols": True} if cols > 0 else {"ncols": 100}
+            if rows <= 0:
+                size["nrows"] = 24
             self._bar = tqdm(total=self.total, desc=self.desc or None, file=self.stream,
-                             unit=self.unit, dynamic_ncols=True, leave=True,
-                             mininterval=0.2, smoothing=0.1)
+                             unit=self.unit, leave=True, mininterval=0.2, smoothing=0.1,
+                             **size)
         return self
 
     def __exit__(self, *exc) -> None:

@@ -401,7 +401,7 @@ def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
     chunks = campaign_chunks(specs, batch_size, chunksize, workers)
     frames = map_chunks(_Task(run_fn, batch_size is not None), chunks, store=store,
                         executor=executor, workers=workers, desc=desc, progress=progress,
-                        weights=[len(c) for c in chunks])
+                        weights=[len(c) for c in chunks], unit="run")
     df = pd.concat(frames, ignore_index=True).sort_values("index", kind="stable")
     df = df.reset_index(drop=True)
     df["delay_s"] = np.where(df["fault_code"] != NO_FAULT, df["detection_time_s"] - df["onset_s"], np.nan)

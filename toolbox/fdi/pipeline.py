@@ -276,7 +276,8 @@ def _calibrate(cfg: FDIConfig, workers: int, progress: Optional[bool]) -> FDICal
     free = fault_free_specs(CALIBRATION_SEED, cfg.calibration_runs, cfg.duration_s)
     blocks = [(cfg, free[i:i + 50]) for i in range(0, len(free), 50)]
     R = np.concatenate(parallel_map(_residual_block, blocks, workers=workers, chunksize=1,
-                                    desc="calibration", progress=progress))
+                                    desc="calibration", progress=progress,
+                                    weights=[len(b[1]) for b in blocks], unit="run"))
     V = estimate_covariance(R, names=RESIDUAL_OUTPUTS)
     thr = thresholds_from_fault_free(R, margin=cfg.threshold_margin, names=RESIDUAL_OUTPUTS)
     names12 = [f"{n}{hl}" for hl in ("H", "L") for n in RESIDUAL_OUTPUTS]
