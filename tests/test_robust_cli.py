@@ -1,7 +1,6 @@
 """Issue 13, fault-detection and command-line rows: exact thresholds, sensible refusals,
 help and version."""
 import json
-import time
 
 import numpy as np
 import pytest
@@ -56,11 +55,16 @@ def test_fault_none_with_a_magnitude_is_refused(capsys):
     assert rc == 2 and "--magnitude" in err and err.count("\n") == 1
 
 
-def test_faults_none_is_refused_before_computing(capsys):
-    t0 = time.perf_counter()
+def test_faults_none_is_refused_before_computing(capsys, monkeypatch):
+    import toolbox.fdi.pipeline as pipeline
+
+    def no_work(*a, **k):
+        raise AssertionError("calibrated before refusing")
+
+    monkeypatch.setattr(pipeline, "calibrate", no_work)
+    monkeypatch.setattr(pipeline, "run_fdi_campaign", no_work)
     rc, _, err = run(capsys, "fdi", "study", "--runs", "2", "--faults", "none")
-    assert rc == 2 and "--free-runs" in err
-    assert time.perf_counter() - t0 < 1.0      # no calibration, no runs
+    assert rc == 2 and "--free-runs" in err and "calibrated" not in err
 
 
 def test_make_specs_single_code_and_whole_run_counts():

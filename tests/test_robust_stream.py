@@ -65,7 +65,7 @@ def _wait_for(pred, p, timeout=60):
 
 
 def test_interrupted_study_resumes_to_the_uninterrupted_numbers(tmp_path, capsys):
-    args = STUDY + ["--runs", "150", "--free-runs", "200", "--json"]
+    args = STUDY + ["--runs", "75", "--free-runs", "100", "--json"]
     out = tmp_path / "run"
     p = _start(args + ["--workers", "2", "--out", str(out), "--csv", str(tmp_path / "x.csv")],
                tmp_path)

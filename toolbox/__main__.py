@@ -1,5 +1,3 @@
-import sys
+from toolbox.cli import entry
 
-from toolbox.cli import main
-
-sys.exit(main())
+entry()

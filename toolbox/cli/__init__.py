@@ -212,5 +212,23 @@ def _main(argv: Optional[List[str]] = None) -> int:
         return 1
 
 
+def entry() -> None:
+    """The ``faultcast`` program: :func:`main`, then exit with its status.
+
+    After an interrupt (130 / 143) every ``finally`` has run (files closed, temporary
+    files removed, workers terminated); the process then ends at once instead of
+    spending a second tearing down CasADi's objects, so a Ctrl-C feels immediate.
+    """
+    status = main()
+    if status in (130, 143):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
+    sys.exit(status)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
