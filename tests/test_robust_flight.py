@@ -64,9 +64,12 @@ def test_cvodes_failure_is_one_line_without_casadi_dumps(op, capfd):
     assert "Input 0" not in printed.out + printed.err
 
 
-def test_large_inputs_file_is_thinned_to_the_samples(op, tmp_path):
-    n = 300_000
-    t = np.arange(n) * 1e-5                      # 3 s of rows at 10 microseconds
+def test_large_inputs_file_is_thinned_to_the_samples(op, tmp_path, monkeypatch):
+    import toolbox.cli.flight as cli_flight
+
+    monkeypatch.setattr(cli_flight, "INPUT_CHUNK_ROWS", 7_777)   # many chunks, odd edges
+    n = 100_000
+    t = np.arange(n) * 3e-5                      # 3 s of rows at 30 microseconds
     e = np.where(t > 1.0, 1.0, 0.0) + np.where(t > 2.0, -2.0, 0.0)
     big = tmp_path / "big.csv"
     pd.DataFrame({"time_s": t, "elevator_deg": e}).to_csv(big, index=False, float_format="%.9g")

@@ -10,11 +10,15 @@ runs, prints a warning and returns normally. The flag survives that: long loops 
 solves call :func:`check` between solves (or chunks of work) and stop there. Library
 code can call :func:`check` freely; without :func:`install` it never raises.
 
+A second signal during that cleanup is ignored (so the cleanup completes); a third ends
+the process at once.
+
 Worker processes call :func:`worker_init` so that a terminal's Ctrl-C (sent to the
 whole process group) does not print a traceback in every worker; the parent stops them.
 """
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from typing import Optional
@@ -23,12 +27,19 @@ from toolbox.errors import Interrupted
 
 __all__ = ["install", "check", "requested", "reset", "worker_init", "Interrupted"]
 
-_state = {"signum": None, "installed": False}
+_state = {"signum": None, "installed": False, "count": 0}
 
 
 def _handler(signum, frame):
+    # the first signal raises; a second one is ignored so that the cleanup it started
+    # (temporary files, worker pools) is not itself interrupted; a third ends the
+    # process at once
     _state["signum"] = signum
-    raise Interrupted(signum)
+    _state["count"] += 1
+    if _state["count"] == 1:
+        raise Interrupted(signum)
+    if _state["count"] >= 3:
+        os._exit(128 + signum)
 
 
 def install() -> None:
@@ -55,6 +66,7 @@ def check() -> None:
 def reset() -> None:
     """Forget a pending interrupt (tests, or a caller that handled it)."""
     _state["signum"] = None
+    _state["count"] = 0
 
 
 def worker_init() -> None:
@@ -63,4 +75,5 @@ def worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _state["signum"] = None
+    _state["count"] = 0
     _state["installed"] = False
