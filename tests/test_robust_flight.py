@@ -45,7 +45,7 @@ def test_divergence_is_named_not_returned_as_nan(op):
     sim = Simulator(op.model, "rk4")
     z = np.tile(op.z, (4, 1))
     z[2:, 6] = np.nan
-    from toolbox.flight.simulate import run_violation
+    from toolbox.flight.validity import run_violation
 
     msg = run_violation(op.model, np.arange(4) * 0.01, z)
     assert "vt" in msg and "t = 0.02 s" in msg and "not finite" in msg

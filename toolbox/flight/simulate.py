@@ -14,7 +14,6 @@ input comes from :func:`toolbox.fdi.faults.fault_input`.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
@@ -28,6 +27,7 @@ from toolbox.codegen import compile_function
 from toolbox import interrupt
 from toolbox.errors import InputError, SimulationError
 from toolbox.fdi.faults import ActuatorFault, fault_input
+from toolbox.flight.validity import cvodes_message, quiet_native_output, run_violation
 
 CHUNK = 50
 #: CVODES integrates this many samples per call, checking the run between calls
@@ -262,7 +262,7 @@ class Simulator:
             interrupt.check()
             b = min(n, a + CVODES_SEGMENT)
             fun = self._cvodes(dt_s, b - a)
-            with _quiet_native_output() as captured:
+            with quiet_native_output() as captured:
                 try:
                     res = fun(x0=Z[a], p=P[:, a:b])
                 except RuntimeError as exc:
@@ -271,7 +271,7 @@ class Simulator:
                     err = None
             if err is not None:
                 interrupt.check()
-                raise SimulationError(_cvodes_message(captured(), str(err), t[a], t[b]))
+                raise SimulationError(cvodes_message(captured(), str(err), t[a], t[b]))
             Z[a + 1:b + 1] = np.asarray(res["xf"]).T
             msg = run_violation(self.model, t[:b + 1], Z[:b + 1])
             if msg is not None:
@@ -405,91 +405,6 @@ class Simulator:
         if not (dt_s > 0 and np.isfinite(dt_s)):
             raise InputError(f"time step must be positive, got {dt_s}")
         return cmd, flt
-
-
-class _quiet_native_output:
-    """Send what native code prints (SUNDIALS to fds 1 and 2, CasADi through Python's
-    sys.stdout / sys.stderr) to a buffer instead of the terminal; calling the context
-    value returns the text."""
-
-    def __enter__(self):
-        import io
-        import sys
-        import tempfile
-
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (AttributeError, ValueError, OSError):
-                pass
-        self._py = io.StringIO()
-        self._py_saved = (sys.stdout, sys.stderr)
-        sys.stdout = sys.stderr = self._py
-        self._tmp = tempfile.TemporaryFile()
-        self._saved = []
-        try:
-            for fd in (1, 2):
-                self._saved.append((fd, os.dup(fd)))
-                os.dup2(self._tmp.fileno(), fd)
-        except OSError:  # no such fds (embedded): only Python's streams are hidden
-            self._restore_fds()
-        return self.text
-
-    def _restore(self):
-        import sys
-
-        if getattr(self, "_py_saved", None):
-            sys.stdout, sys.stderr = self._py_saved
-            self._py_saved = None
-        self._restore_fds()
-
-    def _restore_fds(self):
-        for fd, saved in self._saved:
-            os.dup2(saved, fd)
-            os.close(saved)
-        self._saved = []
-
-    def text(self) -> str:
-        self._tmp.seek(0)
-        return self._py.getvalue() + self._tmp.read().decode(errors="replace")
-
-    def __exit__(self, *exc):
-        self._restore()
-        return False
-
-
-def _cvodes_message(printed: str, error: str, t0: float, t1: float) -> str:
-    why = next((ln.strip() for ln in (printed + "\n" + error).splitlines()
-                if ln.strip().startswith("At t")), "")
-    code = next((w.strip(".,:'\"()") for w in (printed + " " + error).split()
-                 if w.strip(".,:'\"()").startswith("CV_")), "")
-    detail = "; ".join(x for x in (code, why) if x) or " ".join(error.split())[:200]
-    return (f"CVODES failed between t = {t0:g} and {t1:g} s ({detail}); the aircraft has "
-            f"probably left the model's range: shorten --duration, reduce the inputs or "
-            f"use --method rk4")
-
-
-def run_violation(model: F16Model, time_s: np.ndarray, z: np.ndarray,
-                  surfaces: Optional[np.ndarray] = None) -> Optional[str]:
-    """Where a run leaves the aerodynamic data or diverges (non-finite state), as a
-    message naming the time, the variable and the limit; None when it stays inside."""
-    z = np.asarray(z, float)
-    finite = np.isfinite(z).all(axis=1)
-    k_bad = int(np.argmin(finite)) if not finite.all() else z.shape[0]
-    msg = None
-    if k_bad > 0:
-        msg = model.envelope_violation(z[:k_bad], None if surfaces is None else
-                                       surfaces[:k_bad], time_s=time_s[:k_bad])
-    if msg is not None:
-        return (f"the simulation left the aerodynamic data: {msg}; the model is not valid "
-                f"beyond (shorten --duration or reduce the inputs)")
-    if k_bad < z.shape[0]:
-        names = list(getattr(model, "plant_state_names", ()) or ())
-        j = int(np.argmin(np.isfinite(z[k_bad])))
-        var = names[j] if j < len(names) else f"state {j}"
-        return (f"the simulation diverged: {var} is not finite at t = {time_s[k_bad]:.6g} s "
-                f"(limit: finite values); shorten --duration or reduce the inputs")
-    return None
 
 
 _SIMULATORS: Dict[Tuple[int, str, bool], Tuple[F16Model, Simulator]] = {}
