@@ -276,7 +276,8 @@ def _calibrate(cfg: FDIConfig, workers: int, progress: Optional[bool]) -> FDICal
     free = fault_free_specs(CALIBRATION_SEED, cfg.calibration_runs, cfg.duration_s)
     blocks = [(cfg, free[i:i + 50]) for i in range(0, len(free), 50)]
     R = np.concatenate(parallel_map(_residual_block, blocks, workers=workers, chunksize=1,
-                                    desc="calibration", progress=progress))
+                                    desc="calibration", progress=progress,
+                                    weights=[len(b[1]) for b in blocks], unit="run"))
     V = estimate_covariance(R, names=RESIDUAL_OUTPUTS)
     thr = thresholds_from_fault_free(R, margin=cfg.threshold_margin, names=RESIDUAL_OUTPUTS)
     names12 = [f"{n}{hl}" for hl in ("H", "L") for n in RESIDUAL_OUTPUTS]
@@ -372,9 +373,28 @@ def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> 
 
 def run_fdi_campaign(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec], *,
                      executor=None, workers: Optional[int] = None, batch_size: int = 50,
-                     progress: Optional[bool] = None) -> pd.DataFrame:
+                     progress: Optional[bool] = None, store=None) -> pd.DataFrame:
     """Run a campaign of F-16 fault runs; one tidy row per run (see
-    :func:`toolbox.fdi.campaign.run_campaign`)."""
+    :func:`toolbox.fdi.campaign.run_campaign`; ``store`` streams each finished batch to
+    disk and resumes, see :func:`campaign_store`)."""
     return run_campaign(partial(run_batch, cfg, cal), specs, executor=executor,
                         workers=workers, batch_size=batch_size, progress=progress,
-                        desc="fault runs")
+                        desc="fault runs", store=store)
+
+
+def campaign_store(path, cfg: FDIConfig, specs: Sequence[RunSpec], config: Dict[str, Any],
+                   resume: bool = False, batch_size: int = 50):
+    """A :class:`toolbox.parallel.ChunkStore` for :func:`run_fdi_campaign`: a new folder,
+    or (``resume``) the folder of an interrupted run of the same configuration and specs.
+
+    ``config`` (JSON-serialisable: the flags and seed) is kept in the manifest.
+    """
+    from toolbox.fdi.campaign import campaign_chunks
+    from toolbox.parallel import ChunkStore, fingerprint
+
+    specs = list(specs)
+    n_chunks = len(campaign_chunks(specs, batch_size))
+    fp = fingerprint((cfg, specs, batch_size))
+    if resume:
+        return ChunkStore.open(path, fp, n_chunks)
+    return ChunkStore.create(path, config, fp, n_chunks, kind="fdi study")
