@@ -1,0 +1,145 @@
+"""``faultcast fdi analyse``: diagnosability analysis before simulating.
+
+``register_design_commands(fdi_subparsers)`` adds the commands to the ``fdi`` group
+(:func:`toolbox.cli.fdi.register` calls it). ``analyse`` trims the flight condition,
+linearises with actuators and reports which faults the sensor set detects and isolates,
+analytically (normal rank of the fault transfer matrices) and structurally
+(faultdiagnosistoolbox), the minimum detectable step fault per channel at a stated
+false-alarm budget, and the cheapest sensor additions that isolate the actuator faults.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from toolbox.cli import emit_json
+from toolbox.cli.flight import _finite, add_flight_condition, trim_from_args
+from toolbox.errors import InputError
+
+
+def _names(values):
+    out = []
+    for v in values or []:
+        out += [s.strip() for s in v.split(",") if s.strip()]
+    return out
+
+
+def _positive(text: str) -> float:
+    v = _finite(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return v
+
+
+def _pos_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _costs(values):
+    out = {}
+    for item in _names(values):
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise InputError(f"--costs takes NAME=COST items, got {item!r}")
+        try:
+            c = float(val)
+        except ValueError:
+            raise InputError(f"cost of {name} is not a number: {val!r}") from None
+        if not (math.isfinite(c) and c >= 0):
+            raise InputError(f"cost of {name} must be a non-negative number, got {val}")
+        out[name.strip()] = c
+    return out
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (bool,)) or v is None:
+        return str(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not math.isfinite(f):
+        return "inf"
+    if f != 0 and (abs(f) >= 1e5 or abs(f) < 1e-3):
+        return f"{f:.3g}"
+    return f"{f:.4g}"
+
+
+def cmd_analyse(args) -> int:
+    from toolbox.fdi.analysis import DEFAULT_SENSORS, analyse
+
+    if args.false_alarms_per_hour <= 0:
+        raise InputError("--false-alarms-per-hour must be positive")
+    sensors = _names(args.sensors) or list(DEFAULT_SENSORS)
+    faults = _names(args.faults) or None
+    op = trim_from_args(args)
+    res = analyse(op, sensors, faults, false_alarms_per_hour=args.false_alarms_per_hour,
+                  window=args.window, tests_per_s=args.tests_per_s,
+                  detection_probability=args.detection_probability,
+                  placement=not args.no_placement, candidates=_names(args.candidates) or None,
+                  costs=_costs(args.costs), max_added=args.max_added, mso=not args.no_mso)
+    if args.json:
+        emit_json(res.to_dict())
+        return 0
+    out = sys.stdout
+    out.write(f"sensors: {', '.join(res.sensors)}\n")
+    cols = [c for c in ("unit", "detectable", "structurally_detectable", "mdf_steady",
+                        "mdf_best_window") if c in res.detectability.columns]
+    out.write("\ndetectability (minimum detectable step fault at "
+              f"{args.false_alarms_per_hour:g} false alarms/h, pd {args.detection_probability:g})\n")
+    w = max(len(f) for f in res.faults) + 2
+    out.write("fault".ljust(w) + "".join(c.rjust(24) for c in cols) + "\n")
+    for f, row in res.detectability[cols].iterrows():
+        out.write(f.ljust(w) + "".join(_fmt(row[c]).rjust(24) for c in cols) + "\n")
+    pairs = res.not_isolable_pairs
+    spairs = res.structurally_not_isolable_pairs
+    out.write("\nnot isolable (analytic): " + (", ".join(f"{a}/{b}" for a, b in pairs) or "none") + "\n")
+    out.write("not isolable (structural): " + (", ".join(f"{a}/{b}" for a, b in spairs) or "none")
+              + f"; structural redundancy {res.structural_redundancy}"
+              + (f", {res.n_mso} MSO sets" if res.n_mso is not None else "") + "\n")
+    if res.placement is not None:
+        if res.placement.attrs.get("already"):
+            out.write("sensor placement: the actuator faults are already isolable\n")
+        elif len(res.placement) == 0:
+            out.write(f"sensor placement: no addition of up to {args.max_added} sensors isolates "
+                      f"the actuator faults\n")
+        else:
+            sol = "; ".join(f"{'+'.join(r.added)} (cost {r.cost:g})" for r in res.placement.itertuples())
+            out.write(f"cheapest additions isolating the actuator faults: {sol}\n")
+    return 0
+
+
+def register_design_commands(fsub) -> None:
+    """Add ``analyse`` to the ``fdi`` subcommand group ``fsub``."""
+    p = fsub.add_parser("analyse", help="detectability, isolability, minimum detectable faults "
+                                        "and sensor placement, before simulating")
+    add_flight_condition(p)
+    p.add_argument("--sensors", nargs="+", default=None, metavar="LIST",
+                   help="measured signals, comma separated (default phi,theta,psi,p,q,r); any of "
+                        "phi theta psi p q r alpha beta vt alt nx ny nz and <channel>_pos")
+    p.add_argument("--faults", nargs="+", default=None, metavar="LIST",
+                   help="faults (default: thrust, elevator, aileron, rudder and <sensor>_sensor "
+                        "for every sensor)")
+    p.add_argument("--false-alarms-per-hour", type=_finite, default=0.1,
+                   help="false-alarm budget of the chi-square test on the Kalman innovations")
+    p.add_argument("--window", type=_pos_int, default=5, help="chi-square window, samples of 0.1 s")
+    p.add_argument("--tests-per-s", type=_positive, default=None,
+                   help="tests per second (default: every sample, 10/s)")
+    p.add_argument("--detection-probability", type=_finite, default=0.99,
+                   help="detection probability defining the minimum detectable fault")
+    p.add_argument("--candidates", nargs="+", default=None, metavar="LIST",
+                   help="candidate sensors for placement (default: all not yet measured)")
+    p.add_argument("--costs", nargs="+", default=None, metavar="NAME=COST",
+                   help="sensor costs for placement (default 1 each)")
+    p.add_argument("--max-added", type=_pos_int, default=2, help="most sensors added in placement")
+    p.add_argument("--no-placement", action="store_true", help="skip the sensor placement search")
+    p.add_argument("--no-mso", action="store_true", help="do not count MSO sets")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_analyse)
