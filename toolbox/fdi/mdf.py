@@ -36,9 +36,10 @@ from toolbox.errors import InputError
 __all__ = ["calibrated_surface_std", "kalman_for", "minimum_detectable_faults", "FaultFilter"]
 
 
-def calibrated_surface_std(sys, noise) -> float:
+def calibrated_surface_std(sys, noise, duration_s: float = 30.0) -> float:
     """Surface-command noise std (deg) by :class:`NoiseModel`'s rule: the fault-free phi
-    deviation's ``band_sigma`` standard deviations after 30 s equal ``band_deg``."""
+    deviation's ``band_sigma`` standard deviations after ``duration_s`` (FDIPlant's default
+    30 s) equal ``band_deg``. Give ``noise.surface_std_deg`` to fix it instead."""
     from toolbox.fdi.kalman import discretize_zoh
 
     if noise.surface_std_deg is not None:
@@ -47,7 +48,7 @@ def calibrated_surface_std(sys, noise) -> float:
     G = Bd[:, 1:4]
     Q = G @ G.T
     P = np.zeros_like(Ad)
-    for _ in range(int(round(30.0 / noise.sample_s))):
+    for _ in range(int(round(duration_s / noise.sample_s))):
         P = Ad @ P @ Ad.T + Q
     i = list(sys.state_labels).index("phi")
     return float(noise.band_deg / (noise.band_sigma * np.sqrt(P[i, i]) * RAD2DEG))

@@ -1,0 +1,72 @@
+"""The EKF on the nonlinear model against the steady-state Kalman filter: the same near
+trim, white where the linear filter is not during a large manoeuvre."""
+import numpy as np
+import pytest
+
+from models.f16.parameters import RAD2DEG
+from toolbox.errors import InputError
+from toolbox.fdi.ekf import ExtendedKalman, simulate_measurements
+from toolbox.fdi.residuals import FDIPlant, NoiseModel
+
+SIX = [3, 4, 5, 9, 10, 11]
+
+
+@pytest.fixture(scope="module")
+def op():
+    from toolbox.flight.trim import trim
+
+    return trim(500.0, 15000.0)
+
+
+def test_ekf_matches_steady_state_filter_near_trim(op):
+    # small excursions (phi band 0.2 deg): the model is linear to well within the noise
+    plant = FDIPlant(op, duration_s=20.0, noise=NoiseModel(band_deg=0.2))
+    Y = plant.measurements([np.random.default_rng(11)], [()])[0]
+    ekf = ExtendedKalman(op, noise=NoiseModel(surface_std_deg=plant.surface_std_deg))
+    r = ekf.run(Y)
+    kf = plant.innovations(Y)
+    sd = np.sqrt(np.diag(kf.S))
+    # tolerance: 1 % of the innovation standard deviation on every channel and sample
+    # (measured: about 0.2 %; it shrinks with the square of the excursions)
+    assert np.all(np.abs(r.innovations - kf.innovations).max(axis=0) < 0.01 * sd)
+    assert np.abs(r.S - kf.S).max() < 1e-3 * np.abs(kf.S).max()
+    # at the source's 2 deg band the two still agree closely (nonlinear terms ~ phi^2)
+    plant2 = FDIPlant(op, duration_s=20.0)
+    Y2 = plant2.measurements([np.random.default_rng(12)], [()])[0]
+    r2 = ExtendedKalman(op, noise=NoiseModel(surface_std_deg=plant2.surface_std_deg)).run(Y2)
+    k2 = plant2.innovations(Y2)
+    sd2 = np.sqrt(np.diag(k2.S))
+    assert np.all(np.abs(r2.innovations - k2.innovations).max(axis=0) < 0.5 * sd2)
+    for j in range(6):
+        assert np.corrcoef(r2.innovations[:, j], k2.innovations[:, j])[0, 1] > 0.99
+
+
+def _lag1(z):
+    z = z - z.mean(axis=0)
+    return np.abs((z[1:] * z[:-1]).sum(axis=0) / (z * z).sum(axis=0))
+
+
+def test_ekf_white_through_a_large_doublet_where_the_linear_filter_is_not(op):
+    n = 150
+    off = np.zeros((n, 4))
+    off[20:30, 1], off[30:40, 1] = 5.0, -5.0         # elevator doublet, +-5 deg for 1 s each
+    Y, U = simulate_measurements(op, off, np.random.default_rng(2))
+    ekf = ExtendedKalman(op)
+    r = ekf.run(Y, U)
+    # the steady-state filter, with the same commands as known inputs (deviations); its
+    # sample k is the measurement at t_(k+1), its input k acts over the next sample
+    du = np.vstack([U[1:] - op.u, np.zeros((1, 4))])
+    kr = ekf.steady.run(Y - op.x[SIX] * RAD2DEG, u=du)
+    nis_kf = (kr.normalized ** 2).sum(axis=1)
+    assert 4.5 < r.nis.mean() < 7.5                  # chi-square(6): mean 6
+    assert np.all(_lag1(r.normalized) < 0.25)
+    assert nis_kf[20:60].mean() > 50.0               # the linear filter sees a "fault"
+    assert np.max(_lag1(kr.normalized)) > 0.5
+
+
+def test_ekf_bad_input(op):
+    ekf = ExtendedKalman(op)
+    with pytest.raises(InputError):
+        ekf.run(np.zeros((10, 5)))
+    with pytest.raises(InputError):
+        ExtendedKalman(op, sensors=("phi", "warp"))

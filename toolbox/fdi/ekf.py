@@ -1,0 +1,263 @@
+"""Extended Kalman filter on the nonlinear CasADi F-16 model: innovations as residuals.
+
+The filter runs at the residual sample time ``sample_s`` (0.1 s) on the plant state
+``z = [x; actuator positions]`` with the commands known:
+
+* prediction: ``substeps`` classical RK4 steps over the sample (no fault), one CasADi
+  Function returning ``z(k+1)``, ``Phi = dz(k+1)/dz(k)`` and ``Gamma = dz(k+1)/dcmd`` by
+  algorithmic differentiation (built once per model and settings, compiled to C with
+  :func:`toolbox.codegen.compile_function` when asked); ``P- = Phi P Phi' + Gamma Qw Gamma'``
+  with ``Qw`` the covariance of the command noise, held over the sample as in
+  :class:`toolbox.fdi.residuals.FDIPlant` (so it is exact, not a white-noise
+  approximation, to first order);
+* measurement: the chosen outputs in display units (deg, deg/s, ft/s, ft, g, actuator
+  positions) and their Jacobian, white noise ``R``;
+* update in Joseph form; the innovations ``e(k) = y(k) - h(z(k|k-1))`` with
+  ``S(k) = H P- H' + R`` are the residuals, ``S(k)^-1/2 e(k)`` the whitened ones.
+
+The north and east positions feed nothing and are never measured: they are propagated but
+carry no covariance. Near trim the filter is the steady-state filter of
+:mod:`toolbox.fdi.kalman` (the default initial covariance is that filter's steady posterior);
+away from trim it re-linearises at every sample.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence, Tuple
+
+import casadi as ca
+import numpy as np
+
+from models.f16 import NO_FAULT, OUTPUT_NAMES
+from models.f16.parameters import RAD2DEG
+from toolbox.errors import InputError
+
+__all__ = ["ExtendedKalman", "EKFResult", "get_ekf_functions"]
+
+_ANG = ("phi", "theta", "psi", "alpha", "beta", "p", "q", "r")
+_CACHE: Dict[Tuple, Tuple[ca.Function, ca.Function]] = {}
+
+
+def _measurement_map(model, sensors):
+    names = list(model.layout.state_names) + [f"{model.channels[i].name}_pos" for i in model.lagged]
+    rows = []
+    for s in sensors:
+        if s.endswith("_pos"):
+            if s not in names:
+                raise InputError(f"unknown sensor {s!r}")
+            rows.append(("z", names.index(s), 1.0))
+        elif s in OUTPUT_NAMES[:15] and s not in ("npos", "epos"):
+            rows.append(("y", OUTPUT_NAMES.index(s), RAD2DEG if s in _ANG else 1.0))
+        else:
+            raise InputError(f"unknown sensor {s!r}")
+    return rows
+
+
+def get_ekf_functions(model, sensors: Sequence[str], sample_s: float, substeps: int,
+                      compiled: bool = False):
+    """The EKF's prediction and measurement Functions (cached per model and settings)."""
+    key = (id(model), tuple(sensors), float(sample_s), int(substeps), bool(compiled))
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1], hit[2]
+    rows = _measurement_map(model, sensors)
+    z = ca.MX.sym("z", model.nz)
+    cmd = ca.MX.sym("cmd", 4)
+    flt = ca.DM(NO_FAULT)
+    h = sample_s / substeps
+    zk = z
+    for _ in range(int(substeps)):
+        k1 = model.plant(zk, cmd, flt)[0]
+        k2 = model.plant(zk + h / 2 * k1, cmd, flt)[0]
+        k3 = model.plant(zk + h / 2 * k2, cmd, flt)[0]
+        k4 = model.plant(zk + h * k3, cmd, flt)[0]
+        zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    pred = ca.Function("f16_ekf_predict", [z, cmd], [zk, ca.jacobian(zk, z), ca.jacobian(zk, cmd)],
+                       ["z", "cmd"], ["z_next", "Phi", "Gamma"])
+    zs = ca.SX.sym("z", model.nz)
+    cs = ca.SX.sym("cmd", 4)
+    y = model.plant(zs, cs, ca.DM(NO_FAULT))[1]
+    hs = ca.vertcat(*[(y[i] if src == "y" else zs[i]) * sc for src, i, sc in rows])
+    meas = ca.Function("f16_ekf_measure", [zs, cs], [hs, ca.jacobian(hs, zs)], ["z", "cmd"],
+                       ["y", "H"])
+    if compiled:
+        from toolbox.codegen import compile_function
+
+        pred = compile_function(pred)
+        meas = compile_function(meas)
+    _CACHE[key] = (model, pred, meas)
+    return pred, meas
+
+
+@dataclass(frozen=True, eq=False)
+class EKFResult:
+    """Innovations of one EKF run.
+
+    Attributes
+    ----------
+    innovations, normalized : ndarray ``(n, p)``
+        ``e(k)`` and ``S(k)^-1/2 e(k)`` (lower Cholesky factor).
+    S : ndarray ``(n, p, p)``
+    z_prior : ndarray ``(n, nz)``
+        ``z(k|k-1)``.
+    nis : ndarray ``(n,)``
+        Normalised innovation squared ``e' S^-1 e`` (chi-square(p) when consistent).
+    dt_s : float
+    """
+
+    innovations: np.ndarray
+    normalized: np.ndarray
+    S: np.ndarray
+    z_prior: np.ndarray
+    nis: np.ndarray
+    dt_s: float
+
+
+class ExtendedKalman:
+    """EKF for the F-16 plant at the residual sample rate.
+
+    Parameters
+    ----------
+    op : OperatingPoint
+        The trim the run starts from (initial state, default initial covariance).
+    sensors : sequence of str
+        Measured outputs (as in :func:`toolbox.fdi.analysis.fault_model`).
+    noise : NoiseModel, optional
+        Command noise (surface std calibrated by the plant's rule when not given) and its
+        sample time; default :class:`toolbox.fdi.residuals.NoiseModel()`.
+    sensor_std : sequence of float, optional
+        Measurement-noise std per sensor (default ``noise.measurement_std`` for the
+        angle and rate sensors, :data:`toolbox.fdi.analysis.DEFAULT_SENSOR_STD` otherwise).
+    substeps : int
+        RK4 steps per sample (10: the plant's 0.01 s step).
+    compiled : bool
+        Compile the prediction and measurement Functions to C.
+    """
+
+    def __init__(self, op, sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
+                 noise=None, sensor_std: Optional[Sequence[float]] = None, substeps: int = 10,
+                 compiled: bool = False):
+        from toolbox.fdi.analysis import DEFAULT_SENSOR_STD, fault_model
+        from toolbox.fdi.mdf import kalman_for
+        from toolbox.fdi.residuals import NoiseModel
+        from toolbox.flight.linearize import linearize
+
+        self.op = op
+        self.model = op.model
+        self.sensors = tuple(sensors)
+        _measurement_map(self.model, self.sensors)        # names checked before anything else
+        self.noise = noise if noise is not None else NoiseModel()
+        if int(substeps) != substeps or substeps < 1:
+            raise InputError(f"substeps must be a positive whole number, got {substeps}")
+        self.dt_s = float(self.noise.sample_s)
+        if sensor_std is None:
+            sensor_std = [self.noise.measurement_std if s in _ANG else DEFAULT_SENSOR_STD[s]
+                          for s in self.sensors]
+        sensor_std = np.asarray(sensor_std, float)
+        if sensor_std.shape != (len(self.sensors),) or not np.all(sensor_std > 0):
+            raise InputError("sensor_std needs one positive value per sensor")
+        self.R = np.diag(sensor_std ** 2)
+        self._pred, self._meas = get_ekf_functions(self.model, self.sensors, self.dt_s,
+                                                   int(substeps), compiled)
+        sys = linearize(op, with_actuators=True)
+        fm = fault_model(sys, self.sensors, faults=("elevator",),
+                         sensor_std=dict(zip(self.sensors, sensor_std)))
+        ff = kalman_for(sys, fm, self.noise)
+        #: the steady-state filter at the trim (the baseline), and its fault model's states
+        self.steady = ff.kalman
+        self.steady_To = ff.T_o
+        self.input_std = ff.input_std
+        self.Qw = np.diag(self.input_std ** 2)
+        names = list(sys.state_labels)
+        self.keep = np.array([i for i, n in enumerate(names) if n not in ("npos", "epos")])
+        # the steady filter's *posterior* covariance at t = 0: one prediction makes it the
+        # steady prior of the first measurement (kept coordinates)
+        k = ff.kalman
+        Ppost = k.P - k.P @ k.C.T @ np.linalg.solve(k.S, k.C @ k.P)
+        self.P0 = ff.T_o @ (0.5 * (Ppost + Ppost.T)) @ ff.T_o.T
+
+    def run(self, y: np.ndarray, commands: Optional[np.ndarray] = None,
+            z0: Optional[np.ndarray] = None, P0: Optional[np.ndarray] = None) -> EKFResult:
+        """Filter measurements ``y`` ``(n, p)`` (absolute, display units) taken at the ends
+        of the samples; ``commands`` ``(n, 4)`` are the known commands held over each
+        sample (default: the trim's), ``z0`` the state at the start (default the trim)."""
+        Y = np.asarray(y, float)
+        p = len(self.sensors)
+        if Y.ndim != 2 or Y.shape[1] != p:
+            raise InputError(f"y must have shape (n, {p}), got {Y.shape}")
+        n = Y.shape[0]
+        U = (np.tile(self.op.u, (n, 1)) if commands is None else np.asarray(commands, float))
+        if U.shape != (n, 4):
+            raise InputError(f"commands must have shape ({n}, 4), got {U.shape}")
+        if not (np.all(np.isfinite(Y)) and np.all(np.isfinite(U))):
+            raise InputError("measurements and commands must be finite")
+        z = np.asarray(self.op.z if z0 is None else z0, float).copy()
+        kp = self.keep
+        P = np.array(self.P0 if P0 is None else P0, float)
+        nk = kp.size
+        E = np.empty((n, p))
+        Z = np.empty((n, p))
+        SS = np.empty((n, p, p))
+        ZP = np.empty((n, z.size))
+        nis = np.empty(n)
+        I = np.eye(nk)
+        for k in range(n):
+            zn, Phi, Gam = self._pred(z, U[k])
+            z = np.asarray(zn).ravel()
+            Phi = np.asarray(Phi)[np.ix_(kp, kp)]
+            Gam = np.asarray(Gam)[kp]
+            P = Phi @ P @ Phi.T + Gam @ self.Qw @ Gam.T
+            yh, H = self._meas(z, U[k])
+            H = np.asarray(H)[:, kp]
+            e = Y[k] - np.asarray(yh).ravel()
+            S = H @ P @ H.T + self.R
+            S = 0.5 * (S + S.T)
+            Lc = np.linalg.cholesky(S)
+            K = np.linalg.solve(S, H @ P).T
+            ZP[k] = z
+            E[k] = e
+            SS[k] = S
+            w = np.linalg.solve(Lc, e)
+            Z[k] = w
+            nis[k] = w @ w
+            z[kp] = z[kp] + K @ e
+            A = I - K @ H
+            P = A @ P @ A.T + K @ self.R @ K.T
+        return EKFResult(E, Z, SS, ZP, nis, self.dt_s)
+
+
+def simulate_measurements(op, offsets: np.ndarray, rng: np.random.Generator,
+                          sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
+                          noise=None, dt_s: float = 0.01):
+    """Measurements of the nonlinear plant (no fault) for known command offsets.
+
+    ``offsets`` ``(n, 4)`` are added to the trim command over each residual sample, on
+    top of the command noise (drawn per sample, held, as in ``FDIPlant``); returns
+    ``(y (n, p) at the ends of the samples, commands (n, 4) known to the filter)``.
+    """
+    from toolbox.fdi.analysis import DEFAULT_SENSOR_STD
+    from toolbox.fdi.mdf import calibrated_surface_std
+    from toolbox.fdi.residuals import NoiseModel
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.simulate import get_simulator
+
+    noise = noise if noise is not None else NoiseModel()
+    off = np.asarray(offsets, float)
+    n = off.shape[0]
+    hold = int(round(noise.sample_s / dt_s))
+    s = calibrated_surface_std(linearize(op, with_actuators=True), noise)
+    std = np.array([noise.thrust_std_lbf, s, s, s])
+    known = op.u + off
+    cmd = known + rng.standard_normal((n, 4)) * std
+    sim = get_simulator(op.model, "rk4")
+    Z = sim.states(op.z, np.repeat(cmd, hold, axis=0), None, dt_s)[hold::hold]
+    rows = _measurement_map(op.model, sensors)
+    flt = np.tile(NO_FAULT, (n, 1))
+    Yall, _ = sim.outputs(Z, np.vstack([cmd]), flt)
+    cols = []
+    for (src, i, sc), sname in zip(rows, sensors):
+        cols.append((Yall[:, i] if src == "y" else Z[:, i]) * sc)
+    meas_std = np.array([noise.measurement_std if sname in _ANG else DEFAULT_SENSOR_STD[sname]
+                         for sname in sensors])
+    Y = np.column_stack(cols) + rng.standard_normal((n, len(sensors))) * meas_std
+    return Y, known
