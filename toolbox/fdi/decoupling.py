@@ -1,0 +1,274 @@
+"""A bank of fault-decoupling residuals by parity-space (nullspace) design.
+
+From the discrete linear fault model at one flight condition (ZOH at the residual sample
+time, observable part, outputs scaled by their noise std), the outputs over a window of
+``s + 1`` samples are::
+
+    Y(k) = O x(k - s) + T_u U(k) + T_f F(k) + noise,     O = [C; C Ad; ...; C Ad^s]
+
+with ``T_u``, ``T_f`` the block-Toeplitz matrices of the inputs and faults (``D`` on the
+diagonal, ``C Ad^(i-1-j) B`` below). A residual blind to a set ``B`` of faults is
+``r(k) = W (Y(k) - T_u U(k))`` with the rows of ``W`` an orthonormal basis of the left
+nullspace of ``[O, T_f[B]]``: it cancels every initial state and every signal (any shape,
+any size) of the faults in ``B``, exactly up to round-off, and reacts to a fault ``j``
+outside ``B`` unless ``W T_f[j] = 0`` (then ``j`` cannot be separated from ``B`` at this
+window; compare :mod:`toolbox.fdi.analysis`).
+
+The bank (default: one residual blind to each fault) gives a *structure matrix* (residual
+x fault): 0 where the residual is blind. After a fault, the residuals that fire and those
+that stay quiet name the fault: :meth:`ResidualBank.isolate` returns the faults whose
+column matches the alarm pattern.
+
+Noise: the residual's covariance is ``W (T_w Qw T_w' + I (x) R) W'`` (command noise held over
+each sample, white measurement noise); :meth:`ResidualBank.residuals` whitens with it. The
+whitened residual is a moving average of order ``s`` in time (successive windows overlap), so
+a per-sample test of ``|r|^2`` against ``chi2(dim)`` holds its per-test probability exactly
+but the episode rate of :mod:`toolbox.fdi.decision` only approximately.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import pandas as pd
+
+from toolbox.errors import InputError
+
+__all__ = ["ParityResidual", "ResidualBank", "design_bank", "toeplitz"]
+
+
+def toeplitz(Ad: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, s: int) -> np.ndarray:
+    """Block-Toeplitz map of an input over ``s + 1`` samples to the stacked outputs."""
+    p, m = C.shape[0], B.shape[1]
+    marks = [D]
+    M = B
+    for _ in range(s):
+        marks.append(C @ M)
+        M = Ad @ M
+    T = np.zeros(((s + 1) * p, (s + 1) * m))
+    for i in range(s + 1):
+        for j in range(i + 1):
+            T[i * p:(i + 1) * p, j * m:(j + 1) * m] = marks[i - j]
+    return T
+
+
+def _observability(Ad: np.ndarray, C: np.ndarray, s: int) -> np.ndarray:
+    blocks, M = [], C
+    for _ in range(s + 1):
+        blocks.append(M)
+        M = M @ Ad
+    return np.vstack(blocks)
+
+
+def _left_null(M: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    if M.shape[1] == 0:
+        return np.eye(M.shape[0])
+    U, sv, _ = np.linalg.svd(M, full_matrices=True)
+    r = int((sv > rtol * sv[0]).sum()) if sv.size and sv[0] > 0 else 0
+    return U[:, r:].T
+
+
+@dataclass(frozen=True, eq=False)
+class ParityResidual:
+    """One residual of the bank: ``r = W (Y - T_u U)`` blind to the faults ``blind``."""
+
+    name: str
+    blind: Tuple[str, ...]
+    W: np.ndarray
+    cov: np.ndarray
+    whitener: np.ndarray      # L^-1 with cov = L L'
+
+    @property
+    def dim(self) -> int:
+        return self.W.shape[0]
+
+
+class ResidualBank:
+    """A bank of parity residuals on a discrete linear fault model (see the module docstring).
+
+    Built by :func:`design_bank`. Signals are deviations from trim in display units;
+    outputs are scaled by ``sensor_std`` inside.
+    """
+
+    def __init__(self, Ad, Bd, Bfd, C, Du, Df, sensor_std, faults, fault_units, window: int,
+                 residuals: List[ParityResidual], dt_s: float):
+        self.Ad, self.Bd, self.Bfd, self.C, self.Du, self.Df = Ad, Bd, Bfd, C, Du, Df
+        self.sensor_std = np.asarray(sensor_std, float)
+        self.faults = tuple(faults)
+        self.fault_units = tuple(fault_units)
+        self.s = int(window)
+        self.bank = residuals
+        self.dt_s = float(dt_s)
+        w = 1.0 / self.sensor_std
+        self._Cs, self._Dus, self._Dfs = C * w[:, None], Du * w[:, None], Df * w[:, None]
+        self.Tu = toeplitz(Ad, Bd, self._Cs, self._Dus, self.s)
+        self.Tf = toeplitz(Ad, Bfd, self._Cs, self._Dfs, self.s)
+
+    # -------------------------------------------------------------- structure
+    def _fault_cols(self, j: int) -> np.ndarray:
+        nf = len(self.faults)
+        return np.arange(self.s + 1) * nf + j
+
+    def sensitivity(self) -> pd.DataFrame:
+        """Noncentrality per sample of each whitened residual to a unit step fault held
+        over the window (residual x fault; 0 where blind by design)."""
+        out = np.zeros((len(self.bank), len(self.faults)))
+        for i, r in enumerate(self.bank):
+            for j in range(len(self.faults)):
+                v = r.whitener @ (r.W @ self.Tf[:, self._fault_cols(j)].sum(axis=1))
+                out[i, j] = float(v @ v)
+        return pd.DataFrame(out, index=[r.name for r in self.bank], columns=list(self.faults))
+
+    def relative_gain(self) -> pd.DataFrame:
+        """``|W T_f[j]| / |T_f[j]|`` (Frobenius): how much of fault ``j``'s effect over the
+        window the residual keeps (residual x fault; round-off level where blind)."""
+        out = np.zeros((len(self.bank), len(self.faults)))
+        for i, r in enumerate(self.bank):
+            for j in range(len(self.faults)):
+                T = self.Tf[:, self._fault_cols(j)]
+                nt = np.linalg.norm(T)
+                out[i, j] = np.linalg.norm(r.W @ T) / nt if nt > 0 else 0.0
+        return pd.DataFrame(out, index=[r.name for r in self.bank], columns=list(self.faults))
+
+    def structure(self, rtol: float = 1e-3) -> pd.DataFrame:
+        """0/1 structure matrix: 1 when the residual reacts to the fault, i.e. keeps more than
+        ``rtol`` of its effect (:meth:`relative_gain`; blind entries sit at round-off,
+        ~1e-16; a fault the sensors cannot separate from the blind set sits in between)."""
+        return (self.relative_gain() > rtol).astype(int)
+
+    # -------------------------------------------------------------- running
+    def residuals(self, y: np.ndarray, u: Optional[np.ndarray] = None) -> Dict[str, np.ndarray]:
+        """Whitened residuals per bank member, ``(n, dim)`` each (NaN for the first ``s``
+        samples), from outputs ``y`` ``(n, p)`` and known inputs ``u`` ``(n, m)`` (deviations)."""
+        y = np.asarray(y, float)
+        p = self.C.shape[0]
+        if y.ndim != 2 or y.shape[1] != p:
+            raise InputError(f"y must have shape (n, {p}), got {y.shape}")
+        n = y.shape[0]
+        m = self.Bd.shape[1]
+        u = np.zeros((n, m)) if u is None else np.asarray(u, float)
+        if u.shape != (n, m):
+            raise InputError(f"u must have shape ({n}, {m}), got {u.shape}")
+        s = self.s
+        if n <= s:
+            raise InputError(f"{n} samples do not fill a window of {s + 1}")
+        ys = y / self.sensor_std
+        # stacked windows: row k holds samples k-s .. k
+        idx = np.arange(s, n)[:, None] + np.arange(-s, 1)[None, :]
+        Ystack = ys[idx].reshape(n - s, -1)
+        Ustack = u[idx].reshape(n - s, -1)
+        E = Ystack - Ustack @ self.Tu.T
+        out = {}
+        for r in self.bank:
+            v = np.full((n, r.dim), np.nan)
+            v[s:] = E @ (r.whitener @ r.W).T
+            out[r.name] = v
+        return out
+
+    def isolate(self, fired: Dict[str, bool]) -> List[str]:
+        """Faults whose structure column matches the alarm pattern ``{residual: fired}``."""
+        st = self.structure()
+        names = [r.name for r in self.bank]
+        miss = [n for n in names if n not in fired]
+        if miss:
+            raise InputError(f"alarm pattern lacks residual(s) {', '.join(miss)}")
+        pat = np.array([bool(fired[n]) for n in names])
+        return [f for f in self.faults if np.array_equal(st[f].values.astype(bool), pat)]
+
+
+def design_bank(sys, sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
+                faults: Optional[Sequence[str]] = None,
+                blind_sets: Optional[Sequence[Sequence[str]]] = None,
+                window: Optional[int] = None, noise=None, max_window: int = 12) -> ResidualBank:
+    """Design a bank of parity residuals from a linearisation with actuators.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        ``linearize(op, with_actuators=True)``.
+    sensors, faults
+        As in :func:`toolbox.fdi.analysis.fault_model` (default faults: the actuators).
+    blind_sets : sequence of sequences of fault names, optional
+        Faults each residual is blind to (default: each fault alone).
+    window : int, optional
+        ``s``: the residual uses ``s + 1`` samples; default the smallest ``s`` (up to
+        ``max_window``) at which the most residuals keep at least 1 % of the effect of each
+        fault outside their blind set.
+    noise : NoiseModel, optional
+        Command noise and sample time (default ``NoiseModel()``).
+    """
+    from toolbox.fdi.analysis import actuator_faults, fault_model
+    from toolbox.fdi.kalman import discretize_zoh, observable_subsystem
+    from toolbox.fdi.mdf import calibrated_surface_std
+    from toolbox.fdi.residuals import NoiseModel
+    import control as ct
+
+    noise = noise if noise is not None else NoiseModel()
+    faults = tuple(actuator_faults(sys) if faults is None else faults)
+    fm = fault_model(sys, sensors, faults)
+    if blind_sets is None:
+        blind_sets = [(f,) for f in faults]
+    blind_sets = [tuple(b) for b in blind_sets]
+    for b in blind_sets:
+        fm.fault_index(b)
+    keep = [i for i, n in enumerate(fm.states) if n not in ("npos", "epos")]
+    red, To = observable_subsystem(ct.ss(fm.A[np.ix_(keep, keep)], fm.Bu[keep], fm.C[:, keep], fm.Du))
+    A_r = np.asarray(red.A)
+    Ad, Bd = discretize_zoh(A_r, np.asarray(red.B), noise.sample_s)
+    _, Bfd = discretize_zoh(A_r, To.T @ fm.Bf[keep], noise.sample_s)
+    C, Du, Df = np.asarray(red.C), fm.Du, fm.Df
+    std = np.asarray(fm.sensor_std)
+    sdev = calibrated_surface_std(sys, noise)
+    w_std = np.array([noise.thrust_std_lbf, sdev, sdev, sdev])
+    noisy = [i for i in range(Bd.shape[1]) if w_std[i] > 0]
+    Cs, Dus, Dfs = C / std[:, None], Du / std[:, None], Df / std[:, None]
+    p, nf = C.shape[0], len(faults)
+
+    def build(s):
+        O = _observability(Ad, Cs, s)
+        Tf = toeplitz(Ad, Bfd, Cs, Dfs, s)
+        Tw = toeplitz(Ad, Bd[:, noisy], Cs, Dus[:, noisy], s)
+        Qw = np.kron(np.eye(s + 1), np.diag(w_std[noisy] ** 2))
+        noise_cov = Tw @ Qw @ Tw.T + np.eye((s + 1) * p)
+        bank = []
+        for b in blind_sets:
+            jb = fm.fault_index(b)
+            cols = [t * nf + j for t in range(s + 1) for j in jb]
+            M = np.hstack([O, Tf[:, cols]])
+            # scale columns so that a fault in lbf weighs like one in deg (same nullspace)
+            nrm = np.linalg.norm(M, axis=0)
+            W = _left_null(M / np.where(nrm > 0, nrm, 1.0))
+            if W.shape[0] == 0:
+                return None, "+".join(b)
+            cov = W @ noise_cov @ W.T
+            L = np.linalg.cholesky(0.5 * (cov + cov.T))
+            bank.append(ParityResidual("blind_" + "+".join(b), b, W, cov, np.linalg.inv(L)))
+        return ResidualBank(Ad, Bd, Bfd, C, Du, Df, std, faults, fm.fault_units, s, bank,
+                            noise.sample_s), None
+
+    if window is not None:
+        if int(window) != window or window < 0:
+            raise InputError(f"window must be a non-negative whole number, got {window}")
+        bank, bad = build(int(window))
+        if bank is None:
+            raise InputError(f"a window of {int(window) + 1} samples leaves no residual blind to "
+                             f"{bad}; lengthen it")
+        return bank
+    # default: the shortest window at which the most (residual, fault outside its blind set)
+    # pairs keep at least 1 % of the fault's effect
+    best, best_score = None, -1
+    for s in range(0, int(max_window) + 1):
+        bank, _ = build(s)
+        if bank is None:
+            continue
+        g = bank.relative_gain().values
+        off = np.array([[f not in r.blind for f in faults] for r in bank.bank])
+        score = int((g[off] >= 1e-2).sum())
+        if score > best_score:
+            best, best_score = bank, score
+        if score == off.sum():
+            break
+    if best is None:
+        raise InputError(f"no window up to {max_window + 1} samples gives every residual of the bank")
+    return best
