@@ -146,3 +146,24 @@ def test_cli_analyse_json_and_errors(capsys):
                 ["--false-alarms-per-hour", "-1"], ["--faults", "flap"]):
         code, out = _run_cli(["fdi", "analyse", "--no-placement", "--no-mso"] + bad, capsys)
         assert code == 2 and len(out.strip().splitlines()) == 1
+
+
+def test_cli_thresholds_and_bank(capsys):
+    code, out = _run_cli(["fdi", "thresholds", "--false-alarms-per-hour", "0.1", "--rule",
+                          "chi2,glr", "--pf", "0.001", "--json"], capsys)
+    assert code == 0
+    d = json.loads(out)
+    assert [r["rule"] for r in d["rules"]] == ["chi2", "glr"]
+    # the source's Pf = 0.001 per 0.5 s window, tested 10 times a second: about 20-25 per hour
+    assert 20.0 < d["per_test_pf"]["false_alarms_per_hour"] < 25.0
+    assert d["rules"][0]["threshold"] > d["per_test_pf"]["threshold"]
+    code, out = _run_cli(["fdi", "bank", "--sensors", "phi,theta,psi,p,q,r,alpha", "--json"], capsys)
+    assert code == 0
+    d = json.loads(out)
+    for name, r in d["residuals"].items():
+        assert r["structure"][r["blind"][0]] == 0 and sum(r["structure"].values()) == 3
+    for bad in (["thresholds", "--false-alarms-per-hour", "0"],
+                ["thresholds", "--false-alarms-per-hour", "1", "--rule", "sprt"],
+                ["bank", "--window", "0"], ["bank", "--sensors", "warp"]):
+        code, out = _run_cli(["fdi"] + bad, capsys)
+        assert code == 2 and len(out.strip().splitlines()) == 1

@@ -1,4 +1,4 @@
-"""``faultcast fdi analyse``: diagnosability analysis before simulating.
+"""``faultcast fdi analyse``, ``fdi thresholds``, ``fdi bank``: FDI design before simulating.
 
 ``register_design_commands(fdi_subparsers)`` adds the commands to the ``fdi`` group
 (:func:`toolbox.cli.fdi.register` calls it). ``analyse`` trims the flight condition,
@@ -6,6 +6,9 @@ linearises with actuators and reports which faults the sensor set detects and is
 analytically (normal rank of the fault transfer matrices) and structurally
 (faultdiagnosistoolbox), the minimum detectable step fault per channel at a stated
 false-alarm budget, and the cheapest sensor additions that isolate the actuator faults.
+``thresholds`` sets the chi2 / CUSUM / GLR thresholds from false alarms per hour (and
+says what a per-test Pf costs per hour); ``bank`` designs the fault-decoupling parity
+residuals and prints their structure.
 """
 from __future__ import annotations
 
@@ -116,8 +119,78 @@ def cmd_analyse(args) -> int:
     return 0
 
 
+def cmd_thresholds(args) -> int:
+    from scipy import stats
+
+    from toolbox.fdi.decision import RULES, Decision, chi2_false_alarms_per_hour
+
+    rules = _names(args.rule) or list(RULES)
+    bad = [r for r in rules if r not in RULES]
+    if bad:
+        raise InputError(f"unknown decision rule(s) {', '.join(bad)}; choose from {', '.join(RULES)}")
+    rows = []
+    for r in rules:
+        d = Decision(r, args.false_alarms_per_hour, args.dt, args.window, args.tests_per_s,
+                     args.variance_ratio)
+        row = {"rule": r, "threshold": d.threshold(args.channels),
+               "tests_per_s": d.test_rate_per_s,
+               "law": {"chi2": "exact upcrossing rate (white Gaussian)",
+                       "cusum": "ARL0 by Brook-Evans chain, restart after alarm",
+                       "glr": "Bonferroni upper bound"}[r]}
+        rows.append(row)
+    out = {"false_alarms_per_hour": args.false_alarms_per_hour, "channels": args.channels,
+           "dt_s": args.dt, "window": args.window, "rules": rows}
+    if args.pf is not None:
+        if not (0 < args.pf < 1):
+            raise InputError(f"--pf must be in (0, 1), got {args.pf}")
+        stride = Decision("chi2", 1.0, args.dt, args.window, args.tests_per_s).stride
+        eta = float(stats.chi2.isf(args.pf, args.window * args.channels))
+        out["per_test_pf"] = {"pf": args.pf, "threshold": eta,
+                              "false_alarms_per_hour": chi2_false_alarms_per_hour(
+                                  eta, args.dt, args.window, stride, args.channels)}
+    if args.json:
+        emit_json(out)
+        return 0
+    for row in rows:
+        sys.stdout.write(f"{row['rule']:>6}  threshold {row['threshold']:.6g}  at "
+                         f"{row['tests_per_s']:g} tests/s  ({row['law']})\n")
+    if "per_test_pf" in out:
+        q = out["per_test_pf"]
+        sys.stdout.write(f"chi2 at Pf {q['pf']:g} per test: threshold {q['threshold']:.6g} gives "
+                         f"{q['false_alarms_per_hour']:.4g} false alarms per hour\n")
+    return 0
+
+
+def cmd_bank(args) -> int:
+    from toolbox.fdi.analysis import DEFAULT_SENSORS
+    from toolbox.fdi.decoupling import design_bank
+    from toolbox.flight.linearize import linearize
+
+    sensors = _names(args.sensors) or list(DEFAULT_SENSORS)
+    faults = _names(args.faults) or None
+    op = trim_from_args(args)
+    bank = design_bank(linearize(op, with_actuators=True), sensors, faults, window=args.window)
+    st, g = bank.structure(), bank.relative_gain()
+    if args.json:
+        emit_json({"sensors": sensors, "faults": list(bank.faults), "window_samples": bank.s + 1,
+                   "residuals": {r.name: {"blind": list(r.blind), "dim": r.dim,
+                                          "structure": {f: int(st.loc[r.name, f]) for f in bank.faults},
+                                          "relative_gain": {f: float(g.loc[r.name, f])
+                                                            for f in bank.faults}}
+                                 for r in bank.bank}})
+        return 0
+    w = max(len(r.name) for r in bank.bank) + 2
+    sys.stdout.write(f"parity residuals over {bank.s + 1} samples; relative gain of each fault "
+                     f"(structure 1 above 1e-3)\n")
+    sys.stdout.write("residual".ljust(w) + "".join(f.rjust(12) for f in bank.faults) + "\n")
+    for r in bank.bank:
+        sys.stdout.write(r.name.ljust(w) + "".join(f"{g.loc[r.name, f]:12.3g}" for f in bank.faults)
+                         + "\n")
+    return 0
+
+
 def register_design_commands(fsub) -> None:
-    """Add ``analyse`` to the ``fdi`` subcommand group ``fsub``."""
+    """Add ``analyse``, ``thresholds`` and ``bank`` to the ``fdi`` subcommand group ``fsub``."""
     p = fsub.add_parser("analyse", help="detectability, isolability, minimum detectable faults "
                                         "and sensor placement, before simulating")
     add_flight_condition(p)
@@ -143,3 +216,31 @@ def register_design_commands(fsub) -> None:
     p.add_argument("--no-mso", action="store_true", help="do not count MSO sets")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_analyse)
+
+    p = fsub.add_parser("thresholds", help="decision thresholds from a false-alarm budget per hour")
+    p.add_argument("--false-alarms-per-hour", type=_finite, required=True,
+                   help="budget of false alarms per flight hour (> 0)")
+    p.add_argument("--rule", nargs="+", default=None, metavar="chi2|cusum|glr",
+                   help="decision rules (default all)")
+    p.add_argument("--channels", type=_pos_int, default=6, help="whitened residual channels")
+    p.add_argument("--dt", type=_positive, default=0.1, help="residual sample time, s")
+    p.add_argument("--window", type=_pos_int, default=5,
+                   help="chi2 window / GLR longest window, samples")
+    p.add_argument("--tests-per-s", type=_positive, default=None,
+                   help="chi2 tests per second (default every sample)")
+    p.add_argument("--variance-ratio", type=_finite, default=4.0, help="CUSUM covariance inflation")
+    p.add_argument("--pf", type=_finite, default=None,
+                   help="also: false alarms per hour of a chi2 threshold set from this per-test Pf")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_thresholds)
+
+    p = fsub.add_parser("bank", help="fault-decoupling parity residual bank and its structure")
+    add_flight_condition(p)
+    p.add_argument("--sensors", nargs="+", default=None, metavar="LIST",
+                   help="measured signals, comma separated (default phi,theta,psi,p,q,r)")
+    p.add_argument("--faults", nargs="+", default=None, metavar="LIST",
+                   help="faults, one residual blind to each (default the four actuators)")
+    p.add_argument("--window", type=int, default=None,
+                   help="parity window s (s + 1 samples; default chosen by the design)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_bank)

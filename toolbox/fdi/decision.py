@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 from scipy import integrate, optimize, stats
@@ -47,7 +47,7 @@ from scipy import integrate, optimize, stats
 from toolbox.errors import InputError
 
 __all__ = ["RULES", "Decision", "DecisionResult", "chi2_upcrossing_probability",
-           "chi2_rate_threshold", "glr_statistic", "glr_threshold", "poisson_rate_interval",
+           "chi2_rate_threshold", "chi2_false_alarms_per_hour", "glr_statistic", "glr_threshold", "poisson_rate_interval",
            "alarm_episode_starts"]
 
 RULES = ("chi2", "cusum", "glr")
@@ -106,6 +106,15 @@ def chi2_rate_threshold(false_alarms_per_hour: float, dt_s: float, window: int, 
     else:
         raise InputError("no chi-square threshold meets the false-alarm budget")
     return float(optimize.brentq(g, lo, hi, xtol=1e-10, rtol=1e-12))
+
+
+def chi2_false_alarms_per_hour(threshold: float, dt_s: float, window: int, stride: int,
+                               p: int) -> float:
+    """Episodes per hour of the windowed chi-square test at a given threshold (white null);
+    e.g. what a threshold set from a per-test probability costs per flight hour."""
+    if not (np.isfinite(dt_s) and dt_s > 0):
+        raise InputError(f"dt_s must be positive, got {dt_s}")
+    return float(chi2_upcrossing_probability(threshold, window, stride, p) * _HOUR_S / (stride * dt_s))
 
 
 def glr_threshold(false_alarms_per_hour: float, dt_s: float, window: int, p: int) -> float:
