@@ -73,6 +73,11 @@ def test_f16_six_outputs_thrust_elevator_not_isolable(f16):
     st = structural_analysis(fm, mso=False)
     assert not st.isolable.loc["thrust", "elevator"]
     assert st.isolable.values[off].sum() == off.sum() - 2
+    # every MSO set (every residual one could build) sees thrust and elevator together
+    st = structural_analysis(fault_model(sys, DEFAULT_SENSORS, actuator_faults(sys)))
+    sig = st.signatures
+    assert st.n_mso == sig["count"].sum() > 0
+    assert (sig["thrust"] == sig["elevator"]).all() and (sig["aileron"] != sig["rudder"]).any()
 
 
 def test_f16_one_added_sensor_isolates_everything(f16):

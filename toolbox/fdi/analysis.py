@@ -310,12 +310,15 @@ def structural_model(fm: FaultModel, rtol: float = 1e-9):
 
 @dataclass(frozen=True, eq=False)
 class StructuralResult:
-    """Structural detectability and isolability (and the number of MSO sets)."""
+    """Structural detectability and isolability, the number of MSO sets and the distinct
+    fault signatures the MSO sets achieve (one row per signature: 1 where a residual built
+    from that MSO set would react to the fault; ``count`` MSO sets share it)."""
 
     detectable: pd.Series
     isolable: pd.DataFrame
     redundancy: int
     n_mso: Optional[int]
+    signatures: Optional[pd.DataFrame] = None
 
 
 def structural_analysis(fm: FaultModel, mso: bool = True, max_redundancy_for_mso: int = 10) -> StructuralResult:
@@ -332,8 +335,14 @@ def structural_analysis(fm: FaultModel, mso: bool = True, max_redundancy_for_mso
     im = np.asarray(model.IsolabilityAnalysis(), dtype=int)
     iso = pd.DataFrame(im == 0, index=pd.Index(fm.faults, name="fault"), columns=list(fm.faults))
     red = int(model.Redundancy())
-    n_mso = len(model.MSO()) if (mso and red <= max_redundancy_for_mso) else None
-    return StructuralResult(det, iso, red, n_mso)
+    n_mso, sig = None, None
+    if mso and red <= max_redundancy_for_mso:
+        msos = model.MSO()
+        n_mso = len(msos)
+        fsm = pd.DataFrame(np.asarray(model.FSM(msos), dtype=int), columns=list(fm.faults))
+        sig = (fsm.groupby(list(fm.faults)).size().rename("count").reset_index()
+               .sort_values("count", ascending=False).reset_index(drop=True))
+    return StructuralResult(det, iso, red, n_mso, sig)
 
 
 # ------------------------------------------------------------------ sensor placement
@@ -417,6 +426,8 @@ class AnalysisResult:
         Pairs the analytic criterion cannot tell apart.
     placement : DataFrame or None
         Cheapest sensor additions making the actuator faults isolable.
+    signatures : DataFrame or None
+        Distinct fault signatures of the MSO sets (see :class:`StructuralResult`).
     """
 
     condition: dict
@@ -430,6 +441,7 @@ class AnalysisResult:
     n_mso: Optional[int]
     placement: Optional[pd.DataFrame]
     mdf_settings: dict
+    signatures: Optional[pd.DataFrame] = None
 
     @property
     def not_isolable_pairs(self) -> List[Tuple[str, str]]:
@@ -457,7 +469,11 @@ class AnalysisResult:
                                               for a in self.faults},
                               "not_isolable_pairs": [list(p) for p in
                                                      self.structurally_not_isolable_pairs],
-                              "redundancy": self.structural_redundancy, "n_mso": self.n_mso},
+                              "redundancy": self.structural_redundancy, "n_mso": self.n_mso,
+                              "signatures": (None if self.signatures is None else
+                                             [{"faults": [f for f in self.faults if r[f]],
+                                               "mso_sets": int(r["count"])}
+                                              for _, r in self.signatures.iterrows()])},
                "minimum_detectable_fault_settings": self.mdf_settings}
         if self.placement is not None:
             out["placement"] = {"already_isolable": bool(self.placement.attrs.get("already", False)),
@@ -506,4 +522,4 @@ def analyse(op, sensors: Sequence[str] = DEFAULT_SENSORS, faults: Optional[Seque
             place = sensor_placement(sys, fm.sensors, act, candidates, costs, max_added)
     cond = dict(op.condition.__dict__) if hasattr(op, "condition") else {}
     return AnalysisResult(cond, fm.sensors, fm.faults, det, iso, ratio, st.isolable,
-                          st.redundancy, st.n_mso, place, settings)
+                          st.redundancy, st.n_mso, place, settings, st.signatures)
