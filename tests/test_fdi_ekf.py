@@ -70,3 +70,25 @@ def test_ekf_bad_input(op):
         ekf.run(np.zeros((10, 5)))
     with pytest.raises(InputError):
         ExtendedKalman(op, sensors=("phi", "warp"))
+
+
+def test_ekf_on_the_decision_layer_manoeuvre_is_not_a_fault_but_a_jam_is(op):
+    from toolbox.fdi.decision import Decision
+    from toolbox.fdi.faults import ActuatorFault
+
+    ekf = ExtendedKalman(op)
+    n = 150
+    off = np.zeros((n, 4))
+    off[20:30, 1], off[30:40, 1] = 5.0, -5.0
+    dec = Decision("chi2", false_alarms_per_hour=0.1, dt_s=0.1, window=5)
+    Y, U = simulate_measurements(op, off, np.random.default_rng(3))
+    r = ekf.run(Y, U)
+    kr = ekf.steady.run(Y - op.x[SIX] * RAD2DEG, u=np.vstack([U[1:] - op.u, np.zeros((1, 4))]))
+    # sample k is measured at (k + 1) * 0.1 s
+    assert dec.detect(r.normalized, t0_s=0.1).n_alarms == 0
+    assert 2.0 <= dec.detect(kr.normalized, t0_s=0.1).first_alarm_s <= 4.0
+    # the elevator jammed 2 deg off trim at 10 s, in the same manoeuvre: found at once
+    jam = ActuatorFault("elevator", "lock", onset_s=10.0, value=float(op.u[1]) + 2.0)
+    Y, U = simulate_measurements(op, off, np.random.default_rng(3), faults=(jam,))
+    t = dec.detect(ekf.run(Y, U).normalized, t0_s=0.1).first_alarm_s
+    assert 10.0 <= t <= 10.5

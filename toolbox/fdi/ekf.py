@@ -228,13 +228,17 @@ class ExtendedKalman:
 
 def simulate_measurements(op, offsets: np.ndarray, rng: np.random.Generator,
                           sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
-                          noise=None, dt_s: float = 0.01):
-    """Measurements of the nonlinear plant (no fault) for known command offsets.
+                          noise=None, dt_s: float = 0.01, faults=()):
+    """Measurements of the nonlinear plant for known command offsets.
 
     ``offsets`` ``(n, 4)`` are added to the trim command over each residual sample, on
-    top of the command noise (drawn per sample, held, as in ``FDIPlant``); returns
-    ``(y (n, p) at the ends of the samples, commands (n, 4) known to the filter)``.
+    top of the command noise (drawn per sample, held, as in ``FDIPlant``); ``faults`` are
+    :class:`~toolbox.fdi.faults.ActuatorFault` acting on the plant (the filter does not
+    know them). Returns ``(y (n, p) at the ends of the samples, commands (n, 4) known to
+    the filter)``.
     """
+    from toolbox.fdi.faults import fault_input
+
     from toolbox.fdi.analysis import DEFAULT_SENSOR_STD
     from toolbox.fdi.mdf import calibrated_surface_std
     from toolbox.fdi.residuals import NoiseModel
@@ -250,10 +254,13 @@ def simulate_measurements(op, offsets: np.ndarray, rng: np.random.Generator,
     known = op.u + off
     cmd = known + rng.standard_normal((n, 4)) * std
     sim = get_simulator(op.model, "rk4")
-    Z = sim.states(op.z, np.repeat(cmd, hold, axis=0), None, dt_s)[hold::hold]
+    t = np.arange(n * hold) * dt_s
+    flt_steps = fault_input(tuple(faults), t, op.model.channels)
+    Z = sim.states(op.z, np.repeat(cmd, hold, axis=0), flt_steps, dt_s)[hold::hold]
     rows = _measurement_map(op.model, sensors)
-    flt = np.tile(NO_FAULT, (n, 1))
-    Yall, _ = sim.outputs(Z, np.vstack([cmd]), flt)
+    # outputs at the sample ends (accelerations see a loss of effectiveness there)
+    t_end = (np.arange(n) + 1) * hold * dt_s
+    Yall, _ = sim.outputs(Z, cmd, fault_input(tuple(faults), t_end, op.model.channels))
     cols = []
     for (src, i, sc), sname in zip(rows, sensors):
         cols.append((Yall[:, i] if src == "y" else Z[:, i]) * sc)
