@@ -74,6 +74,13 @@ def test_whitened_residuals_have_unit_covariance_under_noise(sys):
         c = np.cov(v.T)
         assert np.abs(np.diag(c) - 1).max() < 0.2, name      # 4 x 597 correlated samples
         assert np.abs(c - np.diag(np.diag(c))).max() < 0.2, name
+        # the windowed statistic with the overlap of the parity windows is chi-square(dof)
+        r = next(b for b in bank.bank if b.name == name)
+        dof = bank.window_dof(r, 5)
+        I = np.concatenate([bank.window_statistics(Y, window=5)[name] for Y in Ys])
+        I = I[np.isfinite(I)]
+        assert dof < 5 * r.dim                                  # windows share samples
+        assert abs(I.mean() / dof - 1) < 0.05 and abs(I.var() / (2 * dof) - 1) < 0.3, name
 
 
 def test_bad_input(sys):
@@ -84,3 +91,26 @@ def test_bad_input(sys):
     bank = design_bank(sys, window=2)
     with pytest.raises(InputError):
         bank.residuals(np.zeros((10, 5)))
+
+
+def test_bank_isolates_jams_on_the_nonlinear_plant(sys):
+    """With alpha measured the bank names each surface jammed 2 deg off trim from the
+    pattern right after the first alarm, and stays quiet without a fault."""
+    from models.f16.parameters import RAD2DEG
+    from toolbox.fdi.ekf import simulate_measurements
+    from toolbox.fdi.faults import ActuatorFault
+    from toolbox.flight.trim import trim
+
+    op = trim(500.0, 15000.0)
+    bank = design_bank(sys, SEVEN)
+    yref = op.x[[3, 4, 5, 9, 10, 11, 7]] * RAD2DEG
+    n = 100
+    for f in (None, "elevator", "aileron", "rudder"):
+        faults = () if f is None else (ActuatorFault(f, "lock", 5.0, float(op.u[["thrust", "elevator", "aileron", "rudder"].index(f)]) + 2.0),)
+        Y, U = simulate_measurements(op, np.zeros((n, 4)), np.random.default_rng(1), sensors=SEVEN,
+                                     faults=faults)
+        d = bank.diagnose(Y - yref, U - op.u)
+        if f is None:
+            assert not np.isfinite(d["first_alarm_s"])
+        else:
+            assert 5.0 <= d["first_alarm_s"] <= 5.5 and d["candidates"] == [f], (f, d)
