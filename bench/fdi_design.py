@@ -7,7 +7,9 @@
    making ``PLANT_HOURS`` flight hours: alarms per hour of each rule at its budget. The
    innovations are white only to first order (the plant is nonlinear), so this measures
    the budget on the real residual rather than on its law.
-3. EKF: median time per filter step (interpreted and compiled), and the diagnosability
+3. The parity-residual bank (six outputs) on the same plant: alarm episodes per hour of
+   each residual under the bound rule of ``ResidualBank.diagnose`` (at most the budget).
+4. EKF: median time per filter step (interpreted and compiled), and the diagnosability
    analysis' wall time.
 
 ``python -m bench.fdi_design [--quick] [--budget PER_HOUR] [--hours SCALE] [--json]``. The machine is shared: compare ratios.
@@ -23,6 +25,7 @@ import numpy as np
 BUDGET_PER_H = 10.0     # high enough for a tight interval in a few hours
 WHITE_HOURS = 50.0
 PLANT_HOURS = 20.0
+BANK_HOURS = 5.0
 SEED = 7101
 
 
@@ -68,6 +71,40 @@ def plant(hours: float, budget: float = BUDGET_PER_H) -> dict:
     return out
 
 
+def bank(hours: float, budget: float = BUDGET_PER_H) -> dict:
+    """Fault-free alarm episodes per hour of each parity residual (six outputs) through
+    :meth:`ResidualBank.diagnose`'s rule (a per-hour bound)."""
+    from scipy import stats
+
+    from toolbox.fdi.decision import alarm_episode_starts, poisson_rate_interval
+    from toolbox.fdi.decoupling import design_bank
+    from toolbox.fdi.residuals import FDIPlant, NoiseModel
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.trim import trim
+
+    op = trim(500.0, 15000.0)
+    pl = FDIPlant(op, duration_s=60.0)
+    bk = design_bank(linearize(op, with_actuators=True),
+                     noise=NoiseModel(surface_std_deg=pl.surface_std_deg))
+    a = budget * 0.1 / 3600.0
+    runs = int(round(hours * 60))
+    cnt = {r.name: 0 for r in bk.bank}
+    for start in range(0, runs, 60):
+        b = min(60, runs - start)
+        Ys = pl.measurements([np.random.default_rng([SEED, 1, start + i]) for i in range(b)],
+                             [()] * b) - pl.nominal
+        for Y in Ys:
+            st = bk.window_statistics(Y, window=5)
+            for r in bk.bank:
+                eta = stats.chi2.isf(a, bk.window_dof(r, 5))
+                cnt[r.name] += int(alarm_episode_starts(st[r.name], eta).sum())
+    out = {"flight_hours": runs / 60.0}
+    for name, k in cnt.items():
+        rate, lo, hi = poisson_rate_interval(k, runs / 60.0)
+        out[name] = {"alarms": k, "per_hour": rate, "lower95": lo, "upper95": hi}
+    return out
+
+
 def ekf_speed(steps: int = 200) -> dict:
     from toolbox.fdi.ekf import ExtendedKalman, simulate_measurements
     from toolbox.fdi.analysis import analyse
@@ -102,7 +139,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     f = (0.1 if a.quick else 1.0) * a.hours
     res = {"budget_per_hour": a.budget, "white": white(WHITE_HOURS * f, a.budget),
-           "plant_kalman": plant(PLANT_HOURS * f, a.budget), "ekf": ekf_speed()}
+           "plant_kalman": plant(PLANT_HOURS * f, a.budget),
+           "parity_bank": bank(BANK_HOURS * f, a.budget), "ekf": ekf_speed()}
     if a.json:
         print(json.dumps(res))
         return 0
@@ -115,6 +153,11 @@ def main(argv=None) -> int:
             r = res[key][rule]
             print(f"  {rule:>6}: {r['per_hour']:.2f} per hour  [{r['lower95']:.2f}, {r['upper95']:.2f}]  "
                   f"({r['alarms']} alarms)")
+    pb = res["parity_bank"]
+    print(f"parity residual bank (six outputs), {pb['flight_hours']:g} flight hours, bound rule:")
+    for name, r in pb.items():
+        if isinstance(r, dict):
+            print(f"  {name:>15}: {r['per_hour']:.2f} per hour  [{r['lower95']:.2f}, {r['upper95']:.2f}]")
     e = res["ekf"]
     print(f"EKF: interpreted {e['interpreted']['median_ms_per_step']:.2f} ms/step, compiled "
           f"{e['compiled']['median_ms_per_step']:.2f} ms/step (build {e['compiled']['build_s']:.1f} s); "
