@@ -172,3 +172,18 @@ def test_cli_thresholds_and_bank(capsys):
                 ["bank", "--window", "0"], ["bank", "--sensors", "warp"]):
         code, out = _run_cli(["fdi"] + bad, capsys)
         assert code == 2 and len(out.strip().splitlines()) == 1
+
+
+def test_hifi_asymmetry_lets_six_outputs_separate_thrust_and_elevator():
+    """The hi-fi data are not symmetric: the trim needs sideslip and alpha drives the roll
+    axis (dp/dalpha != 0), so the lateral outputs see alpha and the pair becomes isolable."""
+    from models.f16 import get_model
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.trim import trim
+
+    op = trim(500.0, 15000.0, model=get_model(aero="hifi"))
+    sys = linearize(op, with_actuators=True)
+    assert abs(op.x[8]) > 1e-3                               # trimmed sideslip, rad
+    fm = fault_model(sys, DEFAULT_SENSORS, actuator_faults(sys))
+    iso, ratio = isolability_matrix(fm)
+    assert iso.loc["thrust", "elevator"] and ratio.loc["thrust", "elevator"] > 0.1
