@@ -114,3 +114,18 @@ def test_bank_isolates_jams_on_the_nonlinear_plant(sys):
             assert not np.isfinite(d["first_alarm_s"])
         else:
             assert 5.0 <= d["first_alarm_s"] <= 5.5 and d["candidates"] == [f], (f, d)
+
+
+def test_bank_schedule_over_the_envelope():
+    from toolbox.fdi.decoupling import BankSchedule
+
+    sched = BankSchedule([400.0, 700.0], [5000.0, 25000.0], SEVEN)
+    pts = sched.points
+    assert pts["trimmed"].all() and pts["isolating"].all()
+    assert (pts["min_relative_gain"] > 1e-2).all()
+    bank, op = sched.bank_at(450.0, 9000.0)
+    assert (op.condition.vt_fps, op.condition.alt_ft) == (400.0, 5000.0)
+    assert bank.structure().values.trace() == 0
+    # six outputs: thrust and elevator keep well under 1 % of each other's effect anywhere
+    six = BankSchedule([400.0, 700.0], [15000.0])
+    assert (six.points["min_relative_gain"] < 1e-3).all()

@@ -377,3 +377,76 @@ def design_bank(sys, sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", 
     if best is None:
         raise InputError(f"no window up to {max_window + 1} samples gives every residual of the bank")
     return best
+
+
+class BankSchedule:
+    """Parity-residual banks scheduled over the envelope: one bank per trimmed point of a
+    (vt, alt) grid, the nearest in use at any flight condition.
+
+    Parameters
+    ----------
+    vt_fps, alt_ft : sequences of float
+        The grid.
+    sensors, faults, blind_sets, window, noise
+        As in :func:`design_bank` (the same for every point).
+    model : F16Model, optional
+    gamma_deg : float
+        Flight-path angle of the trims.
+
+    Notes
+    -----
+    Nearest is measured in ``(vt / 100 ft/s, alt / 5,000 ft)``; untrimmable points are
+    listed in :attr:`points` with their reason and never chosen.
+    """
+
+    VT_SCALE_FPS = 100.0
+    ALT_SCALE_FT = 5000.0
+
+    def __init__(self, vt_fps, alt_ft, sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
+                 faults: Optional[Sequence[str]] = None, blind_sets=None, window: Optional[int] = None,
+                 noise=None, model=None, gamma_deg: float = 0.0):
+        from models.f16 import get_model
+        from toolbox.errors import TrimError
+        from toolbox.flight.linearize import linearize
+        from toolbox.flight.trim import trim
+
+        vts = np.atleast_1d(np.asarray(vt_fps, float))
+        alts = np.atleast_1d(np.asarray(alt_ft, float))
+        if vts.ndim != 1 or alts.ndim != 1 or not vts.size or not alts.size:
+            raise InputError("give one-dimensional, non-empty speed and altitude grids")
+        model = model if model is not None else get_model()
+        rows, self._banks = [], []
+        for h in alts:
+            for v in vts:
+                row = {"vt_fps": float(v), "alt_ft": float(h)}
+                try:
+                    op = trim(float(v), float(h), gamma_deg=gamma_deg, model=model)
+                except TrimError as exc:
+                    row.update(trimmed=False, reason=str(exc))
+                    rows.append(row)
+                    continue
+                bank = design_bank(linearize(op, with_actuators=True), sensors, faults, blind_sets,
+                                   window, noise)
+                g = bank.relative_gain().values
+                off = np.array([[f not in r.blind for f in bank.faults] for r in bank.bank])
+                st = bank.structure().values
+                distinct = len({tuple(c) for c in st.T}) == st.shape[1]
+                row.update(trimmed=True, reason="", window_samples=bank.s + 1,
+                           min_relative_gain=float(g[off].min()) if off.any() else np.nan,
+                           isolating=bool(distinct))
+                rows.append(row)
+                self._banks.append((float(v), float(h), op, bank))
+        #: one row per grid point: trimmed, reason, window, smallest gain of a fault outside
+        #: a residual's blind set, and whether the structure columns are all distinct
+        self.points = pd.DataFrame(rows)
+        if not self._banks:
+            raise InputError("no point of the grid can be trimmed")
+
+    def bank_at(self, vt_fps: float, alt_ft: float):
+        """``(bank, operating point)`` of the nearest trimmed grid point."""
+        if not (np.isfinite(vt_fps) and np.isfinite(alt_ft)):
+            raise InputError("the flight condition must be finite")
+        d = [((v - vt_fps) / self.VT_SCALE_FPS) ** 2 + ((h - alt_ft) / self.ALT_SCALE_FT) ** 2
+             for v, h, _, _ in self._banks]
+        _, _, op, bank = self._banks[int(np.argmin(d))]
+        return bank, op
