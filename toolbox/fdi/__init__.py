@@ -5,6 +5,12 @@
 pseudo-inverse), :mod:`~toolbox.fdi.campaign` (model-independent Monte Carlo harness and
 summaries) and :mod:`~toolbox.fdi.pipeline` (F-16 calibration and campaigns).
 
+Design before simulating: :mod:`~toolbox.fdi.analysis` (detectability, isolability, sensor
+placement), :mod:`~toolbox.fdi.mdf` (minimum detectable faults), :mod:`~toolbox.fdi.decision`
+(thresholds from false alarms per hour for chi2 / CUSUM / GLR), :mod:`~toolbox.fdi.ekf`
+(extended Kalman filter on the nonlinear model) and :mod:`~toolbox.fdi.decoupling`
+(fault-decoupling parity residual banks).
+
 Import from the stage modules, e.g. ``from toolbox.fdi.pipeline import FDIConfig, calibrate,
 run_fdi_campaign`` and ``from toolbox.fdi.campaign import make_specs, detection_summary``.
 """

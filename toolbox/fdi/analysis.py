@@ -21,7 +21,11 @@ Analytic criteria (normal rank of the fault transfer matrices ``G_f(s) = C (sI -
     normalised to unit length; singular values below ``rtol`` times the largest count as
     zero, and the rank is the largest over the points (a generic point attains the normal
     rank; equivalently ``rank R(s) - n`` of the Rosenbrock matrix
-    ``R(s) = [[A - sI, B_f], [C, D_f]]`` away from the eigenvalues of ``A``).
+    ``R(s) = [[A - sI, B_f], [C, D_f]]`` away from the eigenvalues of ``A``, since
+    ``R`` has the Schur complement ``-G_f(s)``. Numerically the Rosenbrock form is badly
+    scaled here: with thrust in lbf its smallest singular values for an isolable pair sit
+    near 1e-11 of the largest, while the normalised transfer matrix separates rank
+    deficiency (about 1e-13) from isolability (above 1e-2 on the F-16) clearly).
 
     * fault ``i`` is detectable  <=>  ``rank G_fi = 1`` (its column is not identically zero);
     * fault ``i`` is isolable from fault ``j``  <=>  ``rank [G_fi G_fj] > rank G_fj``
