@@ -187,3 +187,14 @@ def test_hifi_asymmetry_lets_six_outputs_separate_thrust_and_elevator():
     fm = fault_model(sys, DEFAULT_SENSORS, actuator_faults(sys))
     iso, ratio = isolability_matrix(fm)
     assert iso.loc["thrust", "elevator"] and ratio.loc["thrust", "elevator"] > 0.1
+
+
+def test_minimum_detectable_over_envelope():
+    from toolbox.fdi.mdf import minimum_detectable_over_envelope
+
+    df = minimum_detectable_over_envelope([{"vt_fps": 500.0, "alt_ft": 15000.0},
+                                           {"vt_fps": 150.0, "alt_ft": 40000.0}],
+                                          faults=("elevator", "rudder"))
+    assert df.loc[0, "reason"] == "" and "cannot trim" in df.loc[1, "reason"]
+    assert 0.01 < df.loc[0, "elevator_mdf_steady"] < 5.0
+    assert np.isnan(df.loc[1, "rudder_mdf_best_window"])

@@ -33,7 +33,8 @@ from scipy import optimize, stats
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
 
-__all__ = ["calibrated_surface_std", "kalman_for", "minimum_detectable_faults", "FaultFilter"]
+__all__ = ["calibrated_surface_std", "kalman_for", "minimum_detectable_faults", "FaultFilter",
+           "minimum_detectable_over_envelope"]
 
 
 def calibrated_surface_std(sys, noise, duration_s: float = 30.0) -> float:
@@ -150,3 +151,42 @@ def minimum_detectable_faults(sys, fm, *, false_alarms_per_hour: float = 0.1, wi
                       "tests_per_s": dec.test_rate_per_s, "detection_probability": float(detection_probability),
                       "surface_noise_std_deg": float(ff.input_std[1])})
     return out
+
+
+def minimum_detectable_over_envelope(conditions, sensors=("phi", "theta", "psi", "p", "q", "r"),
+                                     faults=("thrust", "elevator", "aileron", "rudder"),
+                                     model=None, **kw) -> pd.DataFrame:
+    """Minimum detectable step faults at several flight conditions (one row each).
+
+    ``conditions`` is a sequence of :class:`toolbox.flight.trim.FlightCondition` or of
+    keyword dicts for :func:`toolbox.flight.trim.trim` (``vt_fps``, ``alt_ft``, ...); the
+    other keywords go to :func:`minimum_detectable_faults`. Columns: the condition, then
+    ``<fault>_mdf_steady`` and ``<fault>_mdf_best_window`` in the fault's unit; a row whose
+    condition cannot be trimmed carries the reason instead. The largest value down a
+    column is a fault size detectable in principle everywhere on the list.
+    """
+    from dataclasses import asdict
+
+    from toolbox.errors import TrimError
+    from toolbox.fdi.analysis import fault_model
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.trim import FlightCondition, trim
+
+    rows = []
+    for c in conditions:
+        cd = asdict(c) if isinstance(c, FlightCondition) else dict(c)
+        row = dict(cd)
+        try:
+            op = trim(**cd, model=model) if model is not None else trim(**cd)
+        except TrimError as exc:
+            row["reason"] = str(exc)
+            rows.append(row)
+            continue
+        sys = linearize(op, with_actuators=True)
+        m = minimum_detectable_faults(sys, fault_model(sys, sensors, faults), **kw)
+        for f in m.index:
+            row[f"{f}_mdf_steady"] = float(m.loc[f, "mdf_steady"])
+            row[f"{f}_mdf_best_window"] = float(m.loc[f, "mdf_best_window"])
+        row["reason"] = ""
+        rows.append(row)
+    return pd.DataFrame(rows)
