@@ -281,7 +281,11 @@ def isolability_matrix(fm: FaultModel, **kw) -> Tuple[pd.DataFrame, pd.DataFrame
 # ------------------------------------------------------------------ structural
 def structural_model(fm: FaultModel, rtol: float = 1e-9):
     """A ``faultdiagnosistoolbox.DiagnosisModel`` of the linear fault model's structure."""
-    import faultdiagnosistoolbox as fdt
+    try:
+        import faultdiagnosistoolbox as fdt
+    except ImportError as exc:  # a declared dependency; say so plainly if it is missing
+        raise InputError("the structural analysis needs faultdiagnosistoolbox "
+                         "(pip install faultdiagnosistoolbox)") from exc
 
     A, B = np.abs(fm.A), np.abs(fm.Bu)
     n = A.shape[0]
