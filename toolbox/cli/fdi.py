@@ -517,3 +517,7 @@ def register(sub) -> None:
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
     p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})
+
+    from toolbox.cli.fdi_design import register_design_commands
+
+    register_design_commands(fsub)
