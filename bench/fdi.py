@@ -21,7 +21,8 @@ SEED = 5001
 
 
 def measure(quick: bool = False) -> dict:
-    from toolbox.fdi.campaign import false_alarm_summary, fault_free_specs
+    from toolbox.fdi.campaign import fault_free_specs
+    from toolbox.fdi.summaries import false_alarm_summary
     from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign
 
     cfg = FDIConfig()

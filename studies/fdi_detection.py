@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from toolbox.fdi.campaign import (clopper_pearson, detection_summary, fault_free_specs,
-                              false_alarm_summary, make_specs, poisson_interval)
+from toolbox.fdi.campaign import fault_free_specs, make_specs
+from toolbox.fdi.summaries import (clopper_pearson, detection_summary, false_alarm_summary, poisson_interval)
 from toolbox.fdi.detection import (chi2_detect, chi2_threshold, count_alarm_episodes,
                                cusum_detect, disjoint_window_statistic, whiten)
 from toolbox.fdi.faults import FAULT_CODES

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from toolbox.fdi.campaign import (confusion_matrix, detection_summary, fault_free_specs,
-                              isolation_summary, make_specs)
+from toolbox.fdi.campaign import fault_free_specs, make_specs
+from toolbox.fdi.summaries import confusion_matrix, detection_summary, isolation_summary
 from toolbox.fdi.detection import chi2_detect
 from toolbox.fdi.faults import FAULT_CODES
 from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs

@@ -6,6 +6,8 @@ import pytest
 from scipy import stats
 
 from toolbox.fdi import campaign as c
+from toolbox.fdi import synthetic as syn
+from toolbox.fdi import summaries as summ
 from toolbox.fdi.detection import chi2_detect
 from toolbox.errors import InputError
 
@@ -34,21 +36,21 @@ def test_make_specs_grid_and_validation():
 
 def test_unknown_fault_code_and_type_raise():
     with pytest.raises(InputError, match="unknown fault type"):
-        c.synthetic_run(c.RunSpec(0, 1, "F1", "wobble"))
+        syn.synthetic_run(c.RunSpec(0, 1, "F1", "wobble"))
     with pytest.raises(InputError, match="unknown fault code"):
-        c.synthetic_run(c.RunSpec(0, 1, "F9", "lock"))
+        syn.synthetic_run(c.RunSpec(0, 1, "F9", "lock"))
     with pytest.raises(InputError, match="residual generator"):
-        c.synthetic_run(c.RunSpec(0, 1, residual="magic"))
+        syn.synthetic_run(c.RunSpec(0, 1, residual="magic"))
 
 
 def test_same_numbers_whatever_the_number_of_workers():
     specs = small_specs()
-    a = c.run_campaign(c.synthetic_run, specs, workers=1)
-    b = c.run_campaign(c.synthetic_run, specs, workers=2, chunksize=3)
+    a = c.run_campaign(syn.synthetic_run, specs, workers=1)
+    b = c.run_campaign(syn.synthetic_run, specs, workers=2, chunksize=3)
     pd.testing.assert_frame_equal(a, b)
     assert len(a) == len(specs)
     # distinct seeds give distinct runs
-    other = c.run_campaign(c.synthetic_run, small_specs(seed=4), workers=1)
+    other = c.run_campaign(syn.synthetic_run, small_specs(seed=4), workers=1)
     assert not np.array_equal(a["detection_time_s"].to_numpy(), other["detection_time_s"].to_numpy()) \
         or not (a["r_all"] == other["r_all"]).all()
 
@@ -56,19 +58,19 @@ def test_same_numbers_whatever_the_number_of_workers():
 def test_dask_executor_gives_the_same_numbers():
     distributed = pytest.importorskip("distributed", reason="dask distributed is not installed")
     specs = small_specs()
-    a = c.run_campaign(c.synthetic_run, specs, workers=1)
+    a = c.run_campaign(syn.synthetic_run, specs, workers=1)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        b = c.run_campaign(c.synthetic_run, specs, executor=client.get_executor())
+        b = c.run_campaign(syn.synthetic_run, specs, executor=client.get_executor())
     pd.testing.assert_frame_equal(a, b)
 
 
 def test_harness_errors():
     specs = small_specs()
     with pytest.raises(InputError, match="distinct"):
-        c.run_campaign(c.synthetic_run, specs + specs[:1], workers=1)
+        c.run_campaign(syn.synthetic_run, specs + specs[:1], workers=1)
     with pytest.raises(InputError, match="no runs"):
-        c.run_campaign(c.synthetic_run, [], workers=1)
+        c.run_campaign(syn.synthetic_run, [], workers=1)
     with pytest.raises(InputError, match="RunOutcome"):
         c.run_campaign(repr, specs[:1], workers=1)
 
@@ -93,11 +95,11 @@ def test_outcome_from_detection_counts():
 
 
 def test_intervals():
-    lo, hi = c.clopper_pearson(0, 10)
+    lo, hi = summ.clopper_pearson(0, 10)
     assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** 0.1)
-    lo, hi = c.poisson_interval(0, 2.0)
+    lo, hi = summ.poisson_interval(0, 2.0)
     assert lo == 0.0 and hi == pytest.approx(-math.log(0.025) / 2.0)
-    lo, hi = c.poisson_interval(10, 1.0)
+    lo, hi = summ.poisson_interval(10, 1.0)
     assert stats.poisson.sf(9, lo) == pytest.approx(0.025) and stats.poisson.cdf(10, hi) == pytest.approx(0.025)
 
 
@@ -121,18 +123,18 @@ def crafted():
 
 def test_summaries_on_crafted_campaign():
     df = crafted()
-    det = c.detection_summary(df).set_index("fault_code")
+    det = summ.detection_summary(df).set_index("fault_code")
     assert det.loc["F1", "detection_rate"] == pytest.approx(2 / 3)
     assert det.loc["F1", "median_delay_s"] == pytest.approx(0.2)
     assert det.loc["F1", "max_delay_s"] == pytest.approx(0.3)
     assert det.loc["F2", "median_delay_s"] == pytest.approx(0.3)
-    iso = c.isolation_summary(df).set_index("fault_code")
+    iso = summ.isolation_summary(df).set_index("fault_code")
     assert iso.loc["F1", "isolation_accuracy"] == pytest.approx(2 / 3)
     assert iso.loc["F1", "accuracy_given_detection"] == pytest.approx(1.0)
     assert iso.loc["F2", "isolation_accuracy"] == pytest.approx(0.5)
-    cm = c.confusion_matrix(df)
+    cm = summ.confusion_matrix(df)
     assert cm.loc["F1", "F2"] == 1 and cm.loc["F2", "F1"] == 1 and cm.loc["F1", "F1"] == 2
-    fa = c.false_alarm_summary(df)
+    fa = summ.false_alarm_summary(df)
     assert fa["flight_hours"] == pytest.approx(2.0)
     assert fa["false_alarms_per_hour"] == pytest.approx(1.0)
     assert fa["fa_per_hour_lo"] < 1.0 < fa["fa_per_hour_hi"]
@@ -140,7 +142,7 @@ def test_summaries_on_crafted_campaign():
     assert fa["nominal_per_hour_disjoint"] == pytest.approx(0.001 * 3600 / 0.25)
     assert fa["nominal_exceed_per_hour"] == pytest.approx(0.001 * 3600 / 0.05)
     assert fa["exceed_fraction"] == pytest.approx(9 / 144000)
-    js = c.summary_json(df)
+    js = summ.summary_json(df)
     assert set(js) == {"faults", "false_alarms_per_hour", "runs"} and js["runs"] == 9
     assert js["faults"]["F1"] == {"type": "lock", "detection_rate": pytest.approx(2 / 3),
                                   "median_delay_s": pytest.approx(0.2), "max_delay_s": pytest.approx(0.3),
@@ -148,20 +150,20 @@ def test_summaries_on_crafted_campaign():
 
 
 def test_synthetic_false_alarms_innovations_hold_pf_open_loop_does_not():
-    kal = c.run_campaign(c.synthetic_run, c.fault_free_specs(11, 60), workers=1)
-    fa = c.false_alarm_summary(kal)
+    kal = c.run_campaign(syn.synthetic_run, c.fault_free_specs(11, 60), workers=1)
+    fa = summ.false_alarm_summary(kal)
     lo, hi = stats.binom.ppf([0.0005, 0.9995], fa["disjoint_windows"], fa["pf"])
     assert lo <= fa["disjoint_exceed"] <= hi
-    opl = c.run_campaign(c.synthetic_run, c.fault_free_specs(11, 60, residual="open-loop"), workers=1)
-    fo = c.false_alarm_summary(opl)
+    opl = c.run_campaign(syn.synthetic_run, c.fault_free_specs(11, 60, residual="open-loop"), workers=1)
+    fo = summ.false_alarm_summary(opl)
     assert fo["disjoint_exceed"] > hi
     assert fo["false_alarms_per_hour"] > fa["false_alarms_per_hour"]
 
 
 def test_synthetic_faults_detected():
     specs = c.make_specs(5, 3, ["F1", "F2", "F3", "F7"], ["lock", "hardover"], onsets_s=[5.0])
-    df = c.run_campaign(c.synthetic_run, specs, workers=1)
-    s = c.detection_summary(df)
+    df = c.run_campaign(syn.synthetic_run, specs, workers=1)
+    s = summ.detection_summary(df)
     assert (s["detection_rate"] == 1.0).all()
     assert (s["max_delay_s"] <= 0.5).all()
     assert (df.loc[df["detected"], "delay_s"] >= 0).all()
@@ -169,10 +171,10 @@ def test_synthetic_faults_detected():
 
 def test_batch_mode_gives_the_same_numbers():
     specs = small_specs()
-    a = c.run_campaign(c.synthetic_run, specs, workers=1)
-    b = c.run_campaign(c.synthetic_run_batch, specs, workers=1, batch_size=3)
-    d = c.run_campaign(c.synthetic_run_batch, specs, workers=2, batch_size=5)
+    a = c.run_campaign(syn.synthetic_run, specs, workers=1)
+    b = c.run_campaign(syn.synthetic_run_batch, specs, workers=1, batch_size=3)
+    d = c.run_campaign(syn.synthetic_run_batch, specs, workers=2, batch_size=5)
     pd.testing.assert_frame_equal(a, b)
     pd.testing.assert_frame_equal(a, d)
     with pytest.raises(InputError, match="batch_size"):
-        c.run_campaign(c.synthetic_run_batch, specs, workers=1, batch_size=0)
+        c.run_campaign(syn.synthetic_run_batch, specs, workers=1, batch_size=0)

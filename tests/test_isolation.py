@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from toolbox.fdi import campaign as c
+from toolbox.fdi import synthetic as syn
+from toolbox.fdi import summaries as summ
 from toolbox.fdi import identification as ident
 from toolbox.fdi import isolation as iso
 from toolbox.errors import InputError
@@ -140,13 +142,13 @@ def test_isolation_on_held_out_runs_of_the_synthetic_system():
                          residual="open-loop")
     test = c.make_specs(2, 4, codes, ["lock"], onsets_s=[3.0, 11.0], magnitudes=[0.6, 0.75],
                         residual="open-loop", start_index=10_000)
-    df_tr = c.run_campaign(c.synthetic_run, train, workers=1)
-    df_te = c.run_campaign(c.synthetic_run, test, workers=1)
-    I = iso.build_isolator(c.signatures_from_campaign(df_tr)).check()
-    out = c.isolate_campaign(df_te, I)
-    acc = c.isolation_summary(out).set_index("fault_code")["isolation_accuracy"]
+    df_tr = c.run_campaign(syn.synthetic_run, train, workers=1)
+    df_te = c.run_campaign(syn.synthetic_run, test, workers=1)
+    I = iso.build_isolator(summ.signatures_from_campaign(df_tr)).check()
+    out = summ.isolate_campaign(df_te, I)
+    acc = summ.isolation_summary(out).set_index("fault_code")["isolation_accuracy"]
     assert (acc >= 0.95).all(), acc
-    cm = c.confusion_matrix(out)
+    cm = summ.confusion_matrix(out)
     assert int(np.trace(cm.loc[codes, codes].to_numpy())) >= 0.95 * len(out)
 
 

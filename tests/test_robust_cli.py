@@ -8,7 +8,8 @@ from scipy import stats
 
 from toolbox.cli import build_parser, main
 from toolbox.errors import InputError
-from toolbox.fdi.campaign import make_specs, poisson_interval
+from toolbox.fdi.campaign import make_specs
+from toolbox.fdi.summaries import poisson_interval
 from toolbox.fdi.detection import chi2_threshold
 from toolbox.parallel import cap_workers
 

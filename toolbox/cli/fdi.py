@@ -404,7 +404,8 @@ def cmd_study(args) -> int:
         check_output_path(args.csv, "--csv")
     if args.out is not None and str(args.out).strip() == "":
         raise InputError("--out needs a folder name (got an empty one)")
-    from toolbox.fdi.campaign import NO_FAULT, false_alarm_summary, summary_json
+    from toolbox.fdi.campaign import NO_FAULT
+    from toolbox.fdi.summaries import false_alarm_summary, summary_json
 
     store_dir = args.resume if args.resume is not None else args.out
     df, store = study_frame(args, store_dir, resume=args.resume is not None)

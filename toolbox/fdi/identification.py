@@ -10,7 +10,7 @@ candidate onset in the alarm's test window and keeps the best.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 

@@ -31,8 +31,7 @@ import numpy as np
 import pandas as pd
 
 from models.f16.parameters import RAD2DEG
-from toolbox.fdi.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs,
-                              outcome_from_detection, run_campaign)
+from toolbox.fdi.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs, outcome_from_detection, run_campaign)
 from toolbox.fdi.detection import chi2_detect, estimate_covariance
 from toolbox.errors import InputError
 from toolbox.fdi.faults import (ACTUATOR_FAULT_TYPES, DEFAULT_LOCK_FRACTION, FAULT_CODES,
