@@ -97,6 +97,10 @@ def config_from_args(args):
     _check_duration(args.duration)
     if not (0 < args.pf < 1):
         raise InputError(f"--pf must be in (0, 1), got {args.pf:g}")
+    if args.false_alarms_per_hour is not None and not args.false_alarms_per_hour > 0:
+        raise InputError(f"--false-alarms-per-hour must be positive, got {args.false_alarms_per_hour:g}")
+    if args.decision != "chi2" and args.false_alarms_per_hour is None:
+        raise InputError(f"--decision {args.decision} needs --false-alarms-per-hour")
     if args.noise_std is not None and args.noise_std < 0:
         raise InputError(f"--noise-std must be >= 0, got {args.noise_std:g}")
     if args.meas_std < 0:
@@ -108,7 +112,8 @@ def config_from_args(args):
                      turn_rate_dps=float(args.turn_rate), pull_up_dps=float(args.pull_up),
                      heng_slugft2_s=float(args.heng), duration_s=float(args.duration),
                      noise=noise, window=int(args.window), pf=float(args.pf),
-                     negative_bank=bool(args.negative_bank))
+                     negative_bank=bool(args.negative_bank), decision=args.decision,
+                     false_alarms_per_hour=args.false_alarms_per_hour)
 
 
 @functools.lru_cache(maxsize=4)
@@ -162,8 +167,7 @@ def _detect_spec(args):
 
 def detect_result(args) -> dict:
     """Run ``fdi detect``; returns the JSON object (and the per-sample frame in ``_frame``)."""
-    from toolbox.fdi.detection import chi2_detect
-    from toolbox.fdi.pipeline import plant_for, run_batch, simulate_runs
+    from toolbox.fdi.pipeline import detect_residuals, plant_for, run_batch, simulate_runs
     from toolbox.fdi.residuals import RESIDUAL_OUTPUTS
 
     cfg = config_from_args(args)
@@ -192,6 +196,8 @@ def detect_result(args) -> dict:
         "seed": spec.seed,
         "window_s": out.window_s,
         "pf": out.pf,
+        "decision": cfg.decision,
+        "false_alarms_per_hour": cfg.false_alarms_per_hour,
         "surface_noise_std_deg": cal.surface_std_deg,
         "vt_fps": cfg.vt_fps,
         "alt_ft": cfg.alt_ft,
@@ -205,8 +211,7 @@ def detect_result(args) -> dict:
         Y, R_open, _ = simulate_runs(cfg, [spec])
         r = R_open[0] if spec.residual == "open-loop" else \
             plant_for(cfg).innovations(Y).innovations[0]
-        det = chi2_detect(r, cal.V(spec.residual), dt_s=cfg.sample_s, window=cfg.window,
-                          pf=cfg.pf, t0_s=cfg.sample_s)
+        det = detect_residuals(cfg, r, cal.V(spec.residual))
         frame = pd.DataFrame(r, columns=[f"{n}_residual" for n in RESIDUAL_OUTPUTS])
         frame.insert(0, "time_s", plant_for(cfg).time_s)
         frame["I_k"] = det.statistic
@@ -456,6 +461,11 @@ def _common(p: argparse.ArgumentParser, several_magnitudes: bool) -> None:
     g.add_argument("--window", type=_pos_int, default=5,
                    help="chi-square window, samples of 0.1 s (5: the source's 30 dof)")
     g.add_argument("--pf", type=_finite, default=0.001, help="false-alarm probability per test")
+    g.add_argument("--decision", choices=("chi2", "cusum", "glr"), default="chi2",
+                   help="decision rule on the residual (cusum and glr need --false-alarms-per-hour)")
+    g.add_argument("--false-alarms-per-hour", type=_finite, default=None, metavar="RATE",
+                   help="false-alarm budget per flight hour; sets the threshold from the "
+                        "residual's law (replaces --pf)")
     g.add_argument("--noise-std", type=_finite, default=None,
                    help="surface-command noise std, deg (default: calibrated to the source's "
                         "+-2 deg phi band at 3 sigma at the end of the run)")

@@ -81,6 +81,14 @@ class FDIConfig:
         at negative positions and hard-overs to the lower limit). At each alarm every
         bank isolates; among banks that name a fault the nearest (``A+ R`` closest to a
         code) decides.
+    decision : {"chi2", "cusum", "glr"}
+        Decision rule on the residual (:mod:`toolbox.fdi.decision`); ``window`` is the
+        chi-square window or the GLR's longest window.
+    false_alarms_per_hour : float, optional
+        Budget of alarm episodes per fault-free flight hour: the threshold follows from
+        the residual's law and the test rate (one test per sample). Required for
+        ``cusum`` and ``glr``; for ``chi2`` it replaces ``pf``. The budget holds for
+        white residuals (Kalman innovations); the open-loop residual is not white.
     """
 
     vt_fps: float = 500.0
@@ -102,6 +110,8 @@ class FDIConfig:
     isolation_span_s: Optional[float] = 0.5
     keep: str = "distinct"
     negative_bank: bool = False
+    decision: str = "chi2"
+    false_alarms_per_hour: Optional[float] = None
 
     def __post_init__(self):
         if int(self.window) != self.window or self.window < 1:
@@ -115,10 +125,61 @@ class FDIConfig:
             raise InputError("need at least 10 calibration runs and 1 training run per code")
         if self.isolation_span_s is not None and not self.isolation_span_s > 0:
             raise InputError(f"isolation_span_s must be positive, got {self.isolation_span_s}")
+        from toolbox.fdi.decision import RULES
+
+        if self.decision not in RULES:
+            raise InputError(f"unknown decision rule {self.decision!r}; choose one of {', '.join(RULES)}")
+        if self.false_alarms_per_hour is not None and not (
+                np.isfinite(self.false_alarms_per_hour) and self.false_alarms_per_hour > 0):
+            raise InputError(f"the false-alarm budget must be a positive number per hour, "
+                             f"got {self.false_alarms_per_hour}")
+        if self.decision != "chi2" and self.false_alarms_per_hour is None:
+            raise InputError(f"the {self.decision} decision needs a false-alarm budget per hour")
 
     @property
     def sample_s(self) -> float:
         return self.noise.sample_s
+
+
+def detect_residuals(cfg: FDIConfig, residuals: np.ndarray, V: np.ndarray, *,
+                     arm_time_s: float = 0.0):
+    """The configuration's decision rule on residuals ``(n, p)`` or ``(B, n, p)``.
+
+    Returns a :class:`toolbox.fdi.detection.DetectionResult` for every rule (for CUSUM
+    and GLR ``dof`` is the number of channels and ``pf`` the per-sample false-alarm
+    probability the budget implies), so isolation and the campaign summaries treat all
+    rules alike.
+    """
+    from toolbox.fdi.decision import Decision
+    from toolbox.fdi.detection import DetectionResult, as_residuals
+    from scipy import stats
+
+    if cfg.false_alarms_per_hour is None:
+        return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=cfg.pf,
+                           t0_s=cfg.sample_s, arm_time_s=arm_time_s)
+    r = as_residuals(residuals)
+    p = r.shape[-1]
+    rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
+    if cfg.decision == "chi2":
+        eta = rule.threshold(p)
+        pf = float(stats.chi2.sf(eta, cfg.window * p))
+        if not pf > 0:
+            raise InputError(f"a budget of {cfg.false_alarms_per_hour:g} false alarms per hour "
+                             "gives a test probability below what a float can hold")
+        return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=pf,
+                           t0_s=cfg.sample_s, arm_time_s=arm_time_s)
+    res = rule.detect(residuals, V, arm_time_s=arm_time_s, t0_s=cfg.sample_s)
+    alarms = np.atleast_2d(res.alarms)
+    first = np.array([int(np.argmax(a)) if a.any() else -1 for a in alarms])
+    t_first = np.where(first >= 0, cfg.sample_s + cfg.sample_s * first, np.nan)
+    pf = float(cfg.false_alarms_per_hour) * cfg.sample_s / 3600.0
+    one = np.ndim(res.alarms) == 1
+    return DetectionResult(res.statistic, float(res.threshold), int(p), pf,
+                           1 if cfg.decision == "cusum" else int(cfg.window), cfg.sample_s,
+                           cfg.sample_s, float(arm_time_s),
+                           bool(first[0] >= 0) if one else first >= 0,
+                           int(first[0]) if one else first,
+                           float(t_first[0]) if one else t_first)
 
 
 # ------------------------------------------------------------------ plant per process
@@ -295,8 +356,7 @@ def _signature_bank(cfg: FDIConfig, V, thr, stuck_fraction: float, seed: int, na
     train = make_specs(seed, cfg.training_runs, list(FAULT_CODES), ("lock",), (5.0,),
                        (stuck_fraction,), duration_s=cfg.duration_s)
     _, Rt, _ = simulate_runs(cfg, train)
-    det = chi2_detect(Rt, V, dt_s=cfg.sample_s, window=cfg.window, pf=cfg.pf, t0_s=cfg.sample_s,
-                      arm_time_s=5.0)
+    det = detect_residuals(cfg, Rt, V, arm_time_s=5.0)
     ra = np.stack([_r_all(cfg, thr, Rt[i], det.detection_time_s[i]) for i in range(len(train))])
     by_code = {c: ra[[i for i, s in enumerate(train) if s.fault_code == c]] for c in FAULT_CODES}
     sig = signatures_from_runs(by_code)
@@ -355,8 +415,7 @@ def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> 
     innov = plant.innovations(Y).innovations if "kalman" in kinds else None
     for i, s in enumerate(specs):
         r = R_open[i] if s.residual == "open-loop" else innov[i]
-        det = chi2_detect(r, cal.V(s.residual), dt_s=cfg.sample_s, window=cfg.window,
-                          pf=cfg.pf, t0_s=cfg.sample_s)
+        det = detect_residuals(cfg, r, cal.V(s.residual))
         onset = s.onset_s if s.faulty else None
         ra, iso, t_iso = _isolate_alarms(cfg, cal, R_open[i], det)
         vals_iso_time = t_iso
