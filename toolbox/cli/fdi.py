@@ -113,7 +113,8 @@ def config_from_args(args):
                      heng_slugft2_s=float(args.heng), duration_s=float(args.duration),
                      noise=noise, window=int(args.window), pf=float(args.pf),
                      negative_bank=bool(args.negative_bank), decision=args.decision,
-                     false_alarms_per_hour=args.false_alarms_per_hour)
+                     false_alarms_per_hour=args.false_alarms_per_hour,
+                     isolation=args.isolation)
 
 
 @functools.lru_cache(maxsize=4)
@@ -198,6 +199,7 @@ def detect_result(args) -> dict:
         "pf": out.pf,
         "decision": cfg.decision,
         "false_alarms_per_hour": cfg.false_alarms_per_hour,
+        "isolation": cfg.isolation,
         "surface_noise_std_deg": cal.surface_std_deg,
         "vt_fps": cfg.vt_fps,
         "alt_ft": cfg.alt_ft,
@@ -205,6 +207,16 @@ def detect_result(args) -> dict:
         "turn_rate_dps": cfg.turn_rate_dps,
         "pull_up_dps": cfg.pull_up_dps,
     }
+    if cfg.isolation == "fit":
+        from toolbox.fdi.pipeline import fit_isolation
+
+        Y, R_open, _ = simulate_runs(cfg, [spec])
+        r = R_open[0] if spec.residual == "open-loop" else \
+            plant_for(cfg).innovations(Y).innovations[0]
+        fit = fit_isolation(cfg, Y[0], detect_residuals(cfg, r, cal.V(spec.residual)))
+        res["hypothesis"] = None if fit["hypothesis"] is None else \
+            {k: fit[k] for k in ("hypothesis", "params", "params_std", "onset_s", "runner_up",
+                                 "log_likelihood_ratio", "glr_vs_none")}
     if args.out is not None:
         import pandas as pd
 
@@ -254,9 +266,19 @@ def cmd_detect(args) -> int:
         print("  not detected")
     if res["early_alarm"]:
         print(f"  {res['false_alarm_episodes']} false alarm(s) before the onset")
-    f = ", ".join("nan" if v is None else f"{v:.3f}" for v in res["f_hat"])
-    print(f"  isolated as {res['isolated_as']} (f_hat = [{f}], margin "
-          f"{res['isolation_margin']:.3f})")
+    fit = res.get("hypothesis")
+    if fit:
+        params = ", ".join(f"{v:.3f} +- {1.96 * sd:.3f}" for v, sd in zip(fit["params"], fit["params_std"]))
+        print(f"  isolated as {res['isolated_as']}: {fit['hypothesis']}"
+              + (f" ({params})" if params else "")
+              + f", onset {fit['onset_s']:.2f} s; runner-up {fit['runner_up']} "
+              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})")
+    elif res.get("isolation") == "fit":
+        print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)")
+    else:
+        f = ", ".join("nan" if v is None else f"{v:.3f}" for v in res["f_hat"])
+        print(f"  isolated as {res['isolated_as']} (f_hat = [{f}], margin "
+              f"{res['isolation_margin']:.3f})")
     if res.get("out"):
         print(f"  wrote residuals and I(k) to {res['out']}")
     return 0
@@ -472,6 +494,10 @@ def _common(p: argparse.ArgumentParser, several_magnitudes: bool) -> None:
     g.add_argument("--meas-std", type=_finite, default=0.01,
                    help="measurement noise std on each output, deg or deg/s")
     g.add_argument("--seed", type=_nonneg_int, default=0, help="random seed")
+    g.add_argument("--isolation", choices=("signatures", "fit"), default="signatures",
+                   help="signatures: the source's residual signatures and A+; fit: one "
+                        "bounded fit per fault hypothesis through the nonlinear model "
+                        "(no training on faults; a few seconds per alarm)")
     g.add_argument("--negative-bank", action="store_true",
                    help="also train isolation signatures on negative stuck positions (isolates "
                         "locks below zero and hard-overs to the lower limit)")

@@ -208,7 +208,10 @@ class HypothesisBank:
     bias_max : float
         Bound on a sensor bias (deg, deg/s).
     onset_starts : int
-        Starting points of the onset in its range (the best fit is kept).
+        Starting points of the onset in its range for the refined fits (the best is kept).
+    refine : int
+        Every hypothesis is first fitted from one start with few iterations; the best
+        ``refine`` are then refitted from every start to convergence.
     step_s : float
         RK4 step of the fit's model (a whole fraction of the sample time; the RK4 error
         at 0.02 s is far below the measurement noise).
@@ -219,7 +222,8 @@ class HypothesisBank:
 
     def __init__(self, plant, hypotheses: Optional[Sequence[Hypothesis]] = None, *,
                  before_s: float = 0.8, after_s: float = 0.5, meas_std: Optional[float] = None,
-                 bias_max: float = 10.0, onset_starts: int = 2, step_s: float = 0.02,
+                 bias_max: float = 10.0, onset_starts: int = 2, refine: int = 4,
+                 step_s: float = 0.02,
                  compiled: bool = False):
         from toolbox.fdi.residuals import RESIDUAL_OUTPUTS, _STATE_INDEX
 
@@ -255,6 +259,9 @@ class HypothesisBank:
             raise InputError("meas_std must be positive (the fit weighs residuals by it)")
         self.bias_max = float(bias_max)
         self.onset_starts = int(onset_starts)
+        if int(refine) < 1:
+            raise InputError("refine must be at least 1")
+        self.refine = int(refine)
         self.compiled = bool(compiled)
 
     # ------------------------------------------------------------------ model parts
@@ -443,7 +450,20 @@ class HypothesisBank:
                 "ts": ts, "Y": Y[k0:k1], "L0": L0,
                 "sw": np.full(3, max(self.plant.surface_std_deg, 1e-9))}
         n_y = Y[k0:k1].size
-        fits = [self._fit_one(h, data, ts, float(alarm_s), n_y) for h in self.hypotheses]
+        from threadpoolctl import threadpool_limits
+
+        # small dense problems: threaded BLAS only contends (measured 100x slower SVDs
+        # on a loaded 2-core machine)
+        with threadpool_limits(limits=1):
+            # screen every hypothesis from one onset start, then refit the best few from
+            # every start with tight tolerances
+            screen = [self._fit_one(h, data, ts, float(alarm_s), n_y, starts=1, nfev=20)
+                      for h in self.hypotheses]
+            screen.sort(key=lambda f: f.score)
+            top = screen[:self.refine]
+            fits = [self._fit_one(f.hypothesis, data, ts, float(alarm_s), n_y,
+                                  starts=self.onset_starts, nfev=60, x_start=f)
+                    for f in top] + screen[self.refine:]
         fits.sort(key=lambda f: f.score)
         return IsolationByFit(tuple(fits), (ts + self.sample_s, ts + self.n_window * self.sample_s))
 
@@ -478,7 +498,8 @@ class HypothesisBank:
                 hi.append(1.0)
         return np.array(cols), np.array(lo, float), np.array(hi, float), flags
 
-    def _fit_one(self, h, data, ts, t_alarm, n_y) -> HypothesisFit:
+    def _fit_one(self, h, data, ts, t_alarm, n_y, *, starts: int, nfev: int,
+                 x_start: Optional[HypothesisFit] = None) -> HypothesisFit:
         from scipy.optimize import least_squares
 
         lay = self._layout
@@ -507,17 +528,19 @@ class HypothesisBank:
                 cache[key] = (r, J[:, cols])
             return cache[key]
 
-        starts = [None] if h.kind == "none" else list(
-            np.linspace(ts + 0.25 * (t_alarm - ts), t_alarm, self.onset_starts))
+        tf_starts = [None] if h.kind == "none" else list(
+            np.linspace(ts + 0.25 * (t_alarm - ts), t_alarm, starts))
+        if x_start is not None and h.kind != "none":
+            tf_starts.append(x_start.onset_s)
         best = None
-        for tf0 in starts:
+        for tf0 in tf_starts:
             x0 = x_full[cols].copy()
             if tf0 is not None:
                 x0[cols == lay["tf"].start] = tf0
             x0 = np.clip(x0, np.where(np.isfinite(lb), lb + 1e-9, lb), np.where(np.isfinite(ub), ub - 1e-9, ub))
             sol = least_squares(lambda v: evaluate(v)[0], x0, jac=lambda v: evaluate(v)[1],
                                 bounds=(lb, ub), method="trf", x_scale="jac",
-                                xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=60)
+                                xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=nfev)
             if best is None or sol.cost < best.cost:
                 best = sol
         x = x_full.copy()

@@ -89,6 +89,11 @@ class FDIConfig:
         the residual's law and the test rate (one test per sample). Required for
         ``cusum`` and ``glr``; for ``chi2`` it replaces ``pf``. The budget holds for
         white residuals (Kalman innovations); the open-loop residual is not white.
+    isolation : {"signatures", "fit"}
+        ``signatures``: the source's residual signatures and ``A+`` (trained on locks);
+        ``fit``: one bounded fit per fault hypothesis through the nonlinear model at the
+        first alarm (:mod:`toolbox.fdi.hypotheses`; nothing trained on faults; a few
+        seconds per alarm).
     """
 
     vt_fps: float = 500.0
@@ -112,6 +117,7 @@ class FDIConfig:
     negative_bank: bool = False
     decision: str = "chi2"
     false_alarms_per_hour: Optional[float] = None
+    isolation: str = "signatures"
 
     def __post_init__(self):
         if int(self.window) != self.window or self.window < 1:
@@ -133,6 +139,8 @@ class FDIConfig:
                 np.isfinite(self.false_alarms_per_hour) and self.false_alarms_per_hour > 0):
             raise InputError(f"the false-alarm budget must be a positive number per hour, "
                              f"got {self.false_alarms_per_hour}")
+        if self.isolation not in ("signatures", "fit"):
+            raise InputError(f"unknown isolation {self.isolation!r}; choose signatures or fit")
         if self.decision != "chi2" and self.false_alarms_per_hour is None:
             raise InputError(f"the {self.decision} decision needs a false-alarm budget per hour")
 
@@ -403,6 +411,54 @@ def _isolate_alarms(cfg: FDIConfig, cal: FDICalibration, R_open: np.ndarray, det
     return ra, iso, np.nan
 
 
+@lru_cache(maxsize=4)
+def hypothesis_bank_for(cfg: FDIConfig):
+    """The hypothesis-fit isolator of a configuration (built once per process)."""
+    from toolbox.fdi.hypotheses import HypothesisBank
+
+    return HypothesisBank(plant_for(cfg))
+
+
+#: fault codes of the lock hypotheses (the source's Table 3 subsets)
+_LOCK_CODES = {tuple(s for s, on in zip(("elevator", "aileron", "rudder"), v) if on): c
+               for c, v in FAULT_CODES.items()}
+
+
+_FIT_MEMO: Dict[Any, Dict[str, Any]] = {}
+
+
+def fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
+    """Hypothesis-fit isolation of one run at its first alarm that leaves room for the
+    fit's window: the chosen hypothesis (as a source fault code where it is a lock), its
+    parameters with standard deviations, the runner-up and the log-likelihood ratio.
+    The last few results are remembered (a run asked again costs nothing)."""
+    import hashlib
+
+    key = (cfg, hashlib.sha1(np.ascontiguousarray(Y).tobytes()).hexdigest(),
+           tuple(np.round(alarm_times(det), 9)))
+    if key not in _FIT_MEMO:
+        if len(_FIT_MEMO) >= 8:
+            _FIT_MEMO.pop(next(iter(_FIT_MEMO)))
+        _FIT_MEMO[key] = _fit_isolation(cfg, Y, det)
+    return dict(_FIT_MEMO[key])
+
+
+def _fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
+    bank = hypothesis_bank_for(cfg)
+    for t in alarm_times(det):
+        k0, k1 = bank.window(t)
+        if k0 >= 1 and k1 <= Y.shape[0]:
+            res = bank.fit(Y, t)
+            h = res.best.hypothesis
+            code = _LOCK_CODES.get(h.targets, h.name) if h.kind == "lock" else h.name
+            return {"isolated_as": code, "hypothesis": h.name, "params": list(res.best.params),
+                    "params_std": list(res.best.params_std), "onset_s": res.best.onset_s,
+                    "runner_up": res.runner_up.hypothesis.name,
+                    "log_likelihood_ratio": res.log_likelihood_ratio,
+                    "glr_vs_none": res.glr_vs_none, "isolation_time_s": float(t)}
+    return {"isolated_as": NO_FAULT, "hypothesis": None, "isolation_time_s": float("nan")}
+
+
 def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> List[RunOutcome]:
     """Campaign batch function: simulate, detect and isolate every run of ``specs``."""
     Y, R_open, dep = simulate_runs(cfg, specs)
@@ -424,8 +480,16 @@ def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> 
         for name, v in zip(("f1_hat", "f2_hat", "f3_hat"), f_hat):
             vals[name] = float(v)
         vals["margin"] = float(iso.margin)
-        out.append(outcome_from_detection(det, onset, r_all=ra, isolated_as=str(iso.code),
-                                          values=vals))
+        code = str(iso.code)
+        if cfg.isolation == "fit":
+            fit = fit_isolation(cfg, Y[i], det)
+            code = fit["isolated_as"]
+            vals["isolation_time_s"] = fit["isolation_time_s"]
+            if fit["hypothesis"] is not None:
+                vals["fit_param"] = fit["params"][0] if fit["params"] else float("nan")
+                vals["fit_param_std"] = fit["params_std"][0] if fit["params_std"] else float("nan")
+                vals["fit_log_lr"] = fit["log_likelihood_ratio"]
+        out.append(outcome_from_detection(det, onset, r_all=ra, isolated_as=code, values=vals))
     return out
 
 
