@@ -18,11 +18,12 @@ import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
 import toolbox.cli as cli  # noqa: E402
+from toolbox.report import provenance, render, runner  # noqa: E402
 from toolbox.report import reproduce as rp  # noqa: E402
 from toolbox.errors import InputError  # noqa: E402
 from toolbox.report.document import (Difference, StudyReport, Text, check_axis_labels,  # noqa: E402
-                            format_value, frame_to_html, frame_to_markdown, is_difference,
-                            markdown_to_html, shift_headings)
+                                     format_value, frame_to_html, frame_to_markdown, is_difference)
+from toolbox.report.markup import markdown_to_html, shift_headings  # noqa: E402
 
 GOOD = '''
 """Stand-in study: one table beside the source, two PNGs with labelled axes."""
@@ -208,9 +209,13 @@ def test_report_has_every_table_and_image_and_marks_the_failed_study(standins, t
     msg = res.failure_message()
     assert "\n" not in msg and "2 of 3 studies failed" in msg
     assert f"{standins}.bad (RuntimeError: deliberate failure" in msg and f"{standins}.missing" in msg
-    # the study got quick, its own folder, and the progress flag
+    # the study got quick, its own fresh folder (in the run's staging folder inside out,
+    # moved to out/good at the end), and the progress flag
     calls = sys.modules[f"{standins}.good"].CALLS
-    assert calls == [{"out_dir": str(out / "good"), "quick": True, "progress": None}]
+    assert len(calls) == 1 and calls[0]["quick"] is True and calls[0]["progress"] is None
+    ran_in = Path(calls[0]["out_dir"])
+    assert ran_in.name == "good" and ran_in.parent.parent == out and not ran_in.exists()
+    assert (out / "good" / "detection.csv").is_file() and good.out_dir == out / "good"
     # one progress line before and after each study
     lines = log.getvalue().splitlines()
     assert sum(f"{m} (quick) ..." in ln for ln in lines for m in studies) == 3
@@ -239,7 +244,7 @@ def test_report_has_every_table_and_image_and_marks_the_failed_study(standins, t
         assert fig.caption in page.figcaptions
         assert any(im.get("alt") == fig.caption for im in page.images)
     for im in page.images:
-        assert base64.b64decode(im["src"].split(",", 1)[1])[:8] == rp.PNG_SIGNATURE
+        assert base64.b64decode(im["src"].split(",", 1)[1])[:8] == runner.PNG_SIGNATURE
     # the failed and the missing studies are marked, with the reason
     assert any("Study failed" in f and "deliberate failure in the stand-in" in f for f in page.fails)
     assert any("Study not available" in f and "not found" in f for f in page.fails)
@@ -261,7 +266,7 @@ def test_report_has_every_table_and_image_and_marks_the_failed_study(standins, t
 
     md = res.report_md.read_text(encoding="utf-8")
     assert "**Detection times: source beside ours**" in md
-    assert "| F3    |          \u2014 |      5.3 |" in md
+    assert "| F3      |            \u2014 |        5.3 |" in md
     for fig in rep.figures:
         assert f"![{fig.caption}](good/{fig.path})" in md
     assert "deliberate failure in the stand-in" in md
@@ -367,12 +372,12 @@ def test_provenance_reads_data_readmes(tmp_path, monkeypatch):
     (root / "data").mkdir(parents=True)
     (root / "data" / "README.md").write_text("# Data\n\nS&P 500 daily closes from FRED.\n")
     (root / "data" / "sp500.csv").write_text("date,close\n1985-01-02,165.37\n")
-    text = rp.provenance_markdown(root)
+    text = provenance.provenance_markdown(root)
     assert "S&P 500 daily closes from FRED." in text and "#### Data" in text
     assert "data/sp500.csv" in text and "README_macro" not in text.split("### Data files")[1]
     import hashlib
     assert hashlib.sha256(b"date,close\n1985-01-02,165.37\n").hexdigest()[:16] in text
-    empty = rp.provenance_markdown(tmp_path / "nothing")
+    empty = provenance.provenance_markdown(tmp_path / "nothing")
     assert "No data description was found" in empty
 
 
@@ -383,23 +388,23 @@ def test_markdown_table_nan_index_and_alignment():
     df = pd.DataFrame({"name": ["a|b", None], "x": [1.23456, np.nan], "n": [3, 4]})
     md = frame_to_markdown(df)
     assert md.splitlines() == [
-        "| name |      x |   n |",
-        "| ---- | -----: | --: |",
-        "| a\\|b | 1.2346 |   3 |",
-        "| \u2014    |      \u2014 |   4 |",
+        "| name   |      x |   n |",
+        "|:-------|-------:|----:|",
+        "| a\\|b   | 1.2346 |   3 |",
+        "| \u2014      |      \u2014 |   4 |",
     ]
     # a named index is a column; an unnamed non-default index too; the default range is not
     named = frame_to_markdown(df.set_index("n"))
     assert named.splitlines()[0].startswith("|   n | name")
     labels = frame_to_markdown(pd.DataFrame({"v": [1.5, 2.5]}, index=["F1", "F2"]))
-    assert labels.splitlines()[0] == "|     |   v |" and "| F1  | 1.5 |" in labels
+    assert labels.splitlines()[0] == "|    |   v |" and "| F1 | 1.5 |" in labels
     shifted = frame_to_markdown(pd.DataFrame({"v": [1, 2]}, index=pd.RangeIndex(1, 3)))
-    assert "|   1 |   1 |" in shifted
+    assert "|  1 |   1 |" in shifted
     mi = pd.DataFrame([[1.0, np.nan]], columns=pd.MultiIndex.from_tuples([("A", "src"), ("A", "ours")]),
                       index=pd.MultiIndex.from_tuples([("S&P", 1987)], names=["index", "year"]))
     lines = frame_to_markdown(mi).splitlines()
-    assert lines[0].split("|")[1:-1] == [" index ", " year ", " A / src ", " A / ours "]
-    assert lines[2].split("|")[1:-1] == [" S&P   ", " 1987 ", "       1 ", "        \u2014 "]
+    assert [c.strip() for c in lines[0].split("|")[1:-1]] == ["index", "year", "A / src", "A / ours"]
+    assert lines[2].split("|")[1:-1] == [" S&P     ", "   1987 ", "         1 ", "          \u2014 "]
     assert frame_to_markdown(pd.Series([1, 2], name="s")).splitlines()[2] == "|   1 |"
     assert "more rows not shown" in frame_to_markdown(pd.DataFrame({"v": range(10)}), max_rows=3)
     with pytest.raises(InputError):
@@ -420,8 +425,8 @@ def test_html_table_and_text_escape_markup():
     assert "<caption>A &amp; <em>B</em></caption>" in html_text
     out = markdown_to_html("## T\n\n<i>raw</i> `a<b` [link](https://x.org) [js](javascript:alert(1))\n\n- one\n- two")
     assert "<h2>T</h2>" in out and "&lt;i&gt;raw&lt;/i&gt;" in out and "<code>a&lt;b</code>" in out
-    assert '<a href="https://x.org">link</a>' in out and "javascript" not in out
-    assert "<ul><li>one</li><li>two</li></ul>" in out
+    assert '<a href="https://x.org">link</a>' in out and 'href="javascript' not in out
+    assert "<ul>\n<li>one</li>\n<li>two</li>\n</ul>" in out
     assert shift_headings("# A\n```\n# not a heading\n```\n## B", 3) == "### A\n```\n# not a heading\n```\n#### B"
 
 
@@ -442,19 +447,19 @@ def test_difference_conventions_and_savefig_checks_labels(tmp_path):
         rep.savefig("outside", fig, tmp_path, "../f.png")
     rep.savefig("labelled", fig, tmp_path, "sub/f.png")
     plt.close(fig)
-    assert (tmp_path / "sub" / "f.png").read_bytes()[:8] == rp.PNG_SIGNATURE
+    assert (tmp_path / "sub" / "f.png").read_bytes()[:8] == runner.PNG_SIGNATURE
     assert rep.figures[-1].path == "sub/f.png"
     check_axis_labels(plt.figure())  # an empty figure has nothing to label
 
 
 def test_header_flags_a_run_over_its_time_target(tmp_path):
     def result(quick, elapsed, only=()):
-        return rp.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", quick,
+        return runner.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", quick,
                                   "2026-01-01T00:00:00Z", elapsed, "0", (), (), only)
-    assert "over the 3-minute target of a quick run" in rp._time_note(result(True, 181.0))
-    assert rp._time_note(result(True, 179.0)) == ""
-    assert "20-minute target of a full run" in rp._time_note(result(False, 1300.0))
-    assert rp._time_note(result(True, 500.0, ("good",))) == ""  # partial runs have no target
+    assert "over the 3-minute target of a quick run" in render._time_note(result(True, 181.0))
+    assert render._time_note(result(True, 179.0)) == ""
+    assert "20-minute target of a full run" in render._time_note(result(False, 1300.0))
+    assert render._time_note(result(True, 500.0, ("good",))) == ""  # partial runs have no target
 
 
 def _assert_report_complete(res):
@@ -471,10 +476,10 @@ def _assert_report_complete(res):
         for tab in s.report.tables:
             assert tab.caption in captions, (s.module, tab.caption)
         for fig in s.report.figures:
-            png = rp._resolve_figure(fig, s.out_dir).read_bytes()
+            png = runner._resolve_figure(fig, s.out_dir).read_bytes()
             assert "data:image/png;base64," + base64.b64encode(png).decode() in srcs, (s.module, fig.caption)
             assert fig.caption in page.figcaptions
-            rel = rp._resolve_figure(fig, s.out_dir).resolve().relative_to(res.out_dir.resolve()).as_posix()
+            rel = runner._resolve_figure(fig, s.out_dir).resolve().relative_to(res.out_dir.resolve()).as_posix()
             assert f"]({rel})" in md
 
 

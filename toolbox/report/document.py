@@ -26,10 +26,8 @@ Conventions a study follows so that the report picks its results up:
 from __future__ import annotations
 
 import datetime as _dt
-import html as _html
 import math
 import numbers
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, List, Optional, Sequence, Tuple, Union
@@ -38,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from toolbox.errors import InputError
+from toolbox.report.markup import first_heading, table_html
 
 
 @dataclass(frozen=True)
@@ -75,8 +74,6 @@ Block = Union[Text, Table, Figure, Difference]
 #: counts as a :class:`Difference`
 DIFFERENCE_HEADING = "where we differ"
 
-_HEADING_RE = re.compile(r"^(#{1,6})[ \t]+(.*?)[ \t#]*$")
-
 
 def is_difference(block: Block) -> bool:
     """Whether ``block`` belongs in the "Where we differ from the source" section."""
@@ -84,11 +81,8 @@ def is_difference(block: Block) -> bool:
         return True
     if not isinstance(block, Text):
         return False
-    for line in str(block.markdown).splitlines():
-        if line.strip():
-            m = _HEADING_RE.match(line.strip())
-            return bool(m) and m.group(2).strip().lower().startswith(DIFFERENCE_HEADING)
-    return False
+    head = first_heading(block.markdown)
+    return head is not None and head.strip().lower().startswith(DIFFERENCE_HEADING)
 
 
 @dataclass
@@ -278,235 +272,29 @@ def _md_cell(s: str) -> str:
 
 
 def frame_to_markdown(frame: Any, max_rows: Optional[int] = None) -> str:
-    """A pipe table (GitHub Markdown) of ``frame``, without the optional ``tabulate``.
+    """A pipe table (GitHub Markdown) of ``frame``, written by
+    :meth:`pandas.DataFrame.to_markdown` (tabulate's ``pipe`` format).
 
     Numeric columns are right aligned, missing values are shown as an em dash, and the
     index is a column unless it is the default unnamed ``0..n-1`` range."""
     header, rows, numeric, hidden = table_cells(frame, max_rows)
     if not header:
         return f"*(empty table, {len(rows)} rows)*"
-    hdr = [_md_cell(h) for h in header]
-    body = [[_md_cell(c) for c in r] for r in rows]
-    widths = [max([len(hdr[j]), 3] + [len(r[j]) for r in body]) for j in range(len(hdr))]
-
-    def line(cells: Sequence[str]) -> str:
-        out = []
-        for j, c in enumerate(cells):
-            out.append(c.rjust(widths[j]) if numeric[j] else c.ljust(widths[j]))
-        return "| " + " | ".join(out) + " |"
-
-    rule = "| " + " | ".join(("-" * (widths[j] - 1) + ":") if numeric[j] else "-" * widths[j]
-                             for j in range(len(hdr))) + " |"
-    lines = [line(hdr), rule] + [line(r) for r in body]
+    cells = pd.DataFrame([[_md_cell(c) for c in r] for r in rows],
+                         columns=range(len(header)), dtype=object)
+    text = cells.to_markdown(index=False, headers=[_md_cell(h) for h in header], tablefmt="pipe",
+                             colalign=["right" if n else "left" for n in numeric],
+                             disable_numparse=True)
     if hidden:
-        lines.append("")
-        lines.append(f"*({hidden} more rows not shown)*")
-    return "\n".join(lines)
+        text += f"\n\n*({hidden} more rows not shown)*"
+    return text
 
 
 def frame_to_html(frame: Any, caption: Optional[str] = None, max_rows: Optional[int] = None) -> str:
-    """An HTML ``<table>`` of ``frame`` (same cells as :func:`frame_to_markdown`)."""
+    """An HTML ``<table>`` of ``frame`` (same cells as :func:`frame_to_markdown`), from
+    the report's jinja2 table template (cells escaped by jinja2)."""
     header, rows, numeric, hidden = table_cells(frame, max_rows)
-    esc = _html.escape
-    parts = ["<table>"]
-    if caption is not None:
-        parts.append(f"<caption>{inline_markdown_to_html(caption)}</caption>")
-    parts.append("<thead><tr>" + "".join(
-        f'<th class="{"num" if numeric[j] else "txt"}">{esc(h)}</th>' for j, h in enumerate(header)) + "</tr></thead>")
-    parts.append("<tbody>")
-    for r in rows:
-        parts.append("<tr>" + "".join(
-            f'<td class="{"num" if numeric[j] else "txt"}">{esc(c)}</td>' for j, c in enumerate(r)) + "</tr>")
-    parts.append("</tbody></table>")
-    if hidden:
-        parts.append(f'<p class="note">({hidden} more rows not shown)</p>')
-    return "".join(parts)
-
-
-# --------------------------------------------------------------------------------
-# A small Markdown subset to HTML (headings, paragraphs, lists, code, emphasis, links)
-
-
-def shift_headings(markdown: str, min_level: int) -> str:
-    """Demote the ATX headings of ``markdown`` so that the highest is ``min_level``
-    (fenced code is left alone; headings already deep enough are unchanged)."""
-    lines = str(markdown).splitlines()
-    levels = []
-    fence = False
-    for ln in lines:
-        if ln.lstrip().startswith("```"):
-            fence = not fence
-            continue
-        m = None if fence else _HEADING_RE.match(ln)
-        if m:
-            levels.append(len(m.group(1)))
-    if not levels or min(levels) >= min_level:
-        return "\n".join(lines)
-    shift = min_level - min(levels)
-    out = []
-    fence = False
-    for ln in lines:
-        if ln.lstrip().startswith("```"):
-            fence = not fence
-            out.append(ln)
-            continue
-        m = None if fence else _HEADING_RE.match(ln)
-        if m:
-            level = min(6, len(m.group(1)) + shift)
-            out.append("#" * level + " " + m.group(2))
-        else:
-            out.append(ln)
-    return "\n".join(out)
-
-
-_CODE_RE = re.compile(r"`([^`]+)`")
-_LINK_RE = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
-_BOLD_RE = re.compile(r"\*\*(.+?)\*\*|__(.+?)__")
-_EM_RE = re.compile(r"(?<![\w*])\*(?!\s)(.+?)(?<!\s)\*(?![\w*])|(?<![\w_])_(?!\s)(.+?)(?<!\s)_(?![\w_])")
-
-
-def inline_markdown_to_html(text: str) -> str:
-    """Inline Markdown (code, links, bold, italics) to HTML; everything else escaped."""
-    codes: List[str] = []
-
-    def keep_code(m: "re.Match[str]") -> str:
-        codes.append(f"<code>{_html.escape(m.group(1))}</code>")
-        return f"\x00{len(codes) - 1}\x00"
-
-    s = _CODE_RE.sub(keep_code, str(text))
-    s = _html.escape(s, quote=False)
-
-    def link(m: "re.Match[str]") -> str:
-        url = m.group(2)
-        if url.lower().startswith(("javascript:", "data:", "vbscript:")):
-            return m.group(1)
-        return f'<a href="{_html.escape(_html.unescape(url), quote=True)}">{m.group(1)}</a>'
-
-    s = _LINK_RE.sub(link, s)
-    s = _BOLD_RE.sub(lambda m: f"<strong>{m.group(1) or m.group(2)}</strong>", s)
-    s = _EM_RE.sub(lambda m: f"<em>{m.group(1) or m.group(2)}</em>", s)
-    return re.sub("\x00(\\d+)\x00", lambda m: codes[int(m.group(1))], s)
-
-
-_UL_RE = re.compile(r"^\s*[-*+]\s+(.*)$")
-_RULE_CELL_RE = re.compile(r"^\s*:?-+:?\s*$")
-
-
-def _pipe_cells(line: str) -> List[str]:
-    body = line.strip()
-    if body.startswith("|"):
-        body = body[1:]
-    if body.endswith("|") and not body.endswith("\\|"):
-        body = body[:-1]
-    cells = re.split(r"(?<!\\)\|", body)
-    return [c.strip().replace("\\|", "|") for c in cells]
-
-
-def _pipe_table_html(lines: List[str]) -> str:
-    header = _pipe_cells(lines[0])
-    rules = _pipe_cells(lines[1])
-    align = ["num" if r.strip().endswith(":") else "txt" for r in rules]
-    align += ["txt"] * (len(header) - len(align))
-    out = ["<table><thead><tr>" + "".join(f'<th class="{align[j] if j < len(align) else "txt"}">'
-                                         f"{inline_markdown_to_html(h)}</th>" for j, h in enumerate(header))
-           + "</tr></thead><tbody>"]
-    for ln in lines[2:]:
-        cells = _pipe_cells(ln)
-        out.append("<tr>" + "".join(f'<td class="{align[j] if j < len(align) else "txt"}">'
-                                    f"{inline_markdown_to_html(c)}</td>" for j, c in enumerate(cells)) + "</tr>")
-    out.append("</tbody></table>")
-    return "".join(out)
-_OL_RE = re.compile(r"^\s*\d+[.)]\s+(.*)$")
-
-
-def markdown_to_html(markdown: str) -> str:
-    """Convert the Markdown subset used in reports to HTML.
-
-    Supported: ATX headings, paragraphs, ``-``/``*`` and numbered lists, pipe tables
-    (as :func:`frame_to_markdown` writes them), fenced code, block quotes, horizontal rules and the inline forms of
-    :func:`inline_markdown_to_html`. Raw HTML is escaped, not passed through."""
-    lines = str(markdown).replace("\r\n", "\n").split("\n")
-    out: List[str] = []
-    para: List[str] = []
-    list_kind: Optional[str] = None
-    items: List[str] = []
-
-    def flush_para() -> None:
-        if para:
-            out.append("<p>" + inline_markdown_to_html(" ".join(s.strip() for s in para)) + "</p>")
-            para.clear()
-
-    def flush_list() -> None:
-        nonlocal list_kind
-        if list_kind:
-            out.append(f"<{list_kind}>" + "".join(f"<li>{inline_markdown_to_html(i)}</li>" for i in items)
-                       + f"</{list_kind}>")
-            items.clear()
-            list_kind = None
-
-    i = 0
-    while i < len(lines):
-        ln = lines[i]
-        stripped = ln.strip()
-        if stripped.startswith("```"):
-            flush_para()
-            flush_list()
-            code = []
-            i += 1
-            while i < len(lines) and not lines[i].strip().startswith("```"):
-                code.append(lines[i])
-                i += 1
-            out.append("<pre><code>" + _html.escape("\n".join(code)) + "</code></pre>")
-            i += 1
-            continue
-        if (stripped.startswith("|") and i + 1 < len(lines) and lines[i + 1].strip().startswith("|")
-                and all(_RULE_CELL_RE.match(c) for c in _pipe_cells(lines[i + 1]))):
-            flush_para()
-            flush_list()
-            rows = []
-            while i < len(lines) and lines[i].strip().startswith("|"):
-                rows.append(lines[i])
-                i += 1
-            out.append(_pipe_table_html(rows))
-            continue
-        m = _HEADING_RE.match(stripped)
-        if m:
-            flush_para()
-            flush_list()
-            level = len(m.group(1))
-            out.append(f"<h{level}>{inline_markdown_to_html(m.group(2))}</h{level}>")
-        elif not stripped:
-            flush_para()
-            flush_list()
-        elif re.fullmatch(r"(\*\s*){3,}|(-\s*){3,}|(_\s*){3,}", stripped):
-            flush_para()
-            flush_list()
-            out.append("<hr>")
-        elif _UL_RE.match(ln) or _OL_RE.match(ln):
-            flush_para()
-            kind = "ul" if _UL_RE.match(ln) else "ol"
-            if list_kind and list_kind != kind:
-                flush_list()
-            list_kind = kind
-            items.append((_UL_RE.match(ln) or _OL_RE.match(ln)).group(1))
-        elif list_kind and ln.startswith((" ", "\t")):
-            items[-1] += " " + stripped  # continuation of a list item
-        elif stripped.startswith(">"):
-            flush_para()
-            flush_list()
-            quote = []
-            while i < len(lines) and lines[i].strip().startswith(">"):
-                quote.append(lines[i].strip()[1:].lstrip())
-                i += 1
-            out.append("<blockquote>" + markdown_to_html("\n".join(quote)) + "</blockquote>")
-            continue
-        else:
-            flush_list()
-            para.append(ln)
-        i += 1
-    flush_para()
-    flush_list()
-    return "\n".join(out)
+    return table_html(header, rows, numeric, hidden, caption)
 
 
 def flatten(obj: Any, prefix: str = "") -> List[Tuple[str, Any]]:
@@ -535,8 +323,7 @@ def mapping_frame(obj: Any, key: str = "figure", value: str = "value") -> pd.Dat
 __all__ = [
     "Text", "Table", "Figure", "Difference", "Block", "StudyReport", "is_difference",
     "check_axis_labels", "format_value", "table_cells", "frame_to_markdown",
-    "frame_to_html", "markdown_to_html", "inline_markdown_to_html", "shift_headings",
-    "flatten", "mapping_frame", "DIFFERENCE_HEADING", "MISSING",
+    "frame_to_html", "flatten", "mapping_frame", "DIFFERENCE_HEADING", "MISSING",
 ]
 
 
