@@ -476,10 +476,10 @@ def _assert_report_complete(res):
         for tab in s.report.tables:
             assert tab.caption in captions, (s.module, tab.caption)
         for fig in s.report.figures:
-            png = runner._resolve_figure(fig, s.out_dir).read_bytes()
+            png = runner.resolve_figure(fig, s.out_dir).read_bytes()
             assert "data:image/png;base64," + base64.b64encode(png).decode() in srcs, (s.module, fig.caption)
             assert fig.caption in page.figcaptions
-            rel = runner._resolve_figure(fig, s.out_dir).resolve().relative_to(res.out_dir.resolve()).as_posix()
+            rel = runner.resolve_figure(fig, s.out_dir).resolve().relative_to(res.out_dir.resolve()).as_posix()
             assert f"]({rel})" in md
 
 

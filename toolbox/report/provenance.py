@@ -24,7 +24,9 @@ def project_root() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
-def _git_commit(root: Path) -> str:
+def git_commit(root: Path) -> str:
+    """The short commit of the checkout at ``root`` (", with uncommitted changes" when
+    tracked files differ from it); empty outside a git checkout."""
     if not (root / ".git").exists():
         return ""
     try:
@@ -39,7 +41,8 @@ def _git_commit(root: Path) -> str:
     return res.stdout.strip() + (", with uncommitted changes" if dirty.stdout.strip() else "")
 
 
-def _versions() -> str:
+def software_versions() -> str:
+    """Python's version and those of the main libraries, on one line."""
     from importlib import metadata
 
     parts = [f"Python {platform.python_version()}"]
@@ -86,4 +89,5 @@ def provenance_markdown(root: Optional[Path] = None) -> str:
 
 
 
-__all__ = ["PROVENANCE_FILES", "project_root", "provenance_markdown"]
+__all__ = ["PROVENANCE_FILES", "project_root", "git_commit", "software_versions",
+           "provenance_markdown"]

@@ -16,14 +16,13 @@ from toolbox.report.document import (Figure, Table, Text, frame_to_html, frame_t
                                      is_difference, mapping_frame)
 from toolbox.report.markup import (TEMPLATES, inline_markdown_to_html, markdown_to_html,
                                    shift_headings)
-from toolbox.report.provenance import _git_commit, _versions, project_root, provenance_markdown
+from toolbox.report.provenance import git_commit, software_versions, project_root, provenance_markdown
 from toolbox.report.runner import (FAILED, NOT_AVAILABLE, NOT_RUN, OK, ReproduceResult,
-                                   StudyOutcome, _figure_ok, _one_line, _reason,
-                                   _resolve_figure, short_name)
+                                   StudyOutcome, figure_ok, one_line, exception_reason,
+                                   resolve_figure, short_name)
 
 #: most rows of one table shown in the report (the study's CSV has them all)
 MAX_ROWS = 500
-
 
 
 def _status_label(s: str) -> str:
@@ -38,14 +37,14 @@ def _summary_frame(result: ReproduceResult) -> pd.DataFrame:
                      "time (s)": round(s.elapsed_s, 1) if s.status != NOT_RUN else float("nan"),
                      "tables": len(rep.tables) if rep else 0,
                      "figures": len(rep.figures) if rep else 0,
-                     "note": _one_line(s.reason, 160)})
+                     "note": one_line(s.reason, 160)})
     return pd.DataFrame(rows)
 
 
 def _bench_summary(result: ReproduceResult) -> pd.DataFrame:
     return pd.DataFrame([{"benchmark": b.module, "status": "FAILED" if b.failed else b.status,
                           "time (s)": round(b.elapsed_s, 1) if b.status != NOT_RUN else float("nan"),
-                          "note": _one_line(b.reason, 160)} for b in result.benchmarks])
+                          "note": one_line(b.reason, 160)} for b in result.benchmarks])
 
 
 #: the issue's targets on 2 cores: a quick run within 3 minutes, a full run within 20
@@ -61,12 +60,12 @@ def _time_note(result: ReproduceResult) -> str:
 
 def _header_lines(result: ReproduceResult) -> List[str]:
     root = project_root()
-    commit = _git_commit(root)
+    commit = git_commit(root)
     lines = [f"- faultcast version: {result.version}" + (f" (git {commit})" if commit else ""),
              f"- date: {result.started_utc} (UTC)",
              f"- mode: {'quick (fewer Monte Carlo runs, coarser grids)' if result.quick else 'full'}",
              f"- total time: {result.elapsed_s:.1f} s" + _time_note(result),
-             f"- software: {_versions()}"]
+             f"- software: {software_versions()}"]
     if result.only:
         lines.append(f"- partial run: only {', '.join(result.only)}")
     failed = result.failed
@@ -107,7 +106,7 @@ def _sections(result: ReproduceResult):
                 else:
                     items.append(("note", f"Table not shown ({b.caption}): not a DataFrame."))
             elif isinstance(b, Figure):
-                if _figure_ok(b, s.out_dir):
+                if figure_ok(b, s.out_dir):
                     items.append(("figure", (s, b)))
                 else:
                     items.append(("note", f"Figure not shown ({b.caption}): {b.path} is missing or not a PNG."))
@@ -176,10 +175,10 @@ def render_markdown(result: ReproduceResult) -> str:
             try:
                 out.append(f"**{caption}**\n\n" + frame_to_markdown(frame, MAX_ROWS))
             except Exception as exc:  # one odd table must not lose the report
-                out.append(f"**{caption}**\n\n*(table could not be rendered: {_reason(exc)})*")
+                out.append(f"**{caption}**\n\n*(table could not be rendered: {exception_reason(exc)})*")
         elif kind == "figure":
             s, fig = payload
-            path = _resolve_figure(fig, s.out_dir)
+            path = resolve_figure(fig, s.out_dir)
             link = _md_path(path, result.out_dir)
             out.append(f"![{fig.caption}]({link})\n\n*Figure: {fig.caption}* ([PNG]({link}))")
     return "\n\n".join(out).rstrip() + "\n"
@@ -215,12 +214,12 @@ def render_html(result: ReproduceResult) -> str:
             except Exception as exc:  # one odd table must not lose the report
                 html = None
                 blocks.append({"kind": "note", "html": f"{caption}: table could not be rendered "
-                                                       f"({_reason(exc)})"})
+                                                       f"({exception_reason(exc)})"})
             if html is not None:
                 blocks.append({"kind": "table", "html": html})
         elif kind == "figure":
             s, fig = payload
-            data = _resolve_figure(fig, s.out_dir).read_bytes()
+            data = resolve_figure(fig, s.out_dir).read_bytes()
             n_fig += 1
             blocks.append({"kind": "figure", "id": f"fig-{s.name}-{n_fig}",
                            "uri": "data:image/png;base64," + base64.b64encode(data).decode("ascii"),

@@ -37,7 +37,7 @@ from toolbox.errors import InputError
 from toolbox.report.interrupt import InterruptGuard
 from toolbox.report.render import render_html, render_markdown
 from toolbox.report.runner import (FAILED, NOT_RUN, STUDY_TITLES, BenchOutcome, ReproduceResult,
-                                   StudyOutcome, _one_line, run_bench, run_study, short_name)
+                                   StudyOutcome, one_line, run_bench, run_study, short_name)
 
 #: the study modules, in the order of the source's chapters
 STUDY_MODULES: Tuple[str, ...] = (
@@ -106,7 +106,7 @@ def _run_all(sel_s: Sequence[str], sel_b: Sequence[str], stage: Path, quick: boo
             res = run_study(module, stage, quick=quick, progress=progress)
             outcomes.append(res)
             current = ("", "")
-            tail = f": {_one_line(res.reason, 160)}" if res.reason else ""
+            tail = f": {one_line(res.reason, 160)}" if res.reason else ""
             say(f"reproduce [{k}/{len(sel_s)}] {module}: {res.status.upper() if res.failed else res.status}"
                 f" in {res.elapsed_s:.1f} s{tail}")
         for k, module in enumerate(sel_b, 1):
@@ -115,7 +115,7 @@ def _run_all(sel_s: Sequence[str], sel_b: Sequence[str], stage: Path, quick: boo
             b = run_bench(module, quick=quick)
             bench_out.append(b)
             current = ("", "")
-            tail = f": {_one_line(b.reason, 160)}" if b.reason else ""
+            tail = f": {one_line(b.reason, 160)}" if b.reason else ""
             say(f"reproduce [bench {k}/{len(sel_b)}] {module}: {b.status} in {b.elapsed_s:.1f} s{tail}")
     except KeyboardInterrupt:
         guard.acknowledge()

@@ -114,10 +114,10 @@ class ReproduceResult:
         parts = []
         for s in self.studies:
             if s.failed:
-                parts.append(f"{s.module} ({_one_line(s.reason, 120)})")
+                parts.append(f"{s.module} ({one_line(s.reason, 120)})")
         for b in self.benchmarks:
             if b.failed:
-                parts.append(f"{b.module} ({_one_line(b.reason, 120)})")
+                parts.append(f"{b.module} ({one_line(b.reason, 120)})")
         if not parts:
             return ""
         n_st = sum(s.failed for s in self.studies)
@@ -155,7 +155,8 @@ def short_name(module: str) -> str:
     return module.rsplit(".", 1)[-1]
 
 
-def _one_line(text: str, limit: int = 200) -> str:
+def one_line(text: str, limit: int = 200) -> str:
+    """``text`` on one line, cut to ``limit`` characters (with "...")."""
     s = " ".join(str(text).split())
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
@@ -168,7 +169,8 @@ def _study_traceback() -> str:
     return "".join(traceback.format_exception(etype, exc, tb))
 
 
-def _reason(exc: BaseException) -> str:
+def exception_reason(exc: BaseException) -> str:
+    """``"TypeName: message"`` of an exception (the type alone when it has no message)."""
     msg = str(exc).strip()
     return f"{type(exc).__name__}: {msg}" if msg else type(exc).__name__
 
@@ -181,20 +183,22 @@ def _import(module: str) -> Tuple[Optional[Any], str, str, str]:
         missing = exc.name or ""
         if missing and (module == missing or module.startswith(missing + ".")):
             return None, NOT_AVAILABLE, f"module {module} not found", ""
-        return None, FAILED, f"import failed: {_reason(exc)}", traceback.format_exc()
+        return None, FAILED, f"import failed: {exception_reason(exc)}", traceback.format_exc()
     except Exception as exc:  # a broken module must not stop the report
-        return None, FAILED, f"import failed: {_reason(exc)}", traceback.format_exc()
+        return None, FAILED, f"import failed: {exception_reason(exc)}", traceback.format_exc()
 
 
-def _resolve_figure(fig: Figure, study_dir: Path) -> Path:
+def resolve_figure(fig: Figure, study_dir: Path) -> Path:
+    """The file a figure block names (its path is relative to the study's folder)."""
     p = Path(fig.path)
     return p if p.is_absolute() else study_dir / p
 
 
-def _figure_ok(fig: Figure, study_dir: Optional[Path]) -> bool:
+def figure_ok(fig: Figure, study_dir: Optional[Path]) -> bool:
+    """Whether the figure's file is a PNG inside ``study_dir``."""
     if study_dir is None:
         return False
-    path = _resolve_figure(fig, study_dir)
+    path = resolve_figure(fig, study_dir)
     try:
         path.resolve().relative_to(study_dir.resolve())
         with open(path, "rb") as fh:
@@ -211,7 +215,7 @@ def check_study_report(rep: Any, study_dir: Path) -> List[str]:
     root = study_dir.resolve()
     for k, b in enumerate(rep.blocks, 1):
         if isinstance(b, Figure):
-            path = _resolve_figure(b, study_dir)
+            path = resolve_figure(b, study_dir)
             try:
                 path.resolve().relative_to(root)
             except ValueError:
@@ -270,7 +274,7 @@ def run_study(module: str, out_root: Union[str, Path], quick: bool = False,
         raise
     except BaseException as exc:  # SystemExit from a study is a failure too
         return StudyOutcome(module, name, title, FAILED, time.perf_counter() - t0,
-                            _reason(exc), _study_traceback(), None, study_dir)
+                            exception_reason(exc), _study_traceback(), None, study_dir)
     finally:
         _close_figures()
     elapsed = time.perf_counter() - t0
@@ -298,7 +302,7 @@ def run_bench(module: str, quick: bool = False) -> BenchOutcome:
     except KeyboardInterrupt:
         raise
     except BaseException as exc:
-        return BenchOutcome(module, FAILED, time.perf_counter() - t0, {}, _reason(exc), _study_traceback())
+        return BenchOutcome(module, FAILED, time.perf_counter() - t0, {}, exception_reason(exc), _study_traceback())
     elapsed = time.perf_counter() - t0
     if not isinstance(figures, dict):
         return BenchOutcome(module, FAILED, elapsed, {}, f"measure() returned {type(figures).__name__}, not a dict")
@@ -307,4 +311,4 @@ def run_bench(module: str, quick: bool = False) -> BenchOutcome:
 
 __all__ = ["STUDY_TITLES", "OK", "FAILED", "NOT_AVAILABLE", "NOT_RUN", "PNG_SIGNATURE",
            "StudyOutcome", "BenchOutcome", "ReproduceResult", "short_name", "check_study_report",
-           "run_study", "run_bench"]
+           "run_study", "run_bench", "resolve_figure", "figure_ok", "one_line", "exception_reason"]
