@@ -191,8 +191,8 @@ sys.exit(cli.main(["reproduce", "--out", {out!r}]))
 '''
 
 
-@pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "interrupted"),
-                                                (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.parametrize("signum, code, word", [(signal.SIGINT, 130, "SIGINT"),
+                                                (signal.SIGTERM, 143, "SIGTERM")])
 def test_signal_stops_a_run_inside_casadi_solves_at_once(mods, tmp_path, signum, code, word):
     out = tmp_path / "out"
     complete = _run(out, "good")  # a complete report the interrupted run must not replace
@@ -222,7 +222,7 @@ def test_signal_stops_a_run_inside_casadi_solves_at_once(mods, tmp_path, signum,
     # (the 2-second figure is measured on an idle one, see the report)
     assert stop_s < 8.0, stop_s
     last = se.strip().splitlines()[-1]
-    assert last.startswith(f"faultcast: reproduce: {word}; the report of what ran is {out}/interrupted-")
+    assert last.startswith(f"faultcast: interrupted ({word}); the report of what ran is {out}/interrupted-")
     assert f"(the complete report {out / 'report.html'} is kept)" in last
     assert {k: v for k, v in _snapshot(out).items() if not k.startswith("interrupted-")} == before
     beside = [p for p in out.iterdir() if p.name.startswith("interrupted-")]

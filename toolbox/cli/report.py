@@ -37,21 +37,11 @@ def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    from toolbox.report.interrupt import Terminated
     from toolbox.report.reproduce import reproduce
 
-    try:
-        result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json)
-    except KeyboardInterrupt as exc:  # SIGINT: 130, SIGTERM: 143, after the report is written
-        res = getattr(exc, "result", None)
-        where = ""
-        if res is not None:
-            where = f"; the report of what ran is {res.report_html}"
-            if res.kept_previous is not None:
-                where += f" (the complete report {res.kept_previous} is kept)"
-        name, code = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
-        print(f"faultcast: reproduce: {name}{where}", file=sys.stderr)
-        return code
+    # SIGINT/SIGTERM: reproduce writes the report of what ran, then raises
+    # toolbox.errors.Interrupted whose hint (where the report is) the command line prints
+    result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json)
     if as_json:
         from toolbox.cli import emit_json
 

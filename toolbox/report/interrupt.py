@@ -3,11 +3,14 @@
 The studies run in this process, and much of their time is spent inside CasADi calls
 (IPOPT solves, integrators). CasADi checks for Python signals during a solve, but it
 turns the ``KeyboardInterrupt`` into a warning and a failed solve, which the study's
-code then treats like any other failed fit and carries on. :class:`InterruptGuard`
-makes the interrupt stick:
+code may treat like any other failed fit and carry on. The command line's handler
+(:mod:`toolbox.interrupt`) sets a flag that library loops check between solves; a
+study's own loops need not. :class:`InterruptGuard` makes the interrupt stick wherever
+it lands:
 
-- its handler records the signal and raises ``KeyboardInterrupt`` (:class:`Terminated`
-  for SIGTERM) as Python's own handler would;
+- its handler first calls the handler it replaced (so :mod:`toolbox.interrupt`'s flag
+  and its rules for repeated signals hold), then raises
+  :class:`toolbox.errors.Interrupted` (exit status 130 for SIGINT, 143 for SIGTERM);
 - it also arms a trace function on the running frames (the way a debugger's
   ``set_trace`` does), which raises again at the first Python line after the
   swallowing C call returns, and then disarms itself;
@@ -28,9 +31,7 @@ import threading
 import time
 from typing import Any, Callable, Iterator, Optional
 
-
-class Terminated(KeyboardInterrupt):
-    """Raised for SIGTERM; a ``KeyboardInterrupt``, so the same clean-up runs."""
+from toolbox.errors import Interrupted
 
 
 class InterruptGuard:
@@ -52,6 +53,7 @@ class InterruptGuard:
         self._holding = False
         self._armed = False
         self._last_raise = 0.0
+        self._resend = False
         self._prev_trace: Optional[Callable[..., Any]] = None
         self._old: dict = {}
         self._stop = threading.Event()
@@ -63,9 +65,9 @@ class InterruptGuard:
         """Whether SIGINT or SIGTERM arrived."""
         return self.signum is not None
 
-    def exception(self) -> KeyboardInterrupt:
-        """The exception that ends the run: :class:`Terminated` for SIGTERM."""
-        return Terminated() if self.signum == signal.SIGTERM else KeyboardInterrupt()
+    def exception(self) -> Interrupted:
+        """The exception that ends the run (its ``exit_status`` is 130 or 143)."""
+        return Interrupted(self.signum if self.signum is not None else signal.SIGINT)
 
     def acknowledge(self) -> None:
         """The run has seen the interrupt: stop raising and re-sending."""
@@ -86,11 +88,21 @@ class InterruptGuard:
     def _handler(self, signum: int, frame: Any) -> None:
         if self.signum is None or signum == signal.SIGTERM:
             self.signum = signum
-        if self._acked or self._holding:
+        resend, self._resend = self._resend, False
+        if self._holding:
+            return
+        raised: Optional[BaseException] = None
+        prev = self._old.get(signum)
+        if not resend and callable(prev):
+            try:
+                prev(signum, frame)  # the command line's handler: its flag, its rules
+            except KeyboardInterrupt as exc:
+                raised = exc
+        if self._acked:
             return
         self._last_raise = time.monotonic()
-        exc = self.exception()  # made before arming: the tracer must not fire in here
-        self._arm(frame)
+        exc = raised if isinstance(raised, Interrupted) else self.exception()
+        self._arm(frame)  # after making the exception: the tracer must not fire in here
         raise exc
 
     def _trace(self, frame: Any, event: str, arg: Any) -> Optional[Callable[..., Any]]:
@@ -121,6 +133,7 @@ class InterruptGuard:
             if (self.signum is not None and not self._acked and not self._holding
                     and time.monotonic() - self._last_raise >= self.repeat_s):
                 self._last_raise = time.monotonic()
+                self._resend = True
                 try:
                     _thread.interrupt_main(self.signum)
                 except (TypeError, ValueError):  # pragma: no cover - very old Pythons
@@ -146,4 +159,4 @@ class InterruptGuard:
         self._old.clear()
 
 
-__all__ = ["InterruptGuard", "Terminated"]
+__all__ = ["InterruptGuard"]

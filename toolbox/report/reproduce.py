@@ -272,9 +272,10 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
 
     Raises
     ------
-    KeyboardInterrupt
-        After SIGINT, once the report of what ran is written
-        (:class:`~toolbox.report.interrupt.Terminated` after SIGTERM).
+    toolbox.errors.Interrupted
+        After SIGINT or SIGTERM (a ``KeyboardInterrupt``), once the report of what ran
+        is written; its ``result`` is the :class:`ReproduceResult` and its ``hint``
+        says where the report is.
     """
     log = sys.stderr if log is None else log
     studies = list(STUDY_MODULES if studies is None else studies)
@@ -317,7 +318,10 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
             f"is {result.report_html}")
     if interrupted or guard.signalled:
         exc = guard.exception()
-        exc.result = result  # type: ignore[attr-defined]  # for the command line's message
+        exc.result = result  # type: ignore[attr-defined]
+        exc.hint = (f"the report of what ran is {result.report_html}"  # type: ignore[attr-defined]
+                    + (f" (the complete report {result.kept_previous} is kept)"
+                       if result.kept_previous is not None else ""))
         raise exc
     return result
 
