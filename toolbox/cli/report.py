@@ -39,6 +39,8 @@ def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
     matplotlib.use("Agg")
     from toolbox.report.reproduce import reproduce
 
+    # SIGINT/SIGTERM: reproduce writes the report of what ran, then raises
+    # toolbox.errors.Interrupted whose hint (where the report is) the command line prints
     result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json)
     if as_json:
         from toolbox.cli import emit_json
