@@ -2,6 +2,7 @@
 import io
 
 import toolbox.fdi.campaign as c
+from toolbox.fdi import synthetic as syn
 from toolbox import progress
 from toolbox.progress import Progress
 
@@ -38,7 +39,7 @@ def test_suppressed_bars_never_draw():
 
 def test_campaign_bar_counts_runs_not_tasks(capsys):
     specs = c.fault_free_specs(3, 7, duration_s=12.0)
-    c.run_campaign(c.synthetic_run_batch, specs, batch_size=3, workers=1, progress=True,
+    c.run_campaign(syn.synthetic_run_batch, specs, batch_size=3, workers=1, progress=True,
                    desc="fault runs")
     err = capsys.readouterr().err
     assert "7/7" in err and "3/3" not in err
