@@ -157,7 +157,7 @@ class Turbulence:
             A, B, C = _shaping(L[axis] / vt_fps, axis == 0)
             Phi, Q = _discretise(A, B, dt_s)
             P = solve_discrete_lyapunov(Phi, Q)
-            scale = sig[axis] / np.sqrt(float(C @ P @ C.T))
+            scale = sig[axis] / np.sqrt(float((C @ P @ C.T)[0, 0]))
             Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(Q.shape[0]))
             x = np.linalg.cholesky(P) @ rng.standard_normal(P.shape[0])
             e = rng.standard_normal((n, 2))[:, :A.shape[0]]

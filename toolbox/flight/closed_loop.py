@@ -1,0 +1,273 @@
+"""Closed-loop simulation on the range: true aircraft + actuators + FCS + turbulence +
+sensors + failures, compiled with CasADi.
+
+One step (``dt_s``, 100 Hz by default) is a single SX Function:
+
+1. the true aircraft's outputs at the step's start (:func:`toolbox.flight.truth.true_plant`)
+   give the true measured signals (surface positions from the actuator states);
+2. each signal goes through its delay line and is sampled and held at its rate with its
+   additive error (bias, noise, sensor failures; stuck signals are not updated);
+3. the control law (:func:`toolbox.flight.control.fcs_function`) computes the commands;
+4. the actuator failures turn commands into the plant's fault input (override, value,
+   effectiveness per channel); jams, runaways and "replace" oscillations start from the
+   surface position latched at onset;
+5. classical RK4 integrates the true aircraft with the commands, the gusts and the wind
+   held over the step.
+
+A chunk of :data:`CHUNK` steps is the step's ``mapaccum``, compiled to C once per plant
+model (:func:`toolbox.codegen.compile_function`); a batch of runs is the chunk's ``map``.
+Everything that changes between runs (gains, trim references, wind, uncertainty, sensor
+delays, failure and command histories) is an input, so nothing recompiles.
+
+Layouts (per step ``U``): pilot commands, mode flags, gusts (3), sensor additive errors
+(16), sensor update flags (16), actuator-failure inputs (24). Per run ``P``: trim
+references, gain schedule, uncertainty, wind, sensor delay selection.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Dict, Optional, Tuple
+
+import casadi as ca
+import numpy as np
+
+from models.f16 import F16Model, get_model
+from toolbox.codegen import compile_function
+from toolbox.errors import InputError
+from toolbox.flight.control import (MEAS_NAMES, MEAS_Y_INDEX, MODE_NAMES, N_SCHEDULE, N_XC,
+                                    GAIN_NAMES, PILOT_NAMES, REF_NAMES, fcs_function)
+from toolbox.flight.failures import ACT_FIELDS, N_ACT, SURFACES
+from toolbox.flight.truth import UNC_NAMES, WIND_NAMES, true_plant
+
+CHUNK = 50
+#: longest sensor delay, in steps (0.05 s at the default 0.01 s step)
+MAX_DELAY_STEPS = 5
+NM = len(MEAS_NAMES)
+U_BLOCKS = (("pilot", len(PILOT_NAMES)), ("modes", len(MODE_NAMES)), ("gust", 3),
+            ("sensor_add", NM), ("sensor_update", NM), ("actuator", N_ACT))
+P_BLOCKS = (("ref", len(REF_NAMES)), ("schedule", N_SCHEDULE * (1 + len(GAIN_NAMES))),
+            ("uncertainty", len(UNC_NAMES)), ("wind", len(WIND_NAMES)),
+            ("delay", NM * (MAX_DELAY_STEPS + 1)))
+#: recorded per step: true outputs (18), effective surfaces (4), measurements as held
+#: (16), commands (4), air velocity in body axes (3)
+N_REC = 18 + 4 + NM + 4 + 3
+
+
+def _offsets(blocks):
+    out, k = {}, 0
+    for name, n in blocks:
+        out[name] = (k, k + n)
+        k += n
+    return out, k
+
+
+U_SLICES, NU = _offsets(U_BLOCKS)
+P_SLICES, NP = _offsets(P_BLOCKS)
+
+
+def _blk(v, slices, name):
+    a, b = slices[name]
+    return v[a:b]
+
+
+class ClosedLoopSimulator:
+    """Compiled closed-loop chunks of one true-aircraft model (built once, reused).
+
+    Parameters
+    ----------
+    model : F16Model
+        The true aircraft's plant (thrust engine, actuators on); its uncertainty, the
+        wind and the gusts are run inputs.
+    dt_s : float
+        Step, s (sensor rates must divide its rate).
+    """
+
+    def __init__(self, model: Optional[F16Model] = None, dt_s: float = 0.01,
+                 compiled: bool = True):
+        self.model = model if model is not None else get_model()
+        m = self.model
+        if m.engine != "thrust" or not m.with_actuators:
+            raise InputError("the range flies the thrust-engine model with its actuators")
+        if not (0 < dt_s <= 0.02):
+            raise InputError(f"the closed-loop step must be within (0, 0.02] s, got {dt_s}")
+        self.dt_s = float(dt_s)
+        self.nz = m.nz
+        self.lagged = list(m.lagged)
+        self.nx_total = m.nz + N_XC + NM + NM * MAX_DELAY_STEPS + len(SURFACES)
+        X = ca.SX.sym("X", self.nx_total)
+        U = ca.SX.sym("U", NU)
+        P = ca.SX.sym("P", NP)
+        Xn, rec = self._step(X, U, P)
+        self.step = ca.Function("range_step", [X, U, P], [Xn, rec], ["X", "U", "P"],
+                                ["X_next", "rec"])
+        light = ca.vertcat(rec[7], rec[8], rec[6], rec[2])
+        step_l = ca.Function("range_step_light", [X, U, P], [Xn, light])
+        Xk = ca.MX.sym("X0", self.nx_total)
+        Uc = ca.MX.sym("U", NU, CHUNK)
+        Pk = ca.MX.sym("P", NP)
+        Pr = ca.repmat(Pk, 1, CHUNK)
+        Xs, R = self.step.mapaccum("acc", CHUNK, [0], [0])(Xk, Uc, Pr)
+        full = ca.Function("range_chunk", [Xk, Uc, Pk], [Xs, R], ["X0", "U", "P"], ["X", "rec"])
+        Xs2, R2 = step_l.mapaccum("acc_l", CHUNK, [0], [0])(Xk, Uc, Pr)
+        lite = ca.Function("range_chunk_light", [Xk, Uc, Pk], [Xs2, R2],
+                           ["X0", "U", "P"], ["X", "rec"])
+        self._full = compile_function(full, compiled)
+        self._lite = compile_function(lite, compiled)
+        self.compiled = self._full is not full
+        self._maps: Dict[Tuple[str, int], ca.Function] = {}
+        zz = ca.SX.sym("z", m.nz)
+        ff = ca.SX.sym("f", 12)
+        uu = ca.SX.sym("unc", len(UNC_NAMES))
+        _, y, _, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, ca.DM.zeros(3),
+                                ca.DM.zeros(len(WIND_NAMES)), uu)
+        self._meas0 = ca.Function("range_meas", [zz, ff, uu], [y])
+
+    # ------------------------------------------------------------------ the step
+    def _step(self, X, U, P):
+        m = self.model
+        dt = self.dt_s
+        nz = self.nz
+        k = 0
+        z = X[k:k + nz]; k += nz
+        xc = X[k:k + N_XC]; k += N_XC
+        held = X[k:k + NM]; k += NM
+        buf = ca.reshape(X[k:k + NM * MAX_DELAY_STEPS], NM, MAX_DELAY_STEPS)
+        k += NM * MAX_DELAY_STEPS
+        mem = X[k:k + len(SURFACES)]
+        pilot, modes, gust = (_blk(U, U_SLICES, n) for n in ("pilot", "modes", "gust"))
+        s_add, s_upd = _blk(U, U_SLICES, "sensor_add"), _blk(U, U_SLICES, "sensor_update")
+        act = ca.reshape(_blk(U, U_SLICES, "actuator"), len(ACT_FIELDS), len(SURFACES))
+        ref, sched, unc, wind = (_blk(P, P_SLICES, n) for n in
+                                 ("ref", "schedule", "uncertainty", "wind"))
+        W = ca.reshape(_blk(P, P_SLICES, "delay"), NM, MAX_DELAY_STEPS + 1)
+        # positions of the surfaces (actuator states) and their effectiveness
+        pos = []
+        for ch in (1, 2, 3):
+            pos.append(z[m.nx + self.lagged.index(ch)] if ch in self.lagged else 0.0)
+        pos = ca.vertcat(*pos)
+        eff = ca.vertcat(1.0, act[4, 0], act[4, 1], act[4, 2])
+        f_out = ca.vertcat(ca.DM.zeros(8), eff)
+        _, y0, _, _ = true_plant(m, z, ca.DM.zeros(4), f_out, gust, wind, unc)
+        m_true = ca.vertcat(*[y0[i] for i in MEAS_Y_INDEX], pos)
+        lines = ca.horzcat(m_true, buf)                      # (NM, D + 1): now, 1, 2.. ago
+        m_del = ca.sum2(W * lines)
+        held_n = s_upd * (m_del + s_add) + (1 - s_upd) * held
+        u, xc_n = fcs_function()(held_n, pilot, modes, xc, sched, ref, dt)
+        # actuator failures -> plant fault input
+        over, value = [0.0], [0.0]
+        latch = []
+        for j, ch in enumerate((1, 2, 3)):
+            c = m.channels[ch]
+            jam, run, run_off, flt, _, oadd, orep, oval = (act[i, j] for i in range(8))
+            v_run = ca.fmin(ca.fmax(mem[j] + run_off, c.min_pos), c.max_pos)
+            v = ca.if_else(jam > 0.5, mem[j], ca.if_else(run > 0.5, v_run, ca.if_else(
+                flt > 0.5, 0.0, ca.if_else(orep > 0.5, mem[j] + oval, u[ch] + oval))))
+            o = ca.fmax(ca.fmax(jam, run), ca.fmax(flt, ca.fmax(orep, oadd)))
+            over.append(o)
+            value.append(v)
+            latch.append(ca.fmax(jam, ca.fmax(run, orep)))
+        fault = ca.vertcat(*over, *value, eff)
+        latch = ca.vertcat(*latch)
+        mem_n = latch * mem + (1 - latch) * pos
+
+        def f(zz):
+            return true_plant(m, zz, u, fault, gust, wind, unc)[0]
+
+        k1, y1, s1, wb = true_plant(m, z, u, fault, gust, wind, unc)
+        k2 = f(z + dt / 2 * k1)
+        k3 = f(z + dt / 2 * k2)
+        k4 = f(z + dt * k3)
+        z_n = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        buf_n = ca.horzcat(m_true, buf[:, :MAX_DELAY_STEPS - 1])
+        Xn = ca.vertcat(z_n, xc_n, held_n, ca.reshape(buf_n, -1, 1), mem_n)
+        rec = ca.vertcat(y1, s1, held_n, u, wb)
+        return Xn, rec
+
+    # ------------------------------------------------------------------ helpers
+    def initial_state(self, x, u, P) -> np.ndarray:
+        """Closed-loop state at the aircraft state ``x`` with the actuators at ``u``:
+        integrators zero, sensors and delay lines holding the true (error-free) signals."""
+        z0 = self.model.plant_state(x, u)
+        unc = P[P_SLICES["uncertainty"][0]:P_SLICES["uncertainty"][1]]
+        f = np.r_[np.zeros(8), np.ones(4)]
+        y = np.asarray(self._meas0(z0, f, unc)).ravel()
+        m0 = np.r_[y[list(MEAS_Y_INDEX)], np.asarray(u, float)[1:4]]
+        return np.r_[z0, np.zeros(N_XC), m0, np.tile(m0, MAX_DELAY_STEPS), np.asarray(u)[1:4]]
+
+    @staticmethod
+    def delay_weights(delay_steps) -> np.ndarray:
+        d = np.asarray(delay_steps, int)
+        if d.shape != (NM,) or d.min() < 0 or d.max() > MAX_DELAY_STEPS:
+            raise InputError(f"sensor delays must be 0..{MAX_DELAY_STEPS} steps per signal")
+        W = np.zeros((NM, MAX_DELAY_STEPS + 1))
+        W[np.arange(NM), d] = 1.0
+        return W.ravel(order="F")
+
+    # ------------------------------------------------------------------ runs
+    def run(self, X0, U, P, full: bool = True) -> Tuple[np.ndarray, np.ndarray]:
+        """One run: ``U`` (n, NU), ``P`` (NP,); returns states (n + 1, NX) and the record
+        (n, N_REC) (``full``) or (n, 4): alpha, beta (air), vt (air), alt."""
+        U = np.asarray(U, float)
+        n = U.shape[0]
+        nch = -(-n // CHUNK)
+        pad = nch * CHUNK - n
+        Uc = np.ascontiguousarray(np.vstack([U, np.repeat(U[-1:], pad, axis=0)]))
+        Xs = np.empty((nch * CHUNK + 1, self.nx_total))
+        Xs[0] = X0
+        nrec = N_REC if full else 4
+        R = np.empty((nch * CHUNK, nrec))
+        fun = self._full if full else self._lite
+        buf, run = fun.buffer()
+        Pc = np.ascontiguousarray(np.asarray(P, float))
+        buf.set_arg(2, memoryview(Pc))
+        for c in range(nch):
+            a, b = c * CHUNK, (c + 1) * CHUNK
+            buf.set_arg(0, memoryview(Xs[a]))
+            buf.set_arg(1, memoryview(Uc[a:b]))
+            buf.set_res(0, memoryview(Xs[a + 1:b + 1]))
+            buf.set_res(1, memoryview(R[a:b]))
+            run()
+        return Xs[:n + 1], R[:n]
+
+    def run_batch(self, X0, U, P, full: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+        """Runs side by side: ``X0`` (B, NX), ``U`` (B, n, NU), ``P`` (B, NP); returns
+        states (B, n + 1, NX) and records (B, n, N_REC or 4)."""
+        U = np.asarray(U, float)
+        B, n, _ = U.shape
+        key = ("full" if full else "lite", B)
+        fun = self._maps.get(key)
+        if fun is None:
+            fun = self._maps[key] = (self._full if full else self._lite).map(B)
+        nch = -(-n // CHUNK)
+        pad = nch * CHUNK - n
+        if pad:
+            U = np.concatenate([U, np.repeat(U[:, -1:], pad, axis=1)], axis=1)
+        nrec = N_REC if full else 4
+        Xo = np.empty((B, n + 1, self.nx_total))
+        Ro = np.empty((B, n, nrec))
+        Xo[:, 0] = X0
+        xk = np.ascontiguousarray(X0, float)
+        Xc = np.empty((B, CHUNK, self.nx_total))
+        Rc = np.empty((B, CHUNK, nrec))
+        Pc = np.ascontiguousarray(np.asarray(P, float))
+        buf, run = fun.buffer()
+        buf.set_arg(2, memoryview(Pc))
+        buf.set_res(0, memoryview(Xc))
+        buf.set_res(1, memoryview(Rc))
+        for c in range(nch):
+            k0 = c * CHUNK
+            Uk = np.ascontiguousarray(U[:, k0:k0 + CHUNK])
+            buf.set_arg(0, memoryview(xk))
+            buf.set_arg(1, memoryview(Uk))
+            run()
+            mm = min(CHUNK, n - k0)
+            Xo[:, 1 + k0:1 + k0 + mm] = Xc[:, :mm]
+            Ro[:, k0:k0 + mm] = Rc[:, :mm]
+            xk = np.ascontiguousarray(Xc[:, -1])
+        return Xo, Ro
+
+
+@lru_cache(maxsize=8)
+def get_closed_loop(model: Optional[F16Model] = None, dt_s: float = 0.01) -> ClosedLoopSimulator:
+    """A shared, cached closed-loop simulator per true-aircraft model and step."""
+    return ClosedLoopSimulator(model if model is not None else get_model(), dt_s)

@@ -1,0 +1,339 @@
+"""Flying the range: a configuration in, a run (or a batch of runs) out.
+
+:class:`RangeConfig` names the true aircraft (aerodynamics, uncertainty ranges), the
+designer's model, the flight condition, the base FCS modes, the manoeuvres, the
+turbulence and wind, the sensors, the failures and the run length (a TOML scenario reads
+into one, :mod:`toolbox.flight.scenario`). :func:`fly` flies one seed and returns a
+:class:`RangeResult` (``to_pandas()``, ``plot()``); :func:`simulate_scenario_batch` flies
+many seeds through the campaign machinery (:func:`toolbox.parallel.parallel_map`, seeds
+from :func:`toolbox.parallel.run_rng`, so the numbers do not depend on the workers) and
+returns the measurements and the truth an FDI campaign needs.
+
+Each run draws, in this order from ``run_rng(seed, index)``: the true aircraft's
+uncertainty, the turbulence, the sensor biases and noise.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, Optional, Sequence, Tuple
+
+import numpy as np
+import pandas as pd
+
+from models.f16 import F16Model, get_model
+from toolbox.errors import InputError
+from toolbox.flight.control import (DESIGN_POINTS, MEAS_NAMES, MODE_NAMES, PILOT_NAMES,
+                                    get_design, reference_vector)
+from toolbox.flight.failures import (SURFACES, ActuatorFailure, SensorFailure,
+                                     actuator_inputs, sensor_inputs)
+from toolbox.flight.manoeuvres import Manoeuvre, pilot_script
+from toolbox.flight.sensors import DISPLAY_UNITS, TO_MODEL, SensorSuite
+from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES
+from toolbox.flight.turbulence import Turbulence, Wind
+
+AERO_MODELS = ("lofi", "hifi")
+#: default uncertainty of the true aircraft (uniform, +- half-widths about nominal)
+DEFAULT_UNCERTAINTY = {"mass_scale": 0.05, "jx_scale": 0.10, "jy_scale": 0.10,
+                       "jz_scale": 0.10, "jxz_scale": 0.10, "dxcg": 0.02,
+                       "cx_scale": 0.05, "cy_scale": 0.05, "cz_scale": 0.05,
+                       "cl_scale": 0.10, "cm_scale": 0.10, "cn_scale": 0.10}
+#: what a run may not leave: (variable, lower, upper, unit, what)
+FLIGHT_LIMITS = (("vt", 150.0, 1500.0, "ft/s", "the flight envelope flown here"),
+                 ("alt", 0.0, 50000.0, "ft", "the atmosphere and engine tables"))
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Half-widths of the uniform draws about nominal (see :data:`DEFAULT_UNCERTAINTY`);
+    ``enabled=False`` flies the nominal aircraft (the designer's model)."""
+
+    half_widths: Tuple[Tuple[str, float], ...] = tuple(DEFAULT_UNCERTAINTY.items())
+    enabled: bool = True
+
+    def __post_init__(self):
+        for k, v in self.half_widths:
+            if k not in UNC_NAMES:
+                raise InputError(f"unknown uncertainty {k!r}; choose one of {', '.join(UNC_NAMES)}")
+            lim = 0.1 if k == "dxcg" else 0.5
+            if not (np.isfinite(v) and 0 <= v <= lim):
+                raise InputError(f"uncertainty {k} half-width must be within 0..{lim}, got {v}")
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        hw = dict(self.half_widths)
+        w = np.array([hw.get(k, 0.0) for k in UNC_NAMES])
+        u = rng.uniform(-1.0, 1.0, len(UNC_NAMES))   # always drawn: streams stay aligned
+        return NOMINAL_UNC + (w * u if self.enabled else 0.0)
+
+
+@dataclass(frozen=True)
+class RangeConfig:
+    """Everything a range run needs (units in the names)."""
+
+    vt_fps: float = 500.0
+    alt_ft: float = 15000.0
+    heading_deg: float = 0.0
+    duration_s: float = 30.0
+    dt_s: float = 0.01
+    aero: str = "lofi"
+    design_aero: str = "lofi"
+    modes: Tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    manoeuvres: Tuple[Manoeuvre, ...] = ()
+    turbulence: Turbulence = field(default_factory=Turbulence)
+    wind: Wind = field(default_factory=Wind)
+    sensors: SensorSuite = field(default_factory=SensorSuite)
+    actuator_failures: Tuple[ActuatorFailure, ...] = ()
+    sensor_failures: Tuple[SensorFailure, ...] = ()
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    design_points: Tuple[Tuple[float, float], ...] = DESIGN_POINTS
+    name: str = "range run"
+
+    def __post_init__(self):
+        for a in (self.aero, self.design_aero):
+            if a not in AERO_MODELS:
+                raise InputError(f"unknown aerodynamic model {a!r}; choose lofi or hifi")
+        if not (np.isfinite(self.duration_s) and 0 < self.duration_s <= 3600):
+            raise InputError(f"duration_s must be within (0, 3600] s, got {self.duration_s}")
+        if not (np.isfinite(self.heading_deg) and -360 <= self.heading_deg <= 360):
+            raise InputError(f"heading_deg must be within -360..360, got {self.heading_deg}")
+        if len(self.modes) != len(MODE_NAMES) or any(m not in (0, 1) for m in self.modes):
+            raise InputError(f"modes must be {len(MODE_NAMES)} flags 0/1 ({', '.join(MODE_NAMES)})")
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s / self.dt_s))
+
+
+def aircraft_model(aero: str) -> F16Model:
+    """The thrust-engine F-16 with actuators and the given aerodynamics."""
+    if aero == "lofi":
+        return get_model()
+    try:
+        return get_model(aero=aero)
+    except TypeError:
+        raise InputError(f"the {aero} aerodynamics are not available in this build") from None
+
+
+class _Prepared:
+    """The per-configuration pieces shared by all seeds: models, design, trim, inputs."""
+
+    def __init__(self, cfg: RangeConfig):
+        from toolbox.flight.closed_loop import get_closed_loop
+        from toolbox.flight.trim import trim
+
+        self.cfg = cfg
+        self.design_model = aircraft_model(cfg.design_aero)
+        self.true_model = aircraft_model(cfg.aero)
+        self.design = get_design(self.design_model, cfg.design_points)
+        op = trim(cfg.vt_fps, cfg.alt_ft, model=self.design_model)
+        self.op = op
+        x0 = op.x.copy()
+        x0[5] = np.radians(cfg.heading_deg)
+        self.x0, self.u0 = x0, op.u.copy()
+        self.sim = get_closed_loop(self.true_model, cfg.dt_s)
+        n = cfg.steps
+        self.t = np.arange(n + 1) * cfg.dt_s
+        self.pilot, self.modes = pilot_script(cfg.manoeuvres, self.t[:-1], cfg.alt_ft,
+                                              cfg.heading_deg, cfg.vt_fps, cfg.modes)
+        self.act, self.act_flags = actuator_inputs(cfg.actuator_failures, self.t[:-1],
+                                                   self.true_model.channels)
+        self.p_fixed = (reference_vector(op), self.design.schedule_vector(),
+                        cfg.wind.vector(),
+                        self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s)))
+        cfg.sensors.period_steps(cfg.dt_s)  # rates must divide the simulation rate
+
+    def run_inputs(self, seed: int, index: int):
+        from toolbox.flight.closed_loop import NU, U_SLICES
+        from toolbox.parallel import run_rng
+
+        cfg = self.cfg
+        rng = run_rng(seed, index)
+        unc = cfg.uncertainty.draw(rng)
+        n = cfg.steps
+        gust = cfg.turbulence.sequence(n, cfg.dt_s, cfg.vt_fps, cfg.alt_ft, rng)
+        s_add, s_upd, s_flags = sensor_inputs(cfg.sensor_failures, self.t[:-1], cfg.sensors,
+                                              cfg.dt_s, rng)
+        U = np.empty((n, NU))
+        for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
+                          ("sensor_add", s_add), ("sensor_update", s_upd),
+                          ("actuator", self.act)):
+            a, b = U_SLICES[name]
+            U[:, a:b] = arr
+        ref, sched, wind, delay = self.p_fixed
+        P = np.r_[ref, sched, unc, wind, delay]
+        X0 = self.sim.initial_state(self.x0, self.u0, P)
+        return X0, U, P, unc, s_flags
+
+
+def _check(model: F16Model, t: np.ndarray, alpha, beta, vt, alt, label: str = "") -> None:
+    """Raise InputError at the first sample that diverges or leaves the data."""
+    a_lo, a_hi = getattr(model, "alpha_range_deg", (-10.0, 45.0))
+    b_lo, b_hi = getattr(model, "beta_range_deg", (-30.0, 30.0))
+    checks = [("alpha", np.degrees(alpha), a_lo, a_hi, "deg", f"the {model_aero(model)} aerodynamic data"),
+              ("beta", np.degrees(beta), b_lo, b_hi, "deg", f"the {model_aero(model)} aerodynamic data"),
+              ("vt", vt, *FLIGHT_LIMITS[0][1:]), ("alt", alt, *FLIGHT_LIMITS[1][1:])]
+    first = None
+    for var, v, lo, hi, unit, what in checks:
+        bad = ~np.isfinite(v) | (v < lo) | (v > hi)
+        if bad.any():
+            i = int(np.argmax(bad))
+            if first is None or i < first[0]:
+                first = (i, var, v[i], lo, hi, unit, what)
+    if first is None:
+        return
+    i, var, val, lo, hi, unit, what = first
+    where = f"{label}t = {t[min(i, t.size - 1)]:.2f} s"
+    if not np.isfinite(val):
+        raise InputError(f"the run diverged at {where}: {var} is not finite")
+    side = f"below {lo:g}" if val < lo else f"above {hi:g}"
+    raise InputError(f"the run left {what} at {where}: {var} = {val:.4g} {unit}, {side} {unit}")
+
+
+def model_aero(model: F16Model) -> str:
+    return getattr(model, "aero", "lofi")
+
+
+@dataclass(frozen=True)
+class RangeResult:
+    """One range run: time grid, closed-loop states, the per-step record and flags."""
+
+    config: RangeConfig
+    seed: int
+    time_s: np.ndarray
+    states: np.ndarray
+    record: np.ndarray
+    pilot: np.ndarray
+    modes: np.ndarray
+    actuator_flags: np.ndarray
+    sensor_flags: np.ndarray
+    uncertainty: np.ndarray
+    model: F16Model = field(repr=False)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """Every state, command, surface, sensor and fault flag, indexed by time (s).
+
+        The last sample repeats the previous record. Columns: the true aircraft
+        (``alt_ft``, ``phi_deg``... air-relative ``vt_fps``, ``alpha_deg``, ``beta_deg``;
+        ``nx_g``...), effective surfaces (``thrust_lbf``, ``elevator_deg``...), actuator
+        positions (``elevator_pos_deg``...), commands (``cmd_*``), measurements as the
+        FCS sees them (``meas_*``, display units), pilot commands (``pilot_*``), modes
+        (``mode_*``), air velocity (``air_u_fps``...), fault flags (``fault_<surface>``:
+        0 healthy, 1 jam, 2 runaway, 3 float, 4 loe, 5 oscillatory; ``fault_meas_<signal>``:
+        1 bias, 2 drift, 3 stuck, 4 noise).
+        """
+        from models.f16 import OUTPUT_NAMES
+
+        R = np.vstack([self.record, self.record[-1:]])
+        cols: Dict[str, np.ndarray] = {}
+        units = {"npos": "ft", "epos": "ft", "alt": "ft", "vt": "fps", "nx": "g", "ny": "g",
+                 "nz": "g", "qbar": "psf", "ps": "psf", "mach": ""}
+        for j, name in enumerate(OUTPUT_NAMES):
+            v = R[:, j]
+            if name in ("phi", "theta", "psi", "alpha", "beta"):
+                cols[f"{name}_deg"] = np.degrees(v)
+            elif name in ("p", "q", "r"):
+                cols[f"{name}_dps"] = np.degrees(v)
+            else:
+                u = units.get(name, "")
+                cols[f"{name}_{u}" if u else name] = v
+        for j, name in enumerate(("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")):
+            cols[name] = R[:, 18 + j]
+        m = self.model
+        for ch, s in zip((1, 2, 3), SURFACES):
+            cols[f"{s}_pos_deg"] = self.states[:, m.nx + list(m.lagged).index(ch)]
+        for j, name in enumerate(MEAS_NAMES):
+            unit = DISPLAY_UNITS[name].replace("/", "p").replace("deg", "deg").replace("ft", "ft")
+            suffix = {"deg/s": "dps", "deg": "deg", "ft/s": "fps", "ft": "ft", "g": "g"}[DISPLAY_UNITS[name]]
+            cols[f"meas_{name}_{suffix}"] = R[:, 22 + j] / TO_MODEL[name]
+        for j, name in enumerate(("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")):
+            cols[f"cmd_{name}"] = R[:, 22 + len(MEAS_NAMES) + j]
+        for j, name in enumerate(("u", "v", "w")):
+            cols[f"air_{name}_fps"] = R[:, 26 + len(MEAS_NAMES) + j]
+        pil = np.vstack([self.pilot, self.pilot[-1:]])
+        for j, name in enumerate(PILOT_NAMES):
+            cols[f"pilot_{name}"] = pil[:, j]
+        mod = np.vstack([self.modes, self.modes[-1:]])
+        for j, name in enumerate(MODE_NAMES):
+            cols[f"mode_{name}"] = mod[:, j]
+        af = np.vstack([self.actuator_flags, self.actuator_flags[-1:]])
+        for j, s in enumerate(SURFACES):
+            cols[f"fault_{s}"] = af[:, j]
+        sf = np.vstack([self.sensor_flags, self.sensor_flags[-1:]])
+        for j, name in enumerate(MEAS_NAMES):
+            cols[f"fault_meas_{name}"] = sf[:, j]
+        return pd.DataFrame(cols, index=pd.Index(self.time_s, name="time_s"))
+
+    def plot(self, path=None):
+        """Altitude, airspeed, attitude, rates, surfaces (position and command), gusts,
+        with failure windows shaded; returns the figure (saved to ``path`` if given)."""
+        from toolbox.flight.range_plot import plot_result
+
+        return plot_result(self, path)
+
+
+def fly(cfg: RangeConfig, seed: int = 0, index: int = 0,
+        prepared: Optional[_Prepared] = None) -> RangeResult:
+    """Fly one run of a configuration (run ``index`` of a campaign seeded ``seed``)."""
+    prep = prepared if prepared is not None else _Prepared(cfg)
+    X0, U, P, unc, s_flags = prep.run_inputs(seed, index)
+    X, R = prep.sim.run(X0, U, P, full=True)
+    _check(prep.true_model, prep.t, R[:, 7], R[:, 8], R[:, 6], R[:, 2])
+    return RangeResult(cfg, int(seed), prep.t, X, R, prep.pilot, prep.modes, prep.act_flags,
+                       s_flags, unc, prep.true_model)
+
+
+def _batch_worker(job):
+    cfg, seed, indices = job
+    prep = _Prepared(cfg)
+    parts = [prep.run_inputs(seed, i) for i in indices]
+    X0 = np.stack([p[0] for p in parts])
+    U = np.stack([p[1] for p in parts])
+    P = np.stack([p[2] for p in parts])
+    _, R = prep.sim.run_batch(X0, U, P, full=True)
+    for b, i in enumerate(indices):
+        _check(prep.true_model, prep.t, R[b, :, 7], R[b, :, 8], R[b, :, 6], R[b, :, 2],
+               label=f"run {i} (seed {seed}), ")
+    return R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts])
+
+
+def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
+                            workers: Optional[int] = 1, executor=None, block: int = 16,
+                            progress: Optional[bool] = None) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    """Fly ``runs`` runs of a configuration (runs ``0..runs-1`` of campaign ``seed``).
+
+    For FDI campaigns: the measurements are what the FCS saw, the truth is what
+    happened.
+
+    Returns
+    -------
+    measurements : ndarray (runs, n, 16)
+        The held sensor outputs (model units: rad, rad/s, ft/s, ft, g, surfaces deg) in
+        :data:`~toolbox.flight.control.MEAS_NAMES` order, plus nothing else.
+    truth : dict of ndarray
+        ``time_s`` (n,), ``commands`` (runs, n, 4: thrust lbf, elevator, aileron, rudder
+        deg, the FCS's), ``surfaces`` (runs, n, 4, effective), ``outputs`` (runs, n, 18,
+        the true aircraft's), ``actuator_flags`` (n, 3), ``sensor_flags`` (runs, n, 16),
+        ``uncertainty`` (runs, 12).
+    """
+    from toolbox.parallel import parallel_map
+
+    if runs < 1:
+        raise InputError("a batch needs at least one run")
+    _Prepared(cfg)  # validate (and fail) before spreading work
+    jobs = [(cfg, int(seed), list(range(i, min(i + block, runs)))) for i in range(0, runs, block)]
+    parts = parallel_map(_batch_worker, jobs, executor=executor, workers=workers, chunksize=1,
+                         desc="range", progress=progress)
+    R = np.concatenate([p[0] for p in parts])
+    nm = len(MEAS_NAMES)
+    truth = {"time_s": np.arange(cfg.steps) * cfg.dt_s, "outputs": R[:, :, :18],
+             "surfaces": R[:, :, 18:22], "commands": R[:, :, 22 + nm:26 + nm],
+             "actuator_flags": actuator_inputs(cfg.actuator_failures,
+                                               np.arange(cfg.steps) * cfg.dt_s,
+                                               aircraft_model(cfg.aero).channels)[1],
+             "sensor_flags": np.concatenate([p[1] for p in parts]),
+             "uncertainty": np.concatenate([p[2] for p in parts])}
+    return R[:, :, 22:22 + nm], truth
+
+
+def prepare(cfg: RangeConfig) -> _Prepared:
+    """The shared pieces of a configuration (reuse across :func:`fly` calls)."""
+    return _Prepared(cfg)
