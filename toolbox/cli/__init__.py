@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "toolbox.cli.fdi",
     "toolbox.cli.markets",
     "toolbox.cli.report",
+    "toolbox.cli.range",
 ]
 
 

@@ -118,9 +118,10 @@ class ClosedLoopSimulator:
         zz = ca.SX.sym("z", m.nz)
         ff = ca.SX.sym("f", 12)
         uu = ca.SX.sym("unc", len(UNC_NAMES))
-        _, y, _, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, ca.DM.zeros(3),
-                                ca.DM.zeros(len(WIND_NAMES)), uu)
-        self._meas0 = ca.Function("range_meas", [zz, ff, uu], [y])
+        ww = ca.SX.sym("wind", len(WIND_NAMES))
+        gg = ca.SX.sym("gust", 3)
+        _, y, _, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, gg, ww, uu)
+        self._meas0 = ca.Function("range_meas", [zz, ff, uu, ww, gg], [y])
 
     # ------------------------------------------------------------------ the step
     def _step(self, X, U, P):
@@ -184,13 +185,14 @@ class ClosedLoopSimulator:
         return Xn, rec
 
     # ------------------------------------------------------------------ helpers
-    def initial_state(self, x, u, P) -> np.ndarray:
+    def initial_state(self, x, u, P, gust=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Closed-loop state at the aircraft state ``x`` with the actuators at ``u``:
         integrators zero, sensors and delay lines holding the true (error-free) signals."""
         z0 = self.model.plant_state(x, u)
         unc = P[P_SLICES["uncertainty"][0]:P_SLICES["uncertainty"][1]]
         f = np.r_[np.zeros(8), np.ones(4)]
-        y = np.asarray(self._meas0(z0, f, unc)).ravel()
+        wind = P[P_SLICES["wind"][0]:P_SLICES["wind"][1]]
+        y = np.asarray(self._meas0(z0, f, unc, wind, np.asarray(gust, float))).ravel()
         m0 = np.r_[y[list(MEAS_Y_INDEX)], np.asarray(u, float)[1:4]]
         return np.r_[z0, np.zeros(N_XC), m0, np.tile(m0, MAX_DELAY_STEPS), np.asarray(u)[1:4]]
 

@@ -9,7 +9,8 @@ Longitudinal
     attitude hold), gains by LQR on the short-period model plus the integrator. The
     pilot's load-factor command ``nz_g`` becomes ``q_ref = g/V (nz - cos(phi) cos(theta))``,
     the pitch rate of a steady pull-up or level turn at that load factor.
-    *Altitude hold*: ``gamma_cmd = (k_h (h_ref - h) + hdot_ref) / V`` (clipped to +-15 deg),
+    *Altitude hold*: ``gamma_cmd = (k_h (h_ref - h) + k_ih int(h_ref - h) + hdot_ref) / V``
+    (clipped to +-15 deg; ``k_ih = k_h^2 / 4``, its share limited to 3 deg),
     ``nz = cos(gamma_cmd) / cos(phi) + k_gamma V/g (gamma_cmd - gamma)``; ``k_gamma`` and
     ``k_h`` are the largest gains whose loops (broken at the command) keep 60 deg of phase
     margin and 10 dB of gain margin on the linear model with the inner loops closed.
@@ -73,7 +74,11 @@ GAIN_NAMES = ("k_alpha", "k_q", "k_xi_q", "k_gamma", "k_h", "k_v", "k_xi_v", "k_
 #: trim references the law works about
 REF_NAMES = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg", "alpha_rad",
              "theta_rad")
-N_XC = 2
+N_XC = 3
+#: the altitude integrator's gain, as a fraction of k_h^2 (its zero a quarter of the
+#: altitude loop's bandwidth), and the most flight-path angle it may command
+K_IH_FRACTION = 0.25
+GAMMA_I_MAX = 3 * np.pi / 180.0
 #: number of schedule points the compiled law takes (fewer designs are padded)
 N_SCHEDULE = 4
 #: (vt ft/s, alt ft): qbar about 102, 187, 371, 656 psf
@@ -158,7 +163,7 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
      thrust_off) = (pilot[i] for i in range(len(PILOT_NAMES)))
     alt_hold, hdg_hold, bank_hold, auto_t = (modes[i] for i in range(len(MODE_NAMES)))
     t0, el0, ail0, rud0, alpha0, _theta0 = (ref[i] for i in range(len(REF_NAMES)))
-    xi_q, xi_v = xc[0], xc[1]
+    xi_q, xi_v, xi_h = xc[0], xc[1], xc[2]
     _, qbar, _, _ = air_data(vt, h)
     (k_alpha, k_q, k_xi_q, k_gamma, k_h, k_v, k_xi_v, k_psi, n_p,
      a_beta, a_phi, a_p, a_r, r_beta, r_phi, r_p, r_r) = _scheduled(schedule, qbar)
@@ -168,7 +173,11 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     sph, cph, sth, cth = ca.sin(phi), ca.cos(phi), ca.sin(theta), ca.cos(theta)
     gamma = ca.asin(_clip(ca_ * cb * sth - (sph * sb + cph * sa * cb) * cth, -1.0, 1.0))
     # altitude hold -> load factor
-    gamma_cmd = _clip((k_h * (h_ref - h) + hdot_ref) / V, -GAMMA_MAX, GAMMA_MAX)
+    e_h = h_ref - h
+    k_ih = K_IH_FRACTION * k_h ** 2
+    xi_h_lim = GAMMA_I_MAX * V / ca.fmax(k_ih, 1e-9)
+    xi_h_next = ca.if_else(alt_hold > 0.5, _clip(xi_h + dt * e_h, -xi_h_lim, xi_h_lim), xi_h)
+    gamma_cmd = _clip((k_h * e_h + k_ih * xi_h + hdot_ref) / V, -GAMMA_MAX, GAMMA_MAX)
     n_ap = ca.cos(gamma_cmd) / ca.fmax(cph, 0.34) + k_gamma * V / g * (gamma_cmd - gamma)
     nz_c = _clip(ca.if_else(alt_hold > 0.5, n_ap, nz_cmd_p), *NZ_RANGE)
     q_ref = g / V * (nz_c - cph * cth)
@@ -193,13 +202,13 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     e_beta = beta - beta_cmd_deg * DEG
     ail = ail0 - (a_beta * e_beta + a_phi * e_phi + a_p * (p - p_ref) + a_r * (r - r_ref))
     rud = rud0 - (r_beta * e_beta + r_phi * e_phi + r_p * (p - p_ref) + r_r * (r - r_ref))
-    return ca.vertcat(thrust, el, ail, rud), ca.vertcat(xi_q_next, xi_v_next)
+    return ca.vertcat(thrust, el, ail, rud), ca.vertcat(xi_q_next, xi_v_next, xi_h_next)
 
 
 @lru_cache(maxsize=1)
 def fcs_function() -> ca.Function:
     """The control law as a CasADi Function (SX), ports
-    ``(meas[16], pilot[9], modes[4], xc[2], schedule, ref[6], dt) -> (u[4], xc_next[2])``;
+    ``(meas[16], pilot[9], modes[4], xc[3], schedule, ref[6], dt) -> (u[4], xc_next[3])``;
     ``u`` = thrust (lbf), elevator, aileron, rudder (deg) commands."""
     meas = ca.SX.sym("meas", len(MEAS_NAMES))
     pilot = ca.SX.sym("pilot", len(PILOT_NAMES))

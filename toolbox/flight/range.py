@@ -28,7 +28,7 @@ from toolbox.flight.failures import (SURFACES, ActuatorFailure, SensorFailure,
                                      actuator_inputs, sensor_inputs)
 from toolbox.flight.manoeuvres import Manoeuvre, pilot_script
 from toolbox.flight.sensors import DISPLAY_UNITS, TO_MODEL, SensorSuite
-from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES
+from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES, inertial_state
 from toolbox.flight.turbulence import Turbulence, Wind
 
 AERO_MODELS = ("lofi", "hifi")
@@ -93,6 +93,10 @@ class RangeConfig:
                 raise InputError(f"unknown aerodynamic model {a!r}; choose lofi or hifi")
         if not (np.isfinite(self.duration_s) and 0 < self.duration_s <= 3600):
             raise InputError(f"duration_s must be within (0, 3600] s, got {self.duration_s}")
+        if not (np.isfinite(self.dt_s) and 0 < self.dt_s <= 0.02):
+            raise InputError(f"dt_s must be within (0, 0.02] s, got {self.dt_s}")
+        if self.duration_s < 2 * self.dt_s:
+            raise InputError(f"duration_s must cover at least two steps of {self.dt_s} s")
         if not (np.isfinite(self.heading_deg) and -360 <= self.heading_deg <= 360):
             raise InputError(f"heading_deg must be within -360..360, got {self.heading_deg}")
         if len(self.modes) != len(MODE_NAMES) or any(m not in (0, 1) for m in self.modes):
@@ -160,7 +164,9 @@ class _Prepared:
             U[:, a:b] = arr
         ref, sched, wind, delay = self.p_fixed
         P = np.r_[ref, sched, unc, wind, delay]
-        X0 = self.sim.initial_state(self.x0, self.u0, P)
+        x0 = inertial_state(self.x0, wind, gust[0]) if (np.any(wind[:5]) or np.any(gust[0])) \
+            else self.x0
+        X0 = self.sim.initial_state(x0, self.u0, P, gust[0])
         return X0, U, P, unc, s_flags
 
 

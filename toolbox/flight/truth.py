@@ -126,3 +126,20 @@ def true_plant(model, z, cmd, fault, gust_b, wind, unc):
                       zd_a[3:6], vt_d, al_d, be_d, wd_true, zd_a[12:])
     y = ca.vertcat(y_a[:12], f_true[0] / g, f_true[1] / g, -f_true[2] / g, y_a[15:])
     return zdot, y, surf, w_b
+
+
+def inertial_state(x, wind, gust_b) -> np.ndarray:
+    """The state ``x`` (model units) with ``vt, alpha, beta`` changed from air-relative to
+    inertial, for the wind parameters ``wind`` and body gusts ``gust_b`` at ``x``
+    (numbers): a run starts with the trimmed air-relative velocity."""
+    x = np.asarray(x, float).copy()
+    phi, theta, psi, h = x[3], x[4], x[5], x[2]
+    R = np.asarray(ca.DM(_dcm(phi, theta, psi)))
+    w_ned = np.array([wind[0] + wind[3] * (h - wind[5]), wind[1] + wind[4] * (h - wind[5]),
+                      wind[2]])
+    va = np.asarray(ca.DM(_uvw(x[6], x[7], x[8]))).ravel()
+    v = va + R @ w_ned + np.asarray(gust_b, float)
+    x[6] = np.linalg.norm(v)
+    x[7] = np.arctan2(v[2], v[0])
+    x[8] = np.arcsin(v[1] / x[6])
+    return x

@@ -1,0 +1,82 @@
+"""``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from toolbox.cli import emit_json
+from toolbox.errors import InputError
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer: {text!r}")
+    return v
+
+
+def _writable(path: str, what: str) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{what} {path} is a folder; give a file name")
+    if not p.parent.exists():
+        raise InputError(f"{what} {path}: folder {p.parent} does not exist")
+    return p
+
+
+def cmd_fly(args) -> int:
+    from toolbox.flight.range import fly
+    from toolbox.flight.scenario import load_scenario
+
+    out = _writable(args.out, "--out")
+    png = _writable(args.plot, "--plot") if args.plot else None
+    cfg, seed = load_scenario(args.scenario)
+    if args.seed is not None:
+        seed = args.seed
+    res = fly(cfg, seed)
+    df = res.to_pandas()
+    df.to_csv(out)
+    if png is not None:
+        import matplotlib.pyplot as plt
+
+        fig = res.plot(png)
+        plt.close(fig)
+    dev_alt = float((df["alt_ft"] - df["pilot_alt_ft"]).abs().max())
+    dpsi = (df["psi_deg"] - df["pilot_psi_deg"] + 180.0) % 360.0 - 180.0
+    summary = {"scenario": cfg.name, "seed": seed, "aero": cfg.aero,
+               "design_aero": cfg.design_aero, "duration_s": cfg.duration_s,
+               "steps": cfg.steps, "out": str(out), "plot": str(png) if png else None,
+               "max_alt_error_ft": dev_alt, "max_heading_error_deg": float(dpsi.abs().max()),
+               "final_alt_ft": float(df["alt_ft"].iloc[-1]),
+               "final_vt_fps": float(df["vt_fps"].iloc[-1]),
+               "actuator_failures": [f.kind + ":" + "+".join(f.surfaces)
+                                     for f in cfg.actuator_failures],
+               "sensor_failures": [f.kind + ":" + f.signal for f in cfg.sensor_failures]}
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(f"flew {cfg.name!r} (seed {seed}, {cfg.aero} aircraft, FCS on the {cfg.design_aero} "
+          f"model): {cfg.duration_s:g} s, {cfg.steps} steps")
+    print(f"  largest altitude error {dev_alt:.1f} ft, heading error "
+          f"{summary['max_heading_error_deg']:.2f} deg; final {summary['final_alt_ft']:.0f} ft, "
+          f"{summary['final_vt_fps']:.1f} ft/s")
+    print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fly", help="fly a range scenario (closed loop, turbulence, failures)",
+                       description="Fly a TOML scenario on the flight test range: the true "
+                                   "aircraft under the gain-scheduled FCS through its "
+                                   "manoeuvres, turbulence, sensors and failures. SCENARIO "
+                                   "is a file or the name of a shipped scenario.")
+    p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
+    p.add_argument("--out", required=True, help="CSV of every signal")
+    p.add_argument("--plot", default=None, help="PNG of the run")
+    p.add_argument("--seed", type=_seed, default=None,
+                   help="campaign seed (default: the scenario's seed, else 0)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=cmd_fly)
