@@ -5,12 +5,14 @@ digital flight control computer runs at 64 Hz):
 
 Longitudinal
     *Pitch-rate / normal-acceleration command* (always on): the elevator acts on
-    ``alpha - alpha_trim``, ``q - q_ref`` and the integral of ``q - q_ref`` (rate command,
+    ``alpha - alpha_ref`` (the trim alpha plus the alpha the commanded load factor needs,
+    ``-g/(V Z_alpha)`` per g from the linearisation), ``q - q_ref`` and the integral of ``q - q_ref`` (rate command,
     attitude hold), gains by LQR on the short-period model plus the integrator. The
     pilot's load-factor command ``nz_g`` becomes ``q_ref = g/V (nz - cos(phi) cos(theta))``,
     the pitch rate of a steady pull-up or level turn at that load factor.
     *Altitude hold*: ``gamma_cmd = (k_h (h_ref - h) + k_ih int(h_ref - h) + hdot_ref) / V``
-    (clipped to +-15 deg; ``k_ih = k_h^2 / 4``, its share limited to 3 deg),
+    (clipped to +-15 deg; ``k_ih = k_h^2 / 4``, its share limited to 3 deg, integrating
+    only while holding within 100 ft of the reference),
     ``nz = cos(gamma_cmd) / cos(phi) + k_gamma V/g (gamma_cmd - gamma)``; ``k_gamma`` and
     ``k_h`` are the largest gains whose loops (broken at the command) keep 60 deg of phase
     margin and 10 dB of gain margin on the linear model with the inner loops closed.
@@ -70,7 +72,7 @@ PILOT_NAMES = ("nz_g", "p_dps", "phi_deg", "beta_deg", "alt_ft", "hdot_fps", "ps
 #: rate command), autothrottle (else the pilot's thrust offset)
 MODE_NAMES = ("alt_hold", "hdg_hold", "bank_hold", "autothrottle")
 GAIN_NAMES = ("k_alpha", "k_q", "k_xi_q", "k_gamma", "k_h", "k_v", "k_xi_v", "k_psi", "n_p",
-              "a_beta", "a_phi", "a_p", "a_r", "r_beta", "r_phi", "r_p", "r_r")
+              "a_beta", "a_phi", "a_p", "a_r", "r_beta", "r_phi", "r_p", "r_r", "alpha_per_g")
 #: trim references the law works about
 REF_NAMES = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg", "alpha_rad",
              "theta_rad")
@@ -79,6 +81,8 @@ N_XC = 3
 #: altitude loop's bandwidth), and the most flight-path angle it may command
 K_IH_FRACTION = 0.25
 GAMMA_I_MAX = 3 * np.pi / 180.0
+#: the altitude integrator runs only within this distance of the reference
+H_INTEGRATE_FT = 100.0
 #: number of schedule points the compiled law takes (fewer designs are padded)
 N_SCHEDULE = 4
 #: (vt ft/s, alt ft): qbar about 102, 187, 371, 656 psf
@@ -166,7 +170,7 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     xi_q, xi_v, xi_h = xc[0], xc[1], xc[2]
     _, qbar, _, _ = air_data(vt, h)
     (k_alpha, k_q, k_xi_q, k_gamma, k_h, k_v, k_xi_v, k_psi, n_p,
-     a_beta, a_phi, a_p, a_r, r_beta, r_phi, r_p, r_r) = _scheduled(schedule, qbar)
+     a_beta, a_phi, a_p, a_r, r_beta, r_phi, r_p, r_r, alpha_per_g) = _scheduled(schedule, qbar)
     V = ca.fmax(vt, 100.0)
     g = G_FPS2
     sa, ca_, sb, cb = ca.sin(alpha), ca.cos(alpha), ca.sin(beta), ca.cos(beta)
@@ -176,7 +180,10 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     e_h = h_ref - h
     k_ih = K_IH_FRACTION * k_h ** 2
     xi_h_lim = GAMMA_I_MAX * V / ca.fmax(k_ih, 1e-9)
-    xi_h_next = ca.if_else(alt_hold > 0.5, _clip(xi_h + dt * e_h, -xi_h_lim, xi_h_lim), xi_h)
+    # conditional integration: holding (no vertical-speed command) and near the reference
+    integrate = ca.logic_and(alt_hold > 0.5, ca.logic_and(ca.fabs(hdot_ref) < 0.5,
+                                                          ca.fabs(e_h) < H_INTEGRATE_FT))
+    xi_h_next = ca.if_else(integrate, _clip(xi_h + dt * e_h, -xi_h_lim, xi_h_lim), xi_h)
     gamma_cmd = _clip((k_h * e_h + k_ih * xi_h + hdot_ref) / V, -GAMMA_MAX, GAMMA_MAX)
     n_ap = ca.cos(gamma_cmd) / ca.fmax(cph, 0.34) + k_gamma * V / g * (gamma_cmd - gamma)
     nz_c = _clip(ca.if_else(alt_hold > 0.5, n_ap, nz_cmd_p), *NZ_RANGE)
@@ -184,7 +191,8 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     e_q = q - q_ref
     xi_q_lim = 25.0 / ca.fmax(ca.fabs(k_xi_q), 1e-6)
     xi_q_next = _clip(xi_q + dt * e_q, -xi_q_lim, xi_q_lim)
-    el = el0 - k_alpha * (alpha - alpha0) - k_q * e_q - k_xi_q * xi_q
+    alpha_ref = alpha0 + alpha_per_g * (nz_c - cph * cth)   # the alpha the load factor needs
+    el = el0 - k_alpha * (alpha - alpha_ref) - k_q * e_q - k_xi_q * xi_q
     # airspeed with autothrottle
     e_v = vt_ref - vt
     xi_v_lim = 15000.0 / ca.fmax(ca.fabs(k_xi_v), 1e-9)
@@ -365,8 +373,10 @@ def design_point(op) -> PointDesign:
     b5 = np.r_[Ba @ Ka[:, 1], 0.0]
     G_psi = ct.ss(A5, b5.reshape(5, 1), np.eye(5)[4:5], 0)
     k_psi = _largest_gain(lambda k: k * G_psi, np.geomspace(0.05, 3.0, 30), wc_max=0.2)
+    # alpha feed-forward: steady pull-up alpha_dot = Z_a da + q = 0, dnz = V q / g
+    alpha_per_g = float(-G_FPS2 / (V * A[i_a, i_a]))
     gains = (k_alpha, k_q, k_xi_q, k_gamma, k_h, k_v, k_xi_v, k_psi, n_p,
-             *(float(v) for v in Ka[0]), *(float(v) for v in Ka[1]))
+             *(float(v) for v in Ka[0]), *(float(v) for v in Ka[1]), alpha_per_g)
     return PointDesign(V, float(op.x[2]), float(op.y[16]), float(op.y[15]), gains)
 
 
@@ -471,7 +481,7 @@ def _discrete_loop(op, design: FCSDesign, modes, dt_s: float, delay_steps):
     return Aol, Bol, Col, nzs
 
 
-def _frd(A, b, c, dt_s, n=1500):
+def _frd(A, b, c, dt_s, n=500):
     """Frequency response of a discrete SISO loop (state space) as a control.FRD."""
     w = np.geomspace(1e-3, np.pi / dt_s * 0.999, n)
     zs = np.exp(1j * w * dt_s)

@@ -15,7 +15,7 @@ Kinds (``amplitude`` in the command's unit):
   (heading hold; the bank is limited to 30 deg);
 * ``bank``: hold ``amplitude`` deg of bank for ``duration_s`` (heading hold off);
 * ``climb``: change altitude by ``amplitude`` ft at ``rate`` ft/s (default 50), with the
-  vertical-speed feed-forward;
+  vertical-speed feed-forward and a smooth (raised-cosine, 8 s) entry and exit;
 * ``speed``: change the airspeed reference by ``amplitude`` ft/s (autothrottle);
 * ``windup``: a wind-up turn over ``duration_s``: the load factor rises linearly from 1
   to ``amplitude`` g with the bank of a level turn at that load factor
@@ -104,8 +104,25 @@ class Manoeuvre:
         if self.duration_s is not None:
             return s, s + self.duration_s
         if self.kind == "climb":
-            return s, s + abs(self.amplitude) / (self.rate or 50.0)
+            r = self.rate or 50.0
+            return s, s + abs(self.amplitude) / r + min(CLIMB_BLEND_S, abs(self.amplitude) / r)
         return s, end_s
+
+
+#: the climb profile's smooth entry and exit, s
+CLIMB_BLEND_S = 8.0
+
+
+def climb_profile(tau: np.ndarray, dh_ft: float, rate_fps: float) -> np.ndarray:
+    """Vertical speed of a climb of ``dh_ft`` at ``rate_fps`` started at ``tau = 0``:
+    raised-cosine entry and exit over :data:`CLIMB_BLEND_S` (shorter for small climbs),
+    so the climb's area is exactly ``dh_ft``."""
+    blend = min(CLIMB_BLEND_S, dh_ft / rate_fps)
+    T = dh_ft / rate_fps + blend           # total duration (entry and exit each lose blend/2)
+    tau = np.asarray(tau, float)
+    up = 0.5 * (1 - np.cos(np.pi * np.clip(tau / blend, 0, 1)))
+    down = 0.5 * (1 - np.cos(np.pi * np.clip((T - tau) / blend, 0, 1)))
+    return rate_fps * np.where((tau >= 0) & (tau <= T), np.minimum(up, down), 0.0)
 
 
 def pilot_script(manoeuvres: Sequence[Manoeuvre], t: np.ndarray, alt_ft: float,
@@ -147,10 +164,11 @@ def pilot_script(manoeuvres: Sequence[Manoeuvre], t: np.ndarray, alt_ft: float,
             M["hdg_hold"][win] = 0.0
             M["bank_hold"][win] = 1.0
         elif m.kind == "climb":
-            rate = m.rate or 50.0
-            dh = np.clip(rate * np.maximum(tau, 0.0), 0.0, abs(m.amplitude)) * np.sign(m.amplitude)
+            hdot = climb_profile(tau, abs(m.amplitude), m.rate or 50.0) * np.sign(m.amplitude)
+            dh = np.concatenate([[0.0], np.cumsum(0.5 * (hdot[1:] + hdot[:-1]) * np.diff(t))])
+            dh -= np.interp(a, t, dh) if n else 0.0
             P["alt_ft"][after] += dh[after]
-            P["hdot_fps"][win] = rate * np.sign(m.amplitude)
+            P["hdot_fps"] += hdot
             M["alt_hold"][after] = 1.0
         elif m.kind == "speed":
             P["vt_fps"][after] += m.amplitude
