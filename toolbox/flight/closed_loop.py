@@ -169,7 +169,6 @@ class ClosedLoopSimulator:
             latch.append(ca.fmax(jam, ca.fmax(run, orep)))
         fault = ca.vertcat(*over, *value, eff)
         latch = ca.vertcat(*latch)
-        mem_n = latch * mem + (1 - latch) * pos
 
         def f(zz):
             return true_plant(m, zz, u, fault, gust, wind, unc)[0]
@@ -179,6 +178,10 @@ class ClosedLoopSimulator:
         k3 = f(z + dt / 2 * k2)
         k4 = f(z + dt * k3)
         z_n = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # the latch holds through a failure; otherwise it follows the surface, so a failure
+        # starting next step starts from the position it is at then
+        pos_n = ca.vertcat(*[z_n[m.nx + self.lagged.index(ch)] for ch in (1, 2, 3)])
+        mem_n = latch * mem + (1 - latch) * pos_n
         buf_n = ca.horzcat(m_true, buf[:, :MAX_DELAY_STEPS - 1])
         Xn = ca.vertcat(z_n, xc_n, held_n, ca.reshape(buf_n, -1, 1), mem_n)
         rec = ca.vertcat(y1, s1, held_n, u, wb)

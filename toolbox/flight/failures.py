@@ -5,8 +5,9 @@ Actuator failures (on elevator, aileron, rudder; each on any subset of them):
 * ``jam``: the surface stops where it is at onset (the position is latched in the
   closed loop) and stays there while the failure lasts;
 * ``runaway``: the surface runs from its position at onset towards a limit
-  (``direction`` +1 upper, -1 lower) at ``rate_dps`` (default: the actuator's rate
-  limit) and stays at the limit;
+  (``direction`` +1 upper, -1 lower) and stays there: by default the actuator is driven
+  to the limit (it moves at its rate limit until the last ``rate/gain`` ~ 4 deg, where
+  its first-order lag takes over); with ``rate_dps`` the command ramps at that rate;
 * ``float``: the surface goes to zero hinge moment, modelled as 0 deg deflection (the
   actuator drives it there at its rate limit; trailing with the local flow is not
   modelled);
@@ -152,7 +153,6 @@ def actuator_inputs(failures: Sequence[ActuatorFailure], t: np.ndarray, channels
     arr = np.zeros((n, len(SURFACES), len(ACT_FIELDS)))
     arr[:, :, ACT_FIELDS.index("effectiveness")] = 1.0
     flags = np.zeros((n, len(SURFACES)))
-    rate_limit = {c.name: c.rate_limit for c in channels}
     for f in failures:
         act, since = active_windows(t, f.onset_s, f.duration_s, f.period_s)
         for s in f.surfaces:
@@ -162,9 +162,11 @@ def actuator_inputs(failures: Sequence[ActuatorFailure], t: np.ndarray, channels
             if f.kind == "jam":
                 a[act, 0] = 1.0
             elif f.kind == "runaway":
-                rate = f.rate_dps if f.rate_dps is not None else rate_limit[s]
                 a[act, 1] = 1.0
-                a[act, 2] = f.direction * rate * since[act]
+                if f.rate_dps is None:     # hard-over: driven to the limit at the rate limit
+                    a[act, 2] = f.direction * 1e3
+                else:                      # a slower runaway: a ramping command
+                    a[act, 2] = f.direction * f.rate_dps * since[act]
             elif f.kind == "float":
                 a[act, 3] = 1.0
             elif f.kind == "loe":

@@ -217,7 +217,7 @@ class RangeResult:
     def to_pandas(self) -> pd.DataFrame:
         """Every state, command, surface, sensor and fault flag, indexed by time (s).
 
-        The last sample repeats the previous record. Columns: the true aircraft
+        One row per step (the record is taken at each step's start). Columns: the true aircraft
         (``alt_ft``, ``phi_deg``... air-relative ``vt_fps``, ``alpha_deg``, ``beta_deg``;
         ``nx_g``...), effective surfaces (``thrust_lbf``, ``elevator_deg``...), actuator
         positions (``elevator_pos_deg``...), commands (``cmd_*``), measurements as the
@@ -228,7 +228,8 @@ class RangeResult:
         """
         from models.f16 import OUTPUT_NAMES
 
-        R = np.vstack([self.record, self.record[-1:]])
+        R = self.record
+        n = R.shape[0]
         cols: Dict[str, np.ndarray] = {}
         units = {"npos": "ft", "epos": "ft", "alt": "ft", "vt": "fps", "nx": "g", "ny": "g",
                  "nz": "g", "qbar": "psf", "ps": "psf", "mach": ""}
@@ -245,28 +246,27 @@ class RangeResult:
             cols[name] = R[:, 18 + j]
         m = self.model
         for ch, s in zip((1, 2, 3), SURFACES):
-            cols[f"{s}_pos_deg"] = self.states[:, m.nx + list(m.lagged).index(ch)]
+            cols[f"{s}_pos_deg"] = self.states[:n, m.nx + list(m.lagged).index(ch)]
         for j, name in enumerate(MEAS_NAMES):
-            unit = DISPLAY_UNITS[name].replace("/", "p").replace("deg", "deg").replace("ft", "ft")
             suffix = {"deg/s": "dps", "deg": "deg", "ft/s": "fps", "ft": "ft", "g": "g"}[DISPLAY_UNITS[name]]
             cols[f"meas_{name}_{suffix}"] = R[:, 22 + j] / TO_MODEL[name]
         for j, name in enumerate(("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")):
             cols[f"cmd_{name}"] = R[:, 22 + len(MEAS_NAMES) + j]
         for j, name in enumerate(("u", "v", "w")):
             cols[f"air_{name}_fps"] = R[:, 26 + len(MEAS_NAMES) + j]
-        pil = np.vstack([self.pilot, self.pilot[-1:]])
+        pil = self.pilot
         for j, name in enumerate(PILOT_NAMES):
             cols[f"pilot_{name}"] = pil[:, j]
-        mod = np.vstack([self.modes, self.modes[-1:]])
+        mod = self.modes
         for j, name in enumerate(MODE_NAMES):
             cols[f"mode_{name}"] = mod[:, j]
-        af = np.vstack([self.actuator_flags, self.actuator_flags[-1:]])
+        af = self.actuator_flags
         for j, s in enumerate(SURFACES):
             cols[f"fault_{s}"] = af[:, j]
-        sf = np.vstack([self.sensor_flags, self.sensor_flags[-1:]])
+        sf = self.sensor_flags
         for j, name in enumerate(MEAS_NAMES):
             cols[f"fault_meas_{name}"] = sf[:, j]
-        return pd.DataFrame(cols, index=pd.Index(self.time_s, name="time_s"))
+        return pd.DataFrame(cols, index=pd.Index(self.time_s[:n], name="time_s"))
 
     def plot(self, path=None):
         """Altitude, airspeed, attitude, rates, surfaces (position and command), gusts,
