@@ -58,7 +58,9 @@ def test_oscillatory_failure_has_the_stated_frequency():
         f = np.fft.rfftfreq(x.size, 0.01)
         peak = f[np.argmax(np.abs(np.fft.rfft(x * np.hanning(x.size))))]
         assert peak == pytest.approx(3.0, abs=0.1), mode
-        assert 1.0 < 0.5 * (x.max() - x.min()) < 3.0                  # the actuator's lag
+        if mode == "replace":     # 2 deg through the actuator's lag 20.2/(s + 20.2) at 3 Hz
+            gain = 1.0 / np.hypot(1.0, 2 * np.pi * 3.0 / 20.2)
+            assert 0.5 * (x[200:].max() - x[200:].min()) == pytest.approx(2.0 * gain, rel=0.05)
 
 
 def test_float_goes_to_zero_and_loe_scales_the_effective_surface():

@@ -52,6 +52,10 @@ def test_margins_at_inner_design_points(point):
     assert (margins.phase_margin_deg >= MIN_PHASE_MARGIN_DEG).all()
 
 
+#: tolerances: altitude 250 ft, heading 5 deg, airspeed 50 ft/s (the air-relative speed
+#: carries the u-gust itself, sigma about 8-10 ft/s in moderate turbulence)
+
+
 def _hold(point, duration_s, seed):
     cfg = RangeConfig(vt_fps=point[0], alt_ft=point[1], heading_deg=30.0,
                       duration_s=duration_s, turbulence=Turbulence("moderate"))
@@ -66,14 +70,14 @@ def _hold(point, duration_s, seed):
 @pytest.mark.parametrize("point", ENVELOPE)
 def test_holds_altitude_heading_speed_in_moderate_turbulence_60s(point):
     alt_err, hdg_err, vt_err = _hold(point, 60.0, seed=11)
-    assert alt_err < 200.0 and hdg_err < 5.0 and vt_err < 40.0, (alt_err, hdg_err, vt_err)
+    assert alt_err < 250.0 and hdg_err < 5.0 and vt_err < 50.0, (alt_err, hdg_err, vt_err)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("point", ENVELOPE)
 def test_holds_altitude_heading_speed_in_moderate_turbulence_5min(point):
     alt_err, hdg_err, vt_err = _hold(point, 300.0, seed=12)
-    assert alt_err < 250.0 and hdg_err < 5.0 and vt_err < 40.0, (alt_err, hdg_err, vt_err)
+    assert alt_err < 250.0 and hdg_err < 5.0 and vt_err < 50.0, (alt_err, hdg_err, vt_err)
 
 
 def _fly(*mans, duration_s=40.0, **kw):

@@ -406,15 +406,52 @@ def design_fcs(model: Optional[F16Model] = None,
 _DESIGNS: Dict[Tuple[int, Tuple], Tuple[F16Model, FCSDesign]] = {}
 
 
+def _disk_key(model: F16Model, points) -> str:
+    import hashlib
+    from pathlib import Path
+
+    src = Path(__file__).read_bytes()
+    desc = repr((model.params, model.engine, getattr(model, "aero", "lofi"),
+                 getattr(model, "lef_mode", None), tuple(map(tuple, points))))
+    return hashlib.sha256(src + desc.encode()).hexdigest()[:16]
+
+
 def get_design(model: Optional[F16Model] = None,
                points: Sequence[Tuple[float, float]] = DESIGN_POINTS) -> FCSDesign:
-    """A cached :func:`design_fcs` per model and design points."""
+    """A cached :func:`design_fcs` per model and design points (in memory, and as JSON
+    in the compiled-code cache folder, keyed by this module's source and the model)."""
+    import json
+
+    from toolbox.codegen import cache_dir
+
     model = model if model is not None else get_model()
     key = (id(model), tuple(map(tuple, points)))
     hit = _DESIGNS.get(key)
-    if hit is None or hit[0] is not model:
-        hit = _DESIGNS[key] = (model, design_fcs(model, points))
-    return hit[1]
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    design = None
+    try:
+        path = cache_dir() / f"fcs_design_{_disk_key(model, points)}.json"
+        if path.exists():
+            rows = json.loads(path.read_text())
+            design = FCSDesign(tuple(PointDesign(r["vt_fps"], r["alt_ft"], r["qbar_psf"],
+                                                 r["mach"], tuple(r["gains"])) for r in rows),
+                               model)
+    except (OSError, ValueError, KeyError, TypeError):
+        path, design = None, None
+    if design is None:
+        design = design_fcs(model, points)
+        if path is not None:
+            try:
+                tmp = path.with_suffix(f".{__import__('os').getpid()}.tmp")
+                tmp.write_text(json.dumps([dict(vt_fps=p.vt_fps, alt_ft=p.alt_ft,
+                                                qbar_psf=p.qbar_psf, mach=p.mach,
+                                                gains=list(p.gains)) for p in design.points]))
+                tmp.replace(path)
+            except OSError:
+                pass
+    _DESIGNS[key] = (model, design)
+    return design
 
 
 # ------------------------------------------------------------------------- analysis

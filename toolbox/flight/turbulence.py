@@ -6,7 +6,7 @@ Turbulence
     ``H_v,w = (1 + sqrt(3) tau s)/(1 + tau s)^2``, ``tau = L / V``. Each filter is
     discretised exactly (Van Loan: the zero-order-hold transition and the covariance of
     the integrated noise over a step) and scaled so that its stationary standard
-    deviation is the intensity ``sigma``; it starts in its stationary distribution. The
+    deviation is the intensity ``sigma``; it runs 20 correlation times before the run, so it is stationary from the first sample. The
     coefficients are frozen at the run's initial airspeed and altitude (Taylor's frozen
     field), and the whole sequence is generated before the run from a seed (the same
     seed gives the same gusts). Rotational gusts (p_g, q_g, r_g) are not modelled.
@@ -52,6 +52,9 @@ HIGH_ALT_SIGMA_FPS = {
     "severe": np.array([15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2, 5.1]),
 }
 HIGH_ALT_SCALE_FT = 1750.0
+#: the filters run this many correlation times (L/V) before the run starts, so the
+#: gusts are stationary from the first sample
+BURN_IN_TAUS = 20
 
 
 def _low(alt_ft: float, severity: str):
@@ -149,22 +152,28 @@ class Turbulence:
         if not vt_fps > 0:
             raise InputError(f"turbulence needs a positive airspeed, got {vt_fps}")
         sig, L = self.parameters(alt_ft)
+        from scipy.signal import lfilter, ss2tf
+
         out = np.zeros((n, 3))
+        # one draw from the run's stream seeds the gusts, so the draws after it (sensor
+        # noise) do not depend on the turbulence settings
+        sub = np.random.default_rng(int(rng.integers(2 ** 63)))
         for axis in range(3):
             if sig[axis] == 0.0:
-                rng.standard_normal((n, 2))  # keep the stream aligned across settings
                 continue
-            A, B, C = _shaping(L[axis] / vt_fps, axis == 0)
+            tau = L[axis] / vt_fps
+            A, B, C = _shaping(tau, axis == 0)
             Phi, Q = _discretise(A, B, dt_s)
             P = solve_discrete_lyapunov(Phi, Q)
             scale = sig[axis] / np.sqrt(float((C @ P @ C.T)[0, 0]))
             Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(Q.shape[0]))
-            x = np.linalg.cholesky(P) @ rng.standard_normal(P.shape[0])
-            e = rng.standard_normal((n, 2))[:, :A.shape[0]]
-            Cs = scale * C.ravel()
-            for k in range(n):
-                out[k, axis] = Cs @ x
-                x = Phi @ x + Lq @ e[k]
+            nb = int(np.ceil(BURN_IN_TAUS * tau / dt_s))
+            ee = sub.standard_normal((nb + n, 2))
+            y = np.zeros(ee.shape[0])
+            for i in range(A.shape[0]):
+                b, a = ss2tf(Phi, Lq[:, i:i + 1], C, np.zeros((1, 1)))
+                y += lfilter(b.ravel(), a, ee[:, i])
+            out[:, axis] = scale * y[nb:]
         return out
 
 

@@ -1,0 +1,160 @@
+"""Range: scenarios (TOML, strict validation), the fly CLI, turbulence, batches."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from toolbox.cli import main
+from toolbox.errors import InputError
+from toolbox.flight.range import RangeConfig, fly, simulate_scenario_batch
+from toolbox.flight.scenario import load_scenario, parse_scenario, shipped_scenarios
+from toolbox.flight.turbulence import Turbulence, dryden_parameters
+
+GOOD = """
+name = "test"
+duration_s = 3
+[flight]
+vt_fps = 500
+alt_ft = 15000
+[turbulence]
+severity = "light"
+[[manoeuvre]]
+kind = "doublet"
+command = "nz_g"
+amplitude = 0.5
+start_s = 0.5
+width_s = 0.5
+[[fault.actuator]]
+kind = "jam"
+surfaces = ["elevator"]
+onset_s = 1.0
+[[fault.sensor]]
+kind = "bias"
+signal = "alpha"
+size = 1.0
+onset_s = 1.0
+"""
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def test_shipped_scenarios_parse():
+    files = shipped_scenarios()
+    assert len(files) >= 5
+    for f in files:
+        cfg, seed = load_scenario(str(f))
+        assert cfg.duration_s > 0 and seed >= 0
+
+
+@pytest.mark.parametrize("bad, key", [
+    ("[flight]\nvt_fps = 500\nspeed = 3\n", "flight.speed"),
+    ("bogus = 1\n", "bogus"),
+    ("[flight]\nvt_fps = 'fast'\n", "flight.vt_fps"),
+    ("duration_s = -5\n", "duration_s"),
+    ("[turbulence]\nseverity = 'extreme'\n", "turbulence"),
+    ("[[fault.actuator]]\nkind = 'jam'\nsurfaces = ['canard']\n", "fault.actuator[0]"),
+    ("[[fault.actuator]]\nkind = 'melt'\nsurfaces = ['rudder']\n", "fault.actuator[0]"),
+    ("[[fault.sensor]]\nkind = 'bias'\nsignal = 'gps'\n", "fault.sensor[0]"),
+    ("[[manoeuvre]]\nkind = 'doublet'\ncommand = 'nz_g'\namplitude = 40\n", "manoeuvre[0]"),
+    ("[sensors.alpha]\ndelay_s = 0.5\n", "sensors.alpha"),
+    ("[sensors.alpha]\nrate_hz = 30\n", "sensors"),
+    ("[aircraft]\naero = 'midfi'\n", "(top level)"),
+    ("[aircraft.uncertainty]\nmass_scale = 2.0\n", "aircraft.uncertainty.mass_scale"),
+    ("[fcs]\nalt_hold = 1\n", "fcs.alt_hold"),
+    ("[wind]\nspeed_kt = 500\n", "wind"),
+])
+def test_bad_scenarios_name_the_key_one_line_exit_2(tmp_path, capsys, bad, key):
+    path = _write(tmp_path, bad)
+    with pytest.raises(InputError, match=key.replace("[", r"\[").replace("]", r"\]")
+                       .replace("(", r"\(").replace(")", r"\)")):
+        load_scenario(path)
+    rc = main(["fly", path, "--out", str(tmp_path / "o.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and key in err
+
+
+def test_not_toml_and_missing_file(tmp_path, capsys):
+    assert main(["fly", _write(tmp_path, "[[[ nope"), "--out", str(tmp_path / "o.csv")]) == 2
+    assert main(["fly", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "TOML" in err[0] and "no such file" in err[1]
+
+
+def test_fly_writes_every_signal_and_a_plot(tmp_path, capsys):
+    path = _write(tmp_path, GOOD)
+    out, png = tmp_path / "run.csv", tmp_path / "run.png"
+    assert main(["fly", path, "--out", str(out), "--plot", str(png), "--seed", "4",
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["seed"] == 4 and summary["steps"] == 300
+    df = pd.read_csv(out, index_col=0)
+    for col in ("alt_ft", "alpha_deg", "elevator_pos_deg", "cmd_elevator_deg",
+                "meas_alpha_deg", "pilot_nz_g", "mode_alt_hold", "fault_elevator",
+                "fault_meas_alpha", "air_w_fps", "thrust_lbf"):
+        assert col in df.columns
+    assert df.fault_elevator.loc[1.0:].eq(1).all() and df.fault_meas_alpha.loc[1.0:].eq(1).all()
+    assert png.stat().st_size > 10000
+
+
+def test_a_run_leaving_the_data_is_one_line_exit_2(tmp_path, capsys):
+    text = ("duration_s = 30\n[[fault.actuator]]\nkind = 'float'\nsurfaces = ['elevator']\n"
+            "onset_s = 1\n")
+    rc = main(["fly", _write(tmp_path, text), "--out", str(tmp_path / "o.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "alpha" in err and "t = " in err
+
+
+def test_same_seed_same_run_and_the_batch_matches_single_runs():
+    cfg, _ = parse_scenario(__import__("tomllib").loads(GOOD))
+    a, b = fly(cfg, 9).to_pandas(), fly(cfg, 9).to_pandas()
+    pd.testing.assert_frame_equal(a, b)
+    assert not np.allclose(fly(cfg, 10).to_pandas().meas_q_dps, a.meas_q_dps)
+    meas, truth = simulate_scenario_batch(cfg, seed=9, runs=3, block=2)
+    meas1, _ = simulate_scenario_batch(cfg, seed=9, runs=3, block=1)
+    assert np.array_equal(meas, meas1)          # the blocking does not matter
+    single = fly(cfg, 9, index=2).record[:, 22:38]
+    assert np.allclose(meas[2], single, atol=1e-9)
+    assert meas.shape == (3, 300, 16) and truth["commands"].shape == (3, 300, 4)
+    assert truth["actuator_flags"][150:, 0].min() == 1
+
+
+@pytest.mark.slow
+def test_batch_independent_of_workers():
+    cfg, _ = parse_scenario(__import__("tomllib").loads(GOOD))
+    m1, _ = simulate_scenario_batch(cfg, seed=2, runs=4, block=2, workers=1)
+    m2, _ = simulate_scenario_batch(cfg, seed=2, runs=4, block=2, workers=2)
+    assert np.array_equal(m1, m2)
+
+
+def test_dryden_intensity_scale_and_statistics():
+    sig, L = dryden_parameters(15000.0, "moderate")
+    assert np.allclose(L, 1750.0) and np.allclose(sig, 8.0)
+    sig, L = dryden_parameters(500.0, "moderate")
+    f = 0.177 + 0.000823 * 500
+    assert L[2] == 500.0 and L[0] == pytest.approx(500 / f ** 1.2)
+    assert sig[2] == pytest.approx(0.1 * 30 * 1.6878, rel=1e-3)
+    assert sig[0] == pytest.approx(sig[2] / f ** 0.4)
+    g = Turbulence("severe").sequence(200000, 0.01, 500.0, 15000.0, np.random.default_rng(1))
+    assert np.allclose(g.std(axis=0), 22.1, rtol=0.1)
+    g2 = Turbulence("severe").sequence(200, 0.01, 500.0, 15000.0, np.random.default_rng(1))
+    g3 = Turbulence("severe").sequence(200, 0.01, 500.0, 15000.0, np.random.default_rng(1))
+    assert np.array_equal(g2, g3)
+    assert not Turbulence("none").sequence(50, 0.01, 500.0, 15000.0,
+                                          np.random.default_rng(1)).any()
+    # the u-gust correlation time is L/V
+    u = g[:, 0] - g[:, 0].mean()
+    lag = int(round(1750.0 / 500.0 / 0.01))
+    rho = np.dot(u[:-lag], u[lag:]) / np.dot(u, u)
+    assert rho == pytest.approx(np.exp(-1), abs=0.08)
+
+
+def test_config_validation():
+    with pytest.raises(InputError, match="dt_s"):
+        RangeConfig(dt_s=0.5)
+    with pytest.raises(InputError, match="modes"):
+        RangeConfig(modes=(1, 1, 1))
