@@ -50,7 +50,9 @@ def measure(quick: bool = False) -> dict:
     for _ in range(runs // block):
         sim.states_batch(op.z, cmd, flt, dt)
     batch_s = time.perf_counter() - t0
+    closed = measure_closed_loop(quick)
     return {
+        **closed,
         "single_run_s": single_s,
         "single_run_states_only_s": states_only_s,
         "interpreted_single_run_states_only_s": interpreted_s,
@@ -66,6 +68,38 @@ def measure(quick: bool = False) -> dict:
     }
 
 
+def measure_closed_loop(quick: bool = False, aero: str = "lofi") -> dict:
+    """The range's closed loop (true aircraft, FCS, sensors, moderate turbulence, the
+    default uncertainty): one 30 s run end to end, and a batch in steps/s/core."""
+    from toolbox.flight.range import RangeConfig, fly, prepare
+    from toolbox.flight.turbulence import Turbulence
+
+    cfg = RangeConfig(duration_s=30.0, aero=aero, design_aero=aero,
+                      turbulence=Turbulence("moderate"))
+    t0 = time.perf_counter()
+    prep = prepare(cfg)
+    prep_s = time.perf_counter() - t0
+    single_s = _median_time(lambda: fly(cfg, 1, prepared=prep), 3 if quick else 11)
+    block = 32 if quick else 64
+    parts = [prep.run_inputs(0, i) for i in range(block)]
+    X0 = np.stack([p[0] for p in parts])
+    U = np.stack([p[1] for p in parts])
+    P = np.stack([p[2] for p in parts])
+    sim = prep.sim
+    sim.run_batch(X0[:2], U[:2], P[:2])            # warm-up of the mapped function
+    n = U.shape[1]
+    reps = 1 if quick else 5
+    sim.run_batch(X0, U, P)
+    batch_s = _median_time(lambda: sim.run_batch(X0, U, P), reps)
+    states_s = _median_time(lambda: sim.run(X0[0], U[0], P[0], full=False), 3 if quick else 11)
+    return {f"{aero}_closed_loop_single_run_s": single_s,
+            f"{aero}_closed_loop_single_run_steps_only_s": states_s,
+            f"{aero}_closed_loop_batch_runs": block,
+            f"{aero}_closed_loop_batch_steps_per_s_per_core": block * n / batch_s,
+            f"{aero}_closed_loop_prepare_s": prep_s,
+            "closed_loop_compiled": bool(sim.compiled)}
+
+
 def describe(r: dict) -> None:
     print(f"F-16 lo-fi, RK4 dt {r['dt_s']} s, actuators on, compiled C: {r['compiled']}")
     print(f"  single 30 s run (with outputs): {r['single_run_s'] * 1e3:8.2f} ms "
@@ -75,6 +109,17 @@ def describe(r: dict) -> None:
     print(f"  batch of {r['batch_runs']} runs, one core: {r['batch_s']:.2f} s = "
           f"{r['batch_steps_per_s_per_core']:.3g} steps/s/core (target 3e5)")
     print(f"  wings-level trim: {r['trim_s'] * 1e3:.1f} ms (target 50 ms)")
+    for aero in ("hifi", "lofi"):
+        k = f"{aero}_closed_loop_batch_steps_per_s_per_core"
+        if k in r:
+            print(f"F-16 {aero} closed loop (FCS, sensors, moderate turbulence, uncertainty), "
+                  f"compiled C: {r['closed_loop_compiled']}")
+            print(f"  single 30 s run (inputs, run, record): "
+                  f"{r[f'{aero}_closed_loop_single_run_s'] * 1e3:8.2f} ms; run only "
+                  f"{r[f'{aero}_closed_loop_single_run_steps_only_s'] * 1e3:.2f} ms")
+            print(f"  batch of {r[f'{aero}_closed_loop_batch_runs']} runs, one core: "
+                  f"{r[k]:.3g} steps/s/core (target 3e5), beside the lo-fi open loop "
+                  f"{r['batch_steps_per_s_per_core']:.3g}")
     print(f"  build + compile (cached): {r['build_s']:.2f} s")
 
 

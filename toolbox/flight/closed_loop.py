@@ -98,6 +98,8 @@ class ClosedLoopSimulator:
         U = ca.SX.sym("U", NU)
         P = ca.SX.sym("P", NP)
         Xn, rec = self._step(X, U, P)
+        # the measurement pass and the first RK4 stage share the outputs' expressions
+        Xn, rec = ca.cse([Xn, rec])
         self.step = ca.Function("range_step", [X, U, P], [Xn, rec], ["X", "U", "P"],
                                 ["X_next", "rec"])
         light = ca.vertcat(rec[7], rec[8], rec[6], rec[2])

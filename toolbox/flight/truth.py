@@ -118,9 +118,12 @@ def true_plant(model, z, cmd, fault, gust_b, wind, unc):
     dx = unc[5]
     m_cg = ca.vertcat(0, -prm.cbar_ft * f_aero[2] * dx, prm.cbar_ft * f_aero[1] * dx)
     m_true_vec = km * m_aero_nom + m_cg
-    I_true = _inertia(prm.jx_slugft2 * unc[1], prm.jy_slugft2 * unc[2],
-                      prm.jz_slugft2 * unc[3], prm.jxz_slugft2 * unc[4])
-    wd_true = ca.solve(I_true, m_true_vec - ca.cross(w, ca.mtimes(I_true, w) + he))
+    jx, jy = prm.jx_slugft2 * unc[1], prm.jy_slugft2 * unc[2]
+    jz, jxz = prm.jz_slugft2 * unc[3], prm.jxz_slugft2 * unc[4]
+    rhs = m_true_vec - ca.cross(w, ca.mtimes(_inertia(jx, jy, jz, jxz), w) + he)
+    gam = jx * jz - jxz ** 2                      # the inertia matrix's inverse, explicitly
+    wd_true = ca.vertcat((jz * rhs[0] + jxz * rhs[2]) / gam, rhs[1] / jy,
+                         (jxz * rhs[0] + jx * rhs[2]) / gam)
     pos_w = ca.mtimes(Rb.T, w_b)                       # positions move with V = Va + W
     zdot = ca.vertcat(zd_a[0] + pos_w[0], zd_a[1] + pos_w[1], zd_a[2] - pos_w[2],
                       zd_a[3:6], vt_d, al_d, be_d, wd_true, zd_a[12:])

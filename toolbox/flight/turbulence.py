@@ -31,6 +31,7 @@ Wind
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Tuple
 
 import numpy as np
@@ -109,6 +110,23 @@ def _discretise(A, B, dt):
     return Phi, 0.5 * (Q + Q.T)
 
 
+@lru_cache(maxsize=64)
+def _filters(tau: float, first_order: bool, dt_s: float):
+    """Per white-noise input, the (b, a) of the exact discrete filter, and the filter's
+    stationary output standard deviation for unit-intensity noise."""
+    from scipy.signal import ss2tf
+
+    A, B, C = _shaping(tau, first_order)
+    Phi, Q = _discretise(A, B, dt_s)
+    P = solve_discrete_lyapunov(Phi, Q)
+    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(Q.shape[0]))
+    out = []
+    for i in range(A.shape[0]):
+        b, a = ss2tf(Phi, Lq[:, i:i + 1], C, np.zeros((1, 1)))
+        out.append((b.ravel(), a))
+    return tuple(out), float(np.sqrt((C @ P @ C.T)[0, 0]))
+
+
 @dataclass(frozen=True)
 class Turbulence:
     """Dryden turbulence of a severity, optionally with explicit intensity / scale.
@@ -152,7 +170,7 @@ class Turbulence:
         if not vt_fps > 0:
             raise InputError(f"turbulence needs a positive airspeed, got {vt_fps}")
         sig, L = self.parameters(alt_ft)
-        from scipy.signal import lfilter, ss2tf
+        from scipy.signal import lfilter
 
         out = np.zeros((n, 3))
         # one draw from the run's stream seeds the gusts, so the draws after it (sensor
@@ -162,18 +180,13 @@ class Turbulence:
             if sig[axis] == 0.0:
                 continue
             tau = L[axis] / vt_fps
-            A, B, C = _shaping(tau, axis == 0)
-            Phi, Q = _discretise(A, B, dt_s)
-            P = solve_discrete_lyapunov(Phi, Q)
-            scale = sig[axis] / np.sqrt(float((C @ P @ C.T)[0, 0]))
-            Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(Q.shape[0]))
+            filters, unit_sd = _filters(float(tau), axis == 0, float(dt_s))
             nb = int(np.ceil(BURN_IN_TAUS * tau / dt_s))
             ee = sub.standard_normal((nb + n, 2))
             y = np.zeros(ee.shape[0])
-            for i in range(A.shape[0]):
-                b, a = ss2tf(Phi, Lq[:, i:i + 1], C, np.zeros((1, 1)))
-                y += lfilter(b.ravel(), a, ee[:, i])
-            out[:, axis] = scale * y[nb:]
+            for i, (b, a) in enumerate(filters):
+                y += lfilter(b, a, ee[:, i])
+            out[:, axis] = sig[axis] / unit_sd * y[nb:]
         return out
 
 
