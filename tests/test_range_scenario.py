@@ -158,3 +158,14 @@ def test_config_validation():
         RangeConfig(dt_s=0.5)
     with pytest.raises(InputError, match="modes"):
         RangeConfig(modes=(1, 1, 1))
+
+
+def test_the_documented_format_parses():
+    from pathlib import Path
+    import tomllib
+
+    text = (Path(__file__).resolve().parents[1] / "scenarios" / "README.md").read_text()
+    block = text.split("```toml", 1)[1].split("```", 1)[0]
+    cfg, seed = parse_scenario(tomllib.loads(block))
+    assert seed == 3 and cfg.actuator_failures[0].surfaces == ("elevator",)
+    assert cfg.sensors.spec("alpha").noise_sd == 0.2 and cfg.turbulence.severity == "moderate"
