@@ -108,30 +108,25 @@ def test_leaving_the_data_names_time_variable_limit():
 def test_true_plant_is_the_plant_in_still_air_and_moves_with_the_wind():
     m = get_model()
     z = ca.SX.sym("z", m.nz)
-    c, f, g = ca.SX.sym("c", 4), ca.SX.sym("f", 12), ca.SX.sym("g", 3)
-    w, u = ca.SX.sym("w", 6), ca.SX.sym("u", 12)
-    zd, y, _, _ = true_plant(m, z, c, f, g, w, u)
-    F = ca.Function("t", [z, c, f, g, w, u], [zd, y])
+    c, f = ca.SX.sym("c", 4), ca.SX.sym("f", 12)
+    w, u, R = ca.SX.sym("w", 6), ca.SX.sym("u", 12), ca.SX.sym("R", 3, 3)
+    zd, y, _ = true_plant(m, z, c, f, w, u, R)
+    F = ca.Function("t", [z, c, f, w, u, R], [zd, y])
     z0 = np.r_[0, 0, 15000, 0.1, 0.05, 0.3, 500, 0.08, 0.02, 0.1, 0.05, -0.02, 2000, -2, .5, .3]
     u0 = np.array([3000.0, -2, 1, 0.5])
     a = [np.asarray(v).ravel() for v in m.plant(z0, u0, NO_FAULT)[:2]]
-    b = [np.asarray(v).ravel() for v in F(z0, u0, NO_FAULT, np.zeros(3), np.zeros(6), NOMINAL_UNC)]
+    b = [np.asarray(v).ravel() for v in F(z0, u0, NO_FAULT, np.zeros(6), NOMINAL_UNC, np.eye(3))]
     assert np.allclose(a[0], b[0], atol=1e-10) and np.allclose(a[1], b[1], atol=1e-10)
     # a heavier aircraft: the same aerodynamic and thrust forces, smaller specific force
     unc = NOMINAL_UNC.copy()
     unc[0] = 1.25
-    yh = np.asarray(F(z0, u0, NO_FAULT, np.zeros(3), np.zeros(6), unc)[1]).ravel()
+    yh = np.asarray(F(z0, u0, NO_FAULT, np.zeros(6), unc, np.eye(3))[1]).ravel()
     assert np.allclose(yh[12:15], a[1][12:15] / 1.25)
-    # a uniform northerly wind at rest in the body: positions move with the air mass
-    wind = np.array([30.0, 0, 0, 0, 0, 0])
-    zl = z0.copy()
-    zl[3:6] = 0.0
-    zl[9:12] = 0.0
-    d0 = np.asarray(F(zl, u0, NO_FAULT, np.zeros(3), np.zeros(6), NOMINAL_UNC)[0]).ravel()
-    dw = np.asarray(F(zl, u0, NO_FAULT, np.zeros(3), wind, NOMINAL_UNC)[0]).ravel()
-    yw = np.asarray(F(zl, u0, NO_FAULT, np.zeros(3), wind, NOMINAL_UNC)[1]).ravel()
-    v = zl[6] * np.array([np.cos(zl[7]) * np.cos(zl[8]), np.sin(zl[8]),
-                          np.sin(zl[7]) * np.cos(zl[8])])
-    assert yw[6] == pytest.approx(np.linalg.norm(v - [30.0, 0, 0]))  # a tailwind: less air
-    assert np.allclose(dw[:3], d0[:3])        # the state is the inertial velocity
-    assert dw[6] != pytest.approx(d0[6])      # ... and the forces come from the air
+    # a steady wind: the air-relative dynamics are the plant's, the positions move with it
+    wind = np.array([30.0, -10.0, 0, 0, 0, 0])
+    dw = np.asarray(F(z0, u0, NO_FAULT, wind, NOMINAL_UNC, np.eye(3))[0]).ravel()
+    assert np.allclose(dw[3:], a[0][3:]) and np.allclose(dw[:2] - a[0][:2], [30.0, -10.0])
+    # a shear: the air accelerates as the aircraft climbs, and the airspeed feels it
+    shear = np.array([0, 0, 0, 0.01, 0, 15000.0])
+    ds = np.asarray(F(z0, u0, NO_FAULT, shear, NOMINAL_UNC, np.eye(3))[0]).ravel()
+    assert not np.isclose(ds[6], a[0][6]) and np.allclose(ds[9:], a[0][9:])

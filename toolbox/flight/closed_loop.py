@@ -3,7 +3,8 @@ sensors + failures, compiled with CasADi.
 
 One step (``dt_s``, 100 Hz by default) is a single SX Function:
 
-1. the true aircraft's outputs at the step's start (:func:`toolbox.flight.truth.true_plant`)
+1. the step's gust increment leaves the air-relative velocity (the inertial velocity is
+   continuous), then the true aircraft's outputs at the step's start (:func:`toolbox.flight.truth.true_plant`)
    give the true measured signals (surface positions from the actuator states);
 2. each signal goes through its delay line and is sampled and held at its rate with its
    additive error (bias, noise, sensor failures; stuck signals are not updated);
@@ -19,7 +20,8 @@ model (:func:`toolbox.codegen.compile_function`); a batch of runs is the chunk's
 Everything that changes between runs (gains, trim references, wind, uncertainty, sensor
 delays, failure and command histories) is an input, so nothing recompiles.
 
-Layouts (per step ``U``): pilot commands, mode flags, gusts (3), sensor additive errors
+Layouts (per step ``U``): pilot commands, mode flags, gusts (3) and their increments from
+the previous step (3), sensor additive errors
 (16), sensor update flags (16), actuator-failure inputs (24). Per run ``P``: trim
 references, gain schedule, uncertainty, wind, sensor delay selection.
 """
@@ -37,13 +39,13 @@ from toolbox.errors import InputError
 from toolbox.flight.control import (MEAS_NAMES, MEAS_Y_INDEX, MODE_NAMES, N_SCHEDULE, N_XC,
                                     GAIN_NAMES, PILOT_NAMES, REF_NAMES, fcs_function)
 from toolbox.flight.failures import ACT_FIELDS, N_ACT, SURFACES
-from toolbox.flight.truth import UNC_NAMES, WIND_NAMES, true_plant
+from toolbox.flight.truth import UNC_NAMES, WIND_NAMES, air_in_body, dcm, gust_jump, true_plant
 
 CHUNK = 50
 #: longest sensor delay, in steps (0.05 s at the default 0.01 s step)
 MAX_DELAY_STEPS = 5
 NM = len(MEAS_NAMES)
-U_BLOCKS = (("pilot", len(PILOT_NAMES)), ("modes", len(MODE_NAMES)), ("gust", 3),
+U_BLOCKS = (("pilot", len(PILOT_NAMES)), ("modes", len(MODE_NAMES)), ("gust", 3), ("gust_step", 3),
             ("sensor_add", NM), ("sensor_update", NM), ("actuator", N_ACT))
 P_BLOCKS = (("ref", len(REF_NAMES)), ("schedule", N_SCHEDULE * (1 + len(GAIN_NAMES))),
             ("uncertainty", len(UNC_NAMES)), ("wind", len(WIND_NAMES)),
@@ -121,9 +123,8 @@ class ClosedLoopSimulator:
         ff = ca.SX.sym("f", 12)
         uu = ca.SX.sym("unc", len(UNC_NAMES))
         ww = ca.SX.sym("wind", len(WIND_NAMES))
-        gg = ca.SX.sym("gust", 3)
-        _, y, _, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, gg, ww, uu)
-        self._meas0 = ca.Function("range_meas", [zz, ff, uu, ww, gg], [y])
+        _, y, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, ww, uu, ca.DM.eye(3))
+        self._meas0 = ca.Function("range_meas", [zz, ff, uu, ww], [y])
 
     # ------------------------------------------------------------------ the step
     def _step(self, X, U, P):
@@ -137,12 +138,15 @@ class ClosedLoopSimulator:
         buf = ca.reshape(X[k:k + NM * MAX_DELAY_STEPS], NM, MAX_DELAY_STEPS)
         k += NM * MAX_DELAY_STEPS
         mem = X[k:k + len(SURFACES)]
-        pilot, modes, gust = (_blk(U, U_SLICES, n) for n in ("pilot", "modes", "gust"))
+        pilot, modes, gust, dgust = (_blk(U, U_SLICES, n) for n in
+                                     ("pilot", "modes", "gust", "gust_step"))
         s_add, s_upd = _blk(U, U_SLICES, "sensor_add"), _blk(U, U_SLICES, "sensor_update")
         act = ca.reshape(_blk(U, U_SLICES, "actuator"), len(ACT_FIELDS), len(SURFACES))
         ref, sched, unc, wind = (_blk(P, P_SLICES, n) for n in
                                  ("ref", "schedule", "uncertainty", "wind"))
         W = ca.reshape(_blk(P, P_SLICES, "delay"), NM, MAX_DELAY_STEPS + 1)
+        z = gust_jump(z, dgust)
+        R0 = dcm(z[3], z[4], z[5])
         # positions of the surfaces (actuator states) and their effectiveness
         pos = []
         for ch in (1, 2, 3):
@@ -150,7 +154,7 @@ class ClosedLoopSimulator:
         pos = ca.vertcat(*pos)
         eff = ca.vertcat(1.0, act[4, 0], act[4, 1], act[4, 2])
         f_out = ca.vertcat(ca.DM.zeros(8), eff)
-        _, y0, _, _ = true_plant(m, z, ca.DM.zeros(4), f_out, gust, wind, unc)
+        _, y0, _ = true_plant(m, z, ca.DM.zeros(4), f_out, wind, unc, R0)
         m_true = ca.vertcat(*[y0[i] for i in MEAS_Y_INDEX], pos)
         lines = ca.horzcat(m_true, buf)                      # (NM, D + 1): now, 1, 2.. ago
         m_del = ca.sum2(W * lines)
@@ -173,9 +177,10 @@ class ClosedLoopSimulator:
         latch = ca.vertcat(*latch)
 
         def f(zz):
-            return true_plant(m, zz, u, fault, gust, wind, unc)[0]
+            return true_plant(m, zz, u, fault, wind, unc, R0)[0]
 
-        k1, y1, s1, wb = true_plant(m, z, u, fault, gust, wind, unc)
+        k1, y1, s1 = true_plant(m, z, u, fault, wind, unc, R0)
+        wb = air_in_body(z, wind, gust)
         k2 = f(z + dt / 2 * k1)
         k3 = f(z + dt / 2 * k2)
         k4 = f(z + dt * k3)
@@ -190,14 +195,14 @@ class ClosedLoopSimulator:
         return Xn, rec
 
     # ------------------------------------------------------------------ helpers
-    def initial_state(self, x, u, P, gust=(0.0, 0.0, 0.0)) -> np.ndarray:
+    def initial_state(self, x, u, P) -> np.ndarray:
         """Closed-loop state at the aircraft state ``x`` with the actuators at ``u``:
         integrators zero, sensors and delay lines holding the true (error-free) signals."""
         z0 = self.model.plant_state(x, u)
         unc = P[P_SLICES["uncertainty"][0]:P_SLICES["uncertainty"][1]]
         f = np.r_[np.zeros(8), np.ones(4)]
         wind = P[P_SLICES["wind"][0]:P_SLICES["wind"][1]]
-        y = np.asarray(self._meas0(z0, f, unc, wind, np.asarray(gust, float))).ravel()
+        y = np.asarray(self._meas0(z0, f, unc, wind)).ravel()
         m0 = np.r_[y[list(MEAS_Y_INDEX)], np.asarray(u, float)[1:4]]
         return np.r_[z0, np.zeros(N_XC), m0, np.tile(m0, MAX_DELAY_STEPS), np.asarray(u)[1:4]]
 

@@ -28,7 +28,7 @@ from toolbox.flight.failures import (SURFACES, ActuatorFailure, SensorFailure,
                                      actuator_inputs, sensor_inputs)
 from toolbox.flight.manoeuvres import Manoeuvre, pilot_script
 from toolbox.flight.sensors import DISPLAY_UNITS, TO_MODEL, SensorSuite
-from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES, inertial_state
+from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES
 from toolbox.flight.turbulence import Turbulence, Wind
 
 AERO_MODELS = ("lofi", "hifi")
@@ -157,16 +157,16 @@ class _Prepared:
         s_add, s_upd, s_flags = sensor_inputs(cfg.sensor_failures, self.t[:-1], cfg.sensors,
                                               cfg.dt_s, rng)
         U = np.empty((n, NU))
+        dgust = np.vstack([np.zeros((1, 3)), np.diff(gust, axis=0)])
         for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
+                          ("gust_step", dgust),
                           ("sensor_add", s_add), ("sensor_update", s_upd),
                           ("actuator", self.act)):
             a, b = U_SLICES[name]
             U[:, a:b] = arr
         ref, sched, wind, delay = self.p_fixed
         P = np.r_[ref, sched, unc, wind, delay]
-        x0 = inertial_state(self.x0, wind, gust[0]) if (np.any(wind[:5]) or np.any(gust[0])) \
-            else self.x0
-        X0 = self.sim.initial_state(x0, self.u0, P, gust[0])
+        X0 = self.sim.initial_state(self.x0, self.u0, P)
         return X0, U, P, unc, s_flags
 
 
