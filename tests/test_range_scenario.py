@@ -169,3 +169,9 @@ def test_the_documented_format_parses():
     cfg, seed = parse_scenario(tomllib.loads(block))
     assert seed == 3 and cfg.actuator_failures[0].surfaces == ("elevator",)
     assert cfg.sensors.spec("alpha").noise_sd == 0.2 and cfg.turbulence.severity == "moderate"
+
+
+def test_delay_beyond_the_delay_line_names_sensors(tmp_path):
+    text = "dt_s = 0.005\n[sensors.alt]\ndelay_s = 0.05\nrate_hz = 20\n"
+    with pytest.raises(InputError, match="scenario key sensors"):
+        load_scenario(_write(tmp_path, text))

@@ -210,7 +210,8 @@ class ClosedLoopSimulator:
     def delay_weights(delay_steps) -> np.ndarray:
         d = np.asarray(delay_steps, int)
         if d.shape != (NM,) or d.min() < 0 or d.max() > MAX_DELAY_STEPS:
-            raise InputError(f"sensor delays must be 0..{MAX_DELAY_STEPS} steps per signal")
+            raise InputError(f"sensor delays must be 0..{MAX_DELAY_STEPS} simulation steps "
+                             f"per signal (at most {MAX_DELAY_STEPS} x dt_s)")
         W = np.zeros((NM, MAX_DELAY_STEPS + 1))
         W[np.arange(NM), d] = 1.0
         return W.ravel(order="F")

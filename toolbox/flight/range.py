@@ -302,12 +302,14 @@ def _batch_worker(job):
 
 
 def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
-                            workers: Optional[int] = 1, executor=None, block: int = 16,
+                            workers: Optional[int] = 1, executor=None, block: int = 8,
                             progress: Optional[bool] = None) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
     """Fly ``runs`` runs of a configuration (runs ``0..runs-1`` of campaign ``seed``).
 
     For FDI campaigns: the measurements are what the FCS saw, the truth is what
-    happened.
+    happened. Runs are vectorised ``block`` at a time (memory: about 1 kB per step per
+    run) and the blocks spread over ``workers`` processes or an ``executor``; the
+    numbers do not depend on either.
 
     Returns
     -------

@@ -144,8 +144,10 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
             kw[k] = float(d[k])
     cfg = _build("(top level)", RangeConfig, **kw)
     try:
+        from toolbox.flight.closed_loop import ClosedLoopSimulator
+
         cfg.sensors.period_steps(cfg.dt_s)
-        cfg.sensors.delay_steps(cfg.dt_s)
+        ClosedLoopSimulator.delay_weights(cfg.sensors.delay_steps(cfg.dt_s))
     except InputError as exc:
         raise InputError(f"scenario key sensors: {exc}") from None
     seed = int(d.get("seed", 0))
