@@ -169,6 +169,7 @@ class ClosedLoopSimulator:
             v_run = ca.fmin(ca.fmax(mem[j] + run_off, c.min_pos), c.max_pos)
             v = ca.if_else(jam > 0.5, mem[j], ca.if_else(run > 0.5, v_run, ca.if_else(
                 flt > 0.5, 0.0, ca.if_else(orep > 0.5, mem[j] + oval, u[ch] + oval))))
+            v = ca.fmin(ca.fmax(v, c.min_pos), c.max_pos)   # the surface's travel
             o = ca.fmax(ca.fmax(jam, run), ca.fmax(flt, ca.fmax(orep, oadd)))
             over.append(o)
             value.append(v)
