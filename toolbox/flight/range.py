@@ -317,7 +317,7 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
         The held sensor outputs (model units: rad, rad/s, ft/s, ft, g, surfaces deg) in
         :data:`~toolbox.flight.control.MEAS_NAMES` order, plus nothing else.
     truth : dict of ndarray
-        ``time_s`` (n,), ``commands`` (runs, n, 4: thrust lbf, elevator, aileron, rudder
+        ``time_s`` (n,), ``meas_names`` (the measurements' order), ``commands`` (runs, n, 4: thrust lbf, elevator, aileron, rudder
         deg, the FCS's), ``surfaces`` (runs, n, 4, effective), ``outputs`` (runs, n, 18,
         the true aircraft's), ``actuator_flags`` (n, 3), ``sensor_flags`` (runs, n, 16),
         ``uncertainty`` (runs, 12).
@@ -332,7 +332,8 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
                          desc="range", progress=progress)
     R = np.concatenate([p[0] for p in parts])
     nm = len(MEAS_NAMES)
-    truth = {"time_s": np.arange(cfg.steps) * cfg.dt_s, "outputs": R[:, :, :18],
+    truth = {"time_s": np.arange(cfg.steps) * cfg.dt_s, "meas_names": MEAS_NAMES,
+             "outputs": R[:, :, :18],
              "surfaces": R[:, :, 18:22], "commands": R[:, :, 22 + nm:26 + nm],
              "actuator_flags": actuator_inputs(cfg.actuator_failures,
                                                np.arange(cfg.steps) * cfg.dt_s,
