@@ -218,9 +218,12 @@ class ClosedLoopSimulator:
         return W.ravel(order="F")
 
     # ------------------------------------------------------------------ runs
-    def run(self, X0, U, P, full: bool = True) -> Tuple[np.ndarray, np.ndarray]:
+    def run(self, X0, U, P, full: bool = True, check=None) -> Tuple[np.ndarray, np.ndarray]:
         """One run: ``U`` (n, NU), ``P`` (NP,); returns states (n + 1, NX) and the record
-        (n, N_REC) (``full``) or (n, 4): alpha, beta (air), vt (air), alt."""
+        (n, N_REC) (``full``) or (n, 4): alpha, beta (air), vt (air), alt.
+
+        ``check(first_step, record_rows)``, if given, is called after every chunk (it
+        may raise to stop a run that diverges or leaves the data)."""
         U = np.asarray(U, float)
         n = U.shape[0]
         nch = -(-n // CHUNK)
@@ -241,6 +244,8 @@ class ClosedLoopSimulator:
             buf.set_res(0, memoryview(Xs[a + 1:b + 1]))
             buf.set_res(1, memoryview(R[a:b]))
             run()
+            if check is not None:
+                check(a, R[a:min(b, n)])
         return Xs[:n + 1], R[:n]
 
     def run_batch(self, X0, U, P, full: bool = False) -> Tuple[np.ndarray, np.ndarray]:

@@ -281,8 +281,10 @@ def fly(cfg: RangeConfig, seed: int = 0, index: int = 0,
     """Fly one run of a configuration (run ``index`` of a campaign seeded ``seed``)."""
     prep = prepared if prepared is not None else _Prepared(cfg)
     X0, U, P, unc, s_flags = prep.run_inputs(seed, index)
-    X, R = prep.sim.run(X0, U, P, full=True)
-    _check(prep.true_model, prep.t, R[:, 7], R[:, 8], R[:, 6], R[:, 2])
+    def check(k0, rows):   # stop at the first chunk that diverges or leaves the data
+        _check(prep.true_model, prep.t[k0:], rows[:, 7], rows[:, 8], rows[:, 6], rows[:, 2])
+
+    X, R = prep.sim.run(X0, U, P, full=True, check=check)
     return RangeResult(cfg, int(seed), prep.t, X, R, prep.pilot, prep.modes, prep.act_flags,
                        s_flags, unc, prep.true_model)
 
