@@ -154,7 +154,7 @@ class ClosedLoopSimulator:
         pos = ca.vertcat(*pos)
         eff = ca.vertcat(1.0, act[4, 0], act[4, 1], act[4, 2])
         f_out = ca.vertcat(ca.DM.zeros(8), eff)
-        _, y0, _ = true_plant(m, z, ca.DM.zeros(4), f_out, wind, unc, R0)
+        _, y0, _ = true_plant(m, z, ca.DM.zeros(4), f_out, wind, unc, R0, gust)
         m_true = ca.vertcat(*[y0[i] for i in MEAS_Y_INDEX], pos)
         lines = ca.horzcat(m_true, buf)                      # (NM, D + 1): now, 1, 2.. ago
         m_del = ca.sum2(W * lines)
@@ -178,9 +178,9 @@ class ClosedLoopSimulator:
         latch = ca.vertcat(*latch)
 
         def f(zz):
-            return true_plant(m, zz, u, fault, wind, unc, R0)[0]
+            return true_plant(m, zz, u, fault, wind, unc, R0, gust)[0]
 
-        k1, y1, s1 = true_plant(m, z, u, fault, wind, unc, R0)
+        k1, y1, s1 = true_plant(m, z, u, fault, wind, unc, R0, gust)
         wb = air_in_body(z, wind, gust)
         k2 = f(z + dt / 2 * k1)
         k3 = f(z + dt / 2 * k2)

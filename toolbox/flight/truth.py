@@ -9,7 +9,8 @@ changing it, so the lo-fi and the hi-fi aerodynamics plug in alike:
   come from them directly. With ``W = R W_ned(h) + gust``, the body-axis equations for
   ``Va`` are the plant's (``dVa/dt = f + g - omega x Va``) less the air's own
   acceleration ``R dW_ned/dt`` (the shear's ``dW/dh * hdot``; a steady wind needs no
-  term at all) and less the gust's change: the gusts are held over each step, so the
+  term at all), less ``omega x gust`` (body-axis gusts held over a step turn with the
+  body) and less the gust's change: the gusts are held over each step, so the
   closed loop subtracts each step's gust increment from ``Va`` at the step's start (the
   inertial velocity stays continuous). The positions move with ``V = Va + W``. With no
   wind the plant's derivatives are returned unchanged.
@@ -71,11 +72,12 @@ def _polar_delta(vt, alpha, beta, da):
     return dvt, dal, dbe
 
 
-def true_plant(model, z, cmd, fault, wind, unc, rot):
+def true_plant(model, z, cmd, fault, wind, unc, rot, gust=None):
     """Symbolic true-aircraft derivatives and outputs: ``(zdot, y, surfaces)``.
 
     ``z`` is the plant state with the air-relative velocity; ``rot`` the north-east-down
-    to body rotation used for the shear's term (the attitude at the step's start).
+    to body rotation used for the shear's term (the attitude at the step's start),
+    ``gust`` the body-axis gusts held over the step.
     ``y`` carries the true specific forces ``nx, ny, nz``.
     """
     prm = model.params
@@ -92,9 +94,11 @@ def true_plant(model, z, cmd, fault, wind, unc, rot):
     w_d = wind[2]
     hdot = zd[2] - w_d
     air_acc = ca.mtimes(rot, ca.vertcat(wind[3] * hdot, wind[4] * hdot, 0))
+    w = z[9:12]
+    if gust is not None:    # body-axis gusts turn with the body: their transport term
+        air_acc = air_acc + ca.cross(w, gust)
     dvt, dal, dbe = _polar_delta(z[6], z[7], z[8], f_true - f_nom - air_acc)
     # moments
-    w = z[9:12]
     he = ca.vertcat(prm.heng_slugft2_s, 0, 0)
     I_nom = _inertia(prm.jx_slugft2, prm.jy_slugft2, prm.jz_slugft2, prm.jxz_slugft2)
     m_aero_nom = ca.mtimes(I_nom, zd[9:12]) + ca.cross(w, ca.mtimes(I_nom, w) + he)
