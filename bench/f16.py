@@ -1,4 +1,5 @@
-"""F-16 benchmark: RK4 throughput (single run and batch), and trim time.
+"""F-16 benchmark: RK4 throughput (single run and batch), trim time, and the flight test
+range's closed loop (lo-fi, and hi-fi when the hi-fi model is present).
 
 ``python -m bench.f16 [--json] [--quick]``. Figures are medians over repeats; the
 machine is shared, so compare ratios rather than single numbers.
@@ -51,6 +52,8 @@ def measure(quick: bool = False) -> dict:
         sim.states_batch(op.z, cmd, flt, dt)
     batch_s = time.perf_counter() - t0
     closed = measure_closed_loop(quick)
+    if hifi_available():
+        closed.update(measure_closed_loop(quick, aero="hifi"))
     return {
         **closed,
         "single_run_s": single_s,
@@ -68,9 +71,21 @@ def measure(quick: bool = False) -> dict:
     }
 
 
+def hifi_available() -> bool:
+    from toolbox.errors import InputError
+    from toolbox.flight.range import aircraft_model
+
+    try:
+        aircraft_model("hifi")
+    except InputError:
+        return False
+    return True
+
+
 def measure_closed_loop(quick: bool = False, aero: str = "lofi") -> dict:
-    """The range's closed loop (true aircraft, FCS, sensors, moderate turbulence, the
-    default uncertainty): one 30 s run end to end, and a batch in steps/s/core."""
+    """The range's closed loop (true aircraft, FCS designed on the same aerodynamics,
+    sensors, moderate turbulence, the default uncertainty; hi-fi with its dynamic
+    leading-edge flap): one 30 s run end to end, and a batch in steps/s/core."""
     from toolbox.flight.range import RangeConfig, fly, prepare
     from toolbox.flight.turbulence import Turbulence
 
