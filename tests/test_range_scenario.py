@@ -175,3 +175,25 @@ def test_delay_beyond_the_delay_line_names_sensors(tmp_path):
     text = "dt_s = 0.005\n[sensors.alt]\ndelay_s = 0.05\nrate_hz = 20\n"
     with pytest.raises(InputError, match="scenario key sensors"):
         load_scenario(_write(tmp_path, text))
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_KEYS = ["name", "duration_s", "dt_s", "seed", "aircraft", "flight", "fcs", "manoeuvre",
+         "turbulence", "wind", "sensors", "fault", "kind", "surfaces", "signal", "vt_fps",
+         "alt_ft", "severity", "amplitude", "onset_s", "alpha", "actuator", "sensor", "x"]
+_VALUES = st.recursive(
+    st.one_of(st.integers(-10 ** 6, 10 ** 6), st.floats(allow_nan=True), st.booleans(),
+              st.sampled_from(["jam", "elevator", "moderate", "alpha", "hifi", "", "nz_g"])),
+    lambda inner: st.one_of(st.lists(inner, max_size=3),
+                            st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4)),
+    max_leaves=12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=5))
+def test_any_malformed_scenario_is_an_input_error(data):
+    try:
+        parse_scenario(data)
+    except InputError as exc:      # never another exception, always naming the key
+        assert str(exc).startswith("scenario key ")
