@@ -76,6 +76,9 @@ class RangeConfig:
     dt_s: float = 0.01
     aero: str = "lofi"
     design_aero: str = "lofi"
+    #: hi-fi only: the true aircraft's leading-edge flap follows its dynamic law or holds
+    #: its trim value
+    lef: str = "dynamic"
     modes: Tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     manoeuvres: Tuple[Manoeuvre, ...] = ()
     turbulence: Turbulence = field(default_factory=Turbulence)
@@ -91,6 +94,10 @@ class RangeConfig:
         for a in (self.aero, self.design_aero):
             if a not in AERO_MODELS:
                 raise InputError(f"unknown aerodynamic model {a!r}; choose lofi or hifi")
+        if self.lef not in ("dynamic", "hold"):
+            raise InputError(f"unknown leading-edge-flap mode {self.lef!r}; choose dynamic or hold")
+        if self.lef == "hold" and self.aero != "hifi":
+            raise InputError("lef = 'hold' needs the hi-fi aircraft (aero = 'hifi')")
         if not (np.isfinite(self.duration_s) and 0 < self.duration_s <= 3600):
             raise InputError(f"duration_s must be within (0, 3600] s, got {self.duration_s}")
         if not (np.isfinite(self.dt_s) and 0 < self.dt_s <= 0.02):
@@ -107,12 +114,13 @@ class RangeConfig:
         return int(round(self.duration_s / self.dt_s))
 
 
-def aircraft_model(aero: str) -> F16Model:
-    """The thrust-engine F-16 with actuators and the given aerodynamics."""
+def aircraft_model(aero: str, lef: str = "dynamic") -> F16Model:
+    """The thrust-engine F-16 with actuators and the given aerodynamics (hi-fi: with the
+    leading-edge flap ``lef`` "dynamic" or "hold")."""
     if aero == "lofi":
         return get_model()
     try:
-        return get_model(aero=aero)
+        return get_model(aero=aero, lef=lef)
     except TypeError:
         raise InputError(f"the {aero} aerodynamics are not available in this build") from None
 
@@ -126,7 +134,7 @@ class _Prepared:
 
         self.cfg = cfg
         self.design_model = aircraft_model(cfg.design_aero)
-        self.true_model = aircraft_model(cfg.aero)
+        self.true_model = aircraft_model(cfg.aero, cfg.lef)
         self.design = get_design(self.design_model, cfg.design_points)
         op = trim(cfg.vt_fps, cfg.alt_ft, model=self.design_model)
         self.op = op
@@ -339,7 +347,7 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
              "surfaces": R[:, :, 18:22], "commands": R[:, :, 22 + nm:26 + nm],
              "actuator_flags": actuator_inputs(cfg.actuator_failures,
                                                np.arange(cfg.steps) * cfg.dt_s,
-                                               aircraft_model(cfg.aero).channels)[1],
+                                               aircraft_model(cfg.aero, cfg.lef).channels)[1],
              "sensor_flags": np.concatenate([p[1] for p in parts]),
              "uncertainty": np.concatenate([p[2] for p in parts])}
     return R[:, :, 22:22 + nm], truth

@@ -29,7 +29,7 @@ NUM = (int, float)
 TOP = {"name": str, "duration_s": NUM, "dt_s": NUM, "seed": int, "aircraft": dict,
        "flight": dict, "fcs": dict, "manoeuvre": list, "turbulence": dict, "wind": dict,
        "sensors": dict, "fault": dict}
-AIRCRAFT = {"aero": str, "design_aero": str, "uncertainty": dict}
+AIRCRAFT = {"aero": str, "design_aero": str, "lef": str, "uncertainty": dict}
 UNCERTAINTY = dict({"enabled": bool}, **{k: NUM for k in DEFAULT_UNCERTAINTY})
 FLIGHT = {"vt_fps": NUM, "alt_ft": NUM, "heading_deg": NUM}
 FCS = {k: bool for k in MODE_NAMES}
@@ -135,7 +135,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
                 raise InputError(f"scenario key {w}.{req}: missing")
         sfs.append(_build(w, SensorFailure, **f))
     kw = dict(name=str(d.get("name", source)), aero=ac.get("aero", "lofi"),
-              design_aero=ac.get("design_aero", "lofi"), modes=modes,
+              design_aero=ac.get("design_aero", "lofi"), lef=ac.get("lef", "dynamic"),
+              modes=modes,
               manoeuvres=tuple(mans), turbulence=turb, wind=wind, sensors=sensors,
               actuator_failures=tuple(afs), sensor_failures=tuple(sfs), uncertainty=unc,
               **{k: float(v) for k, v in fl.items()})
