@@ -197,3 +197,15 @@ def test_any_malformed_scenario_is_an_input_error(data):
         parse_scenario(data)
     except InputError as exc:      # never another exception, always naming the key
         assert str(exc).startswith("scenario key ")
+
+
+def test_fly_many_runs_writes_one_row_per_run(tmp_path, capsys):
+    out = tmp_path / "batch.csv"
+    assert main(["fly", _write(tmp_path, GOOD), "--out", str(out), "--runs", "3",
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    df = pd.read_csv(out, index_col=0)
+    assert len(df) == 3 and summary["runs"] == 3
+    assert df.mass_scale.nunique() == 3                  # each run its own aircraft
+    assert summary["worst_alt_error_ft"] == pytest.approx(df.max_alt_error_ft.max())
+    assert main(["fly", _write(tmp_path, GOOD), "--out", str(out), "--runs", "0"]) == 2

@@ -36,6 +36,8 @@ def cmd_fly(args) -> int:
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
         seed = args.seed
+    if args.runs > 1:
+        return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
     df.to_csv(out)
@@ -67,6 +69,34 @@ def cmd_fly(args) -> int:
     return 0
 
 
+def _fly_batch(args, cfg, seed, out, png) -> int:
+    from toolbox.flight.range import batch_summary, simulate_scenario_batch
+
+    if png is not None:
+        raise InputError("--plot draws one run; leave it out with --runs")
+    meas, truth = simulate_scenario_batch(cfg, seed, args.runs, workers=args.workers)
+    df = batch_summary(cfg, meas, truth, seed)
+    df.to_csv(out)
+    summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "out": str(out),
+               "worst_alt_error_ft": float(df.max_alt_error_ft.max()),
+               "worst_heading_error_deg": float(df.max_heading_error_deg.max()),
+               "worst_vt_error_fps": float(df.max_vt_error_fps.max())}
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(f"flew {cfg.name!r} {args.runs} times (seed {seed}): worst altitude error "
+          f"{summary['worst_alt_error_ft']:.1f} ft, heading {summary['worst_heading_error_deg']:.2f}"
+          f" deg, airspeed {summary['worst_vt_error_fps']:.1f} ft/s; wrote {out} (one row per run)")
+    return 0
+
+
+def _count(text: str) -> int:
+    v = _seed(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return v
+
+
 def register(sub) -> None:
     p = sub.add_parser("fly", help="fly a range scenario (closed loop, turbulence, failures)",
                        description="Fly a TOML scenario on the flight test range: the true "
@@ -78,5 +108,8 @@ def register(sub) -> None:
     p.add_argument("--plot", default=None, help="PNG of the run")
     p.add_argument("--seed", type=_seed, default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
+    p.add_argument("--runs", type=_count, default=1,
+                   help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
+    p.add_argument("--workers", type=_count, default=1, help="worker processes for --runs")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)

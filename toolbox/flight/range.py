@@ -329,14 +329,15 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
     truth : dict of ndarray
         ``time_s`` (n,), ``meas_names`` (the measurements' order), ``commands`` (runs, n, 4: thrust lbf, elevator, aileron, rudder
         deg, the FCS's), ``surfaces`` (runs, n, 4, effective), ``outputs`` (runs, n, 18,
-        the true aircraft's), ``actuator_flags`` (n, 3), ``sensor_flags`` (runs, n, 16),
+        the true aircraft's), ``actuator_flags`` (n, 3), ``sensor_flags`` (runs, n, 16), ``pilot`` (n, 9) and
+        ``modes`` (n, 4) (the same for every run),
         ``uncertainty`` (runs, 12).
     """
     from toolbox.parallel import parallel_map
 
     if runs < 1:
         raise InputError("a batch needs at least one run")
-    _Prepared(cfg)  # validate (and fail) before spreading work
+    prep = _Prepared(cfg)  # validate (and fail) before spreading work
     jobs = [(cfg, int(seed), list(range(i, min(i + block, runs)))) for i in range(0, runs, block)]
     parts = parallel_map(_batch_worker, jobs, executor=executor, workers=workers, chunksize=1,
                          desc="range", progress=progress)
@@ -349,6 +350,7 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
                                                np.arange(cfg.steps) * cfg.dt_s,
                                                aircraft_model(cfg.aero, cfg.lef).channels)[1],
              "sensor_flags": np.concatenate([p[1] for p in parts]),
+             "pilot": prep.pilot, "modes": prep.modes,
              "uncertainty": np.concatenate([p[2] for p in parts])}
     return R[:, :, 22:22 + nm], truth
 
@@ -356,3 +358,25 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
 def prepare(cfg: RangeConfig) -> _Prepared:
     """The shared pieces of a configuration (reuse across :func:`fly` calls)."""
     return _Prepared(cfg)
+
+
+def batch_summary(cfg: RangeConfig, measurements: np.ndarray, truth: Dict[str, np.ndarray],
+                  seed: int) -> pd.DataFrame:
+    """One row per run of :func:`simulate_scenario_batch`: the largest altitude, heading
+    and airspeed errors against the references, the alpha range and the uncertainty."""
+    y = truth["outputs"]
+    pil = truth["pilot"]
+    ref = {k: pil[:, PILOT_NAMES.index(k)] for k in ("alt_ft", "psi_deg", "vt_fps")}
+    dpsi = (np.degrees(y[:, :, 5]) - ref["psi_deg"] + 180.0) % 360.0 - 180.0
+    df = pd.DataFrame({
+        "seed": seed, "run": np.arange(y.shape[0]),
+        "max_alt_error_ft": np.abs(y[:, :, 2] - ref["alt_ft"]).max(axis=1),
+        "max_heading_error_deg": np.abs(dpsi).max(axis=1),
+        "max_vt_error_fps": np.abs(y[:, :, 6] - ref["vt_fps"]).max(axis=1),
+        "min_alpha_deg": np.degrees(y[:, :, 7]).min(axis=1),
+        "max_alpha_deg": np.degrees(y[:, :, 7]).max(axis=1),
+        "max_abs_beta_deg": np.degrees(np.abs(y[:, :, 8])).max(axis=1),
+    })
+    for j, k in enumerate(UNC_NAMES):
+        df[k] = truth["uncertainty"][:, j]
+    return df.set_index("run")
