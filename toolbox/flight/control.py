@@ -413,7 +413,12 @@ def _disk_key(model: F16Model, points) -> str:
     src = Path(__file__).read_bytes()
     desc = repr((model.params, model.engine, getattr(model, "aero", "lofi"),
                  getattr(model, "lef_mode", None), tuple(map(tuple, points))))
-    return hashlib.sha256(src + desc.encode()).hexdigest()[:16]
+    # the model's equations themselves (a changed table or equation redesigns)
+    try:
+        eq = model.dynamics.serialize().encode()
+    except Exception:  # pragma: no cover - serialisation unavailable: never reuse
+        eq = repr(id(model)).encode()
+    return hashlib.sha256(src + desc.encode() + eq).hexdigest()[:16]
 
 
 def get_design(model: Optional[F16Model] = None,
