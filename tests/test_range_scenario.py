@@ -209,3 +209,15 @@ def test_fly_many_runs_writes_one_row_per_run(tmp_path, capsys):
     assert df.mass_scale.nunique() == 3                  # each run its own aircraft
     assert summary["worst_alt_error_ft"] == pytest.approx(df.max_alt_error_ft.max())
     assert main(["fly", _write(tmp_path, GOOD), "--out", str(out), "--runs", "0"]) == 2
+
+
+def test_select_measurements_for_fdi():
+    from toolbox.flight.range import select_measurements
+
+    cfg, _ = parse_scenario(__import__("tomllib").loads(GOOD))
+    meas, truth = simulate_scenario_batch(cfg, seed=1, runs=1)
+    y = select_measurements(meas, ("theta", "q"), every=10)
+    assert y.shape == (1, 30, 2)
+    assert y[0, 0, 0] == pytest.approx(np.degrees(meas[0, 9, 4]))
+    with pytest.raises(InputError, match="gps"):
+        select_measurements(meas, ("gps",))

@@ -380,3 +380,22 @@ def batch_summary(cfg: RangeConfig, measurements: np.ndarray, truth: Dict[str, n
     for j, k in enumerate(UNC_NAMES):
         df[k] = truth["uncertainty"][:, j]
     return df.set_index("run")
+
+
+def select_measurements(measurements: np.ndarray, names=("phi", "theta", "psi", "p", "q", "r"),
+                        every: int = 1, display_units: bool = True) -> np.ndarray:
+    """Some measured signals of :func:`simulate_scenario_batch`, every ``every``-th step,
+    in display units (deg, deg/s, ft/s, ft, g) by default: e.g. the FDI residual
+    generators' outputs ``(phi, theta, psi, p, q, r)`` in deg and deg/s, shape
+    ``(runs, n // every, len(names))``."""
+    idx = []
+    for nme in names:
+        if nme not in MEAS_NAMES:
+            raise InputError(f"unknown measured signal {nme!r}; choose from {', '.join(MEAS_NAMES)}")
+        idx.append(MEAS_NAMES.index(nme))
+    if int(every) < 1:
+        raise InputError(f"every must be a positive whole number, got {every}")
+    out = np.asarray(measurements, float)[:, int(every) - 1::int(every)][:, :, idx]
+    if display_units:
+        out = out / np.array([TO_MODEL[n] for n in names])
+    return out
