@@ -108,11 +108,8 @@ def test_load_factor_step_and_roll_rate_and_bank_commands_track():
               Manoeuvre("bank", start_s=20.0, amplitude=-30.0, duration_s=10.0),
               duration_s=32.0, turbulence=Turbulence("none"))
     nz = df.loc[4.5:6.0, "nz_g"].mean()
-    # pitch-rate command: q follows g/V (nz - cos), the load factor lags while alpha builds
-    assert nz == pytest.approx(2.0, abs=0.3)
-    q_ref = np.degrees(32.17 / df.loc[4.5:6.0, "vt_fps"] * (2.0 - np.cos(np.radians(
-        df.loc[4.5:6.0, "theta_deg"]))))
-    assert (df.loc[4.5:6.0, "q_dps"] - q_ref).abs().max() < 0.5
+    assert nz == pytest.approx(2.0, abs=0.15)             # normal-acceleration command
+    assert df.loc[2.5:6.0, "nz_g"].max() < 2.3            # without overshooting much
     p = df.loc[13.0:14.0, "p_dps"].mean()
     assert p == pytest.approx(20.0, rel=0.2)
     assert df.loc[27.0:30.0, "phi_deg"].mean() == pytest.approx(-30.0, abs=2.0)

@@ -90,6 +90,8 @@ DESIGN_POINTS = ((400.0, 20000.0), (500.0, 15000.0), (650.0, 10000.0), (800.0, 5
 GAMMA_MAX = 15 * DEG
 PHI_HDG_MAX = 30 * DEG
 NZ_RANGE = (-2.0, 7.5)
+#: weight of the load-factor error in the pitch integrator (0: pure pitch-rate command)
+NZ_BLEND = 1.0
 #: minimum margins the design is checked against (tests, report)
 MIN_GAIN_MARGIN_DB = 6.0
 MIN_PHASE_MARGIN_DEG = 45.0
@@ -190,7 +192,11 @@ def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
     q_ref = g / V * (nz_c - cph * cth)
     e_q = q - q_ref
     xi_q_lim = 25.0 / ca.fmax(ca.fabs(k_xi_q), 1e-6)
-    xi_q_next = _clip(xi_q + dt * e_q, -xi_q_lim, xi_q_lim)
+    # the integrator also sees the load-factor error (as a pitch rate): in a pull-up the
+    # load factor lags the pitch rate while alpha builds; in steady flight both agree
+    nz_meas = meas[12]
+    e_int = e_q + NZ_BLEND * g / V * (nz_meas - nz_c)
+    xi_q_next = _clip(xi_q + dt * e_int, -xi_q_lim, xi_q_lim)
     alpha_ref = alpha0 + alpha_per_g * (nz_c - cph * cth)   # the alpha the load factor needs
     el = el0 - k_alpha * (alpha - alpha_ref) - k_q * e_q - k_xi_q * xi_q
     # airspeed with autothrottle
