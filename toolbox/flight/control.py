@@ -5,11 +5,13 @@ digital flight control computer runs at 64 Hz):
 
 Longitudinal
     *Pitch-rate / normal-acceleration command* (always on): the elevator acts on
-    ``alpha - alpha_ref`` (the trim alpha plus the alpha the commanded load factor needs,
-    ``-g/(V Z_alpha)`` per g from the linearisation), ``q - q_ref`` and the integral of ``q - q_ref`` (rate command,
-    attitude hold), gains by LQR on the short-period model plus the integrator. The
-    pilot's load-factor command ``nz_g`` becomes ``q_ref = g/V (nz - cos(phi) cos(theta))``,
-    the pitch rate of a steady pull-up or level turn at that load factor.
+    ``alpha - alpha_ref`` (the trim alpha plus the alpha the commanded load factor
+    needs, ``-g/(V Z_alpha)`` per g from the linearisation), ``q - q_ref`` and an
+    integrator (rate command, attitude hold); gains by LQR on the short-period model
+    plus the integrator. The pilot's load-factor command ``nz_g`` becomes
+    ``q_ref = g/V (nz - cos(phi) cos(theta))``, the pitch rate of a steady pull-up or
+    level turn at that load factor, and the integrator also sees the load-factor error
+    ``g/V (nz_meas - nz)``, so the load factor follows its command while alpha builds.
     *Altitude hold*: ``gamma_cmd = (k_h (h_ref - h) + k_ih int(h_ref - h) + hdot_ref) / V``
     (clipped to +-15 deg; ``k_ih = k_h^2 / 4``, its share limited to 3 deg, integrating
     only while holding within 100 ft of the reference),
