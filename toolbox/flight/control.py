@@ -30,6 +30,9 @@ Lateral-directional
     *Heading hold*: ``phi_ref = k_psi wrap(psi_ref - psi)`` (clipped to +-30 deg), ``k_psi``
     chosen as ``k_gamma``.
 
+Every LQR's control weight is raised until its loops, with the actuators' lag and a 25 ms
+delay, keep 8 dB and 50 deg at each actuator (:func:`_robust_lqr`).
+
 Scheduling: designs at a few trimmed points (:data:`DESIGN_POINTS`), interpolated
 linearly in dynamic pressure (from the measured airspeed and altitude), held beyond the
 ends. The lo-fi and hi-fi F-16 data have no Mach dependence in the subsonic envelope
