@@ -118,3 +118,29 @@ def test_load_factor_step_and_roll_rate_and_bank_commands_track():
 def test_speed_change_with_autothrottle():
     df = _fly(Manoeuvre("speed", start_s=2.0, amplitude=50.0), duration_s=60.0)
     assert abs(df.vt_fps.iloc[-1] - 550.0) < 8.0
+
+
+def test_hifi_true_aircraft_under_the_lofi_design_holds_in_moderate_turbulence():
+    # the range: the hi-fi F-16 (dynamic leading-edge flap) is the true aircraft,
+    # the flight control system is designed on the lo-fi model
+    cfg = RangeConfig(aero="hifi", design_aero="lofi", duration_s=60.0,
+                      turbulence=Turbulence("moderate"),
+                      manoeuvres=(Manoeuvre("turn", start_s=20.0, amplitude=20.0),))
+    df = fly(cfg, 21).to_pandas()
+    assert (df.alt_ft - 15000.0).abs().max() < 250.0
+    assert abs(df.psi_deg.iloc[-1] - 20.0) < 3.0
+    assert (df.vt_fps - 500.0).abs().max() < 50.0
+
+
+@pytest.mark.slow
+def test_hifi_design_margins():
+    from toolbox.flight.range import aircraft_model
+
+    model = aircraft_model("hifi")
+    d = get_design(model)
+    for p in (d.points[0], d.points[-1]):
+        margins, modes = loop_analysis(trim(p.vt_fps, p.alt_ft, model=model), d,
+                                       delay_steps=SensorSuite().delay_steps(0.01))
+        assert (margins[margins.channel != "thrust"].gain_margin_db >= MIN_GAIN_MARGIN_DB).all()
+        assert (margins.phase_margin_deg >= MIN_PHASE_MARGIN_DEG).all()
+        assert modes[modes.config == "autopilot"].stable.all()
