@@ -144,3 +144,16 @@ def test_hifi_design_margins():
         assert (margins[margins.channel != "thrust"].gain_margin_db >= MIN_GAIN_MARGIN_DB).all()
         assert (margins.phase_margin_deg >= MIN_PHASE_MARGIN_DEG).all()
         assert modes[modes.config == "autopilot"].stable.all()
+
+
+def test_compiled_schedule_matches_the_interpolation():
+    import casadi as ca
+
+    from toolbox.flight.control import GAIN_NAMES, _scheduled
+
+    d = get_design()
+    sched = d.schedule_vector()
+    for q in (50.0, 101.6, 150.0, 300.0, 500.0, 700.0):
+        got = [float(ca.DM(v)) for v in _scheduled(ca.DM(sched), q)]
+        want = d.gains_at(q)
+        assert np.allclose(got, [want[k] for k in GAIN_NAMES], rtol=1e-12, atol=1e-12)

@@ -156,15 +156,17 @@ def _clip(v, lo, hi):
 
 
 def _scheduled(schedule, qbar):
+    """Gains linearly interpolated in dynamic pressure (held beyond the ends): hat-function
+    weights of the breakpoints, then one weighted sum per gain."""
     bp = [schedule[j] for j in range(N_SCHEDULE)]
     ng = len(GAIN_NAMES)
-    rows = [schedule[N_SCHEDULE + j * ng:N_SCHEDULE + (j + 1) * ng] for j in range(N_SCHEDULE)]
     qc = _clip(qbar, bp[0], bp[-1])
-    g = rows[0]
-    for j in range(N_SCHEDULE - 1):
-        w = _clip((qc - bp[j]) / (bp[j + 1] - bp[j]), 0.0, 1.0)
-        g = g + w * (rows[j + 1] - rows[j])
-    return [g[i] for i in range(ng)]
+    # s_j: how far qc is past breakpoint j towards j + 1 (0..1)
+    sj = [_clip((qc - bp[j]) / (bp[j + 1] - bp[j]), 0.0, 1.0) for j in range(N_SCHEDULE - 1)]
+    w = [1.0 - sj[0]] + [sj[j - 1] - sj[j] for j in range(1, N_SCHEDULE - 1)] + [sj[-1]]
+    base = N_SCHEDULE
+    return [sum(w[j] * schedule[base + j * ng + i] for j in range(N_SCHEDULE))
+            for i in range(ng)]
 
 
 def fcs_expressions(meas, pilot, modes, xc, schedule, ref, dt):
