@@ -157,3 +157,12 @@ def test_compiled_schedule_matches_the_interpolation():
         got = [float(ca.DM(v)) for v in _scheduled(ca.DM(sched), q)]
         want = d.gains_at(q)
         assert np.allclose(got, [want[k] for k in GAIN_NAMES], rtol=1e-12, atol=1e-12)
+
+
+def test_windup_turn_tracks_load_factor_and_bank():
+    df = _fly(Manoeuvre("windup", start_s=2.0, amplitude=3.0, duration_s=20.0),
+              duration_s=22.0, vt_fps=800.0, alt_ft=5000.0)
+    late = df.loc[12.0:21.9]
+    assert (late.nz_g - late.pilot_nz_g).abs().mean() < 0.15
+    assert (late.phi_deg - late.pilot_phi_deg).abs().max() < 4.0
+    assert late.pilot_nz_g.iloc[-1] == pytest.approx(3.0, abs=0.02)
