@@ -62,7 +62,8 @@ def test_detect_text_and_csv(capsys, tmp_path):
     (["--fault", "F1", "--type", "loe", "--magnitude", "1.5"], "remaining gain"),
     (["--fault", "F1", "--vt", "100"], "binding limit"),
     (["--fault", "F1", "--pf", "1.5"], "--pf"),
-    (["--fault", "F1", "--residual", "ekf"], "invalid choice"),
+    (["--fault", "F1", "--residual", "magic"], "invalid choice"),
+    (["--fault", "F1", "--residual", "ekf"], "--residual ekf runs on the range"),
 ])
 def test_detect_bad_arguments_exit_2_one_line(capsys, argv, text):
     rc, out, err = run(capsys, "fdi", "detect", *argv)

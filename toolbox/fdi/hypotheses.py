@@ -38,7 +38,7 @@ Every NLP is built once per hypothesis and window length and reused with new dat
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -452,6 +452,8 @@ class HypothesisBank:
         n_y = Y[k0:k1].size
         from threadpoolctl import threadpool_limits
 
+        data["stuck_guess"] = self._linear_guess(Y, float(alarm_s))
+
         # small dense problems: threaded BLAS only contends (measured 100x slower SVDs
         # on a loaded 2-core machine)
         with threadpool_limits(limits=1):
@@ -498,6 +500,29 @@ class HypothesisBank:
                 hi.append(1.0)
         return np.array(cols), np.array(lo, float), np.array(hi, float), flags
 
+    @cached_property
+    def _linear_outputs(self):
+        return self.plant.residual_output_system()
+
+    def _linear_guess(self, Y: np.ndarray, alarm_s: float) -> np.ndarray:
+        """Starting values from the linearisation: onset and stuck positions of all three
+        surfaces by least squares on the open-loop residual (cheap; biased for large
+        locks, which the actuators reach at their rate limit)."""
+        from toolbox.fdi.identification import identify_with_unknown_onset
+
+        r = np.asarray(Y, float) - self.plant.nominal
+        V = np.eye(r.shape[1]) * self.meas_std ** 2
+        try:
+            fit = identify_with_unknown_onset(
+                self._linear_outputs, r, V, dt_s=self.sample_s, t0_s=self.sample_s,
+                window=self.n_before, alarm_s=alarm_s, horizon_s=self.n_after * self.sample_s,
+                inputs=[1, 2, 3])
+        except (InputError, np.linalg.LinAlgError):
+            fit = None
+        if fit is None:
+            return np.asarray(self.plant.op.u[1:4], float)
+        return np.asarray(fit.stuck_position(self.plant.op.u), float)
+
     def _fit_one(self, h, data, ts, t_alarm, n_y, *, starts: int, nfev: int,
                  x_start: Optional[HypothesisFit] = None) -> HypothesisFit:
         from scipy.optimize import least_squares
@@ -510,10 +535,13 @@ class HypothesisBank:
         x_full = np.zeros(lay["n"])
         x_full[lay["tf"]] = ts
         names = [c.name for c in self.model.channels]
+        guess = data.get("stuck_guess")
         for t in h.targets:
             if h.kind == "lock":
                 kk = SURFACES.index(t)
-                x_full[lay["theta"].start + kk] = self.plant.op.u[names.index(t)]
+                lo_t, hi_t = self._limits[t]
+                g = self.plant.op.u[names.index(t)] if guess is None else guess[kk]
+                x_full[lay["theta"].start + kk] = float(np.clip(g, lo_t + 1e-6, hi_t - 1e-6))
             elif h.kind == "loe":
                 x_full[lay["theta"].start + SURFACES.index(t)] = 0.5
         cache = {}
