@@ -35,8 +35,8 @@ import numpy as np
 import pandas as pd
 
 from toolbox.markets.data import load_index
-from toolbox.markets.lppl import (IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls,
-                          prepare_window, _LpplsProblem, _fit_problem)
+from toolbox.markets.lppl import IndicatorOptions, LpplsOptions, confidence_indicator, fit_lppls, prepare_window
+from toolbox.markets.lppl.lppls import _LpplsProblem, _fit_problem
 
 FIT_WINDOW = ("1985-01-02", "1987-10-02")
 IND_WINDOW = ("1985-01-02", "1987-10-16")
