@@ -1,0 +1,436 @@
+"""The multi-scale DS LPPLS confidence indicator at every trading day, at scale.
+
+At each end date ``t2`` the LPPLS model is fitted (by the batched
+:mod:`~toolbox.markets.lppl.engine`) on every window length of
+:meth:`MultiScaleOptions.lengths` (125..750 trading days in steps of 5 by default: 126
+fits a day); the positive-bubble confidence is the share of those fits that qualify
+(:class:`~toolbox.markets.lppl.common.Filters`: m in [0.01, 0.99], omega in [2, 15], tc
+within 0.2 window spans after t2, at least 2.5 oscillations, damping at least 0.5,
+relative error at most 5%) with ``B < 0``, the negative-bubble confidence the share with
+``B > 0`` (Sornette et al. 2015; Zhang, Zhang & Sornette 2016). The search box is that
+of the ``lppls`` fit (tc in (t2, t2 + 0.2 span], m in [0.1, 0.9], omega in [6, 13]).
+
+End dates are cut into chunks processed by the pure, picklable :func:`fit_chunk`, so
+local processes (:mod:`concurrent.futures`) or a ``dask.distributed`` scheduler run the
+same tasks and give the same numbers. With ``out`` every finished chunk is written at
+once as Parquet beside ``config.json`` (the options, the data's fingerprint and the
+seed); ``resume`` continues such a folder and gives exactly the numbers of an
+uninterrupted run. SIGINT/SIGTERM stop the run between IPOPT solves or chunks; queued
+chunks are cancelled and worker processes ended.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import hashlib
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+import pandas as pd
+
+from toolbox.errors import DataError, FitError, InputError
+from toolbox.markets.lppl.common import LpplsBounds, Filters, decimal_year, prepare_window
+from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_date
+
+__all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
+           "confidence_table", "stop_requested"]
+
+SEED = 0  #: the engine draws no random numbers; recorded beside the results for the contract
+_STOP = {"flag": False}
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM arrived during :func:`multiscale_indicator`."""
+    return _STOP["flag"]
+
+
+@dataclass(frozen=True)
+class MultiScaleOptions:
+    """Window lengths (observations, inclusive ``window_min..window_max`` in steps of
+    ``window_step``), the step between end dates (``day_step`` trading days, anchored at
+    the last date), end dates per chunk, and the engine's options."""
+    window_min: int = 125
+    window_max: int = 750
+    window_step: int = 5
+    day_step: int = 1
+    chunk_days: int = 20
+    engine: EngineOptions = field(default_factory=EngineOptions)
+
+    def check(self) -> None:
+        for nm in ("window_min", "window_max", "window_step", "day_step", "chunk_days"):
+            v = getattr(self, nm)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"{nm} must be a positive integer, got {v!r}")
+        if self.window_min < 20:
+            raise InputError(f"window_min must be at least 20 observations, got {self.window_min}")
+        if self.window_max < self.window_min:
+            raise InputError(f"window_max ({self.window_max}) must be at least window_min ({self.window_min})")
+        self.engine.check()
+
+    def lengths(self) -> List[int]:
+        return list(range(self.window_max, self.window_min - 1, -self.window_step))
+
+    def to_dict(self) -> Dict[str, object]:
+        return json.loads(json.dumps(asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, object]) -> "MultiScaleOptions":
+        e = dict(d["engine"])
+        b = e.pop("bounds")
+        f = e.pop("filters")
+        eng = EngineOptions(bounds=LpplsBounds(**{k: tuple(v) if isinstance(v, list) else v for k, v in b.items()}),
+                            filters=Filters(**{k: tuple(v) if isinstance(v, list) else v for k, v in f.items()}),
+                            **e)
+        return cls(**{k: v for k, v in d.items() if k != "engine"}, engine=eng)
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """One chunk: the prices it needs and the end dates (positions in them) to fit."""
+    index: int
+    dates: np.ndarray          # datetime64[ns]
+    price: np.ndarray
+    ends: np.ndarray           # positions into dates/price
+    lengths: tuple
+    engine: EngineOptions
+
+    @property
+    def n_fits(self) -> int:
+        return len(self.ends) * len(self.lengths)
+
+
+def fit_chunk(task: ChunkTask) -> pd.DataFrame:
+    """All fits of one chunk (pure: the same task gives the same frame anywhere)."""
+    dates = pd.DatetimeIndex(task.dates)
+    t = decimal_year(dates)
+    rows = []
+    for e in task.ends:
+        e = int(e)
+        rows.extend(fit_end_date(dates[:e + 1], task.price[:e + 1], t[:e + 1], task.lengths, task.engine,
+                                 should_stop=stop_requested))
+    df = pd.DataFrame(rows, columns=list(FIT_COLUMNS))
+    df["end"] = pd.to_datetime(df["end"])
+    df["start"] = pd.to_datetime(df["start"])
+    return df
+
+
+def confidence_table(fits: pd.DataFrame, price: pd.Series) -> pd.DataFrame:
+    """Per end date: the number of fits and the positive / negative bubble confidence."""
+    q = fits["qualified"].astype(bool)
+    g = pd.DataFrame({"end": fits["end"], "pos": q & (fits["B"] < 0), "neg": q & (fits["B"] > 0)}).groupby("end")
+    tb = pd.DataFrame({"price": price.reindex(g.size().index).to_numpy(), "n_fits": g.size(),
+                       "pos_conf": g["pos"].mean(), "neg_conf": g["neg"].mean()})
+    tb.index.name = "end"
+    return tb
+
+
+@dataclass(frozen=True)
+class MultiScaleIndicator:
+    """Fits (one row per end date and length), the confidence table, timing."""
+    fits: pd.DataFrame
+    table: pd.DataFrame
+    seconds: float
+    fits_computed: int
+    options: MultiScaleOptions
+
+    def to_pandas(self) -> pd.DataFrame:
+        return self.table
+
+    def plot(self, series: Optional[pd.Series] = None, ax=None, crashes: Sequence[pd.Timestamp] = ()):
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(10, 4))
+        tb = self.table
+        if series is not None:
+            s = series.loc[tb.index[0]:tb.index[-1]]
+            ax.semilogy(s.index, s.to_numpy(), color="k", lw=0.6, label="close")
+            ax.set_ylabel("index level (points, log scale)")
+            for i, c in enumerate(crashes):
+                ax.axvline(c, color="tab:blue", lw=0.6, ls="--", label="crash peak" if i == 0 else None)
+            ax2 = ax.twinx()
+        else:
+            ax2 = ax
+        ax2.fill_between(tb.index, 0, tb["pos_conf"], color="tab:red", alpha=0.6, lw=0, label="positive bubble")
+        ax2.fill_between(tb.index, 0, -tb["neg_conf"], color="tab:green", alpha=0.6, lw=0, label="negative bubble")
+        ax2.set_ylabel("DS LPPLS confidence (share of qualified fits)")
+        ax.set_xlabel("end date")
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = (ax2.get_legend_handles_labels() if ax2 is not ax else ([], []))
+        ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=7)
+        return ax
+
+
+def _fingerprint(series: pd.Series) -> Dict[str, object]:
+    h = hashlib.sha256(np.ascontiguousarray(series.to_numpy(float)).tobytes())
+    h.update(np.ascontiguousarray(series.index.asi8).tobytes())
+    return {"name": str(series.name), "first": str(series.index[0].date()), "last": str(series.index[-1].date()),
+            "n_obs": int(series.size), "sha256": h.hexdigest()}
+
+
+def _end_positions(n_total: int, p0: int, p1: int, opts: MultiScaleOptions, dates) -> np.ndarray:
+    first_full = opts.window_max - 1
+    if p1 < opts.window_min - 1:
+        raise FitError(f"{p1 + 1} observations up to {dates[p1].date()}, fewer than the smallest window "
+                       f"of {opts.window_min}")
+    if p1 < first_full:
+        raise FitError(f"{p1 + 1} observations up to {dates[p1].date()}, fewer than the longest window of "
+                       f"{opts.window_max} (choose a later end or a shorter window_max)")
+    lo = max(p0, first_full)
+    return np.arange(p1, lo - 1, -opts.day_step)[::-1]
+
+
+@contextlib.contextmanager
+def _interrupts():
+    """SIGINT/SIGTERM set the stop flag (CasADi swallows KeyboardInterrupt inside solves)."""
+    _STOP["flag"] = False
+    got = {}
+
+    def handler(signum, frame):
+        _STOP["flag"] = True
+        got["sig"] = signum
+
+    old = {}
+    if hasattr(signal, "SIGTERM"):
+        sigs = (signal.SIGINT, signal.SIGTERM)
+    else:  # pragma: no cover
+        sigs = (signal.SIGINT,)
+    try:
+        for s in sigs:
+            old[s] = signal.signal(s, handler)
+    except ValueError:  # not the main thread: no handlers, the run cannot be interrupted by signal
+        old = {}
+    try:
+        yield got
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _worker_init():  # local workers leave interrupts to the parent, which ends them
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(got):
+    if got.get("sig") == getattr(signal, "SIGTERM", None):
+        raise SystemExit(143)
+    raise KeyboardInterrupt
+
+
+def _chunk_path(out: Path, i: int) -> Path:
+    return out / f"fits_{i:05d}.parquet"
+
+
+def _write_parquet(df: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        df.to_parquet(tmp, engine="pyarrow", index=False)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _prepare_out(out: Optional[Path], resume: Optional[Path], config: Dict[str, object]) -> Optional[Path]:
+    if resume is not None:
+        resume = Path(resume)
+        cfg = resume / "config.json"
+        if not cfg.is_file():
+            raise InputError(f"--resume {resume}: no config.json there (not a results folder)")
+        old = json.loads(cfg.read_text())
+        if old != config:
+            diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+            raise InputError(f"--resume {resume}: the folder was written with other settings ({', '.join(diff)})")
+        return resume
+    if out is None:
+        return None
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a folder")
+    if out.is_dir() and any(out.glob("fits_*.parquet")):
+        raise InputError(f"--out {out} already holds results; use --resume {out} to continue them")
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "config.json.tmp"
+    tmp.write_text(json.dumps(config, indent=1, sort_keys=True))
+    os.replace(tmp, out / "config.json")
+    return out
+
+
+def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optional[MultiScaleOptions] = None,
+                         out=None, resume=None, workers: Optional[int] = None, scheduler: Optional[str] = None,
+                         client=None, progress: Optional[bool] = None) -> MultiScaleIndicator:
+    """The DS LPPLS confidence at every ``day_step``-th trading day of ``[start, end]``.
+
+    History before ``start`` feeds the windows; the first end date is the first with
+    ``window_max`` observations.
+
+    Parameters
+    ----------
+    series : pandas.Series
+        Prices with a DatetimeIndex.
+    options : MultiScaleOptions
+    out, resume : path, optional
+        Write each chunk as it finishes (``out``, a new or empty folder) or continue a
+        folder written before (``resume``, same settings and data).
+    workers : int, optional
+        Local processes (default: the cores; capped at the cores with a note on stderr).
+    scheduler : str, optional
+        Address of a ``dask.distributed`` scheduler (``client`` passes an open Client).
+    progress : bool, optional
+        Progress bar counting fits (default: when stderr is a terminal).
+
+    Raises
+    ------
+    InputError, DataError, FitError
+        Bad options or prices, too little history, a resume folder of other settings.
+    """
+    from toolbox.progress import Progress
+
+    opts = options or MultiScaleOptions()
+    opts.check()
+    win = prepare_window(series, None, end, min_obs=1)
+    dates, price = win.dates, win.price
+    if not (np.diff(dates.asi8) > 0).all():
+        raise DataError("dates must be increasing")
+    p1 = dates.size - 1
+    p0 = 0 if start is None else int(dates.searchsorted(pd.Timestamp(start)))
+    if p0 > p1:
+        raise InputError(f"start {pd.Timestamp(start).date()} is after the last date {dates[-1].date()}")
+    ends = _end_positions(dates.size, p0, p1, opts, dates)
+    lengths = tuple(opts.lengths())
+    config = {"options": opts.to_dict(), "data": _fingerprint(pd.Series(price, index=dates, name=series.name)),
+              "start": str(dates[p0].date()), "end": str(dates[p1].date()), "seed": SEED,
+              "columns": list(FIT_COLUMNS)}
+    folder = _prepare_out(out, resume, config)
+    chunks = [ends[i:i + opts.chunk_days] for i in range(0, ends.size, opts.chunk_days)]
+    lo_pad = opts.window_max - 1
+
+    def task(i):
+        ch = chunks[i]
+        a = int(ch[0]) - lo_pad
+        return ChunkTask(i, dates[a:int(ch[-1]) + 1].to_numpy(), price[a:int(ch[-1]) + 1], ch - a, lengths,
+                         opts.engine)
+
+    results: Dict[int, pd.DataFrame] = {}
+    if folder is not None:
+        for i in range(len(chunks)):
+            p = _chunk_path(folder, i)
+            if p.is_file():
+                results[i] = pd.read_parquet(p, engine="pyarrow")
+    todo = [i for i in range(len(chunks)) if i not in results]
+    total = int(ends.size) * len(lengths)
+    n_fit = sum(len(chunks[i]) * len(lengths) for i in todo)
+
+    def done(i, df, bar):
+        results[i] = df
+        if folder is not None:
+            _write_parquet(df, _chunk_path(folder, i))
+        bar.update(len(df))
+
+    t0 = time.perf_counter()
+    with _interrupts() as got, Progress(total, "LPPLS fits", progress) as bar:
+        bar.update(total - n_fit)
+        if scheduler is not None or client is not None:
+            _run_dask(todo, task, done, bar, scheduler, client, got)
+        else:
+            nw = _workers(workers, len(todo))
+            if nw == 1:
+                for i in todo:
+                    try:
+                        df = fit_chunk(task(i))
+                    except Interrupted:
+                        _stop(got)
+                    done(i, df, bar)
+                    if stop_requested():
+                        _stop(got)
+            else:
+                _run_pool(todo, task, done, bar, nw, got)
+    seconds = time.perf_counter() - t0
+    fits = pd.concat([results[i] for i in range(len(chunks))], ignore_index=True)
+    table = confidence_table(fits, pd.Series(price, index=dates))
+    if folder is not None:
+        _write_parquet(table.reset_index(), folder / "indicator.parquet")
+    return MultiScaleIndicator(fits=fits, table=table, seconds=seconds, fits_computed=n_fit, options=opts)
+
+
+def _workers(workers: Optional[int], n_tasks: int) -> int:
+    cores = max(1, os.cpu_count() or 1)
+    if workers is None:
+        nw = cores
+    else:
+        if int(workers) < 1:
+            raise InputError(f"workers must be at least 1, got {workers}")
+        nw = int(workers)
+        if nw > cores:
+            print(f"note: {nw} workers requested, {cores} cores: using {cores}", file=sys.stderr)
+            nw = cores
+    return max(1, min(nw, n_tasks))
+
+
+def _run_pool(todo, task, done, bar, nw, got):
+    ex = cf.ProcessPoolExecutor(max_workers=nw, initializer=_worker_init)
+    futs = {}
+    try:
+        pending = list(todo)
+        while pending and len(futs) < 2 * nw:  # a bounded queue: cancelling loses little
+            i = pending.pop(0)
+            futs[ex.submit(fit_chunk, task(i))] = i
+        while futs:
+            fin, _ = cf.wait(list(futs), timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            if stop_requested():
+                _stop(got)
+            for f in fin:
+                i = futs.pop(f)
+                done(i, f.result(), bar)
+                if pending:
+                    j = pending.pop(0)
+                    futs[ex.submit(fit_chunk, task(j))] = j
+    finally:
+        for f in futs:
+            f.cancel()
+        procs = list(getattr(ex, "_processes", {}).values())
+        if stop_requested():
+            for p in procs:
+                p.terminate()
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(todo, task, done, bar, scheduler, client, got):
+    try:
+        import distributed
+    except ImportError:  # pragma: no cover
+        raise InputError("--scheduler needs the 'distributed' package") from None
+    own = client is None
+    if own:
+        try:
+            client = distributed.Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the dask scheduler at {scheduler} ({exc})") from None
+    futs = {}
+    try:
+        futs = {client.submit(fit_chunk, task(i), pure=False, key=f"lppl-chunk-{i}-{time.time_ns()}"): i
+                for i in todo}
+        ac = distributed.as_completed(list(futs))
+        while not ac.is_empty():
+            if stop_requested():
+                _stop(got)
+            batch = ac.next_batch(block=False) if ac.has_ready() else []
+            if not batch:
+                time.sleep(0.05)
+                continue
+            for f in batch:
+                done(futs[f], f.result(), bar)
+    finally:
+        if stop_requested() and futs:
+            client.cancel(list(futs))
+        if own:
+            client.close()
