@@ -11,8 +11,8 @@ much as one window's screen times a small factor, in vectorised numpy.
 
 The screen is on an absolute grid: ``tc - t2`` log-spaced from ``tc_gap_days`` to
 ``tc_frac_max`` times the longest window's span (each window uses the cells inside its
-own box ``(t2, t2 + tc_frac_max span]``), ``m`` and ``omega`` at cell midpoints of the
-box of :class:`~toolbox.markets.lppl.common.LpplsBounds`. Per window the ``polish`` best
+own box ``(t2, t2 + tc_frac_max span]``), ``m`` and ``omega`` evenly spaced over the
+box (end points included) of :class:`~toolbox.markets.lppl.common.LpplsBounds`. Per window the ``polish`` best
 local minima of the screened cost (over the 3-D grid, inside the box) are refined by the
 exact-derivative IPOPT fit of :mod:`toolbox.markets.lppl.lppls` (solvers built once per
 padded length), started with a small barrier parameter so each stays in its basin; the
@@ -31,7 +31,7 @@ from toolbox.errors import FitError, InputError
 from toolbox.markets.lppl.common import DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
 
-__all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "FIT_COLUMNS"]
+__all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "share_at_optimum", "FIT_COLUMNS"]
 
 #: the columns of one fit row (the engine's output and the indicator's chunk files)
 FIT_COLUMNS = ("end", "start", "n_obs", "tc", "m", "omega", "A", "B", "C1", "C2", "sse", "rmse", "qualified",
@@ -50,7 +50,7 @@ class EngineOptions:
     ----------
     n_tc, n_m, n_omega : int
         Screen grid: ``tc - t2`` log-spaced over the longest window's tc range, ``m``
-        and ``omega`` at cell midpoints of their box.
+        and ``omega`` evenly spaced over their box, end points included.
     polish : int
         Best local minima of the screen refined by IPOPT in each window.
     tol, max_iter, mu_init : IPOPT settings (``mu_init`` small: polish in the basin).
@@ -58,9 +58,9 @@ class EngineOptions:
         Windows are padded to multiples of this length (one solver per padded length).
     bounds, filters : the box and the qualification filters.
     """
-    n_tc: int = 14
+    n_tc: int = 20
     n_m: int = 5
-    n_omega: int = 12
+    n_omega: int = 13
     polish: int = 2
     tol: float = 1e-7
     max_iter: int = 200
@@ -89,10 +89,10 @@ def _axes(opts: EngineOptions, span_max: float) -> Tuple[np.ndarray, np.ndarray,
     hi = math.log(b.tc_frac_max * span_max)
     if not lo < hi:
         raise FitError("the tc box of the longest window is empty")
-    u = (np.arange(opts.n_tc) + 0.5) / opts.n_tc
-    dtc = np.exp(lo + u * (hi - lo))
-    m = b.m[0] + (np.arange(opts.n_m) + 0.5) / opts.n_m * (b.m[1] - b.m[0])
-    om = b.omega[0] + (np.arange(opts.n_omega) + 0.5) / opts.n_omega * (b.omega[1] - b.omega[0])
+    # end points included: LPPLS optima often sit on the box (tc_max, omega_min, m_max)
+    dtc = np.exp(np.linspace(lo, hi, opts.n_tc))
+    m = np.linspace(b.m[0], b.m[1], opts.n_m)
+    om = np.linspace(b.omega[0], b.omega[1], opts.n_omega)
     return dtc, m, om
 
 
@@ -197,9 +197,12 @@ def _local_minima(sse: np.ndarray) -> np.ndarray:
 
 
 def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, lengths: Sequence[int],
-                 opts: EngineOptions, should_stop: Optional[Callable[[], bool]] = None) -> List[Dict[str, object]]:
+                 opts: EngineOptions, should_stop: Optional[Callable[[], bool]] = None,
+                 only: Optional[Sequence[int]] = None) -> List[Dict[str, object]]:
     """Fit every window length ending at the last of ``dates``; one row (dict of
-    :data:`FIT_COLUMNS`) per length, in the order of ``lengths``.
+    :data:`FIT_COLUMNS`) per length, in the order of ``lengths``. ``only`` restricts the
+    polish (and the rows) to some of the lengths; the screen still covers all, so the
+    fits are those of the full run.
 
     Raises
     ------
@@ -213,6 +216,8 @@ def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, leng
     rows = []
     T, Mm, W = sse.shape[1:]
     for k, L in enumerate(lengths):
+        if only is not None and L not in only:
+            continue
         win = Window(dates[-L:], price[-L:], t[-L:])
         prob = _LpplsProblem(win, opts.bounds, opts.pad_bucket)
         flat = np.where(lmin[k], sse[k], np.inf).ravel()
@@ -240,3 +245,44 @@ def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, leng
                      "oscillations": float(fit.filters["oscillations"]), "damping": float(fit.filters["damping"]),
                      "n_polished": int(pol.shape[0])})
     return rows
+
+
+def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int = 200, seed: int = 0,
+                     options: Optional[EngineOptions] = None, reference: Optional[LpplsOptions] = None,
+                     rtol: float = 1e-6) -> pd.DataFrame:
+    """The engine against a dense-grid reference optimum on randomly drawn windows.
+
+    Windows: ``n_windows`` (end date, length) pairs drawn with
+    ``numpy.random.default_rng(seed)`` among the end dates with ``max(lengths)`` of
+    history and the given lengths. For each, the engine runs the screen of all
+    ``lengths`` at that end date and polishes that length; the reference is
+    :func:`~toolbox.markets.lppl.lppls.fit_lppls` with a dense start grid
+    (default 6 x 4 x 12 = 288 starts, the 24 best-ranked polished by IPOPT). Columns:
+    end, n_obs, sse_engine, sse_reference, rel_excess, at_optimum
+    (``sse_engine <= sse_reference (1 + rtol)``).
+    """
+    from toolbox.markets.lppl.common import decimal_year
+    from toolbox.markets.lppl.lppls import fit_lppls
+
+    opts = options or EngineOptions()
+    ref = reference or LpplsOptions(bounds=opts.bounds, grid=(6, 4, 12), polish=24, tol=opts.tol, min_obs=8)
+    lengths = [int(v) for v in lengths]
+    dates = series.index
+    price = series.to_numpy(float)
+    t = decimal_year(dates)
+    rng = np.random.default_rng(int(seed))
+    lo = max(lengths) - 1
+    if dates.size <= lo:
+        raise FitError(f"{dates.size} observations, fewer than the longest window of {max(lengths)}")
+    ends = rng.integers(lo, dates.size, size=int(n_windows))
+    Ls = rng.choice(lengths, size=int(n_windows))
+    rows = []
+    for e, L in zip(ends, Ls):
+        e, L = int(e), int(L)
+        r = fit_end_date(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, opts, only=[L])[0]
+        f = fit_lppls(series.iloc[e + 1 - L:e + 1], options=ref)
+        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": f.sse})
+    df = pd.DataFrame(rows)
+    df["rel_excess"] = df["sse_engine"] / df["sse_reference"] - 1.0
+    df["at_optimum"] = df["rel_excess"] <= rtol
+    return df

@@ -1,0 +1,318 @@
+"""Scoring a daily crash signal like an early-warning system (the LPPLS backtest).
+
+Alarms: an alarm is raised on a scored day when the signal crosses its threshold upward
+(above it that day, not the scored day before) and no alarm was raised in the
+``min_gap`` trading days before. An alarm at day ``a`` is a *hit* when a crash peak
+(:mod:`toolbox.markets.crashes`) follows in ``(a, a + horizon]`` trading days. A crash is
+*detected* when an alarm falls in the ``horizon`` trading days before its peak; its lead
+time is the distance from the first such alarm to the peak.
+
+Figures: ``hit_rate`` = detected / crashes, ``precision`` = hits / alarms,
+``false_alarms_per_year`` = (alarms - hits) / scored years, ``auroc`` = the area under
+the ROC curve of the signal's value for the daily label "a crash peak follows within the
+horizon", ``lead_time_days_median``. Alarms are scored when their horizon is observed
+(``a + horizon <= last day``); crashes when their whole warning window lies in the
+scored period.
+
+Thresholds: chosen on a grid (quantiles 50%..99.5% of the signal) to maximise the F1
+score of precision and hit rate, either *in-sample* (on the scored period itself) or
+*walk-forward* (every ``refit_days``, from the days whose outcome is known by then:
+``s + horizon <= t``; no alarm before the first crash has been seen). Baselines use the
+same rule: random alarms at the signal's rate (Monte Carlo median and 90% interval), a
+trailing-return rule (price above its 250-day moving average by x) and realised
+volatility (21-day, annualised).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import pandas as pd
+
+from toolbox.errors import InputError
+from toolbox.markets.crashes import CrashRule, find_daily_crashes
+from toolbox.markets.ews.signals import auroc
+
+__all__ = ["BacktestOptions", "Score", "alarm_positions", "score_alarms", "choose_threshold", "evaluate_signal",
+           "baseline_signals", "backtest_signal", "SCORE_KEYS"]
+
+SCORE_KEYS = ("alarms", "hit_rate", "precision", "false_alarms_per_year", "auroc", "lead_time_days_median")
+DAYS_PER_YEAR_TRADING = 252.0
+
+
+@dataclass(frozen=True)
+class BacktestOptions:
+    """Horizons (trading days), alarm spacing, threshold choice and the random baseline."""
+    horizons: Tuple[int, ...] = (60, 250)
+    min_gap: int = 20
+    refit_days: int = 250
+    n_random: int = 200
+    seed: int = 0
+    crash: CrashRule = field(default_factory=CrashRule)
+
+    def check(self) -> None:
+        if not self.horizons:
+            raise InputError("at least one horizon is needed")
+        for h in self.horizons:
+            if not isinstance(h, (int, np.integer)) or h < 1:
+                raise InputError(f"horizon must be a positive number of trading days, got {h!r}")
+        for nm in ("min_gap", "refit_days", "n_random"):
+            v = getattr(self, nm)
+            if not isinstance(v, (int, np.integer)) or v < (0 if nm == "min_gap" else 1):
+                raise InputError(f"{nm} must be a {'non-negative' if nm == 'min_gap' else 'positive'} integer, got {v!r}")
+        self.crash.check()
+
+
+@dataclass(frozen=True)
+class Score:
+    """Figures of one alarm sequence against the crashes."""
+    alarms: Tuple[int, ...]
+    hits: int
+    crashes: int
+    detected: int
+    years: float
+    lead_times: Tuple[int, ...]
+    auroc: float
+
+    @property
+    def hit_rate(self) -> float:
+        return self.detected / self.crashes if self.crashes else float("nan")
+
+    @property
+    def precision(self) -> float:
+        return self.hits / len(self.alarms) if self.alarms else float("nan")
+
+    @property
+    def false_alarms_per_year(self) -> float:
+        return (len(self.alarms) - self.hits) / self.years if self.years > 0 else float("nan")
+
+    @property
+    def lead_time_days_median(self) -> float:
+        return float(np.median(self.lead_times)) if self.lead_times else float("nan")
+
+    @property
+    def f1(self) -> float:
+        p, r = self.precision, self.hit_rate
+        if not (p > 0 and r > 0):
+            return 0.0
+        return 2 * p * r / (p + r)
+
+
+def alarm_positions(pos: np.ndarray, signal: np.ndarray, threshold, min_gap: int) -> np.ndarray:
+    """Alarm days (positions) of ``signal`` sampled at ``pos`` (increasing trading-day
+    positions): upward crossings of ``threshold`` (scalar or one value per sample), at
+    least ``min_gap`` trading days after the previous alarm."""
+    s = np.asarray(signal, float)
+    th = np.broadcast_to(np.asarray(threshold, float), s.shape)
+    above = np.isfinite(s) & np.isfinite(th) & (s > th)
+    prev = np.concatenate([[False], above[:-1]])
+    cross = np.flatnonzero(above & ~prev)
+    out, last = [], -10 ** 12
+    for i in cross:
+        if pos[i] - last >= min_gap:
+            out.append(int(pos[i]))
+            last = pos[i]
+    return np.array(out, dtype=int)
+
+
+def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first: int, last: int,
+                 pos: Optional[np.ndarray] = None, signal: Optional[np.ndarray] = None) -> Score:
+    """Score alarm positions against crash-peak positions over trading days ``first..last``."""
+    if horizon < 1:
+        raise InputError(f"horizon must be at least one trading day, got {horizon}")
+    a = np.asarray(alarms, int)
+    a = a[(a >= first) & (a + horizon <= last)]
+    c = np.asarray(crash_pos, int)
+    c = c[(c - horizon >= first) & (c <= last)]
+    cs = np.sort(np.asarray(crash_pos, int))
+    j = np.searchsorted(cs, a, side="right")  # first crash peak after each alarm
+    hit = (j < cs.size) & (cs[np.minimum(j, cs.size - 1)] <= a + horizon) if cs.size else np.zeros(a.size, bool)
+    leads = []
+    for ci in c:
+        w = a[(a >= ci - horizon) & (a < ci)]
+        if w.size:
+            leads.append(int(ci - w.min()))
+    au = float("nan")
+    if pos is not None and signal is not None:
+        p = np.asarray(pos, int)
+        keep = (p >= first) & (p + horizon <= last)
+        k = np.searchsorted(cs, p[keep], side="right")
+        y = ((k < cs.size) & (cs[np.minimum(k, max(cs.size - 1, 0))] <= p[keep] + horizon)).astype(float) \
+            if cs.size else np.zeros(int(keep.sum()))
+        au = auroc(np.asarray(signal, float)[keep], y)
+    years = max(last - horizon - first + 1, 0) / DAYS_PER_YEAR_TRADING
+    return Score(tuple(int(v) for v in a), int(hit.sum()), int(c.size), len(leads), years, tuple(leads), au)
+
+
+def _grid(signal: np.ndarray) -> np.ndarray:
+    s = np.asarray(signal, float)
+    s = s[np.isfinite(s)]
+    if not s.size:
+        return np.array([np.inf])
+    return np.unique(np.quantile(s, np.linspace(0.5, 0.995, 40)))
+
+
+def choose_threshold(pos, signal, crash_pos, horizon, first, last, min_gap) -> float:
+    """The grid threshold of best F1 on ``first..last`` (ties: the higher); inf without crashes."""
+    best, th_best = -1.0, np.inf
+    for th in _grid(signal[(pos >= first) & (pos <= last)]):
+        sc = score_alarms(alarm_positions(pos, signal, th, min_gap), crash_pos, horizon, first, last)
+        if sc.crashes == 0:
+            return np.inf
+        if sc.f1 >= best:
+            best, th_best = sc.f1, float(th)
+    return th_best if best > 0 else np.inf
+
+
+def evaluate_signal(pos, signal, crash_pos, horizon, first, last, evaluation, opts: BacktestOptions):
+    """(Score, threshold per sample, first scored position) for one signal."""
+    pos = np.asarray(pos, int)
+    signal = np.asarray(signal, float)
+    if evaluation == "in-sample":
+        th = choose_threshold(pos, signal, crash_pos, horizon, first, last, opts.min_gap)
+        ths = np.full(signal.shape, th)
+        start = first
+    elif evaluation == "walk-forward":
+        ths = np.full(signal.shape, np.inf)
+        cp = np.asarray(crash_pos, int)
+        start = None
+        for t in range(first + opts.refit_days, last + 1, opts.refit_days):
+            known_last = t - horizon  # days whose outcome is known at t
+            if known_last <= first or not np.any((cp > first + horizon) & (cp <= t)):
+                continue
+            th = choose_threshold(pos, signal, cp[cp <= t], horizon, first, known_last, opts.min_gap)
+            seg = (pos >= t) & (pos < t + opts.refit_days)
+            ths[seg] = th
+            if start is None and np.isfinite(th):
+                start = t
+        start = last if start is None else start
+    else:
+        raise InputError(f"evaluation must be 'in-sample' or 'walk-forward', got {evaluation!r}")
+    al = alarm_positions(pos, signal, ths, opts.min_gap)
+    return score_alarms(al, crash_pos, horizon, start, last, pos, signal), ths, start
+
+
+def baseline_signals(price: pd.Series, dates: pd.DatetimeIndex) -> Dict[str, pd.Series]:
+    """Trailing return (price / 250-day moving average - 1) and 21-day realised
+    volatility (annualised), at ``dates``."""
+    lp = np.log(price)
+    ma = price.rolling(250, min_periods=250).mean()
+    vol = lp.diff().rolling(21, min_periods=21).std() * math.sqrt(DAYS_PER_YEAR_TRADING)
+    return {"trailing_return": (price / ma - 1).reindex(dates), "realised_volatility": vol.reindex(dates)}
+
+
+def _score_dict(sc: Score, dates: pd.DatetimeIndex) -> Dict[str, object]:
+    return {"alarms": [str(dates[a].date()) for a in sc.alarms], "hit_rate": sc.hit_rate,
+            "precision": sc.precision, "false_alarms_per_year": sc.false_alarms_per_year, "auroc": sc.auroc,
+            "lead_time_days_median": sc.lead_time_days_median, "n_alarms": len(sc.alarms),
+            "crashes_scored": sc.crashes, "crashes_detected": sc.detected}
+
+
+def _random_baseline(sc_ref: Score, pos, crash_pos, horizon, first, last, rng) -> Dict[str, object]:
+    cand = pos[(pos >= first) & (pos + horizon <= last)]
+    k = len(sc_ref.alarms)
+    vals = {key: [] for key in ("hit_rate", "precision", "false_alarms_per_year", "lead_time_days_median")}
+    n_draw = rng["n"]
+    g = rng["gen"]
+    for _ in range(n_draw):
+        a = np.sort(g.choice(cand, size=min(k, cand.size), replace=False)) if k and cand.size else np.array([], int)
+        sc = score_alarms(a, crash_pos, horizon, first, last)
+        for key in vals:
+            vals[key].append(getattr(sc, key))
+    out: Dict[str, object] = {"alarms": k, "auroc": 0.5}
+    interval = {}
+    for key, v in vals.items():
+        v = np.asarray(v, float)
+        v = v[np.isfinite(v)]
+        out[key] = float(np.median(v)) if v.size else float("nan")
+        interval[key] = [float(np.quantile(v, 0.05)), float(np.quantile(v, 0.95))] if v.size else [None, None]
+    out["interval_90"] = interval
+    out["draws"] = n_draw
+    return out
+
+
+def backtest_signal(price: pd.Series, signal: pd.Series, crashes: pd.DataFrame, evaluation: str,
+                    options: BacktestOptions) -> Dict[int, Dict[str, object]]:
+    """Score ``signal`` (on a subset of the trading days of ``price``) and the baselines
+    for every horizon: ``{horizon: {keys..., "threshold", "baselines": {name: keys}}}``."""
+    options.check()
+    dates = price.index
+    pos = dates.get_indexer(signal.index)
+    if np.any(pos < 0):
+        raise InputError("signal dates must be trading days of the price series")
+    crash_pos = dates.get_indexer(pd.DatetimeIndex(crashes["peak_date"])) if len(crashes) else np.array([], int)
+    first, last = int(pos[0]), int(pos[-1])
+    base = baseline_signals(price, signal.index)
+    out = {}
+    for h in options.horizons:
+        sc, ths, start = evaluate_signal(pos, signal.to_numpy(float), crash_pos, int(h), first, last, evaluation,
+                                         options)
+        d = _score_dict(sc, dates)
+        fin = ths[np.isfinite(ths)]
+        d["threshold"] = float(fin[-1]) if fin.size else float("nan")
+        d["scored_from"] = str(dates[start].date())
+        bl = {}
+        rng = {"gen": np.random.default_rng(np.random.SeedSequence([int(options.seed), int(h)])),
+               "n": int(options.n_random)}
+        bl["random"] = _random_baseline(sc, pos, crash_pos, int(h), start, last, rng)
+        for name, s in base.items():
+            bsc, bth, _ = evaluate_signal(pos, s.to_numpy(float), crash_pos, int(h), first, last, evaluation, options)
+            bd = _score_dict(bsc, dates)
+            fin = bth[np.isfinite(bth)]
+            bd["threshold"] = float(fin[-1]) if fin.size else float("nan")
+            bl[name] = bd
+        d["baselines"] = bl
+        out[int(h)] = d
+    return out
+
+
+def crash_list(price: pd.Series, rule: CrashRule) -> Tuple[pd.DataFrame, List[Dict[str, object]]]:
+    """The crashes and their JSON form (peak dates and depths)."""
+    c = find_daily_crashes(price, rule)
+    return c, [{"peak_date": str(r.peak_date.date()), "depth": float(r.depth)} for r in c.itertuples()]
+
+
+def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None,
+                 options: Optional[BacktestOptions] = None, evaluation: str = "walk-forward",
+                 indicator=None, **run) -> Dict[str, object]:
+    """The LPPLS backtest: the DS LPPLS confidence (positive bubbles) over
+    ``[start, end]`` (:func:`~toolbox.markets.lppl.scale.multiscale_indicator`, ``run``
+    passes ``out``, ``resume``, ``workers``, ``scheduler``, ``progress``), scored for every
+    horizon beside the baselines.
+
+    Returns the JSON object: ``crashes``, ``alarms``, ``hit_rate``, ``precision``,
+    ``false_alarms_per_year``, ``auroc``, ``lead_time_days_median``, ``evaluation``,
+    ``baselines``, ``fits``, ``seconds`` for the first horizon, with ``horizon``,
+    ``threshold`` and ``by_horizon`` (the same keys for every horizon).
+    """
+    from toolbox.markets.lppl.scale import multiscale_indicator
+
+    opts = options or BacktestOptions()
+    opts.check()
+    if evaluation not in ("in-sample", "walk-forward"):
+        raise InputError(f"evaluation must be 'in-sample' or 'walk-forward', got {evaluation!r}")
+    ind = indicator if indicator is not None else multiscale_indicator(series, start, end, indicator_options, **run)
+    tb = ind.table
+    if len(tb) < 3:
+        raise InputError(f"only {len(tb)} indicator days in the period: too few to score")
+    price = series.loc[:tb.index[-1]]
+    crashes, clist = crash_list(price, opts.crash)
+    crashes_in = crashes[(crashes["peak_date"] > tb.index[0]) & (crashes["peak_date"] <= tb.index[-1])]
+    res = backtest_signal(price, tb["pos_conf"], crashes, evaluation, opts)
+    by_h = {}
+    for h, d in res.items():
+        by_h[str(h)] = {**{k: d[k] for k in SCORE_KEYS}, "evaluation": evaluation, "threshold": d["threshold"],
+                        "scored_from": d["scored_from"], "crashes_scored": d["crashes_scored"],
+                        "crashes_detected": d["crashes_detected"], "baselines": d["baselines"]}
+    h0 = str(opts.horizons[0])
+    top = dict(by_h[h0])
+    return {
+        "crashes": [c for c in clist if tb.index[0] < pd.Timestamp(c["peak_date"]) <= tb.index[-1]],
+        **{k: top[k] for k in SCORE_KEYS}, "evaluation": evaluation, "baselines": top["baselines"],
+        "fits": int(len(ind.fits)), "seconds": float(ind.seconds),
+        "horizon": int(opts.horizons[0]), "threshold": top["threshold"], "crash_definition": opts.crash.describe(),
+        "n_crashes": int(len(crashes_in)), "first_day": str(tb.index[0].date()), "last_day": str(tb.index[-1].date()),
+        "by_horizon": by_h,
+    }
