@@ -7,7 +7,10 @@ LPPLS confidence indicator, the early warning system).
                        --start YYYY-MM-DD --end YYYY-MM-DD [--method lppls|thesis] [--json]
     faultcast lppl indicator (--index ... | --csv ...) --start ... --end ...
                        [--window 250] [--smallest 50] [--outer-step 10] [--inner-step 10]
-                       [--workers N] [--json]
+                       [--workers N | --scheduler ADDRESS] [--out DIR | --resume DIR] [--json]
+    faultcast lppl backtest (--index djia|sp500 | --csv ...) [--start ...] [--end ...]
+                       [--horizon 60 250] [--evaluation walk-forward|in-sample] [--quick] [--json]
+    faultcast lppl scan CSV|FOLDER|sp500|djia ... [--json]
     faultcast ews [--market sp500] [--start YYYY-MM] [--end YYYY-MM] [--weights ...]
                   [--evaluation in-sample|walk-forward] [--json]
 """
@@ -39,14 +42,19 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _add_source(p: argparse.ArgumentParser) -> None:
+def _add_source(p: argparse.ArgumentParser, dates_required: bool = True) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--index", choices=["sp500", "djia"], help="a shipped daily index")
     src.add_argument("--csv", metavar="FILE", help="a CSV of daily closes")
     p.add_argument("--date-column", metavar="C", help="date column of --csv")
     p.add_argument("--value-column", metavar="C", help="value column of --csv")
-    p.add_argument("--start", type=_date, required=True, metavar="YYYY-MM-DD", help="first date of the data")
-    p.add_argument("--end", type=_date, required=True, metavar="YYYY-MM-DD", help="last date of the data")
+    p.add_argument("--date-format", metavar="FMT",
+                   help="layout of --csv dates when not YYYY-MM-DD (strptime, e.g. %%d/%%m/%%Y)")
+    req = " (default: the whole series)" if not dates_required else ""
+    p.add_argument("--start", type=_date, required=dates_required, metavar="YYYY-MM-DD",
+                   help="first date of the data" + req)
+    p.add_argument("--end", type=_date, required=dates_required, metavar="YYYY-MM-DD",
+                   help="last date of the data" + req)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -54,12 +62,12 @@ def _series(args) -> pd.Series:
     from toolbox.markets.data import load_csv, load_index
 
     if args.index:
-        if args.date_column or args.value_column:
-            raise InputError("--date-column and --value-column go with --csv, not --index")
+        if args.date_column or args.value_column or args.date_format:
+            raise InputError("--date-column, --value-column and --date-format go with --csv, not --index")
         return load_index(args.index)
     if not args.date_column or not args.value_column:
         raise InputError("--csv needs --date-column and --value-column")
-    return load_csv(args.csv, args.date_column, args.value_column)
+    return load_csv(args.csv, args.date_column, args.value_column, date_format=args.date_format)
 
 
 def _fit(args) -> int:
@@ -85,32 +93,187 @@ def _fit(args) -> int:
     return 0
 
 
+def _add_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="local worker processes (default: all cores; capped at the cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks on a dask.distributed scheduler")
+    p.add_argument("--chunk-days", type=_positive_int, default=20, help="end dates per chunk (one task)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--out", metavar="DIR", help="write each finished chunk (Parquet) and the configuration here")
+    g.add_argument("--resume", metavar="DIR", help="continue an interrupted --out DIR (same settings)")
+
+
+def _run_kwargs(args) -> dict:
+    if args.out is not None and not str(args.out).strip() or args.resume is not None and not str(args.resume).strip():
+        raise InputError("--out/--resume need a folder name")
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("--workers and --scheduler exclude each other")
+    return {"out": args.out, "resume": args.resume, "workers": args.workers, "scheduler": args.scheduler,
+            "progress": None if not args.json else False}
+
+
 def _indicator(args) -> int:
     from toolbox.cli import emit_json
-    from toolbox.markets.lppl import IndicatorOptions, confidence_indicator
+    from toolbox.markets.lppl import prepare_window
+    from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
 
     s = _series(args)
-    opts = IndicatorOptions(window=args.window, smallest=args.smallest, outer_step=args.outer_step,
-                            inner_step=args.inner_step)
-    ind = confidence_indicator(s, args.start, args.end, options=opts, workers=args.workers)
+    if not args.smallest < args.window:
+        raise InputError(f"--smallest ({args.smallest}) must be below --window ({args.window})")
+    if args.smallest + 1 < 20:
+        raise InputError(f"--smallest must be at least 19 (windows of at least 20 observations), got {args.smallest}")
+    win = prepare_window(s, args.start, args.end, min_obs=20)
+    opts = MultiScaleOptions(window_min=args.smallest + 1, window_max=args.window, window_step=args.inner_step,
+                             day_step=args.outer_step, chunk_days=args.chunk_days)
+    data = pd.Series(win.price, index=win.dates, name=s.name)
+    ind = multiscale_indicator(data, None, None, opts, **_run_kwargs(args))
     tb = ind.table
     if args.json:
         emit_json({
             "window": args.window, "smallest": args.smallest, "outer_step": args.outer_step,
-            "inner_step": args.inner_step, "n_fits": int(len(ind.fits)), "seconds": ind.seconds,
-            "end_dates": [str(d.date()) for d in tb.index], "pos_conf": tb["pos_conf"].tolist(),
-            "neg_conf": tb["neg_conf"].tolist(), "price": tb["price"].tolist(),
+            "inner_step": args.inner_step, "n_fits": int(len(ind.fits)), "fits_computed": ind.fits_computed,
+            "seconds": ind.seconds, "end_dates": [str(d.date()) for d in tb.index],
+            "pos_conf": tb["pos_conf"].tolist(), "neg_conf": tb["neg_conf"].tolist(), "price": tb["price"].tolist(),
         })
         return 0
-    print(f"LPPLS confidence indicator: {len(tb)} end dates, {len(ind.fits)} fits, {ind.seconds:.2f} s")
+    print(f"LPPLS confidence indicator: {len(tb)} end dates, {len(ind.fits)} fits "
+          f"({ind.fits_computed} computed now), {ind.seconds:.2f} s")
     print(tb.to_string(float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _horizon(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid horizon {text!r} (trading days, a whole number)")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"horizon must be at least 1 trading day, got {v}")
+    return v
+
+
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number {text!r}")
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {v}")
+    return v
+
+
+def _ms_options(args):
+    from toolbox.markets.lppl.scale import MultiScaleOptions
+
+    ws, ds = args.window_step, args.day_step
+    if args.quick:
+        ws, ds = ws if ws != 5 else 25, ds if ds != 1 else 20
+    return MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=ws, day_step=ds,
+                             chunk_days=args.chunk_days)
+
+
+def _backtest(args) -> int:
+    from toolbox.cli import emit_json
+    from toolbox.markets.crashes import CrashRule
+    from toolbox.markets.lppl.backtest import BacktestOptions, run_backtest
+
+    s = _series(args)
+    if args.start is not None and args.end is not None and not args.start < args.end:
+        raise InputError(f"--start {args.start.date()} must be before --end {args.end.date()}")
+    bt = BacktestOptions(horizons=tuple(args.horizon), crash=CrashRule(kind=args.crash_kind, drop=args.crash_drop,
+                                                                       max_days=args.crash_days))
+    d = run_backtest(s, args.start, args.end, _ms_options(args), bt, args.evaluation, **_run_kwargs(args))
+    if args.json:
+        emit_json(d)
+        return 0
+    print(f"LPPLS backtest {d['first_day']}..{d['last_day']}: {d['fits']} fits in {d['seconds']:.1f} s; "
+          f"{d['n_crashes']} crashes ({d['crash_definition']}); {d['evaluation']} thresholds")
+    rows = []
+    for h, v in d["by_horizon"].items():
+        for name, r in [("lppls", v), *v["baselines"].items()]:
+            n_al = r["alarms"] if isinstance(r["alarms"], int) else len(r["alarms"])
+            rows.append({"horizon_days": int(h), "signal": name, "alarms": n_al, "hit_rate": r["hit_rate"],
+                         "precision": r["precision"], "false_alarms_per_year": r["false_alarms_per_year"],
+                         "auroc": r["auroc"], "lead_time_days_median": r["lead_time_days_median"]})
+    print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
+def _scan(args) -> int:
+    from pathlib import Path
+
+    from toolbox.cli import emit_json
+    from toolbox.markets.data import load_csv, load_index
+    from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
+
+    named = []
+    for item in args.paths:
+        if item in ("sp500", "djia"):
+            named.append((item, load_index(item)))
+            continue
+        p = Path(item)
+        files = sorted(p.glob("*.csv")) if p.is_dir() else [p]
+        if p.is_dir() and not files:
+            raise InputError(f"{p}: no .csv files in the folder")
+        for f in files:
+            named.append((f.stem, _load_any(f, args, load_csv)))
+    opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
+                             day_step=1)
+    rows = []
+    for name, s in named:
+        if s.size < opts.window_max:
+            raise InputError(f"{name}: {s.size} observations, fewer than the longest window ({opts.window_max}); "
+                             "use a smaller --window-max")
+        ind = multiscale_indicator(s, s.index[-1], None, opts, workers=args.workers,
+                                   progress=None if not args.json else False)
+        r = ind.table.iloc[-1]
+        rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
+                     "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]), "n_fits": int(r["n_fits"])})
+    df = pd.DataFrame(rows).sort_values(["pos_conf", "neg_conf"], ascending=False, kind="stable")
+    df.insert(0, "rank", range(1, len(df) + 1))
+    if args.json:
+        emit_json({"ranking": df.to_dict(orient="records"), "windows": [opts.window_min, opts.window_max,
+                                                                        opts.window_step]})
+        return 0
+    print(f"bubble state on each series' last day (DS LPPLS confidence, windows {opts.window_min}.."
+          f"{opts.window_max} step {opts.window_step}), ranked by positive-bubble confidence")
+    print(df.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
+def _load_any(path, args, load_csv):
+    """A scan input: the given columns, else date/close-like names, else the first two."""
+    import csv
+
+    from toolbox.errors import DataError
+
+    if not path.is_file():
+        raise DataError(f"{path}: no such file")
+    if args.date_column and args.value_column:
+        return load_csv(path, args.date_column, args.value_column, name=path.stem, date_format=args.date_format)
+    with open(path, newline="") as fh:
+        header = next(csv.reader(fh), [])
+    low = {h.strip().lower(): h for h in header}
+    dc = args.date_column or next((low[k] for k in ("date", "day", "time") if k in low), header[0] if header else "")
+    vc = args.value_column or next((low[k] for k in ("close", "adj close", "adj_close", "price", "value")
+                                    if k in low), header[1] if len(header) > 1 else "")
+    return load_csv(path, dc, vc, name=path.stem, date_format=args.date_format)
+
+
+def _add_windows(p, scan: bool = False) -> None:
+    p.add_argument("--window-min", type=_positive_int, default=125, help="shortest window (trading days)")
+    p.add_argument("--window-max", type=_positive_int, default=750, help="longest window (trading days)")
+    p.add_argument("--window-step", type=_positive_int, default=5, help="step between window lengths")
+    if not scan:
+        p.add_argument("--day-step", type=_positive_int, default=1, help="step between end dates (trading days)")
+        p.add_argument("--quick", action="store_true",
+                       help="coarser defaults: window step 25 and day step 20 (unless given)")
 
 
 def _register_lppl(subparsers) -> None:
     from toolbox.cli import require_subcommand
 
-    p = subparsers.add_parser("lppl", help="LPPL crash-time fits and the confidence indicator")
+    p = subparsers.add_parser("lppl", help="LPPL crash-time fits, the confidence indicator and its backtest")
     sub = p.add_subparsers(dest="lppl_command", metavar="COMMAND", parser_class=type(p))
     p.set_defaults(func=require_subcommand(p))
     f = sub.add_parser("fit", help="fit the LPPL model to one window")
@@ -124,8 +287,30 @@ def _register_lppl(subparsers) -> None:
     i.add_argument("--smallest", type=_positive_int, default=50, help="shortest window, excluded (observations)")
     i.add_argument("--outer-step", type=_positive_int, default=10, help="step between end dates (observations)")
     i.add_argument("--inner-step", type=_positive_int, default=10, help="step between window lengths")
-    i.add_argument("--workers", type=_positive_int, default=None, help="local worker processes (default: all cores)")
+    _add_run(i)
     i.set_defaults(func=_indicator)
+    b = sub.add_parser("backtest", help="score the multi-scale LPPLS confidence as a crash early warning")
+    _add_source(b, dates_required=False)
+    _add_windows(b)
+    b.add_argument("--horizon", type=_horizon, nargs="+", default=[60, 250],
+                   help="trading days a warning looks ahead (several allowed)")
+    b.add_argument("--evaluation", choices=("walk-forward", "in-sample"), default="walk-forward",
+                   help="thresholds from past data only, or chosen on the scored period")
+    b.add_argument("--crash-kind", choices=("peak", "epsilon"), default="peak",
+                   help="peak: a fall within --crash-days; epsilon: Johansen-Sornette epsilon-drawdowns")
+    b.add_argument("--crash-drop", type=_fraction, default=0.15, help="smallest fall counted as a crash")
+    b.add_argument("--crash-days", type=_positive_int, default=60, help="longest peak-to-trough (trading days)")
+    _add_run(b)
+    b.set_defaults(func=_backtest)
+    sc = sub.add_parser("scan", help="rank many series by today's LPPLS bubble state")
+    sc.add_argument("paths", nargs="+", metavar="CSV|FOLDER|sp500|djia", help="CSV files, folders of CSVs, or shipped names")
+    sc.add_argument("--date-column", metavar="C", help="date column (default: date/day, else the first)")
+    sc.add_argument("--value-column", metavar="C", help="value column (default: close/price, else the second)")
+    sc.add_argument("--date-format", metavar="FMT", help="layout of the dates when not YYYY-MM-DD")
+    _add_windows(sc, scan=True)
+    sc.add_argument("--workers", type=_positive_int, default=1, help="local worker processes")
+    sc.add_argument("--json", action="store_true", help="print one JSON object")
+    sc.set_defaults(func=_scan)
 
 MARKETS = ("sp500",)
 

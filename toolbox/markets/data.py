@@ -37,7 +37,7 @@ INDICES = {
 
 
 def load_csv(path: Union[str, Path], date_column: str = "date", value_column: str = "close",
-             name: Optional[str] = None) -> pd.Series:
+             name: Optional[str] = None, date_format: Optional[str] = None) -> pd.Series:
     """Load a daily series from a CSV file.
 
     Parameters
@@ -45,8 +45,11 @@ def load_csv(path: Union[str, Path], date_column: str = "date", value_column: st
     path : str or Path
         The CSV file (comma separated, one header line).
     date_column, value_column : str
-        Names of the date column (any format :func:`pandas.to_datetime` parses) and of
-        the value column (prices, positive and finite).
+        Names of the date column and of the value column (prices, positive and finite).
+        Dates are ``YYYY-MM-DD``; a time or a time zone after the day (``1985-01-02
+        16:00:00``, ``1985-01-02T00:00:00+05:00``) is ignored: the day as written is
+        the date. Other layouts (``02/01/1985``) are refused unless ``date_format``
+        (a :func:`~datetime.datetime.strptime` format, e.g. ``"%d/%m/%Y"``) is given.
     name : str, optional
         Name of the returned series (default: ``value_column``).
 
@@ -76,12 +79,7 @@ def load_csv(path: Union[str, Path], date_column: str = "date", value_column: st
             raise DataError(f"{path}: {what} column {col!r} not found (columns: {', '.join(map(str, raw.columns))})")
     if len(raw) == 0:
         raise DataError(f"{path}: no data rows")
-    dates_txt = raw[date_column].str.strip()
-    dates = pd.to_datetime(dates_txt, errors="coerce", format="mixed")
-    bad = np.flatnonzero(dates.isna().to_numpy())
-    if bad.size:
-        i = int(bad[0])
-        raise DataError(f"{path}: row {i + 1}: date {raw[date_column].iloc[i]!r} in column {date_column!r} does not parse")
+    dates = _parse_days(raw[date_column], date_format, path, date_column)
     values = pd.to_numeric(raw[value_column].str.strip(), errors="coerce").to_numpy(dtype=float)
     badv = np.flatnonzero(~(np.isfinite(values) & (values > 0)))
     if badv.size:
@@ -102,6 +100,33 @@ def load_csv(path: Union[str, Path], date_column: str = "date", value_column: st
                             f"{dates.iloc[i - 1].date()} (dates must be sorted, increasing)")
     index = pd.DatetimeIndex(dv, name="date")
     return pd.Series(values, index=index, name=name or value_column)
+
+
+_ISO_DAY = r"(\d{4}-\d{2}-\d{2})(?:[ T].*)?"
+
+
+def _parse_days(col: pd.Series, date_format: Optional[str], path, date_column: str) -> pd.Series:
+    """Dates of a CSV column as days (times and time zones dropped, the day as written)."""
+    txt = col.str.strip()
+    if date_format is None:
+        day = txt.str.fullmatch(_ISO_DAY)
+        bad = np.flatnonzero(~day.fillna(False).to_numpy(bool))
+        if bad.size:
+            i = int(bad[0])
+            raise DataError(f"{path}: row {i + 1}: date {col.iloc[i]!r} in column {date_column!r}: dates must be "
+                            "YYYY-MM-DD (or give the layout with --date-format, e.g. %d/%m/%Y)")
+        dates = pd.to_datetime(txt.str.extract(_ISO_DAY, expand=False), errors="coerce", format="%Y-%m-%d")
+    else:
+        dates = pd.to_datetime(txt, errors="coerce", format=date_format)
+        if getattr(dates.dt, "tz", None) is not None:
+            dates = dates.dt.tz_localize(None)
+        dates = dates.dt.normalize()
+    bad = np.flatnonzero(dates.isna().to_numpy())
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{path}: row {i + 1}: date {col.iloc[i]!r} in column {date_column!r} does not parse"
+                        + (f" with --date-format {date_format}" if date_format else ""))
+    return dates
 
 
 def load_index(name: str) -> pd.Series:

@@ -133,7 +133,6 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     def csum(a):  # prefix sums along the last axis read at every length -> (..., K)
         return np.cumsum(a, axis=-1)[..., idx]
 
-    K = lengths.size
     n_w = lengths.astype(float)                                   # (K,)
     s_y = csum(yy)                                                # (K,)
     s_yy = csum(yy * yy)
