@@ -1,0 +1,178 @@
+"""Crash finder, alarm scorer, backtest JSON, bad input and interrupts of the LPPL commands."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from toolbox.cli import main
+from toolbox.errors import InputError
+from toolbox.markets.crashes import CrashRule, find_daily_crashes
+from toolbox.markets.lppl.backtest import (BacktestOptions, alarm_positions, run_backtest, score_alarms,
+                                           SCORE_KEYS)
+from toolbox.markets.lppl.scale import MultiScaleIndicator, MultiScaleOptions
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _path(points):
+    """A piecewise log-linear price through (day, level) points, one close per business day."""
+    days = np.arange(points[-1][0] + 1)
+    lv = np.interp(days, [d for d, _ in points], np.log([v for _, v in points]))
+    return pd.Series(np.exp(lv), index=pd.bdate_range("2000-01-03", periods=days.size))
+
+
+def test_peak_crashes_found_at_their_peaks():
+    # +50% to day 200, -20% in 30 days (a crash), up, -10% (not one), up, -25% over 250 days (too slow)
+    s = _path([(0, 100), (200, 150), (230, 120), (400, 160), (420, 144), (600, 200), (850, 150), (900, 160)])
+    c = find_daily_crashes(s, CrashRule(drop=0.15, max_days=60))
+    assert list(c["peak_date"]) == [s.index[200]]
+    assert c["trough_date"].iloc[0] == s.index[230] and c["depth"].iloc[0] == pytest.approx(0.2, abs=1e-9)
+    slow = find_daily_crashes(s, CrashRule(drop=0.15, max_days=300))
+    assert list(slow["peak_date"]) == [s.index[200], s.index[600]]
+
+
+def test_epsilon_drawdowns_ignore_small_rebounds():
+    rng = np.random.default_rng(0)
+    base = _path([(0, 100), (300, 200), (330, 150), (600, 260), (610, 250), (900, 300)])
+    noisy = base * np.exp(rng.normal(0, 0.002, base.size))
+    c = find_daily_crashes(noisy, CrashRule(kind="epsilon", drop=0.15, epsilon_sigma=3.0))
+    assert len(c) == 1
+    assert abs(noisy.index.get_loc(c["peak_date"].iloc[0]) - 300) <= 3
+    assert c["depth"].iloc[0] == pytest.approx(0.25, abs=0.02)
+
+
+def test_alarm_crossings_and_gap():
+    pos = np.arange(10) * 10
+    sig = np.array([0, .6, .7, 0, .8, 0, .9, .9, 0, .7])
+    assert list(alarm_positions(pos, sig, 0.5, 0)) == [10, 40, 60, 90]
+    assert list(alarm_positions(pos, sig, 0.5, 25)) == [10, 40, 90]
+
+
+def test_scorer_on_hand_made_alarms():
+    crashes = np.array([100, 300])
+    sc = score_alarms(np.array([50, 200, 290]), crashes, 60, 0, 1000)
+    assert sc.hits == 2 and len(sc.alarms) == 3 and sc.detected == 2
+    assert sc.hit_rate == 1.0 and sc.precision == pytest.approx(2 / 3)
+    assert sc.lead_time_days_median == 30.0  # leads 50 and 10
+    assert sc.false_alarms_per_year == pytest.approx(1 / ((1000 - 60 + 1) / 252))
+    late = score_alarms(np.array([980]), crashes, 60, 0, 1000)  # outcome not observed: not scored
+    assert late.alarms == () and np.isnan(late.precision)
+    with pytest.raises(InputError):
+        score_alarms(np.array([1]), crashes, 0, 0, 1000)
+
+
+def test_backtest_json_keys_on_a_given_indicator():
+    s = _path([(0, 100), (300, 180), (330, 140), (700, 220), (720, 180), (1500, 300)])
+    idx = s.index[100::5]
+    conf = pd.Series(0.0, index=idx)
+    conf[(idx > s.index[250]) & (idx < s.index[300])] = 0.6  # bubble before the first crash
+    conf[(idx > s.index[650]) & (idx < s.index[700])] = 0.6
+    tb = pd.DataFrame({"price": s.reindex(idx), "n_fits": 10, "pos_conf": conf, "neg_conf": 0.0})
+    ind = MultiScaleIndicator(fits=pd.DataFrame({"end": idx}), table=tb, seconds=0.0, fits_computed=0,
+                              options=MultiScaleOptions())
+    d = run_backtest(s, indicator=ind, evaluation="in-sample", options=BacktestOptions(horizons=(60, 250), n_random=20))
+    keys = {"crashes", "alarms", "hit_rate", "precision", "false_alarms_per_year", "auroc",
+            "lead_time_days_median", "evaluation", "baselines", "fits", "seconds"}
+    assert keys <= set(d)
+    assert [c["peak_date"] for c in d["crashes"]] == [str(s.index[300].date()), str(s.index[700].date())]
+    assert d["hit_rate"] == 1.0 and d["precision"] == 1.0 and d["auroc"] > 0.8
+    assert set(d["baselines"]) == {"random", "trailing_return", "realised_volatility"}
+    for b in d["baselines"].values():
+        assert set(SCORE_KEYS) <= set(b)
+    assert set(d["by_horizon"]) == {"60", "250"}
+
+
+def _run(capsys, argv):
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _csv(tmp_path, rows, name="x.csv"):
+    p = tmp_path / name
+    p.write_text("Date,Close\n" + "".join(f"{d},{v}\n" for d, v in rows))
+    return p
+
+
+def test_bad_input_one_line_exit_2(tmp_path, capsys):
+    short = _csv(tmp_path, [(d.date(), 100 + i) for i, d in enumerate(pd.bdate_range("2020-01-01", periods=80))])
+    cases = [
+        (["lppl", "backtest", "--csv", str(short), "--date-column", "Date", "--value-column", "Close"],
+         "fewer than the smallest window"),
+        (["lppl", "backtest", "--index", "sp500", "--horizon", "0"], "at least 1 trading day"),
+        (["lppl", "backtest", "--index", "sp500", "--horizon", "60", "x"], "invalid horizon"),
+    ]
+    unsorted = _csv(tmp_path, [("2020-01-02", 1), ("2020-01-06", 2), ("2020-01-03", 3)], "u.csv")
+    cases.append((["lppl", "backtest", "--csv", str(unsorted), "--date-column", "Date", "--value-column", "Close"],
+                  "dates must be sorted"))
+    dmy = _csv(tmp_path, [("02/01/1985", 1), ("03/01/1985", 2)], "dmy.csv")
+    cases.append((["lppl", "fit", "--csv", str(dmy), "--date-column", "Date", "--value-column", "Close",
+                   "--start", "1985-01-01", "--end", "1985-02-01"], "dates must be YYYY-MM-DD"))
+    cases.append((["lppl", "scan", str(tmp_path / "nothing.csv")], "no such file"))
+    for argv, msg in cases:
+        rc, out, err = _run(capsys, argv)
+        assert rc == 2, (argv, err)
+        assert msg in err and len(err.strip().splitlines()) == 1, (argv, err)
+
+
+@pytest.mark.parametrize("suffix", [" 16:00:00", "T00:00:00+05:00"])
+def test_csv_dates_with_times_and_zones_are_days(tmp_path, capsys, suffix):
+    from toolbox.markets.data import load_index
+
+    s = load_index("sp500").loc["1985-01-02":"1987-10-02"]
+    p = _csv(tmp_path, [(f"{d.date()}{suffix}", v) for d, v in s.items()])
+    rc, out, err = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "Date", "--value-column", "Close",
+                                 "--start", "1985-01-02", "--end", "1987-10-02", "--json"])
+    assert rc == 0, err
+    assert json.loads(out)["n_obs"] == 696
+
+
+def test_dmy_dates_with_an_explicit_format(tmp_path):
+    from toolbox.markets.data import load_csv
+
+    p = _csv(tmp_path, [("02/01/1985", 1), ("14/01/1985", 2), ("01/11/1985", 3)])
+    s = load_csv(p, "Date", "Close", date_format="%d/%m/%Y")
+    assert list(s.index) == [pd.Timestamp("1985-01-02"), pd.Timestamp("1985-01-14"), pd.Timestamp("1985-11-01")]
+
+
+def test_sigint_stops_indicator_within_2s_and_resume_matches(tmp_path):
+    out = tmp_path / "run"
+    argv = ["lppl", "indicator", "--index", "sp500", "--start", "1986-01-02", "--end", "1987-03-31",
+            "--window", "140", "--smallest", "99", "--inner-step", "20", "--outer-step", "4", "--chunk-days", "2",
+            "--workers", "1"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "toolbox", *argv, "--out", str(out), "--json"], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.time() + 60
+    while time.time() < t_end and not list(out.glob("fits_*.parquet")):
+        time.sleep(0.05)
+    assert list(out.glob("fits_*.parquet")), "no chunk written"
+    t0 = time.time()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+    assert time.time() - t0 < 2.0
+    assert proc.returncode == 130, proc.stderr.read()
+    assert not list(out.glob("*.tmp"))
+    from toolbox.cli import main as cli
+
+    import io
+    import contextlib
+    buf1, buf2 = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(buf1):
+        assert cli([*argv, "--resume", str(out), "--json"]) == 0
+    with contextlib.redirect_stdout(buf2):
+        assert cli([*argv, "--json"]) == 0
+    a, b = json.loads(buf1.getvalue()), json.loads(buf2.getvalue())
+    assert 0 < a["fits_computed"] < a["n_fits"]
+    for k in ("end_dates", "pos_conf", "neg_conf", "price", "n_fits"):
+        assert a[k] == b[k]

@@ -1,0 +1,85 @@
+"""The batched LPPLS engine and the multi-scale indicator driver (chunks, resume, workers)."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from models import lppl as model
+from toolbox.errors import FitError, InputError
+from toolbox.markets.data import load_index
+from toolbox.markets.lppl import LpplsOptions, decimal_year
+from toolbox.markets.lppl.engine import EngineOptions, screen_end_date, share_at_optimum
+from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
+
+SMALL = MultiScaleOptions(window_min=100, window_max=140, window_step=20, day_step=5, chunk_days=3)
+
+
+@pytest.fixture(scope="module")
+def sp500():
+    return load_index("sp500")
+
+
+def test_screen_matches_the_casadi_profile(sp500):
+    s = sp500.loc["1985-01-02":"1987-10-02"]
+    t, y = decimal_year(s.index), np.log(s.to_numpy())
+    lengths = [400, 250, 125]
+    sse, (dtc, m, om) = screen_end_date(t, y, lengths, EngineOptions())
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        k = int(rng.integers(len(lengths)))
+        i, j, w = (int(rng.integers(n)) for n in sse.shape[1:])
+        L = lengths[k]
+        if not np.isfinite(sse[k, i, j, w]):  # outside that window's tc box
+            assert dtc[i] > 0.2 * (t[-1] - t[-L])
+            continue
+        tw, yw = t[-L:], y[-L:]
+        ref = float(model.lppls_profile(L)(tw[-1] + dtc[i], m[j], om[w], tw, yw - yw.mean(), np.ones(L))[0])
+        assert sse[k, i, j, w] == pytest.approx(ref, rel=1e-8)
+
+
+def test_engine_reaches_the_single_window_optimum(sp500):
+    s = sp500.loc["1980-01-02":"1990-12-31"]
+    ref = LpplsOptions(grid=(4, 3, 8), polish=8, min_obs=8)
+    df = share_at_optimum(s, [200, 175, 150, 125], n_windows=5, seed=7, reference=ref)
+    assert len(df) == 5
+    assert (df["rel_excess"] <= 1e-6).all(), df
+
+
+def test_resume_and_workers_give_the_same_numbers(sp500, tmp_path):
+    s = sp500.loc["1986-01-02":"1987-10-16"]
+    full = multiscale_indicator(s, "1987-06-01", None, SMALL, out=tmp_path / "a", workers=1, progress=False)
+    assert full.fits_computed == len(full.fits) == 3 * len(full.table)
+    files = sorted((tmp_path / "a").glob("fits_*.parquet"))
+    assert len(files) >= 3 and (tmp_path / "a" / "config.json").is_file()
+    files[1].unlink()
+    files[-1].unlink()
+    res = multiscale_indicator(s, "1987-06-01", None, SMALL, resume=tmp_path / "a", workers=1, progress=False)
+    assert 0 < res.fits_computed < len(res.fits)
+    pd.testing.assert_frame_equal(res.fits, full.fits)
+    pd.testing.assert_frame_equal(res.table, full.table)
+    two = multiscale_indicator(s, "1987-06-01", None, SMALL, workers=2, progress=False)
+    pd.testing.assert_frame_equal(two.fits, full.fits)
+    with pytest.raises(InputError, match="other settings"):
+        multiscale_indicator(s, "1987-07-01", None, SMALL, resume=tmp_path / "a", workers=1, progress=False)
+    with pytest.raises(InputError, match="already holds results"):
+        multiscale_indicator(s, "1987-06-01", None, SMALL, out=tmp_path / "a", workers=1, progress=False)
+
+
+def test_too_little_history(sp500):
+    s = sp500.iloc[:90]
+    with pytest.raises(FitError, match="fewer than the smallest window"):
+        multiscale_indicator(s, None, None, SMALL, workers=1, progress=False)
+    with pytest.raises(FitError, match="fewer than the longest window"):
+        multiscale_indicator(sp500.iloc[:120], None, None, SMALL, workers=1, progress=False)
+    with pytest.raises(InputError, match="window_max"):
+        MultiScaleOptions(window_min=200, window_max=150).check()
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_same_numbers(sp500):
+    distributed = pytest.importorskip("distributed")
+    s = sp500.loc["1986-01-02":"1987-10-16"]
+    local = multiscale_indicator(s, "1987-08-01", None, SMALL, workers=1, progress=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        res = multiscale_indicator(s, "1987-08-01", None, SMALL, client=client, progress=False)
+    pd.testing.assert_frame_equal(res.fits, local.fits)
