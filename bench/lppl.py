@@ -13,6 +13,16 @@ Figures (seconds are wall-clock medians on this machine):
   60 grid starts, and how many end at the optimum.
 - ``indicator_s``: the 920-fit grid on one core (workers=1), solvers already built;
   ``indicator_cold_s``: the same including the one-off solver builds.
+- the batched engine (:mod:`toolbox.markets.lppl.engine`) on the DJIA with the
+  multi-scale windows 125..750 step 5 (126 fits a day): ``engine_fits_per_s_per_core``
+  (fits per CPU-second of one process, over ``engine_days`` end dates spread over the
+  history), ``engine_fits_per_s_wall``, beside ``indicator_fits_per_s_per_core`` (today's
+  multi-start indicator on the 920-fit grid) and ``lppls_fits_per_s_per_core``;
+  ``engine_share_at_optimum``: on ``engine_share_windows`` (200) randomly drawn DJIA
+  windows, the share whose engine SSE is at most 1e-6 relative above a dense-grid
+  reference optimum (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
+  ``engine_share_max_rel_excess``; ``engine_projected_djia_hours_2_cores``: the full
+  DJIA history at every trading day at the measured rate on two cores.
 - with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
@@ -127,19 +137,58 @@ def _lppls_indicator(s, ours: pd.DataFrame, bounds):
                          "lppls_in_box": bool(in_box), "lppls_tc_first_day": bool(tc_first_day)})
     lp_df = pd.DataFrame(rows)
     m = ours.merge(lp_df, on=["end", "n_obs"], how="inner")
+    if not len(m):
+        raise BenchError(f"no window in common between our {len(ours)} fits and lppls's {len(lp_df)} "
+                         f"(ours: ends {ours['end'].min().date()}..{ours['end'].max().date()}, lengths "
+                         f"{sorted(ours['n_obs'].unique())[:3]}...; lppls: ends {lp_df['end'].min().date()}.."
+                         f"{lp_df['end'].max().date()}, lengths {sorted(lp_df['n_obs'].unique())[:3]}...)")
     le = m["sse"] <= m["lppls_sse"] * (1 + 1e-6)
     inb = m["lppls_in_box"]
     return {
         "lppls_indicator_s": secs,
         "lppls_indicator_fits": int(len(lp_df)),
+        "lppls_fits_per_s_per_core": len(lp_df) / (2 * secs),
         "compared_windows": int(len(m)),
         "share_sse_le_lppls": float(le.mean()),
-        "share_sse_le_lppls_in_box": float(le[inb].mean()) if inb.any() else None,
+        "share_sse_le_lppls_in_box": float(le[inb].mean()) if inb.any() else "no lppls optimum lies in our box",
         "lppls_share_in_box": float(inb.mean()),
         "lppls_share_tc_within_a_day_after_t2": float(m["lppls_tc_first_day"].mean()),
         "lppls_share_tc_before_t2": float(np.mean([r["tc"] <= r["t2"] for x in res for r in x["res"]])),
         "median_sse_ratio_ours_over_lppls": float(np.median(m["sse"] / m["lppls_sse"])),
     }
+
+
+class BenchError(Exception):
+    """A comparison that cannot be made (its reason)."""
+
+
+def _engine(quick: bool) -> dict:
+    from toolbox.markets.lppl import decimal_year
+    from toolbox.markets.lppl.engine import EngineOptions, fit_end_date, share_at_optimum
+
+    dj = load_index("djia")
+    lengths = list(range(750, 124, -5))
+    opts = EngineOptions()
+    t = decimal_year(dj.index)
+    p = dj.to_numpy()
+    n_days = 4 if quick else 12
+    ends = np.linspace(800, dj.size - 1, n_days).astype(int)
+    fit_end_date(dj.index[:ends[0] + 1], p[:ends[0] + 1], t[:ends[0] + 1], lengths, opts)  # builds the solvers
+    c0, w0 = time.process_time(), time.perf_counter()
+    n = 0
+    for e in ends:
+        n += len(fit_end_date(dj.index[:e + 1], p[:e + 1], t[:e + 1], lengths, opts))
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    rate = n / cpu
+    total = (dj.size - 749) * len(lengths)
+    n_win = 40 if quick else 200
+    df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
+    return {"engine_fits": n, "engine_days": int(n_days), "engine_fits_per_s_per_core": rate,
+            "engine_fits_per_s_wall": n / wall, "engine_share_at_optimum": float(df["at_optimum"].mean()),
+            "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
+            "engine_polish": opts.polish, "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
+            "djia_fits_full_history": int(total),
+            "engine_projected_djia_hours_2_cores": total / (2 * rate) / 3600}
 
 
 def measure(quick: bool = False) -> dict:
@@ -154,14 +203,17 @@ def measure(quick: bool = False) -> dict:
     t0 = time.perf_counter()
     ind = confidence_indicator(s, *IND_WINDOW, options=opts, workers=1, progress=False)
     out["indicator_cold_s"] = time.perf_counter() - t0
+    c0 = time.process_time()
     ind = confidence_indicator(s, *IND_WINDOW, options=opts, workers=1, progress=False)
     out["indicator_s"] = ind.seconds
     out["indicator_fits"] = int(len(ind.fits))
+    out["indicator_fits_per_s_per_core"] = len(ind.fits) / (time.process_time() - c0)
+    out.update(_engine(quick))
     try:
         import lppls  # noqa: F401
     except ImportError:
-        out["lppls"] = "not installed (pip install -e '.[bench]')"
-        return out
+        raise BenchError("the lppls package is not installed (pip install -e '.[bench]'): "
+                         "no comparison with lppls can be made") from None
     out.update(_lppls_fit(s, 5 if quick else 20, f.sse))
     if not quick:
         out.update(_lppls_indicator(s, ind.fits, opts.fit.bounds))
@@ -174,7 +226,11 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="fewer repeats, no lppls indicator run")
     args = ap.parse_args(argv)
-    res = measure(args.quick)
+    try:
+        res = measure(args.quick)
+    except BenchError as exc:
+        print(f"bench.lppl: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         from toolbox.cli import emit_json
 
