@@ -316,3 +316,22 @@ def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None
         "n_crashes": int(len(crashes_in)), "first_day": str(tb.index[0].date()), "last_day": str(tb.index[-1].date()),
         "by_horizon": by_h,
     }
+
+
+def monthly_lppl_indicator(table: pd.DataFrame) -> pd.Series:
+    """The positive-bubble confidence as a monthly EWS series: each month's highest value
+    over the end dates computed in it (every value uses only closes up to its day)."""
+    s = table["pos_conf"].astype(float)
+    m = s.groupby(s.index.to_period("M")).max()
+    m.name = "lppl_pos_conf"
+    return m
+
+
+def lppl_indicator_spec():
+    """The EWS indicator spec of :func:`monthly_lppl_indicator` (signal above a KLR
+    percentile threshold)."""
+    from toolbox.markets.ews import IndicatorSpec
+
+    return IndicatorSpec(name="lppls_confidence", column="lppl_pos_conf", direction="above", rule="klr",
+                         label="LPPLS positive-bubble confidence", units="share of fits",
+                         note="DS LPPLS confidence of the S&P 500, month's highest value")

@@ -2,6 +2,9 @@
 search box, the qualification filters and the options of the ``lppls`` fit."""
 from __future__ import annotations
 
+import contextlib
+import signal
+
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -273,4 +276,50 @@ def _active(x, lb, ub, names, rtol=1e-6) -> Tuple[str, ...]:
         elif abs(xi - hi) <= rtol * scale + 1e-10:
             out.append(f"{nm}_max")
     return tuple(out)
+
+
+
+# --------------------------------------------------------------------------- interrupts
+_STOP = {"flag": False}
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM arrived inside :func:`_interrupts` (checked between
+    IPOPT solves: CasADi swallows a KeyboardInterrupt raised during a solve)."""
+    return _STOP["flag"]
+
+
+@contextlib.contextmanager
+def _interrupts():
+    """SIGINT/SIGTERM set the stop flag (CasADi swallows KeyboardInterrupt inside solves)."""
+    _STOP["flag"] = False
+    got = {}
+
+    def handler(signum, frame):
+        _STOP["flag"] = True
+        got["sig"] = signum
+
+    old = {}
+    if hasattr(signal, "SIGTERM"):
+        sigs = (signal.SIGINT, signal.SIGTERM)
+    else:  # pragma: no cover
+        sigs = (signal.SIGINT,)
+    try:
+        for s in sigs:
+            old[s] = signal.signal(s, handler)
+    except ValueError:  # not the main thread: no handlers, the run cannot be interrupted by signal
+        old = {}
+    try:
+        yield got
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _STOP["flag"] = False
+
+
+def _stop(got):
+    if got.get("sig") == getattr(signal, "SIGTERM", None):
+        raise SystemExit(143)
+    raise KeyboardInterrupt
+
 

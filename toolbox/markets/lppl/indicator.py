@@ -2,6 +2,7 @@
 qualified fits by bubble sign."""
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -10,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from toolbox.errors import FitError, InputError
-from toolbox.markets.lppl.common import LpplsOptions, Window, decimal_year, prepare_window
+from toolbox.markets.lppl.common import LpplsOptions, Window, _interrupts, _stop, decimal_year, prepare_window
 from toolbox.markets.lppl.lppls import _LpplsProblem, _fit_problem, _make_fit
 
 
@@ -143,8 +144,13 @@ def confidence_indicator(series: pd.Series, start=None, end=None, options: Optio
     ends = list(range(win.n - 1, opts.window - 2, -opts.outer_step))[::-1]
     items = [(win.dates[e - opts.window + 1:e + 1], win.price[e - opts.window + 1:e + 1], opts) for e in ends]
     t0 = time.perf_counter()
-    res = parallel_map(_indicator_task, items, executor=executor, workers=workers, chunksize=1,
-                       desc="LPPLS indicator", progress=progress)
+    inline = executor is None and workers == 1
+    with (_interrupts() if inline else contextlib.nullcontext({})) as got:
+        try:
+            res = parallel_map(_indicator_task, items, executor=executor, workers=workers, chunksize=1,
+                               desc="LPPLS indicator", progress=progress)
+        except KeyboardInterrupt:
+            _stop(got)
     seconds = time.perf_counter() - t0
     fits = pd.DataFrame([r for rows in res for r in rows])
     g = fits.groupby("end")

@@ -16,7 +16,7 @@ from models import lppl as model
 from toolbox.errors import InputError
 from toolbox.markets.lppl.common import (_IPOPT, LpplsBounds, LpplsOptions, Window,
                                         _active, _fit_summary, _over_times, decimal_year, from_decimal_year,
-                                        prepare_window)
+                                        prepare_window, stop_requested)
 
 
 # --------------------------------------------------------------------------- solvers (built once)
@@ -226,6 +226,8 @@ def _fit_problem(prob: _LpplsProblem, opts: LpplsOptions, extra_starts: Sequence
     rows = []
     best_x, best_f = None, np.inf
     for i in chosen:
+        if stop_requested():  # SIGINT/SIGTERM inside an interrupt scope: stop between solves
+            raise KeyboardInterrupt
         x, f, ok, it = prob.solve(X[i], opts.tol, opts.max_iter, mu_init=opts.mu_init)
         rows.append([i, *X[i], *x, f, ok, it])
         if ok and f < best_f:

@@ -21,7 +21,6 @@ chunks are cancelled and worker processes ended.
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import hashlib
 import json
 import os
@@ -36,19 +35,14 @@ import numpy as np
 import pandas as pd
 
 from toolbox.errors import DataError, FitError, InputError
-from toolbox.markets.lppl.common import LpplsBounds, Filters, decimal_year, prepare_window
+from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _stop, decimal_year, prepare_window,
+                                        stop_requested)
 from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_date
 
 __all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
            "confidence_table", "stop_requested"]
 
 SEED = 0  #: the engine draws no random numbers; recorded beside the results for the contract
-_STOP = {"flag": False}
-
-
-def stop_requested() -> bool:
-    """True once SIGINT or SIGTERM arrived during :func:`multiscale_indicator`."""
-    return _STOP["flag"]
 
 
 @dataclass(frozen=True)
@@ -164,6 +158,7 @@ class MultiScaleIndicator:
         ax2.fill_between(tb.index, 0, -tb["neg_conf"], color="tab:green", alpha=0.6, lw=0, label="negative bubble")
         ax2.set_ylabel("DS LPPLS confidence (share of qualified fits)")
         ax.set_xlabel("end date")
+        ax2.set_xlabel("end date")  # the twin shares the x axis (same label, drawn once)
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = (ax2.get_legend_handles_labels() if ax2 is not ax else ([], []))
         ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=7)
@@ -189,41 +184,8 @@ def _end_positions(n_total: int, p0: int, p1: int, opts: MultiScaleOptions, date
     return np.arange(p1, lo - 1, -opts.day_step)[::-1]
 
 
-@contextlib.contextmanager
-def _interrupts():
-    """SIGINT/SIGTERM set the stop flag (CasADi swallows KeyboardInterrupt inside solves)."""
-    _STOP["flag"] = False
-    got = {}
-
-    def handler(signum, frame):
-        _STOP["flag"] = True
-        got["sig"] = signum
-
-    old = {}
-    if hasattr(signal, "SIGTERM"):
-        sigs = (signal.SIGINT, signal.SIGTERM)
-    else:  # pragma: no cover
-        sigs = (signal.SIGINT,)
-    try:
-        for s in sigs:
-            old[s] = signal.signal(s, handler)
-    except ValueError:  # not the main thread: no handlers, the run cannot be interrupted by signal
-        old = {}
-    try:
-        yield got
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 def _worker_init():  # local workers leave interrupts to the parent, which ends them
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _stop(got):
-    if got.get("sig") == getattr(signal, "SIGTERM", None):
-        raise SystemExit(143)
-    raise KeyboardInterrupt
 
 
 def _chunk_path(out: Path, i: int) -> Path:

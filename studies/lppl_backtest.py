@@ -1,0 +1,211 @@
+"""Does LPPL forecast? The multi-scale DS LPPLS confidence over the DJIA (1885-2023) and
+S&P 500 (1950-2018) histories, scored like an early-warning system (issue 11).
+
+The indicator is computed by the batched engine on a day grid (every ``day_step``
+trading days, windows ``125..750`` in steps of ``window_step``); the crash list, the
+alarm rule, the thresholds (in-sample and walk-forward) and the baselines are those of
+:mod:`toolbox.markets.lppl.backtest`. The S&P 500 indicator, sampled monthly, then joins
+the EWS of source ch. 6 as one more indicator. Results are cached under
+``out_dir/indicator_*`` (Parquet chunks), so a rerun resumes.
+
+Run ``python -m studies.lppl_backtest --out DIR [--quick]``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from toolbox.markets.crashes import find_daily_crashes
+from toolbox.markets.data import load_index
+from toolbox.markets.lppl.backtest import (BacktestOptions, lppl_indicator_spec, monthly_lppl_indicator,
+                                           run_backtest)
+from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
+from toolbox.report.document import StudyReport
+
+TITLE = "Does LPPL forecast? The multi-scale LPPLS confidence scored as a crash early warning"
+
+#: (window_step, day_step) of the indicator runs; the full DS grid is (5, 1)
+SETTINGS = {"quick": {"window_step": 125, "day_step": 126, "ews_day_step": 21},
+            "full": {"window_step": 25, "day_step": 20, "ews_day_step": 20}}
+INDICES = {"djia": "DJIA", "sp500": "S&P 500"}
+
+#: what the 2016 paper states (Q. Zhang, D. Sornette, M. Balcilar, R. Gupta, Z. Ozdemir,
+#: I. Yetkiner, "LPPLS bubble indicators over two centuries of the S&P 500 index",
+#: Physica A 458 (2016); its abstract), compared against only
+PAPER = [
+    ("data", "monthly S&P 500, August 1791 - August 2014"),
+    ("positive and negative bubbles", "the DS LPPLS approach successfully diagnoses both"),
+    ("End-of-Bubble signals", "efficient signals for all of the well-documented bubbles"),
+    ("against exponential fits and the GSADF test", "more accurate, with significantly fewer false "
+                                                     "negatives and false positives"),
+]
+
+
+def _indicator(key: str, out_dir: Path, opts: MultiScaleOptions, progress, start=None, end=None, tag=""):
+    s = load_index(key)
+    folder = out_dir / f"indicator_{key}{tag}_w{opts.window_step}_d{opts.day_step}"
+    kw = {"resume": folder} if (folder / "config.json").is_file() else {"out": folder}
+    ind = multiscale_indicator(s, start, end, opts, progress=progress, **kw)
+    return s, ind
+
+
+def _iv(pair) -> str:
+    lo, hi = pair
+    return "n/a" if lo is None or hi is None else f"{lo:.2f}..{hi:.2f}"
+
+
+def _rows(name, d):
+    rows = []
+    for h, v in d["by_horizon"].items():
+        for sig, r in [("LPPLS confidence", v), *v["baselines"].items()]:
+            n_al = r["alarms"] if isinstance(r["alarms"], int) else len(r["alarms"])
+            row = {"index": name, "evaluation": v["evaluation"], "horizon (days)": int(h), "signal": sig,
+                   "alarms": n_al, "hit rate": r["hit_rate"], "precision": r["precision"],
+                   "false alarms / year": r["false_alarms_per_year"], "AUROC": r["auroc"],
+                   "median lead (days)": r["lead_time_days_median"]}
+            if sig == "random":
+                iv = r["interval_90"]
+                row["90% interval (hit rate; precision)"] = f"{_iv(iv['hit_rate'])}; {_iv(iv['precision'])}"
+            rows.append(row)
+    return rows
+
+
+def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cfg = SETTINGS["quick" if quick else "full"]
+    opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"])
+    bt = BacktestOptions()
+    rep = StudyReport("lppl_backtest", TITLE)
+    rep.text(
+        f"**Indicator.** At each end date the LPPLS model is fitted on windows of {opts.window_min}.."
+        f"{opts.window_max} trading days in steps of {opts.window_step} ({len(opts.lengths())} fits a day; the "
+        "DS LPPLS grid of the literature uses steps of 5, 126 fits), every "
+        f"{opts.day_step} trading days (the literature: every day), in the box of the `lppls` fit (tc in "
+        "(t2, t2 + 0.2 span], m in [0.1, 0.9], omega in [6, 13]). A fit qualifies when m is in [0.01, 0.99], "
+        "omega in [2, 15], tc within 0.2 spans after t2, with at least 2.5 oscillations, damping at least "
+        "0.5 and a relative error at most 5%; the positive-bubble confidence is the share of qualified fits "
+        "with B < 0. The batched engine screens a (tc, m, omega) grid for all lengths of an end date at once "
+        "(shared moment sums) and polishes the two best local minima with the exact-derivative IPOPT fit.\n\n"
+        f"**Crashes** ({bt.crash.describe()}); the lists ship as data/crashes_djia.csv and "
+        "data/crashes_sp500.csv. **Alarms**: upward crossings of the threshold, at least "
+        f"{bt.min_gap} trading days apart; a hit when a crash peak follows within the horizon. **Thresholds** "
+        "maximise F1 of precision and hit rate, chosen on the scored period (in-sample) or, every "
+        f"{bt.refit_days} trading days, on the days whose outcome was known then (walk-forward). "
+        "**Baselines** under the same rule: random alarms at the LPPLS rate (median of "
+        f"{bt.n_random} draws, 90% interval), price above its 250-day average (trailing return), 21-day "
+        "realised volatility.")
+    tables = []
+    fig, axes = plt.subplots(len(INDICES), 1, figsize=(11, 3.6 * len(INDICES)))
+    timing = []
+    for ax, (key, name) in zip(np.atleast_1d(axes), INDICES.items()):
+
+        s, ind = _indicator(key, out_dir, opts, progress)
+        timing.append((name, len(ind.fits), ind.fits_computed, ind.seconds))
+        ind.table.to_csv(out_dir / f"indicator_{key}.csv")
+        crashes = find_daily_crashes(s.loc[:ind.table.index[-1]], bt.crash)
+        crashes = crashes[crashes["peak_date"] >= ind.table.index[0]]
+        crashes.to_csv(out_dir / f"crashes_{key}.csv", index=False)
+        ind.plot(s, ax=ax, crashes=list(crashes["peak_date"]))
+        ax.set_title(f"{name}: DS LPPLS confidence ({len(ind.fits)} fits) with the crash peaks "
+                     f"({len(crashes)} crashes)")
+        for ev in ("in-sample", "walk-forward"):
+            d = run_backtest(s, indicator=ind, options=bt, evaluation=ev)
+            tables.extend(_rows(name, d))
+
+    fig.tight_layout()
+    rep.savefig("The positive (red, up) and negative (green, down) bubble confidence over both histories, "
+                "crash peaks dashed", fig, out_dir, "lppl_indicator_histories.png")
+    plt.close(fig)
+    tab = pd.DataFrame(tables)
+    tab.to_csv(out_dir / "backtest.csv", index=False)
+    for name in INDICES.values():
+        sub = tab[tab["index"] == name].drop(columns="index")
+        piv = sub.set_index(["horizon (days)", "signal", "evaluation"]).unstack("evaluation")
+        piv.columns = [f"{a}, {b}" for a, b in piv.columns]
+        keep = [c for c in piv.columns if c.split(",")[0] in ("alarms", "hit rate", "precision",
+                                                               "false alarms / year", "AUROC", "median lead (days)")]
+        rep.table(f"{name} backtest: the LPPLS confidence beside the baselines, in-sample beside walk-forward",
+                  piv[sorted(keep, key=lambda c: (c.split(",")[0], c))].round(3))
+    rnd = tab[tab["signal"] == "random"][["index", "evaluation", "horizon (days)",
+                                           "90% interval (hit rate; precision)"]]
+    rep.table("Random alarms at the LPPLS rate: 90% Monte Carlo interval", rnd.set_index(["index", "evaluation",
+                                                                                          "horizon (days)"]))
+    rate = [(n, f, c, sec, c / sec if sec > 0 and c else float("nan")) for n, f, c, sec in timing]
+    rep.table("Indicator runs (fits computed now; cached chunks are resumed)",
+              pd.DataFrame(rate, columns=["index", "fits", "computed now", "seconds", "fits/s (all workers)"])
+              .set_index("index"))
+    rep.text(_ews_section(rep, out_dir, cfg, progress))
+    lppl = tab[(tab["signal"] == "LPPLS confidence") & (tab["evaluation"] == "walk-forward")]
+    ours = "; ".join(f"{r['index']} h={r['horizon (days)']}: hit rate {r['hit rate']:.2f}, precision "
+                     f"{r['precision']:.2f}, AUROC {r['AUROC']:.2f}" for _, r in lppl.iterrows())
+    claims = pd.DataFrame(PAPER, columns=["claim", "the 2016 paper"]).set_index("claim")
+    claims["what we measure (walk-forward, daily crashes)"] = [
+        "DJIA 1885-2023 and S&P 500 1950-2018 daily (overlap with the paper: 1885-2014 and 1950-2014)",
+        "both confidences are computed; only the positive one is scored against crashes",
+        ours or "no alarm scored",
+        "baselines here: random alarms, trailing return, realised volatility (no GSADF)",
+    ]
+    rep.table("The 2016 paper's claims beside what we measure. Note: the paper the issue names as "
+              "'Zhang, Zhang & Sornette' is by Q. Zhang, D. Sornette, M. Balcilar, R. Gupta, Z. Ozdemir and "
+              "I. Yetkiner (Physica A 2016); its claims are qualitative, on monthly data with its own "
+              "bubble list, so they are set beside our figures, not tested by them", claims)
+    return rep
+
+
+def _ews_section(rep, out_dir, cfg, progress) -> str:
+    """The S&P 500 LPPLS confidence as one more monthly EWS indicator."""
+    from toolbox.markets.ews import CompositeOptions, EWSOptions, run_ews, specs_with_data, us_indicator_specs
+    from toolbox.markets.macro import load_us_panel
+
+    opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["ews_day_step"])
+    _, ind = _indicator("sp500", out_dir, opts, progress, start="1980-06-01", end="2006-12-31", tag="_ews")
+    panel = load_us_panel().copy()
+    panel["lppl_pos_conf"] = monthly_lppl_indicator(ind.table).reindex(panel.index)
+    base, _ = specs_with_data(panel, us_indicator_specs(), "1981-01", "2005-12")
+    rows = []
+    for ev in ("in-sample", "walk-forward"):
+        for label, specs in (("macro indicators", base), ("macro + LPPLS", base + (lppl_indicator_spec(),))):
+            o = EWSOptions(evaluation=ev, composite=CompositeOptions(weights="nsr"))
+            res = run_ews(panel, specs, "1981-01", "2005-12", o, progress=False)
+            m = res.composite.metrics
+            li = res.indicator("lppls_confidence").metrics if "LPPLS" in label else None
+            rows.append({"evaluation": ev, "indicators": label, "crashes detected": f"{m.crashes_detected}/"
+                         f"{m.total_crashes}", "A": m.A, "B": m.B, "NSR": m.nsr, "AUROC": m.auroc,
+                         "LPPLS alone: NSR": li.nsr if li else np.nan, "LPPLS alone: AUROC": li.auroc if li else np.nan,
+                         "LPPLS weight": res.composite.weights.get("lppls_confidence", np.nan)})
+    df = pd.DataFrame(rows).set_index(["evaluation", "indicators"])
+    df.to_csv(out_dir / "ews_with_lppl.csv")
+    rep.table("EWS (source ch. 6, S&P 500 1981-2005, 12-month horizon, 1/NSR weights) with and without the "
+              "monthly LPPLS confidence (the month's highest daily value, KLR threshold)", df.round(3))
+    return ("**LPPLS in the EWS.** The monthly LPPLS indicator enters the composite only when its noise-to-"
+            "signal ratio is below one on the data used to choose it; the table says whether it changes the "
+            "composite's detections and false signals.")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.lppl_backtest", description=TITLE)
+    ap.add_argument("--out", type=Path, required=True, help="output folder (indicator chunks are cached there)")
+    ap.add_argument("--quick", action="store_true", help="coarse windows and day grid")
+    args = ap.parse_args(argv)
+    rep = run(args.out, args.quick)
+    for b in rep.blocks:
+        if hasattr(b, "frame"):
+            print(f"\n## {b.caption}\n{b.frame.to_string()}")
+        elif hasattr(b, "markdown"):
+            print("\n" + b.markdown)
+    return 0
+
+
+if __name__ == "__main__":
+    from toolbox.cli import guarded
+
+    sys.exit(guarded(main))
