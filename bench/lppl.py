@@ -171,7 +171,7 @@ def _engine(quick: bool) -> dict:
     opts = EngineOptions()
     t = decimal_year(dj.index)
     p = dj.to_numpy()
-    n_days = 4 if quick else 12
+    n_days = 2 if quick else 12
     ends = np.linspace(800, dj.size - 1, n_days).astype(int)
     fit_end_date(dj.index[:ends[0] + 1], p[:ends[0] + 1], t[:ends[0] + 1], lengths, opts)  # builds the solvers
     c0, w0 = time.process_time(), time.perf_counter()
@@ -181,7 +181,7 @@ def _engine(quick: bool) -> dict:
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     rate = n / cpu
     total = (dj.size - 749) * len(lengths)
-    n_win = 40 if quick else 200
+    n_win = 20 if quick else 200
     df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
     return {"engine_fits": n, "engine_days": int(n_days), "engine_fits_per_s_per_core": rate,
             "engine_fits_per_s_wall": n / wall, "engine_share_at_optimum": float(df["at_optimum"].mean()),
@@ -209,14 +209,16 @@ def measure(quick: bool = False) -> dict:
     out["indicator_fits"] = int(len(ind.fits))
     out["indicator_fits_per_s_per_core"] = len(ind.fits) / (time.process_time() - c0)
     out.update(_engine(quick))
+    if quick:
+        out["lppls_comparison"] = "not run with --quick (it needs the lppls package and minutes)"
+        return out
     try:
         import lppls  # noqa: F401
     except ImportError:
         raise BenchError("the lppls package is not installed (pip install -e '.[bench]'): "
                          "no comparison with lppls can be made") from None
-    out.update(_lppls_fit(s, 5 if quick else 20, f.sse))
-    if not quick:
-        out.update(_lppls_indicator(s, ind.fits, opts.fit.bounds))
+    out.update(_lppls_fit(s, 20, f.sse))
+    out.update(_lppls_indicator(s, ind.fits, opts.fit.bounds))
     out["fit_speedup_vs_lppls_best_of_25"] = out["lppls_fit_s"] / out["fit_s"]
     return out
 
@@ -224,7 +226,7 @@ def measure(quick: bool = False) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.lppl", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--quick", action="store_true", help="fewer repeats, no lppls indicator run")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and windows, no lppls comparison")
     args = ap.parse_args(argv)
     try:
         res = measure(args.quick)

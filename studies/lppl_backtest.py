@@ -29,7 +29,7 @@ from toolbox.report.document import StudyReport
 TITLE = "Does LPPL forecast? The multi-scale LPPLS confidence scored as a crash early warning"
 
 #: (window_step, day_step) of the indicator runs; the full DS grid is (5, 1)
-SETTINGS = {"quick": {"window_step": 125, "day_step": 126, "ews_day_step": 21},
+SETTINGS = {"quick": {"window_step": 125, "day_step": 250, "ews_day_step": 63},
             "full": {"window_step": 25, "day_step": 20, "ews_day_step": 20}}
 INDICES = {"djia": "DJIA", "sp500": "S&P 500"}
 

@@ -46,6 +46,7 @@ STUDY_MODULES: Tuple[str, ...] = (
     "studies.fdi_isolation",
     "studies.lppl_forecast",
     "studies.ews",
+    "studies.lppl_backtest",
 )
 
 #: the benchmark modules; each exposes ``measure(quick=False) -> dict``

@@ -25,6 +25,7 @@ STUDY_TITLES: Dict[str, str] = {
     "studies.fdi_isolation": "Fault isolation (source ch. 4)",
     "studies.lppl_forecast": "LPPL crash-time forecasts (source ch. 5)",
     "studies.ews": "Early-warning system (source ch. 6)",
+    "studies.lppl_backtest": "Does LPPL forecast? The LPPLS confidence scored as a crash early warning",
 }
 
 
