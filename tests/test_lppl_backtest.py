@@ -176,3 +176,23 @@ def test_sigint_stops_indicator_within_2s_and_resume_matches(tmp_path):
     assert 0 < a["fits_computed"] < a["n_fits"]
     for k in ("end_dates", "pos_conf", "neg_conf", "price", "n_fits"):
         assert a[k] == b[k]
+
+
+def test_scan_ranks_series_by_bubble_state(tmp_path, capsys):
+    from toolbox.markets.data import load_index
+
+    d = tmp_path / "csvs"
+    d.mkdir()
+    sp = load_index("sp500")
+    sp.loc["1986-01-02":"1987-08-25"].rename("close").rename_axis("date").to_csv(d / "sp_1987.csv")
+    sp.loc["1988-01-04":"1989-06-30"].rename("Close").rename_axis("Date").to_csv(d / "sp_1989.csv")
+    rc, out, err = _run(capsys, ["lppl", "scan", str(d), "--window-min", "100", "--window-max", "140",
+                                 "--window-step", "20", "--json"])
+    assert rc == 0, err
+    res = json.loads(out)
+    names = [r["name"] for r in res["ranking"]]
+    assert sorted(names) == ["sp_1987", "sp_1989"]
+    assert [r["rank"] for r in res["ranking"]] == [1, 2]
+    confs = [r["pos_conf"] for r in res["ranking"]]
+    assert confs == sorted(confs, reverse=True) and all(r["n_fits"] == 3 for r in res["ranking"])
+    assert {r["name"]: r["date"] for r in res["ranking"]}["sp_1987"] == "1987-08-25"
