@@ -25,22 +25,30 @@ window is mapped to ``s = (t - t2) / (t2 - t1)`` so the NLPs are well scaled.
 
 Stages: :mod:`.common` (time, window, box, filters, options), :mod:`.lppls` (the LPPLS
 fit and its tc profile), :mod:`.thesis` (the source's method, :func:`fft_omega`,
-:func:`fit`), :mod:`.indicator` (the confidence indicator).
+:func:`fit`), :mod:`.indicator` (the confidence indicator), :mod:`.engine` (the batched
+fit of many windows sharing an end date), :mod:`.scale` (the multi-scale DS LPPLS
+confidence at every trading day: chunks, Parquet output, resume, workers or dask),
+:mod:`.backtest` (alarms scored against crashes, baselines).
 
 Public API: ``fit_lppls``, ``fit_thesis``, ``fit``, ``tc_profile``, ``confidence_indicator``
 with their options and results (``LpplsOptions``, ``LpplsBounds``, ``Filters``,
 ``ThesisOptions``, ``IndicatorOptions``, ``LpplsFit``, ``ThesisFit``, ``TcProfile``,
 ``Indicator``), ``fft_omega``/``FftPeak``, ``prepare_window``/``Window`` and the time
-conversions ``decimal_year``/``from_decimal_year``.
+conversions ``decimal_year``/``from_decimal_year``; at scale ``multiscale_indicator``
+(``MultiScaleOptions``, ``EngineOptions``) and ``run_backtest`` (``BacktestOptions``).
 """
 from toolbox.markets.lppl.common import (DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window, decimal_year,
                                         from_decimal_year, prepare_window)
 from toolbox.markets.lppl.lppls import LpplsFit, TcProfile, fit_lppls, tc_profile
 from toolbox.markets.lppl.thesis import FftPeak, ThesisFit, ThesisOptions, fft_omega, fit, fit_thesis
 from toolbox.markets.lppl.indicator import Indicator, IndicatorOptions, confidence_indicator
+from toolbox.markets.lppl.engine import EngineOptions
+from toolbox.markets.lppl.scale import MultiScaleIndicator, MultiScaleOptions, multiscale_indicator
+from toolbox.markets.lppl.backtest import BacktestOptions, run_backtest
 
 __all__ = [
     "DAYS_PER_YEAR", "decimal_year", "from_decimal_year", "Window", "prepare_window", "LpplsBounds", "LpplsOptions",
     "Filters", "LpplsFit", "fit_lppls", "TcProfile", "tc_profile", "ThesisOptions", "ThesisFit", "fit_thesis",
-    "fft_omega", "FftPeak", "fit", "IndicatorOptions", "Indicator", "confidence_indicator",
+    "fft_omega", "FftPeak", "fit", "IndicatorOptions", "Indicator", "confidence_indicator", "EngineOptions",
+    "MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "BacktestOptions", "run_backtest",
 ]
