@@ -286,7 +286,9 @@ _STOP = {"flag": False}
 def stop_requested() -> bool:
     """True once SIGINT or SIGTERM arrived inside :func:`_interrupts` (checked between
     IPOPT solves: CasADi swallows a KeyboardInterrupt raised during a solve)."""
-    return _STOP["flag"]
+    from toolbox import interrupt
+
+    return _STOP["flag"] or interrupt.requested() is not None
 
 
 @contextlib.contextmanager
@@ -318,8 +320,10 @@ def _interrupts():
 
 
 def _stop(got):
-    if got.get("sig") == getattr(signal, "SIGTERM", None):
-        raise SystemExit(143)
-    raise KeyboardInterrupt
+    """End the run as interrupted (exit 130 for SIGINT, 143 for SIGTERM on the CLI)."""
+    from toolbox import interrupt
+    from toolbox.errors import Interrupted
+
+    raise Interrupted(got.get("sig") or interrupt.requested() or signal.SIGINT)
 
 

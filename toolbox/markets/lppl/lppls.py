@@ -226,8 +226,11 @@ def _fit_problem(prob: _LpplsProblem, opts: LpplsOptions, extra_starts: Sequence
     rows = []
     best_x, best_f = None, np.inf
     for i in chosen:
-        if stop_requested():  # SIGINT/SIGTERM inside an interrupt scope: stop between solves
-            raise KeyboardInterrupt
+        if stop_requested():  # SIGINT/SIGTERM arrived (CasADi swallows it inside a solve)
+            from toolbox import interrupt
+            from toolbox.errors import Interrupted
+
+            raise Interrupted(interrupt.requested() or 2)
         x, f, ok, it = prob.solve(X[i], opts.tol, opts.max_iter, mu_init=opts.mu_init)
         rows.append([i, *X[i], *x, f, ok, it])
         if ok and f < best_f:
