@@ -136,12 +136,16 @@ def _lppls_indicator(s, ours: pd.DataFrame, bounds):
             rows.append({"end": pd.Timestamp.fromordinal(int(t2)), "n_obs": int(sel.sum()), "lppls_sse": sse,
                          "lppls_in_box": bool(in_box), "lppls_tc_first_day": bool(tc_first_day)})
     lp_df = pd.DataFrame(rows)
-    m = ours.merge(lp_df, on=["end", "n_obs"], how="inner")
+    # lppls anchors its end dates at the first date, ours at the last: fit ours on its windows
+    fopts = IndicatorOptions().fit
+    ours_sse = []
+    for r in rows:
+        w = s.loc[:r["end"]].iloc[-r["n_obs"]:]
+        ours_sse.append(fit_lppls(w, options=fopts).sse if len(w) == r["n_obs"] else np.nan)
+    m = lp_df.assign(sse=ours_sse).dropna(subset=["sse"])
     if not len(m):
-        raise BenchError(f"no window in common between our {len(ours)} fits and lppls's {len(lp_df)} "
-                         f"(ours: ends {ours['end'].min().date()}..{ours['end'].max().date()}, lengths "
-                         f"{sorted(ours['n_obs'].unique())[:3]}...; lppls: ends {lp_df['end'].min().date()}.."
-                         f"{lp_df['end'].max().date()}, lengths {sorted(lp_df['n_obs'].unique())[:3]}...)")
+        raise BenchError(f"none of lppls's {len(lp_df)} windows could be cut from the S&P 500 closes "
+                         f"(ends {lp_df['end'].min().date()}..{lp_df['end'].max().date()})")
     le = m["sse"] <= m["lppls_sse"] * (1 + 1e-6)
     inb = m["lppls_in_box"]
     return {
