@@ -463,9 +463,14 @@ class HypothesisBank:
                       for h in self.hypotheses]
             screen.sort(key=lambda f: f.score)
             top = screen[:self.refine]
-            fits = [self._fit_one(f.hypothesis, data, ts, float(alarm_s), n_y,
-                                  starts=self.onset_starts, nfev=60, x_start=f)
-                    for f in top] + screen[self.refine:]
+            fits = []
+            for f in top:
+                tries = [self._fit_one(f.hypothesis, data, ts, float(alarm_s), n_y,
+                                       starts=self.onset_starts, nfev=60, x_start=f,
+                                       theta_from=src)
+                         for src in (("screen", "linear") if f.hypothesis.kind == "lock" else ("screen",))]
+                fits.append(min(tries, key=lambda g: g.cost))
+            fits += screen[self.refine:]
         fits.sort(key=lambda f: f.score)
         return IsolationByFit(tuple(fits), (ts + self.sample_s, ts + self.n_window * self.sample_s))
 
@@ -524,7 +529,10 @@ class HypothesisBank:
         return np.asarray(fit.stuck_position(self.plant.op.u), float)
 
     def _fit_one(self, h, data, ts, t_alarm, n_y, *, starts: int, nfev: int,
-                 x_start: Optional[HypothesisFit] = None) -> HypothesisFit:
+                 x_start: Optional[HypothesisFit] = None, theta_from: str = "screen") -> HypothesisFit:
+        """One hypothesis fitted from ``starts`` onsets; without ``x_start`` the stuck
+        positions start at trim; with it, at the screened fit's values
+        (``theta_from="screen"``) or the linearisation's estimate (``"linear"``)."""
         from scipy.optimize import least_squares
 
         lay = self._layout
@@ -535,7 +543,11 @@ class HypothesisBank:
         x_full = np.zeros(lay["n"])
         x_full[lay["tf"]] = ts
         names = [c.name for c in self.model.channels]
-        guess = data.get("stuck_guess")
+        guess = None if x_start is None else data.get("stuck_guess")
+        if x_start is not None and theta_from == "screen" and h.kind == "lock":
+            guess = np.array(self.plant.op.u[1:4], float)
+            for t, v in zip(h.targets, x_start.params):
+                guess[SURFACES.index(t)] = v
         for t in h.targets:
             if h.kind == "lock":
                 kk = SURFACES.index(t)
