@@ -9,7 +9,8 @@ import pytest
 from toolbox.errors import InputError
 from toolbox.fdi.detection import chi2_detect
 from toolbox.fdi.faults import ActuatorFault
-from toolbox.fdi.hypotheses import Hypothesis, HypothesisBank, default_hypotheses
+from toolbox.fdi.hypotheses import Hypothesis, default_hypotheses
+from toolbox.fdi.hypothesis_fit import HypothesisBank
 from toolbox.fdi.residuals import FDIPlant
 from toolbox.flight.trim import trim
 

@@ -241,62 +241,14 @@ def _condition_text(vt, alt, gamma, turn, pull) -> str:
     return text
 
 
-def _scenario_frame(args, runs: int):
-    """Detection on ``runs`` seeds of ``--scenario`` (the range)."""
-    from toolbox.flight.scenario import load_scenario
-    from toolbox.fdi.range_runs import detect_on_range
-
-    if getattr(args, "fault", None) is not None:
-        raise InputError("--scenario sets the failures: leave out --fault")
-    if args.residual == "open-loop":
-        raise InputError("--residual open-loop has no meaning on the closed-loop range; "
-                         "use kalman or ekf")
-    if args.isolation != "signatures":
-        raise InputError("--isolation fit is not available on the range yet")
-    rcfg, scen_seed = load_scenario(args.scenario)
-    cfg = config_from_args(args)
-    seed = scen_seed if args.seed == 0 else args.seed
-    df = detect_on_range(rcfg, cfg, seed, runs, residual=args.residual,
-                         workers=getattr(args, "workers", None) or 1,
-                         progress=False if args.json else None)
-    return rcfg, seed, df
-
-
-def _scenario_detect(args) -> int:
-    import numpy as np
-
-    rcfg, seed, df = _scenario_frame(args, 1)
-    row = df.iloc[0]
-    res = {"scenario": rcfg.name, "seed": int(seed), "residual": args.residual,
-           "decision": args.decision, "false_alarms_per_hour": args.false_alarms_per_hour,
-           "threshold": float(row["threshold"]),
-           "onset_s": None if not np.isfinite(row["onset_s"]) else float(row["onset_s"]),
-           "detected": bool(row["detected"]),
-           "detection_time_s": None if not np.isfinite(row["detection_time_s"]) else float(row["detection_time_s"]),
-           "delay_s": None if not np.isfinite(row["delay_s"]) else float(row["delay_s"]),
-           "early_alarm": bool(row["early_alarm"]),
-           "false_alarm_episodes": int(row["false_alarm_episodes"]),
-           "vt_fps": rcfg.vt_fps, "alt_ft": rcfg.alt_ft}
-    if args.json:
-        emit_json(res)
-        return 0
-    print(f"fdi detect on the range: {rcfg.name!r}, seed {seed}, {args.residual} residual, "
-          f"{args.decision} threshold {res['threshold']:.4g}")
-    if res["onset_s"] is not None:
-        print(f"  failure from {res['onset_s']:g} s: " + (
-            f"detected at {res['detection_time_s']:.2f} s (delay {res['delay_s']:.2f} s)"
-            if res["detected"] else "not detected"))
-    print(f"  {res['false_alarm_episodes']} false alarm(s)"
-          + (" before the failure" if res["onset_s"] is not None else ""))
-    return 0
-
-
 def cmd_detect(args) -> int:
     if args.scenario is not None:
         if args.out is not None:
             raise InputError("--out (residuals per sample) is not available with --scenario; "
                              "use 'faultcast fly' for the flight itself")
-        return _scenario_detect(args)
+        from toolbox.cli.fdi_range import scenario_detect
+
+        return scenario_detect(args)
     if args.residual == "ekf":
         raise InputError("--residual ekf runs on the range: give --scenario FILE")
     if args.fault is None:
@@ -479,36 +431,11 @@ def study_frame(args, store_dir=None, resume=False):
     return df, store
 
 
-def _scenario_study(args) -> int:
-    from toolbox.fdi.range_runs import range_summary
-
-    if args.resume is not None or args.out is not None or args.scheduler is not None:
-        raise InputError("--out, --resume and --scheduler are not available with --scenario yet")
-    if args.runs is None:
-        raise InputError("--runs is required")
-    rcfg, seed, df = _scenario_frame(args, int(args.runs))
-    if args.csv is not None:
-        check_output_path(args.csv, "--csv")
-        write_csv(df.set_index("run"), args.csv, "--csv")
-    js = dict(range_summary(df), scenario=rcfg.name, seed=int(seed), residual=args.residual,
-              decision=args.decision, threshold=float(df["threshold"].iloc[0]))
-    if args.json:
-        emit_json(js)
-        return 0
-    print(f"fdi study on the range: {rcfg.name!r}, {js['runs']} runs from seed {seed}, "
-          f"{args.residual} residual, {args.decision} threshold {js['threshold']:.4g}")
-    if "detection_rate" in js:
-        print(f"  detected {100 * js['detection_rate']:.0f}% (95% lower bound "
-              f"{100 * js['detection_rate_lower95']:.0f}%), median delay {js['median_delay_s']}")
-    print(f"  false alarms: {js['false_alarms']} in {js['fault_free_hours']:.3f} fault-free "
-          f"flight hours ({js['false_alarms_per_hour']:.3g} per hour, 95% upper bound "
-          f"{js['false_alarms_per_hour_upper95']:.3g})")
-    return 0
-
-
 def cmd_study(args) -> int:
     if args.scenario is not None:
-        return _scenario_study(args)
+        from toolbox.cli.fdi_range import scenario_study
+
+        return scenario_study(args)
     if args.residual == "ekf":
         raise InputError("--residual ekf runs on the range: give --scenario FILE")
     if args.resume is not None and args.out is not None:

@@ -414,7 +414,7 @@ def _isolate_alarms(cfg: FDIConfig, cal: FDICalibration, R_open: np.ndarray, det
 @lru_cache(maxsize=4)
 def hypothesis_bank_for(cfg: FDIConfig):
     """The hypothesis-fit isolator of a configuration (built once per process)."""
-    from toolbox.fdi.hypotheses import HypothesisBank
+    from toolbox.fdi.hypothesis_fit import HypothesisBank
 
     return HypothesisBank(plant_for(cfg))
 
