@@ -321,7 +321,11 @@ class F16Model:
                 raise InputError(f"u must be (4,) or ({n}, 4), got {U.shape}")
             U = np.broadcast_to(U, (n, 4))
             skip = set()
-        E = np.asarray(self.data_limits.map(n)(X.T, U.T)).reshape(-1, n)
+        # the same bounds as :attr:`data_limits`, evaluated in numpy (a run's whole
+        # trajectory at once; building a CasADi map per call cost more than the run)
+        value = {"alpha": X[:, 7] * RAD2DEG, "beta": X[:, 8] * RAD2DEG, "elevator": U[:, 1]}
+        E = np.array([value[var] - bound if sense == "upper" else bound - value[var]
+                      for var, sense, bound, _, _ in self._limits]).reshape(-1, n)
         for k in skip:
             E[k] = -np.inf
         bad = np.argwhere(E.T > 1e-9)
