@@ -26,7 +26,10 @@ test-slow: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(PY) -m bench.f16
 	$(PY) -m bench.fdi
+	$(PY) -m bench.fdi_design
+	$(PY) -m bench.isolation_fit
 	$(PY) -m bench.lppl
+	$(PY) -m bench.robust
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
