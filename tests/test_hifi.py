@@ -316,3 +316,20 @@ def test_cli_aero_hifi(capsys):
     assert d["states"][-2:] == ["lef_lag", "lef"] and len(d["state_units"]) == 18
     assert main(["trim", "--lef", "hold"]) == 2
     assert "--aero hifi" in capsys.readouterr().err
+
+
+def test_combined_lookup_equals_the_tables_on_their_own_grids():
+    """All tables resampled onto one (ALPHA1, BETA1, DH1) grid interpolate exactly as the
+    seven look-ups on their own grids, inside the data and where the edges are held."""
+    import numpy as np
+
+    from models.f16.hifi import tables
+
+    T = tables()
+    rng = np.random.default_rng(7)
+    pts = np.c_[rng.uniform(-25, 95, 60), rng.uniform(-35, 35, 60), rng.uniform(-30, 30, 60)]
+    pts = np.vstack([pts, [[45.0, 0.0, 0.0], [47.5, 2.0, -10.0], [90.0, 30.0, 25.0]]])
+    for a, b, e in pts:
+        one, seven = T.lookup(a, b, e), T.lookup_separately(a, b, e)
+        for name in T.combined_names:
+            assert abs(float(one[name]) - float(seven[name])) < 1e-12, (name, a, b, e)

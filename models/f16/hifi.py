@@ -160,6 +160,23 @@ def _stacked(grids, tables) -> np.ndarray:
     return arr.ravel(order="F")
 
 
+def _on_grid(table: np.ndarray, axes, grids, full) -> np.ndarray:
+    """A table given on ``axes`` (a subset of grids per axis) resampled onto the ``full``
+    grids: linear along each axis, held at the ends, constant along absent axes."""
+    t = np.asarray(table, float).reshape([grids[a].size for a in axes])
+    for k, name in enumerate(axes):
+        target = [f for f in full if f[:2] == name[:2] or
+                  (name.startswith("ALPHA") and f.startswith("ALPHA")) or
+                  (name.startswith("DH") and f.startswith("DH"))][0]
+        if name != target:
+            t = np.apply_along_axis(lambda col: np.interp(grids[target], grids[name], col), k, t)
+    shape = []
+    for f in full:
+        shape.append(grids[f].size if any(f[:2] == a[:2] for a in axes) else 1)
+    t = t.reshape(shape)
+    return np.broadcast_to(t, [grids[f].size for f in full]).copy()
+
+
 class HifiTables:
     """The shipped tables and their shared look-ups (built once, see :func:`tables`).
 
@@ -210,6 +227,24 @@ class HifiTables:
         self.a1 = make("hifi_a1", ("ALPHA1",), self.A1)
         self.a2 = make("hifi_a2", ("ALPHA2",), self.A2)
         self.eta = make("hifi_eta_el", ("DH1",), ("eta_el",))
+        # every table on the one (ALPHA1, BETA1, DH1) grid: the other grids' breakpoints
+        # are subsets of these and the tables are multilinear between them (and held
+        # constant beyond ALPHA2's 45 deg), so the resampled tables interpolate to the
+        # same values; one look-up per evaluation instead of seven
+        self.combined_names = (self.AB_DH1 + self.AB_DH2 + self.A1B + self.A2B + self.A1
+                               + self.A2 + ("eta_el",))
+        axes = {"CX": ("ALPHA1", "BETA1", "DH1"), "CZ": ("ALPHA1", "BETA1", "DH1"),
+                "CM": ("ALPHA1", "BETA1", "DH1"), "CN": ("ALPHA1", "BETA1", "DH2"),
+                "CL": ("ALPHA1", "BETA1", "DH2"), "eta_el": ("DH1",)}
+        axes.update({n: ("ALPHA1", "BETA1") for n in self.A1B})
+        axes.update({n: ("ALPHA2", "BETA1") for n in self.A2B})
+        axes.update({n: ("ALPHA1",) for n in self.A1})
+        axes.update({n: ("ALPHA2",) for n in self.A2})
+        full = ("ALPHA1", "BETA1", "DH1")
+        self.combined = ca.interpolant(
+            "hifi_all", "linear", [g[k] for k in full],
+            _stacked([g[k] for k in full],
+                     [_on_grid(src[n], axes[n], g, full) for n in self.combined_names]))
         self.alpha1_range = (float(g["ALPHA1"][0]), float(g["ALPHA1"][-1]))
         self.alpha2_range = (float(g["ALPHA2"][0]), float(g["ALPHA2"][-1]))
         self.beta_range = (float(g["BETA1"][0]), float(g["BETA1"][-1]))
@@ -223,6 +258,20 @@ class HifiTables:
         Returns a dict keyed by the names of the shared look-ups (``CX`` ... ``eta_el``;
         ``CX0`` etc. are the elevator-0 values), plus ``beta_held`` (the clamped beta).
         """
+        a1 = ca.fmin(ca.fmax(alpha_deg, self.alpha1_range[0]), self.alpha1_range[1])
+        a2 = ca.fmin(ca.fmax(alpha_deg, self.alpha2_range[0]), self.alpha2_range[1])
+        b = ca.fmin(ca.fmax(beta_deg, self.beta_range[0]), self.beta_range[1])
+        el = ca.fmin(ca.fmax(el_deg, self.elevator_range[0]), self.elevator_range[1])
+        out: Dict[str, object] = {}
+        v = self.combined(ca.vertcat(a1, b, el))
+        for k, n in enumerate(self.combined_names):
+            out[n] = v[k]
+        out["beta_held"] = b
+        return out
+
+    def lookup_separately(self, alpha_deg, beta_deg, el_deg) -> Dict[str, object]:
+        """:meth:`lookup` through the seven look-ups on the tables' own grids (the check
+        that the combined table gives the same values)."""
         a1 = ca.fmin(ca.fmax(alpha_deg, self.alpha1_range[0]), self.alpha1_range[1])
         a2 = ca.fmin(ca.fmax(alpha_deg, self.alpha2_range[0]), self.alpha2_range[1])
         b = ca.fmin(ca.fmax(beta_deg, self.beta_range[0]), self.beta_range[1])
