@@ -49,3 +49,14 @@ def test_pipeline_rules_share_the_detection_result():
         FDIConfig(decision="glr")
     with pytest.raises(InputError, match="positive number per hour"):
         FDIConfig(false_alarms_per_hour=-1.0)
+
+
+def test_fdi_detect_on_the_hifi_aircraft(capsys):
+    """--aero hifi reaches the FDI plant (it is not silently the lo-fi one)."""
+    outs = {}
+    for aero in ("lofi", "hifi"):
+        rc = main(["fdi", "detect", "--fault", "F1", "--aero", aero, "--duration", "10",
+                   "--seed", "2", "--json"])
+        outs[aero] = json.loads(capsys.readouterr().out)
+        assert rc == 0 and outs[aero]["aero"] == aero and outs[aero]["detected"] is True
+    assert outs["lofi"]["surface_noise_std_deg"] != outs["hifi"]["surface_noise_std_deg"]

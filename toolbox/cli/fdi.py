@@ -114,7 +114,8 @@ def config_from_args(args):
                      noise=noise, window=int(args.window), pf=float(args.pf),
                      negative_bank=bool(args.negative_bank), decision=args.decision,
                      false_alarms_per_hour=args.false_alarms_per_hour,
-                     isolation=args.isolation)
+                     isolation=args.isolation, aero=getattr(args, "aero", "lofi"),
+                     lef=getattr(args, "lef", "dynamic"))
 
 
 @functools.lru_cache(maxsize=4)
@@ -200,6 +201,7 @@ def detect_result(args) -> dict:
         "decision": cfg.decision,
         "false_alarms_per_hour": cfg.false_alarms_per_hour,
         "isolation": cfg.isolation,
+        "aero": cfg.aero,
         "surface_noise_std_deg": cal.surface_std_deg,
         "vt_fps": cfg.vt_fps,
         "alt_ft": cfg.alt_ft,

@@ -89,6 +89,9 @@ class FDIConfig:
         the residual's law and the test rate (one test per sample). Required for
         ``cusum`` and ``glr``; for ``chi2`` it replaces ``pf``. The budget holds for
         white residuals (Kalman innovations); the open-loop residual is not white.
+    aero, lef : str
+        The aircraft of the plant and of the designer's model: ``"lofi"`` (the source's)
+        or ``"hifi"`` (NASA TP-1538 with the leading-edge flap, ``lef`` dynamic or hold).
     isolation : {"signatures", "fit"}
         ``signatures``: the source's residual signatures and ``A+`` (trained on locks);
         ``fit``: one bounded fit per fault hypothesis through the nonlinear model at the
@@ -118,6 +121,8 @@ class FDIConfig:
     decision: str = "chi2"
     false_alarms_per_hour: Optional[float] = None
     isolation: str = "signatures"
+    aero: str = "lofi"
+    lef: str = "dynamic"
 
     def __post_init__(self):
         if int(self.window) != self.window or self.window < 1:
@@ -198,7 +203,7 @@ def plant_for(cfg: FDIConfig) -> FDIPlant:
     from toolbox.flight.trim import trim
 
     model = get_model(F16Parameters(xcg=cfg.xcg, heng_slugft2_s=cfg.heng_slugft2_s),
-                      cfg.engine, True)
+                      cfg.engine, True, cfg.aero, cfg.lef)
     op = trim(cfg.vt_fps, cfg.alt_ft, gamma_deg=cfg.gamma_deg, turn_rate_dps=cfg.turn_rate_dps,
               pull_up_dps=cfg.pull_up_dps, model=model)
     return FDIPlant(op, cfg.duration_s, cfg.dt_s, cfg.noise)
@@ -251,8 +256,9 @@ def spec_sensor_faults(spec: RunSpec):
 def _valid_measurements(plant: FDIPlant, Y: np.ndarray, Z_alpha_beta: np.ndarray):
     """Hold measurements after the aircraft leaves the data range; departure times."""
     a, b = Z_alpha_beta[..., 0], Z_alpha_beta[..., 1]
-    bad = ~(np.isfinite(Y).all(axis=-1) & (a >= ALPHA_VALID_DEG[0]) & (a <= ALPHA_VALID_DEG[1])
-            & (np.abs(b) <= BETA_VALID_DEG))
+    lo, hi = getattr(plant.model, "alpha_range_deg", ALPHA_VALID_DEG)
+    b_lo, b_hi = getattr(plant.model, "beta_range_deg", (-BETA_VALID_DEG, BETA_VALID_DEG))
+    bad = ~(np.isfinite(Y).all(axis=-1) & (a >= lo) & (a <= hi) & (b >= b_lo) & (b <= b_hi))
     dep = np.full(Y.shape[0], np.nan)
     for i in np.nonzero(bad.any(axis=1))[0]:
         k = int(np.argmax(bad[i]))
