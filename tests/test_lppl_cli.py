@@ -87,4 +87,4 @@ def test_csv_errors(tmp_path, capsys):
     assert rc == 2 and "date column 'D' not found" in err
     rc, _, err = _run(capsys, ["lppl", "indicator", "--index", "sp500", "--start", "1987-01-02",
                                "--end", "1987-10-16", "--window", "0"])
-    assert rc == 2 and "positive integer" in err
+    assert rc == 2 and "must be >= 1" in err

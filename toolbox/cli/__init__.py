@@ -86,6 +86,28 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def whole_number(lo: int, hi: int = None, what: str = ""):
+    """An argparse type for counts, seeds and sizes: a whole number >= ``lo`` (and <=
+    ``hi``, "too many ``what``" beyond); ``1e3`` counts as 1000. Every command uses it."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            try:
+                f = float(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+            if not (f == f and abs(f) != float("inf") and f.is_integer()):
+                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+            v = int(f)
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{v:,} is too many{what}: at most {hi:,}")
+        return v
+    return parse
+
+
 def one_line(message: str) -> str:
     """A message folded onto one line (library messages may carry newlines)."""
     return " ".join(str(message).split())

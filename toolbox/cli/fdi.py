@@ -17,7 +17,7 @@ import argparse
 import functools
 import sys
 
-from toolbox.cli import emit_json, one_line, require_subcommand
+from toolbox.cli import emit_json, one_line, require_subcommand, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
 from toolbox.output import check_output_path, write_csv
 from toolbox.errors import InputError
@@ -48,35 +48,13 @@ def _fault_type(text: str) -> str:
                                      f"{', '.join(TYPE_CHOICES)})")
 
 
-def _int_at_least(lo: int, hi: int = None, what: str = ""):
-    """An argparse type: a whole number >= ``lo`` (and <= ``hi``); ``1e3`` counts as
-    1000."""
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            try:
-                f = float(text)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-            if not (f == f and abs(f) != float("inf") and f.is_integer()):
-                raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-            v = int(f)
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
-        if hi is not None and v > hi:
-            raise argparse.ArgumentTypeError(f"{v:,} is too many{what}: at most {hi:,}")
-        return v
-    return parse
-
-
-_nonneg_int = _int_at_least(0)
-_pos_int = _int_at_least(1)
+_nonneg_int = whole_number(0)
+_pos_int = whole_number(1)
 #: the most runs one study may ask for (per grid cell, and in total)
 MAX_RUNS = 1_000_000
-_runs_int = _int_at_least(1, MAX_RUNS, " runs")
-_free_runs_int = _int_at_least(0, MAX_RUNS, " runs")
-_workers_int = _int_at_least(1, 4096, " workers")
+_runs_int = whole_number(1, MAX_RUNS, " runs")
+_free_runs_int = whole_number(0, MAX_RUNS, " runs")
+_workers_int = whole_number(1, 4096, " workers")
 
 
 # ------------------------------------------------------------------ configuration

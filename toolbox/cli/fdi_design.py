@@ -16,7 +16,7 @@ import argparse
 import math
 import sys
 
-from toolbox.cli import emit_json
+from toolbox.cli import emit_json, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, trim_from_args
 from toolbox.errors import InputError
 
@@ -32,16 +32,6 @@ def _positive(text: str) -> float:
     v = _finite(text)
     if v <= 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return v
-
-
-def _pos_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
     return v
 
 
@@ -202,7 +192,7 @@ def register_design_commands(fsub) -> None:
                         "for every sensor)")
     p.add_argument("--false-alarms-per-hour", type=_finite, default=0.1,
                    help="false-alarm budget of the chi-square test on the Kalman innovations")
-    p.add_argument("--window", type=_pos_int, default=5, help="chi-square window, samples of 0.1 s")
+    p.add_argument("--window", type=whole_number(1), default=5, help="chi-square window, samples of 0.1 s")
     p.add_argument("--tests-per-s", type=_positive, default=None,
                    help="tests per second (default: every sample, 10/s)")
     p.add_argument("--detection-probability", type=_finite, default=0.99,
@@ -211,7 +201,7 @@ def register_design_commands(fsub) -> None:
                    help="candidate sensors for placement (default: all not yet measured)")
     p.add_argument("--costs", nargs="+", default=None, metavar="NAME=COST",
                    help="sensor costs for placement (default 1 each)")
-    p.add_argument("--max-added", type=_pos_int, default=2, help="most sensors added in placement")
+    p.add_argument("--max-added", type=whole_number(1), default=2, help="most sensors added in placement")
     p.add_argument("--no-placement", action="store_true", help="skip the sensor placement search")
     p.add_argument("--no-mso", action="store_true", help="do not count MSO sets")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -222,9 +212,9 @@ def register_design_commands(fsub) -> None:
                    help="budget of false alarms per flight hour (> 0)")
     p.add_argument("--rule", nargs="+", default=None, metavar="chi2|cusum|glr",
                    help="decision rules (default all)")
-    p.add_argument("--channels", type=_pos_int, default=6, help="whitened residual channels")
+    p.add_argument("--channels", type=whole_number(1), default=6, help="whitened residual channels")
     p.add_argument("--dt", type=_positive, default=0.1, help="residual sample time, s")
-    p.add_argument("--window", type=_pos_int, default=5,
+    p.add_argument("--window", type=whole_number(1), default=5,
                    help="chi2 window / GLR longest window, samples")
     p.add_argument("--tests-per-s", type=_positive, default=None,
                    help="chi2 tests per second (default every sample)")

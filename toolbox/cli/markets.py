@@ -22,6 +22,7 @@ import sys
 
 import pandas as pd
 
+from toolbox.cli import whole_number
 from toolbox.errors import InputError
 
 
@@ -30,16 +31,6 @@ def _date(text: str) -> pd.Timestamp:
         return pd.Timestamp(pd.to_datetime(text, format="%Y-%m-%d"))
     except (ValueError, TypeError):
         raise argparse.ArgumentTypeError(f"invalid date {text!r} (expected YYYY-MM-DD)")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid integer {text!r}")
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {v}")
-    return v
 
 
 def _add_source(p: argparse.ArgumentParser, dates_required: bool = True) -> None:
@@ -94,10 +85,10 @@ def _fit(args) -> int:
 
 
 def _add_run(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=_positive_int, default=None,
+    p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores; capped at the cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the chunks on a dask.distributed scheduler")
-    p.add_argument("--chunk-days", type=_positive_int, default=20, help="end dates per chunk (one task)")
+    p.add_argument("--chunk-days", type=whole_number(1), default=20, help="end dates per chunk (one task)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--out", metavar="DIR", help="write each finished chunk (Parquet) and the configuration here")
     g.add_argument("--resume", metavar="DIR", help="continue an interrupted --out DIR (same settings)")
@@ -261,11 +252,11 @@ def _load_any(path, args, load_csv):
 
 
 def _add_windows(p, scan: bool = False) -> None:
-    p.add_argument("--window-min", type=_positive_int, default=125, help="shortest window (trading days)")
-    p.add_argument("--window-max", type=_positive_int, default=750, help="longest window (trading days)")
-    p.add_argument("--window-step", type=_positive_int, default=5, help="step between window lengths")
+    p.add_argument("--window-min", type=whole_number(1), default=125, help="shortest window (trading days)")
+    p.add_argument("--window-max", type=whole_number(1), default=750, help="longest window (trading days)")
+    p.add_argument("--window-step", type=whole_number(1), default=5, help="step between window lengths")
     if not scan:
-        p.add_argument("--day-step", type=_positive_int, default=1, help="step between end dates (trading days)")
+        p.add_argument("--day-step", type=whole_number(1), default=1, help="step between end dates (trading days)")
         p.add_argument("--quick", action="store_true",
                        help="coarser defaults: window step 25 and day step 20 (unless given)")
 
@@ -283,10 +274,10 @@ def _register_lppl(subparsers) -> None:
     f.set_defaults(func=_fit)
     i = sub.add_parser("indicator", help="the LPPLS confidence indicator over nested windows")
     _add_source(i)
-    i.add_argument("--window", type=_positive_int, default=250, help="longest window (observations)")
-    i.add_argument("--smallest", type=_positive_int, default=50, help="shortest window, excluded (observations)")
-    i.add_argument("--outer-step", type=_positive_int, default=10, help="step between end dates (observations)")
-    i.add_argument("--inner-step", type=_positive_int, default=10, help="step between window lengths")
+    i.add_argument("--window", type=whole_number(1), default=250, help="longest window (observations)")
+    i.add_argument("--smallest", type=whole_number(1), default=50, help="shortest window, excluded (observations)")
+    i.add_argument("--outer-step", type=whole_number(1), default=10, help="step between end dates (observations)")
+    i.add_argument("--inner-step", type=whole_number(1), default=10, help="step between window lengths")
     _add_run(i)
     i.set_defaults(func=_indicator)
     b = sub.add_parser("backtest", help="score the multi-scale LPPLS confidence as a crash early warning")
@@ -299,7 +290,7 @@ def _register_lppl(subparsers) -> None:
     b.add_argument("--crash-kind", choices=("peak", "epsilon"), default="peak",
                    help="peak: a fall within --crash-days; epsilon: Johansen-Sornette epsilon-drawdowns")
     b.add_argument("--crash-drop", type=_fraction, default=0.15, help="smallest fall counted as a crash")
-    b.add_argument("--crash-days", type=_positive_int, default=60, help="longest peak-to-trough (trading days)")
+    b.add_argument("--crash-days", type=whole_number(1), default=60, help="longest peak-to-trough (trading days)")
     _add_run(b)
     b.set_defaults(func=_backtest)
     sc = sub.add_parser("scan", help="rank many series by today's LPPLS bubble state")
@@ -308,7 +299,7 @@ def _register_lppl(subparsers) -> None:
     sc.add_argument("--value-column", metavar="C", help="value column (default: close/price, else the second)")
     sc.add_argument("--date-format", metavar="FMT", help="layout of the dates when not YYYY-MM-DD")
     _add_windows(sc, scan=True)
-    sc.add_argument("--workers", type=_positive_int, default=1, help="local worker processes")
+    sc.add_argument("--workers", type=whole_number(1), default=1, help="local worker processes")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.set_defaults(func=_scan)
 

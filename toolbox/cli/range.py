@@ -1,21 +1,10 @@
 """``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
-from toolbox.cli import emit_json
+from toolbox.cli import emit_json, whole_number
 from toolbox.errors import InputError
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer: {text!r}")
-    return v
 
 
 def _writable(path: str, what: str) -> Path:
@@ -90,13 +79,6 @@ def _fly_batch(args, cfg, seed, out, png) -> int:
     return 0
 
 
-def _count(text: str) -> int:
-    v = _seed(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
-    return v
-
-
 def register(sub) -> None:
     p = sub.add_parser("fly", help="fly a range scenario (closed loop, turbulence, failures)",
                        description="Fly a TOML scenario on the flight test range: the true "
@@ -106,10 +88,10 @@ def register(sub) -> None:
     p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
     p.add_argument("--out", required=True, help="CSV of every signal")
     p.add_argument("--plot", default=None, help="PNG of the run")
-    p.add_argument("--seed", type=_seed, default=None,
+    p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
-    p.add_argument("--runs", type=_count, default=1,
+    p.add_argument("--runs", type=whole_number(1), default=1,
                    help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
-    p.add_argument("--workers", type=_count, default=1, help="worker processes for --runs")
+    p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)
