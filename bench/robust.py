@@ -12,8 +12,6 @@ The machine is shared, so compare with the targets rather than across runs.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import resource
 import signal
@@ -87,18 +85,15 @@ def measure(quick: bool = False) -> dict:
             "sigint_to_exit_median_s": float(np.median(stops))}
 
 
+def describe(r: dict) -> None:
+    for k, v in r.items():
+        print(f"{k:32s} {v:.3g}" if isinstance(v, float) else f"{k:32s} {v}")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--quick", action="store_true", help="1 million rows, one interrupt")
-    args = ap.parse_args(argv)
-    r = measure(args.quick)
-    if args.json:
-        print(json.dumps(r))
-    else:
-        for k, v in r.items():
-            print(f"{k:32s} {v:.3g}" if isinstance(v, float) else f"{k:32s} {v}")
-    return 0
+    from bench import bench_main
+
+    return bench_main(measure, describe, "bench.robust", __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":
