@@ -227,12 +227,14 @@ class HifiTables:
         self.a1 = make("hifi_a1", ("ALPHA1",), self.A1)
         self.a2 = make("hifi_a2", ("ALPHA2",), self.A2)
         self.eta = make("hifi_eta_el", ("DH1",), ("eta_el",))
-        # every table on the one (ALPHA1, BETA1, DH1) grid: the other grids' breakpoints
-        # are subsets of these and the tables are multilinear between them (and held
-        # constant beyond ALPHA2's 45 deg), so the resampled tables interpolate to the
-        # same values; one look-up per evaluation instead of seven
-        self.combined_names = (self.AB_DH1 + self.AB_DH2 + self.A1B + self.A2B + self.A1
-                               + self.A2 + ("eta_el",))
+        # the tables on two grids, (ALPHA1, BETA1, DH1) for those with an elevator
+        # argument and (ALPHA1, BETA1) for the rest: the other grids' breakpoints are
+        # subsets of these and the tables are multilinear between them (and held constant
+        # beyond ALPHA2's 45 deg), so the resampled tables interpolate to the same values;
+        # two look-ups per evaluation instead of seven
+        self.el_names = self.AB_DH1 + self.AB_DH2 + ("eta_el",)
+        self.ab_names = self.A1B + self.A2B + self.A1 + self.A2
+        self.combined_names = self.el_names + self.ab_names
         axes = {"CX": ("ALPHA1", "BETA1", "DH1"), "CZ": ("ALPHA1", "BETA1", "DH1"),
                 "CM": ("ALPHA1", "BETA1", "DH1"), "CN": ("ALPHA1", "BETA1", "DH2"),
                 "CL": ("ALPHA1", "BETA1", "DH2"), "eta_el": ("DH1",)}
@@ -241,10 +243,15 @@ class HifiTables:
         axes.update({n: ("ALPHA1",) for n in self.A1})
         axes.update({n: ("ALPHA2",) for n in self.A2})
         full = ("ALPHA1", "BETA1", "DH1")
-        self.combined = ca.interpolant(
-            "hifi_all", "linear", [g[k] for k in full],
+        self.combined_el = ca.interpolant(
+            "hifi_all_el", "linear", [g[k] for k in full],
             _stacked([g[k] for k in full],
-                     [_on_grid(src[n], axes[n], g, full) for n in self.combined_names]))
+                     [_on_grid(src[n], axes[n], g, full) for n in self.el_names]))
+        full2 = ("ALPHA1", "BETA1")
+        self.combined_ab = ca.interpolant(
+            "hifi_all_ab", "linear", [g[k] for k in full2],
+            _stacked([g[k] for k in full2],
+                     [_on_grid(src[n], axes[n], g, full2) for n in self.ab_names]))
         self.alpha1_range = (float(g["ALPHA1"][0]), float(g["ALPHA1"][-1]))
         self.alpha2_range = (float(g["ALPHA2"][0]), float(g["ALPHA2"][-1]))
         self.beta_range = (float(g["BETA1"][0]), float(g["BETA1"][-1]))
@@ -263,9 +270,11 @@ class HifiTables:
         b = ca.fmin(ca.fmax(beta_deg, self.beta_range[0]), self.beta_range[1])
         el = ca.fmin(ca.fmax(el_deg, self.elevator_range[0]), self.elevator_range[1])
         out: Dict[str, object] = {}
-        v = self.combined(ca.vertcat(a1, b, el))
-        for k, n in enumerate(self.combined_names):
-            out[n] = v[k]
+        for fun, names, arg in ((self.combined_el, self.el_names, ca.vertcat(a1, b, el)),
+                                (self.combined_ab, self.ab_names, ca.vertcat(a1, b))):
+            v = fun(arg)
+            for k, n in enumerate(names):
+                out[n] = v[k]
         out["beta_held"] = b
         return out
 
