@@ -100,3 +100,23 @@ def test_every_default_hypothesis_ranked_on_unseen_faults(plant, case):
     assert res.best.hypothesis.name == truth, res.to_pandas().head(3)
     tol = 0.05 if truth.startswith("loe") else 0.5
     assert np.all(np.abs(np.array(res.best.params) - values) < tol)
+
+
+def test_fdi_detect_isolation_fit_json(monkeypatch, capsys, plant):
+    """`fdi detect --isolation fit` reports the hypothesis of the run it simulated (the
+    bank reduced to a few hypotheses to keep the test fast)."""
+    import json
+
+    from toolbox.cli import main
+    from toolbox.fdi import pipeline
+
+    hyps = (Hypothesis("none"), Hypothesis("lock", ("elevator",)), Hypothesis("bias", ("q",)))
+    monkeypatch.setattr(pipeline, "hypothesis_bank_for",
+                        lambda cfg: HypothesisBank(pipeline.plant_for(cfg), hyps, onset_starts=1))
+    rc = main(["fdi", "detect", "--fault", "F1", "--magnitude", "-0.31", "--onset", "5.37",
+               "--isolation", "fit", "--duration", "10", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert rc == 0 and d["isolation"] == "fit" and d["isolated_as"] == "F1"
+    assert d["hypothesis"]["hypothesis"] == "lock elevator"
+    assert abs(d["hypothesis"]["params"][0] - (-0.31 * 25.0)) < 0.5
+    assert d["hypothesis"]["runner_up"] in ("none", "bias q")

@@ -259,16 +259,22 @@ class HifiTables:
         el_hi = min(g["DH1"][-1], g["DH2"][-1])
         self.elevator_range = (float(el_lo), float(el_hi))
 
+    def _clamped(self, alpha_deg, beta_deg, el_deg):
+        """The look-ups' arguments held at the grids' edges: alpha on ALPHA1 and on
+        ALPHA2, beta, elevator."""
+        def clip(v, r):
+            return ca.fmin(ca.fmax(v, r[0]), r[1])
+
+        return (clip(alpha_deg, self.alpha1_range), clip(alpha_deg, self.alpha2_range),
+                clip(beta_deg, self.beta_range), clip(el_deg, self.elevator_range))
+
     def lookup(self, alpha_deg, beta_deg, el_deg) -> Dict[str, object]:
         """All table values at a point, arguments clamped to the grids (held at the edge).
 
         Returns a dict keyed by the names of the shared look-ups (``CX`` ... ``eta_el``;
         ``CX0`` etc. are the elevator-0 values), plus ``beta_held`` (the clamped beta).
         """
-        a1 = ca.fmin(ca.fmax(alpha_deg, self.alpha1_range[0]), self.alpha1_range[1])
-        a2 = ca.fmin(ca.fmax(alpha_deg, self.alpha2_range[0]), self.alpha2_range[1])
-        b = ca.fmin(ca.fmax(beta_deg, self.beta_range[0]), self.beta_range[1])
-        el = ca.fmin(ca.fmax(el_deg, self.elevator_range[0]), self.elevator_range[1])
+        a1, _, b, el = self._clamped(alpha_deg, beta_deg, el_deg)
         out: Dict[str, object] = {}
         for fun, names, arg in ((self.combined_el, self.el_names, ca.vertcat(a1, b, el)),
                                 (self.combined_ab, self.ab_names, ca.vertcat(a1, b))):
@@ -281,10 +287,7 @@ class HifiTables:
     def lookup_separately(self, alpha_deg, beta_deg, el_deg) -> Dict[str, object]:
         """:meth:`lookup` through the seven look-ups on the tables' own grids (the check
         that the combined table gives the same values)."""
-        a1 = ca.fmin(ca.fmax(alpha_deg, self.alpha1_range[0]), self.alpha1_range[1])
-        a2 = ca.fmin(ca.fmax(alpha_deg, self.alpha2_range[0]), self.alpha2_range[1])
-        b = ca.fmin(ca.fmax(beta_deg, self.beta_range[0]), self.beta_range[1])
-        el = ca.fmin(ca.fmax(el_deg, self.elevator_range[0]), self.elevator_range[1])
+        a1, a2, b, el = self._clamped(alpha_deg, beta_deg, el_deg)
         out: Dict[str, object] = {}
         for fun, names, arg in ((self.ab_dh1, self.AB_DH1, ca.vertcat(a1, b, el)),
                                 (self.ab_dh2, self.AB_DH2, ca.vertcat(a1, b, el)),

@@ -153,7 +153,8 @@ def detect_result(args) -> dict:
     cfg = config_from_args(args)
     spec = _detect_spec(args)
     cal = cached_calibration(cfg)
-    out = run_batch(cfg, cal, [spec])[0]
+    fits: list = []
+    out = run_batch(cfg, cal, [spec], fits=fits)[0]
     vals = dict(out.values)
     faulty = spec.faulty
     res = {
@@ -187,13 +188,8 @@ def detect_result(args) -> dict:
         "turn_rate_dps": cfg.turn_rate_dps,
         "pull_up_dps": cfg.pull_up_dps,
     }
-    if cfg.isolation == "fit":
-        from toolbox.fdi.pipeline import fit_isolation
-
-        Y, R_open, _ = simulate_runs(cfg, [spec])
-        r = R_open[0] if spec.residual == "open-loop" else \
-            plant_for(cfg).innovations(Y).innovations[0]
-        fit = fit_isolation(cfg, Y[0], detect_residuals(cfg, r, cal.V(spec.residual)))
+    if fits:
+        fit = fits[0]
         res["hypothesis"] = None if fit["hypothesis"] is None else \
             {k: fit[k] for k in ("hypothesis", "params", "params_std", "onset_s", "runner_up",
                                  "log_likelihood_ratio", "glr_vs_none")}

@@ -430,26 +430,10 @@ _LOCK_CODES = {tuple(s for s, on in zip(("elevator", "aileron", "rudder"), v) if
                for c, v in FAULT_CODES.items()}
 
 
-_FIT_MEMO: Dict[Any, Dict[str, Any]] = {}
-
-
 def fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
     """Hypothesis-fit isolation of one run at its first alarm that leaves room for the
     fit's window: the chosen hypothesis (as a source fault code where it is a lock), its
-    parameters with standard deviations, the runner-up and the log-likelihood ratio.
-    The last few results are remembered (a run asked again costs nothing)."""
-    import hashlib
-
-    key = (cfg, hashlib.sha1(np.ascontiguousarray(Y).tobytes()).hexdigest(),
-           tuple(np.round(alarm_times(det), 9)))
-    if key not in _FIT_MEMO:
-        if len(_FIT_MEMO) >= 8:
-            _FIT_MEMO.pop(next(iter(_FIT_MEMO)))
-        _FIT_MEMO[key] = _fit_isolation(cfg, Y, det)
-    return dict(_FIT_MEMO[key])
-
-
-def _fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
+    parameters with standard deviations, the runner-up and the log-likelihood ratio."""
     bank = hypothesis_bank_for(cfg)
     for t in alarm_times(det):
         k0, k1 = bank.window(t)
@@ -465,8 +449,12 @@ def _fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
     return {"isolated_as": NO_FAULT, "hypothesis": None, "isolation_time_s": float("nan")}
 
 
-def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> List[RunOutcome]:
-    """Campaign batch function: simulate, detect and isolate every run of ``specs``."""
+def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec], *,
+              fits: Optional[List[Dict[str, Any]]] = None) -> List[RunOutcome]:
+    """Campaign batch function: simulate, detect and isolate every run of ``specs``.
+
+    With ``isolation="fit"``, each run's full hypothesis-fit result
+    (:func:`fit_isolation`) is appended to ``fits`` when a list is given."""
     Y, R_open, dep = simulate_runs(cfg, specs)
     plant = plant_for(cfg)
     out: List[RunOutcome] = []
@@ -489,6 +477,8 @@ def run_batch(cfg: FDIConfig, cal: FDICalibration, specs: Sequence[RunSpec]) -> 
         code = str(iso.code)
         if cfg.isolation == "fit":
             fit = fit_isolation(cfg, Y[i], det)
+            if fits is not None:
+                fits.append(fit)
             code = fit["isolated_as"]
             vals["isolation_time_s"] = fit["isolation_time_s"]
             if fit["hypothesis"] is not None:

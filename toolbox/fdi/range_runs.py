@@ -17,6 +17,7 @@ false alarms.
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 from typing import Optional
 
 import numpy as np
@@ -24,7 +25,7 @@ import pandas as pd
 
 from toolbox.errors import InputError
 
-__all__ = ["RANGE_RESIDUALS", "fdi_config_for", "range_residuals", "detect_on_range",
+__all__ = ["RANGE_RESIDUALS", "fdi_config_for", "ekf_for", "range_residuals", "detect_on_range",
            "range_summary"]
 
 RANGE_RESIDUALS = ("kalman", "ekf")
@@ -49,6 +50,15 @@ def _onset_s(rcfg) -> float:
     return float(min(onsets)) if onsets else float("nan")
 
 
+@lru_cache(maxsize=4)
+def ekf_for(cfg):
+    """The designer's EKF of a configuration (its CasADi Functions built once per process)."""
+    from toolbox.fdi.ekf import ExtendedKalman
+    from toolbox.fdi.pipeline import plant_for
+
+    return ExtendedKalman(plant_for(cfg).op, _OUTPUTS, noise=cfg.noise)
+
+
 def range_residuals(rcfg, cfg, measurements: np.ndarray, truth: dict, residual: str = "ekf"):
     """Whitened residuals ``(runs, n_samples, 6)`` of range runs for the designer's filter."""
     from toolbox.flight.range import select_measurements
@@ -70,9 +80,7 @@ def range_residuals(rcfg, cfg, measurements: np.ndarray, truth: dict, residual: 
     plant = plant_for(cfg)
     op = plant.op
     if residual == "ekf":
-        from toolbox.fdi.ekf import ExtendedKalman
-
-        ekf = ExtendedKalman(op, _OUTPUTS, noise=cfg.noise)
+        ekf = ekf_for(cfg)
         z0 = np.asarray(op.z, float).copy()
         z0[5] = np.radians(rcfg.heading_deg)
         return np.stack([ekf.run(Y[i], U[i], z0=z0).normalized for i in range(runs)])
