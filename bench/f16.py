@@ -2,7 +2,10 @@
 range's closed loop (lo-fi, and hi-fi when the hi-fi model is present).
 
 ``python -m bench.f16 [--json] [--quick]``. Figures are medians over repeats; the
-machine is shared, so compare ratios rather than single numbers.
+machine is shared, so compare ratios rather than single numbers. The closed-loop batches
+are also given per CPU-second of this process (``time.process_time``: the work runs in
+it, single-threaded), which other jobs on the machine disturb much less than the wall
+clock: ``*_steps_per_cpu_s`` beside the wall-clock ``*_steps_per_s_per_core``.
 """
 from __future__ import annotations
 
@@ -12,12 +15,19 @@ import numpy as np
 
 
 def _median_time(fn, repeats: int) -> float:
-    ts = []
+    return _median_times(fn, repeats)[0]
+
+
+def _median_times(fn, repeats: int):
+    """Median wall-clock and CPU (this process) seconds of ``fn()`` over ``repeats``."""
+    ts, cs = [], []
     for _ in range(repeats):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        cs.append(time.process_time() - c0)
+    return float(np.median(ts)), float(np.median(cs))
 
 
 def measure(quick: bool = False) -> dict:
@@ -47,10 +57,12 @@ def measure(quick: bool = False) -> dict:
     cmd = op.u + noise
     flt = np.broadcast_to(NO_FAULT, (block, n, 12))
     sim.states_batch(op.z, cmd[:2], flt[:2], dt)  # warm-up
+    c0 = time.process_time()
     t0 = time.perf_counter()
     for _ in range(runs // block):
         sim.states_batch(op.z, cmd, flt, dt)
     batch_s = time.perf_counter() - t0
+    batch_cpu = time.process_time() - c0
     closed = measure_closed_loop(quick)
     if hifi_available():
         closed.update(measure_closed_loop(quick, aero="hifi"))
@@ -63,6 +75,7 @@ def measure(quick: bool = False) -> dict:
         "batch_runs": runs,
         "batch_s": batch_s,
         "batch_steps_per_s_per_core": runs * n / batch_s,
+        "batch_steps_per_cpu_s": runs * n / batch_cpu,
         "trim_s": trim_s,
         "compiled": bool(sim.compiled),
         "build_s": build_s,
@@ -101,16 +114,23 @@ def measure_closed_loop(quick: bool = False, aero: str = "lofi") -> dict:
     U = np.stack([p[1] for p in parts])
     P = np.stack([p[2] for p in parts])
     sim = prep.sim
-    sim.run_batch(X0[:2], U[:2], P[:2])            # warm-up of the mapped function
+    sim.run_batch(X0[:2], U[:2], P[:2])            # warm-up
     n = U.shape[1]
     reps = 1 if quick else 5
     sim.run_batch(X0, U, P)
-    batch_s = _median_time(lambda: sim.run_batch(X0, U, P), reps)
+    # the batch as before: the 4 light records and every state kept
+    batch_s, batch_cpu = _median_times(lambda: sim.run_batch(X0, U, P), reps)
+    # the range's campaign batch: the full records, the states not kept
+    rec_s, rec_cpu = _median_times(
+        lambda: sim.run_batch(X0, U, P, full=True, keep_states=False), reps)
     states_s = _median_time(lambda: sim.run(X0[0], U[0], P[0], full=False), 3 if quick else 11)
     return {f"{aero}_closed_loop_single_run_s": single_s,
             f"{aero}_closed_loop_single_run_steps_only_s": states_s,
             f"{aero}_closed_loop_batch_runs": block,
             f"{aero}_closed_loop_batch_steps_per_s_per_core": block * n / batch_s,
+            f"{aero}_closed_loop_batch_steps_per_cpu_s": block * n / batch_cpu,
+            f"{aero}_closed_loop_records_batch_steps_per_s_per_core": block * n / rec_s,
+            f"{aero}_closed_loop_records_batch_steps_per_cpu_s": block * n / rec_cpu,
             f"{aero}_closed_loop_prepare_s": prep_s,
             "closed_loop_compiled": bool(sim.compiled)}
 
@@ -122,7 +142,8 @@ def describe(r: dict) -> None:
     print(f"  single 30 s run (states only):  {r['single_run_states_only_s'] * 1e3:8.2f} ms; "
           f"interpreted (no C compiler): {r['interpreted_single_run_states_only_s'] * 1e3:.2f} ms")
     print(f"  batch of {r['batch_runs']} runs, one core: {r['batch_s']:.2f} s = "
-          f"{r['batch_steps_per_s_per_core']:.3g} steps/s/core (target 3e5)")
+          f"{r['batch_steps_per_s_per_core']:.3g} steps/s/core (target 3e5), "
+          f"{r['batch_steps_per_cpu_s']:.3g} per CPU-second")
     print(f"  wings-level trim: {r['trim_s'] * 1e3:.1f} ms (target 50 ms)")
     for aero in ("hifi", "lofi"):
         k = f"{aero}_closed_loop_batch_steps_per_s_per_core"
@@ -133,8 +154,13 @@ def describe(r: dict) -> None:
                   f"{r[f'{aero}_closed_loop_single_run_s'] * 1e3:8.2f} ms; run only "
                   f"{r[f'{aero}_closed_loop_single_run_steps_only_s'] * 1e3:.2f} ms")
             print(f"  batch of {r[f'{aero}_closed_loop_batch_runs']} runs, one core: "
-                  f"{r[k]:.3g} steps/s/core (target 3e5), beside the lo-fi open loop "
-                  f"{r['batch_steps_per_s_per_core']:.3g}")
+                  f"{r[k]:.3g} steps/s/core (target 3e5), "
+                  f"{r[f'{aero}_closed_loop_batch_steps_per_cpu_s']:.3g} steps per CPU-second; "
+                  f"beside the lo-fi open loop {r['batch_steps_per_s_per_core']:.3g}")
+            print(f"  the range's campaign batch (all 45 records, states not kept): "
+                  f"{r[f'{aero}_closed_loop_records_batch_steps_per_s_per_core']:.3g} "
+                  f"steps/s/core, "
+                  f"{r[f'{aero}_closed_loop_records_batch_steps_per_cpu_s']:.3g} per CPU-second")
     print(f"  build + compile (cached): {r['build_s']:.2f} s")
 
 

@@ -5,9 +5,22 @@ and loaded with :func:`casadi.external`. The cache key is a hash of the generate
 and the compiler command, so a changed model recompiles and an unchanged one loads in
 milliseconds. Without a working compiler the original (interpreted) Function is returned.
 The cache folder is ``$FAULTCAST_CACHE`` or ``~/.cache/faultcast``.
+
+:func:`compile_step_loop` compiles fixed-step simulation loops: CasADi generates one
+step ``(X, U, P) -> (X_next, rec)`` and a small loop written here runs it over the steps
+of many runs, reading the inputs and writing the states and records in place (no
+``mapaccum``/``map`` copies, no per-chunk Python), called through :mod:`ctypes`.
+
+Flags. ``-fno-semantic-interposition`` lets the compiler call (and inline) the
+generated helpers (``casadi_fmin``, the table look-ups) directly instead of through the
+shared library's PLT; ``-fno-math-errno`` only drops the ``errno`` bookkeeping of the
+math functions. Neither changes a floating-point result (no ``-ffast-math``, no FMA
+contraction: the results are bit-identical to plain ``-O2``). ``FAULTCAST_CFLAGS``
+replaces the optimisation flags.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -17,8 +30,14 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
-FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", "-O2").split()) + ("-fPIC", "-shared")
+_OPT = ("-O2", "-fno-semantic-interposition", "-fno-math-errno")
+FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", " ".join(_OPT)).split()) + ("-fPIC", "-shared")
+#: the step loops: one step function, run millions of times, is worth -O3 (its compile
+#: takes seconds, once)
+LOOP_FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", "-O3 " + " ".join(_OPT[1:])).split()) \
+    + ("-fPIC", "-shared")
 
 
 def cache_dir() -> Path:
@@ -32,37 +51,208 @@ def compiler() -> str | None:
     return shutil.which(cc) or shutil.which("gcc") or shutil.which("clang")
 
 
-def compile_function(fun: ca.Function, enabled: bool = True) -> ca.Function:
-    """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure."""
-    cc = compiler() if enabled else None
-    if cc is None:
-        return fun
-    name = fun.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        gen.add(fun)
-        gen.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c").read_bytes()
-    key = hashlib.sha256(src + " ".join((cc,) + FLAGS).encode()).hexdigest()[:16]
+def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
+    """The cached shared library of ``src`` (compiled on a miss), or None on failure."""
+    key = hashlib.sha256(src + " ".join((cc,) + tuple(flags)).encode()).hexdigest()[:16]
     try:
         so = cache_dir() / f"{name}_{key}.so"
     except OSError as exc:
         warnings.warn(f"no writable cache folder for compiled code ({exc}); "
                       f"using the interpreted function (set FAULTCAST_CACHE)")
-        return fun
+        return None
     if not so.exists():
         d = cache_dir()
         c_file = d / f"{name}_{key}_{os.getpid()}.c"
         tmp_so = d / f"{name}_{key}_{os.getpid()}.so.tmp"
         c_file.write_bytes(src)
         try:
-            subprocess.run([cc, *FLAGS, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
+            subprocess.run([cc, *flags, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
                            capture_output=True, timeout=600)
             os.replace(tmp_so, so)  # atomic: concurrent processes never see half a file
         except (subprocess.SubprocessError, OSError) as exc:
             warnings.warn(f"compiling {name} failed ({exc}); using the interpreted function")
-            return fun
+            return None
         finally:
             c_file.unlink(missing_ok=True)
             tmp_so.unlink(missing_ok=True)
-    return ca.external(name, str(so))
+    return so
+
+
+def _generate(name: str, funs, prelude: str = "", extra: str = "") -> bytes:
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in funs:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        src = Path(tmp, f"{name}.c").read_text()
+    return (prelude + src + extra).encode()
+
+
+def compile_function(fun: ca.Function, enabled: bool = True) -> ca.Function:
+    """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure."""
+    cc = compiler() if enabled else None
+    if cc is None:
+        return fun
+    name = fun.name()
+    so = _build(name, _generate(name, [fun]), cc, FLAGS)
+    return fun if so is None else ca.external(name, str(so))
+
+
+# ------------------------------------------------------------------ step loops
+#: ahead of the generated code: fmin/fmax as the compare-and-select they are on x86-64
+#: (maxsd/minsd), so they inline instead of calling libm; the same value as C99's
+#: fmin/fmax for every pair of numbers, NaN arguments included (the other one is
+#: returned)
+_PRELUDE = r"""#include <math.h>
+static inline double fc_fmax(double x, double y) { return (y != y) ? x : (x > y ? x : y); }
+static inline double fc_fmin(double x, double y) { return (y != y) ? x : (x < y ? x : y); }
+#define fmax(x, y) fc_fmax(x, y)
+#define fmin(x, y) fc_fmin(x, y)
+"""
+
+#: after it: the loop over runs and steps, once per step function
+_LOOP = r"""
+#include <stdlib.h>
+#include <string.h>
+typedef int (*fc_step_t)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+typedef int (*fc_work_t)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
+
+/* B runs of n steps: X0 (B, nx), U (B, n, nu), P (B, np), all C order. keep != 0: X
+   (B, n + 1, nx) receives every state (X0 first); keep == 0: X (B, nx) the last one.
+   R (B, n, nr) the records. Returns 0, or the step's error code. */
+static int fc_loop(fc_step_t step, fc_work_t work, casadi_int nx, casadi_int nu,
+                   casadi_int np_, casadi_int nr, casadi_int B, casadi_int n,
+                   const casadi_real* X0, const casadi_real* U, const casadi_real* P,
+                   casadi_real* X, casadi_int keep, casadi_real* R) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, b, k;
+  const casadi_real** arg;
+  casadi_real **res, *w, *pp;
+  casadi_int* iw;
+  int flag = 0;
+  work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
+  res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
+  iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 1 ? sz_iw : 1));
+  w = (casadi_real*) malloc(sizeof(casadi_real) * ((sz_w > 1 ? sz_w : 1) + 2 * nx));
+  if (!arg || !res || !iw || !w) { flag = -1; goto done; }
+  pp = w + (sz_w > 1 ? sz_w : 1);   /* ping-pong states when only the last is kept */
+  for (b = 0; b < B && !flag; ++b) {
+    casadi_real* xb = keep ? X + b * (n + 1) * nx : pp;
+    memcpy(xb, X0 + b * nx, sizeof(casadi_real) * nx);
+    arg[2] = P + b * np_;
+    for (k = 0; k < n; ++k) {
+      casadi_real* xn = keep ? xb + nx : (k % 2 ? pp : pp + nx);
+      arg[0] = xb;
+      arg[1] = U + (b * n + k) * nu;
+      res[0] = xn;
+      res[1] = R + (b * n + k) * nr;
+      if (step(arg, res, iw, w, 0)) { flag = 1; break; }
+      xb = xn;
+    }
+    if (!keep) memcpy(X + b * nx, xb, sizeof(casadi_real) * nx);
+  }
+done:
+  free(arg); free(res); free(iw); free(w);
+  return flag;
+}
+"""
+
+_LOOP_ONE = r"""
+CASADI_SYMBOL_EXPORT int fc_loop_{name}(casadi_int B, casadi_int n, const casadi_real* X0,
+    const casadi_real* U, const casadi_real* P, casadi_real* X, casadi_int keep,
+    casadi_real* R) {{
+  return fc_loop({name}, {name}_work, {nx}, {nu}, {np}, {nr}, B, n, X0, U, P, X, keep, R);
+}}
+"""
+
+
+class StepLoop:
+    """A compiled loop over one step Function ``(X, U, P) -> (X_next, rec)``.
+
+    Call ``loop(X0, U, P, keep_states)`` with ``X0`` (B, nx), ``U`` (B, n, nu), ``P``
+    (B, np); returns ``(X, R)``: states (B, n + 1, nx) (or the last ones, (B, nx), when
+    ``keep_states`` is False) and records (B, n, nr).
+    """
+
+    def __init__(self, lib: ctypes.CDLL, fun: ca.Function, so: Path):
+        self.name = fun.name()
+        self.nx, self.nu, self.np, self.nr = (fun.size1_in(0), fun.size1_in(1),
+                                              fun.size1_in(2), fun.size1_out(1))
+        self.so = so
+        c = getattr(lib, f"fc_loop_{self.name}")
+        i64, ptr = ctypes.c_int64, ctypes.c_void_p
+        c.argtypes = [i64, i64, ptr, ptr, ptr, ptr, i64, ptr]
+        c.restype = ctypes.c_int
+        self._c = c
+
+    def __call__(self, X0, U, P, keep_states: bool = True, out=None):
+        X0 = np.ascontiguousarray(X0, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        P = np.ascontiguousarray(P, dtype=float)
+        B, n = U.shape[0], U.shape[1]
+        if (X0.shape != (B, self.nx) or U.shape != (B, n, self.nu)
+                or P.shape != (B, self.np)):
+            raise ValueError(f"{self.name}: X0 {X0.shape}, U {U.shape}, P {P.shape} do not "
+                             f"match (B, {self.nx}), (B, n, {self.nu}), (B, {self.np})")
+        if out is None:
+            X = np.empty((B, n + 1, self.nx) if keep_states else (B, self.nx))
+            R = np.empty((B, n, self.nr))
+        else:
+            X, R = out
+            xs = (B, n + 1, self.nx) if keep_states else (B, self.nx)
+            for a, shape in ((X, xs), (R, (B, n, self.nr))):
+                if (a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous
+                        or not a.flags.writeable):
+                    raise ValueError(f"{self.name}: an output array must be a writeable "
+                                     f"C-ordered float array {shape}, got {a.shape}")
+        flag = self._c(B, n, X0.ctypes.data, U.ctypes.data, P.ctypes.data, X.ctypes.data,
+                       int(bool(keep_states)), R.ctypes.data)
+        if flag:
+            raise RuntimeError(f"{self.name}: the compiled step failed (code {flag})")
+        return X, R
+
+
+def compile_step_loop(funs, name: str, enabled: bool = True):
+    """Compiled step loops of step Functions ``(X, U, P) -> (X_next, rec)``, or None.
+
+    Parameters
+    ----------
+    funs : sequence of casadi.Function
+        Each with three dense column inputs ``X`` (nx), ``U`` (nu), ``P`` (np) and two
+        dense column outputs ``X_next`` (nx), ``rec`` (nr); compiled into one library.
+    name : str
+        The library's name (cache file stem).
+    enabled : bool
+        False: return None (the caller uses its interpreted path).
+
+    Returns
+    -------
+    dict or None
+        Function name -> :class:`StepLoop`; None without a compiler or when the compile
+        fails (a warning says why).
+    """
+    cc = compiler() if enabled else None
+    if cc is None:
+        return None
+    for f in funs:
+        ok = f.n_in() == 3 and f.n_out() == 2
+        ok = ok and all(f.sparsity_in(i).is_dense() and f.size2_in(i) == 1 for i in range(3))
+        ok = ok and all(f.sparsity_out(i).is_dense() and f.size2_out(i) == 1
+                        for i in range(2))
+        if not ok or f.size1_out(0) != f.size1_in(0):
+            raise ValueError(f"{f.name()}: a step loop needs (X, U, P) -> (X_next, rec), "
+                             f"dense columns")
+    extra = _LOOP + "".join(_LOOP_ONE.format(name=f.name(), nx=f.size1_in(0),
+                                             nu=f.size1_in(1), np=f.size1_in(2),
+                                             nr=f.size1_out(1)) for f in funs)
+    so = _build(name, _generate(name, funs, _PRELUDE, extra), cc, LOOP_FLAGS)
+    if so is None:
+        return None
+    try:
+        lib = ctypes.CDLL(str(so))
+        if getattr(lib, f"{funs[0].name()}_casadi_int_size")() != 8:
+            return None
+        return {f.name(): StepLoop(lib, f, so) for f in funs}
+    except (OSError, AttributeError) as exc:
+        warnings.warn(f"loading {so} failed ({exc}); using the interpreted function")
+        return None

@@ -15,10 +15,14 @@ One step (``dt_s``, 100 Hz by default) is a single SX Function:
 5. classical RK4 integrates the true aircraft with the commands, the gusts and the wind
    held over the step.
 
-A chunk of :data:`CHUNK` steps is the step's ``mapaccum``, compiled to C once per plant
-model (:func:`toolbox.codegen.compile_function`); a batch of runs is the chunk's ``map``.
-Everything that changes between runs (gains, trim references, wind, uncertainty, sensor
-delays, failure and command histories) is an input, so nothing recompiles.
+Compiled, the step is C (CasADi's code generation) run by a loop written in C
+(:func:`toolbox.codegen.compile_step_loop`): the loop walks the steps of each run and
+writes states and records straight into the result arrays, once per plant model.
+Without a C compiler a chunk of :data:`CHUNK` steps is the step's ``mapaccum``, evaluated
+by CasADi's virtual machine, and a batch of runs the chunk's ``map`` (the same
+expressions, so the same numbers to round-off). Everything that changes between runs
+(gains, trim references, wind, uncertainty, sensor delays, failure and command
+histories) is an input, so nothing recompiles.
 
 Layouts (per step ``U``): pilot commands, mode flags, gusts (3) and their increments from
 the previous step (3), sensor additive errors
@@ -34,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from models.f16 import F16Model, get_model
-from toolbox.codegen import compile_function
+from toolbox.codegen import compile_step_loop
 from toolbox.errors import InputError
 from toolbox.flight.control import (MEAS_NAMES, MEAS_Y_INDEX, MODE_NAMES, N_SCHEDULE, N_XC,
                                     GAIN_NAMES, PILOT_NAMES, REF_NAMES, fcs_function)
@@ -105,19 +109,15 @@ class ClosedLoopSimulator:
         self.step = ca.Function("range_step", [X, U, P], [Xn, rec], ["X", "U", "P"],
                                 ["X_next", "rec"])
         light = ca.vertcat(rec[7], rec[8], rec[6], rec[2])
-        step_l = ca.Function("range_step_light", [X, U, P], [Xn, light])
-        Xk = ca.MX.sym("X0", self.nx_total)
-        Uc = ca.MX.sym("U", NU, CHUNK)
-        Pk = ca.MX.sym("P", NP)
-        Pr = ca.repmat(Pk, 1, CHUNK)
-        Xs, R = self.step.mapaccum("acc", CHUNK, [0], [0])(Xk, Uc, Pr)
-        full = ca.Function("range_chunk", [Xk, Uc, Pk], [Xs, R], ["X0", "U", "P"], ["X", "rec"])
-        Xs2, R2 = step_l.mapaccum("acc_l", CHUNK, [0], [0])(Xk, Uc, Pr)
-        lite = ca.Function("range_chunk_light", [Xk, Uc, Pk], [Xs2, R2],
-                           ["X0", "U", "P"], ["X", "rec"])
-        self._full = compile_function(full, compiled)
-        self._lite = compile_function(lite, compiled)
-        self.compiled = self._full is not full
+        step_l = ca.Function("range_step_light", [X, U, P], [Xn, light], ["X", "U", "P"],
+                             ["X_next", "rec"])
+        self.step_light = step_l
+        loops = compile_step_loop([self.step, step_l], "range_step", compiled)
+        self.compiled = loops is not None
+        if self.compiled:
+            self._loops = {True: loops["range_step"], False: loops["range_step_light"]}
+        else:
+            self._full, self._lite = (self._chunk(f) for f in (self.step, step_l))
         self._maps: Dict[Tuple[str, int], ca.Function] = {}
         zz = ca.SX.sym("z", m.nz)
         ff = ca.SX.sym("f", 12)
@@ -125,6 +125,16 @@ class ClosedLoopSimulator:
         ww = ca.SX.sym("wind", len(WIND_NAMES))
         _, y, _ = true_plant(m, zz, ca.DM([3000.0, 0, 0, 0]), ff, ww, uu, ca.DM.eye(3))
         self._meas0 = ca.Function("range_meas", [zz, ff, uu, ww], [y])
+
+    def _chunk(self, step: ca.Function) -> ca.Function:
+        """:data:`CHUNK` steps as one (interpreted) Function, the step's ``mapaccum``."""
+        Xk = ca.MX.sym("X0", self.nx_total)
+        Uc = ca.MX.sym("U", NU, CHUNK)
+        Pk = ca.MX.sym("P", NP)
+        Xs, R = step.mapaccum(f"{step.name()}_acc", CHUNK, [0], [0])(
+            Xk, Uc, ca.repmat(Pk, 1, CHUNK))
+        return ca.Function(f"{step.name()}_chunk", [Xk, Uc, Pk], [Xs, R],
+                           ["X0", "U", "P"], ["X", "rec"])
 
     # ------------------------------------------------------------------ the step
     def _step(self, X, U, P):
@@ -222,10 +232,24 @@ class ClosedLoopSimulator:
         """One run: ``U`` (n, NU), ``P`` (NP,); returns states (n + 1, NX) and the record
         (n, N_REC) (``full``) or (n, 4): alpha, beta (air), vt (air), alt.
 
-        ``check(first_step, record_rows)``, if given, is called after every chunk (it
-        may raise to stop a run that diverges or leaves the data)."""
+        ``check(first_step, record_rows)``, if given, is called after every
+        :data:`CHUNK` steps (it may raise to stop a run that diverges or leaves the
+        data)."""
         U = np.asarray(U, float)
         n = U.shape[0]
+        if self.compiled:
+            loop = self._loops[bool(full)]
+            Xs = np.empty((n + 1, self.nx_total))
+            Xs[0] = X0
+            R = np.empty((n, loop.nr))
+            Pc = np.asarray(P, float)[None]
+            step = n if check is None else CHUNK
+            for a in range(0, n, step):
+                b = min(a + step, n)
+                loop(Xs[a:a + 1].copy(), U[None, a:b], Pc, True, (Xs[None, a:b + 1], R[None, a:b]))
+                if check is not None:
+                    check(a, R[a:b])
+            return Xs, R
         nch = -(-n // CHUNK)
         pad = nch * CHUNK - n
         Uc = np.ascontiguousarray(np.vstack([U, np.repeat(U[-1:], pad, axis=0)]))
@@ -248,11 +272,26 @@ class ClosedLoopSimulator:
                 check(a, R[a:min(b, n)])
         return Xs[:n + 1], R[:n]
 
-    def run_batch(self, X0, U, P, full: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+    #: runs per call of the compiled loop (a batch stays interruptible between calls)
+    RUNS_PER_CALL = 16
+
+    def run_batch(self, X0, U, P, full: bool = False,
+                  keep_states: bool = True) -> Tuple[np.ndarray, np.ndarray]:
         """Runs side by side: ``X0`` (B, NX), ``U`` (B, n, NU), ``P`` (B, NP); returns
-        states (B, n + 1, NX) and records (B, n, N_REC or 4)."""
+        states (B, n + 1, NX) (``keep_states``; else only the last ones, (B, NX)) and
+        records (B, n, N_REC or 4)."""
         U = np.asarray(U, float)
         B, n, _ = U.shape
+        if self.compiled:
+            loop = self._loops[bool(full)]
+            X0 = np.ascontiguousarray(X0, float)
+            P = np.ascontiguousarray(P, float)
+            Xo = np.empty((B, n + 1, self.nx_total) if keep_states else (B, self.nx_total))
+            Ro = np.empty((B, n, loop.nr))
+            for a in range(0, B, self.RUNS_PER_CALL):
+                b = min(a + self.RUNS_PER_CALL, B)
+                loop(X0[a:b], U[a:b], P[a:b], keep_states, (Xo[a:b], Ro[a:b]))
+            return Xo, Ro
         key = ("full" if full else "lite", B)
         fun = self._maps.get(key)
         if fun is None:
@@ -283,7 +322,7 @@ class ClosedLoopSimulator:
             Xo[:, 1 + k0:1 + k0 + mm] = Xc[:, :mm]
             Ro[:, k0:k0 + mm] = Rc[:, :mm]
             xk = np.ascontiguousarray(Xc[:, -1])
-        return Xo, Ro
+        return (Xo if keep_states else Xo[:, -1].copy()), Ro
 
 
 @lru_cache(maxsize=8)
