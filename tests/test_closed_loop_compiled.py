@@ -100,3 +100,37 @@ def test_step_loop_min_max_match_c99_including_nan_and_checks_shapes():
     bad = ca.Function("fc_bad", [X, U], [X, U])
     with pytest.raises(ValueError, match="step loop"):
         compile_step_loop([bad], "fc_bad")
+
+
+@needs_cc
+def test_step_loop_table_lookups_equal_casadis_to_the_bit():
+    """The loop's written-out look-up (fc_interpn) against CasADi's own interpolants:
+    1-3 dimensions, several outputs, every lookup mode, points on nodes, between them
+    and beyond the grids (CasADi extrapolates linearly from the end cells)."""
+    rng = np.random.default_rng(3)
+    g1 = np.array([-20.0, -5.0, 0.0, 10.0, 45.0])
+    g2 = np.array([-30.0, -10.0, -2.0, 0.0, 2.0, 10.0, 30.0])
+    g3 = np.array([-25.0, 0.0, 25.0])
+    eq = np.linspace(-10.0, 30.0, 9)                      # equidistant, for "exact"
+    X, U, P = ca.SX.sym("X", 3), ca.SX.sym("U", 1), ca.SX.sym("P", 1)
+    outs = []
+    for mode in ("linear", "binary"):
+        t3 = ca.interpolant(f"t3_{mode}", "linear", [g1, g2, g3],
+                            rng.normal(size=4 * g1.size * g2.size * g3.size),
+                            {"lookup_mode": [mode] * 3})
+        t2 = ca.interpolant(f"t2_{mode}", "linear", [g1, g2],
+                            rng.normal(size=3 * g1.size * g2.size), {"lookup_mode": [mode] * 2})
+        outs += [t3(X), t2(X[:2])]
+    t1 = ca.interpolant("t1_exact", "linear", [eq], rng.normal(size=2 * eq.size),
+                        {"lookup_mode": ["exact"]})
+    outs.append(t1(X[0]))
+    rec = ca.vertcat(*outs)
+    step = ca.Function("fc_test_tables", [X, U, P], [X, rec])
+    loop = compile_step_loop([step], "fc_test_tables")["fc_test_tables"]
+    pts = np.column_stack([rng.uniform(-40, 60, 200), rng.uniform(-40, 40, 200),
+                           rng.uniform(-35, 35, 200)])
+    pts[:20] = np.column_stack([rng.choice(g1, 20), rng.choice(g2, 20), rng.choice(g3, 20)])
+    pts[20:25, 0] = eq[:5]
+    _, R = loop(pts, np.zeros((len(pts), 1, 1)), np.zeros((len(pts), 1)), False)
+    expected = np.array([np.asarray(step(p, 0, 0)[1]).ravel() for p in pts])
+    np.testing.assert_array_equal(R[:, 0], expected)

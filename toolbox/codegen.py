@@ -23,6 +23,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -78,13 +79,15 @@ def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
     return so
 
 
-def _generate(name: str, funs, prelude: str = "", extra: str = "") -> bytes:
+def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) -> bytes:
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for f in funs:
             gen.add(f)
         gen.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c").read_text()
+    if edit is not None:
+        src = edit(src)
     return (prelude + src + extra).encode()
 
 
@@ -108,7 +111,83 @@ static inline double fc_fmax(double x, double y) { return (y != y) ? x : (x > y 
 static inline double fc_fmin(double x, double y) { return (y != y) ? x : (x < y ? x : y); }
 #define fmax(x, y) fc_fmax(x, y)
 #define fmin(x, y) fc_fmin(x, y)
+
+/* CasADi's multilinear table look-up (casadi_low + casadi_interpn), written out for
+   up to FC_MAXDIM dimensions so that, inlined at each call with its dimension and
+   output count, the compiler unrolls the corners: the same operations in the same
+   order (the index search of each lookup mode, the weights, the corners in CasADi's
+   order, the sums), hence the same values. */
+#define FC_MAXDIM 4
+static inline long long fc_low(double x, const double* grid, long long ng, long long mode) {
+  long long i, start, stop, pivot;
+  if (mode == 1) {
+    double g0 = grid[0], dg = grid[ng - 1] - g0;
+    long long ret = (long long) ((x - g0) * (ng - 1) / dg);
+    if (ret < 0) ret = 0;
+    if (ret > ng - 2) ret = ng - 2;
+    return ret;
+  }
+  if (mode == 2) {
+    if (ng < 2 || x < grid[1]) return 0;
+    if (x > grid[ng - 1]) return ng - 2;
+    start = 0;
+    stop = ng - 1;
+    while (1) {
+      pivot = (stop + start) / 2;
+      if (x < grid[pivot]) {
+        if (pivot == stop) return pivot;
+        stop = pivot;
+      } else {
+        if (pivot == start) return pivot;
+        start = pivot;
+      }
+    }
+  }
+  for (i = 0; i < ng - 2; ++i) {
+    if (x < grid[i + 1]) break;
+  }
+  return i;
+}
+static inline void fc_interpn(double* res, long long ndim, const double* grid,
+                              const long long* offset, const double* values, const double* x,
+                              const long long* lookup_mode, long long m, long long* iw,
+                              double* w) {
+  double a[FC_MAXDIM], c[1 << FC_MAXDIM], s;
+  const double* v[1 << FC_MAXDIM];
+  long long step[FC_MAXDIM], base = 0, ld = 1, i, j, k, r, ng, nc = 1LL << ndim;
+  (void) iw; (void) w;
+  for (i = 0; i < ndim; ++i) {
+    double xi = x ? x[i] : 0;
+    const double* g = grid + offset[i];
+    ng = offset[i + 1] - offset[i];
+    j = fc_low(xi, g, ng, lookup_mode[i]);
+    a[i] = (xi - g[j]) / (g[j + 1] - g[j]);
+    base += j * ld * m;
+    step[i] = ld * m;
+    ld *= ng;
+  }
+  for (k = 0; k < nc; ++k) {   /* the corners' weights and values, in CasADi's order */
+    v[k] = values + base;
+    c[k] = 1;
+    for (i = 0; i < ndim; ++i) {
+      if ((k >> i) & 1) {
+        c[k] *= a[i];
+        v[k] += step[i];
+      } else {
+        c[k] *= 1 - a[i];
+      }
+    }
+  }
+  for (r = 0; r < m; ++r) {    /* each output summed over the corners in that order */
+    s = 0;
+    for (k = 0; k < nc; ++k) s += c[k] * v[k][r];
+    res[r] = s;
+  }
+}
 """
+
+#: the calls of CasADi's look-up the step loops route to ``fc_interpn`` (dimension <= 4)
+_INTERPN_CALL = re.compile(r"\bcasadi_interpn\((res\[\d+\]), ([1-4]),")
 
 #: after it: the loop over runs and steps, once per step function
 _LOOP = r"""
@@ -245,12 +324,13 @@ def compile_step_loop(funs, name: str, enabled: bool = True):
     extra = _LOOP + "".join(_LOOP_ONE.format(name=f.name(), nx=f.size1_in(0),
                                              nu=f.size1_in(1), np=f.size1_in(2),
                                              nr=f.size1_out(1)) for f in funs)
-    so = _build(name, _generate(name, funs, _PRELUDE, extra), cc, LOOP_FLAGS)
+    edit = lambda src: _INTERPN_CALL.sub(r"fc_interpn(\1, \2,", src)  # noqa: E731
+    so = _build(name, _generate(name, funs, _PRELUDE, extra, edit), cc, LOOP_FLAGS)
     if so is None:
         return None
     try:
         lib = ctypes.CDLL(str(so))
-        if getattr(lib, f"{funs[0].name()}_casadi_int_size")() != 8:
+        if getattr(lib, f"{name}_casadi_int_size")() != 8:
             return None
         return {f.name(): StepLoop(lib, f, so) for f in funs}
     except (OSError, AttributeError) as exc:
