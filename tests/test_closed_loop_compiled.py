@@ -92,6 +92,12 @@ def test_step_loop_min_max_match_c99_including_nan_and_checks_shapes():
                   np.array([[2.0], [3.0]]))
     np.testing.assert_array_equal(Xo[:, -1], [[1.0, 5.0], [7.0, 0.0]])
     np.testing.assert_array_equal(Ro[:, :, 2], [[2.0, 2.0], [21.0, 21.0]])
+    # only some record entries, in the order asked
+    Xs, Rs = loop(np.array([[1.0, 5.0], [7.0, 0.0]]), np.zeros((2, 2, 2)),
+                  np.array([[2.0], [3.0]]), records=[2, 0])
+    np.testing.assert_array_equal(Rs, Ro[:, :, [2, 0]])
+    with pytest.raises(ValueError, match="records"):
+        loop(np.zeros((1, 2)), np.zeros((1, 2, 2)), np.zeros((1, 1)), records=[3])
     with pytest.raises(ValueError, match="do not match"):
         loop(np.zeros((1, 3)), np.zeros((1, 2, 2)), np.zeros((1, 1)))
     with pytest.raises(ValueError, match="output array"):

@@ -198,23 +198,27 @@ typedef int (*fc_work_t)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
 
 /* B runs of n steps: X0 (B, nx), U (B, n, nu), P (B, np), all C order. keep != 0: X
    (B, n + 1, nx) receives every state (X0 first); keep == 0: X (B, nx) the last one.
-   R (B, n, nr) the records. Returns 0, or the step's error code. */
+   R (B, n, nr) the records, or with nsel > 0 (B, n, nsel): the record entries sel.
+   Returns 0, or the step's error code. */
 static int fc_loop(fc_step_t step, fc_work_t work, casadi_int nx, casadi_int nu,
                    casadi_int np_, casadi_int nr, casadi_int B, casadi_int n,
                    const casadi_real* X0, const casadi_real* U, const casadi_real* P,
-                   casadi_real* X, casadi_int keep, casadi_real* R) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, b, k;
+                   casadi_real* X, casadi_int keep, casadi_real* R, casadi_int nsel,
+                   const casadi_int* sel) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, b, k, j, nw;
   const casadi_real** arg;
-  casadi_real **res, *w, *pp;
+  casadi_real **res, *w, *pp, *rr;
   casadi_int* iw;
   int flag = 0;
   work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  nw = sz_w > 1 ? sz_w : 1;
   arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
   res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
   iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 1 ? sz_iw : 1));
-  w = (casadi_real*) malloc(sizeof(casadi_real) * ((sz_w > 1 ? sz_w : 1) + 2 * nx));
+  w = (casadi_real*) malloc(sizeof(casadi_real) * (nw + 2 * nx + nr));
   if (!arg || !res || !iw || !w) { flag = -1; goto done; }
-  pp = w + (sz_w > 1 ? sz_w : 1);   /* ping-pong states when only the last is kept */
+  pp = w + nw;          /* ping-pong states when only the last is kept */
+  rr = pp + 2 * nx;     /* the whole record when only some entries are kept */
   for (b = 0; b < B && !flag; ++b) {
     casadi_real* xb = keep ? X + b * (n + 1) * nx : pp;
     memcpy(xb, X0 + b * nx, sizeof(casadi_real) * nx);
@@ -224,8 +228,12 @@ static int fc_loop(fc_step_t step, fc_work_t work, casadi_int nx, casadi_int nu,
       arg[0] = xb;
       arg[1] = U + (b * n + k) * nu;
       res[0] = xn;
-      res[1] = R + (b * n + k) * nr;
+      res[1] = nsel > 0 ? rr : R + (b * n + k) * nr;
       if (step(arg, res, iw, w, 0)) { flag = 1; break; }
+      if (nsel > 0) {
+        casadi_real* ro = R + (b * n + k) * nsel;
+        for (j = 0; j < nsel; ++j) ro[j] = rr[sel[j]];
+      }
       xb = xn;
     }
     if (!keep) memcpy(X + b * nx, xb, sizeof(casadi_real) * nx);
@@ -239,8 +247,9 @@ done:
 _LOOP_ONE = r"""
 CASADI_SYMBOL_EXPORT int fc_loop_{name}(casadi_int B, casadi_int n, const casadi_real* X0,
     const casadi_real* U, const casadi_real* P, casadi_real* X, casadi_int keep,
-    casadi_real* R) {{
-  return fc_loop({name}, {name}_work, {nx}, {nu}, {np}, {nr}, B, n, X0, U, P, X, keep, R);
+    casadi_real* R, casadi_int nsel, const casadi_int* sel) {{
+  return fc_loop({name}, {name}_work, {nx}, {nu}, {np}, {nr}, B, n, X0, U, P, X, keep, R,
+                 nsel, sel);
 }}
 """
 
@@ -248,9 +257,11 @@ CASADI_SYMBOL_EXPORT int fc_loop_{name}(casadi_int B, casadi_int n, const casadi
 class StepLoop:
     """A compiled loop over one step Function ``(X, U, P) -> (X_next, rec)``.
 
-    Call ``loop(X0, U, P, keep_states)`` with ``X0`` (B, nx), ``U`` (B, n, nu), ``P``
-    (B, np); returns ``(X, R)``: states (B, n + 1, nx) (or the last ones, (B, nx), when
-    ``keep_states`` is False) and records (B, n, nr).
+    Call ``loop(X0, U, P, keep_states, out, records)`` with ``X0`` (B, nx), ``U``
+    (B, n, nu), ``P`` (B, np); returns ``(X, R)``: states (B, n + 1, nx) (or the last
+    ones, (B, nx), when ``keep_states`` is False) and records (B, n, nr), or only the
+    record entries ``records`` (a sequence of indices), (B, n, len(records)). ``out``:
+    the ``(X, R)`` arrays to write into (C-ordered float64 of those shapes).
     """
 
     def __init__(self, lib: ctypes.CDLL, fun: ca.Function, so: Path):
@@ -260,11 +271,16 @@ class StepLoop:
         self.so = so
         c = getattr(lib, f"fc_loop_{self.name}")
         i64, ptr = ctypes.c_int64, ctypes.c_void_p
-        c.argtypes = [i64, i64, ptr, ptr, ptr, ptr, i64, ptr]
+        c.argtypes = [i64, i64, ptr, ptr, ptr, ptr, i64, ptr, i64, ptr]
         c.restype = ctypes.c_int
         self._c = c
 
-    def __call__(self, X0, U, P, keep_states: bool = True, out=None):
+    def __call__(self, X0, U, P, keep_states: bool = True, out=None, records=None):
+        sel = None if records is None else np.ascontiguousarray(records, dtype=np.int64)
+        if sel is not None and (sel.ndim != 1 or sel.size == 0 or sel.min() < 0
+                                or sel.max() >= self.nr):
+            raise ValueError(f"{self.name}: records must be indices 0..{self.nr - 1}")
+        nrec = self.nr if sel is None else sel.size
         X0 = np.ascontiguousarray(X0, dtype=float)
         U = np.ascontiguousarray(U, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
@@ -275,17 +291,18 @@ class StepLoop:
                              f"match (B, {self.nx}), (B, n, {self.nu}), (B, {self.np})")
         if out is None:
             X = np.empty((B, n + 1, self.nx) if keep_states else (B, self.nx))
-            R = np.empty((B, n, self.nr))
+            R = np.empty((B, n, nrec))
         else:
             X, R = out
             xs = (B, n + 1, self.nx) if keep_states else (B, self.nx)
-            for a, shape in ((X, xs), (R, (B, n, self.nr))):
+            for a, shape in ((X, xs), (R, (B, n, nrec))):
                 if (a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous
                         or not a.flags.writeable):
                     raise ValueError(f"{self.name}: an output array must be a writeable "
                                      f"C-ordered float array {shape}, got {a.shape}")
         flag = self._c(B, n, X0.ctypes.data, U.ctypes.data, P.ctypes.data, X.ctypes.data,
-                       int(bool(keep_states)), R.ctypes.data)
+                       int(bool(keep_states)), R.ctypes.data, 0 if sel is None else sel.size,
+                       None if sel is None else sel.ctypes.data)
         if flag:
             raise RuntimeError(f"{self.name}: the compiled step failed (code {flag})")
         return X, R

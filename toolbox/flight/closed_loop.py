@@ -57,6 +57,8 @@ P_BLOCKS = (("ref", len(REF_NAMES)), ("schedule", N_SCHEDULE * (1 + len(GAIN_NAM
 #: recorded per step: true outputs (18), effective surfaces (4), measurements as held
 #: (16), commands (4), air velocity in body axes (3)
 N_REC = 18 + 4 + NM + 4 + 3
+#: the light record (``full=False``): alpha, beta, vt (air-relative), alt
+LIGHT_RECORDS = (7, 8, 6, 2)
 
 
 def _offsets(blocks):
@@ -108,15 +110,14 @@ class ClosedLoopSimulator:
         Xn, rec = ca.cse([Xn, rec])
         self.step = ca.Function("range_step", [X, U, P], [Xn, rec], ["X", "U", "P"],
                                 ["X_next", "rec"])
-        light = ca.vertcat(rec[7], rec[8], rec[6], rec[2])
-        step_l = ca.Function("range_step_light", [X, U, P], [Xn, light], ["X", "U", "P"],
-                             ["X_next", "rec"])
-        self.step_light = step_l
-        loops = compile_step_loop([self.step, step_l], "range_step", compiled)
+        loops = compile_step_loop([self.step], "range_step", compiled)
         self.compiled = loops is not None
         if self.compiled:
-            self._loops = {True: loops["range_step"], False: loops["range_step_light"]}
+            self._loop = loops["range_step"]
         else:
+            light = ca.vertcat(*[rec[i] for i in LIGHT_RECORDS])
+            step_l = ca.Function("range_step_light", [X, U, P], [Xn, light],
+                                 ["X", "U", "P"], ["X_next", "rec"])
             self._full, self._lite = (self._chunk(f) for f in (self.step, step_l))
         self._maps: Dict[Tuple[str, int], ca.Function] = {}
         zz = ca.SX.sym("z", m.nz)
@@ -238,15 +239,16 @@ class ClosedLoopSimulator:
         U = np.asarray(U, float)
         n = U.shape[0]
         if self.compiled:
-            loop = self._loops[bool(full)]
+            loop, sel = self._loop, (None if full else LIGHT_RECORDS)
             Xs = np.empty((n + 1, self.nx_total))
             Xs[0] = X0
-            R = np.empty((n, loop.nr))
+            R = np.empty((n, N_REC if full else len(LIGHT_RECORDS)))
             Pc = np.asarray(P, float)[None]
             step = n if check is None else CHUNK
             for a in range(0, n, step):
                 b = min(a + step, n)
-                loop(Xs[a:a + 1].copy(), U[None, a:b], Pc, True, (Xs[None, a:b + 1], R[None, a:b]))
+                loop(Xs[a:a + 1].copy(), U[None, a:b], Pc, True,
+                     (Xs[None, a:b + 1], R[None, a:b]), sel)
                 if check is not None:
                     check(a, R[a:b])
             return Xs, R
@@ -283,14 +285,14 @@ class ClosedLoopSimulator:
         U = np.asarray(U, float)
         B, n, _ = U.shape
         if self.compiled:
-            loop = self._loops[bool(full)]
+            sel = None if full else LIGHT_RECORDS
             X0 = np.ascontiguousarray(X0, float)
             P = np.ascontiguousarray(P, float)
             Xo = np.empty((B, n + 1, self.nx_total) if keep_states else (B, self.nx_total))
-            Ro = np.empty((B, n, loop.nr))
+            Ro = np.empty((B, n, N_REC if full else len(LIGHT_RECORDS)))
             for a in range(0, B, self.RUNS_PER_CALL):
                 b = min(a + self.RUNS_PER_CALL, B)
-                loop(X0[a:b], U[a:b], P[a:b], keep_states, (Xo[a:b], Ro[a:b]))
+                self._loop(X0[a:b], U[a:b], P[a:b], keep_states, (Xo[a:b], Ro[a:b]), sel)
             return Xo, Ro
         key = ("full" if full else "lite", B)
         fun = self._maps.get(key)
