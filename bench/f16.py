@@ -9,6 +9,7 @@ clock: ``*_steps_per_cpu_s`` beside the wall-clock ``*_steps_per_s_per_core``.
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -35,6 +36,7 @@ def measure(quick: bool = False) -> dict:
     from toolbox.flight.simulate import get_simulator, simulate
     from toolbox.flight.trim import trim
 
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     sim = get_simulator()
     build_s = time.perf_counter() - t0
@@ -81,6 +83,10 @@ def measure(quick: bool = False) -> dict:
         "build_s": build_s,
         "dt_s": dt,
         "duration_s": dur,
+        # the machine's 1-minute load average before and after (2 cores: above ~1, other
+        # jobs share the cores and the wall-clock figures drop)
+        "load_avg_1min_start": load0,
+        "load_avg_1min_end": os.getloadavg()[0],
     }
 
 
@@ -162,6 +168,8 @@ def describe(r: dict) -> None:
                   f"steps/s/core, "
                   f"{r[f'{aero}_closed_loop_records_batch_steps_per_cpu_s']:.3g} per CPU-second")
     print(f"  build + compile (cached): {r['build_s']:.2f} s")
+    print(f"machine load (1-minute average) {r['load_avg_1min_start']:.2f} at the start, "
+          f"{r['load_avg_1min_end']:.2f} at the end")
 
 
 def main(argv=None) -> int:

@@ -140,3 +140,8 @@ def test_step_loop_table_lookups_equal_casadis_to_the_bit():
     _, R = loop(pts, np.zeros((len(pts), 1, 1)), np.zeros((len(pts), 1)), False)
     expected = np.array([np.asarray(step(p, 0, 0)[1]).ravel() for p in pts])
     np.testing.assert_array_equal(R[:, 0], expected)
+    # and the look-ups did go through the written-out version
+    from toolbox.codegen import _generate, _route_lookups
+
+    src = _route_lookups(_generate("fc_test_tables", [step]).decode())
+    assert src.count("fc_interpn(res[") == 5 and "casadi_interpn(res[" not in src

@@ -188,6 +188,23 @@ static inline void fc_interpn(double* res, long long ndim, const double* grid,
 
 #: the calls of CasADi's look-up the step loops route to ``fc_interpn`` (dimension <= 4)
 _INTERPN_CALL = re.compile(r"\bcasadi_interpn\((res\[\d+\]), ([1-4]),")
+#: the generated look-up (casadi_low ... casadi_interpn, whitespace collapsed) that
+#: ``fc_interpn`` reproduces (CasADi 3.6-3.8); other code is left to CasADi's own
+_INTERPN_SHA256 = "e729c8b32c0a3306e1b0e1ce136e2ada2fdc1302c5cca60436529fa10a0ff61f"
+_INTERPN_END = "} while (casadi_flip(corner, ndim));\n}"
+
+
+def _route_lookups(src: str) -> str:
+    """``src`` with its table look-ups calling ``fc_interpn``, when the generated
+    look-up is the one it reproduces (else unchanged)."""
+    a = src.find("casadi_int casadi_low(")
+    b = src.find(_INTERPN_END, a)
+    if a < 0 or b < 0:
+        return src
+    seg = re.sub(r"\s+", " ", src[a:b + len(_INTERPN_END)])
+    if hashlib.sha256(seg.encode()).hexdigest() != _INTERPN_SHA256:
+        return src
+    return _INTERPN_CALL.sub(r"fc_interpn(\1, \2,", src)
 
 #: after it: the loop over runs and steps, once per step function
 _LOOP = r"""
@@ -341,8 +358,7 @@ def compile_step_loop(funs, name: str, enabled: bool = True):
     extra = _LOOP + "".join(_LOOP_ONE.format(name=f.name(), nx=f.size1_in(0),
                                              nu=f.size1_in(1), np=f.size1_in(2),
                                              nr=f.size1_out(1)) for f in funs)
-    edit = lambda src: _INTERPN_CALL.sub(r"fc_interpn(\1, \2,", src)  # noqa: E731
-    so = _build(name, _generate(name, funs, _PRELUDE, extra, edit), cc, LOOP_FLAGS)
+    so = _build(name, _generate(name, funs, _PRELUDE, extra, _route_lookups), cc, LOOP_FLAGS)
     if so is None:
         return None
     try:
