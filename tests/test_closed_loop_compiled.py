@@ -145,3 +145,17 @@ def test_step_loop_table_lookups_equal_casadis_to_the_bit():
 
     src = _route_lookups(_generate("fc_test_tables", [step]).decode())
     assert src.count("fc_interpn(res[") == 5 and "casadi_interpn(res[" not in src
+
+
+@needs_cc
+def test_a_compiler_refusing_the_tuning_flags_gets_plain_O2(monkeypatch, tmp_path):
+    import toolbox.codegen as cg
+
+    monkeypatch.setenv("FAULTCAST_CACHE", str(tmp_path))
+    monkeypatch.setattr(cg, "LOOP_FLAGS", ("-fno-such-flag-at-all", "-fPIC", "-shared"))
+    X, U, P = ca.SX.sym("X", 1), ca.SX.sym("U", 1), ca.SX.sym("P", 1)
+    step = ca.Function("fc_test_plain", [X, U, P], [X + U * P, 2 * X])
+    loop = cg.compile_step_loop([step], "fc_test_plain")["fc_test_plain"]
+    Xo, Ro = loop(np.array([[1.0]]), np.array([[[1.0], [2.0]]]), np.array([[3.0]]))
+    np.testing.assert_array_equal(Xo[0, :, 0], [1.0, 4.0, 10.0])
+    np.testing.assert_array_equal(Ro[0, :, 0], [2.0, 8.0])

@@ -14,8 +14,9 @@ of many runs, reading the inputs and writing the states and records in place (no
 Flags. ``-fno-semantic-interposition`` lets the compiler call (and inline) the
 generated helpers (``casadi_fmin``, the table look-ups) directly instead of through the
 shared library's PLT; ``-fno-math-errno`` only drops the ``errno`` bookkeeping of the
-math functions. Neither changes a floating-point result (no ``-ffast-math``, no FMA
-contraction: the results are bit-identical to plain ``-O2``). ``FAULTCAST_CFLAGS``
+math functions. Neither changes a floating-point result (no ``-ffast-math``, and
+``-ffp-contract=off`` keeps a multiply-add two roundings where the processor has FMA:
+the results are bit-identical to CasADi's own evaluation). ``FAULTCAST_CFLAGS``
 replaces the optimisation flags.
 """
 from __future__ import annotations
@@ -33,7 +34,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-_OPT = ("-O2", "-fno-semantic-interposition", "-fno-math-errno")
+_OPT = ("-O2", "-fno-semantic-interposition", "-fno-math-errno", "-ffp-contract=off")
+_PLAIN = ("-O2", "-fPIC", "-shared")
 FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", " ".join(_OPT)).split()) + ("-fPIC", "-shared")
 #: the step loops: one step function, run millions of times, is worth -O3 (its compile
 #: takes seconds, once)
@@ -53,30 +55,37 @@ def compiler() -> str | None:
 
 
 def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
-    """The cached shared library of ``src`` (compiled on a miss), or None on failure."""
-    key = hashlib.sha256(src + " ".join((cc,) + tuple(flags)).encode()).hexdigest()[:16]
-    try:
-        so = cache_dir() / f"{name}_{key}.so"
-    except OSError as exc:
-        warnings.warn(f"no writable cache folder for compiled code ({exc}); "
-                      f"using the interpreted function (set FAULTCAST_CACHE)")
-        return None
-    if not so.exists():
+    """The cached shared library of ``src`` (compiled on a miss), or None on failure.
+
+    A compiler that refuses the tuning flags (an old clang) gets a second try with
+    plain ``-O2``."""
+    err = None
+    for fl in dict.fromkeys((tuple(flags), _PLAIN)):
+        key = hashlib.sha256(src + " ".join((cc,) + fl).encode()).hexdigest()[:16]
+        try:
+            so = cache_dir() / f"{name}_{key}.so"
+        except OSError as exc:
+            warnings.warn(f"no writable cache folder for compiled code ({exc}); "
+                          f"using the interpreted function (set FAULTCAST_CACHE)")
+            return None
+        if so.exists():
+            return so
         d = cache_dir()
         c_file = d / f"{name}_{key}_{os.getpid()}.c"
         tmp_so = d / f"{name}_{key}_{os.getpid()}.so.tmp"
         c_file.write_bytes(src)
         try:
-            subprocess.run([cc, *flags, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
+            subprocess.run([cc, *fl, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
                            capture_output=True, timeout=600)
             os.replace(tmp_so, so)  # atomic: concurrent processes never see half a file
+            return so
         except (subprocess.SubprocessError, OSError) as exc:
-            warnings.warn(f"compiling {name} failed ({exc}); using the interpreted function")
-            return None
+            err = exc
         finally:
             c_file.unlink(missing_ok=True)
             tmp_so.unlink(missing_ok=True)
-    return so
+    warnings.warn(f"compiling {name} failed ({err}); using the interpreted function")
+    return None
 
 
 def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) -> bytes:
