@@ -5,11 +5,26 @@ and loaded with :func:`casadi.external`. The cache key is a hash of the generate
 and the compiler command, so a changed model recompiles and an unchanged one loads in
 milliseconds. Without a working compiler the original (interpreted) Function is returned.
 The cache folder is ``$FAULTCAST_CACHE`` or ``~/.cache/faultcast``.
+
+:func:`compile_step_loop` compiles fixed-step simulation loops: CasADi generates one
+step ``(X, U, P) -> (X_next, rec)`` and a small loop written here runs it over the steps
+of many runs, reading the inputs and writing the states and records in place (no
+``mapaccum``/``map`` copies, no per-chunk Python), called through :mod:`ctypes`.
+
+Flags. ``-fno-semantic-interposition`` lets the compiler call (and inline) the
+generated helpers (``casadi_fmin``, the table look-ups) directly instead of through the
+shared library's PLT; ``-fno-math-errno`` only drops the ``errno`` bookkeeping of the
+math functions. Neither changes a floating-point result (no ``-ffast-math``, and
+``-ffp-contract=off`` keeps a multiply-add two roundings where the processor has FMA:
+the results are bit-identical to CasADi's own evaluation). ``FAULTCAST_CFLAGS``
+replaces the optimisation flags.
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -17,8 +32,15 @@ import warnings
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
-FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", "-O2").split()) + ("-fPIC", "-shared")
+_OPT = ("-O2", "-fno-semantic-interposition", "-fno-math-errno", "-ffp-contract=off")
+_PLAIN = ("-O2", "-fPIC", "-shared")
+FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", " ".join(_OPT)).split()) + ("-fPIC", "-shared")
+#: the step loops: one step function, run millions of times, is worth -O3 (its compile
+#: takes seconds, once)
+LOOP_FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", "-O3 " + " ".join(_OPT[1:])).split()) \
+    + ("-fPIC", "-shared")
 
 
 def cache_dir() -> Path:
@@ -32,37 +54,327 @@ def compiler() -> str | None:
     return shutil.which(cc) or shutil.which("gcc") or shutil.which("clang")
 
 
+def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
+    """The cached shared library of ``src`` (compiled on a miss), or None on failure.
+
+    A compiler that refuses the tuning flags (an old clang) gets a second try with
+    plain ``-O2``."""
+    err = None
+    for fl in dict.fromkeys((tuple(flags), _PLAIN)):
+        key = hashlib.sha256(src + " ".join((cc,) + fl).encode()).hexdigest()[:16]
+        try:
+            so = cache_dir() / f"{name}_{key}.so"
+        except OSError as exc:
+            warnings.warn(f"no writable cache folder for compiled code ({exc}); "
+                          f"using the interpreted function (set FAULTCAST_CACHE)")
+            return None
+        if so.exists():
+            return so
+        d = cache_dir()
+        c_file = d / f"{name}_{key}_{os.getpid()}.c"
+        tmp_so = d / f"{name}_{key}_{os.getpid()}.so.tmp"
+        c_file.write_bytes(src)
+        try:
+            subprocess.run([cc, *fl, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
+                           capture_output=True, timeout=600)
+            os.replace(tmp_so, so)  # atomic: concurrent processes never see half a file
+            return so
+        except (subprocess.SubprocessError, OSError) as exc:
+            err = exc
+        finally:
+            c_file.unlink(missing_ok=True)
+            tmp_so.unlink(missing_ok=True)
+    warnings.warn(f"compiling {name} failed ({err}); using the interpreted function")
+    return None
+
+
+def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) -> bytes:
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in funs:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        src = Path(tmp, f"{name}.c").read_text()
+    if edit is not None:
+        src = edit(src)
+    return (prelude + src + extra).encode()
+
+
 def compile_function(fun: ca.Function, enabled: bool = True) -> ca.Function:
     """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure."""
     cc = compiler() if enabled else None
     if cc is None:
         return fun
     name = fun.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        gen.add(fun)
-        gen.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c").read_bytes()
-    key = hashlib.sha256(src + " ".join((cc,) + FLAGS).encode()).hexdigest()[:16]
+    so = _build(name, _generate(name, [fun]), cc, FLAGS)
+    return fun if so is None else ca.external(name, str(so))
+
+
+# ------------------------------------------------------------------ step loops
+#: ahead of the generated code: fmin/fmax as the compare-and-select they are on x86-64
+#: (maxsd/minsd), so they inline instead of calling libm; the same value as C99's
+#: fmin/fmax for every pair of numbers, NaN arguments included (the other one is
+#: returned)
+_PRELUDE = r"""#include <math.h>
+static inline double fc_fmax(double x, double y) { return (y != y) ? x : (x > y ? x : y); }
+static inline double fc_fmin(double x, double y) { return (y != y) ? x : (x < y ? x : y); }
+#define fmax(x, y) fc_fmax(x, y)
+#define fmin(x, y) fc_fmin(x, y)
+
+/* CasADi's multilinear table look-up (casadi_low + casadi_interpn), written out for
+   up to FC_MAXDIM dimensions so that, inlined at each call with its dimension and
+   output count, the compiler unrolls the corners: the same operations in the same
+   order (the index search of each lookup mode, the weights, the corners in CasADi's
+   order, the sums), hence the same values. */
+#define FC_MAXDIM 4
+static inline long long fc_low(double x, const double* grid, long long ng, long long mode) {
+  long long i, start, stop, pivot;
+  if (mode == 1) {
+    double g0 = grid[0], dg = grid[ng - 1] - g0;
+    long long ret = (long long) ((x - g0) * (ng - 1) / dg);
+    if (ret < 0) ret = 0;
+    if (ret > ng - 2) ret = ng - 2;
+    return ret;
+  }
+  if (mode == 2) {
+    if (ng < 2 || x < grid[1]) return 0;
+    if (x > grid[ng - 1]) return ng - 2;
+    start = 0;
+    stop = ng - 1;
+    while (1) {
+      pivot = (stop + start) / 2;
+      if (x < grid[pivot]) {
+        if (pivot == stop) return pivot;
+        stop = pivot;
+      } else {
+        if (pivot == start) return pivot;
+        start = pivot;
+      }
+    }
+  }
+  for (i = 0; i < ng - 2; ++i) {
+    if (x < grid[i + 1]) break;
+  }
+  return i;
+}
+static inline void fc_interpn(double* res, long long ndim, const double* grid,
+                              const long long* offset, const double* values, const double* x,
+                              const long long* lookup_mode, long long m, long long* iw,
+                              double* w) {
+  double a[FC_MAXDIM], c[1 << FC_MAXDIM], s;
+  const double* v[1 << FC_MAXDIM];
+  long long step[FC_MAXDIM], base = 0, ld = 1, i, j, k, r, ng, nc = 1LL << ndim;
+  (void) iw; (void) w;
+  for (i = 0; i < ndim; ++i) {
+    double xi = x ? x[i] : 0;
+    const double* g = grid + offset[i];
+    ng = offset[i + 1] - offset[i];
+    j = fc_low(xi, g, ng, lookup_mode[i]);
+    a[i] = (xi - g[j]) / (g[j + 1] - g[j]);
+    base += j * ld * m;
+    step[i] = ld * m;
+    ld *= ng;
+  }
+  for (k = 0; k < nc; ++k) {   /* the corners' weights and values, in CasADi's order */
+    v[k] = values + base;
+    c[k] = 1;
+    for (i = 0; i < ndim; ++i) {
+      if ((k >> i) & 1) {
+        c[k] *= a[i];
+        v[k] += step[i];
+      } else {
+        c[k] *= 1 - a[i];
+      }
+    }
+  }
+  for (r = 0; r < m; ++r) {    /* each output summed over the corners in that order */
+    s = 0;
+    for (k = 0; k < nc; ++k) s += c[k] * v[k][r];
+    res[r] = s;
+  }
+}
+"""
+
+#: the calls of CasADi's look-up the step loops route to ``fc_interpn`` (dimension <= 4)
+_INTERPN_CALL = re.compile(r"\bcasadi_interpn\((res\[\d+\]), ([1-4]),")
+#: the generated look-up (casadi_low ... casadi_interpn, whitespace collapsed) that
+#: ``fc_interpn`` reproduces (CasADi 3.6-3.8); other code is left to CasADi's own
+_INTERPN_SHA256 = "e729c8b32c0a3306e1b0e1ce136e2ada2fdc1302c5cca60436529fa10a0ff61f"
+_INTERPN_END = "} while (casadi_flip(corner, ndim));\n}"
+
+
+def _route_lookups(src: str) -> str:
+    """``src`` with its table look-ups calling ``fc_interpn``, when the generated
+    look-up is the one it reproduces (else unchanged)."""
+    a = src.find("casadi_int casadi_low(")
+    b = src.find(_INTERPN_END, a)
+    if a < 0 or b < 0:
+        return src
+    seg = re.sub(r"\s+", " ", src[a:b + len(_INTERPN_END)])
+    if hashlib.sha256(seg.encode()).hexdigest() != _INTERPN_SHA256:
+        return src
+    return _INTERPN_CALL.sub(r"fc_interpn(\1, \2,", src)
+
+#: after it: the loop over runs and steps, once per step function
+_LOOP = r"""
+#include <stdlib.h>
+#include <string.h>
+typedef int (*fc_step_t)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+typedef int (*fc_work_t)(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
+
+/* B runs of n steps: X0 (B, nx), U (B, n, nu), P (B, np), all C order. keep != 0: X
+   (B, n + 1, nx) receives every state (X0 first); keep == 0: X (B, nx) the last one.
+   R (B, n, nr) the records, or with nsel > 0 (B, n, nsel): the record entries sel.
+   Returns 0, or the step's error code. */
+static int fc_loop(fc_step_t step, fc_work_t work, casadi_int nx, casadi_int nu,
+                   casadi_int np_, casadi_int nr, casadi_int B, casadi_int n,
+                   const casadi_real* X0, const casadi_real* U, const casadi_real* P,
+                   casadi_real* X, casadi_int keep, casadi_real* R, casadi_int nsel,
+                   const casadi_int* sel) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, b, k, j, nw;
+  const casadi_real** arg;
+  casadi_real **res, *w, *pp, *rr;
+  casadi_int* iw;
+  int flag = 0;
+  work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  nw = sz_w > 1 ? sz_w : 1;
+  arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
+  res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
+  iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 1 ? sz_iw : 1));
+  w = (casadi_real*) malloc(sizeof(casadi_real) * (nw + 2 * nx + nr));
+  if (!arg || !res || !iw || !w) { flag = -1; goto done; }
+  pp = w + nw;          /* ping-pong states when only the last is kept */
+  rr = pp + 2 * nx;     /* the whole record when only some entries are kept */
+  for (b = 0; b < B && !flag; ++b) {
+    casadi_real* xb = keep ? X + b * (n + 1) * nx : pp;
+    memcpy(xb, X0 + b * nx, sizeof(casadi_real) * nx);
+    arg[2] = P + b * np_;
+    for (k = 0; k < n; ++k) {
+      casadi_real* xn = keep ? xb + nx : (k % 2 ? pp : pp + nx);
+      arg[0] = xb;
+      arg[1] = U + (b * n + k) * nu;
+      res[0] = xn;
+      res[1] = nsel > 0 ? rr : R + (b * n + k) * nr;
+      if (step(arg, res, iw, w, 0)) { flag = 1; break; }
+      if (nsel > 0) {
+        casadi_real* ro = R + (b * n + k) * nsel;
+        for (j = 0; j < nsel; ++j) ro[j] = rr[sel[j]];
+      }
+      xb = xn;
+    }
+    if (!keep) memcpy(X + b * nx, xb, sizeof(casadi_real) * nx);
+  }
+done:
+  free(arg); free(res); free(iw); free(w);
+  return flag;
+}
+"""
+
+_LOOP_ONE = r"""
+CASADI_SYMBOL_EXPORT int fc_loop_{name}(casadi_int B, casadi_int n, const casadi_real* X0,
+    const casadi_real* U, const casadi_real* P, casadi_real* X, casadi_int keep,
+    casadi_real* R, casadi_int nsel, const casadi_int* sel) {{
+  return fc_loop({name}, {name}_work, {nx}, {nu}, {np}, {nr}, B, n, X0, U, P, X, keep, R,
+                 nsel, sel);
+}}
+"""
+
+
+class StepLoop:
+    """A compiled loop over one step Function ``(X, U, P) -> (X_next, rec)``.
+
+    Call ``loop(X0, U, P, keep_states, out, records)`` with ``X0`` (B, nx), ``U``
+    (B, n, nu), ``P`` (B, np); returns ``(X, R)``: states (B, n + 1, nx) (or the last
+    ones, (B, nx), when ``keep_states`` is False) and records (B, n, nr), or only the
+    record entries ``records`` (a sequence of indices), (B, n, len(records)). ``out``:
+    the ``(X, R)`` arrays to write into (C-ordered float64 of those shapes).
+    """
+
+    def __init__(self, lib: ctypes.CDLL, fun: ca.Function, so: Path):
+        self.name = fun.name()
+        self.nx, self.nu, self.np, self.nr = (fun.size1_in(0), fun.size1_in(1),
+                                              fun.size1_in(2), fun.size1_out(1))
+        self.so = so
+        c = getattr(lib, f"fc_loop_{self.name}")
+        i64, ptr = ctypes.c_int64, ctypes.c_void_p
+        c.argtypes = [i64, i64, ptr, ptr, ptr, ptr, i64, ptr, i64, ptr]
+        c.restype = ctypes.c_int
+        self._c = c
+
+    def __call__(self, X0, U, P, keep_states: bool = True, out=None, records=None):
+        sel = None if records is None else np.ascontiguousarray(records, dtype=np.int64)
+        if sel is not None and (sel.ndim != 1 or sel.size == 0 or sel.min() < 0
+                                or sel.max() >= self.nr):
+            raise ValueError(f"{self.name}: records must be indices 0..{self.nr - 1}")
+        nrec = self.nr if sel is None else sel.size
+        X0 = np.ascontiguousarray(X0, dtype=float)
+        U = np.ascontiguousarray(U, dtype=float)
+        P = np.ascontiguousarray(P, dtype=float)
+        B, n = U.shape[0], U.shape[1]
+        if (X0.shape != (B, self.nx) or U.shape != (B, n, self.nu)
+                or P.shape != (B, self.np)):
+            raise ValueError(f"{self.name}: X0 {X0.shape}, U {U.shape}, P {P.shape} do not "
+                             f"match (B, {self.nx}), (B, n, {self.nu}), (B, {self.np})")
+        if out is None:
+            X = np.empty((B, n + 1, self.nx) if keep_states else (B, self.nx))
+            R = np.empty((B, n, nrec))
+        else:
+            X, R = out
+            xs = (B, n + 1, self.nx) if keep_states else (B, self.nx)
+            for a, shape in ((X, xs), (R, (B, n, nrec))):
+                if (a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous
+                        or not a.flags.writeable):
+                    raise ValueError(f"{self.name}: an output array must be a writeable "
+                                     f"C-ordered float array {shape}, got {a.shape}")
+        flag = self._c(B, n, X0.ctypes.data, U.ctypes.data, P.ctypes.data, X.ctypes.data,
+                       int(bool(keep_states)), R.ctypes.data, 0 if sel is None else sel.size,
+                       None if sel is None else sel.ctypes.data)
+        if flag:
+            raise RuntimeError(f"{self.name}: the compiled step failed (code {flag})")
+        return X, R
+
+
+def compile_step_loop(funs, name: str, enabled: bool = True):
+    """Compiled step loops of step Functions ``(X, U, P) -> (X_next, rec)``, or None.
+
+    Parameters
+    ----------
+    funs : sequence of casadi.Function
+        Each with three dense column inputs ``X`` (nx), ``U`` (nu), ``P`` (np) and two
+        dense column outputs ``X_next`` (nx), ``rec`` (nr); compiled into one library.
+    name : str
+        The library's name (cache file stem).
+    enabled : bool
+        False: return None (the caller uses its interpreted path).
+
+    Returns
+    -------
+    dict or None
+        Function name -> :class:`StepLoop`; None without a compiler or when the compile
+        fails (a warning says why).
+    """
+    cc = compiler() if enabled else None
+    if cc is None:
+        return None
+    for f in funs:
+        ok = f.n_in() == 3 and f.n_out() == 2
+        ok = ok and all(f.sparsity_in(i).is_dense() and f.size2_in(i) == 1 for i in range(3))
+        ok = ok and all(f.sparsity_out(i).is_dense() and f.size2_out(i) == 1
+                        for i in range(2))
+        if not ok or f.size1_out(0) != f.size1_in(0):
+            raise ValueError(f"{f.name()}: a step loop needs (X, U, P) -> (X_next, rec), "
+                             f"dense columns")
+    extra = _LOOP + "".join(_LOOP_ONE.format(name=f.name(), nx=f.size1_in(0),
+                                             nu=f.size1_in(1), np=f.size1_in(2),
+                                             nr=f.size1_out(1)) for f in funs)
+    so = _build(name, _generate(name, funs, _PRELUDE, extra, _route_lookups), cc, LOOP_FLAGS)
+    if so is None:
+        return None
     try:
-        so = cache_dir() / f"{name}_{key}.so"
-    except OSError as exc:
-        warnings.warn(f"no writable cache folder for compiled code ({exc}); "
-                      f"using the interpreted function (set FAULTCAST_CACHE)")
-        return fun
-    if not so.exists():
-        d = cache_dir()
-        c_file = d / f"{name}_{key}_{os.getpid()}.c"
-        tmp_so = d / f"{name}_{key}_{os.getpid()}.so.tmp"
-        c_file.write_bytes(src)
-        try:
-            subprocess.run([cc, *FLAGS, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
-                           capture_output=True, timeout=600)
-            os.replace(tmp_so, so)  # atomic: concurrent processes never see half a file
-        except (subprocess.SubprocessError, OSError) as exc:
-            warnings.warn(f"compiling {name} failed ({exc}); using the interpreted function")
-            return fun
-        finally:
-            c_file.unlink(missing_ok=True)
-            tmp_so.unlink(missing_ok=True)
-    return ca.external(name, str(so))
+        lib = ctypes.CDLL(str(so))
+        if getattr(lib, f"{name}_casadi_int_size")() != 8:
+            return None
+        return {f.name(): StepLoop(lib, f, so) for f in funs}
+    except (OSError, AttributeError) as exc:
+        warnings.warn(f"loading {so} failed ({exc}); using the interpreted function")
+        return None
