@@ -110,7 +110,7 @@ def test_step_loop_min_max_match_c99_including_nan_and_checks_shapes():
 
 @needs_cc
 def test_step_loop_table_lookups_equal_casadis_to_the_bit():
-    """The loop's written-out look-up (fc_interpn) against CasADi's own interpolants:
+    """The loop's own look-up (fc_interpn) against CasADi's own interpolants:
     1-3 dimensions, several outputs, every lookup mode, points on nodes, between them
     and beyond the grids (CasADi extrapolates linearly from the end cells)."""
     rng = np.random.default_rng(3)

@@ -121,41 +121,26 @@ static inline double fc_fmin(double x, double y) { return (y != y) ? x : (x < y 
 #define fmax(x, y) fc_fmax(x, y)
 #define fmin(x, y) fc_fmin(x, y)
 
-/* CasADi's multilinear table look-up (casadi_low + casadi_interpn), written out for
-   up to FC_MAXDIM dimensions so that, inlined at each call with its dimension and
-   output count, the compiler unrolls the corners: the same operations in the same
-   order (the index search of each lookup mode, the weights, the corners in CasADi's
-   order, the sums), hence the same values. */
+/* Multilinear table look-up of our own for up to FC_MAXDIM dimensions, inlined at each
+   call with its dimension and output count so the compiler unrolls the corners. It
+   computes what CasADi's generated look-up computes - the same cell of each argument,
+   the same weights, the corners taken in the same order and summed in that order - so
+   the values are identical to the last bit (tests/test_closed_loop_compiled.py). */
 #define FC_MAXDIM 4
-static inline long long fc_low(double x, const double* grid, long long ng, long long mode) {
-  long long i, start, stop, pivot;
+/* The cell of x on a grid of ng increasing points: the first i in 0..ng-2 with
+   x < grid[i + 1], else ng - 2 (below the grid the first cell, above it and for NaN the
+   last). Mode 1 (an equidistant grid) takes the cell from the spacing, clamped. */
+static inline long long fc_cell(double x, const double* grid, long long ng, long long mode) {
+  long long lo = 0, hi = ng - 2, mid;
   if (mode == 1) {
-    double g0 = grid[0], dg = grid[ng - 1] - g0;
-    long long ret = (long long) ((x - g0) * (ng - 1) / dg);
-    if (ret < 0) ret = 0;
-    if (ret > ng - 2) ret = ng - 2;
-    return ret;
+    mid = (long long) ((x - grid[0]) * (ng - 1) / (grid[ng - 1] - grid[0]));
+    return mid < 0 ? 0 : (mid > hi ? hi : mid);
   }
-  if (mode == 2) {
-    if (ng < 2 || x < grid[1]) return 0;
-    if (x > grid[ng - 1]) return ng - 2;
-    start = 0;
-    stop = ng - 1;
-    while (1) {
-      pivot = (stop + start) / 2;
-      if (x < grid[pivot]) {
-        if (pivot == stop) return pivot;
-        stop = pivot;
-      } else {
-        if (pivot == start) return pivot;
-        start = pivot;
-      }
-    }
+  while (lo < hi) {              /* bisection on the monotone test x < grid[i + 1] */
+    mid = lo + (hi - lo) / 2;
+    if (x < grid[mid + 1]) hi = mid; else lo = mid + 1;
   }
-  for (i = 0; i < ng - 2; ++i) {
-    if (x < grid[i + 1]) break;
-  }
-  return i;
+  return lo;
 }
 static inline void fc_interpn(double* res, long long ndim, const double* grid,
                               const long long* offset, const double* values, const double* x,
@@ -169,13 +154,13 @@ static inline void fc_interpn(double* res, long long ndim, const double* grid,
     double xi = x ? x[i] : 0;
     const double* g = grid + offset[i];
     ng = offset[i + 1] - offset[i];
-    j = fc_low(xi, g, ng, lookup_mode[i]);
+    j = fc_cell(xi, g, ng, lookup_mode[i]);
     a[i] = (xi - g[j]) / (g[j + 1] - g[j]);
     base += j * ld * m;
     step[i] = ld * m;
     ld *= ng;
   }
-  for (k = 0; k < nc; ++k) {   /* the corners' weights and values, in CasADi's order */
+  for (k = 0; k < nc; ++k) {   /* each corner's weight and values: bit i of k picks the upper point of dimension i */
     v[k] = values + base;
     c[k] = 1;
     for (i = 0; i < ndim; ++i) {
