@@ -29,9 +29,10 @@ import pandas as pd
 
 from toolbox.errors import FitError, InputError
 from toolbox.markets.lppl.common import DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window
-from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
+from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit, _pad
+from toolbox.markets.lppl.newton import newton_polish, profile_value
 
-__all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "share_at_optimum", "FIT_COLUMNS"]
+__all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", "share_at_optimum", "FIT_COLUMNS"]
 
 #: the columns of one fit row (the engine's output and the indicator's chunk files)
 FIT_COLUMNS = ("end", "start", "n_obs", "tc", "m", "omega", "A", "B", "C1", "C2", "sse", "rmse", "qualified",
@@ -62,6 +63,13 @@ class EngineOptions:
     n_m: int = 5
     n_omega: int = 13
     polish: int = 2
+    method: str = "newton"
+    newton_rtol: float = 1e-10
+    newton_max_iter: int = 60
+    neighbours: int = 4
+    neighbour_sep: float = 0.02
+    neighbour_margin: float = 0.0
+    fallback_ipopt: bool = True
     tol: float = 1e-7
     max_iter: int = 200
     mu_init: float = 1e-4
@@ -74,8 +82,12 @@ class EngineOptions:
         for nm in ("n_tc", "n_m", "n_omega", "polish", "max_iter", "pad_bucket"):
             if int(getattr(self, nm)) < 1:
                 raise InputError(f"{nm} must be a positive integer, got {getattr(self, nm)}")
-        if not self.tol > 0 or not self.mu_init > 0:
-            raise InputError("tol and mu_init must be positive")
+        if not self.tol > 0 or not self.mu_init > 0 or not self.newton_rtol > 0:
+            raise InputError("tol, mu_init and newton_rtol must be positive")
+        if self.method not in ("newton", "ipopt"):
+            raise InputError(f"method must be 'newton' or 'ipopt', got {self.method!r}")
+        if int(self.newton_max_iter) < 1:
+            raise InputError(f"newton_max_iter must be a positive integer, got {self.newton_max_iter}")
 
     def fit_options(self) -> LpplsOptions:
         """The single-window options whose solver the polish uses."""
@@ -110,8 +122,18 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     Returns
     -------
     sse : ndarray, shape (len(lengths), n_tc, n_m, n_omega)
-        ``inf`` outside each window's box.
+        ``inf`` outside each window's box (and where the Gram matrix is singular).
     axes : (dtc, m, omega) in years and box units.
+
+    Notes
+    -----
+    Backwards from the end date the windows are prefixes of one series. The series is cut
+    into blocks of ``gcd(lengths)`` points; each block's sums of the products of an
+    ``m``-regressor (``f``, ``f^2``, ``y f``) with an ``omega``-regressor (``cos``,
+    ``sin`` of ``omega L`` and ``2 omega L``) are one small matrix product per block and
+    tc cell, and the windows' sums are cumulative sums over blocks. The constant is
+    concentrated out (centred sums) and the remaining 3 x 3 normal equations are solved
+    by an explicit Cholesky factorisation, cell by cell in vectorised numpy.
     """
     lengths = np.asarray(lengths, int)
     Lmax = int(lengths.max())
@@ -122,128 +144,394 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     t2 = float(tt[0])
     spans = t2 - t[-lengths]  # t1 of each window is t[-L]
     dtc, m, om = _axes(opts, float(spans.max()))
-    lg = np.log(dtc[:, None] + (t2 - tt)[None, :])          # (T, N)
-    e1 = np.exp(m[None, :, None] * lg[:, None, :])          # (T, M, N)
-    ph = om[None, :, None] * lg[:, None, :]                 # (T, W, N)
-    c1, s1 = np.cos(ph), np.sin(ph)
-    c2, s2 = c1 * c1 - s1 * s1, 2.0 * s1 * c1
+    T, Mm, W = dtc.size, m.size, om.size
+    bs = int(np.gcd.reduce(lengths))
+    J = Lmax // bs
+    idx = lengths // bs - 1                                       # (K,) block index of each window's end
+    lg = np.log(dtc[:, None] + (t2 - tt)[None, :])                # (T, N)
+    e1 = np.exp(m[None, :, None] * lg[:, None, :])                # (T, M, N)
     e2 = e1 * e1
-    idx = lengths - 1
+    ph = om[None, :, None] * lg[:, None, :]                       # (T, W, N)
+    c1, s1 = np.cos(ph), np.sin(ph)
+    trig1 = np.concatenate([c1, s1], axis=1)                      # (T, 2W, N)
+    trig2 = np.concatenate([trig1, c1 * c1 - s1 * s1, 2.0 * s1 * c1], axis=1)   # (T, 4W, N)
 
-    def csum(a):  # prefix sums along the last axis read at every length -> (..., K)
-        return np.cumsum(a, axis=-1)[..., idx]
+    def blocks(a):  # (T, R, N) -> (T, J, R, bs)
+        return a.reshape(a.shape[0], a.shape[1], J, bs).transpose(0, 2, 1, 3)
 
-    n_w = lengths.astype(float)                                   # (K,)
-    s_y = csum(yy)                                                # (K,)
-    s_yy = csum(yy * yy)
-    s_f = csum(e1)                                                # (T, M, K)
-    s_ff = csum(e2)
-    s_yf = csum(e1 * yy)
-    E1 = e1[:, :, None, :]                                        # (T, M, 1, N)
-    E2 = e2[:, :, None, :]
-    C1, S1 = c1[:, None, :, :], s1[:, None, :, :]                 # (T, 1, W, N)
-    s_g, s_h = csum(E1 * C1), csum(E1 * S1)                       # (T, M, W, K)
-    s_fg, s_fh = csum(E2 * C1), csum(E2 * S1)
-    s_c2, s_s2 = csum(E2 * c2[:, None]), csum(E2 * s2[:, None])
-    Y = yy[None, None, None, :]
-    s_yg, s_yh = csum(Y * E1 * C1), csum(Y * E1 * S1)
-    shape = s_g.shape                                             # (T, M, W, K)
-    bc = lambda a: np.broadcast_to(a, shape)  # noqa: E731
-    s_gg, s_hh, s_gh = 0.5 * (bc(s_ff[:, :, None]) + s_c2), 0.5 * (bc(s_ff[:, :, None]) - s_c2), 0.5 * s_s2
-    M = np.empty(shape + (4, 4))
-    M[..., 0, 0] = n_w
-    M[..., 0, 1] = M[..., 1, 0] = bc(s_f[:, :, None])
-    M[..., 0, 2] = M[..., 2, 0] = s_g
-    M[..., 0, 3] = M[..., 3, 0] = s_h
-    M[..., 1, 1] = bc(s_ff[:, :, None])
-    M[..., 1, 2] = M[..., 2, 1] = s_fg
-    M[..., 1, 3] = M[..., 3, 1] = s_fh
-    M[..., 2, 2] = s_gg
-    M[..., 2, 3] = M[..., 3, 2] = s_gh
-    M[..., 3, 3] = s_hh
-    b = np.empty(shape + (4,))
-    b[..., 0] = s_y
-    b[..., 1] = bc(s_yf[:, :, None])
-    b[..., 2] = s_yg
-    b[..., 3] = s_yh
-    # scale rows and columns to unit diagonal (conditioning), a tiny ridge against singular cells
-    d = np.sqrt(np.maximum(np.einsum("...ii->...i", M), 1e-300))
-    Ms = M / (d[..., :, None] * d[..., None, :]) + 1e-12 * np.eye(4)
-    bs = b / d
-    beta = np.linalg.solve(Ms, bs[..., None])[..., 0]
-    sse = bc(s_yy) - np.einsum("...i,...i->...", bs, beta)
-    sse = np.moveaxis(sse, -1, 0)                                 # (K, T, M, W)
+    def prefix(a):  # block sums (T, J, ...) -> window sums (T, K, ...)
+        return np.cumsum(a, axis=1)[:, idx]
+
+    def cross(left, right):  # sum of left_m * right_w over each window -> (T, K, M, R)
+        return prefix(np.matmul(blocks(left), blocks(right).transpose(0, 1, 3, 2)))
+
+    P1 = cross(e1, trig1)                                         # s_g, s_h
+    P2 = cross(e2, trig2)                                         # s_fg, s_fh, s_c2, s_s2
+    P3 = cross(e1 * yy, trig1)                                    # s_yg, s_yh
+
+    def msum(a):  # (T, M, N) -> (T, K, M, 1)
+        return prefix(a.reshape(T, Mm, J, bs).sum(-1).transpose(0, 2, 1))[..., None]
+
+    s_f, s_ff, s_yf = msum(e1), msum(e2), msum(e1 * yy)
+    n = lengths.astype(float)[None, :, None, None]
+    ycs = np.cumsum(yy)
+    s_y = ycs[lengths - 1][None, :, None, None]
+    s_yy = np.cumsum(yy * yy)[lengths - 1][None, :, None, None]
+    s_g, s_h = P1[..., :W], P1[..., W:]
+    s_fg, s_fh, s_c2, s_s2 = (P2[..., i * W:(i + 1) * W] for i in range(4))
+    s_yg, s_yh = P3[..., :W], P3[..., W:]
+    # the constant concentrated out: centred sums of (f, g, h) and y
+    fm, gm, hm, ym = s_f / n, s_g / n, s_h / n, s_y / n
+    a11 = s_ff - s_f * fm
+    a12 = s_fg - s_f * gm
+    a13 = s_fh - s_f * hm
+    a22 = 0.5 * (s_ff + s_c2) - s_g * gm
+    a23 = 0.5 * s_s2 - s_g * hm
+    a33 = 0.5 * (s_ff - s_c2) - s_h * hm
+    b1 = s_yf - s_f * ym
+    b2 = s_yg - s_g * ym
+    b3 = s_yh - s_h * ym
+    syy = s_yy - s_y * ym
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # Cholesky of the 3 x 3 centred Gram matrix, a tiny ridge against singular cells
+        l11 = np.sqrt(a11 * (1 + 1e-12))
+        l21, l31 = a12 / l11, a13 / l11
+        l22 = np.sqrt(a22 * (1 + 1e-12) - l21 * l21)
+        l32 = (a23 - l31 * l21) / l22
+        l33 = np.sqrt(a33 * (1 + 1e-12) - l31 * l31 - l32 * l32)
+        z1 = b1 / l11
+        z2 = (b2 - l21 * z1) / l22
+        z3 = (b3 - l31 * z1 - l32 * z2) / l33
+        sse = syy - (z1 * z1 + z2 * z2 + z3 * z3)               # (T, K, M, W)
+    sse = np.moveaxis(sse, 1, 0)                                  # (K, T, M, W)
     inbox = dtc[None, :] <= opts.bounds.tc_frac_max * spans[:, None] * (1 + 1e-12)   # (K, T)
     sse = np.where(inbox[:, :, None, None] & np.isfinite(sse), sse, np.inf)
     return sse, (dtc, m, om)
 
 
 def _local_minima(sse: np.ndarray) -> np.ndarray:
-    """Boolean mask of cells no larger than any of their 26 grid neighbours (finite only)."""
-    K = sse.shape[0]
-    P = np.pad(sse, [(0, 0), (1, 1), (1, 1), (1, 1)], constant_values=np.inf)
-    core = P[:, 1:-1, 1:-1, 1:-1]
-    ok = np.isfinite(core)
+    """Boolean mask of cells no larger than any of their 26 grid neighbours (finite only):
+    the cell equals the minimum over its 3 x 3 x 3 box, taken axis by axis."""
+    box = sse
+    for ax in (1, 2, 3):
+        pad = [(0, 0)] * 4
+        pad[ax] = (1, 1)
+        P = np.pad(box, pad, constant_values=np.inf)
+        n = box.shape[ax]
+        box = np.minimum(np.minimum(P.take(range(0, n), axis=ax), P.take(range(1, n + 1), axis=ax)),
+                         P.take(range(2, n + 2), axis=ax))
+    return np.isfinite(sse) & (sse <= box)
+
+
+def _candidates(sse_k: np.ndarray, lmin_k: np.ndarray, n: int) -> List[int]:
+    """The ``n`` best local minima of one window's screen (flat cell indices), else its best cell."""
+    flat = np.where(lmin_k, sse_k, np.inf).ravel()
+    order = np.argsort(flat, kind="stable")
+    cand = [int(i) for i in order[:n] if np.isfinite(flat[i])]
+    if not cand:
+        cand = [int(np.argmin(np.where(np.isfinite(sse_k), sse_k, np.inf).ravel()))]
+    return cand
+
+
+def _row(end, start, t1, t2, L, x, sse, beta, ymean, opts: EngineOptions, n_polished: int) -> Dict[str, object]:
+    """One fit row from the scaled optimum and the linear parameters of the scaled problem."""
+    span = t2 - t1
+    sc, m, om = (float(v) for v in x)
+    A, B, C1, C2 = (float(v) for v in beta)
+    k = span ** (-m)  # (tc - t)^m in years = span^m (scaled)^m
+    a = om * math.log(span)
+    C1y = k * (C1 * math.cos(a) - C2 * math.sin(a))
+    C2y = k * (C1 * math.sin(a) + C2 * math.cos(a))
+    sse = max(float(sse), 0.0)
+    tc = t2 + sc * span
+    rmse = math.sqrt(sse / L)
+    flt = opts.filters.evaluate(tc, m, om, B * k, C1y, C2y, rmse, t1, t2)
+    return {"end": end, "start": start, "n_obs": int(L), "tc": float(tc), "m": m, "omega": om,
+            "A": A + ymean, "B": B * k, "C1": C1y, "C2": C2y, "sse": sse, "rmse": rmse,
+            "qualified": bool(flt["qualified"]), "oscillations": float(flt["oscillations"]),
+            "damping": float(flt["damping"]), "n_polished": int(n_polished)}
+
+
+def _polish_ipopt(dates, price, t, lengths, sel, sse, lmin, axes, opts, should_stop, n_starts):
+    """IPOPT from each window's best screen cells (the reference polish)."""
+    dtc, m, om = axes
     T, Mm, W = sse.shape[1:]
-    for a in (0, 1, 2):
-        for b in (0, 1, 2):
-            for c in (0, 1, 2):
-                if a == b == c == 1:
-                    continue
-                ok &= core <= P[:, a:a + T, b:b + Mm, c:c + W]
-    assert ok.shape[0] == K
-    return ok
+    fopts = opts.fit_options()
+    rows = []
+    for k in sel:
+        L = lengths[k]
+        win = Window(dates[-L:], price[-L:], t[-L:])
+        prob = _LpplsProblem(win, opts.bounds, opts.pad_bucket)
+        X0 = [np.array([dtc[it] / win.span, m[im], om[iw]])
+              for it, im, iw in (np.unravel_index(ci, (T, Mm, W)) for ci in _candidates(sse[k], lmin[k], n_starts))]
+        rows.append(_ipopt_row(prob, fopts, X0, opts, should_stop))
+    return rows
+
+
+def _ipopt_row(prob, fopts, X0, opts, should_stop):
+    win = prob.win
+    X, pol = [], []
+    for x0 in X0:
+        if should_stop is not None and should_stop():
+            raise Interrupted("stopped between IPOPT solves")
+        x, f, ok, nit = prob.solve(x0, opts.tol, opts.max_iter, mu_init=opts.mu_init)
+        X.append(np.clip(x0, prob.lb, prob.ub))
+        pol.append([len(X) - 1, *X[-1], *x, f, ok, nit])
+    pol = np.array(pol, float)
+    okrows = pol[pol[:, 8] > 0] if np.any(pol[:, 8] > 0) else pol
+    best = okrows[int(np.argmin(okrows[:, 7])), 4:7]
+    fit = _make_fit(prob, fopts, best, np.array(X), pol, 0.0)
+    L = win.n
+    return {"end": win.dates[-1], "start": win.dates[0], "n_obs": int(L), "tc": fit.tc, "m": fit.m,
+            "omega": fit.omega, "A": fit.A, "B": fit.B, "C1": fit.C1, "C2": fit.C2, "sse": fit.sse,
+            "rmse": fit.rmse, "qualified": bool(fit.qualified),
+            "oscillations": float(fit.filters["oscillations"]), "damping": float(fit.filters["damping"]),
+            "n_polished": int(pol.shape[0])}
+
+
+def _best_cells(sse: np.ndarray, lmin: np.ndarray, n: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Per window (first axis) the flat indices of its ``n`` best local minima in rank
+    order (ties by index, as a stable sort) and which of them exist; a window without
+    any interior minimum gets its best cell."""
+    K = sse.shape[0]
+    F = np.where(lmin, sse, np.inf).reshape(K, -1)
+    n = min(n, F.shape[1])
+    part = np.argpartition(F, n - 1, axis=1)[:, :n] if n < F.shape[1] else np.tile(np.arange(n), (K, 1))
+    vals = np.take_along_axis(F, part, axis=1)
+    order = np.lexsort((part, vals), axis=1)
+    cells = np.take_along_axis(part, order, axis=1)
+    ok = np.isfinite(np.take_along_axis(vals, order, axis=1))
+    none = ~ok[:, 0]
+    if none.any():
+        G = np.where(np.isfinite(sse), sse, np.inf).reshape(K, -1)
+        cells[none, 0] = np.argmin(G[none], axis=1)
+        ok[none, 0] = True
+    return cells, ok
+
+
+def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
+    """The polish problems of one end date: per selected window its scaled data, box and
+    the starts (its best screen cells)."""
+    dtc, m, om = axes
+    T, Mm, W = sse.shape[1:]
+    sel = list(sel)
+    cells, ok = _best_cells(sse[sel], lmin[sel], opts.polish)
+    it, im, iw = np.unravel_index(cells, (T, Mm, W))
+    out = []
+    te, ye = t[:e + 1], y[:e + 1]
+    for q, k in enumerate(sel):
+        L = int(lengths[k])
+        tw, yw = te[-L:], ye[-L:]
+        span = float(tw[-1] - tw[0])
+        ymean = float(yw.mean())
+        lb, ub = opts.bounds.box(span)
+        c = ok[q]
+        X0 = np.column_stack([dtc[it[q, c]] / span, m[im[q, c]], om[iw[q, c]]])
+        out.append({"e": e, "k": k, "L": L, "span": span, "ymean": ymean, "s": (tw - tw[-1]) / span,
+                    "y": yw - ymean, "lb": lb, "ub": ub, "x0": X0})
+    return out
+
+
+def _run_newton(wins, opts, should_stop):
+    """Polish every window's starts in batches of similar (padded) length; per window the
+    best converged start (else the best reached): (x, sse, beta, converged)."""
+    groups: Dict[int, list] = {}
+    for i, wn in enumerate(wins):
+        groups.setdefault(_pad(wn["L"], opts.pad_bucket), []).append(i)
+    best = [None] * len(wins)
+    for npad in sorted(groups):
+        members = groups[npad]
+        cap = max(1, _BATCH_POINTS // npad)  # problems per batch
+        batch, count = [], 0
+        for pos, i in enumerate(members):
+            batch.append(i)
+            count += len(wins[i]["x0"])
+            if count < cap and pos < len(members) - 1:
+                continue
+            if should_stop is not None and should_stop():
+                raise Interrupted("stopped between polish batches")
+            _newton_batch([wins[j] for j in batch], batch, npad, opts, best)
+            batch, count = [], 0
+    return best
+
+
+def _newton_batch(items, ids, npad, opts, best):
+    S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
+    res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter)
+    for q, wid in enumerate(ids):
+        j = np.flatnonzero(owner == q)
+        ok = j[res.converged[j]]
+        pick = ok if ok.size else j
+        b = int(pick[np.argmin(res.sse[pick])])
+        best[wid] = (res.x[b], float(res.sse[b]), res.beta[b], bool(ok.size))
+
+
+def _stack(items, npad):
+    """The windows' starts as padded problem arrays: data, starts, boxes, owner index."""
+    nprob = sum(len(it["x0"]) for it in items)
+    S = np.empty((nprob, npad))
+    Yb = np.zeros((nprob, npad))
+    Wb = np.zeros((nprob, npad))
+    X0, LB, UB = np.empty((nprob, 3)), np.empty((nprob, 3)), np.empty((nprob, 3))
+    owner = np.empty(nprob, int)
+    i = 0
+    for q, it in enumerate(items):
+        n, L = len(it["x0"]), it["L"]
+        S[i:i + n, :L] = it["s"]
+        S[i:i + n, L:] = it["s"][0]  # padding: weight 0, still before tc
+        Yb[i:i + n, :L] = it["y"]
+        Wb[i:i + n, :L] = 1.0
+        X0[i:i + n], LB[i:i + n], UB[i:i + n] = it["x0"], it["lb"], it["ub"]
+        owner[i:i + n] = q
+        i += n
+    return S, Yb, Wb, X0, LB, UB, owner
+
+
+def _near(lengths, k, n) -> List[int]:
+    """Indices of the ``n`` window lengths on each side of ``lengths[k]`` (by length)."""
+    if n <= 0:
+        return []
+    order = np.argsort(np.asarray(lengths), kind="stable")
+    r = int(np.flatnonzero(order == k)[0])
+    return [int(order[j]) for j in range(max(0, r - n), min(len(order), r + n + 1)) if j != r]
+
+
+def _vunit(X, lb, ub):
+    """Starts (P, 3) in the box-scaled units of the polish (tc direction in logarithm)."""
+    lo = np.column_stack([np.log(lb[:, 0]), lb[:, 1], lb[:, 2]])
+    hi = np.column_stack([np.log(ub[:, 0]), ub[:, 1], ub[:, 2]])
+    return (np.column_stack([np.log(X[:, 0]), X[:, 1], X[:, 2]]) - lo) / (hi - lo)
+
+
+def _from_neighbours(wins, best, lengths, opts, should_stop):
+    """Second pass: each wanted window tries the optima of the ``neighbours`` nearest
+    lengths on each side at the same end date (the same tc, m and omega, clipped into its
+    own box). Those not within ``neighbour_sep`` (box units) of its own optimum are
+    evaluated; those whose cost is below ``1 + neighbour_margin`` times its optimum's are
+    polished, and a better converged result replaces the window's."""
+    rank = np.empty(len(lengths), int)
+    rank[np.argsort(np.asarray(lengths), kind="stable")] = np.arange(len(lengths))
+    at = {(wn["e"], int(rank[wn["k"]])): i for i, wn in enumerate(wins)}
+    I, J = [], []
+    for i, wn in enumerate(wins):
+        if not wn["want"]:
+            continue
+        r = int(rank[wn["k"]])
+        for d in range(1, opts.neighbours + 1):
+            for j in (at.get((wn["e"], r - d)), at.get((wn["e"], r + d))):
+                if j is not None:
+                    I.append(i)
+                    J.append(j)
+    if not I:
+        return best
+    I, J = np.array(I), np.array(J)
+    X = np.array([b[0] for b in best])
+    F = np.array([b[1] for b in best])
+    span = np.array([wn["span"] for wn in wins])
+    LB = np.array([wn["lb"] for wn in wins])
+    UB = np.array([wn["ub"] for wn in wins])
+    C = np.clip(np.column_stack([X[J, 0] * span[J] / span[I], X[J, 1], X[J, 2]]), LB[I], UB[I])
+    far = np.abs(_vunit(C, LB[I], UB[I]) - _vunit(X[I], LB[I], UB[I])).max(1) > opts.neighbour_sep
+    I, C = I[far], C[far]
+    if not I.size:
+        return best
+    f0 = np.empty(I.size)
+    groups: Dict[int, list] = {}
+    for q, i in enumerate(I):
+        groups.setdefault(_pad(wins[i]["L"], opts.pad_bucket), []).append(q)
+    for npad, qs in groups.items():
+        items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
+        S, Yb, Wb, X0, _, _, _ = _stack(items, npad)
+        f0[qs] = profile_value(X0, S, Yb, Wb)
+    better = f0 < F[I] * (1 + opts.neighbour_margin)
+    if not better.any():
+        return best
+    again, owner = [], []
+    for i in np.unique(I[better]):
+        again.append(dict(wins[i], x0=C[better & (I == i)]))
+        owner.append(int(i))
+    best2 = _run_newton(again, opts, should_stop)
+    out = list(best)
+    for i, b2 in zip(owner, best2):
+        if b2[3] and (b2[1] < out[i][1] or not out[i][3]):
+            out[i] = b2
+    return out
+
+
+#: points (problems x padded length) per Newton batch: large enough to amortise numpy's
+#: per-call overhead, small enough to stay in cache
+_BATCH_POINTS = 400_000
+
+
+def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: Sequence[int],
+                  lengths: Sequence[int], opts: EngineOptions, should_stop: Optional[Callable[[], bool]] = None,
+                  only: Optional[Sequence[int]] = None) -> List[Dict[str, object]]:
+    """Fit every window length ending at each of the positions ``ends`` of ``dates``; one
+    row (dict of :data:`FIT_COLUMNS`) per end date and length, in the order of ``ends``
+    then ``lengths``. ``only`` restricts the polish (and the rows) to some of the lengths;
+    the screen still covers all.
+
+    Each end date is screened on its own; the Newton polish of all the end dates' windows
+    runs in shared batches (each problem's iterations are its own, so the fits do not
+    depend on which windows share a batch); windows none of whose starts converged are
+    polished again by IPOPT (``fallback_ipopt``), which is kept when it does better.
+
+    Raises
+    ------
+    Interrupted
+        When ``should_stop()`` turns true (checked between end dates, polish batches and
+        IPOPT solves).
+    """
+    y = np.log(price)
+    rows: List[Dict[str, object]] = []
+    wins: List[dict] = []
+    for e in ends:
+        e = int(e)
+        if should_stop is not None and should_stop():
+            raise Interrupted("stopped between end dates")
+        sse, axes = screen_end_date(t[:e + 1], y[:e + 1], lengths, opts)
+        lmin = _local_minima(sse)
+        sel = [k for k, L in enumerate(lengths) if only is None or L in only]
+        if opts.method == "ipopt":
+            rows.extend(_polish_ipopt(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, sel, sse, lmin, axes, opts,
+                                      should_stop, opts.polish))
+        else:
+            want = set(sel)
+            near = sorted(set(sel) | {j for k in sel for j in _near(lengths, k, opts.neighbours)})
+            for wn in _newton_windows(e, t, y, lengths, near, sse, lmin, axes, opts):
+                wn["want"] = wn["k"] in want
+                wins.append(wn)
+    if opts.method == "ipopt":
+        return rows
+    best = _run_newton(wins, opts, should_stop)
+    if opts.neighbours > 0:
+        best = _from_neighbours(wins, best, lengths, opts, should_stop)
+    fopts = opts.fit_options()
+    dv = dates.to_numpy()
+    for wn, (x, f, beta, converged) in zip(wins, best):
+        if not wn["want"]:
+            continue
+        e, L = wn["e"], wn["L"]
+        n_c = len(wn["x0"])
+        if not converged and opts.fallback_ipopt:
+            win = Window(dates[e + 1 - L:e + 1], price[e + 1 - L:e + 1], t[e + 1 - L:e + 1])
+            prob = _LpplsProblem(win, opts.bounds, opts.pad_bucket)
+            r = _ipopt_row(prob, fopts, [x], opts, should_stop)
+            if r["sse"] <= f:
+                r["n_polished"] = n_c + 1
+                rows.append(r)
+                continue
+        rows.append(_row(pd.Timestamp(dv[e]), pd.Timestamp(dv[e + 1 - L]), float(t[e + 1 - L]), float(t[e]), L, x, f,
+                         beta, wn["ymean"], opts, n_c))
+    return rows
 
 
 def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, lengths: Sequence[int],
                  opts: EngineOptions, should_stop: Optional[Callable[[], bool]] = None,
                  only: Optional[Sequence[int]] = None) -> List[Dict[str, object]]:
-    """Fit every window length ending at the last of ``dates``; one row (dict of
-    :data:`FIT_COLUMNS`) per length, in the order of ``lengths``. ``only`` restricts the
-    polish (and the rows) to some of the lengths; the screen still covers all, so the
-    fits are those of the full run.
-
-    Raises
-    ------
-    Interrupted
-        When ``should_stop()`` turns true (checked between IPOPT solves).
-    """
-    y = np.log(price)
-    sse, (dtc, m, om) = screen_end_date(t, y, lengths, opts)
-    lmin = _local_minima(sse)
-    fopts = opts.fit_options()
-    rows = []
-    T, Mm, W = sse.shape[1:]
-    for k, L in enumerate(lengths):
-        if only is not None and L not in only:
-            continue
-        win = Window(dates[-L:], price[-L:], t[-L:])
-        prob = _LpplsProblem(win, opts.bounds, opts.pad_bucket)
-        flat = np.where(lmin[k], sse[k], np.inf).ravel()
-        order = np.argsort(flat, kind="stable")
-        cand = [int(i) for i in order[:opts.polish] if np.isfinite(flat[i])]
-        if not cand:  # no interior minimum: the best cell
-            cand = [int(np.argmin(np.where(np.isfinite(sse[k]), sse[k], np.inf).ravel()))]
-        X, pol = [], []
-        for ci in cand:
-            it, im, iw = np.unravel_index(ci, (T, Mm, W))
-            x0 = np.array([dtc[it] / win.span, m[im], om[iw]])
-            if should_stop is not None and should_stop():
-                raise Interrupted("stopped between IPOPT solves")
-            x, f, ok, nit = prob.solve(x0, opts.tol, opts.max_iter, mu_init=opts.mu_init)
-            X.append(np.clip(x0, prob.lb, prob.ub))
-            pol.append([len(X) - 1, *X[-1], *x, f, ok, nit])
-        pol = np.array(pol, float)
-        okrows = pol[pol[:, 8] > 0] if np.any(pol[:, 8] > 0) else pol
-        j = int(np.argmin(okrows[:, 7]))
-        best = okrows[j, 4:7]
-        fit = _make_fit(prob, fopts, best, np.array(X), pol, 0.0)
-        rows.append({"end": dates[-1], "start": dates[-L], "n_obs": int(L), "tc": fit.tc, "m": fit.m,
-                     "omega": fit.omega, "A": fit.A, "B": fit.B, "C1": fit.C1, "C2": fit.C2, "sse": fit.sse,
-                     "rmse": fit.rmse, "qualified": bool(fit.qualified),
-                     "oscillations": float(fit.filters["oscillations"]), "damping": float(fit.filters["damping"]),
-                     "n_polished": int(pol.shape[0])})
-    return rows
+    """Fit every window length ending at the last of ``dates`` (:func:`fit_end_dates`
+    with one end date); one row per length, in the order of ``lengths``."""
+    return fit_end_dates(dates, price, t, [len(dates) - 1], lengths, opts, should_stop, only)
 
 
 def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int = 200, seed: int = 0,

@@ -37,7 +37,7 @@ import pandas as pd
 from toolbox.errors import DataError, FitError, InputError
 from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _stop, decimal_year, prepare_window,
                                         stop_requested)
-from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_date
+from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_dates
 
 __all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
            "confidence_table", "stop_requested"]
@@ -104,11 +104,7 @@ def fit_chunk(task: ChunkTask) -> pd.DataFrame:
     """All fits of one chunk (pure: the same task gives the same frame anywhere)."""
     dates = pd.DatetimeIndex(task.dates)
     t = decimal_year(dates)
-    rows = []
-    for e in task.ends:
-        e = int(e)
-        rows.extend(fit_end_date(dates[:e + 1], task.price[:e + 1], t[:e + 1], task.lengths, task.engine,
-                                 should_stop=stop_requested))
+    rows = fit_end_dates(dates, task.price, t, task.ends, task.lengths, task.engine, should_stop=stop_requested)
     df = pd.DataFrame(rows, columns=list(FIT_COLUMNS))
     df["end"] = pd.to_datetime(df["end"])
     df["start"] = pd.to_datetime(df["start"])
