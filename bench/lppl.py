@@ -3,7 +3,7 @@ confidence-indicator grid (S&P 500 1985-01-02..1987-10-16, window 250, smallest 
 steps 10 and 10: 920 fits), side by side with the ``lppls`` package when it is
 installed (the optional extra ``bench``).
 
-Run ``python -m bench.lppl [--json] [--quick]``.
+Run ``python -m bench.lppl [--json] [--quick] [--engine-only]``.
 
 Figures (seconds are wall-clock medians on this machine):
 
@@ -14,15 +14,21 @@ Figures (seconds are wall-clock medians on this machine):
 - ``indicator_s``: the 920-fit grid on one core (workers=1), solvers already built;
   ``indicator_cold_s``: the same including the one-off solver builds.
 - the batched engine (:mod:`toolbox.markets.lppl.engine`) on the DJIA with the
-  multi-scale windows 125..750 step 5 (126 fits a day): ``engine_fits_per_s_per_core``
-  (fits per CPU-second of one process, over ``engine_days`` end dates spread over the
-  history), ``engine_fits_per_s_wall``, beside ``indicator_fits_per_s_per_core`` (today's
-  multi-start indicator on the 920-fit grid) and ``lppls_fits_per_s_per_core``;
-  ``engine_share_at_optimum``: on ``engine_share_windows`` (200) randomly drawn DJIA
-  windows, the share whose engine SSE is at most 1e-6 relative above a dense-grid
-  reference optimum (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
-  ``engine_share_max_rel_excess``; ``engine_projected_djia_hours_2_cores``: the full
-  DJIA history at every trading day at the measured rate on two cores.
+  multi-scale windows 125..750 step 5 (126 fits a day): ``engine_fits_per_s_per_core``,
+  the median over ``engine_chunks`` chunks of ``engine_days_per_chunk`` consecutive end
+  dates spread over the history (as the indicator runs them) of fits per CPU-second of
+  one process, ``engine_fits_per_s_wall``; ``engine_ipopt_polish_fits_per_s_per_core``:
+  the same screen with the previous IPOPT polish (``method="ipopt"``) on one end date;
+  beside them ``indicator_fits_per_s_per_core`` (the multi-start indicator on the
+  920-fit grid) and ``lppls_fits_per_s_per_core``; ``engine_share_at_optimum``: on
+  ``engine_share_windows`` (200) randomly drawn DJIA windows, the share whose engine SSE
+  is at most 1e-6 relative above a dense-grid reference optimum
+  (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
+  ``engine_share_max_rel_excess`` and ``engine_share_below_reference`` (the engine
+  found a lower optimum than the reference); ``engine_projected_djia_minutes_1_core``
+  and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
+  day at the measured rate; ``load_average_1min``: the machine's load when it ended
+  (the machine is shared: read the rates with it). ``--engine-only`` prints just these.
 - with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
@@ -36,6 +42,7 @@ Figures (seconds are wall-clock medians on this machine):
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import statistics
 import sys
@@ -168,35 +175,55 @@ class BenchError(Exception):
 
 def _engine(quick: bool) -> dict:
     from toolbox.markets.lppl import decimal_year
-    from toolbox.markets.lppl.engine import EngineOptions, fit_end_date, share_at_optimum
+    from toolbox.markets.lppl.engine import EngineOptions, fit_end_dates, share_at_optimum
 
     dj = load_index("djia")
     lengths = list(range(750, 124, -5))
     opts = EngineOptions()
     t = decimal_year(dj.index)
     p = dj.to_numpy()
-    n_days = 2 if quick else 12
-    ends = np.linspace(800, dj.size - 1, n_days).astype(int)
-    fit_end_date(dj.index[:ends[0] + 1], p[:ends[0] + 1], t[:ends[0] + 1], lengths, opts)  # builds the solvers
-    c0, w0 = time.process_time(), time.perf_counter()
-    n = 0
-    for e in ends:
-        n += len(fit_end_date(dj.index[:e + 1], p[:e + 1], t[:e + 1], lengths, opts))
-    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    rate = n / cpu
+    n_chunks, days = (2, 5) if quick else (8, 10)
+    starts = np.linspace(800, dj.size - days, n_chunks).astype(int)
+    fit_end_dates(dj.index, p, t, [starts[0]], lengths, opts)  # warm-up (imports, allocations)
+    rates, n, cpu_all, wall_all = [], 0, 0.0, 0.0
+    for s0 in starts:  # chunks of consecutive end dates, as the indicator runs them
+        c0, w0 = time.process_time(), time.perf_counter()
+        k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + days), lengths, opts))
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        rates.append(k / cpu)
+        n += k
+        cpu_all += cpu
+        wall_all += wall
+    rate = statistics.median(rates)
+    # the same screen with the IPOPT polish (the previous engine), on one end date
+    iopts = EngineOptions(method="ipopt")
+    e = int(starts[len(starts) // 2])
+    fit_end_dates(dj.index, p, t, [e], lengths[:3], iopts)  # builds solvers for the first lengths
+    c0 = time.process_time()
+    k = len(fit_end_dates(dj.index, p, t, [e], lengths, iopts))
+    ipopt_rate = k / (time.process_time() - c0)
     total = (dj.size - 749) * len(lengths)
     n_win = 20 if quick else 200
     df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
-    return {"engine_fits": n, "engine_days": int(n_days), "engine_fits_per_s_per_core": rate,
-            "engine_fits_per_s_wall": n / wall, "engine_share_at_optimum": float(df["at_optimum"].mean()),
+    return {"engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
+            "engine_fits_per_s_per_core": rate, "engine_fits_per_s_per_core_chunks": [round(r, 1) for r in rates],
+            "engine_fits_per_s_wall": n / wall_all,
+            "engine_ipopt_polish_fits_per_s_per_core": ipopt_rate,
+            "engine_share_at_optimum": float(df["at_optimum"].mean()),
             "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
-            "engine_polish": opts.polish, "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
+            "engine_share_below_reference": float((df["rel_excess"] < -1e-6).mean()),
+            "engine_polish": opts.polish, "engine_neighbours": opts.neighbours,
+            "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
             "djia_fits_full_history": int(total),
-            "engine_projected_djia_hours_2_cores": total / (2 * rate) / 3600}
+            "engine_projected_djia_minutes_1_core": total / rate / 60,
+            "engine_projected_djia_hours_2_cores": total / (2 * rate) / 3600,
+            "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 
-def measure(quick: bool = False) -> dict:
+def measure(quick: bool = False, engine_only: bool = False) -> dict:
     """The benchmark figures (see the module docstring)."""
+    if engine_only:
+        return _engine(quick)
     s = load_index("sp500")
     out = {}
     f, fit_s, all_s, at_opt, n_all = _our_fit(s, 3 if quick else 15)
@@ -231,9 +258,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.lppl", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and windows, no lppls comparison")
+    ap.add_argument("--engine-only", action="store_true", help="only the batched engine's figures")
     args = ap.parse_args(argv)
     try:
-        res = measure(args.quick)
+        res = measure(args.quick, args.engine_only)
     except BenchError as exc:
         print(f"bench.lppl: {exc}", file=sys.stderr)
         return 2

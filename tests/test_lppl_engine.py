@@ -83,3 +83,62 @@ def test_dask_local_cluster_same_numbers(sp500):
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         res = multiscale_indicator(s, "1987-08-01", None, SMALL, client=client, progress=False)
     pd.testing.assert_frame_equal(res.fits, local.fits)
+
+
+def _scaled_window(sp500, start, end):
+    from toolbox.markets.lppl import prepare_window
+    from toolbox.markets.lppl.lppls import _LpplsProblem
+
+    return _LpplsProblem(prepare_window(sp500, start, end), LpplsOptions().bounds, 50)
+
+
+def test_newton_moments_match_the_casadi_derivatives(sp500):
+    from toolbox.markets.lppl.newton import profile_derivatives, profile_value
+
+    prob = _scaled_window(sp500, "1985-01-02", "1987-10-02")
+    G = model.lppls_profile_derivatives(prob.npad)
+    rng = np.random.default_rng(11)
+    X = np.column_stack([rng.uniform(prob.lb[0], prob.ub[0], 6), rng.uniform(0.1, 0.9, 6), rng.uniform(6, 13, 6)])
+    S, Y, W = (np.tile(v, (6, 1)) for v in (prob.s, prob.yc, prob.w))
+    sse, grad, hess, beta = profile_derivatives(X, S, Y, W)
+    val = profile_value(X, S, Y, W)
+    for i, x in enumerate(X):
+        r = G(*x, prob.s, prob.yc, prob.w)
+        assert sse[i] == pytest.approx(float(r[0]), rel=1e-10) and val[i] == pytest.approx(float(r[0]), rel=1e-10)
+        np.testing.assert_allclose(grad[i], np.array(r[1]).ravel(), rtol=1e-7, atol=1e-9 * abs(float(r[0])))
+        np.testing.assert_allclose(hess[i], np.array(r[2]), rtol=1e-6, atol=1e-8 * np.abs(np.array(r[2])).max())
+        np.testing.assert_allclose(beta[i], [float(v) for v in r[3:]], rtol=1e-8, atol=1e-10)
+
+
+def test_newton_polish_matches_ipopt_from_the_same_starts(sp500):
+    from toolbox.markets.lppl.newton import newton_polish
+
+    prob = _scaled_window(sp500, "1985-01-02", "1987-10-02")
+    starts = np.array([[0.05, 0.3, 7.0], [0.15, 0.8, 12.0], [0.1, 0.5, 9.0], [0.01, 0.6, 8.5], [0.19, 0.85, 6.2]])
+    B = len(starts)
+    res = newton_polish(starts, np.tile(prob.lb, (B, 1)), np.tile(prob.ub, (B, 1)),
+                        *(np.tile(v, (B, 1)) for v in (prob.s, prob.yc, prob.w)))
+    assert res.converged.all()
+    assert ((res.x >= prob.lb - 1e-15) & (res.x <= prob.ub + 1e-15)).all()
+    for i, x0 in enumerate(starts):
+        x, f, ok, _ = prob.solve(x0, 1e-10, 500, mu_init=1e-4)
+        # same start, same basin: the same optimum (or a lower one) to IPOPT's accuracy
+        if np.abs(x - res.x[i]).max() < 1e-3:
+            assert res.sse[i] <= f * (1 + 1e-9)
+    assert res.sse.min() == pytest.approx(0.52624104, abs=2e-8)  # the window's optimum (test_lppl_cli)
+
+
+def test_only_gives_the_rows_of_the_full_run(sp500):
+    from toolbox.markets.lppl.engine import fit_end_dates
+
+    s = sp500.loc["1984-01-02":"1987-10-16"]
+    t = decimal_year(s.index)
+    lengths = [500, 450, 400, 350, 300, 250, 200]
+    full = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions())
+    one = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(), only=[350])
+    assert len(one) == 1 and one[0] == full[3]
+    ip = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(method="ipopt"))
+    for a, b in zip(full, ip):  # the numpy polish does at least as well as the IPOPT one
+        assert a["sse"] <= b["sse"] * (1 + 1e-6), (a["n_obs"], a["sse"], b["sse"])
+    with pytest.raises(InputError, match="method"):
+        EngineOptions(method="simplex").check()
