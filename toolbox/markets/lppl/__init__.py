@@ -26,7 +26,8 @@ window is mapped to ``s = (t - t2) / (t2 - t1)`` so the NLPs are well scaled.
 Stages: :mod:`.common` (time, window, box, filters, options), :mod:`.lppls` (the LPPLS
 fit and its tc profile), :mod:`.thesis` (the source's method, :func:`fft_omega`,
 :func:`fit`), :mod:`.indicator` (the confidence indicator), :mod:`.engine` (the batched
-fit of many windows sharing an end date), :mod:`.scale` (the multi-scale DS LPPLS
+fit of many windows sharing an end date: screen, then :mod:`.polish` with the batched
+bounded Newton method of :mod:`.newton`), :mod:`.scale` (the multi-scale DS LPPLS
 confidence at every trading day: chunks, Parquet output, resume, workers or dask),
 :mod:`.backtest` (alarms scored against crashes, baselines).
 

@@ -28,7 +28,6 @@ iterations or when the damping runs away.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Tuple
 
 import numpy as np
 

@@ -1,0 +1,189 @@
+"""The polish stage of the batched engine: the Newton problems of each window (its
+best screen cells), batched by padded length, and the restarts from neighbouring
+window lengths."""
+from __future__ import annotations
+
+from typing import Dict, List, Tuple
+
+import numpy as np
+
+from toolbox.markets.lppl.lppls import _pad
+from toolbox.markets.lppl.newton import newton_polish, profile_value
+
+
+class Interrupted(Exception):
+    """Raised between IPOPT solves when the caller's ``should_stop`` says so."""
+
+
+def _best_cells(sse: np.ndarray, lmin: np.ndarray, n: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Per window (first axis) the flat indices of its ``n`` best local minima in rank
+    order (ties by index, as a stable sort) and which of them exist; a window without
+    any interior minimum gets its best cell."""
+    K = sse.shape[0]
+    F = np.where(lmin, sse, np.inf).reshape(K, -1)
+    n = min(n, F.shape[1])
+    part = np.argpartition(F, n - 1, axis=1)[:, :n] if n < F.shape[1] else np.tile(np.arange(n), (K, 1))
+    vals = np.take_along_axis(F, part, axis=1)
+    order = np.lexsort((part, vals), axis=1)
+    cells = np.take_along_axis(part, order, axis=1)
+    ok = np.isfinite(np.take_along_axis(vals, order, axis=1))
+    none = ~ok[:, 0]
+    if none.any():
+        G = np.where(np.isfinite(sse), sse, np.inf).reshape(K, -1)
+        cells[none, 0] = np.argmin(G[none], axis=1)
+        ok[none, 0] = True
+    return cells, ok
+
+
+def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
+    """The polish problems of one end date: per selected window its scaled data, box and
+    the starts (its best screen cells)."""
+    dtc, m, om = axes
+    T, Mm, W = sse.shape[1:]
+    sel = list(sel)
+    cells, ok = _best_cells(sse[sel], lmin[sel], opts.polish)
+    it, im, iw = np.unravel_index(cells, (T, Mm, W))
+    out = []
+    te, ye = t[:e + 1], y[:e + 1]
+    for q, k in enumerate(sel):
+        L = int(lengths[k])
+        tw, yw = te[-L:], ye[-L:]
+        span = float(tw[-1] - tw[0])
+        ymean = float(yw.mean())
+        lb, ub = opts.bounds.box(span)
+        c = ok[q]
+        X0 = np.column_stack([dtc[it[q, c]] / span, m[im[q, c]], om[iw[q, c]]])
+        out.append({"e": e, "k": k, "L": L, "span": span, "ymean": ymean, "s": (tw - tw[-1]) / span,
+                    "y": yw - ymean, "lb": lb, "ub": ub, "x0": X0})
+    return out
+
+
+def _run_newton(wins, opts, should_stop):
+    """Polish every window's starts in batches of similar (padded) length; per window the
+    best converged start (else the best reached): (x, sse, beta, converged)."""
+    groups: Dict[int, list] = {}
+    for i, wn in enumerate(wins):
+        groups.setdefault(_pad(wn["L"], opts.pad_bucket), []).append(i)
+    best = [None] * len(wins)
+    for npad in sorted(groups):
+        members = groups[npad]
+        cap = max(1, _BATCH_POINTS // npad)  # problems per batch
+        batch, count = [], 0
+        for pos, i in enumerate(members):
+            batch.append(i)
+            count += len(wins[i]["x0"])
+            if count < cap and pos < len(members) - 1:
+                continue
+            if should_stop is not None and should_stop():
+                raise Interrupted("stopped between polish batches")
+            _newton_batch([wins[j] for j in batch], batch, npad, opts, best)
+            batch, count = [], 0
+    return best
+
+
+def _newton_batch(items, ids, npad, opts, best):
+    S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
+    res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter)
+    for q, wid in enumerate(ids):
+        j = np.flatnonzero(owner == q)
+        ok = j[res.converged[j]]
+        pick = ok if ok.size else j
+        b = int(pick[np.argmin(res.sse[pick])])
+        best[wid] = (res.x[b], float(res.sse[b]), res.beta[b], bool(ok.size))
+
+
+def _stack(items, npad):
+    """The windows' starts as padded problem arrays: data, starts, boxes, owner index."""
+    nprob = sum(len(it["x0"]) for it in items)
+    S = np.empty((nprob, npad))
+    Yb = np.zeros((nprob, npad))
+    Wb = np.zeros((nprob, npad))
+    X0, LB, UB = np.empty((nprob, 3)), np.empty((nprob, 3)), np.empty((nprob, 3))
+    owner = np.empty(nprob, int)
+    i = 0
+    for q, it in enumerate(items):
+        n, L = len(it["x0"]), it["L"]
+        S[i:i + n, :L] = it["s"]
+        S[i:i + n, L:] = it["s"][0]  # padding: weight 0, still before tc
+        Yb[i:i + n, :L] = it["y"]
+        Wb[i:i + n, :L] = 1.0
+        X0[i:i + n], LB[i:i + n], UB[i:i + n] = it["x0"], it["lb"], it["ub"]
+        owner[i:i + n] = q
+        i += n
+    return S, Yb, Wb, X0, LB, UB, owner
+
+
+def _near(lengths, k, n) -> List[int]:
+    """Indices of the ``n`` window lengths on each side of ``lengths[k]`` (by length)."""
+    if n <= 0:
+        return []
+    order = np.argsort(np.asarray(lengths), kind="stable")
+    r = int(np.flatnonzero(order == k)[0])
+    return [int(order[j]) for j in range(max(0, r - n), min(len(order), r + n + 1)) if j != r]
+
+
+def _vunit(X, lb, ub):
+    """Starts (P, 3) in the box-scaled units of the polish (tc direction in logarithm)."""
+    lo = np.column_stack([np.log(lb[:, 0]), lb[:, 1], lb[:, 2]])
+    hi = np.column_stack([np.log(ub[:, 0]), ub[:, 1], ub[:, 2]])
+    return (np.column_stack([np.log(X[:, 0]), X[:, 1], X[:, 2]]) - lo) / (hi - lo)
+
+
+def _from_neighbours(wins, best, lengths, opts, should_stop):
+    """Second pass: each wanted window tries the optima of the ``neighbours`` nearest
+    lengths on each side at the same end date (the same tc, m and omega, clipped into its
+    own box). Those not within ``neighbour_sep`` (box units) of its own optimum are
+    evaluated; those whose cost is below ``1 + neighbour_margin`` times its optimum's are
+    polished, and a better converged result replaces the window's."""
+    rank = np.empty(len(lengths), int)
+    rank[np.argsort(np.asarray(lengths), kind="stable")] = np.arange(len(lengths))
+    at = {(wn["e"], int(rank[wn["k"]])): i for i, wn in enumerate(wins)}
+    I, J = [], []
+    for i, wn in enumerate(wins):
+        if not wn["want"]:
+            continue
+        r = int(rank[wn["k"]])
+        for d in range(1, opts.neighbours + 1):
+            for j in (at.get((wn["e"], r - d)), at.get((wn["e"], r + d))):
+                if j is not None:
+                    I.append(i)
+                    J.append(j)
+    if not I:
+        return best
+    I, J = np.array(I), np.array(J)
+    X = np.array([b[0] for b in best])
+    F = np.array([b[1] for b in best])
+    span = np.array([wn["span"] for wn in wins])
+    LB = np.array([wn["lb"] for wn in wins])
+    UB = np.array([wn["ub"] for wn in wins])
+    C = np.clip(np.column_stack([X[J, 0] * span[J] / span[I], X[J, 1], X[J, 2]]), LB[I], UB[I])
+    far = np.abs(_vunit(C, LB[I], UB[I]) - _vunit(X[I], LB[I], UB[I])).max(1) > opts.neighbour_sep
+    I, C = I[far], C[far]
+    if not I.size:
+        return best
+    f0 = np.empty(I.size)
+    groups: Dict[int, list] = {}
+    for q, i in enumerate(I):
+        groups.setdefault(_pad(wins[i]["L"], opts.pad_bucket), []).append(q)
+    for npad, qs in groups.items():
+        items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
+        S, Yb, Wb, X0, _, _, _ = _stack(items, npad)
+        f0[qs] = profile_value(X0, S, Yb, Wb)
+    better = f0 < F[I] * (1 + opts.neighbour_margin)
+    if not better.any():
+        return best
+    again, owner = [], []
+    for i in np.unique(I[better]):
+        again.append(dict(wins[i], x0=C[better & (I == i)]))
+        owner.append(int(i))
+    best2 = _run_newton(again, opts, should_stop)
+    out = list(best)
+    for i, b2 in zip(owner, best2):
+        if b2[3] and (b2[1] < out[i][1] or not out[i][3]):
+            out[i] = b2
+    return out
+
+
+#: points (problems x padded length) per Newton batch: large enough to amortise numpy's
+#: per-call overhead, small enough to stay in cache
+_BATCH_POINTS = 400_000
