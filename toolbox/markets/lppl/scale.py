@@ -16,8 +16,7 @@ same tasks and give the same numbers. With ``out`` every finished chunk is writt
 once as Parquet beside ``config.json`` (the options, the data's fingerprint and the
 seed); ``resume`` continues such a folder and gives exactly the numbers of an
 uninterrupted run. SIGINT/SIGTERM stop the run between end dates, polish batches or
-chunks; queued
-chunks are cancelled and worker processes ended.
+chunks; queued chunks are cancelled and worker processes ended.
 """
 from __future__ import annotations
 
