@@ -142,3 +142,17 @@ def test_only_gives_the_rows_of_the_full_run(sp500):
         assert a["sse"] <= b["sse"] * (1 + 1e-6), (a["n_obs"], a["sse"], b["sse"])
     with pytest.raises(InputError, match="method"):
         EngineOptions(method="simplex").check()
+
+
+def test_ipopt_takes_over_where_newton_does_not_converge(sp500):
+    from toolbox.markets.lppl.engine import fit_end_dates
+
+    s = sp500.loc["1985-01-02":"1987-10-02"]
+    t = decimal_year(s.index)
+    lengths = [600, 400, 250]
+    ref = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(neighbours=0))
+    cut = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths,
+                        EngineOptions(neighbours=0, newton_max_iter=1))
+    for a, b in zip(cut, ref):
+        assert a["n_polished"] == b["n_polished"] + 1  # the IPOPT fallback ran
+        assert a["sse"] <= b["sse"] * (1 + 1e-6)
