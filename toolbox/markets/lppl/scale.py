@@ -15,8 +15,8 @@ local processes (:mod:`concurrent.futures`) or a ``dask.distributed`` scheduler 
 same tasks and give the same numbers. With ``out`` every finished chunk is written at
 once as Parquet beside ``config.json`` (the options, the data's fingerprint and the
 seed); ``resume`` continues such a folder and gives exactly the numbers of an
-uninterrupted run. SIGINT/SIGTERM stop the run between IPOPT solves or chunks; queued
-chunks are cancelled and worker processes ended.
+uninterrupted run. SIGINT/SIGTERM stop the run between end dates, polish batches or
+chunks; queued chunks are cancelled and worker processes ended.
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ import pandas as pd
 from toolbox.errors import DataError, FitError, InputError
 from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _stop, decimal_year, prepare_window,
                                         stop_requested)
-from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_date
+from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_dates
 
 __all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
            "confidence_table", "stop_requested"]
@@ -104,11 +104,7 @@ def fit_chunk(task: ChunkTask) -> pd.DataFrame:
     """All fits of one chunk (pure: the same task gives the same frame anywhere)."""
     dates = pd.DatetimeIndex(task.dates)
     t = decimal_year(dates)
-    rows = []
-    for e in task.ends:
-        e = int(e)
-        rows.extend(fit_end_date(dates[:e + 1], task.price[:e + 1], t[:e + 1], task.lengths, task.engine,
-                                 should_stop=stop_requested))
+    rows = fit_end_dates(dates, task.price, t, task.ends, task.lengths, task.engine, should_stop=stop_requested)
     df = pd.DataFrame(rows, columns=list(FIT_COLUMNS))
     df["end"] = pd.to_datetime(df["end"])
     df["start"] = pd.to_datetime(df["start"])
