@@ -1,0 +1,155 @@
+"""The ``monitor`` design: actuator monitors on the surface positions plus an
+effectiveness monitor on the aircraft's response, for the range's FDI benchmark.
+
+What it sees (:class:`toolbox.fdi.benchmark.design.RunBatch`): the range's sensors and the
+flight control system's own commands. How it decides:
+
+1. Detection of jams, runaways, floats and oscillations
+   (:mod:`toolbox.fdi.monitor_residual`): per surface, the measured position against a
+   replica of the nominal actuator driven by the FCS command. The replica is exact for a
+   healthy actuator whatever the aircraft does (the actuator's state depends on its
+   command only), so the residual is the position sensor's own error: white noise of
+   known sd plus a per-run bias that is estimated. A window-limited GLR per surface
+   holds its share of the per-hour budget through a Bonferroni bound.
+2. Isolation (:mod:`toolbox.fdi.monitor_isolation`): the first surface to alarm; its
+   failure type by fitting each failure law (jam, float, runaway, oscillatory, none)
+   through the same replica around the alarm, chosen by BIC, runner-up when close.
+3. Loss of effectiveness (:mod:`toolbox.fdi.monitor_loe`): invisible to the position
+   sensors; detected and estimated from the angular rates with the nominal aerodynamic
+   model driven by the measured surface positions (an equation-error regression whose
+   per-axis scale absorbs the true aircraft's moment and inertia mismatch).
+
+Budget: ``MonitorOptions.budget_share`` of the design's per-hour budget is split evenly
+over the three position monitors, the rest goes to the effectiveness monitor.
+"""
+from __future__ import annotations
+
+from typing import List, Optional
+
+import numpy as np
+
+from toolbox.errors import InputError
+from toolbox.fdi.benchmark.design import Design, RunBatch, Verdict, fault_label
+from toolbox.fdi.monitor_isolation import IsolationOptions, isolate_surface
+from toolbox.fdi.monitor_residual import (SURFACE_CHANNELS, MonitorOptions, actuator_laws,
+                                          glr_windows_threshold,
+                                          position_residuals)
+
+__all__ = ["MonitorDesign"]
+
+SURFACES = tuple(SURFACE_CHANNELS)
+
+
+class MonitorDesign(Design):
+    """Actuator monitors with model-based isolation and an effectiveness monitor.
+
+    Parameters
+    ----------
+    false_alarms_per_hour : float
+        Budget of alarm episodes per fault-free flight hour, for all monitors together.
+    options, isolation : MonitorOptions, IsolationOptions
+    loe : bool
+        Run the effectiveness monitor (default True).
+    """
+
+    name = "monitor"
+    description = ("surface-position monitors against the commanded actuator (GLR at the "
+                   "per-hour budget), failure laws fitted by BIC, LOE from the rates")
+
+    def __init__(self, false_alarms_per_hour: float = 0.01,
+                 options: MonitorOptions = MonitorOptions(),
+                 isolation: IsolationOptions = IsolationOptions(), loe: bool = True):
+        super().__init__(false_alarms_per_hour)
+        self.options = options
+        self.isolation = isolation
+        self.use_loe = bool(loe)
+        self._prepared = None
+
+    # ------------------------------------------------------------------ prepare
+    def prepare(self, rcfg) -> None:
+        from toolbox.flight.range import aircraft_model
+        from toolbox.flight.trim import trim
+
+        model = aircraft_model(rcfg.design_aero)
+        self.laws = actuator_laws(model)
+        op = trim(rcfg.vt_fps, rcfg.alt_ft, model=model)
+        self.x0 = np.asarray(op.u, float)[1:4]
+        self.rcfg = rcfg
+        self.dt_s = float(rcfg.dt_s)
+        per = rcfg.sensors.period_steps(rcfg.dt_s)
+        from toolbox.flight.control import MEAS_NAMES
+
+        p = int(per[MEAS_NAMES.index("elevator")])
+        share = self.options.budget_share if self.use_loe else 1.0
+        self.position_budget = self.false_alarms_per_hour * share / 3.0
+        self.threshold = glr_windows_threshold(self.position_budget, self.dt_s * p,
+                                               len(self.options.windows))
+        self.loe = None
+        if self.use_loe:
+            from toolbox.fdi.monitor_loe import LOEMonitor
+
+            self.loe = LOEMonitor(rcfg, model, op,
+                                  self.false_alarms_per_hour * (1.0 - self.options.budget_share))
+        self._prepared = rcfg
+
+    # ------------------------------------------------------------------ diagnose
+    def diagnose(self, batch: RunBatch) -> List[Verdict]:
+        if self._prepared is None:
+            raise InputError("prepare() the monitor design before diagnose()")
+        M = np.asarray(batch.measurements, float)
+        C = np.asarray(batch.commands, float)
+        if M.ndim != 3 or C.ndim != 3 or M.shape[:2] != C.shape[:2]:
+            raise InputError("measurements (runs, steps, 16) and commands (runs, steps, 4) "
+                             "must agree")
+        pr = position_residuals(M, C, self.rcfg, self.x0, self.laws, self.threshold,
+                                self.options)
+        loe = self.loe.run(M, C) if self.loe is not None else None
+        out = []
+        for i in range(M.shape[0]):
+            out.append(self._verdict(i, pr, C[i], loe))
+        return out
+
+    def _verdict(self, i, pr, cmd, loe) -> Verdict:
+        per = pr.period
+        starts = []
+        for j in range(3):
+            starts.extend(pr.time_s[pr.alarm_starts[i][j]].tolist())
+        fa = pr.first_alarm[i]
+        loe_alarm = None
+        if loe is not None:
+            starts.extend(loe.alarm_starts_s[i])
+            loe_alarm = loe.first_alarm_s[i]
+        starts = tuple(sorted(set(round(s, 6) for s in starts)))
+        if not starts:
+            return Verdict()
+        pos_alarm = [pr.time_s[f] if f >= 0 else np.inf for f in fa]
+        jbest = int(np.argmin(pos_alarm))
+        if np.isfinite(pos_alarm[jbest]) and (loe_alarm is None or not np.isfinite(loe_alarm)
+                                              or pos_alarm[jbest] <= loe_alarm + 1.0):
+            return self._isolate_position(i, jbest, pr, cmd, starts)
+        j = loe.surface[i]
+        e = float(loe.effectiveness[i])
+        return Verdict(starts, fault_label("loe", SURFACES[j]), e,
+                       tuple(map(float, loe.interval[i])), None)
+
+    def _isolate_position(self, i, j, pr, cmd, starts) -> Verdict:
+        dt = self.dt_s
+        per = pr.period
+        x = pr.replica[i, :, j]
+        yc = pr.y[i, :, j] - pr.bias[i, j]
+        samp = np.arange(pr.y.shape[1]) * per
+        alarm_step = int(pr.first_alarm[i, j]) * per
+        spec = self.rcfg.sensors.spec(SURFACES[j])
+        guard = int(round(self.options.guard_s / (dt * per)))
+        sd_b = spec.noise_sd / np.sqrt(max(1.0, pr.first_alarm[i, j] - guard + 1.0))
+        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
+                               dt, spec.noise_sd, sd_b, alarm_step, self.isolation)
+        best = fits[0]
+        if best.kind == "none":        # the fits see no failure law: name the surface only
+            best = fits[1]
+        runner = None
+        others = [f for f in fits if f.kind not in (best.kind, "none")]
+        if others and others[0].bic - best.bic < self.isolation.close_bic:
+            runner = fault_label(others[0].kind, SURFACES[j])
+        return Verdict(starts, fault_label(best.kind, SURFACES[j]), best.estimate,
+                       best.interval, runner)

@@ -1,0 +1,311 @@
+"""Isolation after an actuator monitor's alarm: which failure moved the surface, and its size.
+
+Each hypothesis is the range's failure law (:mod:`toolbox.flight.failures`) replayed through
+the same actuator replica the monitor uses (:func:`~toolbox.fdi.monitor_residual.actuator_replica`):
+healthy up to an onset step ``t0`` (the replica follows the command), then the actuator
+is driven by the failure's target, from the position it had at ``t0``:
+
+* ``jam``: the target is the position at ``t0`` (the surface stays there);
+* ``float``: the target is 0 deg (zero hinge moment), reached at the rate limit;
+* ``runaway``: the target ramps from the position at ``t0`` towards a limit at a rate
+  (direction +1 or -1; rates on a log grid up to a hard-over, which is driven at the
+  actuator's rate limit);
+* ``oscillatory``: a sinusoid of fitted amplitude, frequency and phase added to the
+  command ("liquid") or replacing it about the position at ``t0`` ("solid");
+* ``none``: no failure of this surface (the replica as it is).
+
+The onset is a parameter of every hypothesis: a coarse grid over the ``lookback_s``
+before the alarm, refined step by step around each hypothesis's best. The oscillation's
+frequency comes from a least-squares scan over a log grid (linearised actuator), then a
+bounded nonlinear least-squares polish through the exact replica (rate limits
+included). Hypotheses are compared on the bias-corrected position samples from
+``lookback_s`` before the alarm to ``window_s`` after it by ``BIC = SS / sigma^2 + k ln n``
+(the sensor's noise sd ``sigma`` is known; ``k`` counts the fitted parameters, the onset
+included). Nothing here is tuned on a failure's size, sign or position: the grids span
+the actuator's whole travel and rate range.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from scipy import optimize, signal
+
+from toolbox.errors import InputError
+from toolbox.fdi.monitor_residual import ActuatorLaw, actuator_replica
+
+__all__ = ["IsolationOptions", "HypothesisFit", "isolate_surface", "KINDS"]
+
+KINDS = ("jam", "float", "runaway", "oscillatory", "none")
+
+
+@dataclass(frozen=True)
+class IsolationOptions:
+    """Settings of the hypothesis fits (none depends on a failure's size or sign).
+
+    Attributes
+    ----------
+    lookback_s, window_s : float
+        Data used: from ``lookback_s`` before the alarm to ``window_s`` after it; the
+        onset is searched over the lookback.
+    coarse_step : int
+        Onset grid step (simulation steps) before the step-by-step refinement.
+    runaway_rates_dps : tuple of float
+        Runaway ramp rates tried (deg/s); ``inf`` is the hard-over (target at the limit).
+    osc_freqs_hz : (lo, hi, count)
+        Log grid of oscillation frequencies.
+    close_bic : float
+        A runner-up within this BIC of the best is reported.
+    """
+
+    lookback_s: float = 2.0
+    window_s: float = 1.0
+    coarse_step: int = 5
+    runaway_rates_dps: Tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, np.inf)
+    osc_freqs_hz: Tuple[float, float, int] = (0.2, 20.0, 70)
+    close_bic: float = 10.0
+
+    def __post_init__(self):
+        if not (self.lookback_s > 0 and self.window_s > 0):
+            raise InputError("lookback_s and window_s must be positive")
+        if int(self.coarse_step) != self.coarse_step or self.coarse_step < 1:
+            raise InputError("coarse_step must be a positive whole number")
+
+
+@dataclass(frozen=True)
+class HypothesisFit:
+    """The best fit of one hypothesis: kind, BIC, onset (s), parameter, its interval,
+    and the fitted parameters by name."""
+
+    kind: str
+    bic: float
+    ss: float
+    onset_s: float
+    estimate: Optional[float]
+    interval: Optional[Tuple[float, float]]
+    params: Dict[str, float]
+
+
+def _lin_coeffs(law: ActuatorLaw, dt: float) -> Tuple[float, float]:
+    """The replica's RK4 step for the unsaturated lag: ``x+ = a x + (1 - a) c``."""
+    gh = law.gain_per_s * dt
+    a = 1 - gh + gh ** 2 / 2 - gh ** 3 / 6 + gh ** 4 / 24
+    return a, 1 - a
+
+
+class _Problem:
+    """One surface of one run around one alarm: data, replica, candidate targets."""
+
+    def __init__(self, yc, samp_steps, delay, cmd, x_nom, law, dt, sigma, k0, k1):
+        self.law, self.dt, self.sigma = law, dt, sigma
+        self.k0, self.k1 = k0, k1                   # step range simulated: k0 .. k1
+        self.cmd = cmd[k0:k1]
+        self.x_start = x_nom[k0]
+        self.x_nom = x_nom[k0:k1 + 1]
+        sel = (samp_steps - delay > k0) & (samp_steps - delay <= k1)
+        self.y = yc[sel]
+        self.kx = samp_steps[sel] - delay - k0      # replica index of every sample
+        self.n = int(self.y.size)
+        self.steps = np.arange(k1 - k0)
+
+    def ss(self, x):
+        """Sums of squares of candidate replica paths ``x`` (N, L + 1)."""
+        e = self.y - x[:, self.kx]
+        return np.einsum("ij,ij->i", e, e)
+
+    def simulate(self, targets):
+        """Replica paths from ``x_start`` for targets (N, L)."""
+        return actuator_replica(targets[:, :, None], self.x_start, [self.law], self.dt)[:, :, 0]
+
+    def targets(self, t0s, make):
+        """Targets (N, L): the command before each onset, ``make(t0, since_s, mem)`` after."""
+        T = np.tile(self.cmd, (len(t0s), 1))
+        for i, t0 in enumerate(t0s):
+            since = (self.steps[t0:] - t0) * self.dt
+            T[i, t0:] = make(t0, since, self.x_nom[t0])
+        return T
+
+
+def _scan_all(pb: _Problem, makers, lo, hi, coarse):
+    """Best onset of each parameter-free hypothesis in ``makers`` (list of target makers):
+    a coarse onset grid, then every step around each one's best; two replica batches.
+    Returns [(ss, t0)] in the order of ``makers``."""
+    grid = np.arange(lo, hi + 1, coarse)
+    T = np.concatenate([pb.targets(grid, mk) for mk in makers])
+    s = pb.ss(pb.simulate(T)).reshape(len(makers), grid.size)
+    fines = []
+    for i in range(len(makers)):
+        t0 = int(grid[int(np.argmin(s[i]))])
+        fines.append(np.arange(max(lo, t0 - coarse + 1), min(hi, t0 + coarse - 1) + 1))
+    T = np.concatenate([pb.targets(f, mk) for f, mk in zip(fines, makers)])
+    sf = pb.ss(pb.simulate(T))
+    out, k = [], 0
+    for f in fines:
+        j = int(np.argmin(sf[k:k + f.size]))
+        out.append((float(sf[k + j]), int(f[j])))
+        k += f.size
+    return out
+
+
+def _osc_linear(pb: _Problem, t0s, freqs, base_paths):
+    """Least squares of a filtered sinusoid on top of each onset's base path.
+
+    ``base_paths`` (len(t0s), L + 1). Returns (ss, t0 index, f index, (c_sin, c_cos)).
+    """
+    a, b = _lin_coeffs(pb.law, pb.dt)
+    L = pb.steps.size
+    best = (np.inf, 0, 0, (0.0, 0.0))
+    for it, t0 in enumerate(t0s):
+        since = np.clip(pb.steps - t0, 0, None) * pb.dt
+        on = (pb.steps >= t0)[None, :]
+        ph = 2 * np.pi * freqs[:, None] * since[None, :]
+        S = np.where(on, np.sin(ph), 0.0)
+        C = np.where(on, np.cos(ph), 0.0)
+        # the replica's response to each basis input (x(0) = 0), sampled as the sensor is
+        fs = signal.lfilter([0.0, b], [1.0, -a], np.c_[np.zeros((freqs.size, 1)), S][:, :L + 1], axis=1)
+        fc = signal.lfilter([0.0, b], [1.0, -a], np.c_[np.zeros((freqs.size, 1)), C][:, :L + 1], axis=1)
+        fs, fc = fs[:, pb.kx], fc[:, pb.kx]
+        e = pb.y - base_paths[it, pb.kx]
+        # 2x2 normal equations per frequency
+        s11 = np.einsum("ij,ij->i", fs, fs); s22 = np.einsum("ij,ij->i", fc, fc)
+        s12 = np.einsum("ij,ij->i", fs, fc)
+        r1 = fs @ e; r2 = fc @ e
+        det = s11 * s22 - s12 ** 2
+        ok = det > 1e-12 * np.maximum(s11 * s22, 1e-300)
+        c1 = np.where(ok, (s22 * r1 - s12 * r2) / np.where(ok, det, 1), 0.0)
+        c2 = np.where(ok, (s11 * r2 - s12 * r1) / np.where(ok, det, 1), 0.0)
+        ss = e @ e - c1 * r1 - c2 * r2
+        j = int(np.argmin(ss))
+        if ss[j] < best[0]:
+            best = (float(ss[j]), it, j, (float(c1[j]), float(c2[j])))
+    return best
+
+
+def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
+    """Refine (amplitude, frequency, phase) through the exact replica (rate limits
+    included): a shrinking 5 x 5 x 5 grid about the best, one replica batch a round."""
+    mem = pb.x_nom[t0]
+    since = (pb.steps[t0:] - t0) * pb.dt
+    base = pb.cmd[t0:] if mode == "add" else np.full(since.size, mem)
+    p = np.array([max(amp, 1e-3), freq, phase])
+    span = np.array([0.5, 0.08, 0.6])          # relative (amplitude, frequency), absolute phase
+    u = np.linspace(-1.0, 1.0, 5)
+    best_ss = np.inf
+    for _ in range(rounds):
+        A = p[0] * np.exp(span[0] * u)
+        F = np.clip(p[1] * np.exp(span[1] * u), 0.02, 25.0)
+        P = p[2] + span[2] * u
+        G = np.array(np.meshgrid(A, F, P, indexing="ij")).reshape(3, -1).T
+        T = np.tile(pb.cmd, (G.shape[0], 1))
+        T[:, t0:] = base[None, :] + G[:, :1] * np.sin(2 * np.pi * G[:, 1:2] * since[None, :]
+                                                     + G[:, 2:3])
+        ss = pb.ss(pb.simulate(T))
+        i = int(np.argmin(ss))
+        if ss[i] < best_ss:
+            best_ss, p = float(ss[i]), G[i]
+        span = span / 2.5
+    return best_ss, p
+
+
+def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.ndarray,
+                    x_nom: np.ndarray, law: ActuatorLaw, dt_s: float, sigma: float,
+                    bias_sd: float, alarm_step: int,
+                    opts: IsolationOptions = IsolationOptions()) -> List[HypothesisFit]:
+    """Fit every hypothesis to one surface around an alarm; best (lowest BIC) first.
+
+    Parameters
+    ----------
+    yc : (m,) bias-corrected position samples, deg, at simulation steps ``samp_steps``
+    delay : the sensor's delay, steps
+    cmd : (n,) the FCS's command of the surface, deg
+    x_nom : (n + 1,) the replica driven by the command
+    law : the surface's actuator law
+    sigma, bias_sd : the sensor's noise sd and the bias estimate's sd, deg
+    alarm_step : the simulation step of the alarm
+    """
+    dt = float(dt_s)
+    n = cmd.size
+    back = int(round(opts.lookback_s / dt))
+    k0 = max(0, alarm_step - delay - back - 1)
+    k1 = min(n, alarm_step + int(round(opts.window_s / dt)))
+    pb = _Problem(yc, samp_steps, delay, cmd, x_nom, law, dt, sigma, k0, k1)
+    if pb.n < 4:
+        raise InputError("too few samples around the alarm to isolate")
+    lo_t, hi_t = 0, max(0, alarm_step - delay - k0)
+    lnn = np.log(pb.n)
+    s2 = sigma ** 2
+    fits: List[HypothesisFit] = []
+
+    def add(kind, ss, k, t0, est, interval, params):
+        fits.append(HypothesisFit(kind, ss / s2 + k * lnn, ss, (k0 + t0) * dt, est, interval,
+                                  params))
+
+    ss0 = float(pb.ss(pb.x_nom[None, :])[0])
+    add("none", ss0, 0, hi_t, None, None, {})
+    makers = [lambda t0, s, m: np.full(s.size, m),           # jam
+              lambda t0, s, m: np.zeros(s.size)]              # float
+    runs = []
+    for d in (1.0, -1.0):
+        lim = law.max_pos if d > 0 else law.min_pos
+        for rate in opts.runaway_rates_dps:
+            runs.append((d, rate))
+            if np.isinf(rate):
+                makers.append(lambda t0, s, m, lim=lim: np.full(s.size, lim))
+            else:
+                makers.append(lambda t0, s, m, d=d, rate=rate:
+                              np.clip(m + d * rate * s, law.min_pos, law.max_pos))
+    scans = _scan_all(pb, makers, lo_t, hi_t, opts.coarse_step)
+    # jam: the position is the mean of the samples after the onset
+    ss, t0 = scans[0]
+    after = pb.kx > t0
+    yj = pb.y[after] if after.any() else pb.y[-1:]
+    est = float(yj.mean())
+    half = 1.96 * np.sqrt(s2 / yj.size + bias_sd ** 2)
+    add("jam", ss, 1, t0, est, (est - half, est + half), {"position_deg": est})
+    # float: where it settles (the last quarter of the samples after the onset)
+    ss, t0 = scans[1]
+    after = pb.kx > t0
+    ya = pb.y[after] if after.any() else pb.y[-1:]
+    tail = ya[-max(1, ya.size // 4):]
+    est_f = float(tail.mean())
+    half = 1.96 * np.sqrt(s2 / tail.size + bias_sd ** 2)
+    add("float", ss, 1, t0, est_f, (est_f - half, est_f + half), {"position_deg": est_f})
+    # runaway: the best direction and rate, the rate refined between its grid neighbours
+    i = int(np.argmin([sc[0] for sc in scans[2:]]))
+    (ss, t0), (d, rate) = scans[2 + i], runs[i]
+    if np.isfinite(rate):
+        fine = rate * 2.0 ** (np.arange(-7, 8) / 8.0)
+        t0s = np.arange(max(lo_t, t0 - opts.coarse_step + 1),
+                        min(hi_t, t0 + opts.coarse_step - 1) + 1)
+        mk = [(lambda t0_, s, m, r=r: np.clip(m + d * r * s, law.min_pos, law.max_pos))
+              for r in fine]
+        T = np.concatenate([pb.targets(t0s, f) for f in mk])
+        sf = pb.ss(pb.simulate(T))
+        k = int(np.argmin(sf))
+        if sf[k] < ss:
+            ss, rate, t0 = float(sf[k]), float(fine[k // t0s.size]), int(t0s[k % t0s.size])
+    add("runaway", ss, 2 if np.isinf(rate) else 3, t0, d, None,
+        {"direction": d, "rate_dps": float(rate)})
+    # oscillatory: added to the command, or replacing it about the onset position
+    lo_f, hi_f, nf = opts.osc_freqs_hz
+    freqs = np.geomspace(lo_f, hi_f, int(nf))
+    grid = np.arange(lo_t, hi_t + 1, opts.coarse_step)
+    best = None
+    for mode in ("add", "replace"):
+        if mode == "add":
+            base = np.tile(pb.x_nom, (grid.size, 1))
+        else:
+            base = pb.simulate(pb.targets(grid, lambda t0, s, m: np.full(s.size, m)))
+        ss, it, jf, (c1, c2) = _osc_linear(pb, grid, freqs, base)
+        amp = float(np.hypot(c1, c2))
+        phase = float(np.arctan2(c2, c1))
+        ss, p = _osc_polish(pb, int(grid[it]), mode, amp, float(freqs[jf]), phase)
+        if best is None or ss < best[0]:
+            best = (ss, int(grid[it]), mode, p)
+    ss, t0, mode, p = best
+    A = float(abs(p[0]))
+    add("oscillatory", ss, 4, t0, A, None,
+        {"amplitude_deg": A, "frequency_hz": float(p[1]), "mode_add": float(mode == "add")})
+    fits.sort(key=lambda f: f.bic)
+    return fits
