@@ -53,6 +53,8 @@ class MonitorDesign(Design):
     """
 
     name = "monitor"
+    #: runs processed together inside diagnose (memory)
+    chunk_runs = 32
     description = ("surface-position monitors against the commanded actuator (GLR at the "
                    "per-hour budget), failure laws fitted by BIC, LOE from the rates")
 
@@ -101,12 +103,14 @@ class MonitorDesign(Design):
         if M.ndim != 3 or C.ndim != 3 or M.shape[:2] != C.shape[:2]:
             raise InputError("measurements (runs, steps, 16) and commands (runs, steps, 4) "
                              "must agree")
-        pr = position_residuals(M, C, self.rcfg, self.x0, self.laws, self.threshold,
-                                self.options)
-        loe = self.loe.run(M, C) if self.loe is not None else None
         out = []
-        for i in range(M.shape[0]):
-            out.append(self._verdict(i, pr, C[i], loe))
+        for a in range(0, M.shape[0], self.chunk_runs):   # bounded memory for any batch
+            Mi, Ci = M[a:a + self.chunk_runs], C[a:a + self.chunk_runs]
+            pr = position_residuals(Mi, Ci, self.rcfg, self.x0, self.laws, self.threshold,
+                                    self.options)
+            loe = self.loe.run(Mi, Ci) if self.loe is not None else None
+            for i in range(Mi.shape[0]):
+                out.append(self._verdict(i, pr, Ci[i], loe))
         return out
 
     def _verdict(self, i, pr, cmd, loe) -> Verdict:

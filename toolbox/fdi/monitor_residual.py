@@ -99,6 +99,33 @@ def _replica_loop(tg, x0, lo, hi, rate, gain, h):
     return x
 
 
+def _fix_row(c, x, k, a, g, rate, h):
+    """Redo one sequence in place from its first saturated step ``k``: exact scalar RK4
+    steps while the rate limit binds, the linear recursion (lfilter) in between."""
+    from scipy import signal
+
+    n = c.size
+    h2, h6 = 0.5 * h, h / 6.0
+    while k < n:
+        while k < n:                                   # exact steps while saturated
+            ck, xk = c[k], x[k]
+            k1 = min(max(g * (ck - xk), -rate), rate)
+            k2 = min(max(g * (ck - (xk + h2 * k1)), -rate), rate)
+            k3 = min(max(g * (ck - (xk + h2 * k2)), -rate), rate)
+            k4 = min(max(g * (ck - (xk + h * k3)), -rate), rate)
+            x[k + 1] = xk + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            k += 1
+            if k < n and abs(g * (c[k] - x[k])) <= rate * (1 + 1e-9):
+                break
+        if k >= n:
+            return
+        x[k + 1:] = signal.lfilter([1.0 - a], [1.0, -a], c[k:], zi=[a * x[k]])[0]
+        sat = np.abs(g * (c[k:] - x[k:n])) > rate * (1 + 1e-9)
+        if not sat.any():
+            return
+        k += int(np.argmax(sat))
+
+
 def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s: float,
                      fast: bool = False) -> np.ndarray:
     """Positions of the surfaces driven by ``targets`` (..., n, S) deg, from ``x0`` (..., S).
@@ -110,8 +137,8 @@ def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s:
     ``fast``: for long runs. While ``|gain (target - x)|`` stays within the rate limit no
     RK4 stage saturates (each later stage is smaller), so the step is the linear
     recursion ``x+ = a x + (1 - a) target`` (``a`` the RK4 polynomial of ``gain dt``),
-    run by :func:`scipy.signal.lfilter`; sequences that do reach the rate limit are
-    redone by the exact loop from their first saturated step.
+    run by :func:`scipy.signal.lfilter`; where a sequence reaches the rate limit it is
+    stepped exactly until the limit lets go, then filtered again.
     """
     tg = np.asarray(targets, float)
     lo = np.array([a.min_pos for a in laws])
@@ -136,12 +163,8 @@ def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s:
         x[:, 1:, j] = signal.lfilter([1.0 - a], [1.0, -a], T[:, :, j], axis=1,
                                      zi=a * X0[:, j:j + 1])[0]
         sat = np.abs(gain[j] * (T[:, :, j] - x[:, :-1, j])) > rate[j] * (1 + 1e-9)
-        rows = np.flatnonzero(sat.any(axis=1))
-        if rows.size:
-            k0 = int(np.argmax(sat[rows], axis=1).min())
-            x[rows, k0:, j] = _replica_loop(T[rows, k0:, j:j + 1], x[rows, k0, j:j + 1],
-                                            lo[j:j + 1], hi[j:j + 1], rate[j:j + 1],
-                                            gain[j:j + 1], h)[:, :, 0]
+        for r in np.flatnonzero(sat.any(axis=1)):
+            _fix_row(T[r, :, j], x[r, :, j], int(np.argmax(sat[r])), a, gain[j], rate[j], h)
     return x.reshape(shp[:-2] + (n + 1, S))
 
 

@@ -1,0 +1,303 @@
+"""Loss-of-effectiveness monitor: the aircraft's angular response against the nominal
+aerodynamic model driven by the measured surface positions.
+
+A loss of effectiveness leaves the surface where the actuator puts it (its position
+sensor reads the real deflection) but the surface produces only ``e`` times its moment.
+The true aircraft's moments and inertias are off nominal too (the range scales the
+total moment about each axis and the inertias by up to +-10 %, and moves the centre of
+gravity), so an absolute comparison cannot tell ``e = 0.9`` from a heavier aircraft. The
+regression instead lets a scale per axis absorb those, and estimates the surface's
+share of the moment relative to the rest:
+
+    dw_a  ~  theta_0 * R_a  +  sum_s theta_s * D_{s,a}  +  c_a  (+ theta_nz nz, pitch)
+
+with ``w_a`` the measured rate about axis ``a`` (p, q, r), ``D_{s,a}`` the nominal
+model's angular acceleration due to surface ``s`` (the model at the measured deflection
+less the model with that surface at 0 deg), ``R_a`` the nominal acceleration of
+everything else (measured attitude, air data and rates), ``c_a`` a constant (sensor
+biases, trim mismatch) and, about the pitch axis, the measured normal load factor (a
+centre-of-gravity shift moves the pitching moment by the lift's lever arm). The
+effectiveness of surface ``s`` on its own axis (elevator: pitch, aileron: roll, rudder:
+yaw) is ``e_s = theta_s / theta_0`` (the common scale cancels).
+
+Equation error, discretely: every signal is shifted by its sensor's delay and averaged
+over blocks of ``block_s``; ``dw`` is the change of the block means from one block to the
+next and the regressors the trapezoid of their block-mean values times the block length.
+Windows of ``window_s`` are fitted every ``stride_s`` (sliding sums of the regression's
+cross products, so every window costs a small solve); ``se`` is the ordinary
+least-squares standard error carried through the ratio (delta method).
+
+Decision: surface ``s`` alarms when the upper confidence bound ``e_s + z se`` falls below
+``1 - margin``: ``z`` holds the per-test probability from the budget share (normal law of
+the estimate, tests every ``stride_s``), and the margin covers the estimate's bias from
+the plant mismatch, which no law gives: it is a stated design choice (losses smaller than
+the margin are not flagged), and the false-alarm rate it achieves is measured by Monte
+Carlo on fault-free range runs. A surface's alarm latches (one episode per surface and
+run: the estimate hovers about the bound while the window fills with post-failure data).
+After an alarm the effectiveness is estimated from the data after the alarm (up to
+``estimate_s``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List
+
+import casadi as ca
+import numpy as np
+from scipy import stats
+
+from toolbox.errors import InputError
+from toolbox.flight.control import MEAS_NAMES
+
+__all__ = ["LOEOptions", "LOEResult", "LOEMonitor"]
+
+#: surface index (elevator, aileron, rudder) -> its axis (p 0, q 1, r 2)
+AXIS_OF = (1, 0, 2)
+_STATE_SIGNALS = ("alt", "phi", "theta", "psi", "vt", "alpha", "beta", "p", "q", "r")
+_CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class LOEOptions:
+    """Settings of the effectiveness monitor (none depends on a failure's size).
+
+    Attributes
+    ----------
+    block_s, window_s, stride_s : float
+        Averaging block, regression window and test interval, s.
+    margin : float
+        Losses smaller than this are not flagged (covers the plant mismatch's bias).
+    estimate_s : float
+        Data after the alarm used for the reported effectiveness.
+    min_scale : float
+        Windows whose fitted common scale ``theta_0`` is below this are not tested
+        (the axis was not excited enough to identify it).
+    """
+
+    block_s: float = 0.1
+    window_s: float = 10.0
+    stride_s: float = 1.0
+    margin: float = 0.25
+    estimate_s: float = 30.0
+    min_scale: float = 0.3
+
+    def __post_init__(self):
+        for k in ("block_s", "window_s", "stride_s", "estimate_s"):
+            if not getattr(self, k) > 0:
+                raise InputError(f"{k} must be positive")
+        if not (0 < self.margin < 1):
+            raise InputError(f"margin must be within (0, 1), got {self.margin}")
+
+
+@dataclass(frozen=True, eq=False)
+class LOEResult:
+    """Per run: alarm episode starts (s), first alarm (s, inf if none), the surface it
+    names, the estimated effectiveness and its 95 % interval; per test: the estimates."""
+
+    alarm_starts_s: List[List[float]]
+    first_alarm_s: np.ndarray
+    surface: np.ndarray
+    effectiveness: np.ndarray
+    interval: np.ndarray
+    test_time_s: np.ndarray
+    estimates: np.ndarray
+    upper: np.ndarray
+
+
+def _regressor_function(model):
+    """CasADi map: (x, u) -> nominal angular accelerations and each surface's share."""
+    x = ca.SX.sym("x", 12)
+    u = ca.SX.sym("u", 4)
+
+    def wd(uu):
+        return model.dynamics(x, uu)[0][9:12]
+
+    full = wd(u)
+    outs = [full]
+    for s in (1, 2, 3):
+        outs.append(full - wd(ca.vertcat(*[0.0 if i == s else u[i] for i in range(4)])))
+    f = ca.Function("loe_regressors", [x, u], [ca.vertcat(*outs)])
+    from toolbox.codegen import compile_function
+
+    return compile_function(f.map(_CHUNK), True)
+
+
+class LOEMonitor:
+    """The effectiveness monitor of one configuration (built once by the design).
+
+    Parameters
+    ----------
+    rcfg : RangeConfig
+    model : F16Model  the designer's model
+    op : OperatingPoint  its trim at the configuration's flight condition
+    false_alarms_per_hour : float  this monitor's share of the budget
+    """
+
+    def __init__(self, rcfg, model, op, false_alarms_per_hour: float,
+                 options: LOEOptions = LOEOptions()):
+        from toolbox.fdi.monitor_residual import ActuatorLaw
+
+        self.opts = options
+        self.dt = float(rcfg.dt_s)
+        self.rcfg = rcfg
+        self.B = int(round(options.block_s / self.dt))
+        if self.B < 1:
+            raise InputError("block_s must be at least one simulation step")
+        self.T = self.B * self.dt
+        self.W = int(round(options.window_s / self.T))
+        self.S = max(1, int(round(options.stride_s / self.T)))
+        self.fun = _regressor_function(model)
+        c = model.channels[0]
+        self.thrust_law = ActuatorLaw(c.min_pos, c.max_pos, c.rate_limit, c.gain_per_s or 1e6)
+        self.thrust0 = float(op.u[0])
+        self.delay = {k: int(round(rcfg.sensors.spec(k).delay_s / self.dt)) for k in MEAS_NAMES}
+        per_test = false_alarms_per_hour / 3.0 * (self.S * self.T) / 3600.0
+        self.z = float(stats.norm.isf(per_test))
+
+    # ------------------------------------------------------------------ regressors
+    def _signal(self, M, name):
+        a = M[:, :, MEAS_NAMES.index(name)]
+        d = self.delay[name]
+        if d:
+            a = np.concatenate([a[:, d:], np.repeat(a[:, -1:], d, axis=1)], axis=1)
+        return a
+
+    def regression(self, M, C):
+        """Per run and block boundary: the response ``y`` (R, nb-1, 3) and regressors
+        ``A`` (R, nb-1, 3 axes, k)."""
+        from toolbox.fdi.monitor_residual import actuator_replica
+
+        R, n = M.shape[0], M.shape[1]
+        B = self.B
+        nb = n // B
+        X = np.zeros((R, n, 12))
+        for i, k in enumerate(_STATE_SIGNALS):
+            X[:, :, 2 + i] = self._signal(M, k)
+        thr = actuator_replica(C[:, :, :1], np.array([self.thrust0]), [self.thrust_law],
+                               self.dt, fast=True)[:, :-1, 0]
+        U = np.stack([thr, self._signal(M, "elevator"), self._signal(M, "aileron"),
+                      self._signal(M, "rudder")], axis=2)
+
+        def bm(a):
+            return a[:, :nb * B].reshape((R, nb, B) + a.shape[2:]).mean(axis=2)
+
+        Xb, Ub = bm(X), bm(U)
+        nz = bm(self._signal(M, "nz"))
+        flat_x = Xb.reshape(-1, 12)
+        flat_u = Ub.reshape(-1, 4)
+        N = flat_x.shape[0]
+        out = np.empty((N, 12))
+        for a in range(0, N, _CHUNK):
+            b = min(N, a + _CHUNK)
+            xs = np.zeros((12, _CHUNK)); us = np.zeros((4, _CHUNK))
+            xs[:, :b - a] = flat_x[a:b].T
+            us[:, :b - a] = flat_u[a:b].T
+            xs[6, b - a:] = 500.0                     # padding: a harmless flight state
+            us[0, b - a:] = 3000.0
+            out[a:b] = np.asarray(self.fun(xs, us)).T[:b - a]
+        out = out.reshape(R, nb, 12)
+        Wn = out[:, :, :3]
+        D = out[:, :, 3:].reshape(R, nb, 3, 3)                 # (.., surface, axis)
+        rest = Wn - D.sum(axis=2)
+        T = self.T
+
+        def trap(a):
+            return T * 0.5 * (a[:, 1:] + a[:, :-1])
+
+        w = Xb[:, :, 9:12]
+        y = w[:, 1:] - w[:, :-1]
+        k = 6
+        A = np.zeros((R, nb - 1, 3, k))
+        A[..., 0] = trap(rest)
+        A[..., 1:4] = np.moveaxis(trap(D), 2, 3)                # (.., axis, surface)
+        A[..., 4] = 1.0
+        A[:, :, 1, 5] = trap(nz)
+        A[:, :, 0, 5] = 0.0
+        A[:, :, 2, 5] = 0.0
+        return y, A
+
+    # ------------------------------------------------------------------ windows
+    @staticmethod
+    def _solve(AA, Ay, yy, n, s, keep):
+        """Ratio estimate and its se from window sums (.., k, k), (.., k), (..)."""
+        k = AA.shape[-1]
+        idx = keep
+        AAk = AA[..., idx][..., idx, :]
+        Ayk = Ay[..., idx]
+        jit = 1e-12 * np.trace(AAk, axis1=-2, axis2=-1)[..., None, None] * np.eye(len(idx))
+        try:
+            inv = np.linalg.inv(AAk + jit)
+        except np.linalg.LinAlgError:
+            inv = np.linalg.pinv(AAk + jit)
+        th = np.einsum("...ij,...j->...i", inv, Ayk)
+        rss = np.maximum(yy - np.einsum("...i,...i->...", th, Ayk), 0.0)
+        s2 = rss / max(n - len(idx), 1)
+        t0, ts = th[..., 0], th[..., s]
+        v00, vss, v0s = s2 * inv[..., 0, 0], s2 * inv[..., s, s], s2 * inv[..., 0, s]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e = ts / t0
+            var = (vss - 2 * e * v0s + e * e * v00) / (t0 * t0)
+        return e, np.sqrt(np.maximum(var, 0.0)), t0
+
+    def run(self, M, C) -> LOEResult:
+        """Tests, alarms and estimates on a batch (measurements, commands)."""
+        M = np.asarray(M, float)
+        C = np.asarray(C, float)
+        y, A = self.regression(M, C)
+        R, m = y.shape[0], y.shape[1]
+        W, S = self.W, self.S
+        if m <= W:
+            raise InputError(f"runs shorter than the effectiveness monitor's window "
+                             f"({self.opts.window_s:g} s)")
+        Z = np.concatenate([A, y[..., None]], axis=-1)          # (R, m, 3, k+1)
+        P = np.einsum("rmai,rmaj->rmaij", Z, Z)
+        cs = np.concatenate([np.zeros((R, 1) + P.shape[2:]), np.cumsum(P, axis=1)], axis=1)
+        ends = np.arange(W, m + 1, S)                           # window [e-W, e)
+        Sw = cs[:, ends] - cs[:, ends - W]                      # (R, nt, 3, k+1, k+1)
+        k = A.shape[-1]
+        est = np.full((R, ends.size, 3), np.nan)
+        se = np.full_like(est, np.nan)
+        for s in range(3):
+            a = AXIS_OF[s]
+            keep = [0, 1, 2, 3, 4] + ([5] if a == 1 else [])
+            sub = Sw[:, :, a]
+            e, sd, t0 = self._solve(sub[..., :k, :k], sub[..., :k, k], sub[..., k, k], W,
+                                    1 + s, keep)
+            ok = np.isfinite(e) & (t0 > self.opts.min_scale)
+            est[:, :, s] = np.where(ok, e, np.nan)
+            se[:, :, s] = np.where(ok, sd, np.nan)
+        upper = est + self.z * se
+        # the time of a test: the end of its window (the block boundary after it)
+        t_test = (ends + 1) * self.T
+        above = np.nan_to_num(upper, nan=np.inf) < 1.0 - self.opts.margin
+        starts, first, surf = [], np.full(R, np.inf), np.zeros(R, int)
+        eff = np.full(R, np.nan)
+        itv = np.full((R, 2), np.nan)
+        for i in range(R):
+            st = []
+            for s in range(3):       # a loss of effectiveness persists: one episode each
+                if above[i, :, s].any():
+                    st.append(float(t_test[np.argmax(above[i, :, s])]))
+            starts.append(sorted(st))
+            if above[i].any():
+                hit = np.flatnonzero(above[i].any(axis=1))[0]
+                ss = int(np.nanargmin(np.where(above[i, hit], upper[i, hit], np.inf)))
+                first[i], surf[i] = t_test[hit], ss
+                eff[i], itv[i] = self._estimate(Z[i], ends[hit], ss)
+        return LOEResult(starts, first, surf, eff, itv, t_test, est, upper)
+
+    def _estimate(self, Zi, end, s):
+        """Effectiveness of surface ``s`` from the blocks after the alarm (up to
+        ``estimate_s``; at least one window, reaching back if the run ends first)."""
+        m = Zi.shape[0]
+        n_est = max(self.W, int(round(self.opts.estimate_s / self.T)))
+        a0 = min(end, max(0, m - self.W))
+        b0 = min(m, a0 + n_est)
+        a = AXIS_OF[s]
+        Zw = Zi[a0:b0, a]
+        k = Zw.shape[1] - 1
+        P = Zw.T @ Zw
+        keep = [0, 1, 2, 3, 4] + ([5] if a == 1 else [])
+        e, sd, _ = self._solve(P[:k, :k], P[:k, k], P[k, k], b0 - a0, 1 + s, keep)
+        e, sd = float(e), float(sd)
+        return float(np.clip(e, 0.0, 1.0)), (e - 1.96 * sd, e + 1.96 * sd)
