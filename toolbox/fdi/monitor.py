@@ -53,6 +53,10 @@ class MonitorDesign(Design):
     """
 
     name = "monitor"
+    #: what it measures, in the analysis' names (:mod:`toolbox.fdi.analysis`): the rates,
+    #: attitudes, air data and the three surface positions
+    sensors = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt",
+               "elevator_pos", "aileron_pos", "rudder_pos")
     #: runs processed together inside diagnose (memory)
     chunk_runs = 32
     description = ("surface-position monitors against the commanded actuator (GLR at the "

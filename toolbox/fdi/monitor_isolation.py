@@ -5,7 +5,10 @@ the same actuator replica the monitor uses (:func:`~toolbox.fdi.monitor_residual
 healthy up to an onset step ``t0`` (the replica follows the command), then the actuator
 is driven by the failure's target, from the position it had at ``t0``:
 
-* ``jam``: the target is the position at ``t0`` (the surface stays there);
+* ``jam``: the surface sticks at a position ``p`` (fitted): the target runs from the
+  position at ``t0`` to ``p`` at the actuator's rate limit and stays (``p`` equal to the
+  position at ``t0`` is the jam where it stood; the benchmark's jams stick a stated
+  distance from it);
 * ``float``: the target is 0 deg (zero hinge moment), reached at the rate limit;
 * ``runaway``: the target ramps from the position at ``t0`` towards a limit at a rate
   (direction +1 or -1; rates on a log grid up to a hard-over, which is driven at the
@@ -243,7 +246,15 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
 
     ss0 = float(pb.ss(pb.x_nom[None, :])[0])
     add("none", ss0, 0, hi_t, None, None, {})
-    makers = [lambda t0, s, m: np.full(s.size, m),           # jam
+    # jam: from the position at onset to where it sticks, at the rate limit (the
+    # position it sticks at from the last third of the samples, where it has settled)
+    p_j = float(pb.y[-max(2, pb.n // 3):].mean())
+    R_lim = law.rate_limit
+
+    def jam_maker(p):
+        return lambda t0, s, m: m + np.sign(p - m) * np.minimum(R_lim * s, abs(p - m))
+
+    makers = [jam_maker(p_j),                                 # jam
               lambda t0, s, m: np.zeros(s.size)]              # float
     runs = []
     for d in (1.0, -1.0):
@@ -256,13 +267,22 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
                 makers.append(lambda t0, s, m, d=d, rate=rate:
                               np.clip(m + d * rate * s, law.min_pos, law.max_pos))
     scans = _scan_all(pb, makers, lo_t, hi_t, opts.coarse_step)
-    # jam: the position is the mean of the samples after the onset
+    # jam: the position re-estimated from the samples where the fitted path has settled
     ss, t0 = scans[0]
-    after = pb.kx > t0
-    yj = pb.y[after] if after.any() else pb.y[-1:]
+    path = pb.simulate(pb.targets([t0], jam_maker(p_j)))[0]
+    settled = (pb.kx > t0) & (np.abs(path[pb.kx] - p_j) < 0.02)
+    yj = pb.y[settled] if settled.sum() >= 2 else pb.y[-2:]
     est = float(yj.mean())
+    if abs(est - p_j) > 1e-9:
+        path = pb.simulate(pb.targets([t0], jam_maker(est)))[0]
+        ss_ref = float(pb.ss(path[None, :])[0])
+        if ss_ref < ss:
+            ss = ss_ref
+        else:
+            est = p_j
     half = 1.96 * np.sqrt(s2 / yj.size + bias_sd ** 2)
-    add("jam", ss, 1, t0, est, (est - half, est + half), {"position_deg": est})
+    add("jam", ss, 2, t0, est, (est - half, est + half),
+        {"position_deg": est, "offset_deg": est - float(pb.x_nom[t0])})
     # float: where it settles (the last quarter of the samples after the onset)
     ss, t0 = scans[1]
     after = pb.kx > t0

@@ -34,8 +34,9 @@ the plant mismatch, which no law gives: it is a stated design choice (losses sma
 the margin are not flagged), and the false-alarm rate it achieves is measured by Monte
 Carlo on fault-free range runs. A surface's alarm latches (one episode per surface and
 run: the estimate hovers about the bound while the window fills with post-failure data).
-After an alarm the effectiveness is estimated from the data after the alarm (up to
-``estimate_s``).
+After an alarm the effectiveness comes from a change-point regression over the whole run
+up to ``estimate_s`` after the alarm (the common scale from all of it, the surface's
+coefficient split at the onset that fits best).
 """
 from __future__ import annotations
 
@@ -287,17 +288,43 @@ class LOEMonitor:
         return LOEResult(starts, first, surf, eff, itv, t_test, est, upper)
 
     def _estimate(self, Zi, end, s):
-        """Effectiveness of surface ``s`` from the blocks after the alarm (up to
-        ``estimate_s``; at least one window, reaching back if the run ends first)."""
+        """Effectiveness of surface ``s`` after the alarm of the window ending at block
+        ``end``: a change-point regression over the run up to ``estimate_s`` after the
+        alarm, the surface's coefficient split at an onset ``tau`` (searched over the
+        alarmed window, by the residual sum of squares) and the common scale fitted on
+        all of it; ``e = theta_after / theta_0``."""
         m = Zi.shape[0]
-        n_est = max(self.W, int(round(self.opts.estimate_s / self.T)))
-        a0 = min(end, max(0, m - self.W))
-        b0 = min(m, a0 + n_est)
+        b0 = min(m, end + int(round(self.opts.estimate_s / self.T)))
         a = AXIS_OF[s]
-        Zw = Zi[a0:b0, a]
-        k = Zw.shape[1] - 1
-        P = Zw.T @ Zw
         keep = [0, 1, 2, 3, 4] + ([5] if a == 1 else [])
-        e, sd, _ = self._solve(P[:k, :k], P[:k, k], P[k, k], b0 - a0, 1 + s, keep)
-        e, sd = float(e), float(sd)
-        return float(np.clip(e, 0.0, 1.0)), (e - 1.96 * sd, e + 1.96 * sd)
+        Z = Zi[:b0, a][:, keep + [Zi.shape[-1] - 1]]
+        X, y = Z[:, :-1], Z[:, -1]
+        norms = np.linalg.norm(X, axis=0)
+        used = [0] + [c for c in range(1, X.shape[1]) if norms[c] > 1e-9 * norms.max()]
+        if 1 + s not in used:
+            return np.nan, (np.nan, np.nan)
+        col = used.index(1 + s)
+        X = X[:, used]
+        best = None
+        for tau in range(max(1, end - self.W), max(2, end)):
+            post = np.zeros(b0, bool)
+            post[tau:] = True
+            Xs = np.c_[X, np.where(post, X[:, col], 0.0)]
+            Xs[post, col] = 0.0
+            th, res, rank, _ = np.linalg.lstsq(Xs, y, rcond=None)
+            if rank < Xs.shape[1]:
+                continue
+            rss = float(res[0]) if res.size else float(np.sum((y - Xs @ th) ** 2))
+            if best is None or rss < best[0]:
+                best = (rss, tau, th, Xs)
+        if best is None:
+            return np.nan, (np.nan, np.nan)
+        rss, tau, th, Xs = best
+        k = Xs.shape[1]
+        s2 = rss / max(b0 - k, 1)
+        inv = np.linalg.inv(Xs.T @ Xs)
+        t0, tp = th[0], th[-1]
+        e = tp / t0
+        var = s2 * (inv[-1, -1] - 2 * e * inv[0, -1] + e * e * inv[0, 0]) / (t0 * t0)
+        sd = float(np.sqrt(max(var, 0.0)))
+        return float(np.clip(e, 0.0, 1.0)), (float(e - 1.96 * sd), float(e + 1.96 * sd))
