@@ -104,7 +104,10 @@ class MonitorDesign(Design):
             raise InputError("prepare() the monitor design before diagnose()")
         M = np.asarray(batch.measurements, float)
         C = np.asarray(batch.commands, float)
-        if M.ndim != 3 or C.ndim != 3 or M.shape[:2] != C.shape[:2]:
+        from toolbox.flight.control import MEAS_NAMES
+
+        if (M.ndim != 3 or C.ndim != 3 or M.shape[:2] != C.shape[:2]
+                or M.shape[2] != len(MEAS_NAMES) or C.shape[2] != 4):
             raise InputError("measurements (runs, steps, 16) and commands (runs, steps, 4) "
                              "must agree")
         out = []

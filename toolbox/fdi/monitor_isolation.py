@@ -24,7 +24,8 @@ bounded nonlinear least-squares polish through the exact replica (rate limits
 included). Hypotheses are compared on the bias-corrected position samples from
 ``lookback_s`` before the alarm to ``window_s`` after it by ``BIC = SS / sigma^2 + k ln n``
 (the sensor's noise sd ``sigma`` is known; ``k`` counts the fitted parameters, the onset
-included). Nothing here is tuned on a failure's size, sign or position: the grids span
+included; the oscillation's frequency scan adds ``2 ln(frequencies)``, since a scan of
+noise alone finds some sinusoid). Nothing here is tuned on a failure's size, sign or position: the grids span
 the actuator's whole travel and rate range.
 """
 from __future__ import annotations
@@ -52,21 +53,26 @@ class IsolationOptions:
     lookback_s, window_s : float
         Data used: from ``lookback_s`` before the alarm to ``window_s`` after it; the
         onset is searched over the lookback.
-    coarse_step : int
-        Onset grid step (simulation steps) before the step-by-step refinement.
+    fine_s, coarse_step : float, int
+        Onsets are tried at every step over the last ``fine_s`` before the alarm and every
+        ``coarse_step`` steps before that, then at every step about each hypothesis's best.
     runaway_rates_dps : tuple of float
-        Runaway ramp rates tried (deg/s); ``inf`` is the hard-over (target at the limit).
-    osc_freqs_hz : (lo, hi, count)
-        Log grid of oscillation frequencies.
+        Runaway ramp rates tried (deg/s; then refined between neighbours); ``inf`` is the
+        hard-over (target at the limit). The direction is the way the surface left the
+        replica.
+    osc_freqs_hz, osc_onsets : (lo, hi, count), int
+        Log grid of oscillation frequencies; onsets tried for the sinusoid's scan.
     close_bic : float
         A runner-up within this BIC of the best is reported.
     """
 
-    lookback_s: float = 2.0
+    lookback_s: float = 1.5
     window_s: float = 1.0
+    fine_s: float = 0.5
     coarse_step: int = 5
-    runaway_rates_dps: Tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, np.inf)
-    osc_freqs_hz: Tuple[float, float, int] = (0.2, 20.0, 70)
+    runaway_rates_dps: Tuple[float, ...] = (0.5, 2.0, 8.0, 32.0, np.inf)
+    osc_freqs_hz: Tuple[float, float, int] = (0.2, 20.0, 50)
+    osc_onsets: int = 20
     close_bic: float = 10.0
 
     def __post_init__(self):
@@ -130,11 +136,18 @@ class _Problem:
         return T
 
 
+def _onset_grid(lo, hi, coarse, fine_steps):
+    """Onset candidates: every step over the last ``fine_steps`` before ``hi`` (where the
+    onsets of abrupt failures are), every ``coarse`` steps before that."""
+    split = max(lo, hi - fine_steps)
+    return np.unique(np.r_[np.arange(lo, split, coarse), np.arange(split, hi + 1)])
+
+
 def _scan_all(pb: _Problem, makers, lo, hi, coarse):
     """Best onset of each parameter-free hypothesis in ``makers`` (list of target makers):
     a coarse onset grid, then every step around each one's best; two replica batches.
     Returns [(ss, t0)] in the order of ``makers``."""
-    grid = np.arange(lo, hi + 1, coarse)
+    grid = _onset_grid(lo, hi, coarse, pb.fine_steps)
     T = np.concatenate([pb.targets(grid, mk) for mk in makers])
     s = pb.ss(pb.simulate(T)).reshape(len(makers), grid.size)
     fines = []
@@ -233,6 +246,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     k0 = max(0, alarm_step - delay - back - 1)
     k1 = min(n, alarm_step + int(round(opts.window_s / dt)))
     pb = _Problem(yc, samp_steps, delay, cmd, x_nom, law, dt, sigma, k0, k1)
+    pb.fine_steps = int(round(opts.fine_s / dt))
     if pb.n < 4:
         raise InputError("too few samples around the alarm to isolate")
     lo_t, hi_t = 0, max(0, alarm_step - delay - k0)
@@ -257,7 +271,9 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     makers = [jam_maker(p_j),                                 # jam
               lambda t0, s, m: np.zeros(s.size)]              # float
     runs = []
-    for d in (1.0, -1.0):
+    # a runaway goes the way the surface left the replica (at the window's end)
+    tail = pb.y[-max(2, pb.n // 3):] - pb.x_nom[pb.kx[-max(2, pb.n // 3):]]
+    for d in ((1.0,) if tail.mean() >= 0 else (-1.0,)):
         lim = law.max_pos if d > 0 else law.min_pos
         for rate in opts.runaway_rates_dps:
             runs.append((d, rate))
@@ -295,9 +311,16 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     i = int(np.argmin([sc[0] for sc in scans[2:]]))
     (ss, t0), (d, rate) = scans[2 + i], runs[i]
     if np.isfinite(rate):
-        fine = rate * 2.0 ** (np.arange(-7, 8) / 8.0)
-        t0s = np.arange(max(lo_t, t0 - opts.coarse_step + 1),
-                        min(hi_t, t0 + opts.coarse_step - 1) + 1)
+        # a ramp: its rate from the slope of the samples after the lag's transient
+        t_after = (pb.kx - t0) * dt
+        late = t_after > 0.15
+        if late.sum() >= 5:
+            slope = np.polyfit(t_after[late], pb.y[late], 1)[0]
+            r_hat = max(abs(float(slope)), 1e-3)
+        else:
+            r_hat = rate
+        fine = np.r_[r_hat * 2.0 ** (np.arange(-4, 5) / 32.0), rate]
+        t0s = _onset_grid(lo_t, hi_t, opts.coarse_step, pb.fine_steps)
         mk = [(lambda t0_, s, m, r=r: np.clip(m + d * r * s, law.min_pos, law.max_pos))
               for r in fine]
         T = np.concatenate([pb.targets(t0s, f) for f in mk])
@@ -310,7 +333,8 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     # oscillatory: added to the command, or replacing it about the onset position
     lo_f, hi_f, nf = opts.osc_freqs_hz
     freqs = np.geomspace(lo_f, hi_f, int(nf))
-    grid = np.arange(lo_t, hi_t + 1, opts.coarse_step)
+    grid = _onset_grid(lo_t, hi_t, opts.coarse_step, pb.fine_steps)
+    grid = grid[::max(1, grid.size // opts.osc_onsets)]   # the sinusoid's fit is not sharp
     best = None
     for mode in ("add", "replace"):
         if mode == "add":
@@ -325,7 +349,9 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
             best = (ss, int(grid[it]), mode, p)
     ss, t0, mode, p = best
     A = float(abs(p[0]))
-    add("oscillatory", ss, 4, t0, A, None,
+    # the frequency was searched over the grid: its cells count in the penalty (a scan of
+    # noise alone finds some sinusoid), 2 ln(cells) on top of the parameters' ln n
+    add("oscillatory", ss + 2.0 * s2 * np.log(freqs.size), 4, t0, A, None,
         {"amplitude_deg": A, "frequency_hz": float(p[1]), "mode_add": float(mode == "add")})
     fits.sort(key=lambda f: f.bic)
     return fits
