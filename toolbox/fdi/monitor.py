@@ -152,9 +152,9 @@ class MonitorDesign(Design):
         alarm_step = int(pr.first_alarm[i, j]) * per
         spec = self.rcfg.sensors.spec(SURFACES[j])
         guard = int(round(self.options.guard_s / (dt * per)))
-        sd_b = spec.noise_sd / np.sqrt(max(1.0, pr.first_alarm[i, j] - guard + 1.0))
+        sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(max(1.0, pr.first_alarm[i, j] - guard + 1.0)))
         fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
-                               dt, spec.noise_sd, sd_b, alarm_step, self.isolation)
+                               dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation)
         best = fits[0]
         if best.kind == "none":        # the fits see no failure law: name the surface only
             best = fits[1]

@@ -66,9 +66,9 @@ class IsolationOptions:
         A runner-up within this BIC of the best is reported.
     """
 
-    lookback_s: float = 1.5
+    lookback_s: float = 1.2
     window_s: float = 1.0
-    fine_s: float = 0.5
+    fine_s: float = 0.3
     coarse_step: int = 5
     runaway_rates_dps: Tuple[float, ...] = (0.5, 2.0, 8.0, 32.0, np.inf)
     osc_freqs_hz: Tuple[float, float, int] = (0.2, 20.0, 50)
@@ -167,35 +167,36 @@ def _scan_all(pb: _Problem, makers, lo, hi, coarse):
 def _osc_linear(pb: _Problem, t0s, freqs, base_paths):
     """Least squares of a filtered sinusoid on top of each onset's base path.
 
+    The replica's linear response to a sinusoid switched on at ``t0`` is its response to
+    the one switched on at step 0, delayed by ``t0`` (a time-invariant filter), so the
+    basis is filtered once per frequency and shifted for every onset.
     ``base_paths`` (len(t0s), L + 1). Returns (ss, t0 index, f index, (c_sin, c_cos)).
     """
     a, b = _lin_coeffs(pb.law, pb.dt)
     L = pb.steps.size
-    best = (np.inf, 0, 0, (0.0, 0.0))
-    for it, t0 in enumerate(t0s):
-        since = np.clip(pb.steps - t0, 0, None) * pb.dt
-        on = (pb.steps >= t0)[None, :]
-        ph = 2 * np.pi * freqs[:, None] * since[None, :]
-        S = np.where(on, np.sin(ph), 0.0)
-        C = np.where(on, np.cos(ph), 0.0)
-        # the replica's response to each basis input (x(0) = 0), sampled as the sensor is
-        fs = signal.lfilter([0.0, b], [1.0, -a], np.c_[np.zeros((freqs.size, 1)), S][:, :L + 1], axis=1)
-        fc = signal.lfilter([0.0, b], [1.0, -a], np.c_[np.zeros((freqs.size, 1)), C][:, :L + 1], axis=1)
-        fs, fc = fs[:, pb.kx], fc[:, pb.kx]
-        e = pb.y - base_paths[it, pb.kx]
-        # 2x2 normal equations per frequency
-        s11 = np.einsum("ij,ij->i", fs, fs); s22 = np.einsum("ij,ij->i", fc, fc)
-        s12 = np.einsum("ij,ij->i", fs, fc)
-        r1 = fs @ e; r2 = fc @ e
-        det = s11 * s22 - s12 ** 2
-        ok = det > 1e-12 * np.maximum(s11 * s22, 1e-300)
-        c1 = np.where(ok, (s22 * r1 - s12 * r2) / np.where(ok, det, 1), 0.0)
-        c2 = np.where(ok, (s11 * r2 - s12 * r1) / np.where(ok, det, 1), 0.0)
-        ss = e @ e - c1 * r1 - c2 * r2
-        j = int(np.argmin(ss))
-        if ss[j] < best[0]:
-            best = (float(ss[j]), it, j, (float(c1[j]), float(c2[j])))
-    return best
+    ph = 2 * np.pi * freqs[:, None] * pb.steps[None, :] * pb.dt
+    Z = np.zeros((freqs.size, 1))
+    fs0 = signal.lfilter([0.0, b], [1.0, -a], np.c_[Z, np.sin(ph)][:, :L + 1], axis=1)
+    fc0 = signal.lfilter([0.0, b], [1.0, -a], np.c_[Z, np.cos(ph)][:, :L + 1], axis=1)
+    idx = pb.kx[None, :] - np.asarray(t0s)[:, None]            # (n_on, n)
+    ok = idx >= 0
+    idx = np.where(ok, idx, 0)
+    fs = fs0[:, idx] * ok                                        # (n_f, n_on, n)
+    fc = fc0[:, idx] * ok
+    e = pb.y[None, :] - base_paths[:, pb.kx]                     # (n_on, n)
+    s11 = np.einsum("fon,fon->fo", fs, fs)
+    s22 = np.einsum("fon,fon->fo", fc, fc)
+    s12 = np.einsum("fon,fon->fo", fs, fc)
+    r1 = np.einsum("fon,on->fo", fs, e)
+    r2 = np.einsum("fon,on->fo", fc, e)
+    det = s11 * s22 - s12 ** 2
+    good = det > 1e-12 * np.maximum(s11 * s22, 1e-300)
+    dd = np.where(good, det, 1.0)
+    c1 = np.where(good, (s22 * r1 - s12 * r2) / dd, 0.0)
+    c2 = np.where(good, (s11 * r2 - s12 * r1) / dd, 0.0)
+    ss = np.einsum("on,on->o", e, e)[None, :] - c1 * r1 - c2 * r2
+    jf, it = np.unravel_index(int(np.argmin(ss)), ss.shape)
+    return float(ss[jf, it]), int(it), int(jf), (float(c1[jf, it]), float(c2[jf, it]))
 
 
 def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
@@ -335,18 +336,18 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     freqs = np.geomspace(lo_f, hi_f, int(nf))
     grid = _onset_grid(lo_t, hi_t, opts.coarse_step, pb.fine_steps)
     grid = grid[::max(1, grid.size // opts.osc_onsets)]   # the sinusoid's fit is not sharp
-    best = None
+    lin = []
     for mode in ("add", "replace"):
         if mode == "add":
             base = np.tile(pb.x_nom, (grid.size, 1))
         else:
             base = pb.simulate(pb.targets(grid, lambda t0, s, m: np.full(s.size, m)))
-        ss, it, jf, (c1, c2) = _osc_linear(pb, grid, freqs, base)
-        amp = float(np.hypot(c1, c2))
-        phase = float(np.arctan2(c2, c1))
-        ss, p = _osc_polish(pb, int(grid[it]), mode, amp, float(freqs[jf]), phase)
-        if best is None or ss < best[0]:
-            best = (ss, int(grid[it]), mode, p)
+        lin.append(_osc_linear(pb, grid, freqs, base) + (mode,))
+    ss, it, jf, (c1, c2), mode = min(lin, key=lambda b: b[0])   # polish the better mode
+    amp = float(np.hypot(c1, c2))
+    phase = float(np.arctan2(c2, c1))
+    ss, p = _osc_polish(pb, int(grid[it]), mode, amp, float(freqs[jf]), phase)
+    best = (ss, int(grid[it]), mode, p)
     ss, t0, mode, p = best
     A = float(abs(p[0]))
     # the frequency was searched over the grid: its cells count in the penalty (a scan of

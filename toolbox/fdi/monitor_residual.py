@@ -56,6 +56,8 @@ __all__ = ["SURFACE_CHANNELS", "ActuatorLaw", "actuator_laws", "actuator_replica
 #: surface name -> index in the model's channels (thrust is channel 0)
 SURFACE_CHANNELS = {"elevator": 1, "aileron": 2, "rudder": 3}
 _HOUR_S = 3600.0
+#: noise sd used for a noise-free position sensor (the replica matches to ~1e-12 deg)
+SIGMA_FLOOR_DEG = 1e-3
 
 
 @dataclass(frozen=True)
@@ -314,10 +316,9 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
         raise InputError("the monitors need the three position sensors at one rate")
     per = int(period[0])
     delay = rcfg.sensors.delay_steps(dt)[idx]
-    sigma = np.array([s.noise_sd for s in specs])
+    # a noise-free sensor leaves rounding only: whiten with a floor far above it
+    sigma = np.maximum(np.array([s.noise_sd for s in specs]), SIGMA_FLOOR_DEG)
     bias_sd = np.array([s.bias_sd for s in specs])
-    if np.any(sigma <= 0):
-        raise InputError("the position monitors need the sensors' noise (noise_sd > 0)")
     M = np.asarray(measurements, float)
     C = np.asarray(commands, float)
     R, n = M.shape[0], M.shape[1]
