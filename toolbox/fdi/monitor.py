@@ -40,6 +40,15 @@ __all__ = ["MonitorDesign"]
 SURFACES = tuple(SURFACE_CHANNELS)
 
 
+def held_from(meas: np.ndarray) -> int:
+    """The first step from which a run's record is held (every signal repeating the
+    previous step exactly, as the range holds a run that left the data); the run's
+    length if none. Sensor noise makes such repeats impossible in a live record."""
+    same = np.all(meas[1:] == meas[:-1], axis=1)
+    both = same[:-1] & same[1:]
+    return int(np.argmax(both)) + 1 if both.any() else int(meas.shape[0])
+
+
 class MonitorDesign(Design):
     """Actuator monitors with model-based isolation and an effectiveness monitor.
 
@@ -116,8 +125,10 @@ class MonitorDesign(Design):
             pr = position_residuals(Mi, Ci, self.rcfg, self.x0, self.laws, self.threshold,
                                     self.options)
             loe = self.loe.run(Mi, Ci) if self.loe is not None else None
+            self._M = Mi
             for i in range(Mi.shape[0]):
                 out.append(self._verdict(i, pr, Ci[i], loe))
+            self._M = None
         return out
 
     def _verdict(self, i, pr, cmd, loe) -> Verdict:
@@ -154,7 +165,8 @@ class MonitorDesign(Design):
         guard = int(round(self.options.guard_s / (dt * per)))
         sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(max(1.0, pr.first_alarm[i, j] - guard + 1.0)))
         fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
-                               dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation)
+                               dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
+                               end_step=held_from(self._M[i]))
         best = fits[0]
         if best.kind == "none":        # the fits see no failure law: name the surface only
             best = fits[1]

@@ -24,8 +24,11 @@ bounded nonlinear least-squares polish through the exact replica (rate limits
 included). Hypotheses are compared on the bias-corrected position samples from
 ``lookback_s`` before the alarm to ``window_s`` after it by ``BIC = SS / sigma^2 + k ln n``
 (the sensor's noise sd ``sigma`` is known; ``k`` counts the fitted parameters, the onset
-included; the oscillation's frequency scan adds ``2 ln(frequencies)``, since a scan of
-noise alone finds some sinusoid). Nothing here is tuned on a failure's size, sign or position: the grids span
+included). Two corrections keep the richer hypotheses honest: the oscillation's scan over
+frequencies and onsets adds ``2 ln(cells / 0.01)`` (a scan of noise alone finds some
+sinusoid; this is the scan statistic's Bonferroni bound at 1 %), and a jam's position,
+which nests the float (a jam at 0 deg), must pass a likelihood-ratio test at 1e-3
+(``chi2_1.isf(1e-3) = 10.8``) rather than ``ln n`` alone. Nothing here is tuned on a failure's size, sign or position: the grids span
 the actuator's whole travel and rate range.
 """
 from __future__ import annotations
@@ -34,7 +37,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize, signal, stats
 
 from toolbox.errors import InputError
 from toolbox.fdi.monitor_residual import ActuatorLaw, actuator_replica
@@ -42,6 +45,8 @@ from toolbox.fdi.monitor_residual import ActuatorLaw, actuator_replica
 __all__ = ["IsolationOptions", "HypothesisFit", "isolate_surface", "KINDS"]
 
 KINDS = ("jam", "float", "runaway", "oscillatory", "none")
+#: false-detection level of the oscillation's scan over frequencies and onsets
+SCAN_LEVEL = 0.01
 
 
 @dataclass(frozen=True)
@@ -228,7 +233,8 @@ def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
 def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.ndarray,
                     x_nom: np.ndarray, law: ActuatorLaw, dt_s: float, sigma: float,
                     bias_sd: float, alarm_step: int,
-                    opts: IsolationOptions = IsolationOptions()) -> List[HypothesisFit]:
+                    opts: IsolationOptions = IsolationOptions(),
+                    end_step: Optional[int] = None) -> List[HypothesisFit]:
     """Fit every hypothesis to one surface around an alarm; best (lowest BIC) first.
 
     Parameters
@@ -240,12 +246,15 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     law : the surface's actuator law
     sigma, bias_sd : the sensor's noise sd and the bias estimate's sd, deg
     alarm_step : the simulation step of the alarm
+    end_step : optional, the last step with data (a record held after it is ignored)
     """
     dt = float(dt_s)
     n = cmd.size
     back = int(round(opts.lookback_s / dt))
     k0 = max(0, alarm_step - delay - back - 1)
     k1 = min(n, alarm_step + int(round(opts.window_s / dt)))
+    if end_step is not None:
+        k1 = max(min(k1, int(end_step)), min(n, alarm_step + 5))
     pb = _Problem(yc, samp_steps, delay, cmd, x_nom, law, dt, sigma, k0, k1)
     pb.fine_steps = int(round(opts.fine_s / dt))
     if pb.n < 4:
@@ -255,9 +264,9 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     s2 = sigma ** 2
     fits: List[HypothesisFit] = []
 
-    def add(kind, ss, k, t0, est, interval, params):
-        fits.append(HypothesisFit(kind, ss / s2 + k * lnn, ss, (k0 + t0) * dt, est, interval,
-                                  params))
+    def add(kind, ss, k, t0, est, interval, params, penalty=0.0):
+        fits.append(HypothesisFit(kind, ss / s2 + k * lnn + penalty, ss, (k0 + t0) * dt, est,
+                                  interval, params))
 
     ss0 = float(pb.ss(pb.x_nom[None, :])[0])
     add("none", ss0, 0, hi_t, None, None, {})
@@ -298,8 +307,11 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
         else:
             est = p_j
     half = 1.96 * np.sqrt(s2 / yj.size + bias_sd ** 2)
+    # a float is the jam that sticks at 0 deg: the jam's position parameter must earn its
+    # place as a likelihood-ratio test at 1e-3 would demand, not only by ln n
+    extra = max(0.0, float(stats.chi2.isf(1e-3, 1)) - lnn)
     add("jam", ss, 2, t0, est, (est - half, est + half),
-        {"position_deg": est, "offset_deg": est - float(pb.x_nom[t0])})
+        {"position_deg": est, "offset_deg": est - float(pb.x_nom[t0])}, extra)
     # float: where it settles (the last quarter of the samples after the onset)
     ss, t0 = scans[1]
     after = pb.kx > t0
@@ -350,9 +362,11 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     best = (ss, int(grid[it]), mode, p)
     ss, t0, mode, p = best
     A = float(abs(p[0]))
-    # the frequency was searched over the grid: its cells count in the penalty (a scan of
-    # noise alone finds some sinusoid), 2 ln(cells) on top of the parameters' ln n
-    add("oscillatory", ss + 2.0 * s2 * np.log(freqs.size), 4, t0, A, None,
-        {"amplitude_deg": A, "frequency_hz": float(p[1]), "mode_add": float(mode == "add")})
+    # the frequency and onset were scanned: a scan of noise alone finds some sinusoid, so
+    # the cells count in the penalty as for a scan statistic at SCAN_LEVEL (Bonferroni:
+    # P(max of the cells' chi2_2 > 2x) <= cells e^-x), on top of the parameters' ln n
+    add("oscillatory", ss, 4, t0, A, None,
+        {"amplitude_deg": A, "frequency_hz": float(p[1]), "mode_add": float(mode == "add")},
+        2.0 * np.log(freqs.size * grid.size / SCAN_LEVEL))
     fits.sort(key=lambda f: f.bic)
     return fits
