@@ -329,10 +329,12 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
         late = t_after > 0.15
         if late.sum() >= 5:
             slope = np.polyfit(t_after[late], pb.y[late], 1)[0]
-            r_hat = max(abs(float(slope)), 1e-3)
+            # no slower than the slowest rate tried: a slower ramp is a jam over the window
+            r_hat = max(abs(float(slope)), min(opts.runaway_rates_dps))
         else:
             r_hat = rate
-        fine = np.r_[r_hat * 2.0 ** (np.arange(-4, 5) / 32.0), rate]
+        fine = np.r_[np.maximum(r_hat * 2.0 ** (np.arange(-4, 5) / 32.0),
+                                min(opts.runaway_rates_dps)), rate]
         t0s = _onset_grid(lo_t, hi_t, opts.coarse_step, pb.fine_steps)
         mk = [(lambda t0_, s, m, r=r: np.clip(m + d * r * s, law.min_pos, law.max_pos))
               for r in fine]
