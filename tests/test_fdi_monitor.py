@@ -17,7 +17,7 @@ from toolbox.fdi.monitor import MonitorDesign
 from toolbox.fdi.monitor_residual import (actuator_laws, actuator_replica,
                                           glr_windows_statistic, glr_windows_threshold,
                                           position_residuals)
-from toolbox.flight.failures import ActuatorFailure
+from toolbox.flight.failures import ActuatorFailure, SensorFailure
 from toolbox.flight.manoeuvres import Manoeuvre
 from toolbox.flight.range import RangeConfig, aircraft_model, simulate_scenario_batch
 from toolbox.flight.turbulence import Turbulence
@@ -185,6 +185,25 @@ def test_loss_of_effectiveness_is_estimated_from_the_response(surface):
     # the same flight without the failure: no alarm
     v0, _ = _diagnose(d, _cfg(45.0, (), man), runs=2, seed=9)
     assert all(not x.alarm_starts_s for x in v0)
+
+
+@pytest.mark.parametrize("kind", ["bias", "drift", "stuck"])
+def test_position_sensor_failures_are_told_from_actuator_failures(kind):
+    rng = np.random.default_rng(70 + ["bias", "drift", "stuck"].index(kind))
+    surface = SURF[int(rng.integers(3))]
+    size = float(rng.choice([-1, 1]) * (rng.uniform(0.5, 2.0) if kind == "bias"
+                                        else rng.uniform(0.2, 0.8)))
+    fail = SensorFailure(kind, surface, onset_s=float(rng.uniform(6, 14)), size=size)
+    cfg = RangeConfig(duration_s=round(fail.onset_s + 4.0, 2),
+                      turbulence=Turbulence(severity="moderate"),
+                      manoeuvres=(Manoeuvre("doublet", 3.0, "nz_g", 0.8, width_s=1.0),),
+                      sensor_failures=(fail,))
+    v, _ = _diagnose(_design(), cfg, runs=2, seed=3)
+    for vi in v:
+        assert vi.alarm_starts_s and min(vi.alarm_starts_s) >= fail.onset_s
+        assert vi.isolated == f"sensor:{surface}:{kind}"
+        if kind in ("bias", "drift"):
+            assert abs(vi.estimate - size) < 0.1 * abs(size) + 0.02
 
 
 # ---------------------------------------------------------------------- the contract

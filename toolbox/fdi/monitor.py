@@ -12,8 +12,9 @@ flight control system's own commands. How it decides:
    known sd plus a per-run bias that is estimated. A window-limited GLR per surface
    holds its share of the per-hour budget through a Bonferroni bound.
 2. Isolation (:mod:`toolbox.fdi.monitor_isolation`): the first surface to alarm; its
-   failure type by fitting each failure law (jam, float, runaway, oscillatory, none)
-   through the same replica around the alarm, chosen by BIC, runner-up when close.
+   failure type by fitting each failure law (jam, float, runaway, oscillatory, none, and
+   the position sensor's own bias, drift or stuck output) through the same replica
+   around the alarm, chosen by BIC, runner-up when close.
 3. Loss of effectiveness (:mod:`toolbox.fdi.monitor_loe`): invisible to the position
    sensors; detected and estimated from the angular rates with the nominal aerodynamic
    model driven by the measured surface positions (an equation-error regression whose
@@ -21,6 +22,9 @@ flight control system's own commands. How it decides:
 
 Budget: ``MonitorOptions.budget_share`` of the design's per-hour budget is split evenly
 over the three position monitors, the rest goes to the effectiveness monitor.
+
+Not covered: failures of the other sensors (rates, air data, attitudes) are not
+diagnosed; a gross one can make the effectiveness monitor alarm and name a surface.
 """
 from __future__ import annotations
 
@@ -38,6 +42,14 @@ from toolbox.fdi.monitor_residual import (SURFACE_CHANNELS, MonitorOptions, actu
 __all__ = ["MonitorDesign"]
 
 SURFACES = tuple(SURFACE_CHANNELS)
+
+
+def _label(kind: str, surface: str) -> str:
+    """The benchmark's label of a hypothesis: ``surface:kind`` for the actuator's,
+    ``sensor:surface:kind`` for its position sensor's (``sensor_bias`` -> ``bias``)."""
+    if kind.startswith("sensor_"):
+        return fault_label(kind[len("sensor_"):], surface, sensor=True)
+    return fault_label(kind, surface)
 
 
 def held_from(meas: np.ndarray) -> int:
@@ -173,6 +185,6 @@ class MonitorDesign(Design):
         runner = None
         others = [f for f in fits if f.kind not in (best.kind, "none")]
         if others and others[0].bic - best.bic < self.isolation.close_bic:
-            runner = fault_label(others[0].kind, SURFACES[j])
-        return Verdict(starts, fault_label(best.kind, SURFACES[j]), best.estimate,
+            runner = _label(others[0].kind, SURFACES[j])
+        return Verdict(starts, _label(best.kind, SURFACES[j]), best.estimate,
                        best.interval, runner)

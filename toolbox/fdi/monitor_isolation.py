@@ -15,7 +15,10 @@ is driven by the failure's target, from the position it had at ``t0``:
   actuator's rate limit);
 * ``oscillatory``: a sinusoid of fitted amplitude, frequency and phase added to the
   command ("liquid") or replacing it about the position at ``t0`` ("solid");
-* ``none``: no failure of this surface (the replica as it is).
+* ``none``: no failure of this surface (the replica as it is);
+* ``sensor_bias``, ``sensor_drift``, ``sensor_stuck``: the position sensor fails, not the
+  surface (a step, a ramp on top of the replica, or a reading that holds one value with
+  no noise).
 
 The onset is a parameter of every hypothesis: a coarse grid over the ``lookback_s``
 before the alarm, refined step by step around each hypothesis's best. The oscillation's
@@ -44,7 +47,8 @@ from toolbox.fdi.monitor_residual import ActuatorLaw, actuator_replica
 
 __all__ = ["IsolationOptions", "HypothesisFit", "isolate_surface", "KINDS"]
 
-KINDS = ("jam", "float", "runaway", "oscillatory", "none")
+KINDS = ("jam", "float", "runaway", "oscillatory", "none", "sensor_bias", "sensor_drift",
+         "sensor_stuck")
 #: false-detection level of the oscillation's scan over frequencies and onsets
 SCAN_LEVEL = 0.01
 
@@ -69,6 +73,8 @@ class IsolationOptions:
         Log grid of oscillation frequencies; onsets tried for the sinusoid's scan.
     close_bic : float
         A runner-up within this BIC of the best is reported.
+    sensor_faults : bool
+        Also fit failures of the position sensor itself (bias, drift, stuck).
     """
 
     lookback_s: float = 1.2
@@ -79,6 +85,7 @@ class IsolationOptions:
     osc_freqs_hz: Tuple[float, float, int] = (0.2, 20.0, 50)
     osc_onsets: int = 20
     close_bic: float = 10.0
+    sensor_faults: bool = True
 
     def __post_init__(self):
         if not (self.lookback_s > 0 and self.window_s > 0):
@@ -230,6 +237,43 @@ def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
     return best_ss, p
 
 
+def _sensor_hypotheses(pb: _Problem, lo, hi, add, s2, bias_sd):
+    """Failures of the position sensor itself (the surface healthy, the replica right):
+    after the onset the reading is the replica plus a bias ``b`` (``sensor_bias``), plus
+    a drift ``d (t - t0)`` (``sensor_drift``), or holds one value exactly (``stuck``: no
+    noise at all). Least squares in closed form for every onset step."""
+    e = pb.y - pb.x_nom[pb.kx]                         # residual against the replica
+    t0s = np.arange(lo, hi + 1)
+    after = pb.kx[None, :] > t0s[:, None]              # (n_on, n)
+    na = after.sum(axis=1)
+    ok = na >= 2
+    ee = e[None, :] * after
+    tot = float(e @ e)
+    # bias: b = mean of e after t0
+    sb = ee.sum(axis=1)
+    ss_b = tot - np.where(ok, sb ** 2 / np.maximum(na, 1), 0.0)
+    i = int(np.argmin(np.where(ok, ss_b, np.inf)))
+    b = float(sb[i] / max(na[i], 1))
+    half = 1.96 * np.sqrt(s2 / max(na[i], 1) + bias_sd ** 2)
+    add("sensor_bias", float(ss_b[i]), 2, int(t0s[i]), b, (b - half, b + half), {"bias_deg": b})
+    # drift: e = d (t - t0) after t0
+    tau = np.clip(pb.kx[None, :] - t0s[:, None], 0, None) * pb.dt * after
+    stt = np.einsum("ij,ij->i", tau, tau)
+    ste = tau @ e
+    ss_d = tot - np.where(stt > 0, ste ** 2 / np.where(stt > 0, stt, 1.0), 0.0)
+    i = int(np.argmin(np.where(ok, ss_d, np.inf)))
+    d = float(ste[i] / stt[i]) if stt[i] > 0 else 0.0
+    add("sensor_drift", float(ss_d[i]), 2, int(t0s[i]), d, None, {"drift_dps": d})
+    # stuck: the trailing samples all equal (to the bit) from some sample k on
+    y = pb.y
+    changed = np.flatnonzero(np.r_[True, y[1:] != y[:-1]])
+    k = int(changed[-1])                               # start of the trailing constant run
+    if pb.n - k >= 3:
+        before = e[:k]
+        add("sensor_stuck", float(before @ before), 1, int(pb.kx[k]), float(y[k]), None,
+            {"value_deg": float(y[k])})
+
+
 def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.ndarray,
                     x_nom: np.ndarray, law: ActuatorLaw, dt_s: float, sigma: float,
                     bias_sd: float, alarm_step: int,
@@ -370,5 +414,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     add("oscillatory", ss, 4, t0, A, None,
         {"amplitude_deg": A, "frequency_hz": float(p[1]), "mode_add": float(mode == "add")},
         2.0 * np.log(freqs.size * grid.size / SCAN_LEVEL))
+    if opts.sensor_faults:
+        _sensor_hypotheses(pb, lo_t, hi_t, add, s2, bias_sd)
     fits.sort(key=lambda f: f.bic)
     return fits
