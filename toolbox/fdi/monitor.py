@@ -78,7 +78,7 @@ class MonitorDesign(Design):
     #: attitudes, air data and the three surface positions
     sensors = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt",
                "elevator_pos", "aileron_pos", "rudder_pos")
-    #: runs processed together inside diagnose (memory)
+    #: runs of 30 s processed together inside diagnose (memory; fewer for longer runs)
     chunk_runs = 32
     description = ("surface-position monitors against the commanded actuator (GLR at the "
                    "per-hour budget), failure laws fitted by BIC, LOE from the rates")
@@ -132,8 +132,10 @@ class MonitorDesign(Design):
             raise InputError("measurements (runs, steps, 16) and commands (runs, steps, 4) "
                              "must agree")
         out = []
-        for a in range(0, M.shape[0], self.chunk_runs):   # bounded memory for any batch
-            Mi, Ci = M[a:a + self.chunk_runs], C[a:a + self.chunk_runs]
+        # bounded memory for any batch: chunk_runs runs of 30 s at 100 Hz, fewer if longer
+        chunk = max(1, int(self.chunk_runs * 3000 / max(M.shape[1], 3000)))
+        for a in range(0, M.shape[0], chunk):
+            Mi, Ci = M[a:a + chunk], C[a:a + chunk]
             pr = position_residuals(Mi, Ci, self.rcfg, self.x0, self.laws, self.threshold,
                                     self.options)
             loe = self.loe.run(Mi, Ci) if self.loe is not None else None
