@@ -139,14 +139,14 @@ class MonitorDesign(Design):
             pr = position_residuals(Mi, Ci, self.rcfg, self.x0, self.laws, self.threshold,
                                     self.options)
             loe = self.loe.run(Mi, Ci) if self.loe is not None else None
-            self._M = Mi
             for i in range(Mi.shape[0]):
-                out.append(self._verdict(i, pr, Ci[i], loe))
-            self._M = None
+                out.append(self._verdict(i, pr, Mi[i], Ci[i], loe))
         return out
 
-    def _verdict(self, i, pr, cmd, loe) -> Verdict:
-        per = pr.period
+    def _verdict(self, i, pr, meas, cmd, loe) -> Verdict:
+        """Run ``i`` of a chunk: every alarm episode; isolation by the first position
+        monitor to alarm (unless the effectiveness monitor alarmed more than a second
+        before it), else the effectiveness monitor's surface and estimate."""
         starts = []
         for j in range(3):
             starts.extend(pr.time_s[pr.alarm_starts[i][j]].tolist())
@@ -162,13 +162,13 @@ class MonitorDesign(Design):
         jbest = int(np.argmin(pos_alarm))
         if np.isfinite(pos_alarm[jbest]) and (loe_alarm is None or not np.isfinite(loe_alarm)
                                               or pos_alarm[jbest] <= loe_alarm + 1.0):
-            return self._isolate_position(i, jbest, pr, cmd, starts)
+            return self._isolate_position(i, jbest, pr, meas, cmd, starts)
         j = loe.surface[i]
         e = float(loe.effectiveness[i])
         return Verdict(starts, fault_label("loe", SURFACES[j]), e,
                        tuple(map(float, loe.interval[i])), None)
 
-    def _isolate_position(self, i, j, pr, cmd, starts) -> Verdict:
+    def _isolate_position(self, i, j, pr, meas, cmd, starts) -> Verdict:
         dt = self.dt_s
         per = pr.period
         x = pr.replica[i, :, j]
@@ -177,12 +177,13 @@ class MonitorDesign(Design):
         alarm_step = int(pr.first_alarm[i, j]) * per
         spec = self.rcfg.sensors.spec(SURFACES[j])
         guard = int(round(self.options.guard_s / (dt * per)))
-        sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(max(1.0, pr.first_alarm[i, j] - guard + 1.0)))
+        n_bias = max(1.0, pr.first_alarm[i, j] - guard + 1.0)    # samples in the bias estimate
+        sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(n_bias))
         fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
                                dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
-                               end_step=held_from(self._M[i]))
+                               end_step=held_from(meas))
         best = fits[0]
-        if best.kind == "none":        # the fits see no failure law: name the surface only
+        if best.kind == "none":        # the monitor alarmed: name the likeliest failure
             best = fits[1]
         runner = None
         others = [f for f in fits if f.kind not in (best.kind, "none")]
