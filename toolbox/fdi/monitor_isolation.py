@@ -157,23 +157,34 @@ def _onset_grid(lo, hi, coarse, fine_steps):
 
 def _scan_all(pb: _Problem, makers, lo, hi, coarse):
     """Best onset of each parameter-free hypothesis in ``makers`` (list of target makers):
-    a coarse onset grid, then every step around each one's best; two replica batches.
-    Returns [(ss, t0)] in the order of ``makers``."""
+    the onset grid, then every step around each one's best not tried yet (at most two
+    replica batches). Returns [(ss, t0, path)] in the order of ``makers``."""
     grid = _onset_grid(lo, hi, coarse, pb.fine_steps)
     T = np.concatenate([pb.targets(grid, mk) for mk in makers])
-    s = pb.ss(pb.simulate(T)).reshape(len(makers), grid.size)
+    X = pb.simulate(T)
+    s = pb.ss(X).reshape(len(makers), grid.size)
+    X = X.reshape(len(makers), grid.size, -1)
+    best = []
     fines = []
     for i in range(len(makers)):
-        t0 = int(grid[int(np.argmin(s[i]))])
-        fines.append(np.arange(max(lo, t0 - coarse + 1), min(hi, t0 + coarse - 1) + 1))
-    T = np.concatenate([pb.targets(f, mk) for f, mk in zip(fines, makers)])
-    sf = pb.ss(pb.simulate(T))
-    out, k = [], 0
-    for f in fines:
-        j = int(np.argmin(sf[k:k + f.size]))
-        out.append((float(sf[k + j]), int(f[j])))
-        k += f.size
-    return out
+        j = int(np.argmin(s[i]))
+        best.append((float(s[i, j]), int(grid[j]), X[i, j]))
+        t0 = int(grid[j])
+        near = np.arange(max(lo, t0 - coarse + 1), min(hi, t0 + coarse - 1) + 1)
+        fines.append(near[~np.isin(near, grid)])
+    if sum(f.size for f in fines):
+        T = np.concatenate([pb.targets(f, mk) for f, mk in zip(fines, makers) if f.size])
+        Xf = pb.simulate(T)
+        sf = pb.ss(Xf)
+        k = 0
+        for i, f in enumerate(fines):
+            if not f.size:
+                continue
+            j = int(np.argmin(sf[k:k + f.size]))
+            if sf[k + j] < best[i][0]:
+                best[i] = (float(sf[k + j]), int(f[j]), Xf[k + j])
+            k += f.size
+    return best
 
 
 def _osc_linear(pb: _Problem, t0s, freqs, base_paths):
@@ -338,8 +349,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
                               np.clip(m + d * rate * s, law.min_pos, law.max_pos))
     scans = _scan_all(pb, makers, lo_t, hi_t, opts.coarse_step)
     # jam: the position re-estimated from the samples where the fitted path has settled
-    ss, t0 = scans[0]
-    path = pb.simulate(pb.targets([t0], jam_maker(p_j)))[0]
+    ss, t0, path = scans[0]
     settled = (pb.kx > t0) & (np.abs(path[pb.kx] - p_j) < 0.02)
     yj = pb.y[settled] if settled.sum() >= 2 else pb.y[-2:]
     est = float(yj.mean())
@@ -357,7 +367,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     add("jam", ss, 2, t0, est, (est - half, est + half),
         {"position_deg": est, "offset_deg": est - float(pb.x_nom[t0])}, extra)
     # float: where it settles (the last quarter of the samples after the onset)
-    ss, t0 = scans[1]
+    ss, t0, _ = scans[1]
     after = pb.kx > t0
     ya = pb.y[after] if after.any() else pb.y[-1:]
     tail = ya[-max(1, ya.size // 4):]
@@ -366,7 +376,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     add("float", ss, 1, t0, est_f, (est_f - half, est_f + half), {"position_deg": est_f})
     # runaway: the best direction and rate, the rate refined between its grid neighbours
     i = int(np.argmin([sc[0] for sc in scans[2:]]))
-    (ss, t0), (d, rate) = scans[2 + i], runs[i]
+    (ss, t0, _), (d, rate) = scans[2 + i], runs[i]
     if np.isfinite(rate):
         # a ramp: its rate from the slope of the samples after the lag's transient
         t_after = (pb.kx - t0) * dt

@@ -81,8 +81,39 @@ def actuator_laws(model) -> Tuple[ActuatorLaw, ...]:
     return tuple(out)
 
 
+def _replica_loop_1(tg, x0, rate, gain, h):
+    """:func:`_replica_loop` for one surface, ``tg`` (N, n), ``x0`` (N,): in-place
+    arithmetic on preallocated rows (the same stages; ``gain (c - (x + a k))`` written
+    ``gain (c - x) - gain a k``, equal to rounding)."""
+    N, n = tg.shape
+    T = np.ascontiguousarray(tg.T)
+    x = np.empty((n + 1, N))
+    x[0] = x0
+    h6, gh2, gh = h / 6.0, gain * h / 2.0, gain * h
+    ge, k, e, acc = (np.empty(N) for _ in range(4))
+    mn, mx, mul, sub, add = np.minimum, np.maximum, np.multiply, np.subtract, np.add
+    nr = -rate
+    for j in range(n):
+        xk = x[j]
+        sub(T[j], xk, out=ge)
+        mul(ge, gain, out=ge)
+        mn(mx(ge, nr, out=k), rate, out=k)                          # k1
+        mul(k, h6, out=acc)
+        for c_stage, w in ((gh2, 2.0 * h6), (gh2, 2.0 * h6), (gh, h6)):   # k2, k3, k4
+            mul(k, -c_stage, out=e)
+            add(e, ge, out=e)
+            mn(mx(e, nr, out=k), rate, out=k)
+            mul(k, w, out=e)
+            add(acc, e, out=acc)
+        add(xk, acc, out=x[j + 1])
+    return x.T
+
+
 def _replica_loop(tg, x0, lo, hi, rate, gain, h):
     """The exact RK4 loop (``tg`` already saturated to the travel), (..., n, S)."""
+    if tg.ndim == 3 and tg.shape[-1] == 1:
+        x0b = np.broadcast_to(np.asarray(x0, float).reshape(-1), tg.shape[:1])
+        return _replica_loop_1(tg[:, :, 0], x0b, float(rate[0]), float(gain[0]), h)[:, :, None]
     n = tg.shape[-2]
     x = np.empty(tg.shape[:-2] + (n + 1, tg.shape[-1]))
     xk = np.array(np.broadcast_to(np.asarray(x0, float), x[..., 0, :].shape))
