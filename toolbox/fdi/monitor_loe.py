@@ -247,9 +247,11 @@ class LOEMonitor:
         y, A = self.regression(M, C)
         R, m = y.shape[0], y.shape[1]
         W, S = self.W, self.S
-        if m <= W:
-            raise InputError(f"runs shorter than the effectiveness monitor's window "
-                             f"({self.opts.window_s:g} s)")
+        if m <= W:         # runs shorter than one window: nothing to test
+            empty = np.zeros((R, 0, 3))
+            return LOEResult([[] for _ in range(R)], np.full(R, np.inf), np.zeros(R, int),
+                             np.full(R, np.nan), np.full((R, 2), np.nan), np.zeros(0),
+                             empty, empty)
         Z = np.concatenate([A, y[..., None]], axis=-1)          # (R, m, 3, k+1)
         P = np.einsum("rmai,rmaj->rmaij", Z, Z)
         cs = np.concatenate([np.zeros((R, 1) + P.shape[2:]), np.cumsum(P, axis=1)], axis=1)
