@@ -227,6 +227,13 @@ def test_verdict_contract_and_errors():
     (x,) = d.diagnose(RunBatch(cf, M, tr["commands"], tr["time_s"]))
     assert isinstance(x.alarm_starts_s, tuple) and all(isinstance(t, float) for t in x.alarm_starts_s)
     assert x.isolated == "aileron:runaway" and x.estimate == -1.0
+    assert type(x.estimate) is float
+    fail = ActuatorFailure("jam", ("rudder",), onset_s=7.7)
+    cf = _cfg(12.0, failures=(fail,))
+    M, tr = simulate_scenario_batch(cf, seed=4, runs=1)
+    (x,) = d.diagnose(RunBatch(cf, M, tr["commands"], tr["time_s"]))
+    assert x.isolated in ("rudder:jam", "rudder:float")
+    assert type(x.estimate) is float and all(type(b) is float for b in x.interval)
     assert x.runner_up is None or x.runner_up.startswith("aileron:")
 
 

@@ -36,6 +36,7 @@ the actuator's whole travel and rate range.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -265,7 +266,7 @@ def _sensor_hypotheses(pb: _Problem, lo, hi, add, s2, bias_sd):
     ss_b = tot - np.where(ok, sb ** 2 / np.maximum(na, 1), 0.0)
     i = int(np.argmin(np.where(ok, ss_b, np.inf)))
     b = float(sb[i] / max(na[i], 1))
-    half = 1.96 * np.sqrt(s2 / max(na[i], 1) + bias_sd ** 2)
+    half = 1.96 * math.sqrt(s2 / max(int(na[i]), 1) + bias_sd ** 2)
     add("sensor_bias", float(ss_b[i]), 2, int(t0s[i]), b, (b - half, b + half), {"bias_deg": b})
     # drift: e = d (t - t0) after t0
     tau = np.clip(pb.kx[None, :] - t0s[:, None], 0, None) * pb.dt * after
@@ -360,7 +361,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
             ss = ss_ref
         else:
             est = p_j
-    half = 1.96 * np.sqrt(s2 / yj.size + bias_sd ** 2)
+    half = 1.96 * math.sqrt(s2 / yj.size + bias_sd ** 2)
     # a float is the jam that sticks at 0 deg: the jam's position parameter must earn its
     # place as a likelihood-ratio test at 1e-3 would demand, not only by ln n
     extra = max(0.0, float(stats.chi2.isf(1e-3, 1)) - lnn)
@@ -372,7 +373,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     ya = pb.y[after] if after.any() else pb.y[-1:]
     tail = ya[-max(1, ya.size // 4):]
     est_f = float(tail.mean())
-    half = 1.96 * np.sqrt(s2 / tail.size + bias_sd ** 2)
+    half = 1.96 * math.sqrt(s2 / tail.size + bias_sd ** 2)
     add("float", ss, 1, t0, est_f, (est_f - half, est_f + half), {"position_deg": est_f})
     # runaway: the best direction and rate, the rate refined between its grid neighbours
     i = int(np.argmin([sc[0] for sc in scans[2:]]))
