@@ -11,6 +11,12 @@ placement), :mod:`~toolbox.fdi.mdf` (minimum detectable faults), :mod:`~toolbox.
 (extended Kalman filter on the nonlinear model) and :mod:`~toolbox.fdi.decoupling`
 (fault-decoupling parity residual banks).
 
+On the range: :mod:`~toolbox.fdi.monitor` (the ``monitor`` benchmark design), built from
+:mod:`~toolbox.fdi.monitor_residual` (surface positions against an exact replica of the
+commanded actuator, GLR at a per-hour budget), :mod:`~toolbox.fdi.monitor_isolation`
+(failure laws fitted through the replica, BIC) and :mod:`~toolbox.fdi.monitor_loe`
+(loss of effectiveness from the angular rates).
+
 Import from the stage modules, e.g. ``from toolbox.fdi.pipeline import FDIConfig, calibrate,
 run_fdi_campaign`` and ``from toolbox.fdi.campaign import make_specs, detection_summary``.
 """
