@@ -18,6 +18,8 @@ import time
 import numpy as np
 
 BUDGET = 0.01
+#: (fault-free flight hours, faulted runs): default and --quick
+SIZES = {False: (10.0, 150), True: (2.0, 40)}
 KINDS = ("jam", "runaway", "float", "loe", "oscillatory")
 SURFACES = ("elevator", "aileron", "rudder")
 
@@ -111,8 +113,7 @@ def measure(quick: bool = False) -> dict:
     from toolbox.fdi.decision import poisson_rate_interval
     from toolbox.fdi.monitor import MonitorDesign
 
-    hours = 2.0 if quick else 10.0
-    m = 40 if quick else 150
+    hours, m = SIZES[bool(quick)]
     cfg = flight_config()
     d = MonitorDesign(BUDGET)
     t0 = time.perf_counter()
