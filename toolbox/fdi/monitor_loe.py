@@ -23,20 +23,27 @@ yaw) is ``e_s = theta_s / theta_0`` (the common scale cancels).
 Equation error, discretely: every signal is shifted by its sensor's delay and averaged
 over blocks of ``block_s``; ``dw`` is the change of the block means from one block to the
 next and the regressors the trapezoid of their block-mean values times the block length.
-Windows of ``window_s`` are fitted every ``stride_s`` (sliding sums of the regression's
-cross products, so every window costs a small solve); ``se`` is the ordinary
-least-squares standard error carried through the ratio (delta method).
 
-Decision: surface ``s`` alarms when the upper confidence bound ``e_s + z se`` falls below
-``1 - margin``: ``z`` holds the per-test probability from the budget share (normal law of
-the estimate, tests every ``stride_s``), and the margin covers the estimate's bias from
-the plant mismatch, which no law gives: it is a stated design choice (losses smaller than
-the margin are not flagged), and the false-alarm rate it achieves is measured by Monte
-Carlo on fault-free range runs. A surface's alarm latches (one episode per surface and
-run: the estimate hovers about the bound while the window fills with post-failure data).
-After an alarm the effectiveness comes from a change-point regression over the whole run
-up to ``estimate_s`` after the alarm (the common scale from all of it, the surface's
-coefficient split at the onset that fits best).
+Test: every ``stride_s``, for every candidate onset ``tau`` from ``min_post_s`` to
+``window_s`` before the test, the regression over all the data so far with the
+surface's coefficient split at ``tau`` (the common scale and every other coefficient
+fitted on the whole history, so a few seconds after the onset suffice); from the
+cumulative sums of the regression's cross products each (test, onset) pair costs one
+small solve. ``se`` is the least-squares standard error carried through the ratio
+(delta method). Onsets closer than ``min_post_s`` are not tried: over shorter stretches
+the plant mismatch during manoeuvres biases the ratio (measured: most fault-free runs
+alarm with 0.5 s, none of 256 with 5 s).
+
+Decision: surface ``s`` alarms when the upper confidence bound ``e_s + z se`` of some onset
+falls below ``1 - margin``: ``z`` holds the per-test probability from the budget share
+(normal law of the estimate, tests every ``stride_s``, Bonferroni over the onsets), and
+the margin covers the estimate's bias from the plant mismatch, which no law gives: it is
+a stated design choice (losses smaller than the margin are not flagged), and the
+false-alarm rate it achieves is measured by Monte Carlo on fault-free range runs. A
+surface's alarm latches (one episode per surface and run: a loss of effectiveness
+persists). After an alarm the effectiveness comes from a change-point regression over the
+whole run up to ``estimate_s`` after the alarm (the common scale from all of it, the
+surface's coefficient split at the onset that fits best).
 """
 from __future__ import annotations
 
@@ -64,8 +71,11 @@ class LOEOptions:
 
     Attributes
     ----------
-    block_s, window_s, stride_s : float
-        Averaging block, regression window and test interval, s.
+    block_s, stride_s : float
+        Averaging block and test interval, s.
+    window_s, min_post_s : float
+        Onsets tried: from ``min_post_s`` to ``window_s`` before the test, every
+        ``stride_s``.
     margin : float
         Losses smaller than this are not flagged (covers the plant mismatch's bias).
     estimate_s : float
@@ -77,15 +87,18 @@ class LOEOptions:
 
     block_s: float = 0.1
     window_s: float = 10.0
-    stride_s: float = 1.0
+    min_post_s: float = 5.0
+    stride_s: float = 0.5
     margin: float = 0.25
     estimate_s: float = 30.0
     min_scale: float = 0.3
 
     def __post_init__(self):
-        for k in ("block_s", "window_s", "stride_s", "estimate_s"):
+        for k in ("block_s", "window_s", "min_post_s", "stride_s", "estimate_s"):
             if not getattr(self, k) > 0:
                 raise InputError(f"{k} must be positive")
+        if self.min_post_s > self.window_s:
+            raise InputError("min_post_s must not exceed window_s")
         if not (0 < self.margin < 1):
             raise InputError(f"margin must be within (0, 1), got {self.margin}")
 
@@ -152,7 +165,10 @@ class LOEMonitor:
         self.thrust_law = ActuatorLaw(c.min_pos, c.max_pos, c.rate_limit, c.gain_per_s or 1e6)
         self.thrust0 = float(op.u[0])
         self.delay = {k: int(round(rcfg.sensors.spec(k).delay_s / self.dt)) for k in MEAS_NAMES}
-        per_test = false_alarms_per_hour / 3.0 * (self.S * self.T) / 3600.0
+        self.J0 = max(1, int(round(options.min_post_s / (self.S * self.T))))
+        self.J1 = max(self.J0, self.W // self.S)
+        n_onsets = self.J1 - self.J0 + 1
+        per_test = false_alarms_per_hour / 3.0 * (self.S * self.T) / 3600.0 / n_onsets
         self.z = float(stats.norm.isf(per_test))
 
     # ------------------------------------------------------------------ regressors
@@ -218,27 +234,54 @@ class LOEMonitor:
         return y, A
 
     # ------------------------------------------------------------------ windows
-    @staticmethod
-    def _solve(AA, Ay, yy, n, s, keep):
-        """Ratio estimate and its se from window sums (.., k, k), (.., k), (..)."""
-        k = AA.shape[-1]
-        idx = keep
-        AAk = AA[..., idx][..., idx, :]
-        Ayk = Ay[..., idx]
-        jit = 1e-12 * np.trace(AAk, axis1=-2, axis2=-1)[..., None, None] * np.eye(len(idx))
-        try:
-            inv = np.linalg.inv(AAk + jit)
-        except np.linalg.LinAlgError:
-            inv = np.linalg.pinv(AAk + jit)
-        th = np.einsum("...ij,...j->...i", inv, Ayk)
-        rss = np.maximum(yy - np.einsum("...i,...i->...", th, Ayk), 0.0)
-        s2 = rss / max(n - len(idx), 1)
-        t0, ts = th[..., 0], th[..., s]
-        v00, vss, v0s = s2 * inv[..., 0, 0], s2 * inv[..., s, s], s2 * inv[..., 0, s]
+    def _split_tests(self, cs, ends, s):
+        """Change-point tests of surface ``s`` from the regression's cumulative cross
+        products ``cs`` (R, m + 1, 3, k + 1, k + 1): at every test (data up to block
+        ``t``) and onset ``tau = t - j stride`` (``min_post_s .. window_s`` before), the
+        fit over all the data up to ``t`` with the surface's coefficient split at
+        ``tau`` (the common scale and every other coefficient from all of it); the
+        effectiveness after ``tau`` is ``(theta_s + theta_after) / theta_0``, its se by the
+        delta method. Returns ``(e, se)``, (R, tests, onsets), NaN where untestable."""
+        a = AXIS_OF[s]
+        keep = [0, 1, 2, 3, 4] + ([5] if a == 1 else [])
+        k = len(keep)
+        col = 1 + s
+        ic = keep.index(col)
+        kk = cs.shape[-1] - 1
+        R = cs.shape[0]
+        js = np.arange(self.J0, self.J1 + 1)
+        taus = ends[:, None] - self.S * js[None, :]                     # (nt, J)
+        valid = taus >= 1
+        taus = np.clip(taus, 0, None)
+        c_all = cs[:, ends, a]                                          # (R, nt, kk+1, kk+1)
+        c_post = c_all[:, :, None] - cs[:, taus, a]                     # (R, nt, J, ..)
+        c_all = np.broadcast_to(c_all[:, :, None], c_post.shape)
+        ix = np.array(keep)
+        A = np.zeros(c_post.shape[:3] + (k + 1, k + 1))
+        A[..., :k, :k] = c_all[..., ix[:, None], ix[None, :]]
+        A[..., :k, k] = c_post[..., col, ix]
+        A[..., k, :k] = c_post[..., col, ix]
+        A[..., k, k] = c_post[..., col, col]
+        b = np.zeros(c_post.shape[:3] + (k + 1,))
+        b[..., :k] = c_all[..., ix, kk]
+        b[..., k] = c_post[..., col, kk]
+        yy = c_all[..., kk, kk]
+        jit = 1e-10 * np.trace(A, axis1=-2, axis2=-1)[..., None, None] * np.eye(k + 1)
+        inv = np.linalg.inv(A + jit)
+        th = np.einsum("...ij,...j->...i", inv, b)
+        n = np.broadcast_to(ends[None, :, None], th.shape[:3])
+        rss = np.maximum(yy - np.einsum("...i,...i->...", th, b), 0.0)
+        s2 = rss / np.maximum(n - (k + 1), 1)
+        t0 = th[..., 0]
+        g = np.zeros(th.shape)
         with np.errstate(divide="ignore", invalid="ignore"):
-            e = ts / t0
-            var = (vss - 2 * e * v0s + e * e * v00) / (t0 * t0)
-        return e, np.sqrt(np.maximum(var, 0.0)), t0
+            e = (th[..., ic] + th[..., k]) / t0
+            g[..., ic] = 1.0 / t0
+            g[..., k] = 1.0 / t0
+            g[..., 0] = -e / t0
+            var = s2 * np.einsum("...i,...ij,...j->...", g, inv, g)
+        ok = valid[None] & (t0 > self.opts.min_scale) & np.isfinite(e)
+        return np.where(ok, e, np.nan), np.where(ok, np.sqrt(np.maximum(var, 0.0)), np.nan)
 
     def run(self, M, C) -> LOEResult:
         """Tests, alarms and estimates on a batch (measurements, commands)."""
@@ -247,7 +290,7 @@ class LOEMonitor:
         y, A = self.regression(M, C)
         R, m = y.shape[0], y.shape[1]
         W, S = self.W, self.S
-        if m <= W:         # runs shorter than one window: nothing to test
+        if m <= self.J0 * S:     # runs shorter than the shortest test: nothing to test
             empty = np.zeros((R, 0, 3))
             return LOEResult([[] for _ in range(R)], np.full(R, np.inf), np.zeros(R, int),
                              np.full(R, np.nan), np.full((R, 2), np.nan), np.zeros(0),
@@ -255,20 +298,16 @@ class LOEMonitor:
         Z = np.concatenate([A, y[..., None]], axis=-1)          # (R, m, 3, k+1)
         P = np.einsum("rmai,rmaj->rmaij", Z, Z)
         cs = np.concatenate([np.zeros((R, 1) + P.shape[2:]), np.cumsum(P, axis=1)], axis=1)
-        ends = np.arange(W, m + 1, S)                           # window [e-W, e)
-        Sw = cs[:, ends] - cs[:, ends - W]                      # (R, nt, 3, k+1, k+1)
-        k = A.shape[-1]
+        ends = np.arange(self.J0 * S, m + 1, S)                  # tests after block e-1
         est = np.full((R, ends.size, 3), np.nan)
         se = np.full_like(est, np.nan)
         for s in range(3):
-            a = AXIS_OF[s]
-            keep = [0, 1, 2, 3, 4] + ([5] if a == 1 else [])
-            sub = Sw[:, :, a]
-            e, sd, t0 = self._solve(sub[..., :k, :k], sub[..., :k, k], sub[..., k, k], W,
-                                    1 + s, keep)
-            ok = np.isfinite(e) & (t0 > self.opts.min_scale)
-            est[:, :, s] = np.where(ok, e, np.nan)
-            se[:, :, s] = np.where(ok, sd, np.nan)
+            e, sd = self._split_tests(cs, ends, s)                # (R, nt, onsets)
+            up = np.nan_to_num(e + self.z * sd, nan=np.inf)
+            j = np.argmin(up, axis=2)
+            pick = np.take_along_axis
+            est[:, :, s] = pick(e, j[..., None], axis=2)[..., 0]
+            se[:, :, s] = pick(sd, j[..., None], axis=2)[..., 0]
         upper = est + self.z * se
         # the time of a test: the end of its window (the block boundary after it)
         t_test = (ends + 1) * self.T
