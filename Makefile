@@ -28,6 +28,7 @@ bench: $(VENV)/.installed
 	$(PY) -m bench.fdi
 	$(PY) -m bench.fdi_design
 	$(PY) -m bench.isolation_fit
+	$(PY) -m bench.fdi_monitor
 	$(PY) -m bench.lppl
 	$(PY) -m bench.robust
 
