@@ -556,3 +556,7 @@ def register(sub) -> None:
     from toolbox.cli.fdi_design import register_design_commands
 
     register_design_commands(fsub)
+
+    from toolbox.cli.fdi_bench import register_bench_command
+
+    register_bench_command(fsub)

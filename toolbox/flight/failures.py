@@ -3,7 +3,10 @@
 Actuator failures (on elevator, aileron, rudder; each on any subset of them):
 
 * ``jam``: the surface stops where it is at onset (the position is latched in the
-  closed loop) and stays there while the failure lasts;
+  closed loop) and stays there while the failure lasts; with ``offset_deg`` it first
+  runs to ``offset_deg`` from its position at onset (at ``rate_dps``, default the
+  actuator's rate limit, through the actuator's lag) and sticks there - a jam a stated
+  distance from where the FCS had it (the benchmark's jams);
 * ``runaway``: the surface runs from its position at onset towards a limit
   (``direction`` +1 upper, -1 lower) and stays there: by default the actuator is driven
   to the limit (it moves at its rate limit until the last ``rate/gain`` ~ 4 deg, where
@@ -88,6 +91,7 @@ class ActuatorFailure:
     amplitude_deg: float = 2.0
     frequency_hz: float = 1.0
     mode: str = "add"
+    offset_deg: Optional[float] = None
 
     def __post_init__(self):
         if self.kind not in ACTUATOR_KINDS:
@@ -115,6 +119,11 @@ class ActuatorFailure:
         if not (np.isfinite(self.frequency_hz) and 0 < self.frequency_hz <= 20):
             raise InputError(f"oscillatory frequency_hz must be within (0, 20] (the "
                              f"simulation samples at 100 Hz), got {self.frequency_hz}")
+        if self.offset_deg is not None:
+            if self.kind != "jam":
+                raise InputError(f"offset_deg is for jams only, not {self.kind}")
+            if not (np.isfinite(self.offset_deg) and abs(self.offset_deg) <= 60):
+                raise InputError(f"jam offset_deg must be within -60..60 deg, got {self.offset_deg}")
         if self.mode not in ("add", "replace"):
             raise InputError(f"oscillatory mode must be 'add' or 'replace', got {self.mode!r}")
 
@@ -159,7 +168,13 @@ def actuator_inputs(failures: Sequence[ActuatorFailure], t: np.ndarray, channels
             j = SURFACES.index(s)
             flags[act, j] = np.maximum(flags[act, j], KIND_CODE[f.kind])
             a = arr[:, j]
-            if f.kind == "jam":
+            if f.kind == "jam" and f.offset_deg is not None:
+                # driven from the latched position to the offset, then held there
+                rate = f.rate_dps if f.rate_dps is not None else channels[j + 1].rate_limit
+                a[act, 1] = 1.0
+                a[act, 2] = np.sign(f.offset_deg) * np.minimum(rate * since[act],
+                                                               abs(f.offset_deg))
+            elif f.kind == "jam":
                 a[act, 0] = 1.0
             elif f.kind == "runaway":
                 a[act, 1] = 1.0

@@ -153,7 +153,10 @@ class _Prepared:
                         self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s)))
         cfg.sensors.period_steps(cfg.dt_s)  # rates must divide the simulation rate
 
-    def run_inputs(self, seed: int, index: int):
+    def run_inputs(self, seed: int, index: int, failures=None):
+        """One run's initial state, step inputs, parameters, uncertainty and sensor flags;
+        ``failures`` ``(actuator_failures, sensor_failures)`` replaces the configuration's
+        for this run (the random draws are the same either way)."""
         from toolbox.flight.closed_loop import NU, U_SLICES
         from toolbox.parallel import run_rng
 
@@ -162,14 +165,19 @@ class _Prepared:
         unc = cfg.uncertainty.draw(rng)
         n = cfg.steps
         gust = cfg.turbulence.sequence(n, cfg.dt_s, cfg.vt_fps, cfg.alt_ft, rng)
-        s_add, s_upd, s_flags = sensor_inputs(cfg.sensor_failures, self.t[:-1], cfg.sensors,
+        if failures is None:
+            s_fail, act = cfg.sensor_failures, self.act
+        else:
+            a_fail, s_fail = failures
+            act = actuator_inputs(a_fail, self.t[:-1], self.true_model.channels)[0]
+        s_add, s_upd, s_flags = sensor_inputs(s_fail, self.t[:-1], cfg.sensors,
                                               cfg.dt_s, rng)
         U = np.empty((n, NU))
         dgust = np.vstack([np.zeros((1, 3)), np.diff(gust, axis=0)])
         for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
                           ("gust_step", dgust),
                           ("sensor_add", s_add), ("sensor_update", s_upd),
-                          ("actuator", self.act)):
+                          ("actuator", act)):
             a, b = U_SLICES[name]
             U[:, a:b] = arr
         ref, sched, wind, delay = self.p_fixed
@@ -297,24 +305,101 @@ def fly(cfg: RangeConfig, seed: int = 0, index: int = 0,
                        s_flags, unc, prep.true_model)
 
 
+def _check_failures(failures, runs: int):
+    """Per-run failures as a list of ``(actuator_failures, sensor_failures)`` tuples."""
+    out = []
+    if len(failures) != runs:
+        raise InputError(f"per-run failures: {len(failures)} entries for {runs} runs")
+    for k, f in enumerate(failures):
+        try:
+            a, s = f
+        except (TypeError, ValueError):
+            raise InputError(f"per-run failures[{k}] must be a pair (actuator failures, "
+                             "sensor failures)") from None
+        a, s = tuple(a), tuple(s)
+        if not all(isinstance(x, ActuatorFailure) for x in a) or not all(
+                isinstance(x, SensorFailure) for x in s):
+            raise InputError(f"per-run failures[{k}]: expected ActuatorFailure and "
+                             "SensorFailure objects")
+        out.append((a, s))
+    return out
+
+
 def _batch_worker(job):
-    cfg, seed, indices = job
-    prep = _Prepared(cfg)
-    parts = [prep.run_inputs(seed, i) for i in indices]
+    cfg, seed, indices = job[:3]
+    fails = job[3] if len(job) > 3 else None
+    prep = _cached_prepared(cfg)
+    parts = [prep.run_inputs(seed, i, None if fails is None else fails[b])
+             for b, i in enumerate(indices)]
     X0 = np.stack([p[0] for p in parts])
     U = np.stack([p[1] for p in parts])
     P = np.stack([p[2] for p in parts])
-    _, R = prep.sim.run_batch(X0, U, P, full=True)
+    hold = len(job) > 4 and job[4] == "hold"
+    with np.errstate(all="ignore"):
+        _, R = prep.sim.run_batch(X0, U, P, full=True)
+    dep = np.full(len(indices), np.nan)
     for b, i in enumerate(indices):
-        _check(prep.true_model, prep.t, R[b, :, 7], R[b, :, 8], R[b, :, 6], R[b, :, 2],
-               label=f"run {i} (seed {seed}), ")
-    return R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts])
+        try:
+            _check(prep.true_model, prep.t, R[b, :, 7], R[b, :, 8], R[b, :, 6], R[b, :, 2],
+                   label=f"run {i} (seed {seed}), ")
+        except InputError:
+            if not hold:
+                raise
+            k = _first_bad(prep.true_model, R[b])
+            dep[b] = prep.t[k]
+            R[b, k:] = R[b, k - 1] if k > 0 else R[b, 0]
+    out = (R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts]), dep)
+    if fails is not None:
+        flags = np.stack([actuator_inputs(f[0], prep.t[:-1], prep.true_model.channels)[1]
+                          for f in fails])
+        out = out + (flags,)
+    return out
+
+
+def _first_bad(model: F16Model, rec: np.ndarray) -> int:
+    """The first step of a record where the run diverged or left the data."""
+    a_lo, a_hi = getattr(model, "alpha_range_deg", (-10.0, 45.0))
+    b_lo, b_hi = getattr(model, "beta_range_deg", (-30.0, 30.0))
+    a, b = np.degrees(rec[:, 7]), np.degrees(rec[:, 8])
+    vt, alt = rec[:, 6], rec[:, 2]
+    ok = (np.isfinite(rec).all(axis=1) & (a >= a_lo) & (a <= a_hi) & (b >= b_lo) & (b <= b_hi)
+          & (vt >= FLIGHT_LIMITS[0][1]) & (vt <= FLIGHT_LIMITS[0][2])
+          & (alt >= FLIGHT_LIMITS[1][1]) & (alt <= FLIGHT_LIMITS[1][2]))
+    return int(np.argmax(~ok)) if (~ok).any() else rec.shape[0]
+
+
+_PREP_CACHE: Dict[RangeConfig, _Prepared] = {}
+
+
+def _cached_prepared(cfg: RangeConfig) -> _Prepared:
+    """The prepared pieces of a configuration, kept per process (a worker flying many
+    blocks of one configuration trims and builds once)."""
+    prep = _PREP_CACHE.get(cfg)
+    if prep is None:
+        if len(_PREP_CACHE) >= 4:
+            _PREP_CACHE.clear()
+        prep = _PREP_CACHE[cfg] = _Prepared(cfg)
+    return prep
 
 
 def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
                             workers: Optional[int] = 1, executor=None, block: int = 8,
-                            progress: Optional[bool] = None) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
-    """Fly ``runs`` runs of a configuration (runs ``0..runs-1`` of campaign ``seed``).
+                            progress: Optional[bool] = None, failures=None,
+                            first_index: int = 0, on_departure: str = "raise"
+                            ) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
+    """Fly ``runs`` runs of a configuration (runs ``first_index..first_index+runs-1`` of
+    campaign ``seed``).
+
+    ``failures``, optional: one ``(actuator_failures, sensor_failures)`` pair per run, which
+    replaces the configuration's failures for that run (each run of the batch fails its
+    own way; the random draws of a run do not depend on its failures, and a run equals
+    :func:`fly` of the configuration with its failures). Then ``truth["actuator_flags"]``
+    is ``(runs, n, 3)``.
+
+    ``on_departure``: ``"raise"`` (InputError at the first run that diverges or leaves the
+    aerodynamic data or the envelope) or ``"hold"`` (that run's record is held at its last
+    valid step from there on, and ``truth["departure_s"]`` gives the time, NaN for runs
+    that stayed inside).
 
     For FDI campaigns: the measurements are what the FCS saw, the truth is what
     happened. Runs are vectorised ``block`` at a time (memory: about 1 kB per step per
@@ -337,8 +422,19 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
 
     if runs < 1:
         raise InputError("a batch needs at least one run")
-    prep = _Prepared(cfg)  # validate (and fail) before spreading work
-    jobs = [(cfg, int(seed), list(range(i, min(i + block, runs)))) for i in range(0, runs, block)]
+    if int(first_index) < 0:
+        raise InputError(f"first_index must be >= 0, got {first_index}")
+    if on_departure not in ("raise", "hold"):
+        raise InputError(f"on_departure must be 'raise' or 'hold', got {on_departure!r}")
+    fails = None if failures is None else _check_failures(failures, runs)
+    prep = _cached_prepared(cfg)  # validate (and fail) before spreading work
+    i0 = int(first_index)
+    jobs = []
+    for i in range(0, runs, block):
+        j = min(i + block, runs)
+        job = (cfg, int(seed), list(range(i0 + i, i0 + j)),
+               None if fails is None else fails[i:j], on_departure)
+        jobs.append(job)
     parts = parallel_map(_batch_worker, jobs, executor=executor, workers=workers, chunksize=1,
                          desc="range", progress=progress)
     R = np.concatenate([p[0] for p in parts])
@@ -346,12 +442,15 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
     truth = {"time_s": np.arange(cfg.steps) * cfg.dt_s, "meas_names": MEAS_NAMES,
              "outputs": R[:, :, :18],
              "surfaces": R[:, :, 18:22], "commands": R[:, :, 22 + nm:26 + nm],
-             "actuator_flags": actuator_inputs(cfg.actuator_failures,
-                                               np.arange(cfg.steps) * cfg.dt_s,
-                                               aircraft_model(cfg.aero, cfg.lef).channels)[1],
+             "actuator_flags": (actuator_inputs(cfg.actuator_failures,
+                                                np.arange(cfg.steps) * cfg.dt_s,
+                                                aircraft_model(cfg.aero, cfg.lef).channels)[1]
+                                if fails is None else np.concatenate([p[4] for p in parts])),
              "sensor_flags": np.concatenate([p[1] for p in parts]),
              "pilot": prep.pilot, "modes": prep.modes,
              "uncertainty": np.concatenate([p[2] for p in parts])}
+    if on_departure == "hold":
+        truth["departure_s"] = np.concatenate([p[3] for p in parts])
     return R[:, :, 22:22 + nm], truth
 
 

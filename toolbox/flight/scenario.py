@@ -41,7 +41,8 @@ SENSOR = {"noise_sd": NUM, "bias_sd": NUM, "rate_hz": NUM, "delay_s": NUM}
 FAULT = {"actuator": list, "sensor": list}
 ACT_FAULT = {"kind": str, "surfaces": list, "onset_s": NUM, "duration_s": NUM,
              "period_s": NUM, "direction": NUM, "rate_dps": NUM, "effectiveness": NUM,
-             "amplitude_deg": NUM, "frequency_hz": NUM, "mode": str}
+             "amplitude_deg": NUM, "frequency_hz": NUM, "mode": str,
+             "offset_deg": NUM}
 SENSOR_FAULT = {"kind": str, "signal": str, "onset_s": NUM, "duration_s": NUM,
                 "period_s": NUM, "size": NUM}
 

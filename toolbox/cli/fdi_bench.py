@@ -1,0 +1,97 @@
+"""``faultcast fdi benchmark``: the FDI scoreboard on the flight test range
+(:mod:`toolbox.fdi.benchmark`).
+
+Flies the standard randomised campaign (the shipped default, or ``--scenario FILE``'s
+flight with the drawn faults), lets every design diagnose every run and prints the
+scoreboard (``--json``: one object; ``--out DIR``: CSV tables, the JSON and the
+detection-against-size plot).
+"""
+from __future__ import annotations
+
+import argparse
+
+from toolbox.cli import emit_json, whole_number
+from toolbox.cli.flight import _finite
+from toolbox.errors import InputError
+
+
+def _names(text: str):
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def register_bench_command(fsub) -> None:
+    """Add ``benchmark`` to the ``fdi`` subcommand group ``fsub``."""
+    p = fsub.add_parser("benchmark", help="the FDI scoreboard: every design on a randomised "
+                                          "campaign of range runs")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="fly this scenario's flight (its failures dropped; the benchmark draws "
+                        "its own) instead of the default campaign")
+    p.add_argument("--runs", type=whole_number(1, 10 ** 6, " runs"), default=None,
+                   help="runs in all, fault-free and faulted in the default's proportion "
+                        "(default 4450: 3700 fault-free, 750 faulted)")
+    p.add_argument("--workers", type=whole_number(1), default=None,
+                   help="local worker processes (default: all cores); results do not depend on it")
+    p.add_argument("--seed", type=whole_number(0), default=None,
+                   help="campaign seed (default 0, or the scenario's)")
+    p.add_argument("--designs", default=None, metavar="A,B",
+                   help="designs to score, comma separated (default: every registered design "
+                        "that imports)")
+    p.add_argument("--false-alarms-per-hour", type=_finite, default=0.01,
+                   help="the budget every design sets its thresholds for (> 0)")
+    p.add_argument("--block", type=whole_number(1, 1024), default=32,
+                   help="runs flown side by side per task (memory ~0.5 MB per run)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write scoreboard.csv, per_kind.csv, detection_by_size.csv/.png, "
+                        "runs.csv and benchmark.json here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_benchmark)
+
+
+def campaign_from_args(args):
+    from toolbox.fdi.benchmark.campaign import campaign_from_scenario, default_campaign
+
+    if args.scenario is not None:
+        c = campaign_from_scenario(args.scenario, args.seed)
+    else:
+        c = default_campaign(0 if args.seed is None else args.seed)
+    return c.scaled(args.runs) if args.runs is not None else c
+
+
+def cmd_benchmark(args) -> int:
+    import math
+
+    from toolbox.fdi.benchmark.report import benchmark_json, format_table, write_outputs
+    from toolbox.fdi.benchmark.runner import resolve_designs, run_benchmark
+
+    budget = args.false_alarms_per_hour
+    if not (math.isfinite(budget) and budget > 0):
+        raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
+    names = resolve_designs(None if args.designs is None else _names(args.designs))
+    if args.out is not None:
+        from pathlib import Path
+
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise InputError(f"--out {args.out} is a file; give a folder")
+    campaign = campaign_from_args(args)
+    progress = False if (args.json or args.no_progress) else None
+    run = run_benchmark(campaign, names, false_alarms_per_hour=budget, workers=args.workers,
+                        block=args.block, progress=progress)
+    files = write_outputs(run, args.out) if args.out is not None else {}
+    js = benchmark_json(run)
+    if args.json:
+        if files:
+            js["files"] = files
+        emit_json(js)
+        return 0
+    print(f"fdi benchmark: {campaign.name!r}, {campaign.runs} runs ({campaign.fault_free_runs} "
+          f"fault-free, {campaign.faulted_runs} faulted), seed {campaign.seed}, budget "
+          f"{budget:g} false alarms per hour; {js['flight_hours']:.2f} fault-free flight hours; "
+          f"{run.elapsed_s:.0f} s")
+    print(format_table(run))
+    for n, t in js["targets"].items():
+        missed = [k for k, v in t.items() if isinstance(v, dict) and v.get("met") is False]
+        print(f"  {n}: targets {'all met' if t['all_met'] else 'missed: ' + ', '.join(missed)}")
+    for k, v in files.items():
+        print(f"  wrote {v}")
+    return 0

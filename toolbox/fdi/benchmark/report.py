@@ -1,0 +1,181 @@
+"""The scoreboard of a benchmark run: table, JSON, per-kind tables, detection against
+size (with its plot), the targets, and the files ``--out`` writes."""
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+from typing import Dict
+
+import numpy as np
+import pandas as pd
+
+from toolbox.fdi.benchmark.scoring import (SIZE_UNITS, detection_by_size, summarise,
+                                           summarise_by, targets)
+
+__all__ = ["SCOREBOARD_KEYS", "scoreboard", "benchmark_json", "plot_detection_by_size",
+           "write_outputs", "format_table"]
+
+#: the issue's keys of each design's row, in order
+SCOREBOARD_KEYS = ("false_alarms_per_hour", "false_alarms_per_hour_upper95", "detection_rate",
+                   "median_delay_s", "p95_delay_s", "isolation_accuracy",
+                   "isolation_accuracy_lower95", "estimate_error_median")
+
+
+def _clean(v):
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else None
+    return v
+
+
+def _design_frame(run, name: str) -> pd.DataFrame:
+    s = run.scores
+    return s[s["design"] == name]
+
+
+def scoreboard(run) -> pd.DataFrame:
+    """One row per design (in the order asked; the thesis first when present), the
+    issue's columns first."""
+    order = sorted(run.designs, key=lambda n: (n != "thesis", run.designs.index(n)))
+    rows = []
+    for n in order:
+        s = summarise(_design_frame(run, n), run.isolable[n])
+        rows.append(dict({"design": n}, **{k: s.get(k) for k in SCOREBOARD_KEYS},
+                         false_alarms=s["false_alarms"], loe_error_median=s.get("loe_error_median"),
+                         surface_accuracy=s.get("surface_accuracy"),
+                         isolation_runs=s.get("isolation_runs")))
+    return pd.DataFrame(rows).set_index("design")
+
+
+def benchmark_json(run) -> Dict[str, object]:
+    """``{"flight_hours", "runs", "designs": {NAME: {...}}}`` plus per kind, per size,
+    targets, timings and the campaign."""
+    order = list(scoreboard(run).index)
+    designs, per_kind, per_surface, by_size, tg = {}, {}, {}, {}, {}
+    hours = None
+    for n in order:
+        df = _design_frame(run, n)
+        s = summarise(df, run.isolable[n])
+        hours = s["flight_hours"]
+        designs[n] = dict({k: s.get(k) for k in SCOREBOARD_KEYS},
+                          **{k: v for k, v in s.items() if k not in SCOREBOARD_KEYS
+                             and k != "flight_hours"},
+                          description=run.descriptions.get(n, ""),
+                          isolable_surfaces=list(run.isolable[n]),
+                          diagnose_s=run.design_seconds.get(n),
+                          diagnose_ms_per_run=1e3 * run.design_seconds.get(n, 0.0) / max(run.campaign.runs, 1))
+        per_kind[n] = summarise_by(df, "kind", run.isolable[n])
+        per_surface[n] = summarise_by(df, "surface", run.isolable[n])
+        by_size[n] = detection_by_size(df).to_dict(orient="records")
+        tg[n] = targets(df, run.isolable[n], run.elapsed_s)
+    c = run.campaign
+    camp = {"name": c.name, "seed": c.seed, "fault_free_runs": c.fault_free_runs,
+            "faulted_runs": c.faulted_runs, "duration_s": float(c.rcfg.duration_s),
+            "vt_fps": float(c.rcfg.vt_fps), "alt_ft": float(c.rcfg.alt_ft),
+            "turbulence": str(getattr(c.rcfg.turbulence, "severity", "")),
+            "manoeuvres": [asdict(m) for m in c.rcfg.manoeuvres],
+            "uncertainty": bool(c.rcfg.uncertainty.enabled), "aero": c.rcfg.aero,
+            "design_aero": c.rcfg.design_aero, "kinds": list(c.kinds),
+            "surfaces": list(c.surfaces), "onset_s": list(c.onset_s),
+            "jam_offset_deg": list(c.jam_offset_deg),
+            "loe_effectiveness": list(c.loe_effectiveness),
+            "osc_amplitude_deg": list(c.osc_amplitude_deg),
+            "osc_frequency_hz": list(c.osc_frequency_hz), "size_units": SIZE_UNITS}
+    return _clean({"flight_hours": hours, "runs": int(c.runs), "designs": designs,
+                   "per_kind": per_kind, "per_surface": per_surface,
+                   "detection_by_size": by_size, "targets": tg,
+                   "targets_met": {n: tg[n]["all_met"] for n in order},
+                   "elapsed_s": run.elapsed_s, "workers": run.workers,
+                   "false_alarms_per_hour_budget": run.budget,
+                   "minimum_detectable_fault_deg": run.mdf_deg, "campaign": camp})
+
+
+def plot_detection_by_size(run, path=None):
+    """Detection probability against fault size, one panel per failure kind, one line
+    per design (95% intervals as bars); saved to ``path`` if given."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = list(run.campaign.kinds)
+    fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 3.2), squeeze=False,
+                             sharey=True)
+    for ax, kind in zip(axes[0], kinds):
+        for n in scoreboard(run).index:
+            t = detection_by_size(_design_frame(run, n))
+            t = t[t["kind"] == kind] if len(t) else t
+            if not len(t):
+                continue
+            p = t["detection_probability"].to_numpy()
+            yerr = np.vstack([p - t["lower95"].to_numpy(), t["upper95"].to_numpy() - p])
+            ax.errorbar(t["size_median"], p, yerr=yerr, marker="o", capsize=2, label=n)
+        ax.set_title(kind)
+        ax.set_xlabel(f"fault size ({SIZE_UNITS.get(kind, '')})")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("detection probability")
+    axes[0][-1].legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"detection probability against fault size ({run.campaign.faulted_runs} "
+                 "faulted runs)", fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def format_table(run) -> str:
+    """The scoreboard as a fixed-width text table."""
+    sb = scoreboard(run)
+
+    def f(v, fmt):
+        return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+
+    head = (f"{'design':<10} {'FA/h':>8} {'FA/h up95':>9} {'det':>6} {'med s':>6} {'p95 s':>6} "
+            f"{'iso':>6} {'iso lo95':>8} {'est err':>7}")
+    lines = [head]
+    for n, r in sb.iterrows():
+        lines.append(f"{n:<10} {f(r['false_alarms_per_hour'], '8.2f')} "
+                     f"{f(r['false_alarms_per_hour_upper95'], '9.2f')} "
+                     f"{f(r['detection_rate'], '6.3f')} {f(r['median_delay_s'], '6.2f')} "
+                     f"{f(r['p95_delay_s'], '6.2f')} {f(r['isolation_accuracy'], '6.3f')} "
+                     f"{f(r['isolation_accuracy_lower95'], '8.3f')} "
+                     f"{f(r['estimate_error_median'], '7.2f')}")
+    return "\n".join(lines)
+
+
+def write_outputs(run, out) -> Dict[str, str]:
+    """``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv``, ``runs.csv`` (every
+    run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``."""
+    import json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    sb = scoreboard(run)
+    sb.to_csv(out / "scoreboard.csv")
+    files["scoreboard"] = str(out / "scoreboard.csv")
+    rows = []
+    for n in sb.index:
+        for kind, s in summarise_by(_design_frame(run, n), "kind", run.isolable[n]).items():
+            rows.append(dict({"design": n, "kind": kind}, **s))
+    pd.DataFrame(rows).to_csv(out / "per_kind.csv", index=False)
+    files["per_kind"] = str(out / "per_kind.csv")
+    ds = [detection_by_size(_design_frame(run, n)).assign(design=n) for n in sb.index]
+    pd.concat(ds, ignore_index=True).to_csv(out / "detection_by_size.csv", index=False)
+    files["detection_by_size"] = str(out / "detection_by_size.csv")
+    run.scores.to_csv(out / "runs.csv", index=False)
+    files["runs"] = str(out / "runs.csv")
+    (out / "benchmark.json").write_text(json.dumps(benchmark_json(run), indent=2))
+    files["json"] = str(out / "benchmark.json")
+    plot_detection_by_size(run, out / "detection_by_size.png")
+    files["plot"] = str(out / "detection_by_size.png")
+    return files

@@ -1,0 +1,182 @@
+"""Scoring: a design's verdicts against what happened, and the scoreboard's figures.
+
+Per run (:func:`score_verdict`): alarm episodes starting before the onset (or anywhere
+in a fault-free run) are false alarms; the first alarm at or after the onset is the
+detection (delay from the onset); the isolation is right when the verdict's label is
+the fault's (surface and kind), ``surface_correct`` when only the surface is right.
+Estimates are scored where the isolation is right: a jam's or float's position (deg,
+against the surface's true final position) and a loss of effectiveness (against the
+true remaining effectiveness).
+
+Per design (:func:`summarise`): ``false_alarms_per_hour`` over the fault-free time (the
+fault-free runs and the time before onset of the faulted ones) with its Poisson 95%
+upper bound; ``detection_rate``, ``median_delay_s``, ``p95_delay_s`` over the faulted
+runs; ``isolation_accuracy`` (and its Clopper-Pearson 95% lower bound) over the detected
+faulted runs whose surface the structural/analytic analysis calls isolable with the
+design's sensors; ``estimate_error_median`` is the median jam/float position error in
+deg (``loe_error_median`` the effectiveness error).
+"""
+from __future__ import annotations
+
+from typing import Dict, Iterable, Optional
+
+import numpy as np
+import pandas as pd
+
+from toolbox.fdi.summaries import clopper_pearson, poisson_interval
+
+__all__ = ["score_verdict", "summarise", "summarise_by", "detection_by_size", "targets",
+           "TARGETS", "TARGET_KINDS", "SIZE_UNITS"]
+
+#: the issue's targets on the default benchmark
+TARGETS = {"false_alarms_per_hour_upper95": 0.1, "min_flight_hours": 30.0,
+           "detection_rate": 0.99, "median_delay_s": 0.3, "p95_delay_s": 1.0,
+           "isolation_accuracy": 0.98, "jam_position_error_deg": 0.5,
+           "loe_error": 0.05, "elapsed_s": 600.0, "min_size_deg": 2.0}
+#: the kinds the detection targets speak of (at least 2 deg from the command)
+TARGET_KINDS = ("jam", "runaway", "float")
+SIZE_UNITS = {"jam": "deg", "runaway": "deg", "float": "deg", "loe": "1 - effectiveness",
+              "oscillatory": "deg"}
+
+
+def score_verdict(onset_s: float, label: Optional[str], verdict, true_value: float = np.nan,
+                  kind: Optional[str] = None) -> Dict[str, object]:
+    """One run's score (see the module docstring); ``onset_s`` NaN for a fault-free run."""
+    starts = np.asarray(verdict.alarm_starts_s, float)
+    faulty = label is not None and np.isfinite(onset_s)
+    if faulty:
+        before = starts < onset_s - 1e-9
+        after = starts[~before]
+        fa = int(before.sum())
+        detected = bool(after.size)
+        delay = float(after.min() - onset_s) if detected else np.nan
+    else:
+        fa, detected, delay = int(starts.size), False, np.nan
+    iso = verdict.isolated
+    correct = bool(faulty and detected and iso == label)
+    surf_ok = bool(faulty and detected and iso is not None
+                   and iso.split(":")[0] == label.split(":")[0])
+    est = np.nan if verdict.estimate is None else float(verdict.estimate)
+    err = np.nan
+    if correct and np.isfinite(est) and np.isfinite(true_value) and kind in ("jam", "float", "loe"):
+        err = abs(est - float(true_value))
+    return {"false_alarms": fa, "detected": detected, "delay_s": delay,
+            "isolated": iso, "isolation_correct": correct, "surface_correct": surf_ok,
+            "estimate": est, "estimate_error": err}
+
+
+def _num(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None) -> Dict[str, object]:
+    """The scoreboard row of one design's scored runs (columns of :func:`score_verdict`
+    plus ``faulty``, ``kind``, ``surface``, ``fault_free_s``)."""
+    hours = float(df["fault_free_s"].sum()) / 3600.0
+    fa = int(df["false_alarms"].sum())
+    hi = poisson_interval(fa, hours)[1] if hours > 0 else np.nan
+    f = df[df["faulty"]]
+    out = {"flight_hours": hours, "false_alarms": fa,
+           "false_alarms_per_hour": fa / hours if hours > 0 else None,
+           "false_alarms_per_hour_upper95": _num(hi), "faulted_runs": int(len(f))}
+    if len(f):
+        k = int(f["detected"].sum())
+        d = f["delay_s"].dropna()
+        out.update({"detection_rate": k / len(f),
+                    "detection_rate_lower95": clopper_pearson(k, len(f))[0],
+                    "median_delay_s": _num(d.median()) if len(d) else None,
+                    "p95_delay_s": _num(d.quantile(0.95)) if len(d) else None})
+        iso_set = set(isolable) if isolable is not None else set(f["surface"])
+        g = f[f["detected"] & f["surface"].isin(iso_set)]
+        n, c = int(len(g)), int(g["isolation_correct"].sum()) if len(g) else 0
+        out.update({"isolation_runs": n,
+                    "isolation_accuracy": c / n if n else None,
+                    "isolation_accuracy_lower95": clopper_pearson(c, n)[0] if n else None,
+                    "surface_accuracy": float(g["surface_correct"].mean()) if n else None})
+        pos = f[f["kind"].isin(("jam", "float"))]["estimate_error"].dropna()
+        loe = f[f["kind"] == "loe"]["estimate_error"].dropna()
+        out.update({"estimate_error_median": _num(pos.median()) if len(pos) else None,
+                    "estimate_error_runs": int(len(pos)),
+                    "loe_error_median": _num(loe.median()) if len(loe) else None})
+    else:
+        out.update({k: None for k in ("detection_rate", "median_delay_s", "p95_delay_s",
+                                      "isolation_accuracy", "isolation_accuracy_lower95",
+                                      "estimate_error_median")})
+    return out
+
+
+def summarise_by(df: pd.DataFrame, column: str = "kind",
+                 isolable: Optional[Iterable[str]] = None) -> Dict[str, Dict[str, object]]:
+    """:func:`summarise` of the faulted runs per value of ``column`` (false alarms left
+    to the whole-campaign row)."""
+    f = df[df["faulty"]]
+    out = {}
+    for key, g in f.groupby(column, sort=True):
+        s = summarise(g, isolable)
+        for k in ("flight_hours", "false_alarms", "false_alarms_per_hour",
+                  "false_alarms_per_hour_upper95"):
+            s.pop(k, None)
+        out[str(key)] = s
+    return out
+
+
+def detection_by_size(df: pd.DataFrame, bins: int = 5) -> pd.DataFrame:
+    """Detection probability against fault size, per kind: equal-count bins of the size
+    (at most ``bins``), with the Clopper-Pearson 95% interval. One row per kind and bin."""
+    rows = []
+    f = df[df["faulty"] & np.isfinite(df["size"])]
+    for kind, g in f.groupby("kind", sort=True):
+        q = np.unique(np.quantile(g["size"], np.linspace(0, 1, bins + 1)))
+        if q.size < 2:
+            q = np.array([g["size"].min(), g["size"].max() + 1e-9])
+        idx = np.clip(np.searchsorted(q, g["size"], side="right") - 1, 0, q.size - 2)
+        for b in range(q.size - 1):
+            h = g[idx == b]
+            if not len(h):
+                continue
+            k = int(h["detected"].sum())
+            lo, hi = clopper_pearson(k, len(h))
+            rows.append({"kind": kind, "unit": SIZE_UNITS.get(kind, ""), "size_low": float(q[b]),
+                         "size_high": float(q[b + 1]), "size_median": float(h["size"].median()),
+                         "runs": int(len(h)), "detected": k, "detection_probability": k / len(h),
+                         "lower95": lo, "upper95": hi})
+    return pd.DataFrame(rows)
+
+
+def targets(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None,
+            elapsed_s: Optional[float] = None) -> Dict[str, object]:
+    """Which of the issue's targets one design meets on these runs: ``{name: {"value",
+    "target", "met"}}``. The detection targets use jams, runaways and floats of at least
+    2 deg (size) only; the isolation target the runs :func:`summarise` uses."""
+    T = TARGETS
+    s = summarise(df, isolable)
+    sub = df[df["faulty"] & df["kind"].isin(TARGET_KINDS) & (df["size"] >= T["min_size_deg"])]
+    d = sub["delay_s"].dropna()
+    rate = float(sub["detected"].mean()) if len(sub) else None
+    med = _num(d.median()) if len(d) else None
+    p95 = _num(d.quantile(0.95)) if len(d) else None
+
+    def row(value, target, le=True):
+        met = None if value is None else bool(value <= target if le else value >= target)
+        return {"value": value, "target": target, "met": met}
+
+    out = {"false_alarms_per_hour_upper95": row(s["false_alarms_per_hour_upper95"],
+                                                T["false_alarms_per_hour_upper95"]),
+           "flight_hours": row(s["flight_hours"], T["min_flight_hours"], le=False),
+           "detection_rate_2deg": row(rate, T["detection_rate"], le=False),
+           "median_delay_s_2deg": row(med, T["median_delay_s"]),
+           "p95_delay_s_2deg": row(p95, T["p95_delay_s"]),
+           "isolation_accuracy": row(s.get("isolation_accuracy"), T["isolation_accuracy"], le=False),
+           "jam_position_error_deg": row(_jam_err(df), T["jam_position_error_deg"]),
+           "loe_error": row(s.get("loe_error_median"), T["loe_error"])}
+    if elapsed_s is not None:
+        out["elapsed_s"] = row(float(elapsed_s), T["elapsed_s"])
+    out["target_runs_2deg"] = int(len(sub))
+    out["all_met"] = all(v["met"] is True for v in out.values() if isinstance(v, dict))
+    return out
+
+
+def _jam_err(df):
+    e = df[df["faulty"] & (df["kind"] == "jam")]["estimate_error"].dropna()
+    return _num(e.median()) if len(e) else None
