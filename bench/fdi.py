@@ -7,6 +7,12 @@ chi-square, isolation after any alarm) through :func:`toolbox.fdi.pipeline.run_f
 2 cores); ``--quick`` runs 300 and extrapolates the time for 10,000 (said so in the
 output). Calibration is timed separately: a campaign needs it once.
 
+Then the FDI scoreboard (``faultcast fdi benchmark``): the default benchmark campaign
+(:mod:`toolbox.fdi.benchmark`, 4,450 runs, every available design) on 2 workers, timed
+against the issue's target of 10 minutes; its scoreboard joins the figures. ``--quick``
+flies 8 runs of it in one process and projects the full campaign's wall time on 2 workers
+from the cost per run (perfect scaling assumed; said so).
+
 ``python -m bench.fdi [--json] [--quick]``. The machine is shared: compare ratios.
 """
 from __future__ import annotations
@@ -60,7 +66,42 @@ def measure(quick: bool = False) -> dict:
         "disjoint_hi": fa["disjoint_hi"],
         "pf": fa["pf"],
         "flight_hours": fa["flight_hours"],
+        **measure_benchmark(quick),
     }
+
+
+BENCHMARK_TARGET_S = 600.0
+BENCHMARK_QUICK_RUNS = 8
+
+
+def measure_benchmark(quick: bool = False) -> dict:
+    """The default FDI benchmark's wall time and scoreboard (see the module docstring)."""
+    import os
+
+    from toolbox.fdi.benchmark.campaign import default_campaign
+    from toolbox.fdi.benchmark.report import benchmark_json
+    from toolbox.fdi.benchmark.runner import run_benchmark
+
+    full = default_campaign()
+    c = full.scaled(BENCHMARK_QUICK_RUNS) if quick else full
+    res = run_benchmark(c, None, workers=1 if quick else WORKERS, progress=False)
+    js = benchmark_json(res)
+    wall = res.elapsed_s if not quick else res.projected_wall_s(full.runs, WORKERS)
+    return {"benchmark_runs": c.runs, "benchmark_wall_s": res.elapsed_s,
+            "benchmark_full_runs": full.runs, "benchmark_wall_full_s": wall,
+            "benchmark_wall_extrapolated": bool(quick), "benchmark_target_s": BENCHMARK_TARGET_S,
+            "benchmark_meets_target": wall <= BENCHMARK_TARGET_S,
+            "benchmark_workers": WORKERS, "benchmark_load_1min": os.getloadavg()[0],
+            "benchmark_design_s_per_run": {n: d["diagnose_ms_per_run"] / 1e3
+                                           for n, d in js["designs"].items()},
+            "benchmark_fly_s_per_run": res.fly_s / c.runs, "benchmark_setup_s": res.setup_s,
+            "scoreboard": {"flight_hours": js["flight_hours"], "runs": js["runs"],
+                           "designs": {n: {k: d[k] for k in (
+                               "false_alarms_per_hour", "false_alarms_per_hour_upper95",
+                               "detection_rate", "median_delay_s", "p95_delay_s",
+                               "isolation_accuracy", "isolation_accuracy_lower95",
+                               "estimate_error_median")} for n, d in js["designs"].items()},
+                           "targets_met": js["targets_met"]}}
 
 
 def describe(r: dict) -> None:
@@ -77,6 +118,22 @@ def describe(r: dict) -> None:
           f"{r['flight_hours']:.1f} h; non-overlapping windows above the threshold "
           f"{r['disjoint_exceed_fraction']:.2e} (95% {r['disjoint_lo']:.2e}..{r['disjoint_hi']:.2e}, "
           f"Pf {r['pf']:g})")
+    ext = (" (projected from the quick run's cost per run)" if r["benchmark_wall_extrapolated"]
+           else "")
+    print(f"FDI benchmark (default campaign, {r['benchmark_full_runs']} runs, {r['benchmark_workers']} "
+          f"workers): {r['benchmark_wall_full_s']:.0f} s{ext}; target {r['benchmark_target_s']:.0f} s "
+          f"({'met' if r['benchmark_meets_target'] else 'NOT met'}); load {r['benchmark_load_1min']:.2f}")
+    print(f"  per run: flying {r['benchmark_fly_s_per_run']:.3f} s; diagnose: " + ", ".join(f"{n} {v:.3f}" for n, v in r["benchmark_design_s_per_run"].items()))
+    sb = r["scoreboard"]
+    print(f"  scoreboard over {sb['flight_hours']:.2f} fault-free flight hours, {sb['runs']} runs:")
+    for n, d in sb["designs"].items():
+        def f(v, fmt=".3g"):
+            return "-" if v is None else format(v, fmt)
+        print(f"    {n:<8} FA/h {f(d['false_alarms_per_hour'])} (up95 {f(d['false_alarms_per_hour_upper95'])}), "
+              f"detected {f(d['detection_rate'])}, delay median {f(d['median_delay_s'])} s p95 "
+              f"{f(d['p95_delay_s'])} s, isolation {f(d['isolation_accuracy'])} (lo95 "
+              f"{f(d['isolation_accuracy_lower95'])}), estimate error {f(d['estimate_error_median'])}; "
+              f"targets {'met' if sb['targets_met'][n] else 'missed'}")
 
 
 def main(argv=None) -> int:

@@ -47,6 +47,7 @@ STUDY_MODULES: Tuple[str, ...] = (
     "studies.lppl_forecast",
     "studies.ews",
     "studies.lppl_backtest",
+    "studies.fdi_benchmark",
 )
 
 #: the benchmark modules; each exposes ``measure(quick=False) -> dict``

@@ -26,6 +26,7 @@ STUDY_TITLES: Dict[str, str] = {
     "studies.lppl_forecast": "LPPL crash-time forecasts (source ch. 5)",
     "studies.ews": "Early-warning system (source ch. 6)",
     "studies.lppl_backtest": "Does LPPL forecast? The LPPLS confidence scored as a crash early warning",
+    "studies.fdi_benchmark": "The FDI scoreboard on the flight test range",
 }
 
 

@@ -93,6 +93,8 @@ def benchmark_json(run) -> Dict[str, object]:
                    "detection_by_size": by_size, "targets": tg,
                    "targets_met": {n: tg[n]["all_met"] for n in order},
                    "elapsed_s": run.elapsed_s, "workers": run.workers,
+                   "setup_s": run.setup_s, "fly_s": run.fly_s,
+                   "fly_ms_per_run": 1e3 * run.fly_s / max(c.runs, 1),
                    "false_alarms_per_hour_budget": run.budget,
                    "minimum_detectable_fault_deg": run.mdf_deg, "campaign": camp})
 
@@ -119,10 +121,17 @@ def plot_detection_by_size(run, path=None):
             ax.errorbar(t["size_median"], p, yerr=yerr, marker="o", capsize=2, label=n)
         ax.set_title(kind)
         ax.set_xlabel(f"fault size ({SIZE_UNITS.get(kind, '')})")
+        ax.set_ylabel("detection probability")
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("detection probability")
-    axes[0][-1].legend(fontsize=8, loc="lower right")
+    handles, labels = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    if handles:
+        axes[0][-1].legend(handles, labels, fontsize=8, loc="lower right")
     fig.suptitle(f"detection probability against fault size ({run.campaign.faulted_runs} "
                  "faulted runs)", fontsize=10)
     fig.tight_layout()

@@ -135,9 +135,10 @@ def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
 
 def _block_job(job):
     campaign, names, budget, indices = job
+    t0 = time.perf_counter()
     batch, draws, truth = fly_block(campaign, indices)
     base = _truth_rows(campaign, draws, truth)
-    rows, secs = [], {}
+    rows, secs = [], {"_fly": time.perf_counter() - t0}
     for name in names:
         d = _prepared_design(name, budget, campaign.rcfg)
         t0 = time.perf_counter()
@@ -197,6 +198,16 @@ class BenchmarkRun:
     descriptions: Dict[str, str] = field(default_factory=dict)
     mdf_deg: Dict[str, float] = field(default_factory=dict)
     workers: int = 1
+    #: seconds before the first block (designs prepared, analysis) and flying the runs
+    setup_s: float = 0.0
+    fly_s: float = 0.0
+
+    def projected_wall_s(self, runs: int, workers: int) -> float:
+        """The wall time ``runs`` runs would take on ``workers`` processes at this run's
+        cost per run (flying plus every design), assuming perfect scaling over the
+        workers, plus this run's set-up."""
+        per_run = (self.fly_s + sum(self.design_seconds.values())) / max(self.campaign.runs, 1)
+        return self.setup_s + per_run * runs / max(int(workers), 1)
 
 
 def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] = None, *,
@@ -219,6 +230,7 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
     isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
     mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
+    setup_s = time.perf_counter() - t0
     runs = campaign.runs
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))))
             for i in range(0, runs, int(block))]
@@ -229,6 +241,8 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
     scores = pd.DataFrame(rows)
     nw = cap_workers(workers)[0] if executor is None else -1
+    fly_s = float(sum(p[1]["_fly"] for p in parts))
     return BenchmarkRun(campaign, names, float(false_alarms_per_hour), scores,
                         time.perf_counter() - t0, secs, isolable,
-                        {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw)
+                        {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw,
+                        setup_s, fly_s)

@@ -9,9 +9,10 @@ against the surface's true final position) and a loss of effectiveness (against 
 true remaining effectiveness).
 
 Per design (:func:`summarise`): ``false_alarms_per_hour`` over the fault-free time (the
-fault-free runs and the time before onset of the faulted ones) with its Poisson 95%
-upper bound; ``detection_rate``, ``median_delay_s``, ``p95_delay_s`` over the faulted
-runs; ``isolation_accuracy`` (and its Clopper-Pearson 95% lower bound) over the detected
+fault-free runs and the time before onset of the faulted ones) with its one-sided
+Poisson 95% upper bound (exact; 0 alarms in 30 h give 2.996 / 30 = 0.0999 per hour, 1
+alarm needs 47.4 h to stay under 0.1); ``detection_rate``, ``median_delay_s``, ``p95_delay_s`` over the faulted
+runs; ``isolation_accuracy`` (and its one-sided Clopper-Pearson 95% lower bound) over the detected
 faulted runs whose surface the structural/analytic analysis calls isolable with the
 design's sensors; ``estimate_error_median`` is the median jam/float position error in
 deg (``loe_error_median`` the effectiveness error).
@@ -24,6 +25,9 @@ import numpy as np
 import pandas as pd
 
 from toolbox.fdi.summaries import clopper_pearson, poisson_interval
+
+#: two-sided level whose ends are the one-sided 95% bounds
+_ONE_SIDED_95 = 0.90
 
 __all__ = ["score_verdict", "summarise", "summarise_by", "detection_by_size", "targets",
            "TARGETS", "TARGET_KINDS", "SIZE_UNITS"]
@@ -75,7 +79,7 @@ def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None) -> Dic
     plus ``faulty``, ``kind``, ``surface``, ``fault_free_s``)."""
     hours = float(df["fault_free_s"].sum()) / 3600.0
     fa = int(df["false_alarms"].sum())
-    hi = poisson_interval(fa, hours)[1] if hours > 0 else np.nan
+    hi = poisson_interval(fa, hours, _ONE_SIDED_95)[1] if hours > 0 else np.nan
     f = df[df["faulty"]]
     out = {"flight_hours": hours, "false_alarms": fa,
            "false_alarms_per_hour": fa / hours if hours > 0 else None,
@@ -84,7 +88,7 @@ def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None) -> Dic
         k = int(f["detected"].sum())
         d = f["delay_s"].dropna()
         out.update({"detection_rate": k / len(f),
-                    "detection_rate_lower95": clopper_pearson(k, len(f))[0],
+                    "detection_rate_lower95": clopper_pearson(k, len(f), _ONE_SIDED_95)[0],
                     "median_delay_s": _num(d.median()) if len(d) else None,
                     "p95_delay_s": _num(d.quantile(0.95)) if len(d) else None})
         iso_set = set(isolable) if isolable is not None else set(f["surface"])
@@ -92,7 +96,8 @@ def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None) -> Dic
         n, c = int(len(g)), int(g["isolation_correct"].sum()) if len(g) else 0
         out.update({"isolation_runs": n,
                     "isolation_accuracy": c / n if n else None,
-                    "isolation_accuracy_lower95": clopper_pearson(c, n)[0] if n else None,
+                    "isolation_accuracy_lower95": (clopper_pearson(c, n, _ONE_SIDED_95)[0]
+                                                   if n else None),
                     "surface_accuracy": float(g["surface_correct"].mean()) if n else None})
         pos = f[f["kind"].isin(("jam", "float"))]["estimate_error"].dropna()
         loe = f[f["kind"] == "loe"]["estimate_error"].dropna()
@@ -123,7 +128,8 @@ def summarise_by(df: pd.DataFrame, column: str = "kind",
 
 def detection_by_size(df: pd.DataFrame, bins: int = 5) -> pd.DataFrame:
     """Detection probability against fault size, per kind: equal-count bins of the size
-    (at most ``bins``), with the Clopper-Pearson 95% interval. One row per kind and bin."""
+    (at most ``bins``), with the two-sided Clopper-Pearson 95% interval. One row per kind
+    and bin."""
     rows = []
     f = df[df["faulty"] & np.isfinite(df["size"])]
     for kind, g in f.groupby("kind", sort=True):
