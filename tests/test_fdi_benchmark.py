@@ -261,3 +261,21 @@ def test_cli_json_run(capsys, stub_design):
     assert {"false_alarms_per_hour", "false_alarms_per_hour_upper95", "detection_rate",
             "median_delay_s", "p95_delay_s", "isolation_accuracy", "isolation_accuracy_lower95",
             "estimate_error_median"} <= set(d["designs"]["stub"])
+
+
+def test_benchmark_scores_do_not_depend_on_workers_or_blocks(stub_design):
+    from toolbox.fdi.benchmark.runner import run_benchmark
+
+    c = default_campaign(seed=2).scaled(6)
+    a = run_benchmark(c, ["stub"], workers=1, block=6, progress=False).scores
+    b = run_benchmark(c, ["stub"], workers=2, block=2, progress=False).scores
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_campaign_from_a_scenario_drops_its_failures():
+    from toolbox.fdi.benchmark.campaign import campaign_from_scenario
+
+    c = campaign_from_scenario("elevator_jam")
+    assert c.rcfg.actuator_failures == () and c.rcfg.duration_s == 40
+    assert c.fault_free_runs * 40 / 3600 >= 30.8 and c.onset_s[1] < 40
+    assert c.seed == 3 and campaign_from_scenario("elevator_jam", seed=9).seed == 9

@@ -5,9 +5,10 @@
 airspeed holds), moderate turbulence with a 25 kt wind, a pitch doublet (1 g, from 4 s)
 and a roll doublet (30 deg/s, from 14 s), the default plant uncertainty (the true
 aircraft is a mismatched F-16 drawn per run), the lo-fi designer's model; 3,700
-fault-free runs (30.8 flight hours, so that a design with no false alarm has a 95%
-upper bound of 0.097 per hour, under the 0.1 target) and 750 faulted runs (150 per
-actuator failure kind).
+fault-free runs (30.8 flight hours) and 750 faulted runs (150 per actuator failure kind,
+whose time before onset adds about 3.1 fault-free hours): a design with no false alarm
+in the about 33.9 hours has a one-sided 95% upper bound of 2.996 / 33.9 = 0.088 per hour,
+under the 0.1 target (one alarm would need 47.4 hours).
 
 A faulted run's fault is drawn from its own generator
 (``run_rng(seed + FAULT_STREAM, index)``: the numbers do not depend on the workers, and
@@ -30,7 +31,9 @@ turn, so each has the same count), surface (elevator, aileron, rudder, uniform),
   frequency in ``osc_frequency_hz``; size: the amplitude, deg.
 
 A scenario file (``--scenario``) replaces the flight (condition, manoeuvres, turbulence,
-aircraft, sensors, run length); its own failures are dropped, the drawn ones fly instead.
+aircraft, sensors, run length); its own failures are dropped, the drawn ones fly instead;
+the fault-free runs are as many as give the default's 30.8 fault-free hours, the onsets
+span the same fractions of the run.
 """
 from __future__ import annotations
 
@@ -144,6 +147,8 @@ def campaign_from_scenario(path, seed: Optional[int] = None, **kw) -> BenchmarkC
     dur = float(rcfg.duration_s)
     if "onset_s" not in kw:
         kw["onset_s"] = (round(dur * 8 / 30, 6), round(dur * 22 / 30, 6))
+    if "fault_free_runs" not in kw:
+        kw["fault_free_runs"] = max(1, int(np.ceil(3700 * 30.0 / dur)))
     return BenchmarkCampaign(rcfg=rcfg, seed=int(file_seed if seed is None else seed),
                              name=str(rcfg.name), **kw)
 

@@ -94,6 +94,12 @@ class Design(ABC):
     name: str = ""
     #: one line for the scoreboard's legend
     description: str = ""
+    #: the measured signals the design uses, named as :func:`toolbox.fdi.analysis.fault_model`
+    #: names sensors (``phi theta psi p q r alpha beta vt alt nx ny nz`` and
+    #: ``elevator_pos`` ...; in ``RunBatch.measurements`` the surface positions are the
+    #: columns ``elevator``, ``aileron``, ``rudder``): the benchmark asks the analysis which
+    #: surfaces these make isolable and scores isolation on those
+    sensors: Tuple[str, ...] = ("phi", "theta", "psi", "p", "q", "r")
 
     def __init__(self, false_alarms_per_hour: float = 0.01):
         if not (np.isfinite(false_alarms_per_hour) and false_alarms_per_hour > 0):

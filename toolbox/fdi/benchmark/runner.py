@@ -27,6 +27,8 @@ __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
            "isolable_surfaces", "DEFAULT_SENSORS"]
 
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
+#: largest number of simulation steps (runs x steps per run) flown side by side in a task
+MAX_BLOCK_STEPS = 96_000
 
 
 def _importable(name: str) -> Optional[str]:
@@ -226,6 +228,8 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     if int(block) != block or block < 1:
         raise InputError(f"block must be a whole number >= 1, got {block}")
     names = resolve_designs(designs)
+    # memory: about 0.5 kB per step and run in a block; long runs fly fewer side by side
+    block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
     first = {n: _prepared_design(n, false_alarms_per_hour, campaign.rcfg) for n in names}
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
     isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
