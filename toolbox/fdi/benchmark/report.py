@@ -110,15 +110,18 @@ def plot_detection_by_size(run, path=None):
     kinds = list(run.campaign.kinds)
     fig, axes = plt.subplots(1, len(kinds), figsize=(3.2 * len(kinds), 3.2), squeeze=False,
                              sharey=True)
+    styles = [("o", "-"), ("s", "--"), ("^", ":"), ("D", "-."), ("v", "-")]
     for ax, kind in zip(axes[0], kinds):
-        for n in scoreboard(run).index:
+        for j, n in enumerate(scoreboard(run).index):
+            mk, ls = styles[j % len(styles)]
             t = detection_by_size(_design_frame(run, n))
             t = t[t["kind"] == kind] if len(t) else t
             if not len(t):
                 continue
             p = t["detection_probability"].to_numpy()
             yerr = np.vstack([p - t["lower95"].to_numpy(), t["upper95"].to_numpy() - p])
-            ax.errorbar(t["size_median"], p, yerr=yerr, marker="o", capsize=2, label=n)
+            ax.errorbar(t["size_median"], p, yerr=yerr, marker=mk, linestyle=ls, capsize=2,
+                        label=n, alpha=0.8, markersize=7 - j)
         ax.set_title(kind)
         ax.set_xlabel(f"fault size ({SIZE_UNITS.get(kind, '')})")
         ax.set_ylabel("detection probability")
