@@ -55,9 +55,10 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         f"Every design sets its thresholds for {BUDGET:g} false alarms per flight hour. "
         f"{js['flight_hours']:.2f} fault-free flight hours; {res.elapsed_s:.0f} s on {res.workers} workers.")
     sb = scoreboard(res)
-    rep.table("Scoreboard (false alarms per fault-free flight hour with the Poisson 95% upper bound; "
-              "detection over faulted runs; isolation over detected runs on surfaces the analysis calls "
-              "isolable, with the Clopper-Pearson 95% lower bound)", sb.round(4))
+    rep.table("Scoreboard (false alarms per fault-free flight hour with the one-sided Poisson 95% upper "
+              "bound; detection over faulted runs; isolation over detected runs on surfaces the analysis "
+              "calls isolable, with the one-sided Clopper-Pearson 95% lower bound; estimate error: median "
+              "jam/float position error, deg)", sb.round(4))
     rows = []
     for n in sb.index:
         for kind, s in js["per_kind"][n].items():
