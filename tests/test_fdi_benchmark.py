@@ -279,3 +279,18 @@ def test_campaign_from_a_scenario_drops_its_failures():
     assert c.rcfg.actuator_failures == () and c.rcfg.duration_s == 40
     assert c.fault_free_runs * 40 / 3600 >= 30.8 and c.onset_s[1] < 40
     assert c.seed == 3 and campaign_from_scenario("elevator_jam", seed=9).seed == 9
+
+
+@pytest.mark.slow
+def test_a_hundred_runs_of_the_default_with_every_baseline():
+    from toolbox.fdi.benchmark.report import benchmark_json
+    from toolbox.fdi.benchmark.runner import run_benchmark
+
+    res = run_benchmark(default_campaign().scaled(100), ["thesis", "kalman", "ekf"], workers=2,
+                        progress=False)
+    js = benchmark_json(res)
+    assert js["runs"] == 100 and set(js["designs"]) == {"thesis", "kalman", "ekf"}
+    assert len(res.scores) == 300 and res.scores["false_alarms"].ge(0).all()
+    for d in js["designs"].values():
+        assert d["false_alarms_per_hour"] is not None and d["detection_rate"] is not None
+    assert set(js["per_kind"]["thesis"]) == {"jam", "runaway", "float", "loe", "oscillatory"}
