@@ -88,7 +88,14 @@ def benchmark_json(run) -> Dict[str, object]:
             "loe_effectiveness": list(c.loe_effectiveness),
             "osc_amplitude_deg": list(c.osc_amplitude_deg),
             "osc_frequency_hz": list(c.osc_frequency_hz), "size_units": SIZE_UNITS}
+    one = run.scores[run.scores["design"] == order[0]] if order else run.scores
+    dep = one[one["departure_s"].notna()] if "departure_s" in one else one.iloc[:0]
+    departures = {"runs": int(len(dep)), "fault_free_runs": int((~dep["faulty"]).sum()),
+                  "per_kind": {str(k): int(v) for k, v in dep[dep["faulty"]].groupby("kind").size().items()},
+                  "note": "runs that left the aerodynamic data or the envelope; their record is "
+                          "held at the last valid step from then on"}
     return _clean({"flight_hours": hours, "runs": int(c.runs), "designs": designs,
+                   "departures": departures,
                    "per_kind": per_kind, "per_surface": per_surface,
                    "detection_by_size": by_size, "targets": tg,
                    "targets_met": {n: tg[n]["all_met"] for n in order},
