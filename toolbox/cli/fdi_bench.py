@@ -39,7 +39,7 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--false-alarms-per-hour", type=_finite, default=0.01,
                    help="the budget every design sets its thresholds for (> 0)")
     p.add_argument("--block", type=whole_number(1, 1024), default=32,
-                   help="runs flown side by side per task (memory ~0.5 MB per run)")
+                   help="runs flown side by side per task (memory: about 5 MB per 30 s run)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="write scoreboard.csv, per_kind.csv, detection_by_size.csv/.png, "
                         "runs.csv and benchmark.json here")

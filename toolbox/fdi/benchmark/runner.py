@@ -228,7 +228,7 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     if int(block) != block or block < 1:
         raise InputError(f"block must be a whole number >= 1, got {block}")
     names = resolve_designs(designs)
-    # memory: about 0.5 kB per step and run in a block; long runs fly fewer side by side
+    # memory: about 1.5 kB per step and run in a block; long runs fly fewer side by side
     block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
     first = {n: _prepared_design(n, false_alarms_per_hour, campaign.rcfg) for n in names}
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
