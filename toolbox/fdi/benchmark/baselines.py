@@ -103,6 +103,8 @@ class _DesignerBaseline(Design):
 
         R_open = self.thesis_residuals(batch)
         Z, V = self.detection_residuals(batch, R_open)
+        Z = np.array(Z, float)
+        Z[~np.isfinite(Z)] = 1e6          # a filter that diverged is in alarm
         out = []
         for i in range(batch.runs):
             det = detect_residuals(self.cfg, Z[i], V)
