@@ -169,7 +169,8 @@ class EKFDesign(_DesignerBaseline):
         z0[5] = np.radians(self.rcfg.heading_deg)
         for i in range(runs):
             try:
-                Z[i] = self.ekf.run(Y[i, :n], U[i], z0=z0).normalized
+                with np.errstate(all="ignore"):   # a filter lost after a departure: see below
+                    Z[i] = self.ekf.run(Y[i, :n], U[i], z0=z0).normalized
             except np.linalg.LinAlgError:   # the filter lost itself: an alarm throughout
                 Z[i] = 1e3
         return Z, np.eye(len(_OUTPUTS))
