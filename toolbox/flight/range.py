@@ -336,7 +336,7 @@ def _batch_worker(job):
     P = np.stack([p[2] for p in parts])
     hold = len(job) > 4 and job[4] == "hold"
     with np.errstate(all="ignore"):
-        _, R = prep.sim.run_batch(X0, U, P, full=True)
+        _, R = prep.sim.run_batch(X0, U, P, full=True, keep_states=False)
     dep = np.full(len(indices), np.nan)
     for b, i in enumerate(indices):
         try:
