@@ -5,7 +5,8 @@ The filter runs at the residual sample time ``sample_s`` (0.1 s) on the plant st
 
 * prediction: ``substeps`` classical RK4 steps over the sample (no fault), one CasADi
   Function returning ``z(k+1)``, ``Phi = dz(k+1)/dz(k)`` and ``Gamma = dz(k+1)/dcmd`` by
-  algorithmic differentiation (built once per model and settings, compiled to C with
+  algorithmic differentiation of each substep, chained (and the predicted measurement
+  with its Jacobian in the same call; built once per model and settings, compiled to C with
   :func:`toolbox.codegen.compile_function` when asked); ``P- = Phi P Phi' + Gamma Qw Gamma'``
   with ``Qw`` the covariance of the command noise, held over the sample as in
   :class:`toolbox.fdi.residuals.FDIPlant` (so it is exact, not a white-noise
@@ -61,25 +62,33 @@ def get_ekf_functions(model, sensors: Sequence[str], sample_s: float, substeps: 
     if hit is not None and hit[0] is model:
         return hit[1], hit[2]
     rows = _measurement_map(model, sensors)
-    z = ca.MX.sym("z", model.nz)
-    cmd = ca.MX.sym("cmd", 4)
     flt = ca.DM(NO_FAULT)
     h = sample_s / substeps
-    zk = z
-    for _ in range(int(substeps)):
-        k1 = model.plant(zk, cmd, flt)[0]
-        k2 = model.plant(zk + h / 2 * k1, cmd, flt)[0]
-        k3 = model.plant(zk + h / 2 * k2, cmd, flt)[0]
-        k4 = model.plant(zk + h * k3, cmd, flt)[0]
-        zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    pred = ca.Function("f16_ekf_predict", [z, cmd], [zk, ca.jacobian(zk, z), ca.jacobian(zk, cmd)],
-                       ["z", "cmd"], ["z_next", "Phi", "Gamma"])
+    # one RK4 substep and its Jacobians as scalar (SX) code; the sample chains them
+    # (chain rule: the same Phi and Gamma as differentiating the whole sample, cheaper)
     zs = ca.SX.sym("z", model.nz)
     cs = ca.SX.sym("cmd", 4)
-    y = model.plant(zs, cs, ca.DM(NO_FAULT))[1]
+    k1 = model.plant(zs, cs, flt)[0]
+    k2 = model.plant(zs + h / 2 * k1, cs, flt)[0]
+    k3 = model.plant(zs + h / 2 * k2, cs, flt)[0]
+    k4 = model.plant(zs + h * k3, cs, flt)[0]
+    zn = zs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    sub = ca.Function("f16_ekf_substep", [zs, cs], [zn, ca.jacobian(zn, zs), ca.jacobian(zn, cs)])
+    y = model.plant(zs, cs, flt)[1]
     hs = ca.vertcat(*[(y[i] if src == "y" else zs[i]) * sc for src, i, sc in rows])
     meas = ca.Function("f16_ekf_measure", [zs, cs], [hs, ca.jacobian(hs, zs)], ["z", "cmd"],
                        ["y", "H"])
+    z = ca.MX.sym("z", model.nz)
+    cmd = ca.MX.sym("cmd", 4)
+    zk, Phi, Gam = z, ca.MX.eye(model.nz), ca.MX(model.nz, 4)
+    for _ in range(int(substeps)):
+        zk, A, B = sub(zk, cmd)
+        Phi = ca.mtimes(A, Phi)
+        Gam = ca.mtimes(A, Gam) + B
+    yk, Hk = meas(zk, cmd)
+    # the prediction and the predicted measurement in one call
+    pred = ca.Function("f16_ekf_predict", [z, cmd], [zk, Phi, Gam, yk, Hk], ["z", "cmd"],
+                       ["z_next", "Phi", "Gamma", "y", "H"])
     if compiled:
         from toolbox.codegen import compile_function
 
@@ -202,12 +211,11 @@ class ExtendedKalman:
         nis = np.empty(n)
         I = np.eye(nk)
         for k in range(n):
-            zn, Phi, Gam = self._pred(z, U[k])
+            zn, Phi, Gam, yh, H = self._pred(z, U[k])
             z = np.asarray(zn).ravel()
             Phi = np.asarray(Phi)[np.ix_(kp, kp)]
             Gam = np.asarray(Gam)[kp]
             P = Phi @ P @ Phi.T + Gam @ self.Qw @ Gam.T
-            yh, H = self._meas(z, U[k])
             H = np.asarray(H)[:, kp]
             e = Y[k] - np.asarray(yh).ravel()
             S = H @ P @ H.T + self.R
