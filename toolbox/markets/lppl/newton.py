@@ -56,6 +56,27 @@ class NewtonResult:
 _BLOCK_POINTS = 12_000
 
 
+def _fill_channels(ch, we1, c1, s1, yb):
+    """Channels 1..10 of a block from ``we1`` (channel 0: w e1), ``c1``, ``s1`` (cos and
+    sin of omega L; they may live in channels the fill overwrites after their last use)
+    and the prices ``yb``: w e1 cos, w e1 sin, w e1^2 (w is 0/1), w e1^2 cos, w e1^2 sin,
+    w e1^2 cos 2 omega L, w e1^2 sin 2 omega L, and channels 0..2 times y."""
+    mul = np.multiply
+    we2 = mul(we1, we1, out=ch[:, 3])
+    mul(we1, c1, out=ch[:, 1])
+    mul(we1, s1, out=ch[:, 2])
+    mul(we2, c1, out=ch[:, 4])
+    mul(we2, s1, out=ch[:, 5])
+    c2 = mul(c1, c1, out=ch[:, 6])
+    c2 -= s1 * s1
+    mul(ch[:, 5], c1, out=ch[:, 7])    # w e2 sin(omega L) cos(omega L)
+    ch[:, 7] *= 2.0                    # w e2 sin(2 omega L)
+    mul(we2, c2, out=ch[:, 6])         # w e2 cos(2 omega L)
+    mul(ch[:, 0], yb, out=ch[:, 8])
+    mul(ch[:, 1], yb, out=ch[:, 9])
+    mul(ch[:, 2], yb, out=ch[:, 10])
+
+
 def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=None) -> np.ndarray:
     """Complex moments (B, 6, 7): factors {1, r, L, r^2, rL, L^2} x the seven channels, for
     the problems ``rows`` of the data (all when None), in blocks of problems."""
@@ -84,19 +105,7 @@ def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=No
         ph = mul(xb[:, 2:3], L, out=ch[:, 6])
         c1 = np.cos(ph, out=ch[:, 7])
         s1 = np.sin(ph, out=ch[:, 8])
-        we2 = mul(we1, we1, out=ch[:, 3])  # w is 0/1: w e1^2
-        mul(we1, c1, out=ch[:, 1])
-        mul(we1, s1, out=ch[:, 2])
-        mul(we2, c1, out=ch[:, 4])
-        mul(we2, s1, out=ch[:, 5])
-        c2 = mul(c1, c1, out=ch[:, 6])
-        c2 -= s1 * s1
-        mul(ch[:, 5], c1, out=ch[:, 7])    # w e2 sin(omega L) cos(omega L)
-        ch[:, 7] *= 2.0                    # w e2 sin(2 omega L)
-        mul(we2, c2, out=ch[:, 6])         # w e2 cos(2 omega L)
-        mul(ch[:, 0], yb, out=ch[:, 8])
-        mul(ch[:, 1], yb, out=ch[:, 9])
-        mul(ch[:, 2], yb, out=ch[:, 10])
+        _fill_channels(ch, we1, c1, s1, yb)
         np.matmul(fac, ch.transpose(0, 2, 1), out=mom[i0:i1])   # (nb, 6, 11)
     out = np.empty((B, 6, 7), complex)
     for c, (re, im) in enumerate(_COLS):
@@ -178,19 +187,7 @@ def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray) ->
         ph = mul(xb[:, 2:3], L, out=ch[:, 10])
         c1 = np.cos(ph, out=ch[:, 8])
         s1 = np.sin(ph, out=ch[:, 9])
-        we2 = mul(we1, we1, out=ch[:, 3])
-        mul(we1, c1, out=ch[:, 1])
-        mul(we1, s1, out=ch[:, 2])
-        mul(we2, c1, out=ch[:, 4])
-        mul(we2, s1, out=ch[:, 5])
-        c2 = mul(c1, c1, out=ch[:, 6])
-        c2 -= s1 * s1
-        mul(ch[:, 5], c1, out=ch[:, 7])
-        ch[:, 7] *= 2.0
-        mul(we2, c2, out=ch[:, 6])
-        mul(ch[:, 0], yb, out=ch[:, 8])
-        mul(ch[:, 1], yb, out=ch[:, 9])
-        mul(ch[:, 2], yb, out=ch[:, 10])
+        _fill_channels(ch, we1, c1, s1, yb)
         sums[i0:i1] = ch.sum(-1)
     f, gg, hh, ff, fg, fh, c2s, s2s, yf, yg, yh = sums.T
     M = np.empty((B, 4, 4))
