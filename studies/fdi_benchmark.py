@@ -53,7 +53,7 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         "loss of effectiveness, oscillation), surface, onset, size and sign from its own seed; jams run "
         f"{c.jam_offset_deg[0]:g}..{c.jam_offset_deg[1]:g} deg from where the FCS had the surface and stick. "
         f"Every design sets its thresholds for {BUDGET:g} false alarms per flight hour. "
-        f"{js['flight_hours']:.2f} fault-free flight hours; {res.elapsed_s:.0f} s on {res.workers} workers.")
+        f"{js['flight_hours']:.2f} fault-free flight hours; {res.elapsed_s:.0f} s on {res.workers} worker{'s' if res.workers != 1 else ''}.")
     sb = scoreboard(res)
     rep.table("Scoreboard (false alarms per fault-free flight hour with the one-sided Poisson 95% upper "
               "bound; detection over faulted runs; isolation over detected runs on surfaces the analysis "
