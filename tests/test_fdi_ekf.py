@@ -92,3 +92,38 @@ def test_ekf_on_the_decision_layer_manoeuvre_is_not_a_fault_but_a_jam_is(op):
     Y, U = simulate_measurements(op, off, np.random.default_rng(3), faults=(jam,))
     t = dec.detect(ekf.run(Y, U).normalized, t0_s=0.1).first_alarm_s
     assert 10.0 <= t <= 10.5
+
+
+def test_chained_substep_jacobians_equal_the_whole_sample_derivative(op):
+    """The prediction chains each RK4 substep's Jacobians; differentiating the whole
+    sample at once (CasADi, uninterpreted) must give the same Phi and Gamma, and the
+    predicted measurement must be the measurement function at the predicted state."""
+    import casadi as ca
+
+    from models.f16 import NO_FAULT
+    from toolbox.fdi.ekf import get_ekf_functions
+
+    model, sensors, dt, n_sub = op.model, ("phi", "theta", "psi", "p", "q", "r"), 0.1, 10
+    pred, meas = get_ekf_functions(model, sensors, dt, n_sub)
+    z = ca.MX.sym("z", model.nz)
+    u = ca.MX.sym("u", 4)
+    h, zk, flt = dt / n_sub, z, ca.DM(NO_FAULT)
+    for _ in range(n_sub):
+        k1 = model.plant(zk, u, flt)[0]
+        k2 = model.plant(zk + h / 2 * k1, u, flt)[0]
+        k3 = model.plant(zk + h / 2 * k2, u, flt)[0]
+        k4 = model.plant(zk + h * k3, u, flt)[0]
+        zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    whole = ca.Function("whole", [z, u], [zk, ca.jacobian(zk, z), ca.jacobian(zk, u)])
+    rng = np.random.default_rng(11)
+    z0 = np.asarray(op.z, float) * (1 + 0.02 * rng.standard_normal(model.nz))
+    u0 = np.asarray(op.u, float) + np.array([50.0, 1.0, -0.5, 0.8])
+    zc, Phic, Gamc, yc, Hc = (np.asarray(a) for a in pred(z0, u0))
+    zw, Phiw, Gamw = (np.asarray(a) for a in whole(z0, u0))
+    np.testing.assert_allclose(zc, zw, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Phic, Phiw, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(Gamc, Gamw, rtol=1e-9, atol=1e-11)
+    assert np.abs(Phiw - np.eye(model.nz)).max() > 1e-3          # the state really moves
+    ym, Hm = (np.asarray(a) for a in meas(zc.ravel(), u0))
+    np.testing.assert_allclose(yc, ym, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Hc, Hm, rtol=1e-12, atol=1e-12)

@@ -166,8 +166,8 @@ class ExtendedKalman:
         if sensor_std.shape != (len(self.sensors),) or not np.all(sensor_std > 0):
             raise InputError("sensor_std needs one positive value per sensor")
         self.R = np.diag(sensor_std ** 2)
-        self._pred, self._meas = get_ekf_functions(self.model, self.sensors, self.dt_s,
-                                                   int(substeps), compiled)
+        self._pred, _ = get_ekf_functions(self.model, self.sensors, self.dt_s,
+                                          int(substeps), compiled)
         sys = linearize(op, with_actuators=True)
         fm = fault_model(sys, self.sensors, faults=("elevator",),
                          sensor_std=dict(zip(self.sensors, sensor_std)))
