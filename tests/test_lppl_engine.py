@@ -18,11 +18,12 @@ def sp500():
     return load_index("sp500")
 
 
-def test_screen_matches_the_casadi_profile(sp500):
+@pytest.mark.parametrize("kernel", ["auto", "numpy"])
+def test_screen_matches_the_casadi_profile(sp500, kernel):
     s = sp500.loc["1985-01-02":"1987-10-02"]
     t, y = decimal_year(s.index), np.log(s.to_numpy())
     lengths = [400, 250, 125]
-    sse, (dtc, m, om) = screen_end_date(t, y, lengths, EngineOptions())
+    sse, (dtc, m, om) = screen_end_date(t, y, lengths, EngineOptions(kernel=kernel))
     rng = np.random.default_rng(3)
     for _ in range(8):
         k = int(rng.integers(len(lengths)))

@@ -88,6 +88,16 @@ def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
     return None
 
 
+def build_shared(name: str, src: str, flags=None) -> Path | None:
+    """A shared library compiled from hand-written C ``src`` (cached like the generated
+    code; ``flags`` default to :data:`LOOP_FLAGS`), or None without a compiler or when the
+    compile fails (a warning says why)."""
+    cc = compiler()
+    if cc is None:
+        return None
+    return _build(name, src.encode(), cc, LOOP_FLAGS if flags is None else flags)
+
+
 def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) -> bytes:
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})

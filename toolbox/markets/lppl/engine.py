@@ -35,6 +35,7 @@ import pandas as pd
 from toolbox.errors import FitError, InputError
 from toolbox.markets.lppl.common import DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
+from toolbox.markets.lppl.native import KERNELS, screen_sse, use_native
 from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _near, _newton_windows, _run_newton
 
 __all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", "share_at_optimum", "FIT_COLUMNS"]
@@ -58,6 +59,10 @@ class EngineOptions:
     tol, max_iter, mu_init : IPOPT settings (``mu_init`` small: polish in the basin).
     pad_bucket : int
         Windows are padded to multiples of this length (one solver per padded length).
+    kernel : {"auto", "c", "numpy"}
+        The screen's and the Newton polish's inner loops: compiled C
+        (:mod:`toolbox.markets.lppl.native`; ``"auto"`` when a C compiler works) or numpy.
+        Both give the same results to rounding.
     bounds, filters : the box and the qualification filters.
     """
     n_tc: int = 20
@@ -75,6 +80,7 @@ class EngineOptions:
     max_iter: int = 200
     mu_init: float = 1e-4
     pad_bucket: int = 50
+    kernel: str = "auto"
     bounds: LpplsBounds = field(default_factory=LpplsBounds)
     filters: Filters = field(default_factory=Filters)
 
@@ -87,6 +93,8 @@ class EngineOptions:
             raise InputError("tol, mu_init and newton_rtol must be positive")
         if self.method not in ("newton", "ipopt"):
             raise InputError(f"method must be 'newton' or 'ipopt', got {self.method!r}")
+        if self.kernel not in KERNELS:
+            raise InputError(f"kernel must be one of {', '.join(KERNELS)}, got {self.kernel!r}")
         if int(self.newton_max_iter) < 1:
             raise InputError(f"newton_max_iter must be a positive integer, got {self.newton_max_iter}")
 
@@ -145,6 +153,11 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     t2 = float(tt[0])
     spans = t2 - t[-lengths]  # t1 of each window is t[-L]
     dtc, m, om = _axes(opts, float(spans.max()))
+    inbox = dtc[None, :] <= opts.bounds.tc_frac_max * spans[:, None] * (1 + 1e-12)   # (K, T)
+    if use_native(opts.kernel):
+        sse = screen_sse(t2 - tt, yy, dtc, m, om, lengths)
+        sse = np.where(inbox[:, :, None, None] & np.isfinite(sse), sse, np.inf)
+        return sse, (dtc, m, om)
     T, Mm, W = dtc.size, m.size, om.size
     bs = int(np.gcd.reduce(lengths))
     J = Lmax // bs
@@ -205,7 +218,6 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
         z3 = (b3 - l31 * z1 - l32 * z2) / l33
         sse = syy - (z1 * z1 + z2 * z2 + z3 * z3)               # (T, K, M, W)
     sse = np.moveaxis(sse, 1, 0)                                  # (K, T, M, W)
-    inbox = dtc[None, :] <= opts.bounds.tc_frac_max * spans[:, None] * (1 + 1e-12)   # (K, T)
     sse = np.where(inbox[:, :, None, None] & np.isfinite(sse), sse, np.inf)
     return sse, (dtc, m, om)
 

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from toolbox.markets.lppl import native as _native
+
 __all__ = ["NewtonResult", "profile_derivatives", "profile_value", "newton_polish", "linear_parameters"]
 
 # channel columns: (weight, k, j) -> first column (re) [, im]
@@ -77,9 +79,12 @@ def _fill_channels(ch, we1, c1, s1, yb):
     mul(ch[:, 2], yb, out=ch[:, 10])
 
 
-def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=None) -> np.ndarray:
+def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=None, native: bool = False) -> np.ndarray:
     """Complex moments (B, 6, 7): factors {1, r, L, r^2, rL, L^2} x the seven channels, for
-    the problems ``rows`` of the data (all when None), in blocks of problems."""
+    the problems ``rows`` of the data (all when None), in blocks of problems (``native``:
+    the real moments from the compiled kernel, :func:`toolbox.markets.lppl.native.moments`)."""
+    if native:
+        return _complex(_native.moments(x, s, y, w, rows))
     N = s.shape[1]
     B = x.shape[0]
     cb = max(1, min(B, _BLOCK_POINTS // N))
@@ -107,18 +112,25 @@ def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=No
         s1 = np.sin(ph, out=ch[:, 8])
         _fill_channels(ch, we1, c1, s1, yb)
         np.matmul(fac, ch.transpose(0, 2, 1), out=mom[i0:i1])   # (nb, 6, 11)
+    return _complex(mom)
+
+
+def _complex(mom: np.ndarray) -> np.ndarray:
+    """The seven complex channels (B, 6, 7) of the eleven real ones (B, 6, 11)."""
+    B = mom.shape[0]
     out = np.empty((B, 6, 7), complex)
     for c, (re, im) in enumerate(_COLS):
         out[:, :, c] = mom[:, :, re] if im is None else mom[:, :, re] + 1j * mom[:, :, im]
     return out
 
 
-def profile_derivatives(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, sums=None, rows=None):
+def profile_derivatives(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, sums=None, rows=None,
+                        native: bool = False):
     """The concentrated cost at ``x`` (B, 3 = s_c, m, omega) with its gradient (B, 3),
     Hessian (B, 3, 3) and linear parameters (B, 4 = A, B, C1, C2; y as given). With
     ``rows``, problem ``i`` uses the data rows ``rows[i]`` (and ``sums`` are theirs)."""
     sw, swy, swyy = sums if sums is not None else (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
-    Mc = _moments(x, s, y, w, rows)
+    Mc = _moments(x, s, y, w, rows, native)
     m, om = x[:, 1:2], x[:, 2:3]
     a = _K * m + 1j * _J * om                                     # (B, 7)
     F1, FR, FL, FR2, FRL, FL2 = (Mc[:, i] for i in range(6))
@@ -169,10 +181,12 @@ def profile_derivatives(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarr
     return sse, grad, H, beta
 
 
-def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, native: bool = False) -> np.ndarray:
     """The concentrated cost alone at ``x`` (B, 3): the eleven channel sums, no
     derivative factors (about half the work of :func:`profile_derivatives`)."""
     B, N = s.shape
+    if native:
+        return _value_from_sums(_native.moments(x, s, y, w, factors=False), y, w)
     cb = max(1, min(B, _BLOCK_POINTS // N))
     sums = np.empty((B, 11))
     ch_all = np.empty((cb, 11, N))
@@ -189,6 +203,12 @@ def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray) ->
         s1 = np.sin(ph, out=ch[:, 9])
         _fill_channels(ch, we1, c1, s1, yb)
         sums[i0:i1] = ch.sum(-1)
+    return _value_from_sums(sums, y, w)
+
+
+def _value_from_sums(sums: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The concentrated cost from the eleven channel sums (B, 11)."""
+    B = sums.shape[0]
     f, gg, hh, ff, fg, fh, c2s, s2s, yf, yg, yh = sums.T
     M = np.empty((B, 4, 4))
     M[:, 0, 0] = w.sum(1)
@@ -223,10 +243,10 @@ def _from_u(u, lo, hi):
     return np.column_stack([np.exp(v[:, 0]), v[:, 1], v[:, 2]])
 
 
-def _eval_u(u, lo, hi, s, y, w, sums, rows=None):
+def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
     """Cost, gradient and Hessian in the box-scaled u variables."""
     x = _from_u(u, lo, hi)
-    sse, g, H, beta = profile_derivatives(x, s, y, w, sums, rows)
+    sse, g, H, beta = profile_derivatives(x, s, y, w, sums, rows, native)
     sc = x[:, 0]
     # chain rule to v = (ln s_c, m, omega): d/dv0 = s_c d/ds_c
     gv = g.copy()
@@ -242,7 +262,7 @@ def _eval_u(u, lo, hi, s, y, w, sums, rows=None):
 
 
 def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray,
-                  rtol: float = 1e-10, max_iter: int = 60) -> NewtonResult:
+                  rtol: float = 1e-10, max_iter: int = 60, native: bool = False) -> NewtonResult:
     """Refine every problem from ``x0`` (B, 3 scaled ``s_c, m, omega``) inside its box
     ``[lb, ub]`` (B, 3; ``lb[:, 0] > 0``) on its data ``s, y, w`` (B, N).
 
@@ -257,7 +277,7 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
     hi = np.column_stack([np.log(ub[:, 0]), ub[:, 1], ub[:, 2]])
     sums = (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
     u = _to_u(np.clip(x0, lb, ub), lo, hi)
-    f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums)
+    f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums, native=native)
     lam = np.full(B, 1e-4)
     conv = np.zeros(B, bool)
     dead = np.zeros(B, bool)
@@ -291,7 +311,7 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
         un = np.clip(ua + step, 0.0, 1.0)
         du = un - ua
         pred = -(np.einsum("bi,bi->b", ga, du) + 0.5 * np.einsum("bi,bij,bj->b", du, Ha, du))
-        fn, gn, Hn, bn = _eval_u(un, lo[act], hi[act], s, y, w, tuple(v[act] for v in sums), act)
+        fn, gn, Hn, bn = _eval_u(un, lo[act], hi[act], s, y, w, tuple(v[act] for v in sums), act, native)
         ok = np.isfinite(fn) & (fn <= fa) & np.isfinite(gn).all(1) & np.isfinite(Hn).all((1, 2))
         iters[act] += 1
         rho = np.where(pred > 0, (fa - fn) / np.where(pred > 0, pred, 1.0), 0.0)

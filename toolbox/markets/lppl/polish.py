@@ -8,6 +8,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from toolbox.markets.lppl.lppls import _pad
+from toolbox.markets.lppl.native import use_native
 from toolbox.markets.lppl.newton import newton_polish, profile_value
 
 
@@ -83,7 +84,8 @@ def _run_newton(wins, opts, should_stop):
 
 def _newton_batch(items, ids, npad, opts, best):
     S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
-    res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter)
+    res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter,
+                        native=use_native(opts.kernel))
     for q, wid in enumerate(ids):
         j = np.flatnonzero(owner == q)
         ok = j[res.converged[j]]
@@ -168,7 +170,7 @@ def _from_neighbours(wins, best, lengths, opts, should_stop):
     for npad, qs in groups.items():
         items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
         S, Yb, Wb, X0, _, _, _ = _stack(items, npad)
-        f0[qs] = profile_value(X0, S, Yb, Wb)
+        f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel))
     better = f0 < F[I] * (1 + opts.neighbour_margin)
     if not better.any():
         return best
