@@ -54,14 +54,14 @@ def compiler() -> str | None:
     return shutil.which(cc) or shutil.which("gcc") or shutil.which("clang")
 
 
-def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
+def _build(name: str, src: bytes, cc: str, flags, libs=("-lm",)) -> Path | None:
     """The cached shared library of ``src`` (compiled on a miss), or None on failure.
 
     A compiler that refuses the tuning flags (an old clang) gets a second try with
     plain ``-O2``."""
     err = None
     for fl in dict.fromkeys((tuple(flags), _PLAIN)):
-        key = hashlib.sha256(src + " ".join((cc,) + fl).encode()).hexdigest()[:16]
+        key = hashlib.sha256(src + " ".join((cc,) + fl + tuple(libs)).encode()).hexdigest()[:16]
         try:
             so = cache_dir() / f"{name}_{key}.so"
         except OSError as exc:
@@ -75,7 +75,7 @@ def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
         tmp_so = d / f"{name}_{key}_{os.getpid()}.so.tmp"
         c_file.write_bytes(src)
         try:
-            subprocess.run([cc, *fl, "-o", str(tmp_so), str(c_file), "-lm"], check=True,
+            subprocess.run([cc, *fl, "-o", str(tmp_so), str(c_file), *libs], check=True,
                            capture_output=True, timeout=600)
             os.replace(tmp_so, so)  # atomic: concurrent processes never see half a file
             return so
@@ -88,14 +88,18 @@ def _build(name: str, src: bytes, cc: str, flags) -> Path | None:
     return None
 
 
-def build_shared(name: str, src: str, flags=None) -> Path | None:
+def build_shared(name: str, src: str, flags=None, libs=("-lm",), quiet: bool = False) -> Path | None:
     """A shared library compiled from hand-written C ``src`` (cached like the generated
-    code; ``flags`` default to :data:`LOOP_FLAGS`), or None without a compiler or when the
-    compile fails (a warning says why)."""
+    code; ``flags`` default to :data:`LOOP_FLAGS`, ``libs`` follow the source on the
+    command line), or None without a compiler or when the compile fails (a warning says
+    why, unless ``quiet``: the caller has another way)."""
     cc = compiler()
     if cc is None:
         return None
-    return _build(name, src.encode(), cc, LOOP_FLAGS if flags is None else flags)
+    with warnings.catch_warnings():
+        if quiet:
+            warnings.simplefilter("ignore")
+        return _build(name, src.encode(), cc, LOOP_FLAGS if flags is None else flags, tuple(libs))
 
 
 def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) -> bytes:

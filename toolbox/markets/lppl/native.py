@@ -21,6 +21,7 @@ path runs.
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
 from typing import Optional
 
@@ -28,100 +29,152 @@ import numpy as np
 
 from toolbox.errors import FitError
 
-__all__ = ["KERNELS", "use_native", "screen_sse", "moments"]
+__all__ = ["KERNELS", "use_native", "build", "screen_sse", "moments"]
 
 #: the engine's kernel choices
 KERNELS = ("auto", "c", "numpy")
 
 _SRC = r"""
-#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
+/* FC_SIMD: the loops over blocks of points call the vector forms of log, exp, cos and
+   sin (glibc's libmvec, through OpenMP simd declarations; -fopenmp-simd -mavx2 -mfma);
+   otherwise the scalar libm. */
+#ifdef FC_SIMD
+#pragma omp declare simd notinbranch
+extern double log(double);
+#pragma omp declare simd notinbranch
+extern double exp(double);
+#pragma omp declare simd notinbranch
+extern double cos(double);
+#pragma omp declare simd notinbranch
+extern double sin(double);
+extern double sqrt(double);
+int fc_lppl_simd(void) { return 1; }
+#else
+#include <math.h>
+int fc_lppl_simd(void) { return 0; }
+#endif
+
+/* whether this processor runs the FC_SIMD build (AVX2 and FMA) */
+int fc_lppl_cpu_avx2(void)
+{
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+    return 0;
+#endif
+}
+
+#define PB 64 /* points per block */
+
+/* cos and sin of ph[0..n) (two loops: a merged sincos has no vector form) */
+static void fc_cos_sin(int64_t n, const double *restrict ph, double *restrict c, double *restrict s)
+{
+#pragma omp simd
+    for (int64_t i = 0; i < n; ++i) c[i] = cos(ph[i]);
+#pragma omp simd
+    for (int64_t i = 0; i < n; ++i) s[i] = sin(ph[i]);
+}
+
 /* One end date. gap[n] = t2 - t(n-th point backwards from the end date), yy the log
    prices (same order, centred on the last), dtc the tc - t2 cells, mm and om the m and
-   omega cells; lengths[order[p]] ascending. Output sse (K, T, M, W); NaN where the
-   centred Gram matrix is not positive definite. */
+   omega cells (M, W at most 64); lengths[order[p]] ascending. Output sse (K, T, M, W);
+   NaN where the centred Gram matrix is not positive definite. */
 int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                    int64_t T, const double *dtc, int64_t M, const double *mm,
                    int64_t W, const double *om, int64_t K, const int64_t *lengths,
                    const int64_t *order, double *sse)
 {
+    if (M > 64 || W > 64) return 2;
     const int64_t MW = M * W;
-    double *acc = malloc(sizeof(double) * (size_t)(8 * MW + 6 * M + 4 * W));
+    double *acc = malloc(sizeof(double) * (size_t)(8 * MW + 3 * M + PB * (1 + 2 * M + 6 * W)));
     if (!acc) return 1;
-    double *am = acc + 8 * MW;     /* s_f, s_ff, s_yf: 3 M */
-    double *ev = am + 3 * M;       /* e1, e2, y e1 of the point: 3 M */
-    double *tw = ev + 3 * M;       /* cos, sin, cos 2, sin 2 of the point: 4 W */
+    double *restrict am = acc + 8 * MW;      /* s_f, s_ff, s_yf: 3 M */
+    double *restrict lgb = am + 3 * M;       /* ln(tc - t) of the block's points: PB */
+    double *restrict ea = lgb + PB;          /* m ln(tc - t), then e1: PB M */
+    double *restrict e1b = ea + PB * M;
+    double *restrict ph = e1b + PB * M;      /* omega ln(tc - t): PB W */
+    double *restrict cb = ph + PB * W, *restrict sb = cb + PB * W;
+    double *restrict c2b = sb + PB * W, *restrict s2b = c2b + PB * W;
     const double ridge = 1.0 + 1e-12;
     for (int64_t it = 0; it < T; ++it) {
         memset(acc, 0, sizeof(double) * (size_t)(8 * MW + 3 * M));
         double sy = 0.0, syy = 0.0;
         int64_t p = 0;
-        for (int64_t n = 0; n < N && p < K; ++n) {
-            const double lg = log(dtc[it] + gap[n]);
-            const double y = yy[n];
-            sy += y;
-            syy += y * y;
-            for (int64_t i = 0; i < M; ++i) {
-                const double e1 = exp(mm[i] * lg);
-                ev[i] = e1;
-                ev[M + i] = e1 * e1;
-                ev[2 * M + i] = e1 * y;
-                am[i] += e1;
-                am[M + i] += e1 * e1;
-                am[2 * M + i] += e1 * y;
+        const double d = dtc[it];
+        for (int64_t n0 = 0; n0 < N && p < K; n0 += PB) {
+            const int64_t nb = N - n0 < PB ? N - n0 : PB;
+#pragma omp simd
+            for (int64_t q = 0; q < nb; ++q) lgb[q] = log(d + gap[n0 + q]);
+            for (int64_t q = 0; q < nb; ++q) {
+                for (int64_t i = 0; i < M; ++i) ea[q * M + i] = mm[i] * lgb[q];
+                for (int64_t j = 0; j < W; ++j) ph[q * W + j] = om[j] * lgb[q];
             }
-            for (int64_t j = 0; j < W; ++j) {
-                const double ph = om[j] * lg;
-                const double c = cos(ph), s = sin(ph);
-                tw[j] = c;
-                tw[W + j] = s;
-                tw[2 * W + j] = c * c - s * s;
-                tw[3 * W + j] = 2.0 * s * c;
+#pragma omp simd
+            for (int64_t q = 0; q < nb * M; ++q) e1b[q] = exp(ea[q]);
+            fc_cos_sin(nb * W, ph, cb, sb);
+#pragma omp simd
+            for (int64_t q = 0; q < nb * W; ++q) {
+                c2b[q] = cb[q] * cb[q] - sb[q] * sb[q];
+                s2b[q] = 2.0 * sb[q] * cb[q];
             }
-            for (int64_t i = 0; i < M; ++i) {
-                const double e1 = ev[i], e2 = ev[M + i], ye = ev[2 * M + i];
-                double *a = acc + i * W;
-                for (int64_t j = 0; j < W; ++j) {
-                    a[j] += e1 * tw[j];
-                    a[MW + j] += e1 * tw[W + j];
-                    a[2 * MW + j] += e2 * tw[j];
-                    a[3 * MW + j] += e2 * tw[W + j];
-                    a[4 * MW + j] += e2 * tw[2 * W + j];
-                    a[5 * MW + j] += e2 * tw[3 * W + j];
-                    a[6 * MW + j] += ye * tw[j];
-                    a[7 * MW + j] += ye * tw[W + j];
-                }
-            }
-            while (p < K && lengths[order[p]] == n + 1) {
-                const int64_t k = order[p++];
-                const double nn = (double)(n + 1);
-                const double ym = sy / nn, syyc = syy - sy * ym;
-                double *out = sse + (k * T + it) * MW;
+            for (int64_t q = 0; q < nb && p < K; ++q) {
+                const int64_t n = n0 + q;
+                const double y = yy[n];
+                const double *restrict tc = cb + q * W, *restrict ts = sb + q * W;
+                const double *restrict tc2 = c2b + q * W, *restrict ts2 = s2b + q * W;
+                sy += y;
+                syy += y * y;
                 for (int64_t i = 0; i < M; ++i) {
-                    const double sf = am[i], sff = am[M + i], syf = am[2 * M + i];
-                    const double fm = sf / nn;
-                    const double a11 = sff - sf * fm, b1 = syf - sf * ym;
-                    const double l11 = sqrt(a11 * ridge);
-                    const double z1 = b1 / l11;
-                    const double *a = acc + i * W;
+                    const double e1 = e1b[q * M + i], e2 = e1 * e1, ye = e1 * y;
+                    double *restrict a = acc + i * W;
+                    am[i] += e1;
+                    am[M + i] += e2;
+                    am[2 * M + i] += ye;
+#pragma omp simd
                     for (int64_t j = 0; j < W; ++j) {
-                        const double sg = a[j], sh = a[MW + j];
-                        const double gm = sg / nn, hm = sh / nn;
-                        const double a12 = a[2 * MW + j] - sf * gm, a13 = a[3 * MW + j] - sf * hm;
-                        const double a22 = 0.5 * (sff + a[4 * MW + j]) - sg * gm;
-                        const double a23 = 0.5 * a[5 * MW + j] - sg * hm;
-                        const double a33 = 0.5 * (sff - a[4 * MW + j]) - sh * hm;
-                        const double b2 = a[6 * MW + j] - sg * ym, b3 = a[7 * MW + j] - sh * ym;
-                        const double l21 = a12 / l11, l31 = a13 / l11;
-                        const double l22 = sqrt(a22 * ridge - l21 * l21);
-                        const double l32 = (a23 - l31 * l21) / l22;
-                        const double l33 = sqrt(a33 * ridge - l31 * l31 - l32 * l32);
-                        const double z2 = (b2 - l21 * z1) / l22;
-                        const double z3 = (b3 - l31 * z1 - l32 * z2) / l33;
-                        out[i * W + j] = syyc - (z1 * z1 + z2 * z2 + z3 * z3);
+                        a[j] += e1 * tc[j];
+                        a[MW + j] += e1 * ts[j];
+                        a[2 * MW + j] += e2 * tc[j];
+                        a[3 * MW + j] += e2 * ts[j];
+                        a[4 * MW + j] += e2 * tc2[j];
+                        a[5 * MW + j] += e2 * ts2[j];
+                        a[6 * MW + j] += ye * tc[j];
+                        a[7 * MW + j] += ye * ts[j];
+                    }
+                }
+                while (p < K && lengths[order[p]] == n + 1) {
+                    const int64_t k = order[p++];
+                    const double nn = (double)(n + 1);
+                    const double ym = sy / nn, syyc = syy - sy * ym;
+                    double *out = sse + (k * T + it) * MW;
+                    for (int64_t i = 0; i < M; ++i) {
+                        const double sf = am[i], sff = am[M + i], syf = am[2 * M + i];
+                        const double fm = sf / nn;
+                        const double a11 = sff - sf * fm, b1 = syf - sf * ym;
+                        const double l11 = sqrt(a11 * ridge);
+                        const double z1 = b1 / l11;
+                        const double *a = acc + i * W;
+                        for (int64_t j = 0; j < W; ++j) {
+                            const double sg = a[j], sh = a[MW + j];
+                            const double gm = sg / nn, hm = sh / nn;
+                            const double a12 = a[2 * MW + j] - sf * gm, a13 = a[3 * MW + j] - sf * hm;
+                            const double a22 = 0.5 * (sff + a[4 * MW + j]) - sg * gm;
+                            const double a23 = 0.5 * a[5 * MW + j] - sg * hm;
+                            const double a33 = 0.5 * (sff - a[4 * MW + j]) - sh * hm;
+                            const double b2 = a[6 * MW + j] - sg * ym, b3 = a[7 * MW + j] - sh * ym;
+                            const double l21 = a12 / l11, l31 = a13 / l11;
+                            const double l22 = sqrt(a22 * ridge - l21 * l21);
+                            const double l32 = (a23 - l31 * l21) / l22;
+                            const double l33 = sqrt(a33 * ridge - l31 * l31 - l32 * l32);
+                            const double z2 = (b2 - l21 * z1) / l22;
+                            const double z3 = (b3 - l31 * z1 - l32 * z2) / l33;
+                            out[i * W + j] = syyc - (z1 * z1 + z2 * z2 + z3 * z3);
+                        }
                     }
                 }
             }
@@ -131,49 +184,79 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
     return 0;
 }
 
+static double fc_dot(int64_t n, const double *restrict a, const double *restrict b)
+{
+    double s = 0.0;
+#pragma omp simd reduction(+:s)
+    for (int64_t i = 0; i < n; ++i) s += a[i] * b[i];
+    return s;
+}
+
+static double fc_sum(int64_t n, const double *restrict a)
+{
+    double s = 0.0;
+#pragma omp simd reduction(+:s)
+    for (int64_t i = 0; i < n; ++i) s += a[i];
+    return s;
+}
+
 /* Per problem b (data row rows[b], or b) at x[b] = (s_c, m, omega): the sums over the
-   points with w != 0 of the eleven channels w e1 {1, cos, sin}, e2 {1, cos, sin, cos 2,
-   sin 2}, w e1 y {1, cos, sin} (e1 = exp(m L), L = ln(s_c - s), e2 = e1^2), times the
-   factors {1, r, L, r^2, r L, L^2} (r = 1 / (s_c - s)) when nfac is 6 (out (B, 6, 11)),
-   or alone when nfac is 1 (out (B, 11)). */
+   points up to the last nonzero weight of the eleven channels w e1 {1, cos, sin},
+   e2 {1, cos, sin, cos 2, sin 2}, w e1 y {1, cos, sin} (e1 = exp(m L), L = ln(s_c - s),
+   e2 = e1^2, w is 0 or 1), times the factors {1, r, L, r^2, r L, L^2}
+   (r = 1 / (s_c - s)) when nfac is 6 (out (B, 6, 11)), or alone when nfac is 1
+   (out (B, 11)). */
 int fc_lppl_moments(int64_t B, int64_t N, const double *x, const double *s, const double *y,
                     const double *w, const int64_t *rows, int64_t nfac, double *out)
 {
+    double fac[5][PB], ch[11][PB], ph[PB];
     for (int64_t b = 0; b < B; ++b) {
         const int64_t r = rows ? rows[b] : b;
-        const double *sb = s + r * N, *yb = y + r * N, *wb = w + r * N;
+        const double *restrict sb = s + r * N, *restrict yb = y + r * N, *restrict wb = w + r * N;
         const double sc = x[3 * b], m = x[3 * b + 1], om = x[3 * b + 2];
         double acc[66];
         memset(acc, 0, sizeof acc);
-        for (int64_t n = 0; n < N; ++n) {
-            const double wn = wb[n];
-            if (wn == 0.0) continue;
-            const double dt = sc - sb[n];
-            const double L = log(dt);
-            const double we1 = exp(m * L) * wn;
-            const double ph = om * L;
-            const double c = cos(ph), sn = sin(ph);
-            const double we2 = we1 * we1;
-            const double yn = yb[n];
-            double ch[11];
-            ch[0] = we1;
-            ch[1] = we1 * c;
-            ch[2] = we1 * sn;
-            ch[3] = we2;
-            ch[4] = we2 * c;
-            ch[5] = we2 * sn;
-            ch[6] = we2 * (c * c - sn * sn);
-            ch[7] = 2.0 * (ch[5] * c);
-            ch[8] = we1 * yn;
-            ch[9] = ch[1] * yn;
-            ch[10] = ch[2] * yn;
-            if (nfac == 1) {
-                for (int q = 0; q < 11; ++q) acc[q] += ch[q];
-            } else {
-                const double ri = 1.0 / dt;
-                const double f[6] = {1.0, ri, L, ri * ri, ri * L, L * L};
-                for (int k = 0; k < 6; ++k)
-                    for (int q = 0; q < 11; ++q) acc[11 * k + q] += f[k] * ch[q];
+        int64_t nz = N;
+        while (nz > 0 && wb[nz - 1] == 0.0) --nz; /* the padding at the end */
+        for (int64_t n0 = 0; n0 < nz; n0 += PB) {
+            const int64_t nb = nz - n0 < PB ? nz - n0 : PB;
+            double *restrict L = fac[1], *restrict ri = fac[0];
+#pragma omp simd
+            for (int64_t i = 0; i < nb; ++i) {
+                const double dt = sc - sb[n0 + i];
+                L[i] = log(dt);
+                ri[i] = 1.0 / dt;
+                ph[i] = om * L[i];
+            }
+            double *restrict we1 = ch[0];
+#pragma omp simd
+            for (int64_t i = 0; i < nb; ++i) we1[i] = exp(m * L[i]) * wb[n0 + i];
+            fc_cos_sin(nb, ph, ch[1], ch[2]); /* cos, sin; times w e1 below */
+#pragma omp simd
+            for (int64_t i = 0; i < nb; ++i) {
+                const double c = ch[1][i], sn = ch[2][i], e1 = we1[i], e2 = e1 * e1, yn = yb[n0 + i];
+                ch[1][i] = e1 * c;
+                ch[2][i] = e1 * sn;
+                ch[3][i] = e2;
+                ch[4][i] = e2 * c;
+                ch[5][i] = e2 * sn;
+                ch[6][i] = e2 * (c * c - sn * sn);
+                ch[7][i] = 2.0 * (ch[5][i] * c);
+                ch[8][i] = e1 * yn;
+                ch[9][i] = ch[1][i] * yn;
+                ch[10][i] = ch[2][i] * yn;
+            }
+            for (int q = 0; q < 11; ++q) acc[q] += fc_sum(nb, ch[q]);
+            if (nfac != 1) {
+#pragma omp simd
+                for (int64_t i = 0; i < nb; ++i) {
+                    const double rr = ri[i], l = L[i];
+                    fac[2][i] = rr * rr;
+                    fac[3][i] = rr * l;
+                    fac[4][i] = l * l;
+                }
+                for (int k = 0; k < 5; ++k)
+                    for (int q = 0; q < 11; ++q) acc[11 * (k + 1) + q] += fc_dot(nb, fac[k], ch[q]);
             }
         }
         memcpy(out + b * 11 * nfac, acc, sizeof(double) * (size_t)(11 * nfac));
@@ -186,28 +269,53 @@ _lock = threading.Lock()
 _lib: Optional[ctypes.CDLL] = None
 _tried = False
 
+#: the vector build's extra flags (AVX2 and FMA, OpenMP simd loops) and libraries
+SIMD_FLAGS = ("-fopenmp-simd", "-mavx2", "-mfma")
+SIMD_LIBS = ("-lmvec", "-lm")
+
+
+def _load(so) -> Optional[ctypes.CDLL]:
+    try:
+        lib = ctypes.CDLL(str(so))
+        i64, ptr = ctypes.c_int64, ctypes.c_void_p
+        lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr]
+        lib.fc_lppl_screen.restype = ctypes.c_int
+        lib.fc_lppl_moments.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, i64, ptr]
+        lib.fc_lppl_moments.restype = ctypes.c_int
+        return lib
+    except (OSError, AttributeError):
+        return None
+
 
 def _library() -> Optional[ctypes.CDLL]:
-    """The compiled kernels (built on first use, then cached), or None without a compiler."""
+    """The compiled kernels (built on first use, then cached), or None without a compiler.
+
+    The scalar build is compiled first; on a processor with AVX2 and FMA the vector build
+    (:data:`SIMD_FLAGS`, glibc's vector math library) replaces it when it compiles and
+    loads (``FAULTCAST_LPPL_SIMD=0`` keeps the scalar build)."""
     global _lib, _tried
     with _lock:
         if not _tried:
             _tried = True
-            from toolbox.codegen import build_shared
+            from toolbox.codegen import LOOP_FLAGS, build_shared
 
             so = build_shared("fc_lppl", _SRC)
-            if so is not None:
-                try:
-                    lib = ctypes.CDLL(str(so))
-                    i64, ptr = ctypes.c_int64, ctypes.c_void_p
-                    lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr]
-                    lib.fc_lppl_screen.restype = ctypes.c_int
-                    lib.fc_lppl_moments.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, i64, ptr]
-                    lib.fc_lppl_moments.restype = ctypes.c_int
-                    _lib = lib
-                except (OSError, AttributeError):
-                    _lib = None
+            lib = _load(so) if so is not None else None
+            if lib is not None and os.environ.get("FAULTCAST_LPPL_SIMD", "1") != "0" and lib.fc_lppl_cpu_avx2():
+                flags = LOOP_FLAGS[:-2] + SIMD_FLAGS + LOOP_FLAGS[-2:]
+                so2 = build_shared("fc_lppl_simd", "#define FC_SIMD 1\n" + _SRC, flags, SIMD_LIBS, quiet=True)
+                lib2 = _load(so2) if so2 is not None else None
+                if lib2 is not None and lib2.fc_lppl_simd():
+                    lib = lib2
+            _lib = lib
         return _lib
+
+
+def build() -> str:
+    """Which build of the kernels runs: ``"simd"`` (AVX2 vector math), ``"scalar"`` or
+    ``"numpy"`` (none compiled)."""
+    lib = _library()
+    return "numpy" if lib is None else ("simd" if lib.fc_lppl_simd() else "scalar")
 
 
 def use_native(kernel: str) -> bool:
@@ -241,6 +349,8 @@ def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, 
     if int(lengths.max()) > gap.size or int(lengths.min()) < 1:
         raise FitError("window lengths must lie between 1 and the number of points")
     out = np.full((K, T, M, W), np.nan)
+    if M > 64 or W > 64:
+        raise FitError("the compiled screen takes at most 64 m and 64 omega cells")
     if lib.fc_lppl_screen(gap.size, gap.ctypes.data, yy.ctypes.data, T, dtc.ctypes.data, M, m.ctypes.data, W,
                           om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data, out.ctypes.data) != 0:
         raise MemoryError("fc_lppl_screen: out of memory")
