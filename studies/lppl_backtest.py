@@ -28,9 +28,13 @@ from toolbox.report.document import StudyReport
 
 TITLE = "Does LPPL forecast? The multi-scale LPPLS confidence scored as a crash early warning"
 
-#: (window_step, day_step) of the indicator runs; the full DS grid is (5, 1)
+#: (window_step, day_step) of the indicator runs; the full study runs the DS grid of the
+#: literature (windows 125..750 in steps of 5, every trading day), and the EWS reads the
+#: S&P 500 run (same day grid) instead of a run of its own
 SETTINGS = {"quick": {"window_step": 125, "day_step": 250, "ews_day_step": 63},
-            "full": {"window_step": 25, "day_step": 20, "ews_day_step": 20}}
+            "full": {"window_step": 5, "day_step": 1, "ews_day_step": 1}}
+#: the last month of the 2016 paper's data (the overlap of its years with ours ends there)
+PAPER_END = "2014-08-31"
 INDICES = {"djia": "DJIA", "sp500": "S&P 500"}
 
 #: what the 2016 paper states (Q. Zhang, D. Sornette, M. Balcilar, R. Gupta, Z. Ozdemir,
@@ -47,7 +51,7 @@ PAPER = [
 
 def _indicator(key: str, out_dir: Path, opts: MultiScaleOptions, progress, start=None, end=None, tag=""):
     s = load_index(key)
-    folder = out_dir / f"indicator_{key}{tag}_w{opts.window_step}_d{opts.day_step}"
+    folder = Path(out_dir) / f"indicator_{key}{tag}_w{opts.window_step}_d{opts.day_step}"
     kw = {"resume": folder} if (folder / "config.json").is_file() else {"out": folder}
     ind = multiscale_indicator(s, start, end, opts, progress=progress, **kw)
     return s, ind
@@ -74,13 +78,17 @@ def _rows(name, d):
     return rows
 
 
-def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
+def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> StudyReport:
+    """The study; the indicator runs are written (chunk by chunk) under ``cache_dir`` when
+    given, else under ``out_dir``, and a rerun resumes them."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = Path(cache_dir) if cache_dir is not None else out_dir
+    runs_dir.mkdir(parents=True, exist_ok=True)
     cfg = SETTINGS["quick" if quick else "full"]
     opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"])
     bt = BacktestOptions()
@@ -106,12 +114,13 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         "**Baselines** under the same rule: random alarms at the LPPLS rate (median of "
         f"{bt.n_random} draws, 90% interval), price above its 250-day average (trailing return), 21-day "
         "realised volatility.")
-    tables = []
+    tables, overlap, inds = [], [], {}
     fig, axes = plt.subplots(len(INDICES), 1, figsize=(11, 3.6 * len(INDICES)))
     timing = []
     for ax, (key, name) in zip(np.atleast_1d(axes), INDICES.items()):
 
-        s, ind = _indicator(key, out_dir, opts, progress)
+        s, ind = _indicator(key, runs_dir, opts, progress)
+        inds[key] = (s, ind)
         timing.append((name, len(ind.fits), ind.fits_computed, ind.seconds))
         ind.table.to_csv(out_dir / f"indicator_{key}.csv")
         crashes = find_daily_crashes(s.loc[:ind.table.index[-1]], bt.crash)
@@ -123,6 +132,11 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         for ev in ("in-sample", "walk-forward"):
             d = run_backtest(s, indicator=ind, options=bt, evaluation=ev)
             tables.extend(_rows(name, d))
+        # the years the 2016 paper's data share with ours (up to August 2014)
+        cut = _until(ind, PAPER_END)
+        if cut is not None:
+            d = run_backtest(s, indicator=cut, options=bt, evaluation="walk-forward")
+            overlap.extend(_rows(f"{name} to {PAPER_END[:7]}", d))
 
     fig.tight_layout()
     rep.savefig("The positive (red, up) and negative (green, down) bubble confidence over both histories, "
@@ -146,13 +160,15 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rep.table("Indicator runs (fits computed now; cached chunks are resumed)",
               pd.DataFrame(rate, columns=["index", "fits", "computed now", "seconds", "fits/s (all workers)"])
               .set_index("index"))
-    rep.text(_ews_section(rep, out_dir, cfg, progress))
-    lppl = tab[(tab["signal"] == "LPPLS confidence") & (tab["evaluation"] == "walk-forward")]
+    rep.text(_ews_section(rep, out_dir, runs_dir, cfg, progress, inds["sp500"][1]))
+    lppl = pd.DataFrame(overlap) if overlap else tab.iloc[:0]
+    lppl = lppl[(lppl["signal"] == "LPPLS confidence") & (lppl["evaluation"] == "walk-forward")] if len(lppl) else lppl
     ours = "; ".join(f"{r['index']} h={r['horizon (days)']}: hit rate {r['hit rate']:.2f}, precision "
                      f"{r['precision']:.2f}, AUROC {r['AUROC']:.2f}" for _, r in lppl.iterrows())
     claims = pd.DataFrame(PAPER, columns=["claim", "the 2016 paper"]).set_index("claim")
     claims["what we measure (walk-forward, daily crashes)"] = [
-        "DJIA 1885-2023 and S&P 500 1950-2018 daily (overlap with the paper: 1885-2014 and 1950-2014)",
+        f"DJIA 1885-2023 and S&P 500 1950-2018 daily; the figures in this column are scored on the years shared "
+        f"with the paper only (to {PAPER_END[:7]})",
         "both confidences are computed; only the positive one is scored against crashes",
         ours or "no alarm scored",
         "baselines here: random alarms, trailing return, realised volatility (no GSADF)",
@@ -164,13 +180,27 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     return rep
 
 
-def _ews_section(rep, out_dir, cfg, progress) -> str:
+def _until(ind, end):
+    """The indicator cut at ``end`` (None when too little of it is left to score)."""
+    from dataclasses import replace
+
+    tb = ind.table.loc[:pd.Timestamp(end)]
+    if len(tb) < 3 or len(tb) == len(ind.table):
+        return None if len(tb) < 3 else ind
+    fits = ind.fits[pd.to_datetime(ind.fits["end"]) <= pd.Timestamp(end)]
+    return replace(ind, table=tb, fits=fits)
+
+
+def _ews_section(rep, out_dir, runs_dir, cfg, progress, sp500_ind) -> str:
     """The S&P 500 LPPLS confidence as one more monthly EWS indicator."""
     from toolbox.markets.ews import CompositeOptions, EWSOptions, run_ews, specs_with_data, us_indicator_specs
     from toolbox.markets.macro import load_us_panel
 
     opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["ews_day_step"])
-    _, ind = _indicator("sp500", out_dir, opts, progress, start="1980-06-01", end="2006-12-31", tag="_ews")
+    if cfg["ews_day_step"] == cfg["day_step"]:  # the S&P 500 run has every day the EWS needs
+        ind = sp500_ind
+    else:
+        _, ind = _indicator("sp500", runs_dir, opts, progress, start="1980-06-01", end="2006-12-31", tag="_ews")
     panel = load_us_panel().copy()
     panel["lppl_pos_conf"] = monthly_lppl_indicator(ind.table).reindex(panel.index)
     base, _ = specs_with_data(panel, us_indicator_specs(), "1981-01", "2005-12")

@@ -75,6 +75,25 @@ def run(out_dir, quick=False, progress=None):
     raise RuntimeError("deliberate failure in the stand-in")
 '''
 
+CACHED = '''
+"""Stand-in study with a long run kept in its cache folder."""
+import pandas as pd
+from toolbox.report.document import StudyReport
+
+TITLE = "Stand-in cached study"
+
+def run(out_dir, quick=False, progress=None, cache_dir=None):
+    runs = out_dir if cache_dir is None else cache_dir
+    runs.mkdir(parents=True, exist_ok=True)
+    f = runs / "long_run.txt"
+    resumed = f.is_file()
+    if not resumed:
+        f.write_text("42")
+    rep = StudyReport("cached", TITLE)
+    rep.table("Long run", pd.DataFrame({"value": [int(f.read_text())], "resumed": [resumed]}))
+    return rep
+'''
+
 NOFIG = '''
 from toolbox.report.document import StudyReport
 TITLE = "Stand-in study naming a figure it never wrote"
@@ -120,7 +139,7 @@ def standins(tmp_path, monkeypatch):
     pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
     for name, src in dict(good=GOOD, bad=BAD, nofig=NOFIG, wrong=WRONG, badimport=BADIMPORT,
-                          interrupt=INTERRUPT, bench_ok=BENCH, bench_bad=BENCH_BAD).items():
+                          interrupt=INTERRUPT, bench_ok=BENCH, bench_bad=BENCH_BAD, cached=CACHED).items():
         (pkg / f"{name}.py").write_text(textwrap.dedent(src))
     monkeypatch.syspath_prepend(str(root))
     yield "fcstandin"
@@ -365,6 +384,24 @@ def test_nothing_outside_out_is_touched(standins, tmp_path):
     assert {p: before[p] for p in after} == after and set(after) == {p for p in before if "__pycache__" not in p.parts}
     assert (out / "mine.txt").read_text() == "user file"
     assert sorted(p.name for p in out.iterdir()) == ["good", "mine.txt", "report.html", "report.md"]
+
+
+def test_cache_keeps_long_runs_between_reproductions(standins, tmp_path, monkeypatch, capsys):
+    cache = tmp_path / "cache"
+    mods = [f"{standins}.cached", f"{standins}.good"]
+    rp.reproduce(tmp_path / "a", studies=mods, benches=[], log=io.StringIO(), cache=cache)
+    assert (cache / "cached" / "long_run.txt").read_text() == "42"
+    assert not (tmp_path / "a" / "cached" / "long_run.txt").exists()
+    assert sorted(p.name for p in cache.iterdir()) == ["cached"]  # only studies that take a cache_dir
+    res = rp.reproduce(tmp_path / "b", studies=mods, benches=[], log=io.StringIO(), cache=cache)
+    tab = next(b.frame for o in res.studies if o.name == "cached" for b in o.report.blocks if hasattr(b, "frame"))
+    assert bool(tab["resumed"].iloc[0]) is True
+    # without a cache the run stays inside its own folder
+    rp.reproduce(tmp_path / "c", studies=mods, benches=[], log=io.StringIO())
+    assert (tmp_path / "c" / "cached" / "long_run.txt").is_file()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="cannot create the cache folder"):
+        rp.reproduce(tmp_path / "d", studies=mods, benches=[], log=io.StringIO(), cache=tmp_path / "file" / "sub")
 
 
 def test_provenance_reads_data_readmes(tmp_path, monkeypatch):

@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser, *, with_quick: bool = True, with_o
                             "(bench.fdi, or 'bench' for all); the others are marked 'not run'")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the outcome on stdout (nothing else)")
+    p.add_argument("--cache", metavar="DIR", default=None,
+                   help="keep the long, resumable runs (the LPPLS indicator histories) in DIR between "
+                        "runs: a rerun or a run after an interrupt continues them")
 
 
 def _register_reproduce(subparsers: Any) -> None:
@@ -30,7 +33,7 @@ def _register_reproduce(subparsers: Any) -> None:
     p.set_defaults(func=handle)
 
 
-def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
+def run(out: str, quick: bool, only: Any, as_json: bool, cache: Any = None) -> int:
     """Run :func:`toolbox.report.reproduce.reproduce` and report like the CLI does."""
     if out is None or not str(out).strip():
         raise InputError("--out must name a folder")
@@ -41,7 +44,7 @@ def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
 
     # SIGINT/SIGTERM: reproduce writes the report of what ran, then raises
     # toolbox.errors.Interrupted whose hint (where the report is) the command line prints
-    result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json)
+    result = reproduce(out, quick=quick, only=only, quiet_stdout=as_json, cache=cache)
     if as_json:
         from toolbox.cli import emit_json
 
@@ -56,7 +59,8 @@ def run(out: str, quick: bool, only: Any, as_json: bool) -> int:
 
 
 def handle(args: argparse.Namespace) -> int:
-    return run(args.out, bool(args.quick), args.only, bool(args.json))
+    return run(args.out, bool(args.quick), args.only, bool(args.json), getattr(args, "cache", None))
+
 
 HELP_DEMO = "the quick reproduction of the source (same as 'reproduce --quick')"
 
@@ -68,7 +72,7 @@ def _register_demo(subparsers: Any) -> None:
 
 
 def handle_demo(args: argparse.Namespace) -> int:
-    return run(args.out, True, None, bool(args.json))
+    return run(args.out, True, None, bool(args.json), getattr(args, "cache", None))
 
 
 def register(subparsers: Any) -> None:

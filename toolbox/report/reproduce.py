@@ -94,8 +94,8 @@ def prepare_out_dir(out_dir: Union[str, Path]) -> Path:
 
 
 def _run_all(sel_s: Sequence[str], sel_b: Sequence[str], stage: Path, quick: bool,
-             progress: Optional[bool], say: Callable[[str], None], guard: InterruptGuard
-             ) -> Tuple[List[StudyOutcome], List[BenchOutcome], bool]:
+             progress: Optional[bool], say: Callable[[str], None], guard: InterruptGuard,
+             cache: Optional[Path] = None) -> Tuple[List[StudyOutcome], List[BenchOutcome], bool]:
     """Run the selected studies, then benchmarks, into ``stage``; stop at an interrupt."""
     outcomes: List[StudyOutcome] = []
     bench_out: List[BenchOutcome] = []
@@ -105,7 +105,7 @@ def _run_all(sel_s: Sequence[str], sel_b: Sequence[str], stage: Path, quick: boo
         for k, module in enumerate(sel_s, 1):
             current = ("study", module)
             say(f"reproduce [{k}/{len(sel_s)}] {module} ({mode}) ...")
-            res = run_study(module, stage, quick=quick, progress=progress)
+            res = run_study(module, stage, quick=quick, progress=progress, cache_root=cache)
             outcomes.append(res)
             current = ("", "")
             tail = f": {one_line(res.reason, 160)}" if res.reason else ""
@@ -242,7 +242,8 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
               benches: Optional[Sequence[str]] = None,
               progress: Optional[bool] = None,
               log: Optional[TextIO] = None,
-              quiet_stdout: bool = False) -> ReproduceResult:
+              quiet_stdout: bool = False,
+              cache: Optional[Union[str, Path]] = None) -> ReproduceResult:
     """Run the studies and benchmarks and write ``out_dir/report.md`` and ``.html``.
 
     Parameters
@@ -264,6 +265,10 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
         Where the one-line progress messages go (default ``sys.stderr``).
     quiet_stdout : bool
         Send whatever studies print on stdout to ``log`` instead (for ``--json``).
+    cache : path, optional
+        A folder kept between runs for the studies' long, resumable computations (the
+        LPPLS indicator histories): a rerun, or a run after an interrupt, continues them
+        instead of starting again. Nothing else is written there.
 
     Returns
     -------
@@ -284,6 +289,12 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
     benches = list(BENCH_MODULES if benches is None else benches)
     sel_s, sel_b = _select(only, studies, benches)
     out = prepare_out_dir(out_dir)
+    if cache is not None:
+        cache = Path(cache)
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot create the cache folder {cache}: {exc.strerror or exc}") from None
     started = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
     t0 = time.perf_counter()
 
@@ -301,7 +312,7 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
         with guard:
             with redirect:
                 outcomes, bench_out, interrupted = _run_all(sel_s, sel_b, stage, quick, progress,
-                                                            say, guard)
+                                                            say, guard, cache)
             with guard.hold():
                 all_s, all_b = _fill_not_run(outcomes, bench_out, studies, benches, sel_s, sel_b,
                                              interrupted)

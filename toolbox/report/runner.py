@@ -245,8 +245,10 @@ def _close_figures() -> None:
 
 
 def run_study(module: str, out_root: Union[str, Path], quick: bool = False,
-              progress: Optional[bool] = None) -> StudyOutcome:
-    """Import ``module`` and run it with ``out_dir = out_root / short_name(module)``.
+              progress: Optional[bool] = None, cache_root: Optional[Union[str, Path]] = None) -> StudyOutcome:
+    """Import ``module`` and run it with ``out_dir = out_root / short_name(module)``
+    (and ``cache_dir = cache_root / short_name(module)`` when both the study's ``run``
+    takes a ``cache_dir`` and ``cache_root`` is given: long runs kept between reproductions).
 
     Never raises for a study's own faults (except ``KeyboardInterrupt``): they come
     back as a failed :class:`StudyOutcome` with the reason and the traceback."""
@@ -269,6 +271,8 @@ def run_study(module: str, out_root: Union[str, Path], quick: bool = False,
             params = inspect.signature(fn).parameters
             if "progress" in params or any(p.kind == p.VAR_KEYWORD for p in params.values()):
                 kwargs["progress"] = progress
+            if cache_root is not None and "cache_dir" in params:
+                kwargs["cache_dir"] = Path(cache_root) / name
         except (TypeError, ValueError):
             kwargs["progress"] = progress
         rep = fn(study_dir, **kwargs)
