@@ -27,8 +27,12 @@ Figures (seconds are wall-clock medians on this machine):
   ``engine_share_max_rel_excess`` and ``engine_share_below_reference`` (the engine
   found a lower optimum than the reference); ``engine_projected_djia_minutes_1_core``
   and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
-  day at the measured rate; ``load_average_1min``: the machine's load when it ended
-  (the machine is shared: read the rates with it). ``--engine-only`` prints just these.
+  day at the measured rate; ``engine_kernel_build``: which build of the compiled kernels
+  ran (``simd``: AVX2 with glibc's vector math, ``scalar``, or ``numpy`` without a
+  compiler), and ``engine_fits_per_s_per_core_by_build``: the simd, scalar and numpy
+  paths on the same three chunks, interleaved in one process (null for a build this
+  machine lacks); ``load_average_1min``: the machine's load when it ended (the machine is
+  shared: read the rates with it). ``--engine-only`` prints just these.
 - with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
@@ -42,6 +46,7 @@ Figures (seconds are wall-clock medians on this machine):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import random
 import statistics
@@ -175,6 +180,8 @@ class BenchError(Exception):
 
 def _engine(quick: bool) -> dict:
     from toolbox.markets.lppl import decimal_year
+    from toolbox.errors import FitError
+    from toolbox.markets.lppl import native
     from toolbox.markets.lppl.engine import EngineOptions, fit_end_dates, share_at_optimum
 
     dj = load_index("djia")
@@ -195,6 +202,21 @@ def _engine(quick: bool) -> dict:
         cpu_all += cpu
         wall_all += wall
     rate = statistics.median(rates)
+    # the builds side by side on the same three chunks (one process, interleaved)
+    by_build = {}
+    sub = starts[1::3][:3]
+    for _ in range(2 if not quick else 1):
+        for name in ("simd", "scalar", "numpy"):
+            o = EngineOptions(kernel="numpy") if name == "numpy" else opts
+            try:
+                ctx = native.forced_build(name) if name != "numpy" else contextlib.nullcontext()
+                with ctx:
+                    for s0 in sub:
+                        c0 = time.process_time()
+                        k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + days), lengths, o))
+                        by_build.setdefault(name, []).append(k / (time.process_time() - c0))
+            except FitError:
+                by_build[name] = None  # that build does not exist on this machine
     # the same screen with the IPOPT polish (the previous engine), on one end date
     iopts = EngineOptions(method="ipopt")
     e = int(starts[len(starts) // 2])
@@ -212,6 +234,9 @@ def _engine(quick: bool) -> dict:
             "engine_share_at_optimum": float(df["at_optimum"].mean()),
             "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
             "engine_share_below_reference": float((df["rel_excess"] < -1e-6).mean()),
+            "engine_kernel_build": native.build(),
+            "engine_fits_per_s_per_core_by_build": {k: (None if v is None else statistics.median(v))
+                                                    for k, v in by_build.items()},
             "engine_polish": opts.polish, "engine_neighbours": opts.neighbours,
             "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
             "djia_fits_full_history": int(total),

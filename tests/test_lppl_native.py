@@ -92,3 +92,27 @@ def test_kernel_choice_errors(monkeypatch):
         native.use_native("c")
     assert native.use_native("auto") is False  # falls back to numpy
     assert native.use_native("numpy") is False
+
+
+def test_scalar_and_vector_builds_agree(djia):
+    s, t, p = djia
+    y = np.log(p)
+    X, S, Y, W = _problems(djia, seed=12)
+    out = {}
+    for which in ("scalar", "simd"):
+        try:
+            with native.forced_build(which):
+                assert native.build() == which
+                sse, _ = screen_end_date(t[:20_001], y[:20_001], LENGTHS, EngineOptions(kernel="c"))
+                out[which] = (sse, _moments(X, S, Y, W, native=True))
+        except FitError:
+            assert which == "simd"  # a processor without AVX2/FMA or no libmvec: only the scalar build
+    if len(out) == 2:
+        fin = np.isfinite(out["scalar"][0])
+        np.testing.assert_array_equal(np.isfinite(out["simd"][0]), fin)
+        np.testing.assert_allclose(out["simd"][0][fin], out["scalar"][0][fin], rtol=1e-9,
+                                   atol=1e-12 * np.abs(out["scalar"][0][fin]).max())
+        np.testing.assert_allclose(out["simd"][1], out["scalar"][1], rtol=1e-11, atol=1e-11)
+    with pytest.raises(FitError, match="build must be"):
+        with native.forced_build("gpu"):
+            pass

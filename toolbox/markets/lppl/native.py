@@ -20,16 +20,17 @@ path runs.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import threading
-from typing import Optional
+from typing import Dict, Optional
 
 import numpy as np
 
 from toolbox.errors import FitError
 
-__all__ = ["KERNELS", "use_native", "build", "screen_sse", "moments"]
+__all__ = ["KERNELS", "use_native", "build", "forced_build", "screen_sse", "moments"]
 
 #: the engine's kernel choices
 KERNELS = ("auto", "c", "numpy")
@@ -287,28 +288,63 @@ def _load(so) -> Optional[ctypes.CDLL]:
         return None
 
 
-def _library() -> Optional[ctypes.CDLL]:
-    """The compiled kernels (built on first use, then cached), or None without a compiler.
+_builds: Dict[str, Optional[ctypes.CDLL]] = {}
 
-    The scalar build is compiled first; on a processor with AVX2 and FMA the vector build
-    (:data:`SIMD_FLAGS`, glibc's vector math library) replaces it when it compiles and
-    loads (``FAULTCAST_LPPL_SIMD=0`` keeps the scalar build)."""
+
+def _compiled(which: str) -> Optional[ctypes.CDLL]:
+    """The ``"scalar"`` or ``"simd"`` build (compiled on first use, then cached on disk),
+    or None when it does not compile or load (the simd build also needs AVX2 and FMA)."""
+    if which not in _builds:
+        from toolbox.codegen import LOOP_FLAGS, build_shared
+
+        if which == "scalar":
+            so = build_shared("fc_lppl", _SRC)
+            _builds[which] = _load(so) if so is not None else None
+        else:
+            base = _compiled("scalar")
+            lib = None
+            if base is not None and base.fc_lppl_cpu_avx2():
+                flags = LOOP_FLAGS[:-2] + SIMD_FLAGS + LOOP_FLAGS[-2:]
+                so = build_shared("fc_lppl_simd", "#define FC_SIMD 1\n" + _SRC, flags, SIMD_LIBS, quiet=True)
+                lib = _load(so) if so is not None else None
+                if lib is not None and not lib.fc_lppl_simd():
+                    lib = None
+            _builds[which] = lib
+    return _builds[which]
+
+
+def _library() -> Optional[ctypes.CDLL]:
+    """The compiled kernels, or None without a compiler: the vector build
+    (:data:`SIMD_FLAGS`, glibc's vector math library) on a processor with AVX2 and FMA
+    when it compiles and loads, else the scalar build (``FAULTCAST_LPPL_SIMD=0`` keeps
+    the scalar build)."""
     global _lib, _tried
     with _lock:
         if not _tried:
             _tried = True
-            from toolbox.codegen import LOOP_FLAGS, build_shared
-
-            so = build_shared("fc_lppl", _SRC)
-            lib = _load(so) if so is not None else None
-            if lib is not None and os.environ.get("FAULTCAST_LPPL_SIMD", "1") != "0" and lib.fc_lppl_cpu_avx2():
-                flags = LOOP_FLAGS[:-2] + SIMD_FLAGS + LOOP_FLAGS[-2:]
-                so2 = build_shared("fc_lppl_simd", "#define FC_SIMD 1\n" + _SRC, flags, SIMD_LIBS, quiet=True)
-                lib2 = _load(so2) if so2 is not None else None
-                if lib2 is not None and lib2.fc_lppl_simd():
-                    lib = lib2
-            _lib = lib
+            lib = _compiled("simd") if os.environ.get("FAULTCAST_LPPL_SIMD", "1") != "0" else None
+            _lib = lib if lib is not None else _compiled("scalar")
         return _lib
+
+
+@contextlib.contextmanager
+def forced_build(which: str):
+    """Run the kernels of one build (``"simd"`` or ``"scalar"``) inside the block, for
+    benchmarks that set the builds side by side; a :class:`FitError` when that build is
+    not available here."""
+    global _lib, _tried
+    if which not in ("simd", "scalar"):
+        raise FitError(f"build must be 'simd' or 'scalar', got {which!r}")
+    with _lock:
+        lib = _compiled(which)
+    if lib is None:
+        raise FitError(f"the {which} build of the LPPLS kernels is not available on this machine")
+    old = (_lib, _tried)
+    _lib, _tried = lib, True
+    try:
+        yield lib
+    finally:
+        _lib, _tried = old
 
 
 def build() -> str:
