@@ -21,8 +21,8 @@ import pandas as pd
 
 from toolbox.markets.crashes import find_daily_crashes
 from toolbox.markets.data import load_index
-from toolbox.markets.lppl.backtest import (BacktestOptions, lppl_indicator_spec, monthly_lppl_indicator,
-                                           run_backtest)
+from toolbox.markets.lppl.backtest import (BacktestOptions, crash_warnings, lppl_indicator_spec,
+                                           monthly_lppl_indicator, run_backtest)
 from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
 from toolbox.report.document import StudyReport
 
@@ -114,7 +114,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         "**Baselines** under the same rule: random alarms at the LPPLS rate (median of "
         f"{bt.n_random} draws, 90% interval), price above its 250-day average (trailing return), 21-day "
         "realised volatility.")
-    tables, overlap, inds = [], [], {}
+    tables, overlap, inds, deepest = [], [], {}, {}
     fig, axes = plt.subplots(len(INDICES), 1, figsize=(11, 3.6 * len(INDICES)))
     timing = []
     for ax, (key, name) in zip(np.atleast_1d(axes), INDICES.items()):
@@ -132,6 +132,9 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         for ev in ("in-sample", "walk-forward"):
             d = run_backtest(s, indicator=ind, options=bt, evaluation=ev)
             tables.extend(_rows(name, d))
+        warn = _warnings(s.loc[:ind.table.index[-1]].index, crashes, d)  # d: walk-forward
+        warn.to_csv(out_dir / f"crash_warnings_{key}.csv")
+        deepest[name] = warn.sort_values("depth", ascending=False).head(12)
         # the years the 2016 paper's data share with ours (up to August 2014)
         cut = _until(ind, PAPER_END)
         if cut is not None:
@@ -152,6 +155,10 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
                                                                "false alarms / year", "AUROC", "median lead (days)")]
         rep.table(f"{name} backtest: the LPPLS confidence beside the baselines, in-sample beside walk-forward",
                   piv[sorted(keep, key=lambda c: (c.split(",")[0], c))].round(3))
+    for name, w in deepest.items():
+        rep.table(f"{name}: the deepest crashes of the scored period - did the walk-forward LPPLS alarm warn of "
+                  "each within the horizon, and how many trading days before the peak (the earliest alarm)? "
+                  f"(every crash: crash_warnings_*.csv)", w.round(3))
     rnd = tab[tab["signal"] == "random"][["index", "evaluation", "horizon (days)",
                                            "90% interval (hit rate; precision)"]]
     rep.table("Random alarms at the LPPLS rate: 90% Monte Carlo interval", rnd.set_index(["index", "evaluation",
@@ -178,6 +185,23 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
               "I. Yetkiner (Physica A 2016); its claims are qualitative, on monthly data with its own "
               "bubble list, so they are set beside our figures, not tested by them", claims)
     return rep
+
+
+def _warnings(dates, crashes, d) -> pd.DataFrame:
+    """Per crash (index: peak date, depth): warned and lead days at every horizon."""
+    parts = []
+    for h, v in d["by_horizon"].items():
+        cw = crash_warnings(dates, crashes, v["alarms"], int(h), v["scored_from"], dates[-1])
+        cw = cw.set_index(["peak_date", "depth"])[["warned", "lead_days"]]
+        cw["warned"] = cw["warned"].map({True: "yes", False: "no"})
+        cw.columns = [f"warned ({h} days)", f"lead ({h} days)"]
+        parts.append(cw)
+    out = pd.concat(parts, axis=1).reset_index()
+    for c in out.columns:
+        if c.startswith("warned"):
+            out[c] = out[c].fillna("not scored")  # the crash's horizon starts before that horizon's scoring
+    out["peak_date"] = out["peak_date"].dt.date
+    return out.set_index("peak_date")
 
 
 def _until(ind, end):

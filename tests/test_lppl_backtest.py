@@ -68,6 +68,26 @@ def test_scorer_on_hand_made_alarms():
         score_alarms(np.array([1]), crashes, 0, 0, 1000)
 
 
+def test_crash_warnings_on_hand_made_alarms():
+    from toolbox.markets.lppl.backtest import crash_warnings
+
+    dates = pd.bdate_range("2000-01-03", periods=1000)
+    crashes = pd.DataFrame({"peak_date": dates[[100, 300, 500, 30]], "depth": [0.2, 0.3, 0.25, 0.4]})
+    alarms = dates[[50, 70, 200, 290, 980]]
+    w = crash_warnings(dates, crashes, alarms, 60)
+    # the crash at day 30 has no full horizon before it: not scored (as in score_alarms)
+    assert list(w["peak_date"]) == list(dates[[100, 300, 500]])
+    assert list(w["warned"]) == [True, True, False]
+    assert w["lead_days"].iloc[0] == 50.0 and w["alarms_in_horizon"].iloc[0] == 2  # earliest of 50 and 70
+    assert w["lead_days"].iloc[1] == 10.0 and np.isnan(w["lead_days"].iloc[2])
+    sc = score_alarms(dates.get_indexer(alarms), dates.get_indexer(crashes["peak_date"]), 60, 0, 999)
+    assert sc.detected == int(w["warned"].sum()) and sc.crashes == len(w)
+    with pytest.raises(InputError, match="horizon"):
+        crash_warnings(dates, crashes, alarms, 0)
+    with pytest.raises(InputError, match="trading days"):
+        crash_warnings(dates, crashes, [pd.Timestamp("1999-01-01")], 60)
+
+
 def test_backtest_json_keys_on_a_given_indicator():
     s = _path([(0, 100), (300, 180), (330, 140), (700, 220), (720, 180), (1500, 300)])
     idx = s.index[100::5]

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import pandas as pd
@@ -35,7 +35,7 @@ from toolbox.errors import InputError
 from toolbox.markets.crashes import CrashRule, find_daily_crashes
 from toolbox.markets.ews.signals import auroc
 
-__all__ = ["BacktestOptions", "Score", "alarm_positions", "score_alarms", "choose_threshold", "evaluate_signal",
+__all__ = ["BacktestOptions", "Score", "alarm_positions", "score_alarms", "crash_warnings", "choose_threshold", "evaluate_signal",
            "baseline_signals", "backtest_signal", "SCORE_KEYS"]
 
 SCORE_KEYS = ("alarms", "hit_rate", "precision", "false_alarms_per_year", "auroc", "lead_time_days_median")
@@ -144,6 +144,52 @@ def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first:
         au = auroc(np.asarray(signal, float)[keep], y)
     years = max(last - horizon - first + 1, 0) / DAYS_PER_YEAR_TRADING
     return Score(tuple(int(v) for v in a), int(hit.sum()), int(c.size), len(leads), years, tuple(leads), au)
+
+
+def crash_warnings(dates: pd.DatetimeIndex, crashes: pd.DataFrame, alarms: Sequence, horizon: int,
+                   scored_from=None, scored_to=None) -> pd.DataFrame:
+    """Crash by crash: was it warned of, and how early (the rule of :func:`score_alarms`).
+
+    Parameters
+    ----------
+    dates : DatetimeIndex
+        The trading days (positions count in them).
+    crashes : DataFrame
+        With ``peak_date`` and ``depth`` (:func:`~toolbox.markets.crashes.find_daily_crashes`).
+    alarms : sequence of dates
+        Alarm days.
+    horizon : int
+        Trading days: a crash is warned of when an alarm falls in the ``horizon`` days
+        before its peak.
+    scored_from, scored_to : date, optional
+        The scored period (default: all of ``dates``); crashes whose horizon starts before
+        it, and alarms whose horizon ends after it, are left out as in the scores.
+
+    Returns
+    -------
+    DataFrame
+        One row per scored crash: ``peak_date``, ``depth``, ``warned``, ``lead_days``
+        (trading days from the earliest alarm in the horizon to the peak; NaN when not
+        warned), ``alarms_in_horizon``.
+    """
+    if int(horizon) < 1:
+        raise InputError(f"horizon must be at least one trading day, got {horizon}")
+    h = int(horizon)
+    first = 0 if scored_from is None else int(dates.searchsorted(pd.Timestamp(scored_from)))
+    last = dates.size - 1 if scored_to is None else int(dates.searchsorted(pd.Timestamp(scored_to), side="right")) - 1
+    a = dates.get_indexer(pd.DatetimeIndex(list(alarms))) if len(alarms) else np.array([], int)
+    if np.any(a < 0):
+        raise InputError("alarm dates must be trading days of the price series")
+    a = a[(a >= first) & (a + h <= last)]
+    rows = []
+    for r in crashes.itertuples():
+        c = int(dates.get_indexer([pd.Timestamp(r.peak_date)])[0])
+        if c < 0 or c - h < first or c > last:
+            continue
+        w = a[(a >= c - h) & (a < c)]
+        rows.append({"peak_date": pd.Timestamp(r.peak_date), "depth": float(r.depth), "warned": bool(w.size),
+                     "lead_days": float(c - w.min()) if w.size else float("nan"), "alarms_in_horizon": int(w.size)})
+    return pd.DataFrame(rows, columns=["peak_date", "depth", "warned", "lead_days", "alarms_in_horizon"])
 
 
 def _grid(signal: np.ndarray) -> np.ndarray:
