@@ -121,7 +121,8 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
 
         s, ind = _indicator(key, runs_dir, opts, progress)
         inds[key] = (s, ind)
-        timing.append((name, len(ind.fits), ind.fits_computed, ind.seconds))
+        timing.append((name, len(ind.fits), ind.fits_computed, ind.seconds, ind.recorded_fits, ind.recorded_seconds,
+                       ", ".join(str(r["workers"]) for r in ind.runs)))
         ind.table.to_csv(out_dir / f"indicator_{key}.csv")
         crashes = find_daily_crashes(s.loc[:ind.table.index[-1]], bt.crash)
         crashes = crashes[crashes["peak_date"] >= ind.table.index[0]]
@@ -163,10 +164,13 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
                                            "90% interval (hit rate; precision)"]]
     rep.table("Random alarms at the LPPLS rate: 90% Monte Carlo interval", rnd.set_index(["index", "evaluation",
                                                                                           "horizon (days)"]))
-    rate = [(n, f, c, sec, c / sec if sec > 0 and c else float("nan")) for n, f, c, sec in timing]
-    rep.table("Indicator runs (fits computed now; cached chunks are resumed)",
-              pd.DataFrame(rate, columns=["index", "fits", "computed now", "seconds", "fits/s (all workers)"])
-              .set_index("index"))
+    rate = [(n, f, c, sec, rf, rs, rf / rs if rs > 0 and rf else float("nan"), w)
+             for n, f, c, sec, rf, rs, w in timing]
+    rep.table("Indicator runs: fits computed in this run (cached chunks are resumed) and over every run recorded in "
+              "the results folder (runs.json: the whole history's computing time, wall clock)",
+              pd.DataFrame(rate, columns=["index", "fits", "computed now", "seconds now", "fits computed (recorded runs)",
+                                          "seconds (recorded runs)", "fits/s (recorded runs, all workers)",
+                                          "workers per run"]).set_index("index"))
     rep.text(_ews_section(rep, out_dir, runs_dir, cfg, progress, inds["sp500"][1]))
     lppl = pd.DataFrame(overlap) if overlap else tab.iloc[:0]
     lppl = lppl[(lppl["signal"] == "LPPLS confidence") & (lppl["evaluation"] == "walk-forward")] if len(lppl) else lppl

@@ -196,6 +196,9 @@ def test_sigint_stops_indicator_within_2s_and_resume_matches(tmp_path):
     assert 0 < a["fits_computed"] < a["n_fits"]
     for k in ("end_dates", "pos_conf", "neg_conf", "price", "n_fits"):
         assert a[k] == b[k]
+    runs = json.loads((out / "runs.json").read_text())  # the interrupted run, then the resumed one
+    assert [r["finished"] for r in runs] == [False, True]
+    assert runs[0]["fits_computed"] + runs[1]["fits_computed"] == a["n_fits"]
 
 
 def test_scan_ranks_series_by_bubble_state(tmp_path, capsys):

@@ -129,6 +129,19 @@ class MultiScaleIndicator:
     seconds: float
     fits_computed: int
     options: MultiScaleOptions
+    #: the runs recorded in the results folder (this one last): fits computed, seconds,
+    #: workers, whether it finished; empty without a folder
+    runs: tuple = ()
+
+    @property
+    def recorded_fits(self) -> int:
+        """Fits computed over the recorded runs of the folder (its whole history)."""
+        return int(sum(r["fits_computed"] for r in self.runs))
+
+    @property
+    def recorded_seconds(self) -> float:
+        """Wall-clock seconds of those runs."""
+        return float(sum(r["seconds"] for r in self.runs))
 
     def to_pandas(self) -> pd.DataFrame:
         return self.table
@@ -251,7 +264,6 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
     InputError, DataError, FitError
         Bad options or prices, too little history, a resume folder of other settings.
     """
-    from toolbox.progress import Progress
 
     opts = options or MultiScaleOptions()
     opts.check()
@@ -295,12 +307,61 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
         bar.update(len(df))
 
     t0 = time.perf_counter()
+    preloaded = set(results)
+    info = {"workers": None}
+    finished = False
+    try:
+        _compute(todo, task, done, total, n_fit, progress, scheduler, client, workers, info)
+        finished = True
+    finally:
+        seconds = time.perf_counter() - t0
+        if folder is not None and todo and info["workers"] is not None:
+            now = sum(len(results[i]) for i in results if i not in preloaded)
+            _record_run(folder, {"fits_computed": int(now), "seconds": round(seconds, 3), "workers": info["workers"],
+                                 "finished": finished, "ended_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+    fits = pd.concat([results[i] for i in range(len(chunks))], ignore_index=True)
+    table = confidence_table(fits, pd.Series(price, index=dates))
+    if folder is not None:
+        _write_parquet(table.reset_index(), folder / "indicator.parquet")
+    runs = _read_runs(folder) if folder is not None else ()
+    return MultiScaleIndicator(fits=fits, table=table, seconds=seconds, fits_computed=n_fit, options=opts, runs=runs)
+
+
+#: the record of the runs that wrote a results folder (one JSON object a run)
+RUNS_FILE = "runs.json"
+
+
+def _read_runs(folder: Path) -> tuple:
+    p = folder / RUNS_FILE
+    try:
+        return tuple(json.loads(p.read_text())) if p.is_file() else ()
+    except (OSError, ValueError):
+        return ()
+
+
+def _record_run(folder: Path, rec: Dict[str, object]) -> None:
+    """Append ``rec`` to the folder's run record (written whole, then renamed)."""
+    runs = list(_read_runs(folder)) + [rec]
+    tmp = folder / (RUNS_FILE + ".tmp")
+    try:
+        tmp.write_text(json.dumps(runs, indent=1))
+        os.replace(tmp, folder / RUNS_FILE)
+    except OSError:
+        pass  # the record is a courtesy: the results themselves are already written
+
+
+def _compute(todo, task, done, total, n_fit, progress, scheduler, client, workers, info):
+    """Fit the chunks ``todo`` locally or on dask (``info["workers"]`` says where)."""
+    from toolbox.progress import Progress
+
     with _interrupts() as got, Progress(total, "LPPLS fits", progress) as bar:
         bar.update(total - n_fit)
         if scheduler is not None or client is not None:
+            info["workers"] = "dask"
             _run_dask(todo, task, done, bar, scheduler, client, got)
         else:
             nw = _workers(workers, len(todo))
+            info["workers"] = nw
             if nw == 1:
                 for i in todo:
                     try:
@@ -312,12 +373,6 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
                         _stop(got)
             else:
                 _run_pool(todo, task, done, bar, nw, got)
-    seconds = time.perf_counter() - t0
-    fits = pd.concat([results[i] for i in range(len(chunks))], ignore_index=True)
-    table = confidence_table(fits, pd.Series(price, index=dates))
-    if folder is not None:
-        _write_parquet(table.reset_index(), folder / "indicator.parquet")
-    return MultiScaleIndicator(fits=fits, table=table, seconds=seconds, fits_computed=n_fit, options=opts)
 
 
 def _workers(workers: Optional[int], n_tasks: int) -> int:
