@@ -128,7 +128,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         crashes = crashes[crashes["peak_date"] >= ind.table.index[0]]
         crashes.to_csv(out_dir / f"crashes_{key}.csv", index=False)
         ind.plot(s, ax=ax, crashes=list(crashes["peak_date"]))
-        ax.set_title(f"{name}: DS LPPLS confidence ({len(ind.fits)} fits) with the crash peaks "
+        ax.set_title(f"{name}: DS LPPLS confidence ({len(ind.fits):,} fits) with the crash peaks "
                      f"({len(crashes)} crashes)")
         for ev in ("in-sample", "walk-forward"):
             d = run_backtest(s, indicator=ind, options=bt, evaluation=ev)
@@ -152,10 +152,10 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         sub = tab[tab["index"] == name].drop(columns="index")
         piv = sub.set_index(["horizon (days)", "signal", "evaluation"]).unstack("evaluation")
         piv.columns = [f"{a}, {b}" for a, b in piv.columns]
-        keep = [c for c in piv.columns if c.split(",")[0] in ("alarms", "hit rate", "precision",
-                                                               "false alarms / year", "AUROC", "median lead (days)")]
+        order = ("alarms", "hit rate", "precision", "false alarms / year", "AUROC", "median lead (days)")
+        keep = [c for c in piv.columns if c.split(",")[0] in order]
         rep.table(f"{name} backtest: the LPPLS confidence beside the baselines, in-sample beside walk-forward",
-                  piv[sorted(keep, key=lambda c: (c.split(",")[0], c))].round(3))
+                  piv[sorted(keep, key=lambda c: (order.index(c.split(",")[0]), c))].round(3))
     for name, w in deepest.items():
         rep.table(f"{name}: the deepest crashes of the scored period - did the walk-forward LPPLS alarm warn of "
                   "each within the horizon, and how many trading days before the peak (the earliest alarm)? "

@@ -83,14 +83,13 @@ static void fc_cos_sin(int64_t n, const double *restrict ph, double *restrict c,
 
 /* One end date. gap[n] = t2 - t(n-th point backwards from the end date), yy the log
    prices (same order, centred on the last), dtc the tc - t2 cells, mm and om the m and
-   omega cells (M, W at most 64); lengths[order[p]] ascending. Output sse (K, T, M, W);
+   omega cells; lengths[order[p]] ascending. Output sse (K, T, M, W);
    NaN where the centred Gram matrix is not positive definite. */
 int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                    int64_t T, const double *dtc, int64_t M, const double *mm,
                    int64_t W, const double *om, int64_t K, const int64_t *lengths,
                    const int64_t *order, double *sse)
 {
-    if (M > 64 || W > 64) return 2;
     const int64_t MW = M * W;
     double *acc = malloc(sizeof(double) * (size_t)(8 * MW + 3 * M + PB * (1 + 2 * M + 6 * W)));
     if (!acc) return 1;
@@ -385,8 +384,6 @@ def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, 
     if int(lengths.max()) > gap.size or int(lengths.min()) < 1:
         raise FitError("window lengths must lie between 1 and the number of points")
     out = np.full((K, T, M, W), np.nan)
-    if M > 64 or W > 64:
-        raise FitError("the compiled screen takes at most 64 m and 64 omega cells")
     if lib.fc_lppl_screen(gap.size, gap.ctypes.data, yy.ctypes.data, T, dtc.ctypes.data, M, m.ctypes.data, W,
                           om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data, out.ctypes.data) != 0:
         raise MemoryError("fc_lppl_screen: out of memory")
