@@ -58,6 +58,9 @@ def test_resume_and_workers_give_the_same_numbers(sp500, tmp_path):
     # both runs are recorded in the folder: what each computed, in how long, on how many workers
     assert [r["fits_computed"] for r in res.runs] == [full.fits_computed, res.fits_computed]
     assert all(r["finished"] and r["workers"] == 1 and r["seconds"] > 0 for r in res.runs)
+    from toolbox.markets.lppl import native
+
+    assert {r["kernel_build"] for r in res.runs} == {native.build()}
     assert res.recorded_fits == full.fits_computed + res.fits_computed
     again = multiscale_indicator(s, "1987-06-01", None, SMALL, resume=tmp_path / "a", workers=1, progress=False)
     assert again.fits_computed == 0 and len(again.runs) == 2  # nothing computed: nothing recorded

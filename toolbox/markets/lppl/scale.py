@@ -130,7 +130,8 @@ class MultiScaleIndicator:
     fits_computed: int
     options: MultiScaleOptions
     #: the runs recorded in the results folder (this one last): fits computed, seconds,
-    #: workers, whether it finished; empty without a folder
+    #: workers, the kernels' build (``simd``, ``scalar`` or ``numpy``; None on dask, where
+    #: each worker picks its own), whether it finished; empty without a folder
     runs: tuple = ()
 
     @property
@@ -317,7 +318,9 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
         seconds = time.perf_counter() - t0
         if folder is not None and todo and info["workers"] is not None:
             now = sum(len(results[i]) for i in results if i not in preloaded)
+            build = None if info["workers"] == "dask" else _kernel_build(opts.engine.kernel)
             _record_run(folder, {"fits_computed": int(now), "seconds": round(seconds, 3), "workers": info["workers"],
+                                 "kernel_build": build,
                                  "finished": finished, "ended_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
     fits = pd.concat([results[i] for i in range(len(chunks))], ignore_index=True)
     table = confidence_table(fits, pd.Series(price, index=dates))
@@ -329,6 +332,13 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
 
 #: the record of the runs that wrote a results folder (one JSON object a run)
 RUNS_FILE = "runs.json"
+
+
+def _kernel_build(kernel: str) -> str:
+    """Which build of the engine's kernels local workers run (``numpy`` when asked)."""
+    from toolbox.markets.lppl import native
+
+    return "numpy" if kernel == "numpy" else native.build()
 
 
 def _read_runs(folder: Path) -> tuple:
