@@ -197,6 +197,7 @@ def test_sigint_stops_indicator_within_2s_and_resume_matches(tmp_path):
     for k in ("end_dates", "pos_conf", "neg_conf", "price", "n_fits"):
         assert a[k] == b[k]
     runs = json.loads((out / "runs.json").read_text())  # the interrupted run, then the resumed one
+    assert a["recorded_runs"] == runs and "recorded_runs" in b and b["recorded_runs"] == []  # no folder: no record
     assert [r["finished"] for r in runs] == [False, True]
     assert runs[0]["fits_computed"] + runs[1]["fits_computed"] == a["n_fits"]
 

@@ -123,7 +123,7 @@ def _indicator(args) -> int:
         emit_json({
             "window": args.window, "smallest": args.smallest, "outer_step": args.outer_step,
             "inner_step": args.inner_step, "n_fits": int(len(ind.fits)), "fits_computed": ind.fits_computed,
-            "seconds": ind.seconds, "end_dates": [str(d.date()) for d in tb.index],
+            "seconds": ind.seconds, "recorded_runs": list(ind.runs), "end_dates": [str(d.date()) for d in tb.index],
             "pos_conf": tb["pos_conf"].tolist(), "neg_conf": tb["neg_conf"].tolist(), "price": tb["price"].tolist(),
         })
         return 0
