@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import _thread
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -58,6 +59,7 @@ class InterruptGuard:
         self._old: dict = {}
         self._stop = threading.Event()
         self._dog: Optional[threading.Thread] = None
+        self._pid = os.getpid()
 
     # -- state -----------------------------------------------------------------
     @property
@@ -86,6 +88,12 @@ class InterruptGuard:
 
     # -- machinery -------------------------------------------------------------
     def _handler(self, signum: int, frame: Any) -> None:
+        if os.getpid() != self._pid:
+            # a child forked during the run (a library's multiprocessing pool) that kept
+            # this handler: it ends the way it would without the guard, quietly
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         if self.signum is None or signum == signal.SIGTERM:
             self.signum = signum
         resend, self._resend = self._resend, False
@@ -142,6 +150,7 @@ class InterruptGuard:
     def __enter__(self) -> "InterruptGuard":
         if threading.current_thread() is not threading.main_thread():
             return self
+        self._pid = os.getpid()
         for sig in (signal.SIGINT, signal.SIGTERM):
             self._old[sig] = signal.signal(sig, self._handler)
         self._dog = threading.Thread(target=self._watch, name="faultcast-interrupt", daemon=True)
