@@ -497,6 +497,19 @@ def test_header_flags_a_run_over_its_time_target(tmp_path):
     assert render._time_note(result(True, 179.0)) == ""
     assert "20-minute target of a full run" in render._time_note(result(False, 1300.0))
     assert render._time_note(result(True, 500.0, ("good",))) == ""  # partial runs have no target
+    # with studies beyond the source, the target is the source's studies' and the parts are listed
+    src = runner.StudyOutcome("studies.ews", "ews", "EWS", runner.OK, 300.0)
+    beyond = runner.StudyOutcome("studies.lppl_backtest", "lppl_backtest", "LPPL", runner.OK, 1500.0)
+    bench = runner.BenchOutcome("bench.f16", runner.OK, 100.0)
+    r = runner.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", False, "2026-01-01T00:00:00Z",
+                               1900.0, "0", (src, beyond), (bench,))
+    note = render._time_note(r)
+    assert "the source's studies 300 s, within the 20-minute target of a full run" in note
+    assert "the studies beyond the source 1500 s; the benchmarks 100 s" in note
+    slow = runner.StudyOutcome("studies.ews", "ews", "EWS", runner.OK, 1300.0)
+    r2 = runner.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", False, "2026-01-01T00:00:00Z",
+                                2800.0, "0", (slow, beyond), ())
+    assert "1300 s, over the 20-minute target" in render._time_note(r2)
 
 
 def _assert_report_complete(res):
