@@ -127,3 +127,13 @@ def test_chained_substep_jacobians_equal_the_whole_sample_derivative(op):
     ym, Hm = (np.asarray(a) for a in meas(zc.ravel(), u0))
     np.testing.assert_allclose(yc, ym, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Hc, Hm, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_filter_equals_the_interpreted_one(op):
+    off = np.zeros((60, 4))
+    off[10:20, 1] = 4.0
+    Y, U = simulate_measurements(op, off, np.random.default_rng(4))
+    a = ExtendedKalman(op, compiled=False).run(Y, U)
+    b = ExtendedKalman(op, compiled=True).run(Y, U)  # the prediction compiled at -O3 (no fast-math)
+    np.testing.assert_allclose(b.normalized, a.normalized, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.S, a.S, rtol=1e-12, atol=0)

@@ -114,13 +114,15 @@ def _generate(name: str, funs, prelude: str = "", extra: str = "", edit=None) ->
     return (prelude + src + extra).encode()
 
 
-def compile_function(fun: ca.Function, enabled: bool = True) -> ca.Function:
-    """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure."""
+def compile_function(fun: ca.Function, enabled: bool = True, flags=None) -> ca.Function:
+    """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure.
+    ``flags`` default to :data:`FLAGS` (-O2); :data:`LOOP_FLAGS` (-O3) suits a Function
+    called millions of times (a longer compile, once)."""
     cc = compiler() if enabled else None
     if cc is None:
         return fun
     name = fun.name()
-    so = _build(name, _generate(name, [fun]), cc, FLAGS)
+    so = _build(name, _generate(name, [fun]), cc, FLAGS if flags is None else flags)
     return fun if so is None else ca.external(name, str(so))
 
 

@@ -90,9 +90,9 @@ def get_ekf_functions(model, sensors: Sequence[str], sample_s: float, substeps: 
     pred = ca.Function("f16_ekf_predict", [z, cmd], [zk, Phi, Gam, yk, Hk], ["z", "cmd"],
                        ["z_next", "Phi", "Gamma", "y", "H"])
     if compiled:
-        from toolbox.codegen import compile_function
+        from toolbox.codegen import LOOP_FLAGS, compile_function
 
-        pred = compile_function(pred)
+        pred = compile_function(pred, flags=LOOP_FLAGS)  # once a sample of every run: worth -O3
         meas = compile_function(meas)
     _CACHE[key] = (model, pred, meas)
     return pred, meas
