@@ -402,6 +402,7 @@ def test_cache_keeps_long_runs_between_reproductions(standins, tmp_path, monkeyp
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputError, match="cannot create the cache folder"):
         rp.reproduce(tmp_path / "d", studies=mods, benches=[], log=io.StringIO(), cache=tmp_path / "file" / "sub")
+    assert not (tmp_path / "d").exists()  # refused before anything was written
 
 
 def test_provenance_reads_data_readmes(tmp_path, monkeypatch):

@@ -288,13 +288,13 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
     studies = list(STUDY_MODULES if studies is None else studies)
     benches = list(BENCH_MODULES if benches is None else benches)
     sel_s, sel_b = _select(only, studies, benches)
-    out = prepare_out_dir(out_dir)
-    if cache is not None:
+    if cache is not None:  # before the output folder: a bad cache leaves nothing behind
         cache = Path(cache)
         try:
             cache.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"cannot create the cache folder {cache}: {exc.strerror or exc}") from None
+    out = prepare_out_dir(out_dir)
     started = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
     t0 = time.perf_counter()
 
