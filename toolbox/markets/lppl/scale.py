@@ -350,14 +350,14 @@ def _read_runs(folder: Path) -> tuple:
 
 
 def _record_run(folder: Path, rec: Dict[str, object]) -> None:
-    """Append ``rec`` to the folder's run record (written whole, then renamed)."""
-    runs = list(_read_runs(folder)) + [rec]
-    tmp = folder / (RUNS_FILE + ".tmp")
+    """Append ``rec`` to the folder's run record (:func:`toolbox.output.write_text`: the
+    whole file written aside, then renamed)."""
+    from toolbox.output import write_text
+
     try:
-        tmp.write_text(json.dumps(runs, indent=1))
-        os.replace(tmp, folder / RUNS_FILE)
-    except OSError:
-        pass  # the record is a courtesy: the results themselves are already written
+        write_text(json.dumps(list(_read_runs(folder)) + [rec], indent=1), str(folder / RUNS_FILE), flag="runs.json")
+    except OSError:  # OutputError included: a courtesy, the results themselves are already written
+        pass
 
 
 def _compute(todo, task, done, total, n_fit, progress, scheduler, client, workers, info):
