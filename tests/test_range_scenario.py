@@ -93,11 +93,15 @@ def test_fly_writes_every_signal_and_a_plot(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["seed"] == 4 and summary["steps"] == 300
     df = pd.read_csv(out, index_col=0)
+    # the flight log's columns first, then every other signal prefixed range_
+    for col in ("alt_ft", "alpha_deg", "elevator_cmd_deg", "elevator_deg", "throttle"):
+        assert col in df.columns
     for col in ("alt_ft", "alpha_deg", "elevator_pos_deg", "cmd_elevator_deg",
                 "meas_alpha_deg", "pilot_nz_g", "mode_alt_hold", "fault_elevator",
                 "fault_meas_alpha", "air_w_fps", "thrust_lbf"):
-        assert col in df.columns
-    assert df.fault_elevator.loc[1.0:].eq(1).all() and df.fault_meas_alpha.loc[1.0:].eq(1).all()
+        assert "range_" + col in df.columns
+    assert (df.range_fault_elevator.loc[1.0:].eq(1).all()
+            and df.range_fault_meas_alpha.loc[1.0:].eq(1).all())
     assert png.stat().st_size > 10000
 
 

@@ -29,7 +29,10 @@ def cmd_fly(args) -> int:
         return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    df.to_csv(out)
+    from toolbox.flightlog.convert import range_log_frame
+    from toolbox.flightlog.format import write_log
+
+    write_log(range_log_frame(res), str(out), "--out")
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -86,7 +89,9 @@ def register(sub) -> None:
                                    "manoeuvres, turbulence, sensors and failures. SCENARIO "
                                    "is a file or the name of a shipped scenario.")
     p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
-    p.add_argument("--out", required=True, help="CSV of every signal")
+    p.add_argument("--out", required=True,
+                   help="the run as a flight log (docs/flight_logs.md; .csv or .parquet), "
+                        "every other signal as extra columns prefixed range_")
     p.add_argument("--plot", default=None, help="PNG of the run")
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
