@@ -87,7 +87,8 @@ def _fly(cfg, seed, runs, failures=None):
         M, tr = simulate_scenario_batch(cfg, seed=seed, runs=runs, workers=2, progress=False,
                                         failures=[((f,), ()) for f in failures],
                                         on_departure="hold")
-        return [(cfg, M[i:i + 1], {k: (v[i:i + 1] if isinstance(v, np.ndarray) and v.ndim > 1
+        return [(cfg, M[i:i + 1], {k: (v[i:i + 1] if isinstance(v, np.ndarray)
+                                       and (v.ndim > 1 or k == "departure_s")
                                        and v.shape[0] == runs else v) for k, v in tr.items()})
                 for i in range(runs)]
     out = []
@@ -111,13 +112,14 @@ def _fly(cfg, seed, runs, failures=None):
 def measure(quick: bool = False) -> dict:
     from toolbox.fdi.benchmark.design import RunBatch
     from toolbox.fdi.decision import poisson_rate_interval
+    from toolbox.fdi.knowledge import DesignerKnowledge
     from toolbox.fdi.monitor import MonitorDesign
 
     hours, m = SIZES[bool(quick)]
     cfg = flight_config()
     d = MonitorDesign(BUDGET)
     t0 = time.perf_counter()
-    d.prepare(cfg)
+    d.prepare(DesignerKnowledge.from_range(cfg))
     prepare_s = time.perf_counter() - t0
     runs = int(round(hours * 3600 / cfg.duration_s))
     fa, diag_s, fly_s = 0, 0.0, 0.0
@@ -126,7 +128,7 @@ def measure(quick: bool = False) -> dict:
         t0 = time.perf_counter()
         ((c, M, tr),) = _fly(cfg, 7000 + c0, k)
         t1 = time.perf_counter()
-        v = d.diagnose(RunBatch(c, M, tr["commands"], tr["time_s"]))
+        v = d.diagnose(RunBatch.from_simulation(DesignerKnowledge.from_range(c), M, tr))
         diag_s += time.perf_counter() - t1
         fly_s += t1 - t0
         fa += sum(len(x.alarm_starts_s) for x in v)
@@ -140,7 +142,7 @@ def measure(quick: bool = False) -> dict:
             continue
         c, M, tr = fl
         t1 = time.perf_counter()
-        (v,) = d.diagnose(RunBatch(c, M, tr["commands"], tr["time_s"]))
+        (v,) = d.diagnose(RunBatch.from_simulation(DesignerKnowledge.from_range(c), M, tr))
         fdiag += time.perf_counter() - t1
         st = np.asarray(v.alarm_starts_s)
         before = int((st < f.onset_s - 1e-9).sum())

@@ -176,7 +176,7 @@ class OracleFreeDesign(Design):
     description = "elevator position threshold (test)"
     sensors = ("phi", "theta", "psi", "p", "q", "r", "elevator_pos")
 
-    def prepare(self, rcfg):
+    def prepare(self, knowledge):
         from toolbox.flight.control import MEAS_NAMES
 
         self.k = MEAS_NAMES.index("elevator")        # its measured position, deg
@@ -184,12 +184,13 @@ class OracleFreeDesign(Design):
     def diagnose(self, batch):
         out = []
         for i in range(batch.runs):
-            e = batch.measurements[i, :, self.k]
-            above = np.abs(batch.commands[i, :, 1] - e) > 2.0
+            n = batch.valid_steps[i]
+            e = batch.measurements[i, :n, self.k]
+            above = np.abs(batch.commands[i, :n, 1] - e) > 2.0
             up = np.flatnonzero(above & ~np.r_[False, above[:-1]])
             starts = tuple(float(t) for t in batch.time_s[up])
             out.append(Verdict(starts, "elevator:jam" if starts else None,
-                               float(e[-1]) if starts else None))
+                               float(e[-1]) if starts and n else None))
         return out
 
 

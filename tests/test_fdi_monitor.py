@@ -13,6 +13,7 @@ from scipy import stats
 
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.design import RunBatch, Verdict, make_design
+from toolbox.fdi.knowledge import DesignerKnowledge, TruthLeakError
 from toolbox.fdi.monitor import MonitorDesign
 from toolbox.fdi.monitor_residual import (actuator_laws, actuator_replica,
                                           glr_windows_statistic, glr_windows_threshold,
@@ -37,13 +38,17 @@ def _cfg(duration_s=20.0, failures=(), manoeuvres=None):
 @lru_cache(maxsize=4)
 def _design(loe: bool = False, duration_s: float = 20.0):
     d = MonitorDesign(0.01, loe=loe)
-    d.prepare(_cfg(duration_s))
+    d.prepare(DesignerKnowledge.from_range(_cfg(duration_s)))
     return d
+
+
+def _batch(cfg, M, tr):
+    return RunBatch(DesignerKnowledge.from_range(cfg), M, tr["commands"], tr["time_s"])
 
 
 def _diagnose(design, cfg, runs=2, seed=0):
     M, tr = simulate_scenario_batch(cfg, seed=seed, runs=runs)
-    return design.diagnose(RunBatch(cfg, M, tr["commands"], tr["time_s"])), tr
+    return design.diagnose(_batch(cfg, M, tr)), tr
 
 
 # ---------------------------------------------------------------------- the residual
@@ -214,26 +219,28 @@ def test_verdict_contract_and_errors():
     assert isinstance(d, MonitorDesign) and d.name == "monitor"
     cfg = _cfg()
     M, tr = simulate_scenario_batch(cfg, seed=1, runs=2)
-    batch = RunBatch(cfg, M, tr["commands"], tr["time_s"])
+    batch = _batch(cfg, M, tr)
     with pytest.raises(InputError):
         d.diagnose(batch)                               # not prepared
-    d.prepare(cfg)
+    with pytest.raises(TruthLeakError):
+        d.prepare(cfg)                                  # the range's configuration: refused
+    d.prepare(DesignerKnowledge.from_range(cfg))
     v = d.diagnose(batch)
     assert len(v) == 2 and all(isinstance(x, Verdict) for x in v)
     assert all(x == Verdict() for x in v)               # fault free: nothing to report
     with pytest.raises(InputError):
-        d.diagnose(RunBatch(cfg, M[:, :, :5], tr["commands"], tr["time_s"]))
+        d.diagnose(_batch(cfg, M[:, :, :5], tr))
     fail = ActuatorFailure("runaway", ("aileron",), onset_s=7.3, direction=-1.0)
     cf = _cfg(failures=(fail,))
     M, tr = simulate_scenario_batch(cf, seed=1, runs=1)
-    (x,) = d.diagnose(RunBatch(cf, M, tr["commands"], tr["time_s"]))
+    (x,) = d.diagnose(_batch(cf, M, tr))
     assert isinstance(x.alarm_starts_s, tuple) and all(isinstance(t, float) for t in x.alarm_starts_s)
     assert x.isolated == "aileron:runaway" and x.estimate == -1.0
     assert type(x.estimate) is float
     fail = ActuatorFailure("jam", ("rudder",), onset_s=7.7)
     cf = _cfg(12.0, failures=(fail,))
     M, tr = simulate_scenario_batch(cf, seed=4, runs=1)
-    (x,) = d.diagnose(RunBatch(cf, M, tr["commands"], tr["time_s"]))
+    (x,) = d.diagnose(_batch(cf, M, tr))
     assert x.isolated in ("rudder:jam", "rudder:float")
     assert type(x.estimate) is float and all(type(b) is float for b in x.interval)
     assert x.runner_up is None or x.runner_up.startswith("aileron:")
@@ -245,14 +252,14 @@ def test_fault_free_rate_over_many_flight_hours():
     budget the position monitors' rate within the Bonferroni bound."""
     cfg = _cfg(60.0)
     d = MonitorDesign(0.01)
-    d.prepare(cfg)
+    d.prepare(DesignerKnowledge.from_range(cfg))
     hi = MonitorDesign(300.0, loe=False)
-    hi.prepare(cfg)
+    hi.prepare(DesignerKnowledge.from_range(cfg))
     n_alarm = n_hi = 0
     hours = 0.0
     for s in range(3):
         M, tr = simulate_scenario_batch(cfg, seed=100 + s, runs=60, workers=2)
-        b = RunBatch(cfg, M, tr["commands"], tr["time_s"])
+        b = _batch(cfg, M, tr)
         n_alarm += sum(len(v.alarm_starts_s) for v in d.diagnose(b))
         n_hi += sum(len(v.alarm_starts_s) for v in hi.diagnose(b))
         hours += 60 * 60.0 / 3600

@@ -52,15 +52,6 @@ def _label(kind: str, surface: str) -> str:
     return fault_label(kind, surface)
 
 
-def held_from(meas: np.ndarray) -> int:
-    """The first step from which a run's record is held (every signal repeating the
-    previous step exactly, as the range holds a run that left the data); the run's
-    length if none. Sensor noise makes such repeats impossible in a live record."""
-    same = np.all(meas[1:] == meas[:-1], axis=1)
-    both = same[:-1] & same[1:]
-    return int(np.argmax(both)) + 1 if both.any() else int(meas.shape[0])
-
-
 class MonitorDesign(Design):
     """Actuator monitors with model-based isolation and an effectiveness monitor.
 
@@ -93,17 +84,17 @@ class MonitorDesign(Design):
         self._prepared = None
 
     # ------------------------------------------------------------------ prepare
-    def prepare(self, rcfg) -> None:
+    def prepare(self, knowledge) -> None:
         from toolbox.flight.range import aircraft_model
         from toolbox.flight.trim import trim
 
-        model = aircraft_model(rcfg.design_aero)
+        model = aircraft_model(knowledge.design_aero)
         self.laws = actuator_laws(model)
-        op = trim(rcfg.vt_fps, rcfg.alt_ft, model=model)
+        op = trim(knowledge.vt_fps, knowledge.alt_ft, model=model)
         self.x0 = np.asarray(op.u, float)[1:4]
-        self.rcfg = rcfg
-        self.dt_s = float(rcfg.dt_s)
-        per = rcfg.sensors.period_steps(rcfg.dt_s)
+        self.knowledge = knowledge
+        self.dt_s = float(knowledge.dt_s)
+        per = knowledge.sensors.period_steps(knowledge.dt_s)
         from toolbox.flight.control import MEAS_NAMES
 
         p = int(per[MEAS_NAMES.index("elevator")])
@@ -115,9 +106,9 @@ class MonitorDesign(Design):
         if self.use_loe:
             from toolbox.fdi.monitor_loe import LOEMonitor
 
-            self.loe = LOEMonitor(rcfg, model, op,
+            self.loe = LOEMonitor(knowledge, model, op,
                                   self.false_alarms_per_hour * (1.0 - self.options.budget_share))
-        self._prepared = rcfg
+        self._prepared = knowledge
 
     # ------------------------------------------------------------------ diagnose
     def diagnose(self, batch: RunBatch) -> List[Verdict]:
@@ -134,16 +125,18 @@ class MonitorDesign(Design):
         out = []
         # bounded memory for any batch: chunk_runs runs of 30 s at 100 Hz, fewer if longer
         chunk = max(1, int(self.chunk_runs * 3000 / max(M.shape[1], 3000)))
+        valid = np.asarray(batch.valid_steps, int)
         for a in range(0, M.shape[0], chunk):
             Mi, Ci = M[a:a + chunk], C[a:a + chunk]
-            pr = position_residuals(Mi, Ci, self.rcfg, self.x0, self.laws, self.threshold,
-                                    self.options)
-            loe = self.loe.run(Mi, Ci) if self.loe is not None else None
+            with np.errstate(invalid="ignore"):   # NaN after a cut: no statistic, no alarm
+                pr = position_residuals(Mi, Ci, self.knowledge, self.x0, self.laws,
+                                        self.threshold, self.options)
+                loe = self.loe.run(Mi, Ci) if self.loe is not None else None
             for i in range(Mi.shape[0]):
-                out.append(self._verdict(i, pr, Mi[i], Ci[i], loe))
+                out.append(self._verdict(i, pr, Mi[i], Ci[i], loe, int(valid[a + i])))
         return out
 
-    def _verdict(self, i, pr, meas, cmd, loe) -> Verdict:
+    def _verdict(self, i, pr, meas, cmd, loe, valid: int) -> Verdict:
         """Run ``i`` of a chunk: every alarm episode; isolation by the first position
         monitor to alarm (unless the effectiveness monitor alarmed more than a second
         before it), else the effectiveness monitor's surface and estimate."""
@@ -162,26 +155,26 @@ class MonitorDesign(Design):
         jbest = int(np.argmin(pos_alarm))
         if np.isfinite(pos_alarm[jbest]) and (loe_alarm is None or not np.isfinite(loe_alarm)
                                               or pos_alarm[jbest] <= loe_alarm + 1.0):
-            return self._isolate_position(i, jbest, pr, meas, cmd, starts)
+            return self._isolate_position(i, jbest, pr, meas, cmd, starts, valid)
         j = loe.surface[i]
         e = float(loe.effectiveness[i])
         return Verdict(starts, fault_label("loe", SURFACES[j]), e,
                        tuple(map(float, loe.interval[i])), None)
 
-    def _isolate_position(self, i, j, pr, meas, cmd, starts) -> Verdict:
+    def _isolate_position(self, i, j, pr, meas, cmd, starts, valid: int) -> Verdict:
         dt = self.dt_s
         per = pr.period
         x = pr.replica[i, :, j]
         yc = pr.y[i, :, j] - pr.bias[i, j]
         samp = np.arange(pr.y.shape[1]) * per
         alarm_step = int(pr.first_alarm[i, j]) * per
-        spec = self.rcfg.sensors.spec(SURFACES[j])
+        spec = self.knowledge.sensors.spec(SURFACES[j])
         guard = int(round(self.options.guard_s / (dt * per)))
         n_bias = max(1.0, pr.first_alarm[i, j] - guard + 1.0)    # samples in the bias estimate
         sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(n_bias))
         fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
                                dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
-                               end_step=held_from(meas))
+                               end_step=valid)
         best = fits[0]
         if best.kind == "none":        # the monitor alarmed: name the likeliest failure
             best = fits[1]

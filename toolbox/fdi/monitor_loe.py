@@ -141,7 +141,7 @@ class LOEMonitor:
 
     Parameters
     ----------
-    rcfg : RangeConfig
+    rcfg : DesignerKnowledge  (its ``dt_s`` and nominal ``sensors``)
     model : F16Model  the designer's model
     op : OperatingPoint  its trim at the configuration's flight condition
     false_alarms_per_hour : float  this monitor's share of the budget

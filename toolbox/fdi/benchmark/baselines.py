@@ -24,6 +24,9 @@ they false-alarm: the scoreboard reports that as it is; nothing here is tuned to
   (:mod:`toolbox.fdi.hypothesis_fit`) are not used: they model the open-loop plant at
   trim inputs, not a closed-loop aircraft driven by the FCS, and cost seconds per alarm.
 
+Each run is diagnosed over its recorded samples only (a run that left the aerodynamic
+data ends at ``RunBatch.valid_steps``).
+
 Verdict labels: a signature code naming one surface is ``"<surface>:jam"`` (the
 signatures are trained on locks, so the thesis isolates surfaces, not kinds); codes
 naming several surfaces are ``"elevator+rudder:jam"``, never right here. No estimate.
@@ -58,20 +61,20 @@ class _DesignerBaseline(Design):
     sensors = _OUTPUTS
     residual = "open-loop"
 
-    def prepare(self, rcfg) -> None:
+    def prepare(self, knowledge) -> None:
         from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for
         from toolbox.fdi.range_runs import fdi_config_for
         from toolbox.flight.simulate import get_simulator
 
-        self.rcfg = rcfg
-        self.cfg = fdi_config_for(rcfg, FDIConfig(decision="chi2",
-                                                  false_alarms_per_hour=self.false_alarms_per_hour))
+        self.knowledge = knowledge
+        self.cfg = fdi_config_for(knowledge, FDIConfig(
+            decision="chi2", false_alarms_per_hour=self.false_alarms_per_hour))
         self.cal = calibrate(self.cfg, progress=False)
         self.plant = plant_for(self.cfg)
         self._sim = get_simulator(self.plant.model, "rk4")
-        self.every = int(round(self.cfg.sample_s / rcfg.dt_s))
+        self.every = int(round(self.cfg.sample_s / knowledge.dt_s))
         z0 = np.asarray(self.plant.op.z, float).copy()
-        z0[5] = np.radians(rcfg.heading_deg)
+        z0[5] = np.radians(knowledge.heading_deg)
         self.z0 = z0
 
     # -------------------------------------------------------------- residuals
@@ -83,9 +86,9 @@ class _DesignerBaseline(Design):
 
         e = self.every
         Y = select_measurements(batch.measurements, _OUTPUTS, every=e)
-        cmd = np.asarray(batch.commands, float)
+        cmd = np.nan_to_num(np.asarray(batch.commands, float))  # after a cut: not used
         with np.errstate(all="ignore"):
-            Z = self._sim.states_batch(self.z0, cmd, None, self.rcfg.dt_s)
+            Z = self._sim.states_batch(self.z0, cmd, None, self.knowledge.dt_s)
         n = Y.shape[1]
         idx = [3, 4, 5, 9, 10, 11]
         Ym = Z[:, e::e][:, :n][:, :, idx] * RAD2DEG
@@ -105,13 +108,18 @@ class _DesignerBaseline(Design):
         Z, V = self.detection_residuals(batch, R_open)
         Z = np.array(Z, float)
         Z[~np.isfinite(Z)] = 1e6          # a filter that diverged is in alarm
+        nv = batch.valid_samples(self.every)
         out = []
         for i in range(batch.runs):
-            det = detect_residuals(self.cfg, Z[i], V)
+            k = int(min(nv[i], Z.shape[1], R_open.shape[1]))
+            if k < 1:
+                out.append(Verdict())
+                continue
+            det = detect_residuals(self.cfg, Z[i, :k], V)
             starts = tuple(float(t) for t in alarm_times(det))
             iso = None
             if starts:
-                _, res, _ = _isolate_alarms(self.cfg, self.cal, R_open[i], det)
+                _, res, _ = _isolate_alarms(self.cfg, self.cal, R_open[i, :k], det)
                 iso = code_label(str(res.code))
             out.append(Verdict(alarm_starts_s=starts, isolated=iso))
         return out
@@ -136,8 +144,8 @@ class KalmanDesign(_DesignerBaseline):
     def detection_residuals(self, batch: RunBatch, R_open: np.ndarray):
         from toolbox.fdi.range_runs import range_residuals
 
-        Z = range_residuals(self.rcfg, self.cfg, batch.measurements,
-                            {"commands": batch.commands}, "kalman")
+        Z = range_residuals(self.knowledge, self.cfg, np.nan_to_num(batch.measurements),
+                            {"commands": np.nan_to_num(batch.commands)}, "kalman")
         return Z, np.eye(Z.shape[-1])
 
 
@@ -149,10 +157,10 @@ class EKFDesign(_DesignerBaseline):
                    "budget, signature isolation")
     residual = "ekf"
 
-    def prepare(self, rcfg) -> None:
+    def prepare(self, knowledge) -> None:
         from toolbox.fdi.ekf import ExtendedKalman
 
-        super().prepare(rcfg)
+        super().prepare(knowledge)
         self.ekf = ExtendedKalman(self.plant.op, _OUTPUTS, noise=self.cfg.noise, compiled=True)
 
     def detection_residuals(self, batch: RunBatch, R_open: np.ndarray):
@@ -164,13 +172,17 @@ class EKFDesign(_DesignerBaseline):
         runs, n_steps = cmd.shape[:2]
         n = min(n_steps // e, Y.shape[1])
         U = cmd[:, :n * e].reshape(runs, n, e, 4).mean(axis=2)
-        Z = np.empty((runs, n, len(_OUTPUTS)))
+        Z = np.zeros((runs, n, len(_OUTPUTS)))
         z0 = np.asarray(self.plant.op.z, float).copy()
-        z0[5] = np.radians(self.rcfg.heading_deg)
+        z0[5] = np.radians(self.knowledge.heading_deg)
+        nv = batch.valid_samples(e)
         for i in range(runs):
+            k = int(min(nv[i], n))
+            if k < 1:
+                continue
             try:
-                with np.errstate(all="ignore"):   # a filter lost after a departure: see below
-                    Z[i] = self.ekf.run(Y[i, :n], U[i], z0=z0).normalized
+                with np.errstate(all="ignore"):   # a filter lost itself: see below
+                    Z[i, :k] = self.ekf.run(Y[i, :k], U[i, :k], z0=z0).normalized
             except np.linalg.LinAlgError:   # the filter lost itself: an alarm throughout
-                Z[i] = 1e3
+                Z[i, :k] = 1e3
         return Z, np.eye(len(_OUTPUTS))

@@ -86,8 +86,14 @@ class BenchmarkCampaign:
     osc_amplitude_deg: Tuple[float, float] = (1.0, 5.0)
     osc_frequency_hz: Tuple[float, float] = (0.5, 4.0)
     name: str = "default"
+    #: fault-free flights of their own stream for the designs that calibrate
+    #: (:func:`toolbox.fdi.benchmark.runner.calibration_flights`)
+    calibration_runs: int = 420
 
     def __post_init__(self):
+        if int(self.calibration_runs) != self.calibration_runs or self.calibration_runs < 1:
+            raise InputError(f"calibration_runs must be a whole number >= 1, got "
+                             f"{self.calibration_runs}")
         for k in ("fault_free_runs", "faulted_runs"):
             v = getattr(self, k)
             if int(v) != v or v < 0:

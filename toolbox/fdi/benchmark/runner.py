@@ -1,11 +1,20 @@
 """Running the benchmark: fly the campaign block by block, let every design diagnose
 each block, score the verdicts.
 
+Every design is prepared from the designer's knowledge of the campaign's flight
+(:meth:`toolbox.fdi.knowledge.DesignerKnowledge.from_range`: the nominal specification,
+never a run's draws). A design that calibrates (``needs_calibration``) is calibrated
+once, before scoring, on :attr:`BenchmarkCampaign.calibration_runs` fault-free flights
+of the campaign's aircraft drawn from their own stream (``seed +``
+:data:`CALIBRATION_STREAM`: never a scored run), and shipped to the workers calibrated.
+
 A block of runs (``block`` consecutive run indices) is one task: it is flown with each
 run's own failure (:func:`toolbox.flight.range.simulate_scenario_batch` with
-``failures``), handed to every design (prepared once per process) and scored; only the
-scores come back, so memory stays at one block's measurements per worker. Results do not
-depend on ``workers`` or ``block``: a run's draws depend only on the seed and its index.
+``failures``), cut where a run left the aerodynamic data (its measurements and commands
+NaN from there, :meth:`RunBatch.from_simulation`), handed to every design (prepared once
+per process) and scored; only the scores come back, so memory stays at one block's
+measurements per worker. Results do not depend on ``workers`` or ``block``: a run's
+draws depend only on the seed and its index.
 """
 from __future__ import annotations
 
@@ -20,11 +29,16 @@ import pandas as pd
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
+from toolbox.fdi.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
 
 __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
-           "isolable_surfaces", "DEFAULT_SENSORS"]
+           "isolable_surfaces", "DEFAULT_SENSORS", "calibration_flights", "CALIBRATION_STREAM"]
+
+#: added to the campaign seed for the calibration flights (a stream apart from the scored
+#: runs' and the faults')
+CALIBRATION_STREAM = 2_000_003
 
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
 #: largest number of simulation steps (runs x steps per run) flown side by side in a task
@@ -72,16 +86,46 @@ def resolve_designs(names: Optional[Sequence[str]]) -> Tuple[str, ...]:
 _DESIGN_CACHE: Dict[tuple, object] = {}
 
 
-def _prepared_design(name: str, budget: float, rcfg):
-    key = (name, float(budget), rcfg)
+def _prepared_design(name: str, budget: float, knowledge: DesignerKnowledge, shipped=None):
+    """The design prepared for ``knowledge`` (cached per process); ``shipped``: the
+    pickled calibrated design, used instead of preparing."""
+    import pickle
+
+    key = (name, float(budget), knowledge, None if shipped is None else hash(shipped))
     d = _DESIGN_CACHE.get(key)
     if d is None:
         if len(_DESIGN_CACHE) > 16:
             _DESIGN_CACHE.clear()
-        d = make_design(name, budget)
-        d.prepare(rcfg)
+        if shipped is not None:
+            d = pickle.loads(shipped)
+        else:
+            d = make_design(name, budget)
+            d.prepare(knowledge)
         _DESIGN_CACHE[key] = d
     return d
+
+
+def calibration_flights(campaign: BenchmarkCampaign, runs: Optional[int] = None, *,
+                        workers: Optional[int] = 1, progress: Optional[bool] = None,
+                        executor=None) -> FaultFreeFlights:
+    """Fault-free flights of the campaign's aircraft for the designs that calibrate:
+    ``runs`` (default :attr:`BenchmarkCampaign.calibration_runs`) runs of the campaign's
+    flight from the seed ``campaign.seed + CALIBRATION_STREAM`` (none of them a scored
+    run), each labelled fault free and checked so by
+    :meth:`FaultFreeFlights.from_labelled`."""
+    from toolbox.flight.range import simulate_scenario_batch
+
+    runs = int(campaign.calibration_runs if runs is None else runs)
+    if runs < 1:
+        raise InputError(f"calibration needs at least one flight, got {runs}")
+    kn = DesignerKnowledge.from_range(campaign.rcfg)
+    block = max(1, min(32, int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
+    meas, truth = simulate_scenario_batch(campaign.rcfg, int(campaign.seed) + CALIBRATION_STREAM,
+                                          runs, workers=workers, executor=executor, block=block,
+                                          progress=progress, failures=[((), ())] * runs,
+                                          on_departure="hold")
+    batch = RunBatch.from_simulation(kn, meas, truth)
+    return FaultFreeFlights.from_labelled([batch], [None] * runs)
 
 
 def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
@@ -92,13 +136,14 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
     surf = np.asarray(truth["surfaces"])
     rows = []
     for b, d in enumerate(draws):
+        dep = float(truth["departure_s"][b])
+        # the fault-free time a design saw: up to the onset, and never past a departure
+        end = min(float(rcfg.duration_s), dep) if np.isfinite(dep) else float(rcfg.duration_s)
         row = {"run": d.index, "faulty": d.faulty, "kind": d.kind, "surface": d.surface,
                "label": d.label, "onset_s": d.onset_s, "sign": d.sign,
                "parameter": d.parameter, "frequency_hz": d.frequency_hz,
-               "size": np.nan, "true_value": np.nan,
-               "departure_s": float(truth["departure_s"][b]),
-               "fault_free_s": float(min(d.onset_s, rcfg.duration_s)) if d.faulty
-               else float(rcfg.duration_s)}
+               "size": np.nan, "true_value": np.nan, "departure_s": dep,
+               "fault_free_s": float(min(d.onset_s, end)) if d.faulty else end}
         if d.faulty:
             j = SURFACES.index(d.surface)
             k_on = int(round(d.onset_s / rcfg.dt_s))
@@ -121,7 +166,8 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
 
 def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
     """Fly consecutive runs ``indices`` of a campaign with their drawn faults: the
-    designs' :class:`RunBatch`, the draws and the truth."""
+    designs' :class:`RunBatch` (the designer's knowledge, the measurements and commands
+    cut where a run left the data), the draws and the truth."""
     from toolbox.flight.range import simulate_scenario_batch
 
     indices = list(indices)
@@ -130,19 +176,30 @@ def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
                                           block=len(indices), progress=False,
                                           failures=[d.failures() for d in draws],
                                           first_index=indices[0], on_departure="hold")
-    batch = RunBatch(campaign.rcfg, meas, np.asarray(truth["commands"]),
-                     np.asarray(truth["time_s"]))
+    batch = RunBatch.from_simulation(_knowledge(campaign.rcfg), meas, truth)
     return batch, draws, truth
 
 
+_KNOWLEDGE: Dict[object, DesignerKnowledge] = {}
+
+
+def _knowledge(rcfg) -> DesignerKnowledge:
+    k = _KNOWLEDGE.get(rcfg)
+    if k is None:
+        if len(_KNOWLEDGE) > 8:
+            _KNOWLEDGE.clear()
+        k = _KNOWLEDGE[rcfg] = DesignerKnowledge.from_range(rcfg)
+    return k
+
+
 def _block_job(job):
-    campaign, names, budget, indices = job
+    campaign, names, budget, indices, shipped = job
     t0 = time.perf_counter()
     batch, draws, truth = fly_block(campaign, indices)
     base = _truth_rows(campaign, draws, truth)
     rows, secs = [], {"_fly": time.perf_counter() - t0}
     for name in names:
-        d = _prepared_design(name, budget, campaign.rcfg)
+        d = _prepared_design(name, budget, batch.knowledge, shipped.get(name))
         t0 = time.perf_counter()
         verdicts = d.diagnose(batch)
         secs[name] = time.perf_counter() - t0
@@ -158,7 +215,8 @@ def _block_job(job):
 def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
     """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis`, rank of the fault
     transfer matrices of the designer's linearisation at the campaign's trim) calls
-    detectable and isolable from each other surface's with ``sensors``."""
+    detectable and isolable from each other surface's with ``sensors`` (``rcfg`` a range
+    configuration or the designer's knowledge: only its flight condition is used)."""
     from toolbox.fdi.analysis import detectability_table, fault_model, isolability_matrix
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
@@ -230,14 +288,27 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     names = resolve_designs(designs)
     # memory: about 1.5 kB per step and run in a block; long runs fly fewer side by side
     block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
-    first = {n: _prepared_design(n, false_alarms_per_hour, campaign.rcfg) for n in names}
+    kn = _knowledge(campaign.rcfg)
+    first = {n: _prepared_design(n, false_alarms_per_hour, kn) for n in names}
+    shipped: Dict[str, bytes] = {}
+    calibrating = [n for n, d in first.items() if getattr(d, "needs_calibration", False)]
+    if calibrating:
+        import pickle
+
+        flights = calibration_flights(campaign, workers=workers, executor=executor,
+                                      progress=progress)
+        for n in calibrating:
+            _DESIGN_CACHE.pop((n, float(false_alarms_per_hour), kn, None), None)
+            first[n].calibrate(flights)
+            shipped[n] = pickle.dumps(first[n])
+        del flights
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
     isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
     mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
     setup_s = time.perf_counter() - t0
     runs = campaign.runs
-    jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))))
-            for i in range(0, runs, int(block))]
+    jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
+             shipped) for i in range(0, runs, int(block))]
     parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
                          desc="benchmark", progress=progress, weights=[len(j[3]) for j in jobs],
                          unit="run")
