@@ -193,3 +193,13 @@ def test_round_trip_through_fly(tmp_path):
     c2 = log_commands(th_only, cfg.vt_fps, cfg.alt_ft)[:, 0]
     inside = (f["throttle"] > 0) & (f["throttle"] < 1)
     assert inside.any() and np.allclose(c2[inside], cmd[inside, 0], rtol=1e-6)
+def test_bad_logs_end_with_exit_2_and_one_line(tmp_path, capsys):
+    """Through the command line: the message is one line, nothing is written."""
+    bad = _csv(tmp_path, _frame().rename(columns={"alpha_deg": "alpha_rad"}))
+    out = tmp_path / "cal"
+    assert main(["fdi", "calibrate", "--logs", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "alpha_rad" in err[0]
+    assert not out.exists()
+
+

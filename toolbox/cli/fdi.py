@@ -218,6 +218,12 @@ def _condition_text(vt, alt, gamma, turn, pull) -> str:
 
 
 def cmd_detect(args) -> int:
+    if getattr(args, "log", None) is not None:
+        from toolbox.cli.fdi_logs import cmd_detect_log
+
+        return cmd_detect_log(args)
+    if getattr(args, "calibration", None) is not None:
+        raise InputError("--calibration goes with --log FILE")
     if args.scenario is not None:
         if args.out is not None:
             raise InputError("--out (residuals per sample) is not available with --scenario; "
@@ -521,7 +527,11 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, metavar="CSV",
                    help="also write the residuals and I(k) per sample to this CSV")
     _common(p, several_magnitudes=False)
+    from toolbox.cli.fdi_logs import add_detect_log_flags, register_calibrate_command
+
+    add_detect_log_flags(p)
     p.set_defaults(func=cmd_detect)
+    register_calibrate_command(fsub)
 
     p = fsub.add_parser("study", help="campaign over fault codes and types plus fault-free runs")
     p.add_argument("--runs", type=_runs_int, default=None,

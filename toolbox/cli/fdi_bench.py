@@ -45,6 +45,14 @@ def register_bench_command(fsub) -> None:
                         "runs.csv and benchmark.json here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--logs", nargs="+", default=None, metavar="PATH",
+                   help="score these labelled flight logs (files or folders) with --calibration "
+                        "instead of flying the campaign")
+    p.add_argument("--calibration", default=None, metavar="CAL",
+                   help="the folder 'fdi calibrate' wrote (with --logs)")
+    p.add_argument("--truth", choices=("range", "jsbsim"), default="range",
+                   help="the true aircraft: faultcast's range or JSBSim's F-16 (needs the "
+                        "jsbsim extra; designs are calibrated on fault-free JSBSim flights)")
     p.set_defaults(func=cmd_benchmark)
 
 
@@ -67,6 +75,16 @@ def cmd_benchmark(args) -> int:
     budget = args.false_alarms_per_hour
     if not (math.isfinite(budget) and budget > 0):
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
+    if getattr(args, "logs", None) is not None:
+        from toolbox.cli.fdi_logs import cmd_benchmark_logs
+
+        return cmd_benchmark_logs(args)
+    if getattr(args, "calibration", None) is not None:
+        raise InputError("--calibration goes with --logs PATH...")
+    if getattr(args, "truth", "range") == "jsbsim":
+        from toolbox.cli.fdi_jsbsim import cmd_benchmark_jsbsim
+
+        return cmd_benchmark_jsbsim(args)
     names = resolve_designs(None if args.designs is None else _names(args.designs))
     if args.out is not None:
         from pathlib import Path

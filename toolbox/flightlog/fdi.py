@@ -1,0 +1,415 @@
+"""Detectors on flight logs: calibrate on fault-free logs, detect on any log, score
+labelled logs.
+
+* :func:`logs_knowledge`: the designer's knowledge for a set of logs - the nominal
+  specification (the designer's lo-fi model, the nominal actuators and sensors) at the
+  flight condition the logs give: the designer's model trimmed at the logs' mean
+  airspeed and altitude, their initial heading, their sample interval and length. The
+  turbulence level is stated by the user (logs do not say it).
+* :func:`logs_batch`: logs as the design contract's
+  :class:`~toolbox.fdi.benchmark.design.RunBatch` (model units, NaN for a signal a log
+  lacks; logs shorter than the batch are cut with ``valid_steps``).
+* :func:`calibrate_logs`: prepares a design from that knowledge and, if it calibrates,
+  calibrates it on the logs as :class:`~toolbox.fdi.knowledge.FaultFreeFlights` (a
+  labelled faulted log is refused); :func:`save_calibration` writes the folder
+  (``calibration.json``: settings, the trim, the columns, every log's fingerprint;
+  ``knowledge.pkl``: the designer's knowledge; ``design.pkl``: the prepared design when
+  it pickles; both checked against their SHA-256 on loading); :func:`load_calibration` reads it back (re-preparing a design that did not
+  pickle, from the stored knowledge).
+* :func:`detect_log` and :func:`benchmark_logs`: verdicts on a log, the scoreboard on
+  labelled logs.
+
+A calibration folder holds a pickled Python object: load only folders you wrote.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import pandas as pd
+
+from toolbox.errors import DataError, InputError
+from toolbox.flightlog.convert import log_commands, log_measurements
+from toolbox.flightlog.format import (INPUT_COLUMNS, POSITION_COLUMNS, SENSOR_COLUMNS,
+                                      FlightLog)
+
+__all__ = ["DEFAULT_LOG_DESIGN", "design_columns", "logs_knowledge", "logs_batch",
+           "LogCalibration", "calibrate_logs", "save_calibration", "load_calibration",
+           "detect_log", "benchmark_logs", "CALIBRATION_FILE"]
+
+#: the default design on logs: the shipped design that reads no surface position and
+#: scores best on the range
+DEFAULT_LOG_DESIGN = "ekf"
+CALIBRATION_FILE = "calibration.json"
+DESIGN_FILE = "design.pkl"
+KNOWLEDGE_FILE = "knowledge.pkl"
+#: the residual sample the designs decide on (a log's length is cut to whole samples)
+SAMPLE_S = 0.1
+
+#: the analysis' sensor names -> log columns
+_SENSOR_TO_COLUMN = {v: k for k, v in SENSOR_COLUMNS.items()}
+_SENSOR_TO_COLUMN.update({f"{v}_pos": k for k, v in POSITION_COLUMNS.items()})
+
+
+def design_columns(design) -> Tuple[str, ...]:
+    """The log columns a design needs: its sensors (in the format's order) and the four
+    actuator commands."""
+    cols = []
+    for s in design.sensors:
+        if s not in _SENSOR_TO_COLUMN:
+            raise InputError(f"design {design.name!r} reads {s!r}, which no log column holds")
+        cols.append(_SENSOR_TO_COLUMN[s])
+    order = list(SENSOR_COLUMNS) + list(INPUT_COLUMNS) + list(POSITION_COLUMNS)
+    return tuple(c for c in order if c in cols or c in INPUT_COLUMNS)
+
+
+def _mean(logs: Sequence[FlightLog], col: str, default: float) -> float:
+    vals = [float(np.mean(l.signals[col])) for l in logs if col in l.signals]
+    return float(np.mean(vals)) if vals else float(default)
+
+
+def logs_knowledge(logs: Sequence[FlightLog], turbulence: str = "moderate"):
+    """The designer's knowledge for ``logs`` (see the module docstring)."""
+    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.flight.range import RangeConfig
+    from toolbox.flight.sensors import SensorSuite
+    from toolbox.flight.turbulence import Turbulence
+
+    dts = sorted({round(l.dt_s, 9) for l in logs})
+    if len(dts) > 1:
+        raise DataError(f"logs of different sample intervals ({', '.join(f'{d:g}' for d in dts)}"
+                        " s): calibrate on logs of one rate")
+    dt = float(dts[0])
+    if dt > 0.02 + 1e-12:
+        raise DataError(f"log {logs[0].source}: sample interval {dt:g} s; the designs need "
+                        "at least 50 samples per second (dt_s <= 0.02)")
+    per = SAMPLE_S / dt
+    if abs(per - round(per)) > 1e-6:
+        raise DataError(f"log {logs[0].source}: sample interval {dt:g} s does not divide the "
+                        f"designs' {SAMPLE_S:g} s residual sample")
+    longest = max(l.steps for l in logs) * dt
+    duration = np.floor(longest / SAMPLE_S + 1e-9) * SAMPLE_S
+    if duration < 1.0:
+        raise DataError(f"logs of {longest:.2f} s: the designs need at least 1 s")
+    vt = _mean(logs, "vt_fps", 500.0)
+    alt = _mean(logs, "alt_ft", 15000.0)
+    psi0 = [float(l.signals["psi_deg"][0]) for l in logs if "psi_deg" in l.signals]
+    heading = float(np.mean(psi0)) if psi0 else 0.0
+    heading = (heading + 360.0) % 360.0 if heading < -360 or heading > 360 else heading
+    rate = 1.0 / dt
+    suite = SensorSuite()
+    over = {n: {"rate_hz": rate} for n, s in suite.specs if s.rate_hz > rate + 1e-9}
+    suite = SensorSuite.with_overrides(over) if over else suite
+    try:
+        rcfg = RangeConfig(vt_fps=vt, alt_ft=alt, heading_deg=heading, duration_s=float(duration),
+                           dt_s=dt, turbulence=Turbulence(severity=turbulence), sensors=suite,
+                           name="flight logs")
+    except InputError as exc:
+        raise DataError(f"the logs' flight condition: {exc}") from None
+    return DesignerKnowledge.from_range(rcfg)
+
+
+def logs_batch(logs: Sequence[FlightLog], knowledge):
+    """The logs as one :class:`RunBatch` for ``knowledge`` (cut or padded to its length)."""
+    from toolbox.fdi.benchmark.design import RunBatch
+
+    n = knowledge.steps
+    runs = len(logs)
+    M = np.full((runs, n, 16), np.nan)
+    C = np.full((runs, n, 4), np.nan)
+    valid = np.zeros(runs, int)
+    for i, l in enumerate(logs):
+        if abs(l.dt_s - knowledge.dt_s) > 1e-9:
+            raise DataError(f"log {l.source}: sample interval {l.dt_s:g} s, the calibration's "
+                            f"is {knowledge.dt_s:g} s")
+        k = min(n, l.steps)
+        M[i, :k] = log_measurements(l)[:k]
+        C[i, :k] = log_commands(l, knowledge.vt_fps, knowledge.alt_ft)[:k]
+        valid[i] = k
+    return RunBatch(knowledge, M, C, np.arange(n) * knowledge.dt_s, valid)
+
+
+@dataclass(eq=False)
+class LogCalibration:
+    """A design prepared (and calibrated) for logs, with what it was made from."""
+
+    design_name: str
+    false_alarms_per_hour: float
+    knowledge: object
+    design: object
+    columns: Tuple[str, ...]
+    logs: List[Dict[str, object]] = field(default_factory=list)
+    trim: Dict[str, float] = field(default_factory=dict)
+    turbulence: str = "moderate"
+    calibrated: bool = False
+    seconds: float = 0.0
+    folder: Optional[str] = None
+
+    def settings(self) -> Dict[str, object]:
+        kn = self.knowledge
+        return {"design": self.design_name, "false_alarms_per_hour": self.false_alarms_per_hour,
+                "uses_surface_positions": bool(self.design.uses_surface_positions),
+                "columns": list(self.columns), "turbulence": self.turbulence,
+                "calibrated_on_logs": self.calibrated,
+                "flight_condition": {"vt_fps": kn.vt_fps, "alt_ft": kn.alt_ft,
+                                     "heading_deg": kn.heading_deg, "dt_s": kn.dt_s,
+                                     "duration_s": kn.duration_s,
+                                     "design_aero": kn.design_aero},
+                "trim": self.trim, "logs": self.logs, "seconds": self.seconds}
+
+
+def _trim(knowledge) -> Dict[str, float]:
+    from toolbox.flight.trim import trim
+
+    op = trim(knowledge.vt_fps, knowledge.alt_ft)
+    s = op.summary()
+    return {k: float(s[k]) for k in ("alpha_deg", "theta_deg", "elevator_deg", "thrust_lbf")}
+
+
+def _labels(logs: Sequence[FlightLog]) -> List[Optional[str]]:
+    return [None if (l.label is None or not l.label.faulty) else l.label.label for l in logs]
+
+
+def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
+                   false_alarms_per_hour: float = 0.01,
+                   turbulence: str = "moderate") -> LogCalibration:
+    """Prepare (and calibrate) a design on fault-free logs (see the module docstring)."""
+    from toolbox.fdi.benchmark.design import make_design
+    from toolbox.fdi.benchmark.runner import resolve_designs
+    from toolbox.fdi.knowledge import CalibrationError, FaultFreeFlights
+
+    t0 = time.perf_counter()
+    name = design or DEFAULT_LOG_DESIGN
+    resolve_designs([name])
+    logs = list(logs)
+    for l in logs:                       # refuse a faulted log before any work
+        if l.label is not None and l.label.faulty:
+            raise CalibrationError(f"log {l.source} is labelled {l.label.label!r} (from "
+                                   f"{l.label.onset_s + l.t0_s:g} s): a calibration takes "
+                                   "fault-free logs only")
+    d = make_design(name, false_alarms_per_hour)
+    cols = design_columns(d)
+    for l in logs:
+        l.require(cols, f"design {name} reads it")
+    kn = logs_knowledge(logs, turbulence)
+    d.prepare(kn)
+    calibrated = False
+    if getattr(d, "needs_calibration", False):
+        flights = FaultFreeFlights.from_labelled([logs_batch(logs, kn)], _labels(logs))
+        d.calibrate(flights)
+        calibrated = True
+    return LogCalibration(name, float(false_alarms_per_hour), kn, d, cols,
+                          [l.summary() for l in logs], _trim(kn), turbulence, calibrated,
+                          time.perf_counter() - t0)
+
+
+def _json(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
+    """Write the calibration folder (a new or empty folder); the files written."""
+    from toolbox.output import write_file, write_text
+
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {folder} is a file; a calibration is a folder")
+    if out.is_dir() and any(out.iterdir()):
+        raise InputError(f"--out {folder} is a folder that is not empty; give a new one")
+    if not out.parent.is_dir():
+        raise InputError(f"--out {folder}: folder {out.parent} does not exist")
+    knowledge_blob = pickle.dumps(cal.knowledge)
+    try:
+        design_blob = pickle.dumps(cal.design)
+    except Exception:       # a design that does not pickle is prepared again on loading
+        design_blob = None
+    if cal.calibrated and design_blob is None:
+        raise InputError(f"design {cal.design_name} calibrated but does not pickle; its "
+                         "calibration cannot be stored")
+    settings = dict(cal.settings(), format=1, knowledge_file=KNOWLEDGE_FILE,
+                    knowledge_sha256=hashlib.sha256(knowledge_blob).hexdigest(),
+                    design_file=DESIGN_FILE if design_blob is not None else None,
+                    design_sha256=(hashlib.sha256(design_blob).hexdigest()
+                                   if design_blob is not None else None))
+    import os
+    import shutil
+    import tempfile
+
+    # every file into a temporary folder beside the target, renamed into place at the end:
+    # an interrupted or failed save leaves no half calibration
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=str(out.parent)))
+    files = {}
+    try:
+        write_file(str(tmp / KNOWLEDGE_FILE), lambda fh: fh.write(knowledge_blob), binary=True)
+        files["knowledge"] = str(out / KNOWLEDGE_FILE)
+        if design_blob is not None:
+            write_file(str(tmp / DESIGN_FILE), lambda fh: fh.write(design_blob), binary=True)
+            files["design"] = str(out / DESIGN_FILE)
+        write_text(json.dumps(_json(settings), indent=2) + "\n", str(tmp / CALIBRATION_FILE))
+        files["calibration"] = str(out / CALIBRATION_FILE)
+        os.chmod(tmp, 0o777 & ~_umask())
+        if out.is_dir():
+            out.rmdir()
+        os.rename(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    cal.folder = str(out)
+    return files
+
+
+def _umask() -> int:
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def load_calibration(folder: str) -> LogCalibration:
+    """Read a calibration folder written by :func:`save_calibration`."""
+    from toolbox.fdi.benchmark.design import make_design
+
+    p = Path(folder)
+    f = p / CALIBRATION_FILE
+    if not p.is_dir():
+        raise DataError(f"calibration {folder} is not a folder (give the folder "
+                        "'faultcast fdi calibrate --out' wrote)")
+    if not f.is_file():
+        raise DataError(f"calibration {folder} has no {CALIBRATION_FILE}")
+    try:
+        s = json.loads(f.read_text())
+        kf = p / str(s["knowledge_file"])
+        blob = kf.read_bytes() if kf.is_file() else b""
+        if hashlib.sha256(blob).hexdigest() != s["knowledge_sha256"]:
+            raise DataError(f"calibration {folder}: the knowledge does not match its fingerprint")
+        kn = pickle.loads(blob)
+        name, budget = str(s["design"]), float(s["false_alarms_per_hour"])
+        columns = tuple(s["columns"])
+    except DataError:
+        raise
+    except Exception as exc:
+        raise DataError(f"calibration {folder}: {CALIBRATION_FILE} is not a calibration "
+                        f"({type(exc).__name__}: {exc})") from None
+    if s.get("design_file"):
+        blob = (p / s["design_file"]).read_bytes() if (p / s["design_file"]).is_file() else b""
+        if hashlib.sha256(blob).hexdigest() != s.get("design_sha256"):
+            raise DataError(f"calibration {folder}: {s['design_file']} is missing or does not "
+                            "match its fingerprint")
+        design = pickle.loads(blob)
+    else:
+        design = make_design(name, budget)
+        design.prepare(kn)
+    return LogCalibration(name, budget, kn, design, columns, list(s.get("logs", [])),
+                          dict(s.get("trim", {})), str(s.get("turbulence", "")),
+                          bool(s.get("calibrated_on_logs")), float(s.get("seconds", 0.0)),
+                          str(p))
+
+
+def _check_log(log: FlightLog, cal: LogCalibration) -> None:
+    log.require(cal.columns, f"the calibration's design {cal.design_name} reads it")
+    if abs(log.dt_s - cal.knowledge.dt_s) > 1e-9:
+        raise DataError(f"log {log.source}: sample interval {log.dt_s:g} s, the calibration's "
+                        f"is {cal.knowledge.dt_s:g} s")
+
+
+def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], pd.DataFrame]:
+    """The design's verdict on one log and its per-sample statistics: ``time_s``, the
+    alarms started so far, and the design's decision statistic and threshold where the
+    design offers them (``sample_statistics``)."""
+    t0 = time.perf_counter()
+    _check_log(log, cal)
+    batch = logs_batch([log], cal.knowledge)
+    v = cal.design.diagnose(batch)[0]
+    stats = None
+    if hasattr(cal.design, "sample_statistics"):
+        stats = cal.design.sample_statistics(batch)[0]
+    starts = [float(s) + log.t0_s for s in v.alarm_starts_s]
+    res = {"log": log.source, "design": cal.design_name,
+           "uses_surface_positions": bool(cal.design.uses_surface_positions),
+           "false_alarms_per_hour_budget": cal.false_alarms_per_hour,
+           "duration_s": log.duration_s, "alarms": len(starts), "alarm_starts_s": starts,
+           "first_alarm_s": starts[0] if starts else None, "isolated": v.isolated,
+           "estimate": v.estimate, "interval": list(v.interval) if v.interval else None,
+           "runner_up": v.runner_up, "notes": list(log.notes)}
+    if log.label is not None and log.label.faulty:
+        from toolbox.fdi.benchmark.scoring import score_verdict
+
+        s = score_verdict(log.label.onset_s, log.label.label, v,
+                          np.nan if log.label.value is None else log.label.value, log.label.kind)
+        res["label"] = log.label.label
+        res["score"] = {k: s[k] for k in ("false_alarms", "detected", "delay_s",
+                                          "isolation_correct")}
+    t = log.time_s[:batch.knowledge.steps] + log.t0_s
+    frame = pd.DataFrame({"time_s": t})
+    frame["alarms_started"] = np.searchsorted(np.asarray(starts), t, side="right")
+    if stats is not None:
+        st = stats.reindex(stats.index)
+        ts = st.index.to_numpy(float) + log.t0_s
+        for c in st.columns:
+            frame[c] = np.interp(t, ts, st[c].to_numpy(float), left=np.nan, right=np.nan)
+    res["seconds"] = time.perf_counter() - t0
+    return _json(res), frame
+
+
+def benchmark_logs(logs: Sequence[FlightLog], cal: LogCalibration) -> Dict[str, object]:
+    """The scoreboard's JSON on labelled logs (``flight_hours``, ``designs: {NAME:
+    {...}}`` with ``uses_surface_positions``)."""
+    from toolbox.fdi.benchmark.report import SCOREBOARD_KEYS
+    from toolbox.fdi.benchmark.runner import isolable_surfaces
+    from toolbox.fdi.benchmark.scoring import score_verdict, summarise, summarise_by, targets
+
+    t0 = time.perf_counter()
+    for l in logs:
+        if l.label is None:
+            raise DataError(f"log {l.source} has no label columns (fault_onset_s, fault_kind, "
+                            "fault_target): the benchmark scores labelled logs")
+        _check_log(l, cal)
+    rows = []
+    step = 64
+    for i in range(0, len(logs), step):
+        part = logs[i:i + step]
+        batch = logs_batch(part, cal.knowledge)
+        verdicts = cal.design.diagnose(batch)
+        for l, v, k in zip(part, verdicts, batch.valid_steps):
+            lab = l.label
+            dur = float(k) * l.dt_s
+            onset = lab.onset_s if lab.faulty else np.nan
+            s = score_verdict(onset, lab.label, v,
+                              np.nan if lab.value is None else lab.value, lab.kind)
+            target = lab.target or ""
+            rows.append(dict(s, log=l.source, faulty=lab.faulty, kind=lab.kind,
+                             surface=target if target in ("elevator", "aileron", "rudder")
+                             else target, label=lab.label, onset_s=onset,
+                             size=np.nan if lab.size is None else lab.size,
+                             true_value=np.nan if lab.value is None else lab.value,
+                             fault_free_s=min(onset, dur) if lab.faulty else dur))
+    df = pd.DataFrame(rows)
+    iso = isolable_surfaces(cal.knowledge, cal.design.sensors)
+    s = summarise(df, iso)
+    row = dict({k: s.get(k) for k in SCOREBOARD_KEYS},
+               **{k: v for k, v in s.items() if k not in SCOREBOARD_KEYS and k != "flight_hours"},
+               uses_surface_positions=bool(cal.design.uses_surface_positions),
+               isolable_surfaces=list(iso))
+    out = {"flight_hours": s["flight_hours"], "runs": int(len(df)),
+           "designs": {cal.design_name: row},
+           "per_kind": {cal.design_name: summarise_by(df, "kind", iso)},
+           "per_surface": {cal.design_name: summarise_by(df, "surface", iso)},
+           "targets": {cal.design_name: targets(df, iso)},
+           "false_alarms_per_hour_budget": cal.false_alarms_per_hour,
+           "calibration": cal.folder, "elapsed_s": time.perf_counter() - t0}
+    return _json(out), df
