@@ -53,6 +53,9 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--truth", choices=("range", "jsbsim"), default="range",
                    help="the true aircraft: faultcast's range or JSBSim's F-16 (needs the "
                         "jsbsim extra; designs are calibrated on fault-free JSBSim flights)")
+    p.add_argument("--calibration-runs", type=whole_number(1, 10 ** 5, " runs"), default=None,
+                   help="with --truth jsbsim: fault-free JSBSim flights the designs calibrate "
+                        "on (default 240: 2 flight hours of 30 s runs)")
     p.set_defaults(func=cmd_benchmark)
 
 

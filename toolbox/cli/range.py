@@ -25,6 +25,10 @@ def cmd_fly(args) -> int:
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
         seed = args.seed
+    if getattr(args, "truth", "range") == "jsbsim":
+        return _fly_jsbsim(args, cfg, seed, out, png)
+    if getattr(args, "fcs", None) is not None:
+        raise InputError("--fcs chooses the FCS flying JSBSim's F-16; add --truth jsbsim")
     if args.runs > 1:
         return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
@@ -58,6 +62,38 @@ def cmd_fly(args) -> int:
           f"{summary['max_heading_error_deg']:.2f} deg; final {summary['final_alt_ft']:.0f} ft, "
           f"{summary['final_vt_fps']:.1f} ft/s")
     print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""))
+    return 0
+
+
+def _fly_jsbsim(args, cfg, seed, out, png) -> int:
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+    from toolbox.flightlog.format import write_log
+
+    if png is not None:
+        raise InputError("--plot draws range runs; leave it out with --truth jsbsim")
+    if args.runs > 1:
+        raise InputError("--runs flies range campaigns; with --truth jsbsim fly one run")
+    run = fly_jsbsim(cfg, seed, fcs=args.fcs or "jsbsim")
+    write_log(run.to_log(), str(out), "--out")
+    adapter = run.total_s - run.jsbsim_s
+    summary = {"scenario": cfg.name, "seed": seed, "truth": "jsbsim", "fcs": args.fcs or "jsbsim",
+               "duration_s": float(run.time_s.size * cfg.dt_s), "steps": int(run.time_s.size),
+               "departure_s": run.departure_s, "out": str(out), "trim": run.trim,
+               "jsbsim_step_s": run.step_s, "jsbsim_load_trim_s": run.load_s + run.trim_s,
+               "total_s": run.total_s, "adapter_s": adapter,
+               "adapter_share_of_stepping": adapter / run.step_s if run.step_s > 0 else None,
+               "actuator_failures": [f.kind + ":" + "+".join(f.surfaces)
+                                     for f in run.failures]}
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(f"flew {cfg.name!r} (seed {seed}) on JSBSim's F-16 with its own FCS: "
+          f"{summary['duration_s']:g} s" + (f", left the aerodynamic data at "
+                                            f"{run.departure_s:.2f} s" if run.departure_s else ""))
+    print(f"  JSBSim stepping {run.step_s:.3f} s (load and trim {run.load_s + run.trim_s:.3f} s); "
+          f"the run in all {run.total_s:.3f} s: the adapter adds {adapter:.3f} s "
+          f"({100 * summary['adapter_share_of_stepping']:.0f}% of the stepping)")
+    print(f"  wrote {out}")
     return 0
 
 
@@ -98,5 +134,10 @@ def register(sub) -> None:
     p.add_argument("--runs", type=whole_number(1), default=1,
                    help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
+    p.add_argument("--truth", choices=("range", "jsbsim"), default="range",
+                   help="the true aircraft: faultcast's range, or JSBSim's F-16 (the jsbsim "
+                        "extra; docs/jsbsim.md)")
+    p.add_argument("--fcs", choices=("jsbsim", "faultcast"), default=None,
+                   help="with --truth jsbsim: the FCS flying it (jsbsim: its own, the default)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)

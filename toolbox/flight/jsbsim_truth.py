@@ -288,9 +288,20 @@ class JSBSimRun:
     trim: Dict[str, float] = field(default_factory=dict)
     step_s: float = 0.0        # seconds inside JSBSim's own stepping
     total_s: float = 0.0       # seconds for the whole run
+    #: when the run left the designer's aerodynamic data (alpha -10..45, beta +-30 deg)
+    #: or the envelope (150..1500 ft/s, 0..50,000 ft); the record stops there
+    departure_s: Optional[float] = None
+    load_s: float = 0.0        # seconds loading the aircraft (JSBSim's own)
+    trim_s: float = 0.0        # seconds in JSBSim's trim (its own)
 
-    def to_log(self) -> pd.DataFrame:
-        """The run in the flight log format (plus ``jsbsim_`` extra columns)."""
+    @property
+    def jsbsim_s(self) -> float:
+        """JSBSim's own time: loading, trimming and stepping."""
+        return self.load_s + self.trim_s + self.step_s
+
+    def to_log(self, extras: bool = True) -> pd.DataFrame:
+        """The run in the flight log format (plus, with ``extras``, JSBSim's states, surface
+        positions and thrust as ``jsbsim_`` columns)."""
         from toolbox.flight.control import MEAS_NAMES
         from toolbox.flight.failures import SURFACES
         from toolbox.flightlog.convert import DEG_SIGNALS, failure_label_columns
@@ -314,12 +325,17 @@ class JSBSimRun:
             for s in f.surfaces:
                 at_onset[s] = float(self.positions[min(k, len(self.positions) - 1),
                                                    SURFACES.index(s)])
-        onset, kind, target, size, value = failure_label_columns(self.failures, (), fin, at_onset)
+        lim = {s: (-np.degrees(SURFACE_PROPS[s][3]), np.degrees(SURFACE_PROPS[s][3]))
+               for s in SURFACES}
+        onset, kind, target, size, value = failure_label_columns(self.failures, (), fin,
+                                                                 at_onset, lim)
         n = self.time_s.size
         out.update({"fault_onset_s": np.full(n, np.nan if onset is None else onset),
                     "fault_kind": [kind or ""] * n, "fault_target": [target or ""] * n,
                     "fault_size": np.full(n, np.nan if size is None else size),
                     "fault_value": np.full(n, np.nan if value is None else value)})
+        if not extras:
+            return pd.DataFrame(out)
         for j, (name, _) in enumerate(STATE_PROPS):
             v = self.truth[:, j]
             out[f"jsbsim_{name}"] = v
@@ -329,20 +345,10 @@ class JSBSimRun:
         return pd.DataFrame(out)
 
 
-_EXEC: Dict[float, JSBSimF16] = {}
-
-
-def _executive(dt_s: float) -> JSBSimF16:
-    ex = _EXEC.get(float(dt_s))
-    if ex is None:
-        ex = _EXEC[float(dt_s)] = JSBSimF16(dt_s)
-    return ex
-
-
 def jsbsim_trim(vt_fps: float = 500.0, alt_ft: float = 15000.0) -> Dict[str, float]:
     """JSBSim's F-16 trimmed level at a condition (still air): alpha, elevator, thrust,
     throttle, weight, cg (inches and fraction of the chord behind the reference point)."""
-    return _executive(0.01).reset(vt_fps, alt_ft)
+    return JSBSimF16(0.01).reset(vt_fps, alt_ft)
 
 
 def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequence] = None,
@@ -352,6 +358,8 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
 
     ``failures``: actuator failures replacing the configuration's (sensor failures are
     not flown on JSBSim). ``fcs``: only ``"jsbsim"`` (JSBSim's own FCS) is flown.
+    ``executive``: by default a new one (a reused executive carries its FCS's state
+    from the previous run).
     """
     from toolbox.flight.control import MEAS_NAMES
     from toolbox.flight.failures import SURFACES
@@ -365,14 +373,20 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     if failures is None and cfg.sensor_failures:
         raise InputError("sensor failures are not flown on JSBSim; leave them out of the "
                          "scenario or fly --truth range")
-    ex = executive or _executive(cfg.dt_s)
+    t0 = time.perf_counter()
+    # a fresh executive per run: JSBSim's FCS keeps state (integrators, lags) across a
+    # reset, so only a new one makes a run depend on its seed alone
+    ex = executive or JSBSimF16(cfg.dt_s)
+    load_s = time.perf_counter() - t0
     if abs(ex.dt_s - cfg.dt_s) > 1e-12:
         raise InputError("the JSBSim executive's step differs from the scenario's dt_s")
     rng = run_rng(seed, index)
     jseed = int(rng.integers(1, 2 ** 31 - 1))
     wind = cfg.wind.vector()[:2]
     sev = getattr(cfg.turbulence, "severity", "none")
+    t0 = time.perf_counter()
     trim = ex.reset(cfg.vt_fps, cfg.alt_ft, cfg.heading_deg, wind, sev, jseed)
+    trim_s = time.perf_counter() - t0
     n = cfg.steps
     t = np.arange(n) * cfg.dt_s
     P, M = pilot_script(cfg.manoeuvres, t, cfg.alt_ft, cfg.heading_deg, cfg.vt_fps, cfg.modes)
@@ -402,8 +416,14 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     vt_int = 0.0
     run = fdm.run
     clock = time.perf_counter
+    a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
+    departure = None
     for k, (pk, mk) in enumerate(zip(P.tolist(), M.tolist())):
         v = [nd.get_double_value() for nd in reads]
+        if not (a_lo <= v[6] <= a_hi and -b_hi <= v[7] <= b_hi and 150.0 <= v[8] <= 1500.0
+                and 0.0 <= v[9] <= 50000.0):
+            departure = k       # left the designer's aerodynamic data or the envelope
+            break
         rows.append(v)
         # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
         nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
@@ -445,6 +465,11 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         step_s += clock() - t0
         if not ok:
             raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
+    if departure is not None:
+        n = departure
+        t = t[:n]
+        if n < 2:
+            raise InputError(f"the JSBSim run left the aerodynamic data at t = 0 s")
     V = np.array(rows)
     truth = V[:, :13].copy()
     surf = V[:, 13:22].reshape(n, 3, 3)
@@ -468,7 +493,8 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
                                                      "alpha", "beta") else 1.0
         meas[:, j] = v[idx] + (bias[j] + noise[idx, j]) * scale
     return JSBSimRun(cfg, int(seed), int(index), t, truth, meas, cmd, pos, thrust, fails, trim,
-                     step_s, time.perf_counter() - t_start)
+                     step_s, time.perf_counter() - t_start,
+                     None if departure is None else float(departure * dt), load_s, trim_s)
 
 
 def _apply(ex: JSBSimF16, f, surface: str, t: float, dt: float, held: dict, aux: dict,

@@ -121,12 +121,14 @@ def log_commands(log: FlightLog, vt_fps: float, alt_ft: float) -> np.ndarray:
 
 
 def failure_label_columns(actuator_failures: Sequence, sensor_failures: Sequence,
-                          final_positions: Optional[dict] = None, positions_at_onset=None):
+                          final_positions: Optional[dict] = None, positions_at_onset=None,
+                          limits: Optional[dict] = None):
     """The label values of a run's earliest failure: ``(onset_s, kind, target, size,
     value)``, all None for a fault-free run. ``size`` in the scoreboard's units (a jam's
-    offset, a float's distance from 0, a runaway's is left unknown, LOE ``1 - e``,
-    oscillation amplitude); ``value`` the true final position (jam, float) or the
-    remaining effectiveness (LOE)."""
+    offset, a float's distance from 0, a runaway's travel from its position at onset to
+    the limit (``limits``: surface -> (min, max) deg), LOE ``1 - e``, oscillation
+    amplitude); ``value`` the true final position (jam, float) or the remaining
+    effectiveness (LOE)."""
     fails = [(f.onset_s, 0, f) for f in actuator_failures] + [
         (f.onset_s, 1, f) for f in sensor_failures]
     if not fails:
@@ -144,6 +146,9 @@ def failure_label_columns(actuator_failures: Sequence, sensor_failures: Sequence
     elif f.kind == "float":
         size = abs(at_onset) if at_onset is not None else None
         value = fin
+    elif f.kind == "runaway" and limits and surf in limits and at_onset is not None:
+        lo, hi = limits[surf]
+        size = abs((hi if f.direction > 0 else lo) - at_onset)
     elif f.kind == "loe":
         size, value = 1.0 - f.effectiveness, f.effectiveness
     elif f.kind == "oscillatory":
@@ -177,8 +182,10 @@ def range_log_frame(result) -> pd.DataFrame:
         k = max(int(round(f.onset_s / dt)) - 1, 0)
         for s in f.surfaces:
             at_onset[s] = float(full[f"{s}_pos_deg"].iloc[min(k, len(full) - 1)])
+    ch = result.model.channels
+    lim = {s: (float(c.min_pos), float(c.max_pos)) for s, c in zip(SURFACES, ch[1:4])}
     onset, kind, target, size, value = failure_label_columns(
-        cfg.actuator_failures, cfg.sensor_failures, fin, at_onset)
+        cfg.actuator_failures, cfg.sensor_failures, fin, at_onset, lim)
     n = len(full)
     out["fault_onset_s"] = np.full(n, np.nan if onset is None else onset)
     out["fault_kind"] = [kind or ""] * n

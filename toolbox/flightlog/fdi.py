@@ -366,50 +366,67 @@ def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], 
     return _json(res), frame
 
 
-def benchmark_logs(logs: Sequence[FlightLog], cal: LogCalibration) -> Dict[str, object]:
-    """The scoreboard's JSON on labelled logs (``flight_hours``, ``designs: {NAME:
-    {...}}`` with ``uses_surface_positions``)."""
-    from toolbox.fdi.benchmark.report import SCOREBOARD_KEYS
-    from toolbox.fdi.benchmark.runner import isolable_surfaces
-    from toolbox.fdi.benchmark.scoring import score_verdict, summarise, summarise_by, targets
+def score_logs(logs: Sequence[FlightLog], design, knowledge, block: int = 64) -> List[dict]:
+    """One scored row per labelled log (:func:`~toolbox.fdi.benchmark.scoring.score_verdict`
+    plus the label's kind, surface, size and the fault-free time the design saw)."""
+    from toolbox.fdi.benchmark.scoring import score_verdict
 
-    t0 = time.perf_counter()
-    for l in logs:
-        if l.label is None:
-            raise DataError(f"log {l.source} has no label columns (fault_onset_s, fault_kind, "
-                            "fault_target): the benchmark scores labelled logs")
-        _check_log(l, cal)
     rows = []
-    step = 64
-    for i in range(0, len(logs), step):
-        part = logs[i:i + step]
-        batch = logs_batch(part, cal.knowledge)
-        verdicts = cal.design.diagnose(batch)
+    for i in range(0, len(logs), block):
+        part = logs[i:i + block]
+        batch = logs_batch(part, knowledge)
+        verdicts = design.diagnose(batch)
         for l, v, k in zip(part, verdicts, batch.valid_steps):
             lab = l.label
             dur = float(k) * l.dt_s
             onset = lab.onset_s if lab.faulty else np.nan
             s = score_verdict(onset, lab.label, v,
                               np.nan if lab.value is None else lab.value, lab.kind)
-            target = lab.target or ""
             rows.append(dict(s, log=l.source, faulty=lab.faulty, kind=lab.kind,
-                             surface=target if target in ("elevator", "aileron", "rudder")
-                             else target, label=lab.label, onset_s=onset,
+                             surface=lab.target or "", label=lab.label, onset_s=onset,
                              size=np.nan if lab.size is None else lab.size,
                              true_value=np.nan if lab.value is None else lab.value,
-                             fault_free_s=min(onset, dur) if lab.faulty else dur))
-    df = pd.DataFrame(rows)
-    iso = isolable_surfaces(cal.knowledge, cal.design.sensors)
-    s = summarise(df, iso)
-    row = dict({k: s.get(k) for k in SCOREBOARD_KEYS},
-               **{k: v for k, v in s.items() if k not in SCOREBOARD_KEYS and k != "flight_hours"},
-               uses_surface_positions=bool(cal.design.uses_surface_positions),
-               isolable_surfaces=list(iso))
-    out = {"flight_hours": s["flight_hours"], "runs": int(len(df)),
-           "designs": {cal.design_name: row},
-           "per_kind": {cal.design_name: summarise_by(df, "kind", iso)},
-           "per_surface": {cal.design_name: summarise_by(df, "surface", iso)},
-           "targets": {cal.design_name: targets(df, iso)},
-           "false_alarms_per_hour_budget": cal.false_alarms_per_hour,
-           "calibration": cal.folder, "elapsed_s": time.perf_counter() - t0}
-    return _json(out), df
+                             fault_free_s=min(onset, dur) if lab.faulty else dur,
+                             recorded_s=dur))
+    return rows
+
+
+def scoreboard_json(frames: Dict[str, pd.DataFrame], designs: Dict[str, object],
+                    knowledge, budget: float) -> Dict[str, object]:
+    """The scoreboard's JSON of scored rows per design (``flight_hours``, ``designs:
+    {NAME: {... uses_surface_positions}}``, per kind and surface, the targets)."""
+    from toolbox.fdi.benchmark.report import SCOREBOARD_KEYS
+    from toolbox.fdi.benchmark.runner import isolable_surfaces
+    from toolbox.fdi.benchmark.scoring import summarise, summarise_by, targets
+
+    out = {"flight_hours": None, "runs": None, "designs": {}, "per_kind": {},
+           "per_surface": {}, "targets": {}, "false_alarms_per_hour_budget": float(budget)}
+    for name, df in frames.items():
+        d = designs[name]
+        iso = isolable_surfaces(knowledge, d.sensors)
+        s = summarise(df, iso)
+        out["flight_hours"], out["runs"] = s["flight_hours"], int(len(df))
+        out["designs"][name] = dict(
+            {k: s.get(k) for k in SCOREBOARD_KEYS},
+            **{k: v for k, v in s.items() if k not in SCOREBOARD_KEYS and k != "flight_hours"},
+            uses_surface_positions=bool(d.uses_surface_positions), isolable_surfaces=list(iso),
+            description=str(getattr(d, "description", "")))
+        out["per_kind"][name] = summarise_by(df, "kind", iso)
+        out["per_surface"][name] = summarise_by(df, "surface", iso)
+        out["targets"][name] = targets(df, iso)
+    return _json(out)
+
+
+def benchmark_logs(logs: Sequence[FlightLog], cal: LogCalibration):
+    """The scoreboard's JSON on labelled logs and the scored rows."""
+    t0 = time.perf_counter()
+    for l in logs:
+        if l.label is None:
+            raise DataError(f"log {l.source} has no label columns (fault_onset_s, fault_kind, "
+                            "fault_target): the benchmark scores labelled logs")
+        _check_log(l, cal)
+    df = pd.DataFrame(score_logs(list(logs), cal.design, cal.knowledge))
+    out = scoreboard_json({cal.design_name: df}, {cal.design_name: cal.design}, cal.knowledge,
+                          cal.false_alarms_per_hour)
+    out.update(calibration=cal.folder, elapsed_s=time.perf_counter() - t0)
+    return out, df
