@@ -14,7 +14,7 @@ copied. A run (:func:`fly_jsbsim`) flies a :class:`~toolbox.flight.range.RangeCo
   pilot (:class:`JSBSimPilot`) turns the range's pilot script - altitude, heading, bank
   and airspeed holds, load-factor and roll-rate commands - into JSBSim's stick and
   throttle inputs (normalised stick: about -4 g per unit of pitch stick and 130 deg/s
-  per unit of roll stick, both measured on this aircraft);
+  per unit of roll stick, both measured on this aircraft), at 50 Hz;
 * faultcast's actuator failures (jam, runaway, float, loss of effectiveness,
   oscillatory) injected into the very properties JSBSim's aerodynamics reads -
   ``fcs/elevator-pos-rad``, ``fcs/aileron-pos-rad``, ``fcs/rudder-pos-rad``: from
@@ -235,6 +235,8 @@ class JSBSimPilot:
     max_bank_deg: float = 30.0
     k_vt_per_fps: float = 0.01
     ki_vt_per_fps_s: float = 0.002
+    #: the rate of the pilot's outer loops (JSBSim's FCS runs at every step)
+    pilot_hz: float = 50.0
 
     def commands(self, state: Dict[str, float], pilot, modes, trim_throttle: float,
                  vt_integral: float) -> Tuple[float, float, float]:
@@ -293,6 +295,9 @@ class JSBSimRun:
     departure_s: Optional[float] = None
     load_s: float = 0.0        # seconds loading the aircraft (JSBSim's own)
     trim_s: float = 0.0        # seconds in JSBSim's trim (its own)
+    #: (n, 3) the positions JSBSim's FCS computed at each step (textbook deg): what the
+    #: aerodynamics reads unless a failure holds the surface
+    intended: Optional[np.ndarray] = None
 
     @property
     def jsbsim_s(self) -> float:
@@ -414,6 +419,8 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     bmax, pps, kv, kiv = pl.max_bank_deg, pl.p_dps_per_stick, pl.k_vt_per_fps, pl.ki_vt_per_fps_s
     rows, thr = [], []
     vt_int = 0.0
+    th = th_trim
+    every = max(1, int(round(1.0 / (pl.pilot_hz * dt))))
     run = fdm.run
     clock = time.perf_counter
     a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
@@ -425,6 +432,16 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
             departure = k       # left the designer's aerodynamic data or the envelope
             break
         rows.append(v)
+        thr.append(th)
+        if k % every:            # the pilot's loops run at pilot_hz; JSBSim's FCS at its rate
+            if fails:
+                _failures(ex, fails, t[k], dt, held, aux, consts, v, r2d)
+            t0 = clock()
+            ok = run()
+            step_s += clock() - t0
+            if not ok:
+                raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
+            continue
         # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
         nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
         if mk[0]:
@@ -442,24 +459,16 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         th = th_trim
         if mk[3]:
             th = th_trim + kv * (vt_c - v[8]) + vt_int
-            vt_int += kiv * (vt_c - v[8]) * dt
+            vt_int += kiv * (vt_c - v[8]) * dt * every
             vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
         th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
         w_pitch.set_double_value(pitch)
         w_roll.set_double_value(roll)
         w_th.set_double_value(th)
-        thr.append(th)
+        thr[-1] = th
         # failures act on the step about to be flown (t[k] .. t[k] + dt)
         if fails:
-            for f in fails:
-                for s in f.surfaces:
-                    j = SURFACES.index(s)
-                    _apply(ex, f, s, t[k], dt, held, aux,
-                           consts[j, 1] * v[13 + 3 * j] * r2d)
-            for s in list(held):
-                if not any(_active(f, t[k]) and s in f.surfaces for f in fails):
-                    ex.unlock(s)
-                    held.pop(s)
+            _failures(ex, fails, t[k], dt, held, aux, consts, v, r2d)
         t0 = clock()
         ok = run()
         step_s += clock() - t0
@@ -476,6 +485,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     pos = consts[:, 1] * np.degrees(surf[:, :, 0])
     cmd = np.column_stack([np.array(thr), consts[:, 1] * np.clip(surf[:, :, 1], -1, 1)
                            * consts[:, 0]])
+    intended = consts[:, 1] * np.clip(surf[:, :, 2], -1, 1) * consts[:, 0]
     thrust = V[:, 22]
     # JSBSim's heading runs 0..360 deg: continuous about the initial heading
     h0 = np.radians(cfg.heading_deg)
@@ -494,7 +504,21 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         meas[:, j] = v[idx] + (bias[j] + noise[idx, j]) * scale
     return JSBSimRun(cfg, int(seed), int(index), t, truth, meas, cmd, pos, thrust, fails, trim,
                      step_s, time.perf_counter() - t_start,
-                     None if departure is None else float(departure * dt), load_s, trim_s)
+                     None if departure is None else float(departure * dt), load_s, trim_s,
+                     intended)
+
+
+def _failures(ex, fails, t, dt, held, aux, consts, v, r2d) -> None:
+    from toolbox.flight.failures import SURFACES
+
+    for f in fails:
+        for s in f.surfaces:
+            j = SURFACES.index(s)
+            _apply(ex, f, s, t, dt, held, aux, consts[j, 1] * v[13 + 3 * j] * r2d)
+    for s in list(held):
+        if not any(_active(f, t) and s in f.surfaces for f in fails):
+            ex.unlock(s)
+            held.pop(s)
 
 
 def _apply(ex: JSBSimF16, f, surface: str, t: float, dt: float, held: dict, aux: dict,

@@ -1,0 +1,167 @@
+"""JSBSim's F-16 as the true aircraft: units and signs against JSBSim's own properties,
+seeded turbulence, failures through the aerodynamics' surface properties, the log, and
+detection on a JSBSim log with a jam."""
+import json
+
+import numpy as np
+import pytest
+
+from toolbox.flight.jsbsim_truth import jsbsim_available
+
+pytestmark = pytest.mark.skipif(jsbsim_available() is not None,
+                                reason=str(jsbsim_available()))
+
+from toolbox.cli import main  # noqa: E402
+from toolbox.flight.failures import ActuatorFailure  # noqa: E402
+from toolbox.flight.range import RangeConfig  # noqa: E402
+from toolbox.flight.sensors import SensorSuite  # noqa: E402
+from toolbox.flight.turbulence import Turbulence  # noqa: E402
+
+
+def _designer_signs():
+    """Sign of (qdot, pdot, rdot) per unit of elevator, aileron, rudder in faultcast's
+    model (the textbook's conventions)."""
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.trim import trim
+
+    s = linearize(trim(500.0, 15000.0))
+    B = np.asarray(s.B)
+    st = list(s.state_labels)
+    return {"elevator": np.sign(B[st.index("q"), 1]), "aileron": np.sign(B[st.index("p"), 2]),
+            "rudder": np.sign(B[st.index("r"), 3])}
+
+
+@pytest.mark.parametrize("surface,rate_prop", [("elevator", "velocities/q-rad_sec"),
+                                               ("aileron", "velocities/p-rad_sec"),
+                                               ("rudder", "velocities/r-rad_sec")])
+def test_surface_signs_and_units_match_the_textbook(surface, rate_prop):
+    """A surface set 2 deg (textbook) from trim through the adapter moves JSBSim's
+    aerodynamic property by the adapter's sign, and the aircraft answers with the sign
+    faultcast's model has for that surface."""
+    from toolbox.flight.jsbsim_truth import SURFACE_PROPS, JSBSimF16
+
+    ex = JSBSimF16(0.01)
+    ex.reset(500.0, 15000.0)
+    prop, _, _, _, sign = SURFACE_PROPS[surface]
+    before = ex.position_deg(surface)
+    target = before + 2.0
+    ex.lock(surface, np.radians(target) * sign)
+    for _ in range(30):
+        ex.fdm.run()
+    assert ex.position_deg(surface) == pytest.approx(target)        # held against the FCS
+    assert ex.fdm[prop] == pytest.approx(np.radians(target) * sign)  # JSBSim's own, rad
+    assert np.sign(ex.fdm[rate_prop]) == _designer_signs()[surface]
+    ex.unlock_all()
+
+
+def test_jsbsim_trim_and_mass_at_500_fps_15000_ft():
+    from toolbox.flight.jsbsim_truth import jsbsim_trim
+
+    t = jsbsim_trim(500.0, 15000.0)
+    assert t["weight_lbf"] == pytest.approx(20630.0)
+    assert 3.9 < t["alpha_deg"] < 4.3 and -1.6 < t["elevator_deg"] < -1.1
+    assert 1900 < t["thrust_lbf"] < 2500
+
+
+def test_the_log_is_jsbsim_in_faultcast_units():
+    """With perfect sensors, the log's columns are JSBSim's properties in the format's
+    units; the first sample is JSBSim's trim."""
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+    from toolbox.flightlog.format import read_log
+
+    cfg = RangeConfig(duration_s=2.0, sensors=SensorSuite.perfect(), heading_deg=350.0)
+    run = fly_jsbsim(cfg, 1, 0)
+    df = run.to_log()
+    log = read_log(df)
+    assert log.steps == 200 and log.label is not None and not log.label.faulty
+    assert df["alpha_deg"].iloc[0] == pytest.approx(run.trim["alpha_deg"], abs=1e-9)
+    assert df["theta_deg"].iloc[0] == pytest.approx(run.trim["theta_deg"], abs=1e-9)
+    assert df["vt_fps"].iloc[0] == pytest.approx(500.0, abs=1e-6)
+    assert df["alt_ft"].iloc[0] == pytest.approx(15000.0, abs=1e-6)
+    assert df["nz_g"].iloc[0] == pytest.approx(np.cos(np.radians(run.trim["theta_deg"])), abs=0.01)
+    # JSBSim's heading 350 deg stays continuous about the scenario's (not 0..360 wraps)
+    assert abs(df["psi_deg"] - 350.0).max() < 5.0
+    for col, j in (("p_dps", "jsbsim_p"), ("alpha_deg", "jsbsim_alpha"), ("phi_deg", "jsbsim_phi")):
+        assert np.allclose(df[col], np.degrees(df[j]))
+    assert np.allclose(df["elevator_deg"], df["jsbsim_elevator_pos_deg"])
+    assert np.allclose(df["aileron_deg"], df["jsbsim_aileron_pos_deg"])
+
+
+def test_turbulence_is_seeded():
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+
+    cfg = RangeConfig(duration_s=3.0, turbulence=Turbulence(severity="moderate"))
+    a, b, c = fly_jsbsim(cfg, 2, 0), fly_jsbsim(cfg, 2, 0), fly_jsbsim(cfg, 2, 1)
+    assert np.array_equal(a.measurements, b.measurements)
+    assert np.abs(a.truth[:, 0] - c.truth[:, 0]).max() > 1e-3     # another run, other gusts
+    calm = fly_jsbsim(RangeConfig(duration_s=3.0), 2, 0)
+    assert np.abs(a.truth[:, 0]).std() > 5 * np.abs(calm.truth[:, 0]).std()
+
+
+@pytest.mark.parametrize("kind,surface,extra,check", [
+    ("jam", "aileron", {"offset_deg": 3.0}, lambda p0, p: abs(p[-1] - (p0 + 3.0)) < 1e-9),
+    ("runaway", "aileron", {"direction": -1.0}, lambda p0, p: abs(p[-1] + 21.49) < 0.05),
+    ("float", "elevator", {}, lambda p0, p: abs(p[-1]) < 1e-9 and p0 < -1.0),
+])
+def test_failures_act_on_the_aerodynamics_surface(kind, surface, extra, check):
+    from toolbox.flight.failures import SURFACES
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+
+    cfg = RangeConfig(duration_s=3.0, sensors=SensorSuite.perfect())
+    f = ActuatorFailure(kind, (surface,), onset_s=1.0, **extra)
+    run = fly_jsbsim(cfg, 3, 0, failures=[f])
+    j = SURFACES.index(surface)
+    p = run.positions[:, j]
+    assert check(p[100], p)
+    # the FCS's command keeps moving: the failure is in the surface, not in the command
+    assert np.abs(run.commands[150:, 1 + j] - p[150:]).max() > 0.5
+
+
+def test_loss_of_effectiveness_scales_the_fcs_surface():
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+
+    cfg = RangeConfig(duration_s=3.0, sensors=SensorSuite.perfect(),
+                      turbulence=Turbulence(severity="light"))
+    run = fly_jsbsim(cfg, 3, 0, failures=[ActuatorFailure("loe", ("elevator",), onset_s=1.0,
+                                                          effectiveness=0.5)])
+    pos, fcs = run.positions[101:, 0], run.intended[100:-1, 0]   # one step behind the FCS
+    assert np.abs(fcs).mean() > 0.5 and np.allclose(pos, 0.5 * fcs, atol=1e-9)
+    assert np.allclose(run.positions[:100, 0], run.intended[:100, 0])   # healthy before
+
+
+def test_fly_truth_jsbsim_writes_a_log_and_the_bench(tmp_path, capsys):
+    from toolbox.flightlog.format import read_log
+
+    scen = tmp_path / "s.toml"
+    scen.write_text('name = "j"\nduration_s = 4\nseed = 1\n[turbulence]\nseverity = "light"\n'
+                    '[[fault.actuator]]\nkind = "jam"\nsurfaces = ["rudder"]\nonset_s = 2\n'
+                    'offset_deg = 2.0\n')
+    out = tmp_path / "j.parquet"
+    assert main(["fly", str(scen), "--truth", "jsbsim", "--out", str(out), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["truth"] == "jsbsim" and js["jsbsim_step_s"] > 0 and js["adapter_s"] >= 0
+    log = read_log(out)
+    assert log.label.label == "rudder:jam" and log.label.size == 2.0 and log.steps == 400
+    assert main(["fly", str(scen), "--truth", "jsbsim", "--fcs", "faultcast",
+                 "--out", str(tmp_path / "x.csv")]) == 2
+    assert "own FCS only" in capsys.readouterr().err
+
+
+def test_detection_on_a_jsbsim_log_with_a_jam():
+    """Fault-free JSBSim logs set up the position monitors; an aileron jam on JSBSim is
+    alarmed within 0.2 s of its onset, a fault-free log of the same flight is not."""
+    from toolbox.fdi.monitor import MonitorDesign
+    from toolbox.flightlog.fdi import logs_batch, logs_knowledge
+    from toolbox.flightlog.jsbsim_bench import jsbsim_logs
+
+    cfg = RangeConfig(duration_s=8.0)
+    free = jsbsim_logs(cfg, 5, range(2))
+    jam = jsbsim_logs(cfg, 5, [10], [[ActuatorFailure("jam", ("aileron",), onset_s=5.0,
+                                                       offset_deg=3.0)]])
+    assert jam[0].label.label == "aileron:jam"
+    kn = logs_knowledge(free, "none")
+    d = MonitorDesign(0.1, loe=False)
+    d.prepare(kn)
+    v_free, v_jam = d.diagnose(logs_batch([free[0], jam[0]], kn))
+    assert any(5.0 <= t <= 5.2 for t in v_jam.alarm_starts_s)
+    assert not any(4.0 <= t <= 8.0 for t in v_free.alarm_starts_s)
