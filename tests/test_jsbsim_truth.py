@@ -165,3 +165,32 @@ def test_detection_on_a_jsbsim_log_with_a_jam():
     v_free, v_jam = d.diagnose(logs_batch([free[0], jam[0]], kn))
     assert any(5.0 <= t <= 5.2 for t in v_jam.alarm_starts_s)
     assert not any(4.0 <= t <= 8.0 for t in v_free.alarm_starts_s)
+
+
+def test_fdi_benchmark_truth_jsbsim_scores_designs_calibrated_on_jsbsim(tmp_path, capsys):
+    out = tmp_path / "bm"
+    assert main(["fdi", "benchmark", "--truth", "jsbsim", "--runs", "4", "--calibration-runs",
+                 "2", "--designs", "monitor", "--workers", "1", "--out", str(out),
+                 "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["truth"] == "jsbsim" and js["calibration_runs"] == 2 and js["runs"] == 4
+    assert js["calibration_flight_hours"] == pytest.approx(60.0 / 3600.0)
+    row = js["designs"]["monitor"]
+    assert row["uses_surface_positions"] is True and "false_alarms_per_hour_upper95" in row
+    assert (out / "runs.csv").is_file() and (out / "benchmark.json").is_file()
+
+
+@pytest.mark.slow
+def test_the_jsbsim_study_writes_its_tables(tmp_path):
+    import pandas as pd
+
+    from studies.jsbsim_fdi import run
+
+    rep, study = run(tmp_path, quick=True, workers=1, designs=["monitor"],
+                     sizes=(2, 3, 5, 8))
+    sb = pd.read_csv(tmp_path / "scoreboard.csv", index_col=[0, 1])
+    assert set(sb.index) == {("monitor", "jsbsim"), ("monitor", "range")}
+    jt = pd.read_csv(tmp_path / "jams_2deg.csv")
+    assert set(jt["surface"]) == {"elevator", "aileron", "rudder"}
+    assert (tmp_path / "scoreboard.png").stat().st_size > 5000
+    assert study["jsbsim"]["calibration_runs"] == 2 and study["verdict"] is None  # monitor reads positions
