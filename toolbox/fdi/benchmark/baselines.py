@@ -125,6 +125,30 @@ class _DesignerBaseline(Design):
         return out
 
 
+    def sample_statistics(self, batch: RunBatch):
+        """Per run, the decision statistic and its threshold at every residual sample
+        (a DataFrame indexed by ``time_s``), as :meth:`diagnose` tests them."""
+        import pandas as pd
+
+        from toolbox.fdi.pipeline import detect_residuals
+
+        R_open = self.thesis_residuals(batch)
+        Z, V = self.detection_residuals(batch, R_open)
+        Z = np.array(Z, float)
+        Z[~np.isfinite(Z)] = 1e6
+        nv = batch.valid_samples(self.every)
+        out = []
+        for i in range(batch.runs):
+            k = int(min(nv[i], Z.shape[1]))
+            det = detect_residuals(self.cfg, Z[i, :k], V) if k else None
+            st = np.asarray(det.statistic, float) if det is not None else np.zeros(0)
+            t = (det.t0_s + det.dt_s * np.arange(st.size)) if det is not None else st
+            out.append(pd.DataFrame({"statistic": st, "threshold": float(det.threshold)
+                                     if det is not None else np.nan},
+                                    index=pd.Index(t, name="time_s")))
+        return out
+
+
 class ThesisDesign(_DesignerBaseline):
     """The thesis's method: open-loop residual, window chi-square, signatures and A+."""
 
