@@ -1,0 +1,174 @@
+"""The augmented Kalman filter: time-varying gains computed once, runs filtered in batch.
+
+The model is linear and the same for every run, so the Kalman gains, the innovation
+covariances and their whitening matrices depend only on the step and on which signals
+are fresh at it (sample and hold: a signal is used at the steps its sensor updates,
+``k % period == 0``). :class:`AugmentedFilter` computes them once for the run length
+(the Riccati recursion from the model's initial covariance) and then filters a batch of
+runs at once, numpy over the run axis: per step one prediction, one innovation and one
+update of a ``(runs, nx)`` array. A measurement that is missing (NaN: a signal a source
+does not have, or the record after a run left the aerodynamic data) is not used; from
+the first step at which any used signal is missing the run's innovations are NaN.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from toolbox.errors import InputError
+from toolbox.fdi.augmented.model import SIGNALS, AugmentedModel, actuator_positions
+
+__all__ = ["AugmentedFilter", "FilterOutput"]
+
+
+@dataclass(frozen=True, eq=False)
+class FilterOutput:
+    """Innovations of a batch.
+
+    ``innovations`` (runs, n, 9) model units, 0 for a signal not fresh at a step;
+    ``whitened`` (runs, n, 9): ``L_k^-1`` times them (``S_k = L_k L_k'``), so a fault-free
+    run's fresh entries are unit white noise under the model; ``valid`` (runs, n) bool;
+    ``positions`` (runs, n + 1, 4) the nominal actuators' positions (thrust lbf, surfaces
+    deg) the filter was fed.
+    """
+
+    innovations: np.ndarray
+    whitened: np.ndarray
+    valid: np.ndarray
+    positions: np.ndarray
+
+
+class AugmentedFilter:
+    """The filter of an :class:`~toolbox.fdi.augmented.model.AugmentedModel` for runs of
+    ``n_steps`` steps (gains computed here, once)."""
+
+    def __init__(self, model: AugmentedModel, n_steps: int, activity=None):
+        if int(n_steps) < 1:
+            raise InputError(f"a run needs at least one step, got {n_steps}")
+        self.model = model
+        self.n_steps = n = int(n_steps)
+        m = model
+        nx, ns = m.nx, len(SIGNALS)
+        k = np.arange(n)
+        self.fresh = (k[:, None] % m.period[None, :]) == 0          # (n, ns)
+        self.K = np.zeros((n, nx, ns))
+        self.W = np.zeros((n, ns, ns))
+        self.S = np.zeros((n, ns, ns))
+        P = m.P0.copy()
+        F, Q, H, R = m.F, m.Q, m.H, m.R
+        nd = 0 if m.Q_dist is None else m.Q_dist.shape[0]
+        act = np.zeros((n, 2)) if activity is None else np.asarray(activity, float)[:n]
+        grp = np.asarray(m.dist_groups, int)
+        I = np.eye(nx)
+        for i in range(n):
+            f = np.flatnonzero(self.fresh[i])
+            Hf = H[f]
+            S = Hf @ P @ Hf.T + R[np.ix_(f, f)]
+            S = 0.5 * (S + S.T)
+            L = np.linalg.cholesky(S)
+            Kf = np.linalg.solve(S, Hf @ P).T
+            self.K[i][:, f] = Kf
+            self.W[i][np.ix_(f, f)] = np.linalg.inv(L)
+            self.S[i][np.ix_(f, f)] = S
+            IKH = I - Kf @ Hf
+            P = IKH @ P @ IKH.T + Kf @ R[np.ix_(f, f)] @ Kf.T
+            Qk = Q
+            if nd:
+                w = 1.0 + m.manoeuvre_scale * act[i, grp] ** 2
+                Qk = Q + np.tensordot(w, m.Q_dist, axes=1)
+            P = F @ P @ F.T + Qk
+            P = 0.5 * (P + P.T)
+        self.dof = self.fresh.sum(axis=1)                            # (n,)
+        self.P_end = P
+
+    def impulse_responses(self, n_lags: int, at_step: int = None) -> np.ndarray:
+        """The whitened innovations' response ``(2, 12, n_lags, 9)`` to a unit impulse
+        at a step of parity 0 or 1 (at ``at_step`` or the step after it; default as late
+        in the run as the lags allow) on
+        each fault input: a surface's position (elevator, aileron, rudder, deg; through
+        the model's input columns) and each measured signal (additive, model units).
+        From the designer's model only: the fault signatures of the isolation."""
+        m = self.model
+        M = int(n_lags)
+        n = self.n_steps
+        if M + 4 > n:
+            raise InputError(f"{M} lags do not fit in a run of {n} steps")
+        ns = len(SIGNALS)
+        out = np.zeros((2, 3 + ns, M, ns))
+        last = n - M - 2
+        base = last if at_step is None else min(max(int(at_step), 0), last)
+        base -= base % 2
+        for par in (0, 1):
+            j0 = base + par
+            for inp in range(3 + ns):
+                e = np.zeros(m.nx)
+                for lag in range(M):
+                    k = j0 + lag
+                    nu = m.H @ e
+                    if lag == 0:
+                        if inp < 3:
+                            nu = nu + m.Dn[:, 1 + inp]
+                        else:
+                            nu = nu.copy()
+                            nu[inp - 3] += 1.0
+                    nu = np.where(self.fresh[k], nu, 0.0)
+                    out[par, inp, lag] = self.W[k] @ nu
+                    e = m.F @ (e - self.K[k] @ nu)
+                    if lag == 0 and inp < 3:
+                        e = e + m.Bm[:, 1 + inp] + m.Bn[:, 1 + inp]
+        return out
+
+    def _kinematics(self, x: np.ndarray) -> np.ndarray:
+        """The step's change of (phi, theta) by the exact Euler kinematics less the
+        linearisation's, at the estimate ``x`` (the manoeuvres bank to 30 deg: the linear
+        ``theta_dot = q`` misses ``-r sin(phi)`` of the coordinated turn)."""
+        m = self.model
+        xa = x[:, :8] + m.x_trim
+        phi, th, p, q, r = xa[:, 0], xa[:, 1], xa[:, 5], xa[:, 6], xa[:, 7]
+        sp, cp = np.sin(phi), np.cos(phi)
+        nl = np.stack([p + np.tan(th) * (q * sp + r * cp), q * cp - r * sp], axis=1)
+        return m.dt_s * (nl - x[:, :8] @ m.A_kin.T)
+
+    def run(self, measurements: np.ndarray, commands: np.ndarray,
+            valid_steps=None) -> FilterOutput:
+        """Filter a batch: ``measurements`` (runs, n, 9) in :data:`SIGNALS` order, model
+        units; ``commands`` (runs, n, 4) the FCS's (thrust lbf, surfaces deg)."""
+        m = self.model
+        Y = np.asarray(measurements, float)
+        runs, n = Y.shape[:2]
+        if n > self.n_steps:
+            raise InputError(f"the filter was built for {self.n_steps} steps, the runs have {n}")
+        pos = actuator_positions(commands[:, :n], m.u_trim, m.actuators, m.dt_s)
+        du = pos - m.u_trim
+        um = 0.5 * (du[:, :-1] + du[:, 1:])
+        un = du[:, :-1]
+        dY = Y - m.y_trim
+        bad = ~np.isfinite(dY)
+        if valid_steps is not None:
+            vs = np.asarray(valid_steps, int).reshape(-1)
+            bad |= np.arange(n)[None, :, None] >= vs[:, None, None]
+        # a run is lost from the first step any used signal is missing
+        lost = np.cumsum(bad.any(axis=2), axis=1) > 0                # (runs, n)
+        dY = np.where(bad, 0.0, dY) - un @ m.Dn.T
+        dY[:, ~self.fresh[:n]] = 0.0
+        Ub = um @ m.Bm.T + un @ m.Bn.T                               # (runs, n, nx)
+        x = np.zeros((runs, m.nx))
+        nu = np.empty((runs, n, len(SIGNALS)))
+        FT, HT = m.F.T, m.H.T
+        HTm = HT[None] * self.fresh[:n, None, :]                     # masked output rows
+        ext = bool(m.extended)
+        for k in range(n):
+            e = dY[:, k] - x @ HTm[k]
+            nu[:, k] = e
+            x = x + e @ self.K[k].T
+            if ext:
+                corr = self._kinematics(x)
+                x = x @ FT + Ub[:, k]
+                x[:, :2] += corr
+            else:
+                x = x @ FT + Ub[:, k]
+        z = np.einsum("rkc,kdc->rkd", nu, self.W[:n])
+        nu[lost] = np.nan
+        z[lost] = np.nan
+        return FilterOutput(nu, z, ~lost, pos)

@@ -1,0 +1,218 @@
+"""Isolation and identification on the augmented filter's innovations.
+
+Signatures come from the designer's model only (:meth:`AugmentedFilter.impulse_responses`):
+the whitened innovations' response to a unit impulse on each fault input - a surface's
+position (elevator, aileron, rudder) and each measured signal - so a fault of any shape
+``u_j`` starting at step ``tau`` leaves ``r(k) = sum_{tau <= j <= k} h(k - j) u_j`` in the
+innovations. Nothing is trained on faults.
+
+After an alarm, in a window from ``before_s`` before it to ``after_s`` after it:
+
+1. *Directions* (the source's signature pseudo-inverse, on innovation directions): for
+   each of the twelve fault inputs the signature of a step from each candidate onset is
+   one column ``s``; its pseudo-inverse ``s+ = s' / (s' s)`` gives the step's size and
+   ``(s' z)^2 / (s' s)`` the part of the innovations it explains. The inputs are ranked by
+   that part and the best ``directions`` are kept.
+2. *Hypothesis fits* on the kept inputs (one bounded least-squares fit each, over the
+   candidate onsets): a surface jammed at an unknown position ``p`` (``u_j = p - a_j``,
+   ``a`` the nominal actuator's position the commands give), a runaway to either limit
+   and a float to 0 deg (the surface moving there at its rate limit; no parameter), a
+   loss of effectiveness ``e`` (``u_j = (e - 1) a_j``), an oscillation (sine and cosine
+   over a grid of frequencies); a sensor bias ``b`` (a step), a drift (a ramp), a stuck
+   sensor (its fresh samples exactly constant from the onset: the specification's noise
+   makes that impossible for a live sensor) and a noise increase (the variance of its
+   whitened innovations, by its own likelihood ratio).
+   Hypotheses are compared by the log-likelihood gain over no fault less half the number
+   of their parameters times ``log`` of the number of samples (BIC).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from toolbox.fdi.augmented.model import SIGNALS
+
+__all__ = ["IsolationOptions", "Hypothesis", "isolate_alarm", "signature_operator",
+           "window_bounds", "SURFACES", "INPUTS"]
+
+SURFACES = ("elevator", "aileron", "rudder")
+#: the fault inputs: three surfaces, then the measured signals
+INPUTS = SURFACES + SIGNALS
+_OSC_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+
+
+@dataclass(frozen=True)
+class IsolationOptions:
+    """The isolation window and search."""
+
+    before_s: float = 0.5
+    after_s: float = 0.4
+    onset_step_s: float = 0.05
+    directions: int = 3
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """A fitted hypothesis: its label, parameter estimate, score (log-likelihood gain
+    less the BIC penalty) and onset (s)."""
+
+    label: str
+    estimate: float
+    score: float
+    onset_s: float
+
+
+def signature_operator(h: np.ndarray, k0: int, L: int) -> np.ndarray:
+    """``T[inp, k, j, c]``: the whitened response at window step ``k`` to a unit input at
+    window step ``j`` (``k >= j``), the window starting at run step ``k0``."""
+    n_in, M, ns = h.shape[1], h.shape[2], h.shape[3]
+    T = np.zeros((n_in, L, L, ns))
+    for j in range(L):
+        par = (k0 + j) % 2
+        m = min(M, L - j)
+        T[:, j:j + m, j, :] = h[par, :, :m, :]
+    return T
+
+
+def _ramp_to(start: float, target: float, rate: float, bw: float, dt: float, n: int
+             ) -> np.ndarray:
+    """The nominal actuator (lag at ``bw``, rate limit) driven from ``start`` to
+    ``target``: ``n`` positions."""
+    x = np.empty(n)
+    a = float(start)
+    for k in range(n):
+        a += float(np.clip(bw * (target - a), -rate, rate)) * dt
+        x[k] = a
+    return x
+
+
+def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarray,
+                  pos: np.ndarray, k0: int, ka: int, dt_s: float, actuators,
+                  to_model: np.ndarray, opts: IsolationOptions = IsolationOptions()
+                  ) -> List[Hypothesis]:
+    """The hypotheses ranked best first (each label once, at its best onset) for one
+    alarm.
+
+    ``T`` from :func:`signature_operator` for the window starting at run step ``k0``;
+    ``z`` the window's whitened innovations (L, 9) (0 where not fresh); ``fresh``
+    (L, 9); ``raw`` the window's measurements (L, 9), model units; ``pos`` the nominal
+    actuators' positions (L, 4); ``ka`` the alarm's run step.
+    """
+    L = z.shape[0]
+    n_obs = max(int(fresh.sum()), 1)
+    pen1 = 0.5 * np.log(n_obs)
+    zf = z.reshape(-1)
+    zz = float(zf @ zf)
+    step = max(1, int(round(opts.onset_step_s / dt_s)))
+    taus = np.arange(0, max(ka - k0, 0) + 1, step)
+    on = np.arange(L)[None, :] >= taus[:, None]                   # (ntau, L)
+    t_on = (k0 + taus) * dt_s
+    out: List[Hypothesis] = []
+
+    def resp(i, u):
+        """Responses (ntau, L*9) of input i to ``u`` (L,) or (ntau, L), from each onset."""
+        U = np.where(on, u, 0.0)
+        return np.tensordot(U, T[i], axes=([1], [1])).reshape(len(taus), -1)
+
+    def one(R, base=None):
+        """Best single coefficient per onset: gains (ntau,), coefficients (ntau,)."""
+        y = zf[None, :] if base is None else zf[None, :] - base
+        rr = np.einsum("tk,tk->t", R, R)
+        ry = np.einsum("tk,tk->t", R, y)
+        c = np.where(rr > 0, ry / np.where(rr > 0, rr, 1.0), 0.0)
+        yy = np.einsum("tk,tk->t", y, y)
+        return 0.5 * (zz - (yy - c * ry)), c
+
+    def fixed(base):
+        y = zf[None, :] - base
+        return 0.5 * (zz - np.einsum("tk,tk->t", y, y))
+
+    def add(label, gains, est, pen):
+        b = int(np.argmax(gains))
+        out.append(Hypothesis(label, float(np.asarray(est)[b] if np.ndim(est) else est),
+                              float(gains[b] - pen), float(t_on[b])))
+
+    # 1. directions: step signatures and their single-column pseudo-inverses
+    ones = np.ones(L)
+    explained = np.array([one(resp(i, ones))[0].max() for i in range(len(INPUTS))])
+    keep = [int(i) for i in np.argsort(explained)[::-1][:max(1, opts.directions)]]
+
+    # 2. hypothesis fits on the kept directions
+    tt = np.arange(L) * dt_s
+    for i in keep:
+        name = INPUTS[i]
+        if i < 3:
+            a = pos[:, 1 + i]
+            lo, hi, rate, bw = actuators[1 + i][1]
+            # the surface moves from where it was at the onset to p through the
+            # actuator's lag: position p (1 - E) + a(onset) E, E = exp(-bandwidth t)
+            a0 = a[np.minimum(taus, L - 1)]
+            E = np.exp(-bw * np.clip(tt[None, :] - tt[taus][:, None], 0.0, None))
+            R1, R0 = resp(i, 1.0 - E), resp(i, a0[:, None] * E - a[None, :])
+            g, c = one(R1, R0)
+            add(f"{name}:jam", g, np.clip(c, lo, hi), pen1)
+            for kind, target in (("runaway", hi), ("runaway", lo), ("float", 0.0)):
+                traj = np.zeros((len(taus), L))
+                for t_i, tau in enumerate(taus):
+                    traj[t_i, tau:] = _ramp_to(float(a0[t_i]), target, rate, bw, dt_s, L - tau)
+                g = fixed(resp(i, traj - a[None, :]))
+                est = (1.0 if target == hi else -1.0) if kind == "runaway" else 0.0
+                add(f"{name}:{kind}", g, est, 0.0)
+            Rl = resp(i, a)
+            _, c = one(Rl)
+            e = np.clip(1.0 + c, 0.0, 1.0)
+            g = fixed((e - 1.0)[:, None] * Rl)
+            add(f"{name}:loe", g, e, pen1)
+            best = None
+            for f in _OSC_HZ:
+                Rs = resp(i, np.sin(2 * np.pi * f * tt))
+                Rc = resp(i, np.cos(2 * np.pi * f * tt))
+                A = np.stack([Rs, Rc], axis=2)                      # (ntau, K, 2)
+                G = np.einsum("tki,tkj->tij", A, A) + 1e-12 * np.eye(2)
+                r = np.einsum("tki,k->ti", A, zf)
+                c = np.linalg.solve(G, r[..., None])[..., 0]
+                gain = 0.5 * np.einsum("ti,ti->t", c, r)
+                amp = np.hypot(c[:, 0], c[:, 1])
+                b = int(np.argmax(gain))
+                if best is None or gain[b] > best[0]:
+                    best = (gain[b], amp[b], t_on[b])
+            out.append(Hypothesis(f"{name}:oscillatory", float(best[1]),
+                                  float(best[0] - 4 * pen1), float(best[2])))
+        else:
+            j = i - 3
+            g, c = one(resp(i, ones))
+            add(f"sensor:{name}:bias", g, c / to_model[j], pen1)
+            ramp = tt[None, :] - tt[taus][:, None]
+            g, c = one(resp(i, ramp))
+            add(f"sensor:{name}:drift", g, c / to_model[j], pen1)
+            for t_i, tau in enumerate(taus):
+                f_on = fresh[tau:, j]
+                if f_on.sum() < 5:
+                    continue
+                v = raw[tau:, j][f_on]
+                zc = z[tau:, j][f_on]
+                if np.all(v == v[0]):
+                    out.append(Hypothesis(f"sensor:{name}:stuck", float(v[0] / to_model[j]),
+                                          1e9 + zc.size, float(t_on[t_i])))
+                    break
+                rho = float(np.mean(zc ** 2))
+                g = 0.5 * zc.size * (rho - 1.0 - np.log(max(rho, 1e-12)))
+                out.append(Hypothesis(f"sensor:{name}:noise", float(np.sqrt(rho)), g - pen1,
+                                      float(t_on[t_i])))
+    out.sort(key=lambda h: -h.score)
+    seen, ranked = set(), []
+    for h in out:
+        if h.label not in seen:
+            seen.add(h.label)
+            ranked.append(h)
+    return ranked
+
+
+def window_bounds(ka: int, n_valid: int, dt_s: float, opts: IsolationOptions
+                  ) -> Tuple[int, int]:
+    """The isolation window ``[k0, k1)`` around an alarm at step ``ka``."""
+    k0 = max(0, ka - int(round(opts.before_s / dt_s)))
+    k1 = min(int(n_valid), ka + int(round(opts.after_s / dt_s)) + 1)
+    return k0, max(k1, min(ka + 1, int(n_valid)))

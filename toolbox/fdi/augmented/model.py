@@ -1,0 +1,490 @@
+"""The augmented filter's model: the designer's linearisation with gust, disturbance,
+sensor-bias and sensor-delay states, discretised at the range's step.
+
+Everything here comes from what a designer knows (:func:`designer_view`): the nominal
+model trimmed at the stated flight condition, the nominal actuators, the sensor
+specification, the stated turbulence level and the stated uncertainty bounds.
+
+State (deviations from the trim):
+
+* aircraft: ``phi theta vt alpha beta p q r`` (air-relative ``vt, alpha, beta``; the
+  navigation states and the altitude are left out: they do not feed back measurably
+  within a run);
+* gusts (``gust_states``): the Dryden shaping filters at the stated severity, ``u_g``
+  first order, ``v_g`` and ``w_g`` second order (:mod:`toolbox.flight.turbulence`'s law);
+  a gust changes the air-relative velocity, so ``d(vt, alpha, beta)/dt`` loses
+  ``J dg/dt`` (``J`` the Jacobian of the air angles in body velocity at the trim);
+* disturbances (``disturbance_states``): six random walks added to the derivatives of
+  ``vt alpha beta p q r``: the trim offset and the mismatch the stated uncertainty
+  bounds allow (their initial spread is the trim offset those bounds give; their
+  intensity the mismatch at typical manoeuvre states, over a 1 s correlation time), and
+  two on the measured specific forces ``ny nz`` (the force scalings act on them
+  directly);
+* sensor biases (``bias_states``): one constant per measured signal, spread the
+  specification's bias;
+* delay lines: each measured signal's output held ``round(delay_s / dt_s)`` steps, as
+  the specification states.
+
+The surfaces and thrust are inputs: the FCS's commands through the nominal actuators
+(:func:`actuator_positions`), the step's mean position driving the dynamics and the
+position at the step's start feeding the outputs that depend on it directly (``ny``,
+``nz``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Tuple
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_lyapunov
+
+from toolbox.errors import InputError
+
+__all__ = ["SIGNALS", "DesignerView", "designer_view", "AugmentedModel", "build_model",
+           "actuator_positions", "FilterOptions", "manoeuvre_activity"]
+
+#: the motion sensors the filter reads, in its measurement order
+SIGNALS = ("p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz")
+#: their rows in the linearisation's 18 outputs
+_OUT_ROW = {"p": 9, "q": 10, "r": 11, "phi": 3, "theta": 4, "alpha": 7, "beta": 8,
+            "ny": 13, "nz": 14}
+#: aircraft states kept, as indices of the 12-state model
+AIRCRAFT_STATES = ("phi", "theta", "vt", "alpha", "beta", "p", "q", "r")
+_STATE_IDX = (3, 4, 6, 7, 8, 9, 10, 11)
+#: states the disturbances act on (indices into AIRCRAFT_STATES)
+DISTURBED = ("vt", "alpha", "beta", "p", "q", "r")
+#: measured signals with an output disturbance (the specific forces scale with the
+#: aerodynamic force uncertainty directly)
+OUTPUT_DISTURBED = ("ny", "nz")
+CORRELATION_S = 1.0
+
+
+@dataclass(frozen=True)
+class FilterOptions:
+    """What the augmented filter models, and its process-noise scalings.
+
+    ``gust_scale`` multiplies the Dryden intensity's variance, ``disturbance_scale`` the
+    disturbances' random-walk intensity; both are set by calibration.
+    """
+
+    gust_states: bool = True
+    bias_states: bool = True
+    disturbance_states: bool = True
+    gust_scale: float = 1.0
+    disturbance_scale: float = 1.0
+    #: add the exact Euler kinematics (phi_dot, theta_dot) to the linear prediction
+    extended: bool = True
+    #: the disturbances' intensity grows by ``manoeuvre_scale * activity^2`` during the
+    #: FCS's manoeuvres (:func:`manoeuvre_activity`)
+    manoeuvre_scale: float = 0.0
+
+    def __post_init__(self):
+        for k in ("gust_scale", "disturbance_scale"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v > 0):
+                raise InputError(f"{k} must be a positive number, got {v}")
+        if not (np.isfinite(self.manoeuvre_scale) and self.manoeuvre_scale >= 0):
+            raise InputError(f"manoeuvre_scale must be >= 0, got {self.manoeuvre_scale}")
+
+
+@dataclass(frozen=True)
+class DesignerView:
+    """The designer's knowledge the filter is built from (nominal values only)."""
+
+    vt_fps: float
+    alt_ft: float
+    dt_s: float
+    duration_s: float
+    design_aero: str
+    severity: str
+    #: per signal name: (noise_sd, bias_sd, rate_hz, delay_s), display units
+    sensors: Tuple[Tuple[str, Tuple[float, float, float, float]], ...]
+    #: stated uncertainty half-widths of the true aircraft
+    half_widths: Tuple[Tuple[str, float], ...]
+    #: per surface and thrust: (min, max, rate limit per s, bandwidth rad/s)
+    actuators: Tuple[Tuple[str, Tuple[float, float, float, float]], ...]
+    #: the FCS's configuration: the pilot's manoeuvres, the base modes, the heading
+    manoeuvres: tuple = ()
+    modes: Tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    heading_deg: float = 0.0
+
+
+#: manoeuvre activity's decay time (s) and the disturbance groups it inflates
+ACTIVITY_DECAY_S = 1.0
+_GROUP = {"vt": 0, "alpha": 0, "q": 0, "nz": 0, "beta": 1, "p": 1, "r": 1, "ny": 1}
+
+
+def manoeuvre_activity(view: DesignerView, n_steps: int) -> np.ndarray:
+    """How hard the FCS's own manoeuvres drive the aircraft at each step ``(n, 2)``:
+    longitudinal (the load-factor command's jumps, g) and lateral (the roll-rate, bank
+    and sideslip commands' jumps, rad/s and rad), each jump decaying over
+    :data:`ACTIVITY_DECAY_S`. The model mismatch the uncertainty bounds allow scales with
+    the moments a manoeuvre asks for, so the disturbances' intensity follows it."""
+    from toolbox.flight.manoeuvres import pilot_script
+
+    t = np.arange(int(n_steps)) * view.dt_s
+    pilot, _ = pilot_script(view.manoeuvres, t, view.alt_ft, view.heading_deg, view.vt_fps,
+                            view.modes)
+    D2R = np.pi / 180
+    jumps = np.abs(np.diff(pilot, axis=0, prepend=pilot[:1]))
+    lon = jumps[:, 0]
+    lat = jumps[:, 1] * D2R + jumps[:, 2] * D2R + jumps[:, 3] * D2R
+    decay = np.exp(-view.dt_s / ACTIVITY_DECAY_S)
+    out = np.zeros((t.size, 2))
+    acc = np.zeros(2)
+    for k in range(t.size):
+        acc = acc * decay + np.array([lon[k], lat[k]])
+        out[k] = acc
+    return out
+
+
+def designer_view(knowledge) -> DesignerView:
+    """Read the designer's knowledge (:class:`toolbox.fdi.knowledge.DesignerKnowledge`)
+    into a :class:`DesignerView`; anything else is refused."""
+    try:
+        from toolbox.fdi.knowledge import DesignerKnowledge, TruthLeakError
+    except ImportError:       # a build without the knowledge module: the range's config
+        DesignerKnowledge, TruthLeakError = None, InputError
+    if DesignerKnowledge is not None and not isinstance(knowledge, DesignerKnowledge):
+        raise TruthLeakError(f"the augmented filter is designed from a DesignerKnowledge, "
+                             f"not a {type(knowledge).__name__}")
+    from toolbox.flight.range import aircraft_model
+
+    k = knowledge
+    suite = k.sensors
+    sens = tuple((n, (s.noise_sd, s.bias_sd, s.rate_hz, s.delay_s))
+                 for n, s in suite.specs)
+    ch = aircraft_model(k.design_aero).channels
+    acts = {"thrust": (ch[0].min_pos, ch[0].max_pos, ch[0].rate_limit, ch[0].gain_per_s)}
+    specs = getattr(k, "actuators", None)
+    for i, s in enumerate(("elevator", "aileron", "rudder")):
+        c = ch[1 + i]
+        a = dict(specs).get(s) if isinstance(specs, (tuple, list)) else (
+            specs.get(s) if isinstance(specs, dict) else None)
+        if a is not None:
+            acts[s] = (float(a.min_deg), float(a.max_deg), float(a.rate_limit_dps),
+                       float(a.bandwidth_rad_s))
+        else:
+            acts[s] = (c.min_pos, c.max_pos, c.rate_limit, c.gain_per_s)
+    if hasattr(k, "uncertainty_half_widths"):
+        hw = tuple(dict(k.uncertainty_half_widths).items())
+        sev = str(k.turbulence_severity)
+    else:
+        hw = tuple(k.uncertainty.half_widths) if k.uncertainty.enabled else ()
+        sev = str(k.turbulence.severity)
+    return DesignerView(float(k.vt_fps), float(k.alt_ft), float(k.dt_s), float(k.duration_s),
+                        str(k.design_aero), sev, sens, hw,
+                        tuple((n, tuple(float(x) for x in acts[n]))
+                              for n in ("thrust", "elevator", "aileron", "rudder")),
+                        tuple(k.manoeuvres), tuple(float(v) for v in k.modes),
+                        float(k.heading_deg))
+
+
+def actuator_positions(commands: np.ndarray, u0: np.ndarray, actuators, dt_s: float
+                       ) -> np.ndarray:
+    """The nominal actuators' positions ``(runs, n_steps + 1, 4)`` driven by the FCS's
+    commands ``(runs, n_steps, 4)`` from the trim ``u0``: saturation, first-order lag at
+    the bandwidth, rate limit, integrated by RK4 at ``dt_s`` (as the range integrates)."""
+    cmd = np.asarray(commands, float)
+    actuators = [a[1] if isinstance(a[0], str) else a for a in actuators]
+    lo = np.array([a[0] for a in actuators])
+    hi = np.array([a[1] for a in actuators])
+    rate = np.array([a[2] for a in actuators])
+    gain = np.array([a[3] for a in actuators])
+    runs, n = cmd.shape[:2]
+    out = np.empty((runs, n + 1, 4))
+    a = np.broadcast_to(np.asarray(u0, float), (runs, 4)).copy()
+    out[:, 0] = a
+    tgt_all = np.clip(np.nan_to_num(cmd, nan=0.0), lo, hi)
+    h = float(dt_s)
+    for k in range(n):
+        tgt = tgt_all[:, k]
+        k1 = np.clip(gain * (tgt - a), -rate, rate)
+        k2 = np.clip(gain * (tgt - a - h / 2 * k1), -rate, rate)
+        k3 = np.clip(gain * (tgt - a - h / 2 * k2), -rate, rate)
+        k4 = np.clip(gain * (tgt - a - h * k3), -rate, rate)
+        a = a + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[:, k + 1] = a
+    return out
+
+
+def _van_loan(A, G, Qc, dt):
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = G @ Qc @ G.T
+    M[n:, n:] = A.T
+    E = expm(M * dt)
+    F = E[n:, n:].T
+    Q = F @ E[:n, n:]
+    return F, 0.5 * (Q + Q.T)
+
+
+def _zoh(A, B, dt):
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+@dataclass(frozen=True, eq=False)
+class AugmentedModel:
+    """The discrete augmented model ``x+ = F x + Bm um + Bn un + w``,
+    ``y = H x + Dn un + v`` (deviations from the trim; ``um`` the step's mean surface
+    position, ``un`` the position at its start; model units)."""
+
+    F: np.ndarray
+    Bm: np.ndarray
+    Bn: np.ndarray
+    H: np.ndarray
+    Dn: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P0: np.ndarray
+    #: update period of each signal, in steps (sample and hold)
+    period: np.ndarray
+    y_trim: np.ndarray
+    u_trim: np.ndarray
+    state_names: Tuple[str, ...]
+    #: signal noise sd and bias sd in model units
+    noise_sd: np.ndarray
+    bias_sd: np.ndarray
+    #: per signal: model units per display unit
+    to_model: np.ndarray
+    dt_s: float
+    #: per actuator (thrust, elevator, aileron, rudder): (min, max, rate limit, bandwidth)
+    actuators: Tuple[Tuple[str, Tuple[float, float, float, float]], ...]
+    #: the trim of the aircraft states, and the linear rows of phi_dot, theta_dot (for the
+    #: exact Euler kinematics the filter's prediction adds, ``extended=True``)
+    x_trim: np.ndarray = None
+    A_kin: np.ndarray = None
+    extended: bool = True
+    #: the disturbances' discrete noise, one (nx, nx) part each (``Q`` excludes them),
+    #: their groups (0 longitudinal, 1 lateral) and the manoeuvre scaling: at step k the
+    #: filter adds ``(1 + manoeuvre_scale * activity_k[group]^2)`` times each part
+    Q_dist: np.ndarray = None
+    dist_groups: Tuple[int, ...] = ()
+    manoeuvre_scale: float = 0.0
+
+    @property
+    def nx(self) -> int:
+        return int(self.F.shape[0])
+
+
+def _dryden(view: DesignerView):
+    """Continuous shaping filters of the three gusts with unit white noise inputs:
+    (A, B, C) block diagonal, C scaled so each gust's stationary sd is its intensity."""
+    from toolbox.flight.turbulence import dryden_parameters
+
+    sig, L = dryden_parameters(view.alt_ft, view.severity)
+    blocks = []
+    for i in range(3):
+        tau = L[i] / view.vt_fps
+        if i == 0:
+            A, B, C = np.array([[-1 / tau]]), np.array([[1.0]]), np.array([[1.0]])
+        else:
+            A = np.array([[0.0, 1.0], [-1 / tau ** 2, -2 / tau]])
+            B = np.array([[0.0], [1.0]])
+            C = np.array([[1 / tau ** 2, np.sqrt(3) / tau]])
+        P = solve_continuous_lyapunov(A, -B @ B.T)
+        sd = float(np.sqrt((C @ P @ C.T)[0, 0]))
+        blocks.append((A, B, C * (sig[i] / sd if sd > 0 else 0.0)))
+    n = sum(b[0].shape[0] for b in blocks)
+    A, B, C = np.zeros((n, n)), np.zeros((n, 3)), np.zeros((3, n))
+    k = 0
+    for i, (a, b, c) in enumerate(blocks):
+        m = a.shape[0]
+        A[k:k + m, k:k + m], B[k:k + m, i:i + 1], C[i:i + 1, k:k + m] = a, b, c
+        k += m
+    return A, B, C
+
+
+def _uncertainty_effects(model, op, half_widths, perturbations):
+    """The sd (uniform draws within the half-widths) of the change the uncertainty causes
+    in the derivatives of ``vt alpha beta p q r`` and in the outputs ``ny nz``, at the
+    trim and at perturbed states: one row per perturbation."""
+    import casadi as ca
+
+    from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES, dcm, true_plant
+
+    hw = dict(half_widths)
+    w = np.array([hw.get(k, 0.0) for k in UNC_NAMES])
+    z = ca.SX.sym("z", model.nz)
+    unc = ca.SX.sym("unc", len(UNC_NAMES))
+    cmd = ca.SX.sym("cmd", 4)
+    fault = ca.DM(np.r_[np.zeros(8), np.ones(4)])
+    zd, y, _ = true_plant(model, z, cmd, fault, ca.DM.zeros(6), unc, dcm(z[3], z[4], z[5]))
+    f = ca.vertcat(zd[6], zd[7], zd[8], zd[9], zd[10], zd[11], y[13], y[14])
+    J = ca.Function("unc_jac", [z, cmd, unc], [ca.jacobian(f, unc)])
+    out = []
+    for dx, du in perturbations:
+        x = op.x + dx
+        u = op.u + du
+        zz = model.plant_state(x, u)
+        Jn = np.asarray(J(zz, u, NOMINAL_UNC))
+        out.append(np.sqrt(((Jn * w) ** 2).sum(axis=1) / 3.0))   # uniform: var = w^2 / 3
+    return np.array(out)
+
+
+def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> AugmentedModel:
+    """The augmented model of a designer's view (see the module docstring)."""
+    from toolbox.flight.linearize import linearize
+    from toolbox.flight.range import aircraft_model
+    from toolbox.flight.sensors import TO_MODEL
+    from toolbox.flight.trim import trim
+
+    model = aircraft_model(view.design_aero)
+    op = trim(view.vt_fps, view.alt_ft, model=model)
+    lin = linearize(op)
+    A0, B0, C0, D0 = (np.asarray(m, float) for m in (lin.A, lin.B, lin.C, lin.D))
+    si = list(_STATE_IDX)
+    Aa, Ba = A0[np.ix_(si, si)], B0[si]
+    rows = [_OUT_ROW[s] for s in SIGNALS]
+    Ca, Da = C0[np.ix_(rows, si)], D0[rows]
+    na, ns = len(si), len(SIGNALS)
+
+    # continuous part: aircraft, gusts, disturbances
+    blocks_A, names = [Aa], list(AIRCRAFT_STATES)
+    nc = na
+    Ag = Bg = Cg = None
+    if opts.gust_states:
+        Ag, Bg, Cg = _dryden(view)
+        nc += Ag.shape[0]
+        names += ["ug"] + ["vg", "vg_dot"] + ["wg", "wg_dot"]
+    dist_names = DISTURBED + OUTPUT_DISTURBED
+    nd = len(dist_names) if opts.disturbance_states else 0
+    nc += nd
+    names += [f"d_{s}" for s in dist_names][:nd]
+    A = np.zeros((nc, nc))
+    A[:na, :na] = Aa
+    B = np.zeros((nc, 4))
+    B[:na] = Ba
+    nw = (3 if opts.gust_states else 0) + nd
+    G = np.zeros((nc, nw))
+    Qc = np.zeros((nw, nw))
+    k = na
+    if opts.gust_states:
+        ng = Ag.shape[0]
+        # Jacobian of (vt, alpha, beta) in body velocity at the trim
+        vt, al, be = op.x[6], op.x[7], op.x[8]
+        u, v, w = vt * np.cos(al) * np.cos(be), vt * np.sin(be), vt * np.sin(al) * np.cos(be)
+        J = np.array([[u / vt, v / vt, w / vt],
+                      [-w / (u * u + w * w), 0.0, u / (u * u + w * w)],
+                      [-u * v / (vt ** 2 * np.sqrt(u * u + w * w)),
+                       np.sqrt(u * u + w * w) / vt ** 2,
+                       -v * w / (vt ** 2 * np.sqrt(u * u + w * w))]])
+        air = [AIRCRAFT_STATES.index(s) for s in ("vt", "alpha", "beta")]
+        A[k:k + ng, k:k + ng] = Ag
+        A[np.ix_(air, range(k, k + ng))] = -J @ Cg @ Ag
+        G[k:k + ng, :3] = Bg
+        G[air, :3] = -J @ Cg @ Bg
+        Qc[:3, :3] = np.eye(3) * opts.gust_scale
+        k += ng
+    P0c = np.zeros((nc, nc))
+    P0c[:na, :na] = np.diag(np.full(na, 1e-10))
+    if opts.gust_states:
+        Pg = solve_continuous_lyapunov(Ag, -Bg @ Bg.T * opts.gust_scale)
+        P0c[na:k, na:k] = Pg
+    if nd:
+        dist = [AIRCRAFT_STATES.index(s) for s in DISTURBED]
+        for j, i in enumerate(dist):
+            A[i, k + j] = 1.0
+        for j in range(nd):
+            G[k + j, nw - nd + j] = 1.0
+        D2R = np.pi / 180
+        pert = [(np.zeros(12), np.zeros(4))]
+        for dx in ((("alpha", 3 * D2R), ("q", 10 * D2R)), (("p", 60 * D2R),),
+                   (("beta", 2 * D2R), ("r", 10 * D2R))):
+            x = np.zeros(12)
+            for nme, val in dx:
+                x[("npos", "epos", "alt", "phi", "theta", "psi", "vt", "alpha", "beta",
+                   "p", "q", "r").index(nme)] = val
+            pert.append((x, np.zeros(4)))
+        for s, dd in ((1, 5.0), (2, 5.0), (3, 5.0)):
+            du = np.zeros(4)
+            du[s] = dd
+            pert.append((np.zeros(12), du))
+        eff = _uncertainty_effects(model, op, view.half_widths, pert)
+        trim_sd = eff[0]
+        man_sd = eff.max(axis=0)
+        P0c[k:, k:] = np.diag(trim_sd ** 2 + 1e-12)
+        Qc[nw - nd:, nw - nd:] = np.diag(opts.disturbance_scale * man_sd ** 2 / CORRELATION_S
+                                         + 1e-14)
+    # outputs of the continuous part
+    Cc = np.zeros((ns, nc))
+    Cc[:, :na] = Ca
+    if nd:
+        for j, sname in enumerate(OUTPUT_DISTURBED):
+            Cc[SIGNALS.index(sname), k + len(DISTURBED) + j] = 1.0
+    dt = view.dt_s
+    # the disturbances' noise, one part per disturbance (scaled per step by the filter)
+    Qc_dist = np.zeros_like(Qc)
+    Q_parts = []
+    for j in range(nd):
+        e = np.zeros_like(Qc)
+        i = nw - nd + j
+        e[i, i] = Qc[i, i]
+        Q_parts.append(_van_loan(A, G, e, dt)[1])
+    Qc_base = Qc.copy()
+    if nd:
+        Qc_base[nw - nd:, nw - nd:] = 0.0
+    Fc, Qd = _van_loan(A, G, Qc_base, dt)
+    _, Bd = _zoh(A, B, dt)
+
+    # sensors
+    spec = dict(view.sensors)
+    to_model = np.array([TO_MODEL[s] for s in SIGNALS])
+    noise = np.array([spec[s][0] for s in SIGNALS]) * to_model
+    bias = np.array([spec[s][1] for s in SIGNALS]) * to_model
+    period = np.array([int(round(1.0 / (spec[s][2] * dt))) for s in SIGNALS])
+    delay = np.array([int(round(spec[s][3] / dt)) for s in SIGNALS])
+    nb = ns if opts.bias_states else 0
+    nl = int(delay.sum())
+    nx = nc + nb + nl
+    F = np.zeros((nx, nx))
+    Bm = np.zeros((nx, 4))
+    Bn = np.zeros((nx, 4))
+    H = np.zeros((ns, nx))
+    Dn = np.zeros((ns, 4))
+    Q = np.zeros((nx, nx))
+    F[:nc, :nc] = Fc
+    Bm[:nc] = Bd
+    Q[:nc, :nc] = Qd
+    if nb:
+        F[nc:nc + nb, nc:nc + nb] = np.eye(nb)
+        Q[nc:nc + nb, nc:nc + nb] = np.diag((bias * 1e-3) ** 2 * dt)
+        H[:, nc:nc + nb] = np.eye(nb)
+        names += [f"b_{s}" for s in SIGNALS]
+    # delay lines: the first cell takes the output of the current step
+    T = np.zeros((nx, nc))             # each state as a function of the continuous part
+    T[:nc] = np.eye(nc)
+    j = nc + nb
+    for i, s in enumerate(SIGNALS):
+        d = int(delay[i])
+        if d == 0:
+            H[i, :nc] += Cc[i]
+            Dn[i] = Da[i]
+            continue
+        F[j, :nc] = Cc[i]
+        Bn[j] = Da[i]
+        T[j] = Cc[i]
+        for m in range(1, d):
+            F[j + m, j + m - 1] = 1.0
+            T[j + m] = Cc[i]
+        H[i, j + d - 1] = 1.0
+        names += [f"{s}_delay{m + 1}" for m in range(d)]
+        j += d
+    P0 = T @ P0c @ T.T
+    Q_dist = np.zeros((nd, nx, nx))
+    for j in range(nd):
+        Q_dist[j, :nc, :nc] = Q_parts[j]
+    groups = tuple(_GROUP[s] for s in dist_names[:nd])
+    if nb:
+        P0[nc:nc + nb, nc:nc + nb] = np.diag(bias ** 2 + 1e-16)
+    R = np.diag(noise ** 2 + 1e-16)
+    y_trim = np.array([op.y[_OUT_ROW[s]] for s in SIGNALS])
+    return AugmentedModel(F, Bm, Bn, H, Dn, Q, R, P0, period, y_trim, op.u.copy(),
+                          tuple(names), noise, bias, to_model, dt, view.actuators,
+                          op.x[list(_STATE_IDX)].copy(), Aa[:2].copy(), opts.extended,
+                          Q_dist, groups, float(opts.manoeuvre_scale))
