@@ -18,12 +18,17 @@ from toolbox.fdi.monitor import MonitorDesign
 from toolbox.fdi.monitor_residual import (actuator_laws, actuator_replica,
                                           glr_windows_statistic, glr_windows_threshold,
                                           position_residuals)
+from toolbox.flight.actuators import ActuatorRange
 from toolbox.flight.failures import ActuatorFailure, SensorFailure
 from toolbox.flight.manoeuvres import Manoeuvre
 from toolbox.flight.range import RangeConfig, aircraft_model, simulate_scenario_batch
+from toolbox.flight.sensors import SensorSuite
 from toolbox.flight.turbulence import Turbulence
 
 SURF = ("elevator", "aileron", "rudder")
+#: these tests check the monitor's laws on actuators and position sensors that are their
+#: specification's exactly (the range's drawn units are scored by the benchmark)
+EXACT_UNITS = dict(actuators=ActuatorRange(enabled=False), sensors=SensorSuite().without_draws())
 KINDS = ("jam", "runaway", "float", "oscillatory")
 
 
@@ -32,7 +37,7 @@ def _cfg(duration_s=20.0, failures=(), manoeuvres=None):
         manoeuvres = (Manoeuvre("doublet", 3.0, "nz_g", 0.8, width_s=1.0),
                       Manoeuvre("doublet", 9.0, "p_dps", 25.0, width_s=1.0))
     return RangeConfig(duration_s=duration_s, turbulence=Turbulence(severity="moderate"),
-                       manoeuvres=manoeuvres, actuator_failures=tuple(failures))
+                       manoeuvres=manoeuvres, actuator_failures=tuple(failures), **EXACT_UNITS)
 
 
 @lru_cache(maxsize=4)
@@ -204,7 +209,7 @@ def test_position_sensor_failures_are_told_from_actuator_failures(kind):
     cfg = RangeConfig(duration_s=round(fail.onset_s + 4.0, 2),
                       turbulence=Turbulence(severity="moderate"),
                       manoeuvres=(Manoeuvre("doublet", 3.0, "nz_g", 0.8, width_s=1.0),),
-                      sensor_failures=(fail,))
+                      sensor_failures=(fail,), **EXACT_UNITS)
     v, _ = _diagnose(_design(), cfg, runs=2, seed=3)
     for vi in v:
         assert vi.alarm_starts_s and min(vi.alarm_starts_s) >= fail.onset_s

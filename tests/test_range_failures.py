@@ -5,6 +5,7 @@ import pytest
 
 from models.f16 import NO_FAULT, get_model
 from toolbox.errors import InputError
+from toolbox.flight.actuators import ActuatorRange
 from toolbox.flight.failures import ActuatorFailure, SensorFailure, active_windows
 from toolbox.flight.manoeuvres import Manoeuvre
 from toolbox.flight.range import RangeConfig, Uncertainty, fly
@@ -38,8 +39,9 @@ def test_jam_holds_its_position_then_moves_again_when_intermittent():
 
 
 def test_runaway_reaches_the_limit_at_the_rate_limit():
+    # the nominal actuator unit (a drawn unit's rate limit: tests/test_range_units.py)
     df = _fly(ActuatorFailure("runaway", ("aileron",), onset_s=4.0, duration_s=1.0,
-                              direction=-1))
+                              direction=-1), actuators=ActuatorRange(enabled=False))
     x = df["aileron_pos_deg"].loc[4.0:5.0]
     assert x.min() == pytest.approx(-21.5, abs=1e-4)                  # the lower limit
     rate = np.diff(x.to_numpy()) / 0.01

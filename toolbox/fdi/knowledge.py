@@ -98,8 +98,8 @@ class ActuatorSpec:
         for k in ("bandwidth_tolerance", "rate_limit_tolerance", "load_position_loss",
                   "load_rate_loss"):
             v = getattr(self, k)
-            if not (np.isfinite(v) and 0 <= v < 1):
-                raise InputError(f"actuator {k} must be within [0, 1), got {v}")
+            if not (np.isfinite(v) and 0 <= v <= 1):
+                raise InputError(f"actuator {k} must be within 0..1, got {v}")
 
 
 @dataclass(frozen=True)
@@ -190,6 +190,8 @@ class DesignerKnowledge:
                              f"{type(rcfg).__name__}")
         tol = getattr(rcfg, "actuators", None)
         tol = tol if isinstance(tol, ActuatorRange) else ActuatorRange()
+        if not tol.enabled:        # the range states its actuators are the nominal law
+            tol = ActuatorRange(0.0, 0.0, 0.0, 0.0, tol.qbar_ref_psf, enabled=False)
         channels = aircraft_model(rcfg.design_aero).channels
         acts = tuple((s, ActuatorSpec(s, float(c.gain_per_s), float(c.rate_limit),
                                       float(c.min_pos), float(c.max_pos),

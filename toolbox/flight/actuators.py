@@ -40,7 +40,7 @@ import numpy as np
 from toolbox.errors import InputError
 
 __all__ = ["ActuatorRange", "ACT_PARAM_NAMES", "N_ACT_PARAMS", "MIN_RATE_FRACTION",
-           "nominal_parameters"]
+           "nominal_parameters", "unit_actuator_rates"]
 
 #: per surface, the run parameters of the closed loop: bandwidth and rate-limit scales,
 #: load coefficients of position and rate
@@ -77,6 +77,13 @@ class ActuatorRange:
         if not (np.isfinite(self.qbar_ref_psf) and self.qbar_ref_psf > 0):
             raise InputError(f"actuator qbar_ref_psf must be positive, got {self.qbar_ref_psf}")
 
+    def run_vector(self, params: np.ndarray) -> np.ndarray:
+        """The closed loop's per-run actuator parameters (12,): per surface the bandwidth
+        and rate-limit scales and the load coefficients per psf (``k / qbar_ref_psf``)."""
+        p = np.array(params, float).reshape(3, N_ACT_PARAMS)
+        p[:, 2:] /= self.qbar_ref_psf
+        return p.ravel()
+
     def draw(self, rng: np.random.Generator) -> np.ndarray:
         """One run's actuator parameters ``(3, 4)``: per surface (elevator, aileron,
         rudder) the :data:`ACT_PARAM_NAMES` (12 uniform draws, always made)."""
@@ -87,3 +94,30 @@ class ActuatorRange:
                                 1.0 + self.rate_limit_tolerance * u[:, 1],
                                 self.load_position_loss * 0.5 * (1.0 + u[:, 2]),
                                 self.load_rate_loss * 0.5 * (1.0 + u[:, 3])])
+
+
+def unit_actuator_rates(model, zd, z, cmd, fault, qbar, unit):
+    """The plant's state derivatives ``zd`` with the surfaces' actuator rates replaced by
+    the run's units' (symbolic; ``unit`` the 12 parameters of
+    :meth:`ActuatorRange.run_vector`, ``qbar`` psf). With the nominal parameters the
+    rates are the nominal law's to the last bit."""
+    import casadi as ca
+
+    from models.f16.model import N_CHANNELS
+
+    lag = list(model.lagged)
+    rows = [zd[i] for i in range(zd.shape[0])]
+    for j, ch in enumerate((1, 2, 3)):
+        if ch not in lag:
+            continue
+        c = model.channels[ch]
+        k = model.nx + lag.index(ch)
+        bw, rs, kp, kr = (unit[N_ACT_PARAMS * j + i] for i in range(N_ACT_PARAMS))
+        o, v = fault[ch], fault[N_CHANNELS + ch]
+        x = z[k]
+        held = (1 - o) * ca.fmin(ca.fmax(cmd[ch], c.min_pos), c.max_pos) / (1 + kp * qbar)
+        rate = (c.gain_per_s * bw) * (held + o * v - x)
+        reach = max(abs(c.min_pos), abs(c.max_pos))
+        lim = c.rate_limit * rs * ca.fmax(MIN_RATE_FRACTION, 1 - kr * qbar * ca.fabs(x) / reach)
+        rows[k] = ca.fmin(ca.fmax(rate, -lim), lim)
+    return ca.vertcat(*rows)

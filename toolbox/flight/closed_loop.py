@@ -6,14 +6,16 @@ One step (``dt_s``, 100 Hz by default) is a single SX Function:
 1. the step's gust increment leaves the air-relative velocity (the inertial velocity is
    continuous), then the true aircraft's outputs at the step's start (:func:`toolbox.flight.truth.true_plant`)
    give the true measured signals (surface positions from the actuator states);
-2. each signal goes through its delay line and is sampled and held at its rate with its
+2. each signal goes through its delay line (the run's delay), is scaled by its gain (the
+   run's scale factor, scale failures) and is sampled and held at its rate with its
    additive error (bias, noise, sensor failures; stuck signals are not updated);
 3. the control law (:func:`toolbox.flight.control.fcs_function`) computes the commands;
 4. the actuator failures turn commands into the plant's fault input (override, value,
    effectiveness per channel); jams, runaways and "replace" oscillations start from the
    surface position latched at onset;
 5. classical RK4 integrates the true aircraft with the commands, the gusts and the wind
-   held over the step.
+   held over the step; the surfaces' actuators are the run's units
+   (:mod:`toolbox.flight.actuators`: bandwidth, rate limit, load effect).
 
 Compiled, the step is C (CasADi's code generation) run by a loop written in C
 (:func:`toolbox.codegen.compile_step_loop`): the loop walks the steps of each run and
@@ -26,8 +28,9 @@ histories) is an input, so nothing recompiles.
 
 Layouts (per step ``U``): pilot commands, mode flags, gusts (3) and their increments from
 the previous step (3), sensor additive errors
-(16), sensor update flags (16), actuator-failure inputs (24). Per run ``P``: trim
-references, gain schedule, uncertainty, wind, sensor delay selection.
+(16), sensor update flags (16), actuator-failure inputs (24), sensor gains (16). Per run
+``P``: trim references, gain schedule, uncertainty, wind, sensor delay selection, the
+actuators' unit parameters (12).
 """
 from __future__ import annotations
 
@@ -42,6 +45,7 @@ from toolbox.codegen import compile_step_loop
 from toolbox.errors import InputError
 from toolbox.flight.control import (MEAS_NAMES, MEAS_Y_INDEX, MODE_NAMES, N_SCHEDULE, N_XC,
                                     GAIN_NAMES, PILOT_NAMES, REF_NAMES, fcs_function)
+from toolbox.flight.actuators import N_ACT_PARAMS
 from toolbox.flight.failures import ACT_FIELDS, N_ACT, SURFACES
 from toolbox.flight.truth import UNC_NAMES, WIND_NAMES, air_in_body, dcm, gust_jump, true_plant
 
@@ -50,10 +54,10 @@ CHUNK = 50
 MAX_DELAY_STEPS = 5
 NM = len(MEAS_NAMES)
 U_BLOCKS = (("pilot", len(PILOT_NAMES)), ("modes", len(MODE_NAMES)), ("gust", 3), ("gust_step", 3),
-            ("sensor_add", NM), ("sensor_update", NM), ("actuator", N_ACT))
+            ("sensor_add", NM), ("sensor_update", NM), ("actuator", N_ACT), ("sensor_gain", NM))
 P_BLOCKS = (("ref", len(REF_NAMES)), ("schedule", N_SCHEDULE * (1 + len(GAIN_NAMES))),
             ("uncertainty", len(UNC_NAMES)), ("wind", len(WIND_NAMES)),
-            ("delay", NM * (MAX_DELAY_STEPS + 1)))
+            ("delay", NM * (MAX_DELAY_STEPS + 1)), ("actuator_unit", len(SURFACES) * N_ACT_PARAMS))
 #: recorded per step: true outputs (18), effective surfaces (4), measurements as held
 #: (16), commands (4), air velocity in body axes (3)
 N_REC = 18 + 4 + NM + 4 + 3
@@ -152,6 +156,8 @@ class ClosedLoopSimulator:
         pilot, modes, gust, dgust = (_blk(U, U_SLICES, n) for n in
                                      ("pilot", "modes", "gust", "gust_step"))
         s_add, s_upd = _blk(U, U_SLICES, "sensor_add"), _blk(U, U_SLICES, "sensor_update")
+        s_gain = _blk(U, U_SLICES, "sensor_gain")
+        a_unit = _blk(P, P_SLICES, "actuator_unit")
         act = ca.reshape(_blk(U, U_SLICES, "actuator"), len(ACT_FIELDS), len(SURFACES))
         ref, sched, unc, wind = (_blk(P, P_SLICES, n) for n in
                                  ("ref", "schedule", "uncertainty", "wind"))
@@ -168,7 +174,7 @@ class ClosedLoopSimulator:
         _, y0, _ = true_plant(m, z, ca.DM.zeros(4), f_out, wind, unc, R0, gust)
         m_true = ca.vertcat(*[y0[i] for i in MEAS_Y_INDEX], pos)
         lines = ca.horzcat(m_true, buf)                      # (NM, D + 1): now, 1, 2.. ago
-        m_del = ca.sum2(W * lines)
+        m_del = ca.sum2(W * lines) * s_gain
         held_n = s_upd * (m_del + s_add) + (1 - s_upd) * held
         u, xc_n = fcs_function()(held_n, pilot, modes, xc, sched, ref, dt)
         # actuator failures -> plant fault input
@@ -189,9 +195,9 @@ class ClosedLoopSimulator:
         latch = ca.vertcat(*latch)
 
         def f(zz):
-            return true_plant(m, zz, u, fault, wind, unc, R0, gust)[0]
+            return true_plant(m, zz, u, fault, wind, unc, R0, gust, a_unit)[0]
 
-        k1, y1, s1 = true_plant(m, z, u, fault, wind, unc, R0, gust)
+        k1, y1, s1 = true_plant(m, z, u, fault, wind, unc, R0, gust, a_unit)
         wb = air_in_body(z, wind, gust)
         k2 = f(z + dt / 2 * k1)
         k3 = f(z + dt / 2 * k2)

@@ -23,8 +23,10 @@ Actuator failures (on elevator, aileron, rudder; each on any subset of them):
 Several failures may act on one surface at once; the priority is jam, runaway, float,
 oscillatory replace, oscillatory add, and loss of effectiveness multiplies whatever
 results. Sensor failures on any measured signal: ``bias`` (``size`` in display units),
-``drift`` (``size`` per second from onset), ``stuck`` (the output holds its last value)
-and ``noise`` (the noise standard deviation times ``size``).
+``drift`` (``size`` per second from onset), ``stuck`` (the output holds its last value),
+``noise`` (the noise standard deviation times ``size``) and ``scale`` (the signal, before
+bias and noise, times ``size``: 1.2 reads 20 % high, a gyro or accelerometer whose gain
+changed).
 
 Timing: active from ``onset_s`` for ``duration_s`` (default: to the end); with
 ``period_s`` the pattern repeats (intermittent: on for ``duration_s`` every
@@ -43,7 +45,7 @@ from toolbox.flight.control import MEAS_NAMES
 
 SURFACES = ("elevator", "aileron", "rudder")
 ACTUATOR_KINDS = ("jam", "runaway", "float", "loe", "oscillatory")
-SENSOR_KINDS = ("bias", "drift", "stuck", "noise")
+SENSOR_KINDS = ("bias", "drift", "stuck", "noise", "scale")
 #: per surface, the closed loop's failure inputs at every step
 ACT_FIELDS = ("jam", "runaway", "runaway_offset", "float", "effectiveness", "osc_add",
               "osc_replace", "osc_value")
@@ -152,6 +154,9 @@ class SensorFailure:
             raise InputError(f"sensor failure size must be finite, got {self.size}")
         if self.kind == "noise" and not self.size >= 0:
             raise InputError(f"noise failure size (a multiplier) must be >= 0, got {self.size}")
+        if self.kind == "scale" and not 0 <= self.size <= 10:
+            raise InputError(f"scale failure size (the signal's gain) must be within 0..10, "
+                             f"got {self.size}")
 
 
 def actuator_inputs(failures: Sequence[ActuatorFailure], t: np.ndarray, channels
@@ -193,17 +198,25 @@ def actuator_inputs(failures: Sequence[ActuatorFailure], t: np.ndarray, channels
 
 
 def sensor_inputs(failures: Sequence[SensorFailure], t: np.ndarray, suite, dt_s: float,
-                  rng: np.random.Generator) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  rng: np.random.Generator, max_delay_steps: int = 5):
     """The closed loop's sensor inputs at times ``t``: additive errors ``(n, 16)`` (bias
     of the run, noise, failure bias and drift; model units), update flags ``(n, 16)``
-    (sample instants, not stuck) and the sensor fault flags ``(n, 16)``."""
+    (sample instants, not stuck), the sensor fault flags ``(n, 16)``, the signals' gains
+    ``(n, 16)`` (the run's scale factors times any scale failure) and the run's sensor
+    units ``{"sensor_scale", "sensor_noise", "sensor_delay_steps"}`` (16 each: scale
+    factors, noise-sd factors, delays in whole steps).
+
+    Draws from ``rng`` in this order: the biases, the white noise, then the run's units
+    (:meth:`toolbox.flight.sensors.SensorSuite.draw_run`)."""
     from toolbox.flight.sensors import TO_MODEL
 
     n = len(t)
     nm = len(MEAS_NAMES)
     bias = suite.draw_bias(rng)
     white = rng.standard_normal((n, nm))
+    unit_scale, unit_noise, delay = suite.draw_run(rng, dt_s, max_delay_steps)
     scale = np.ones((n, nm))
+    gain = np.tile(unit_scale, (n, 1))
     add = np.zeros((n, nm))
     stuck = np.zeros((n, nm), bool)
     flags = np.zeros((n, nm))
@@ -221,7 +234,11 @@ def sensor_inputs(failures: Sequence[SensorFailure], t: np.ndarray, suite, dt_s:
             add[act, i] += f.size * u * since[act]
         elif f.kind == "stuck":
             stuck[act, i] = True
+        elif f.kind == "scale":
+            gain[act, i] *= f.size
         else:
             scale[act, i] *= f.size
-    add += bias[None, :] + white * scale * suite.noise_sd_model()[None, :]
-    return add, (upd & ~stuck).astype(float), flags
+    add += bias[None, :] + white * scale * (suite.noise_sd_model() * unit_noise)[None, :]
+    units = {"sensor_scale": unit_scale, "sensor_noise": unit_noise,
+             "sensor_delay_steps": np.asarray(delay, int)}
+    return add, (upd & ~stuck).astype(float), flags, gain, units

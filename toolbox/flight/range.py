@@ -10,7 +10,13 @@ from :func:`toolbox.parallel.run_rng`, so the numbers do not depend on the worke
 returns the measurements and the truth an FDI campaign needs.
 
 Each run draws, in this order from ``run_rng(seed, index)``: the true aircraft's
-uncertainty, the turbulence, the sensor biases and noise.
+uncertainty, the turbulence, the sensor biases and noise, then its sensor units (scale
+factors, noise levels, delays: :meth:`toolbox.flight.sensors.SensorSuite.draw_run`) and
+its actuator units (bandwidth, rate limit, load effect:
+:class:`toolbox.flight.actuators.ActuatorRange`). The unit draws come last, so the
+earlier streams are those of a range without them; with ``actuators.enabled = false``
+and the sensors' tolerances zero (:meth:`SensorSuite.without_draws`) a run is the same
+to the last bit as one of a range that does not draw units.
 """
 from __future__ import annotations
 
@@ -22,6 +28,7 @@ import pandas as pd
 
 from models.f16 import F16Model, get_model
 from toolbox.errors import InputError
+from toolbox.flight.actuators import ActuatorRange
 from toolbox.flight.control import (DESIGN_POINTS, MEAS_NAMES, MODE_NAMES, PILOT_NAMES,
                                     get_design, reference_vector)
 from toolbox.flight.failures import (SURFACES, ActuatorFailure, SensorFailure,
@@ -89,6 +96,8 @@ class RangeConfig:
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     design_points: Tuple[Tuple[float, float], ...] = DESIGN_POINTS
     name: str = "range run"
+    #: the actuators' stated tolerances, drawn per run (:mod:`toolbox.flight.actuators`)
+    actuators: ActuatorRange = field(default_factory=ActuatorRange)
 
     def __post_init__(self):
         for a in (self.aero, self.design_aero):
@@ -149,15 +158,16 @@ class _Prepared:
         self.act, self.act_flags = actuator_inputs(cfg.actuator_failures, self.t[:-1],
                                                    self.true_model.channels)
         self.p_fixed = (reference_vector(op), self.design.schedule_vector(),
-                        cfg.wind.vector(),
-                        self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s)))
+                        cfg.wind.vector())
+        self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s))  # delays must fit
         cfg.sensors.period_steps(cfg.dt_s)  # rates must divide the simulation rate
 
     def run_inputs(self, seed: int, index: int, failures=None):
-        """One run's initial state, step inputs, parameters, uncertainty and sensor flags;
-        ``failures`` ``(actuator_failures, sensor_failures)`` replaces the configuration's
-        for this run (the random draws are the same either way)."""
-        from toolbox.flight.closed_loop import NU, U_SLICES
+        """One run's initial state, step inputs, parameters, uncertainty, sensor flags and
+        units (``{"actuators": (3, 4), "sensor_scale", "sensor_noise", "sensor_delay_steps":
+        (16,)}``); ``failures`` ``(actuator_failures, sensor_failures)`` replaces the
+        configuration's for this run (the random draws are the same either way)."""
+        from toolbox.flight.closed_loop import MAX_DELAY_STEPS, NU, U_SLICES
         from toolbox.parallel import run_rng
 
         cfg = self.cfg
@@ -170,20 +180,23 @@ class _Prepared:
         else:
             a_fail, s_fail = failures
             act = actuator_inputs(a_fail, self.t[:-1], self.true_model.channels)[0]
-        s_add, s_upd, s_flags = sensor_inputs(s_fail, self.t[:-1], cfg.sensors,
-                                              cfg.dt_s, rng)
+        s_add, s_upd, s_flags, s_gain, units = sensor_inputs(
+            s_fail, self.t[:-1], cfg.sensors, cfg.dt_s, rng, MAX_DELAY_STEPS)
+        a_unit = cfg.actuators.draw(rng)
         U = np.empty((n, NU))
         dgust = np.vstack([np.zeros((1, 3)), np.diff(gust, axis=0)])
         for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
                           ("gust_step", dgust),
                           ("sensor_add", s_add), ("sensor_update", s_upd),
-                          ("actuator", act)):
+                          ("actuator", act), ("sensor_gain", s_gain)):
             a, b = U_SLICES[name]
             U[:, a:b] = arr
-        ref, sched, wind, delay = self.p_fixed
-        P = np.r_[ref, sched, unc, wind, delay]
+        ref, sched, wind = self.p_fixed
+        P = np.r_[ref, sched, unc, wind, self.sim.delay_weights(units["sensor_delay_steps"]),
+                  cfg.actuators.run_vector(a_unit)]
         X0 = self.sim.initial_state(self.x0, self.u0, P)
-        return X0, U, P, unc, s_flags
+        units = dict(units, actuators=a_unit)
+        return X0, U, P, unc, s_flags, units
 
 
 def _check(model: F16Model, t: np.ndarray, alpha, beta, vt, alt, label: str = "") -> None:
@@ -240,7 +253,7 @@ class RangeResult:
         FCS sees them (``meas_*``, display units), pilot commands (``pilot_*``), modes
         (``mode_*``), air velocity (``air_u_fps``...), fault flags (``fault_<surface>``:
         0 healthy, 1 jam, 2 runaway, 3 float, 4 loe, 5 oscillatory; ``fault_meas_<signal>``:
-        1 bias, 2 drift, 3 stuck, 4 noise).
+        1 bias, 2 drift, 3 stuck, 4 noise, 5 scale).
         """
         from models.f16 import OUTPUT_NAMES
 
@@ -296,7 +309,7 @@ def fly(cfg: RangeConfig, seed: int = 0, index: int = 0,
         prepared: Optional[_Prepared] = None) -> RangeResult:
     """Fly one run of a configuration (run ``index`` of a campaign seeded ``seed``)."""
     prep = prepared if prepared is not None else _Prepared(cfg)
-    X0, U, P, unc, s_flags = prep.run_inputs(seed, index)
+    X0, U, P, unc, s_flags, _ = prep.run_inputs(seed, index)
     def check(k0, rows):   # stop at the first chunk that diverges or leaves the data
         _check(prep.true_model, prep.t[k0:], rows[:, 7], rows[:, 8], rows[:, 6], rows[:, 2])
 
@@ -348,12 +361,13 @@ def _batch_worker(job):
             k = _first_bad(prep.true_model, R[b])
             dep[b] = prep.t[k]
             R[b, k:] = R[b, k - 1] if k > 0 else R[b, 0]
-    out = (R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts]), dep)
+    units = {k: np.stack([p[5][k] for p in parts]) for k in parts[0][5]}
+    flags = None
     if fails is not None:
         flags = np.stack([actuator_inputs(f[0], prep.t[:-1], prep.true_model.channels)[1]
                           for f in fails])
-        out = out + (flags,)
-    return out
+    return (R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts]), dep, flags,
+            units)
 
 
 def _first_bad(model: F16Model, rec: np.ndarray) -> int:
@@ -416,7 +430,10 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
         deg, the FCS's), ``surfaces`` (runs, n, 4, effective), ``outputs`` (runs, n, 18,
         the true aircraft's), ``actuator_flags`` (n, 3), ``sensor_flags`` (runs, n, 16), ``pilot`` (n, 9) and
         ``modes`` (n, 4) (the same for every run),
-        ``uncertainty`` (runs, 12).
+        ``uncertainty`` (runs, 12), the runs' units: ``actuators`` (runs, 3, 4: per
+        surface :data:`toolbox.flight.actuators.ACT_PARAM_NAMES`), ``sensor_scale``,
+        ``sensor_noise`` (runs, 16: scale factors, noise-sd factors) and
+        ``sensor_delay_steps`` (runs, 16).
     """
     from toolbox.parallel import parallel_map
 
@@ -449,6 +466,8 @@ def simulate_scenario_batch(cfg: RangeConfig, seed: int = 0, runs: int = 8, *,
              "sensor_flags": np.concatenate([p[1] for p in parts]),
              "pilot": prep.pilot, "modes": prep.modes,
              "uncertainty": np.concatenate([p[2] for p in parts])}
+    for k in parts[0][5]:
+        truth[k] = np.concatenate([p[5][k] for p in parts])
     if on_departure == "hold":
         truth["departure_s"] = np.concatenate([p[3] for p in parts])
     return R[:, :, 22:22 + nm], truth

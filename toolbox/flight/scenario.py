@@ -16,6 +16,7 @@ from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES, MODE_NAMES
 from toolbox.flight.failures import ActuatorFailure, SensorFailure
 from toolbox.flight.manoeuvres import Manoeuvre
+from toolbox.flight.actuators import ActuatorRange
 from toolbox.flight.range import DEFAULT_UNCERTAINTY, RangeConfig, Uncertainty
 from toolbox.flight.sensors import SensorSpec, SensorSuite
 from toolbox.flight.turbulence import Turbulence, Wind
@@ -28,7 +29,7 @@ else:  # pragma: no cover
 NUM = (int, float)
 TOP = {"name": str, "duration_s": NUM, "dt_s": NUM, "seed": int, "aircraft": dict,
        "flight": dict, "fcs": dict, "manoeuvre": list, "turbulence": dict, "wind": dict,
-       "sensors": dict, "fault": dict}
+       "sensors": dict, "fault": dict, "actuators": dict}
 AIRCRAFT = {"aero": str, "design_aero": str, "lef": str, "uncertainty": dict}
 UNCERTAINTY = dict({"enabled": bool}, **{k: NUM for k in DEFAULT_UNCERTAINTY})
 FLIGHT = {"vt_fps": NUM, "alt_ft": NUM, "heading_deg": NUM}
@@ -37,7 +38,10 @@ MANOEUVRE = {"kind": str, "start_s": NUM, "command": str, "amplitude": NUM, "wid
              "duration_s": NUM, "rate": NUM}
 TURBULENCE = {"severity": str, "sigma_fps": NUM, "scale_ft": NUM}
 WIND = {"speed_kt": NUM, "from_deg": NUM, "shear_kt_per_kft": NUM, "ref_alt_ft": NUM}
-SENSOR = {"noise_sd": NUM, "bias_sd": NUM, "rate_hz": NUM, "delay_s": NUM}
+SENSOR = {"noise_sd": NUM, "bias_sd": NUM, "rate_hz": NUM, "delay_s": NUM,
+          "scale_tolerance": NUM, "noise_tolerance": NUM, "delay_tolerance_s": NUM}
+ACTUATORS = {"enabled": bool, "bandwidth_tolerance": NUM, "rate_limit_tolerance": NUM,
+             "load_position_loss": NUM, "load_rate_loss": NUM, "qbar_ref_psf": NUM}
 FAULT = {"actuator": list, "sensor": list}
 ACT_FAULT = {"kind": str, "surfaces": list, "onset_s": NUM, "duration_s": NUM,
              "period_s": NUM, "direction": NUM, "rate_dps": NUM, "effectiveness": NUM,
@@ -103,11 +107,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
     wi = _table(d.get("wind", {}), WIND, "wind")
     wind = _build("wind", Wind, **{k: float(v) for k, v in wi.items()})
     se = d.get("sensors", {})
-    _table(se, dict({"perfect": bool}, **{n: dict for n in MEAS_NAMES}), "sensors")
+    _table(se, dict({"perfect": bool, "draws": bool}, **{n: dict for n in MEAS_NAMES}), "sensors")
     base = SensorSuite.perfect() if se.get("perfect", False) else SensorSuite()
+    if not se.get("draws", True):
+        base = base.without_draws()
     over = {}
     for n, spec in se.items():
-        if n == "perfect":
+        if n in ("perfect", "draws"):
             continue
         _table(spec, SENSOR, f"sensors.{n}")
         cur = base.spec(n)
@@ -115,6 +121,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
         _build(f"sensors.{n}", SensorSpec, **kw)
         over[n] = spec
     sensors = SensorSuite.with_overrides(over, base) if over else base
+    acts = _build("actuators", ActuatorRange,
+                  **{k: (float(v) if k != "enabled" else v) for k, v in
+                     _table(d.get("actuators", {}), ACTUATORS, "actuators").items()})
     fa = _table(d.get("fault", {}), FAULT, "fault")
     afs, sfs = [], []
     for i, f in enumerate(fa.get("actuator", [])):
@@ -140,6 +149,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
               modes=modes,
               manoeuvres=tuple(mans), turbulence=turb, wind=wind, sensors=sensors,
               actuator_failures=tuple(afs), sensor_failures=tuple(sfs), uncertainty=unc,
+              actuators=acts,
               **{k: float(v) for k, v in fl.items()})
     for k in ("duration_s", "dt_s"):
         if k in d:

@@ -1,9 +1,16 @@
-"""Sensors of the range: noise, bias, sample rate and delay of every measured signal.
+"""Sensors of the range: noise, bias, scale factor, sample rate and delay of every
+measured signal.
 
-Each signal is delayed (a shift register of whole simulation steps), sampled at its rate
-(sample-and-hold; the rate must divide the simulation rate) and corrupted by a bias drawn
-once per run (normal, ``bias_sd``) and white noise (``noise_sd``) on every sample. The
-values are typical of a fighter's flight-control sensor set, chosen as follows:
+Each signal is delayed (a shift register of whole simulation steps), scaled by its
+scale factor, sampled at its rate (sample-and-hold; the rate must divide the simulation
+rate) and corrupted by a bias drawn once per run (normal, ``bias_sd``) and white noise
+on every sample. A run's sensor is one unit of its specification: per run and signal
+(:meth:`SensorSuite.draw_run`) the scale factor is ``1 + s``, ``s`` uniform in
+``+-scale_tolerance``; the noise's standard deviation is ``noise_sd (1 + e)``, ``e``
+uniform in ``+-noise_tolerance``; the delay is a whole number of steps drawn uniformly
+between ``delay_s - delay_tolerance_s`` and ``delay_s + delay_tolerance_s`` (rounded,
+within ``0 .. MAX_DELAY_S``). The values are typical of a fighter's flight-control
+sensor set, chosen as follows:
 
 ==========  =========  ========  ==========  ========  =====  =====================================
 signal      unit       noise sd  bias sd     rate Hz   delay  rationale
@@ -22,7 +29,24 @@ nx, ny, nz  g          0.005     0.005       100       10 ms  FCS accelerometers
 surfaces    deg        0.05      0.05        100       10 ms  actuator position transducers (LVDT)
 ==========  =========  ========  ==========  ========  =====  =====================================
 
+The tolerances (scale, noise, delay; :data:`DEFAULT_TOLERANCES`):
+
+==========  =====  =====  ========  ==============================================
+signal      scale  noise  delay     rationale
+==========  =====  =====  ========  ==============================================
+p, q, r     0.5 %  20 %   +-10 ms   FCS rate gyros: scale factor 0.1-1 %, filter
+                                    and bus latency vary between units
+phi..psi    0      20 %   +-10 ms   INS attitude: no scale factor of its own
+alpha, beta 2 %    20 %   +-10 ms   vane / probe calibration and local-flow
+                                    (upwash) corrections of a few per cent
+vt          0.5 %  20 %   +-10 ms   pitot-static position error
+alt         0.1 %  20 %   +-10 ms   static-source error, ~15 ft at 15,000 ft
+nx, ny, nz  0.3 %  20 %   +-10 ms   accelerometer scale factor (mg at 1 g)
+surfaces    1 %    20 %   +-10 ms   LVDT rigging and gain
+==========  =====  =====  ========  ==============================================
+
 Delays are rounded to whole steps of the simulation (at most :data:`MAX_DELAY_S`).
+:meth:`SensorSuite.without_draws` states exact sensors (every tolerance zero).
 """
 from __future__ import annotations
 
@@ -53,12 +77,23 @@ class SensorSpec:
     bias_sd: float
     rate_hz: float
     delay_s: float
+    #: a unit's scale factor lies within 1 +- scale_tolerance
+    scale_tolerance: float = 0.0
+    #: a unit's noise sd lies within noise_sd (1 +- noise_tolerance)
+    noise_tolerance: float = 0.0
+    #: a unit's delay lies within delay_s +- delay_tolerance_s (whole steps, >= 0)
+    delay_tolerance_s: float = 0.0
 
     def __post_init__(self):
         for k in ("noise_sd", "bias_sd"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v >= 0):
                 raise InputError(f"sensor {k} must be a non-negative number, got {v}")
+        for k, hi in (("scale_tolerance", 0.5), ("noise_tolerance", 1.0),
+                      ("delay_tolerance_s", MAX_DELAY_S)):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and 0 <= v <= hi):
+                raise InputError(f"sensor {k} must be within 0..{hi:g}, got {v}")
         if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise InputError(f"sensor rate_hz must be positive, got {self.rate_hz}")
         if not (np.isfinite(self.delay_s) and 0 <= self.delay_s <= MAX_DELAY_S):
@@ -66,17 +101,28 @@ class SensorSpec:
                              f"{self.delay_s}")
 
 
+#: per signal: scale_tolerance, noise_tolerance, delay_tolerance_s (see the module notes)
+DEFAULT_TOLERANCES: Dict[str, Tuple[float, float, float]] = dict(
+    {k: (0.005, 0.2, 0.01) for k in ("p", "q", "r")},
+    **{k: (0.0, 0.2, 0.01) for k in ("phi", "theta", "psi")},
+    **{k: (0.02, 0.2, 0.01) for k in ("alpha", "beta")},
+    vt=(0.005, 0.2, 0.01), alt=(0.001, 0.2, 0.01),
+    **{k: (0.003, 0.2, 0.01) for k in ("nx", "ny", "nz")},
+    **{k: (0.01, 0.2, 0.01) for k in ("elevator", "aileron", "rudder")})
 _GYRO = SensorSpec(0.03, 0.05, 100.0, 0.01)
 _ATT = SensorSpec(0.02, 0.05, 50.0, 0.02)
 _AIR = SensorSpec(0.1, 0.2, 50.0, 0.02)
 _ACC = SensorSpec(0.005, 0.005, 100.0, 0.01)
 _POS = SensorSpec(0.05, 0.05, 100.0, 0.01)
-DEFAULT_SPECS: Dict[str, SensorSpec] = {
+_NOMINAL: Dict[str, SensorSpec] = {
     "p": _GYRO, "q": _GYRO, "r": _GYRO, "phi": _ATT, "theta": _ATT,
     "psi": SensorSpec(0.05, 0.2, 50.0, 0.02), "alpha": _AIR, "beta": _AIR,
     "vt": SensorSpec(1.0, 2.0, 25.0, 0.04), "alt": SensorSpec(5.0, 20.0, 20.0, 0.05),
     "nx": _ACC, "ny": _ACC, "nz": _ACC, "elevator": _POS, "aileron": _POS, "rudder": _POS,
 }
+DEFAULT_SPECS: Dict[str, SensorSpec] = {
+    k: replace(v, scale_tolerance=DEFAULT_TOLERANCES[k][0], noise_tolerance=DEFAULT_TOLERANCES[k][1],
+               delay_tolerance_s=DEFAULT_TOLERANCES[k][2]) for k, v in _NOMINAL.items()}
 PERFECT = SensorSpec(0.0, 0.0, 100.0, 0.0)
 
 
@@ -96,6 +142,12 @@ class SensorSuite:
     def perfect(cls) -> "SensorSuite":
         """Noise- and delay-free sensors sampled every 10 ms (for checks)."""
         return cls(tuple((n, PERFECT) for n in MEAS_NAMES))
+
+    def without_draws(self) -> "SensorSuite":
+        """The suite with every tolerance zero: each run's sensors are the specification's
+        exactly (biases and noise still drawn)."""
+        return SensorSuite(tuple((n, replace(s, scale_tolerance=0.0, noise_tolerance=0.0,
+                                             delay_tolerance_s=0.0)) for n, s in self.specs))
 
     @classmethod
     def with_overrides(cls, overrides: Mapping[str, Mapping[str, float]],
@@ -136,9 +188,30 @@ class SensorSuite:
         sd = np.array([s.bias_sd * TO_MODEL[n] for n, s in zip(MEAS_NAMES, self.ordered())])
         return sd * rng.standard_normal(sd.size)
 
+    def draw_run(self, rng: np.random.Generator, dt_s: float, max_delay_steps: int
+                 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One run's units (see the module notes): scale factors ``(16,)``, noise-sd
+        factors ``(16,)`` and delays in whole steps ``(16,)`` (48 uniform draws, always
+        made, in that order)."""
+        u = rng.uniform(-1.0, 1.0, (3, len(MEAS_NAMES)))
+        specs = self.ordered()
+        scale = 1.0 + np.array([s.scale_tolerance for s in specs]) * u[0]
+        noise = 1.0 + np.array([s.noise_tolerance for s in specs]) * u[1]
+        top = min(int(max_delay_steps), int(np.floor(MAX_DELAY_S / dt_s + 1e-9)))
+        delay = self.delay_steps(dt_s)
+        for i, s in enumerate(specs):
+            if s.delay_tolerance_s > 0:
+                lo = max(0, int(round((s.delay_s - s.delay_tolerance_s) / dt_s)))
+                hi = max(lo, min(top, int(round((s.delay_s + s.delay_tolerance_s) / dt_s))))
+                delay[i] = lo + min(int((u[2, i] + 1.0) / 2.0 * (hi - lo + 1)), hi - lo)
+        return scale, noise, delay
+
     def to_pandas(self):
         import pandas as pd
 
         return pd.DataFrame([dict(signal=n, unit=DISPLAY_UNITS[n], noise_sd=s.noise_sd,
-                                  bias_sd=s.bias_sd, rate_hz=s.rate_hz, delay_s=s.delay_s)
+                                  bias_sd=s.bias_sd, rate_hz=s.rate_hz, delay_s=s.delay_s,
+                                  scale_tolerance=s.scale_tolerance,
+                                  noise_tolerance=s.noise_tolerance,
+                                  delay_tolerance_s=s.delay_tolerance_s)
                              for n, s in zip(MEAS_NAMES, self.ordered())]).set_index("signal")

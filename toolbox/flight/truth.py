@@ -72,18 +72,23 @@ def _polar_delta(vt, alpha, beta, da):
     return dvt, dal, dbe
 
 
-def true_plant(model, z, cmd, fault, wind, unc, rot, gust=None):
+def true_plant(model, z, cmd, fault, wind, unc, rot, gust=None, act_unit=None):
     """Symbolic true-aircraft derivatives and outputs: ``(zdot, y, surfaces)``.
 
     ``z`` is the plant state with the air-relative velocity; ``rot`` the north-east-down
     to body rotation used for the shear's term (the attitude at the step's start),
-    ``gust`` the body-axis gusts held over the step.
+    ``gust`` the body-axis gusts held over the step, ``act_unit`` (optional) the run's
+    actuator parameters (:func:`toolbox.flight.actuators.unit_actuator_rates`).
     ``y`` carries the true specific forces ``nx, ny, nz``.
     """
     prm = model.params
     g = prm.g_fps2
     h = z[2]
     zd, y_a, surf = model.plant(z, cmd, fault)
+    if act_unit is not None:
+        from toolbox.flight.actuators import unit_actuator_rates
+
+        zd = unit_actuator_rates(model, zd, z, cmd, fault, y_a[16], act_unit)
     f_nom = g * ca.vertcat(y_a[12], y_a[13], -y_a[14])
     m_nom = prm.mass_slug
     thrust = ca.vertcat(surf[0], 0, 0)
