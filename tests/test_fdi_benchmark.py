@@ -87,6 +87,43 @@ def test_summarise_counts_hours_rates_delays_and_isolation():
     assert set(d["kind"]) == {"jam", "runaway"} and d["runs"].sum() == 3
 
 
+def test_sensor_faults_are_scored_per_sensor_and_kind_with_look_alikes():
+    from toolbox.fdi.benchmark.scoring import confusion, look_alikes, summarise_by
+
+    rows = []
+    for onset, label, v in [
+            (10.0, "sensor:q:bias", Verdict((10.3,), "sensor:q:bias", 1.1)),
+            (10.0, "sensor:q:bias", Verdict((10.2,), "elevator:jam")),      # a look-alike
+            (10.0, "sensor:alpha:stuck", Verdict()),
+            (10.0, "elevator:jam", Verdict((10.1,), "sensor:q:bias")),      # and back
+            (10.0, "elevator:jam", Verdict((10.1,), "elevator:jam"))]:
+        kind = label.rsplit(":", 1)[1]
+        sens = label.startswith("sensor:")
+        s = score_verdict(onset, label, v, 1.0 if kind == "bias" else np.nan,
+                          ("sensor_" if sens else "") + kind)
+        rows.append(dict(s, faulty=True, sensor_fault=sens, kind=kind, label=label,
+                         surface=label.split(":")[1] if sens else label.split(":")[0],
+                         fault_free_s=onset, size=1.0))
+    rows.append(dict(score_verdict(np.nan, None, Verdict()), faulty=False, sensor_fault=False,
+                     kind=None, label=None, surface=None, fault_free_s=30.0, size=np.nan))
+    df = pd.DataFrame(rows)
+    s = summarise(df, isolable=("elevator",), sensor_isolable=("q", "alpha"))
+    assert s["faulted_runs"] == 2 and s["detection_rate"] == 1.0
+    assert s["isolation_accuracy"] == 0.5
+    assert s["sensor_faulted_runs"] == 3 and s["sensor_detection_rate"] == pytest.approx(2 / 3)
+    assert s["sensor_isolation_accuracy"] == 0.5
+    assert s["sensor_estimate_error_median"] == pytest.approx(0.1)
+    k = summarise_by(df, "kind", ("elevator",), ("q", "alpha"), sensors=None)
+    assert set(k) == {"jam", "sensor:bias", "sensor:stuck"}
+    assert k["sensor:stuck"]["detection_rate"] == 0.0
+    assert look_alikes(df) == [{"true": "elevator:jam", "isolated": "sensor:q:bias", "runs": 1},
+                               {"true": "sensor:q:bias", "isolated": "elevator:jam", "runs": 1}]
+    cm = confusion(df)
+    assert cm.loc["sensor:q:bias", "elevator:jam"] == 1 and cm.loc["elevator:jam", "elevator:jam"] == 1
+    t = targets(df, ("elevator",), sensor_isolable=("q", "alpha"))
+    assert t["sensor_detection_rate"] == {"value": pytest.approx(2 / 3), "target": 0.95, "met": False}
+
+
 def test_poisson_bound_of_the_default_hours_is_under_the_target():
     c = default_campaign()
     hours = c.fault_free_runs * c.rcfg.duration_s / 3600
@@ -110,9 +147,40 @@ def test_draws_are_seeded_per_run_and_kinds_take_turns():
     assert repr(draw_fault(default_campaign(seed=4), c.fault_free_runs)) != repr(a[0])
 
 
+def test_sensor_faults_take_turns_with_sizes_in_their_ranges():
+    from toolbox.fdi.benchmark.campaign import SENSOR_FAULTS, SENSOR_SIZES
+    from toolbox.fdi.benchmark.runner import minimum_detectable_sensor_faults
+
+    c = default_campaign(seed=5)
+    first = c.fault_free_runs + c.faulted_runs
+    assert c.sensor_faulted_runs == 430 == 10 * len(SENSOR_FAULTS)
+    draws = [draw_fault(c, i) for i in range(first, first + 2 * len(SENSOR_FAULTS))]
+    assert [(d.surface, d.kind) for d in draws] == list(SENSOR_FAULTS) * 2
+    for d in draws:
+        assert d.sensor and d.label == f"sensor:{d.surface}:{d.kind}"
+        (f,) = d.failures()[1]
+        assert d.failures()[0] == () and f.signal == d.surface and f.onset_s == d.onset_s
+        if d.kind != "stuck":
+            lo, hi = SENSOR_SIZES[(d.surface, d.kind)]
+            assert lo <= d.parameter <= hi
+    assert not draw_fault(c, first - 1).sensor
+    with pytest.raises(InputError):
+        draw_fault(c, c.runs)
+    # every bias range starts at twice the minimum detectable bias or more (stated)
+    mdf = minimum_detectable_sensor_faults(c.rcfg, 0.01)
+    for (sig, kind), (lo, _) in SENSOR_SIZES.items():
+        if kind == "bias":
+            assert lo >= 2 * mdf[sig], sig
+        if kind == "drift":        # twice the MDF within 7 s (the gyros': 3.2 s)
+            assert 2 * mdf[sig] / lo <= (3.2 if sig in ("p", "q", "r") else 7.0), sig
+
+
 def test_campaign_checks_and_scaling():
     c = default_campaign().scaled(10)
     assert c.runs == 10 and c.faulted_runs >= 1 and c.fault_free_runs >= 1
+    assert c.sensor_faulted_runs >= 1
+    big = default_campaign().scaled(976)                  # a fifth: the proportions kept
+    assert (big.fault_free_runs, big.faulted_runs, big.sensor_faulted_runs) == (740, 150, 86)
     with pytest.raises(InputError):
         default_campaign().scaled(0)
     with pytest.raises(InputError):
@@ -216,6 +284,17 @@ def test_tiny_real_benchmark_and_its_json(stub_design, tmp_path):
     # the stub sees the measured elevator position: every jam of >= 2 deg is visible to it
     assert js["designs"]["stub"]["detection_rate"] > 0
     assert res.isolable["stub"] == ("elevator", "aileron", "rudder")
+    st = js["designs"]["stub"]
+    assert st["sensors"] == list(OracleFreeDesign.sensors) and st["uses_surface_positions"] is True
+    assert js["designs"]["thesis"]["uses_surface_positions"] is False
+    for n in ("thesis", "stub"):
+        t = js["targets"][n]
+        for k in ("sensor_detection_rate", "sensor_isolation_accuracy"):
+            assert set(t[k]) == {"value", "target", "met"}
+        assert t["sensor_detection_rate"]["target"] == 0.95
+    assert set(js) >= {"per_sensor", "confusion", "look_alikes",
+                       "minimum_detectable_sensor_fault"}
+    assert js["minimum_detectable_sensor_fault"]["q"] == pytest.approx(0.157, abs=0.01)
     files = write_outputs(res, tmp_path / "out")
     assert json.loads((tmp_path / "out" / "benchmark.json").read_text())["runs"] == 10
     assert (tmp_path / "out" / "detection_by_size.png").read_bytes()[:4] == b"\x89PNG"
@@ -295,3 +374,22 @@ def test_a_hundred_runs_of_the_default_with_every_baseline():
     for d in js["designs"].values():
         assert d["false_alarms_per_hour"] is not None and d["detection_rate"] is not None
     assert set(js["per_kind"]["thesis"]) == {"jam", "runaway", "float", "loe", "oscillatory"}
+
+
+def test_analyse_with_the_range_sensors_gives_the_campaign_mdf(capsys):
+    out = {}
+    for flag in ([], ["--range-sensors"]):
+        rc, text, _ = run(capsys, "fdi", "analyse", "--sensors", "p,q,r,phi,theta,psi,alpha",
+                          "--false-alarms-per-hour", "0.01", "--no-placement", "--no-mso",
+                          "--json", *flag)
+        assert rc == 0
+        out[bool(flag)] = json.loads(text)
+    det = {True: out[True]["detectability"], False: out[False]["detectability"]}
+
+    def mdf(d, f):
+        return d[f]["mdf_best_window"] if isinstance(d, dict) else \
+            next(r["mdf_best_window"] for r in d if r.get("fault") == f)
+
+    # the range's gyro noise (0.03 deg/s) is three times the analysis' default (0.01)
+    assert mdf(det[True], "q_sensor") == pytest.approx(3 * mdf(det[False], "q_sensor"), rel=0.05)
+    assert mdf(det[True], "alpha_sensor") > 5 * mdf(det[False], "q_sensor")

@@ -27,8 +27,8 @@ def register_bench_command(fsub) -> None:
                    help="fly this scenario's flight (its failures dropped; the benchmark draws "
                         "its own) instead of the default campaign")
     p.add_argument("--runs", type=whole_number(1, 10 ** 6, " runs"), default=None,
-                   help="runs in all, fault-free and faulted in the default's proportion "
-                        "(default 4450: 3700 fault-free, 750 faulted)")
+                   help="runs in all, fault-free, actuator-faulted and sensor-faulted in the "
+                        "campaign's proportions (default 4880: 3700, 750 and 430)")
     p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores); results do not depend on it")
     p.add_argument("--seed", type=whole_number(0), default=None,

@@ -73,7 +73,13 @@ def cmd_analyse(args) -> int:
     sensors = _names(args.sensors) or list(DEFAULT_SENSORS)
     faults = _names(args.faults) or None
     op = trim_from_args(args)
-    res = analyse(op, sensors, faults, false_alarms_per_hour=args.false_alarms_per_hour,
+    std = None
+    if getattr(args, "range_sensors", False):
+        from toolbox.fdi.analysis import range_sensor_std
+
+        std = range_sensor_std(None, sensors)
+    res = analyse(op, sensors, faults, sensor_std=std,
+                  false_alarms_per_hour=args.false_alarms_per_hour,
                   window=args.window, tests_per_s=args.tests_per_s,
                   detection_probability=args.detection_probability,
                   placement=not args.no_placement, candidates=_names(args.candidates) or None,
@@ -190,6 +196,9 @@ def register_design_commands(fsub) -> None:
     p.add_argument("--faults", nargs="+", default=None, metavar="LIST",
                    help="faults (default: thrust, elevator, aileron, rudder and <sensor>_sensor "
                         "for every sensor)")
+    p.add_argument("--range-sensors", action="store_true",
+                   help="the sensors' noise of the flight test range's specification "
+                        "(toolbox.flight.sensors) instead of the analysis' default")
     p.add_argument("--false-alarms-per-hour", type=_finite, default=0.1,
                    help="false-alarm budget of the chi-square test on the Kalman innovations")
     p.add_argument("--window", type=whole_number(1), default=5, help="chi-square window, samples of 0.1 s")

@@ -59,7 +59,8 @@ from toolbox.errors import InputError
 
 __all__ = ["DEFAULT_SENSORS", "DEFAULT_SENSOR_STD", "sensor_choices", "FaultModel",
            "fault_model", "normal_rank", "detectability_table", "isolability_matrix",
-           "structural_model", "structural_analysis", "sensor_placement", "actuator_faults"]
+           "structural_model", "structural_analysis", "sensor_placement", "actuator_faults",
+           "range_sensor_std"]
 
 #: the source's six residual outputs
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
@@ -73,6 +74,23 @@ DEFAULT_SENSOR_STD: Dict[str, float] = {
     "rudder_pos": 0.01, "thrust_pos": 1.0,
 }
 SENSOR_FAULT_SUFFIX = "_sensor"
+
+
+def range_sensor_std(suite=None, sensors: Optional[Sequence[str]] = None) -> Dict[str, float]:
+    """The white-noise standard deviation per sensor (analysis names, display units) of
+    a range sensor suite's specification (default: the range's default sensors)."""
+    from toolbox.flight.sensors import SensorSuite
+
+    suite = suite if suite is not None else SensorSuite()
+    names = sensors if sensors is not None else [k for k in DEFAULT_SENSOR_STD if k != "thrust_pos"]
+    out = {}
+    for s in names:
+        sig = s[:-len("_pos")] if s.endswith("_pos") else s
+        try:
+            out[s] = float(max(suite.spec(sig).noise_sd, 1e-9))
+        except KeyError:
+            continue
+    return out
 
 
 def _unit(name: str) -> str:

@@ -1,4 +1,6 @@
-"""The figure of a range run (:meth:`toolbox.flight.range.RangeResult.plot`)."""
+"""The figure of a range run (:meth:`toolbox.flight.range.RangeResult.plot`), and the
+traces of a sensor failure (the signal as the sensor reads it beside the truth,
+:func:`sensor_traces`, :func:`plot_sensor_traces`)."""
 from __future__ import annotations
 
 import numpy as np
@@ -76,4 +78,69 @@ def plot_result(res, path=None):
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=110)
+    return fig
+
+
+def _true_column(signal: str) -> str:
+    from toolbox.flight.sensors import DISPLAY_UNITS
+
+    if signal in SURFACES:
+        return f"{signal}_pos_deg"
+    suffix = {"deg/s": "dps", "deg": "deg", "ft/s": "fps", "ft": "ft", "g": "g"}
+    return f"{signal}_{suffix[DISPLAY_UNITS[signal]]}"
+
+
+def sensor_traces(res, signal: str):
+    """One signal of a range run at its sensor's update instants: ``true`` (the aircraft's,
+    display units), ``measured`` (what the FCS saw) and ``fault`` (the failure flag), as a
+    DataFrame indexed by time (s)."""
+    from toolbox.errors import InputError
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.flight.sensors import DISPLAY_UNITS
+
+    if signal not in MEAS_NAMES:
+        raise InputError(f"unknown measured signal {signal!r}; choose from {', '.join(MEAS_NAMES)}")
+    df = res.to_pandas()
+    suffix = {"deg/s": "dps", "deg": "deg", "ft/s": "fps", "ft": "ft", "g": "g"}
+    meas = df[f"meas_{signal}_{suffix[DISPLAY_UNITS[signal]]}"]
+    per = int(res.config.sensors.period_steps(res.config.dt_s)[MEAS_NAMES.index(signal)])
+    out = df[[_true_column(signal)]].rename(columns={_true_column(signal): "true"})
+    out["measured"] = meas
+    out["fault"] = df[f"fault_meas_{signal}"]
+    out = out.iloc[::per]
+    out.attrs["unit"] = DISPLAY_UNITS[signal]
+    out.attrs["signal"] = signal
+    return out
+
+
+def plot_sensor_traces(cases, path=None, ncols: int = 3):
+    """A grid of sensor failures: each case ``(title, traces)`` (:func:`sensor_traces`)
+    plots the measured signal against the truth, the failure shaded; saved to ``path``
+    if given; returns the figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    cases = list(cases)
+    ncols = max(1, min(int(ncols), len(cases)))
+    nrows = -(-len(cases) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.8 * nrows), squeeze=False)
+    for ax in axes.ravel()[len(cases):]:
+        ax.set_visible(False)
+    for ax, (title, tr) in zip(axes.ravel(), cases):
+        t = tr.index.to_numpy()
+        _shade(ax, t, tr["fault"].to_numpy())
+        ax.plot(t, tr["true"], "k", lw=1.0, label="true")
+        ax.plot(t, tr["measured"], color="tab:red", lw=0.8, alpha=0.8, label="measured")
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(f"{tr.attrs.get('signal', '')} ({tr.attrs.get('unit', '')})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle("sensor failures on the range (failure shaded)", fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
     return fig

@@ -4,11 +4,13 @@
 ``--scenario``): 30 s runs at 500 ft/s and 15,000 ft, closed loop (altitude, heading,
 airspeed holds), moderate turbulence with a 25 kt wind, a pitch doublet (1 g, from 4 s)
 and a roll doublet (30 deg/s, from 14 s), the default plant uncertainty (the true
-aircraft is a mismatched F-16 drawn per run), the lo-fi designer's model; 3,700
-fault-free runs (30.8 flight hours) and 750 faulted runs (150 per actuator failure kind,
-whose time before onset adds about 3.1 fault-free hours): a design with no false alarm
-in the about 33.9 hours has a one-sided 95% upper bound of 2.996 / 33.9 = 0.088 per hour,
-under the 0.1 target (one alarm would need 47.4 hours).
+aircraft is a mismatched F-16 drawn per run, with its own actuator and sensor units:
+:mod:`toolbox.flight.actuators`, :mod:`toolbox.flight.sensors`), the lo-fi designer's
+model; 3,700 fault-free runs (30.8 flight hours), 750 runs with an actuator failure (150
+per kind) and 430 with a sensor failure (10 per sensor and kind, below), whose time
+before onset adds about 4.9 fault-free hours: a design with no false alarm in the about
+35.7 hours has a one-sided 95% upper bound of 2.996 / 35.7 = 0.084 per hour, under the
+0.1 target (one alarm would need 47.4 hours).
 
 A faulted run's fault is drawn from its own generator
 (``run_rng(seed + FAULT_STREAM, index)``: the numbers do not depend on the workers, and
@@ -30,6 +32,37 @@ turn, so each has the same count), surface (elevator, aileron, rudder, uniform),
 * ``oscillatory``: added to the command, amplitude uniform in ``osc_amplitude_deg``,
   frequency in ``osc_frequency_hz``; size: the amplitude, deg.
 
+A sensor-faulted run's (signal, kind) takes its turn in :data:`SENSOR_FAULTS` (43 pairs,
+so each has the same count); onset as above; size uniform in the pair's range
+(:data:`SENSOR_SIZES`, display units), sign +-1 where it has one:
+
+=========================  ============================  ==================  ===========
+sensors                    kinds                         bias (drift /s)     MDF
+=========================  ============================  ==================  ===========
+rate gyros p, q, r         bias, drift, stuck, noise,    0.5..2 deg/s        0.16 deg/s
+                           scale                         (0.1..0.5 deg/s/s)
+alpha, beta vanes          stuck (frozen), bias, drift   1.2..4 deg          0.53 deg
+                                                         (0.16..0.4 deg/s)
+vt, alt (air data)         drift, stuck                  vt 1.5..4 ft/s/s,   5.2 ft/s,
+                                                         alt 8..20 ft/s      26 ft
+nx, ny, nz accelerometers  bias, drift, stuck            0.06..0.25 g        0.026 g
+                                                         (0.01..0.05 g/s)
+surface positions          bias, drift, stuck            0.6..2 deg          0.26-0.29 deg
+                                                         (0.1..0.5 deg/s)
+=========================  ============================  ==================  ===========
+
+``noise``: the noise sd times 5..20; ``scale``: the gyro's gain 1 +- (0.2..0.5). The
+MDF column is the minimum detectable step (bias) fault of ``faultcast fdi analyse
+--range-sensors --sensors p,q,r,phi,theta,psi,alpha,beta,vt,alt,nx,ny,nz,elevator_pos,
+aileron_pos,rudder_pos --false-alarms-per-hour 0.01`` (the designer's linearisation at
+the campaign's trim, the sensors' stated noise, pd 0.99; the range's biases, turbulence
+and mismatch make real detection harder): every bias range starts at more than twice
+it, every drift passes twice it within 7 s of its onset (the gyros' within 3.2 s, the
+accelerometers' and surface positions' within 5.3 s).
+Sizes: ``|bias|``, ``|drift|`` per second, the noise factor, ``|gain - 1|``; a stuck
+sensor's size is how far the true signal moves from the frozen value after the onset
+(from the truth, display units).
+
 A scenario file (``--scenario``) replaces the flight (condition, manoeuvres, turbulence,
 aircraft, sensors, run length); its own failures are dropped, the drawn ones fly instead;
 the fault-free runs are as many as give the default's 30.8 fault-free hours, the onsets
@@ -43,13 +76,33 @@ from typing import Optional, Tuple
 import numpy as np
 
 from toolbox.errors import InputError
-from toolbox.flight.failures import ACTUATOR_KINDS, SURFACES, ActuatorFailure
+from toolbox.flight.failures import (ACTUATOR_KINDS, SENSOR_KINDS, SURFACES, ActuatorFailure,
+                                     SensorFailure)
 
 __all__ = ["BenchmarkCampaign", "FaultDraw", "default_range_config", "default_campaign",
-           "campaign_from_scenario", "draw_fault", "FAULT_STREAM"]
+           "campaign_from_scenario", "draw_fault", "FAULT_STREAM", "SENSOR_FAULTS",
+           "SENSOR_SIZES"]
 
 #: added to the campaign seed for the faults' generators (a stream apart from the range's)
 FAULT_STREAM = 1_000_003
+
+_GYROS, _VANES, _ACC, _POS = ("p", "q", "r"), ("alpha", "beta"), ("nx", "ny", "nz"), \
+    ("elevator", "aileron", "rudder")
+#: the default campaign's sensor failures: (measured signal, kind)
+SENSOR_FAULTS = tuple(
+    [(s, k) for s in _GYROS for k in ("bias", "drift", "stuck", "noise", "scale")]
+    + [(s, k) for s in _VANES for k in ("stuck", "bias", "drift")]
+    + [(s, k) for s in ("vt", "alt") for k in ("drift", "stuck")]
+    + [(s, k) for s in _ACC for k in ("bias", "drift", "stuck")]
+    + [(s, k) for s in _POS for k in ("bias", "drift", "stuck")])
+#: size ranges (display units; drift per second, noise a factor, scale |gain - 1|)
+SENSOR_SIZES = {
+    **{(s, "bias"): (0.5, 2.0) for s in _GYROS}, **{(s, "drift"): (0.1, 0.5) for s in _GYROS},
+    **{(s, "noise"): (5.0, 20.0) for s in _GYROS}, **{(s, "scale"): (0.2, 0.5) for s in _GYROS},
+    **{(s, "bias"): (1.2, 4.0) for s in _VANES}, **{(s, "drift"): (0.16, 0.4) for s in _VANES},
+    ("vt", "drift"): (1.5, 4.0), ("alt", "drift"): (8.0, 20.0),
+    **{(s, "bias"): (0.06, 0.25) for s in _ACC}, **{(s, "drift"): (0.01, 0.05) for s in _ACC},
+    **{(s, "bias"): (0.6, 2.0) for s in _POS}, **{(s, "drift"): (0.1, 0.5) for s in _POS}}
 
 
 def default_range_config():
@@ -71,7 +124,8 @@ class BenchmarkCampaign:
     """A benchmark campaign: the flight, how many runs, and the fault draws' ranges.
 
     Runs ``0 .. fault_free_runs - 1`` are fault free, the next ``faulted_runs`` carry one
-    drawn actuator failure each.
+    drawn actuator failure each, the next ``sensor_faulted_runs`` one drawn sensor
+    failure each (of ``sensor_faults``, sizes in ``sensor_sizes``).
     """
 
     rcfg: object = field(default_factory=default_range_config)
@@ -89,12 +143,18 @@ class BenchmarkCampaign:
     #: fault-free flights of their own stream for the designs that calibrate
     #: (:func:`toolbox.fdi.benchmark.runner.calibration_flights`)
     calibration_runs: int = 420
+    sensor_faulted_runs: int = 430
+    sensor_faults: Tuple[Tuple[str, str], ...] = SENSOR_FAULTS
+    sensor_sizes: Tuple[Tuple[Tuple[str, str], Tuple[float, float]], ...] = tuple(
+        SENSOR_SIZES.items())
 
     def __post_init__(self):
         if int(self.calibration_runs) != self.calibration_runs or self.calibration_runs < 1:
             raise InputError(f"calibration_runs must be a whole number >= 1, got "
                              f"{self.calibration_runs}")
-        for k in ("fault_free_runs", "faulted_runs"):
+        from toolbox.flight.control import MEAS_NAMES
+
+        for k in ("fault_free_runs", "faulted_runs", "sensor_faulted_runs"):
             v = getattr(self, k)
             if int(v) != v or v < 0:
                 raise InputError(f"{k} must be a whole number >= 0, got {v}")
@@ -110,6 +170,19 @@ class BenchmarkCampaign:
                 raise InputError(f"unknown surface {s!r}; choose from {', '.join(SURFACES)}")
         if not self.kinds or not self.surfaces:
             raise InputError("a benchmark needs at least one failure kind and one surface")
+        if self.sensor_faulted_runs and not self.sensor_faults:
+            raise InputError("sensor-faulted runs need at least one (signal, kind)")
+        sizes = dict(self.sensor_sizes)
+        for sig, kind in self.sensor_faults:
+            if sig not in MEAS_NAMES:
+                raise InputError(f"unknown measured signal {sig!r}; choose from {', '.join(MEAS_NAMES)}")
+            if kind not in SENSOR_KINDS:
+                raise InputError(f"unknown sensor failure {kind!r}; choose from {', '.join(SENSOR_KINDS)}")
+            if kind != "stuck":
+                lo, hi = sizes.get((sig, kind), (np.nan, np.nan))
+                if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
+                    raise InputError(f"sensor failure {sig}:{kind} needs a size range "
+                                     f"0 < low <= high, got {lo}, {hi}")
         dur = float(self.rcfg.duration_s)
         lo, hi = self.onset_s
         if not (0 < lo <= hi < dur):
@@ -123,19 +196,29 @@ class BenchmarkCampaign:
 
     @property
     def runs(self) -> int:
-        return int(self.fault_free_runs + self.faulted_runs)
+        return int(self.fault_free_runs + self.faulted_runs + self.sensor_faulted_runs)
 
     def scaled(self, runs: int) -> "BenchmarkCampaign":
-        """The campaign with ``runs`` runs in all, fault-free and faulted in the same
-        proportion (at least one of each when ``runs >= 2``)."""
+        """The campaign with ``runs`` runs in all, fault-free, actuator-faulted and
+        sensor-faulted in the same proportions (largest remainders; at least one of each
+        group the campaign has when ``runs`` allows)."""
         if int(runs) != runs or runs < 1:
             raise InputError(f"runs must be a whole number >= 1, got {runs}")
         runs = int(runs)
-        frac = self.faulted_runs / self.runs
-        k = int(round(runs * frac))
-        if runs >= 2:
-            k = min(max(k, 1), runs - 1)
-        return replace(self, faulted_runs=k, fault_free_runs=runs - k)
+        parts = np.array([self.fault_free_runs, self.faulted_runs, self.sensor_faulted_runs],
+                         float)
+        share = parts / parts.sum() * runs
+        k = np.floor(share).astype(int)
+        for i in np.argsort(-(share - k), kind="stable")[:runs - int(k.sum())]:
+            k[i] += 1
+        # every group the campaign has keeps at least one run, taken from the largest
+        for i in np.flatnonzero((parts > 0) & (k == 0)):
+            j = int(np.argmax(k))
+            if k[j] > 1:
+                k[j] -= 1
+                k[i] += 1
+        return replace(self, fault_free_runs=int(k[0]), faulted_runs=int(k[1]),
+                       sensor_faulted_runs=int(k[2]))
 
 
 def default_campaign(seed: int = 0) -> BenchmarkCampaign:
@@ -161,7 +244,8 @@ def campaign_from_scenario(path, seed: Optional[int] = None, **kw) -> BenchmarkC
 
 @dataclass(frozen=True)
 class FaultDraw:
-    """One run's drawn fault (``kind`` None: a fault-free run)."""
+    """One run's drawn fault (``kind`` None: a fault-free run); a sensor failure
+    (``sensor``) names its measured signal in ``surface``."""
 
     index: int
     kind: Optional[str] = None
@@ -171,6 +255,7 @@ class FaultDraw:
     #: jam offset deg, loe remaining effectiveness, oscillation amplitude deg / frequency Hz
     parameter: float = float("nan")
     frequency_hz: float = float("nan")
+    sensor: bool = False
 
     @property
     def faulty(self) -> bool:
@@ -180,12 +265,18 @@ class FaultDraw:
     def label(self) -> Optional[str]:
         from toolbox.fdi.benchmark.design import fault_label
 
-        return None if self.kind is None else fault_label(self.kind, self.surface)
+        return None if self.kind is None else fault_label(self.kind, self.surface, self.sensor)
 
     def failures(self):
         """``(actuator_failures, sensor_failures)`` for the range."""
         if self.kind is None:
             return ((), ())
+        if self.sensor:
+            size = {"stuck": 0.0, "noise": self.parameter,
+                    "scale": 1.0 + self.sign * self.parameter}.get(self.kind,
+                                                                   self.sign * self.parameter)
+            return ((), (SensorFailure(self.kind, self.surface, onset_s=float(self.onset_s),
+                                       size=float(size)),))
         k, s, t = self.kind, (self.surface,), float(self.onset_s)
         if k == "jam":
             f = ActuatorFailure("jam", s, onset_s=t, offset_deg=float(self.sign * self.parameter))
@@ -208,8 +299,12 @@ def draw_fault(campaign: BenchmarkCampaign, index: int) -> FaultDraw:
     index = int(index)
     if index < campaign.fault_free_runs:
         return FaultDraw(index)
+    if not 0 <= index < campaign.runs:
+        raise InputError(f"run {index} is not in the campaign's {campaign.runs} runs")
     j = index - campaign.fault_free_runs
     rng = run_rng(int(campaign.seed) + FAULT_STREAM, index)
+    if j >= campaign.faulted_runs:
+        return _draw_sensor_fault(campaign, index, j - campaign.faulted_runs, rng)
     kind = campaign.kinds[j % len(campaign.kinds)]
     # every draw is made for every kind, so streams stay aligned
     surface = campaign.surfaces[int(rng.integers(len(campaign.surfaces)))]
@@ -223,3 +318,17 @@ def draw_fault(campaign: BenchmarkCampaign, index: int) -> FaultDraw:
     par = {"jam": u_jam, "loe": u_loe, "oscillatory": u_amp}.get(kind, float("nan"))
     return FaultDraw(index, kind, surface, float(onset), sign, float(par),
                      float(u_frq) if kind == "oscillatory" else float("nan"))
+
+
+def _draw_sensor_fault(campaign: BenchmarkCampaign, index: int, j: int, rng) -> FaultDraw:
+    """A sensor-faulted run's draw (see the module docstring): every draw made for every
+    pair, so streams stay aligned."""
+    signal, kind = campaign.sensor_faults[j % len(campaign.sensor_faults)]
+    onset = float(rng.uniform(*campaign.onset_s))
+    sign = 1.0 if rng.uniform() < 0.5 else -1.0
+    u = float(rng.uniform())
+    lo, hi = dict(campaign.sensor_sizes).get((signal, kind), (np.nan, np.nan))
+    par = float("nan") if kind == "stuck" else float(lo + u * (hi - lo))
+    onset = round(onset / campaign.rcfg.dt_s) * campaign.rcfg.dt_s
+    return FaultDraw(index, kind, signal, float(onset), 0.0 if kind in ("stuck", "noise") else sign,
+                     par, float("nan"), sensor=True)

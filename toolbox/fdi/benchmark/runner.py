@@ -41,6 +41,9 @@ __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
 CALIBRATION_STREAM = 2_000_003
 
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
+#: every sensor of the range, in the analysis' names
+MDF_SENSORS = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt", "alt", "nx", "ny",
+               "nz", "elevator_pos", "aileron_pos", "rudder_pos")
 #: largest number of simulation steps (runs x steps per run) flown side by side in a task
 MAX_BLOCK_STEPS = 96_000
 
@@ -139,12 +142,15 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
         dep = float(truth["departure_s"][b])
         # the fault-free time a design saw: up to the onset, and never past a departure
         end = min(float(rcfg.duration_s), dep) if np.isfinite(dep) else float(rcfg.duration_s)
-        row = {"run": d.index, "faulty": d.faulty, "kind": d.kind, "surface": d.surface,
+        row = {"run": d.index, "faulty": d.faulty, "sensor_fault": bool(d.sensor),
+               "kind": d.kind, "surface": d.surface,
                "label": d.label, "onset_s": d.onset_s, "sign": d.sign,
                "parameter": d.parameter, "frequency_hz": d.frequency_hz,
                "size": np.nan, "true_value": np.nan, "departure_s": dep,
                "fault_free_s": float(min(d.onset_s, end)) if d.faulty else end}
-        if d.faulty:
+        if d.faulty and d.sensor:
+            row.update(_sensor_size(d, truth, b, rcfg.dt_s))
+        elif d.faulty:
             j = SURFACES.index(d.surface)
             k_on = int(round(d.onset_s / rcfg.dt_s))
             pos0 = float(surf[b, max(k_on - 1, 0), 1 + j])
@@ -162,6 +168,26 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
                 row.update(size=d.parameter)
         rows.append(row)
     return rows
+
+
+def _sensor_size(d, truth, b: int, dt_s: float) -> dict:
+    """A sensor failure's size (see :mod:`toolbox.fdi.benchmark.campaign`) and the value
+    an estimate is scored against (a bias in display units)."""
+    if d.kind == "stuck":
+        from toolbox.flight.control import MEAS_NAMES, MEAS_Y_INDEX
+        from toolbox.flight.sensors import TO_MODEL
+
+        j = MEAS_NAMES.index(d.surface)
+        if j < len(MEAS_Y_INDEX):
+            x = np.asarray(truth["outputs"][b, :, MEAS_Y_INDEX[j]])
+        else:
+            x = np.asarray(truth["surfaces"][b, :, 1 + j - len(MEAS_Y_INDEX)])
+        k = int(round(d.onset_s / dt_s))
+        x = x[max(k - 1, 0):] / TO_MODEL[d.surface]
+        return {"size": float(np.max(np.abs(x - x[0]))) if x.size else np.nan}
+    if d.kind == "bias":
+        return {"size": abs(d.parameter), "true_value": d.sign * d.parameter}
+    return {"size": abs(d.parameter)}
 
 
 def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
@@ -207,7 +233,8 @@ def _block_job(job):
             raise InputError(f"design {name!r} gave {len(verdicts)} verdicts for "
                              f"{len(draws)} runs")
         for r, v in zip(base, verdicts):
-            s = score_verdict(r["onset_s"], r["label"], v, r["true_value"], r["kind"])
+            s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
+                              "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
             rows.append(dict(r, design=name, **s))
     return rows, secs
 
@@ -225,6 +252,43 @@ def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[s
     iso, _ = isolability_matrix(fm)
     return tuple(s for s in SURFACES if bool(det.loc[s, "detectable"])
                  and all(bool(iso.loc[s, o]) and bool(iso.loc[o, s]) for o in SURFACES if o != s))
+
+
+def isolable_sensor_faults(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
+    """Measured signals whose sensor faults the analysis calls detectable and isolable
+    from every other fault (the other sensors' and the three surfaces') with ``sensors``
+    (analysis names; the signals a design does not read are not isolable by it)."""
+    from toolbox.fdi.analysis import (SENSOR_FAULT_SUFFIX, detectability_table, fault_model,
+                                      isolability_matrix)
+
+    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
+    sf = tuple(s + SENSOR_FAULT_SUFFIX for s in sensors)
+    fm = fault_model(sys, tuple(sensors), faults=SURFACES + sf)
+    det = detectability_table(fm)
+    iso, _ = isolability_matrix(fm)
+    out = []
+    for s, f in zip(sensors, sf):
+        if bool(det.loc[f, "detectable"]) and all(bool(iso.loc[f, o]) and bool(iso.loc[o, f])
+                                                  for o in fm.faults if o != f):
+            out.append(s[:-len("_pos")] if s.endswith("_pos") else s)
+    return tuple(out)
+
+
+def minimum_detectable_sensor_faults(rcfg, budget: float,
+                                     sensors: Sequence[str] = MDF_SENSORS) -> Dict[str, float]:
+    """The designer's minimum detectable sensor bias per measured signal (display units)
+    at the budget, with the sensors' stated noise (``fdi analyse --range-sensors``)."""
+    from toolbox.fdi.analysis import SENSOR_FAULT_SUFFIX, fault_model, range_sensor_std
+    from toolbox.fdi.mdf import minimum_detectable_faults
+
+    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
+    fm = fault_model(sys, tuple(sensors), None, range_sensor_std(rcfg.sensors, sensors))
+    m = minimum_detectable_faults(sys, fm, false_alarms_per_hour=budget)
+    out = {}
+    for s in sensors:
+        name = s[:-len("_pos")] if s.endswith("_pos") else s
+        out[name] = float(m.loc[s + SENSOR_FAULT_SUFFIX, "mdf_best_window"])
+    return out
 
 
 def _designer_linear(vt_fps: float, alt_ft: float):
@@ -261,6 +325,12 @@ class BenchmarkRun:
     #: seconds before the first block (designs prepared, analysis) and flying the runs
     setup_s: float = 0.0
     fly_s: float = 0.0
+    #: per design: the signals it reads and the sensor faults the analysis calls isolable
+    sensors: Dict[str, Tuple[str, ...]] = field(default_factory=dict)
+    sensor_isolable: Dict[str, Tuple[str, ...]] = field(default_factory=dict)
+    #: the minimum detectable sensor bias per signal, display units
+    mdf_sensor: Dict[str, float] = field(default_factory=dict)
+    uses_surface_positions: Dict[str, bool] = field(default_factory=dict)
 
     def projected_wall_s(self, runs: int, workers: int) -> float:
         """The wall time ``runs`` runs would take on ``workers`` processes at this run's
@@ -304,7 +374,9 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
         del flights
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
     isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
+    s_isolable = {n: isolable_sensor_faults(campaign.rcfg, s) for n, s in sensors.items()}
     mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
+    mdf_s = minimum_detectable_sensor_faults(campaign.rcfg, false_alarms_per_hour)
     setup_s = time.perf_counter() - t0
     runs = campaign.runs
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
@@ -320,4 +392,6 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     return BenchmarkRun(campaign, names, float(false_alarms_per_hour), scores,
                         time.perf_counter() - t0, secs, isolable,
                         {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw,
-                        setup_s, fly_s)
+                        setup_s, fly_s, sensors, s_isolable, mdf_s,
+                        {n: bool(getattr(d, "uses_surface_positions", False))
+                         for n, d in first.items()})
