@@ -393,3 +393,15 @@ def test_analyse_with_the_range_sensors_gives_the_campaign_mdf(capsys):
     # the range's gyro noise (0.03 deg/s) is three times the analysis' default (0.01)
     assert mdf(det[True], "q_sensor") == pytest.approx(3 * mdf(det[False], "q_sensor"), rel=0.05)
     assert mdf(det[True], "alpha_sensor") > 5 * mdf(det[False], "q_sensor")
+
+
+def test_cli_variants(capsys, stub_design):
+    rc, out, _ = run(capsys, "fdi", "benchmark", "--runs", "3", "--designs", "stub",
+                     "--workers", "1", "--turbulence", "light", "--truth", "hifi", "--json")
+    assert rc == 0
+    c = json.loads(out)["campaign"]
+    assert c["aero"] == "hifi" and c["turbulence"] == "light" and c["design_aero"] == "lofi"
+    for argv, msg in ((["--turbulence", "heavy"], "invalid choice"),
+                      (["--truth", "x"], "invalid choice")):
+        rc, out, err = run(capsys, "fdi", "benchmark", "--runs", "2", *argv)
+        assert rc == 2 and msg in err and len(err.strip().splitlines()) == 1 and not out

@@ -151,3 +151,27 @@ def test_benchmark_calibrates_on_its_own_fault_free_flights(monkeypatch):
     assert len(res.scores) == 2
     cal = [d for d in _DESIGN_CACHE.values() if isinstance(d, Recorder) and hasattr(d, "flights")]
     assert cal and cal[-1].flights.runs == 2
+
+
+def test_variants_fly_their_truth_and_turbulence_and_calibrate_on_it():
+    from toolbox.fdi.benchmark.campaign import campaign_variant, default_campaign
+    from toolbox.fdi.benchmark.runner import CALIBRATION_STREAM, calibration_flights
+
+    c = replace(default_campaign(seed=2).scaled(3), rcfg=SHORT, onset_s=(1.0, 2.0),
+                calibration_runs=2)
+    v = campaign_variant(c, turbulence="severe", truth="hifi")
+    assert v.rcfg.aero == "hifi" and v.rcfg.turbulence.severity == "severe"
+    assert v.rcfg.design_aero == "lofi" and "hifi truth" in v.name
+    assert (v.fault_free_runs, v.faulted_runs, v.seed) == (c.fault_free_runs, c.faulted_runs, 2)
+    assert campaign_variant(c) is c
+    # the designer is told the level, not the truth
+    k = DesignerKnowledge.from_range(v.rcfg)
+    assert k.turbulence_severity == "severe" and k.design_aero == "lofi"
+    f = calibration_flights(v)
+    hifi, _ = simulate_scenario_batch(v.rcfg, 2 + CALIBRATION_STREAM, 2)
+    np.testing.assert_array_equal(np.nan_to_num(f.batches[0].measurements), hifi)
+    lofi = calibration_flights(campaign_variant(c, turbulence="severe"))
+    assert not np.allclose(lofi.batches[0].measurements[:, 100:], hifi[:, 100:])
+    for bad in (dict(turbulence="heavy"), dict(truth="jsbsim")):
+        with pytest.raises(InputError):
+            campaign_variant(c, **bad)

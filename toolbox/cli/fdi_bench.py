@@ -29,6 +29,12 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--runs", type=whole_number(1, 10 ** 6, " runs"), default=None,
                    help="runs in all, fault-free, actuator-faulted and sensor-faulted in the "
                         "campaign's proportions (default 4880: 3700, 750 and 430)")
+    p.add_argument("--turbulence", choices=("light", "moderate", "severe"), default=None,
+                   help="fly the campaign in this turbulence (default: the campaign's, moderate); "
+                        "the designs are told the level")
+    p.add_argument("--truth", choices=("lofi", "hifi"), default=None,
+                   help="the true aircraft flown (default lofi; hifi: the hi-fi F-16 under the "
+                        "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights)")
     p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores); results do not depend on it")
     p.add_argument("--seed", type=whole_number(0), default=None,
@@ -49,12 +55,14 @@ def register_bench_command(fsub) -> None:
 
 
 def campaign_from_args(args):
-    from toolbox.fdi.benchmark.campaign import campaign_from_scenario, default_campaign
+    from toolbox.fdi.benchmark.campaign import (campaign_from_scenario, campaign_variant,
+                                                default_campaign)
 
     if args.scenario is not None:
         c = campaign_from_scenario(args.scenario, args.seed)
     else:
         c = default_campaign(0 if args.seed is None else args.seed)
+    c = campaign_variant(c, getattr(args, "turbulence", None), getattr(args, "truth", None))
     return c.scaled(args.runs) if args.runs is not None else c
 
 

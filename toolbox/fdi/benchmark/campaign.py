@@ -81,7 +81,10 @@ from toolbox.flight.failures import (ACTUATOR_KINDS, SENSOR_KINDS, SURFACES, Act
 
 __all__ = ["BenchmarkCampaign", "FaultDraw", "default_range_config", "default_campaign",
            "campaign_from_scenario", "draw_fault", "FAULT_STREAM", "SENSOR_FAULTS",
-           "SENSOR_SIZES"]
+           "SENSOR_SIZES", "campaign_variant", "TRUTHS"]
+
+#: the true aircraft a campaign variant may fly
+TRUTHS = ("lofi", "hifi")
 
 #: added to the campaign seed for the faults' generators (a stream apart from the range's)
 FAULT_STREAM = 1_000_003
@@ -240,6 +243,37 @@ def campaign_from_scenario(path, seed: Optional[int] = None, **kw) -> BenchmarkC
         kw["fault_free_runs"] = max(1, int(np.ceil(3700 * 30.0 / dur)))
     return BenchmarkCampaign(rcfg=rcfg, seed=int(file_seed if seed is None else seed),
                              name=str(rcfg.name), **kw)
+
+
+def campaign_variant(campaign: BenchmarkCampaign, turbulence: Optional[str] = None,
+                     truth: Optional[str] = None) -> BenchmarkCampaign:
+    """The campaign in another turbulence (``light``, ``moderate``, ``severe``: the
+    Dryden law's intensity at that level, the stated level the designs are told) and/or
+    with another true aircraft (``hifi``: the hi-fi F-16 with its dynamic leading-edge
+    flap flown, the designer's model and FCS unchanged). Everything else - runs, seeds,
+    faults - is the campaign's; designs that calibrate do so on fault-free flights of the
+    variant (:func:`toolbox.fdi.benchmark.runner.calibration_flights`)."""
+    from toolbox.flight.turbulence import Turbulence
+
+    rcfg, tags = campaign.rcfg, []
+    if turbulence is not None:
+        if turbulence not in ("light", "moderate", "severe"):
+            raise InputError(f"unknown turbulence {turbulence!r}; choose light, moderate or severe")
+        rcfg = replace(rcfg, turbulence=Turbulence(severity=turbulence))
+        tags.append(f"{turbulence} turbulence")
+    if truth is not None:
+        if truth not in TRUTHS:
+            raise InputError(f"unknown truth {truth!r}; choose {' or '.join(TRUTHS)}")
+        if truth != rcfg.aero:
+            from toolbox.flight.range import aircraft_model
+
+            aircraft_model(truth)           # this build has it, or a one-line InputError
+        rcfg = replace(rcfg, aero=truth, lef="dynamic")
+        tags.append(f"{truth} truth")
+    if not tags:
+        return campaign
+    return replace(campaign, rcfg=replace(rcfg, name=f"{rcfg.name} ({', '.join(tags)})"),
+                   name=f"{campaign.name} ({', '.join(tags)})")
 
 
 @dataclass(frozen=True)
