@@ -4,7 +4,8 @@ randomised campaign, the thesis's method first.
 Writes ``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv`` and ``.png``,
 ``runs.csv`` and ``benchmark.json`` (see :mod:`toolbox.fdi.benchmark.report`) into the
 output folder and returns the report section. The full mode flies the default campaign
-(3,700 fault-free and 750 faulted 30 s runs); ``--quick`` flies 16 runs of it with the
+(3,700 fault-free, 750 actuator-faulted and 430 sensor-faulted 30 s runs, each with its own
+actuator and sensor units); ``--quick`` flies 16 runs of it with the
 fast designs only (the EKF baseline costs about 0.4 s a run), a smoke test of the
 section, not a result.
 
@@ -46,11 +47,16 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     r = c.rcfg
     rep.text(
         f"**Campaign** ({'quick: ' + str(c.runs) + ' runs, a smoke test, not a result' if quick else 'the default'}). "
-        f"{c.fault_free_runs} fault-free and {c.faulted_runs} faulted runs of {r.duration_s:g} s at "
+        f"{c.fault_free_runs} fault-free, {c.faulted_runs} actuator-faulted and "
+        f"{c.sensor_faulted_runs} sensor-faulted runs of {r.duration_s:g} s at "
         f"{r.vt_fps:g} ft/s and {r.alt_ft:g} ft, closed loop, {r.turbulence.severity} turbulence, a 25 kt "
         "wind, a 1 g pitch doublet and a 30 deg/s roll doublet, the true aircraft drawn per run from the "
-        "default uncertainty, the lo-fi designer's model. Each faulted run draws kind (jam, runaway, float, "
-        "loss of effectiveness, oscillation), surface, onset, size and sign from its own seed; jams run "
+        "default uncertainty, each run with its own actuator units (bandwidth +-15 %, rate limit +-10 %, "
+        "load effect) and sensor units (scale factor, noise level, delay), the lo-fi designer's model. "
+        "Each actuator-faulted run draws kind (jam, runaway, float, "
+        "loss of effectiveness, oscillation), surface, onset, size and sign from its own seed; each "
+        "sensor-faulted run a sensor and kind in turn (bias, drift, stuck, noise, scale) from twice "
+        "the minimum detectable size; jams run "
         f"{c.jam_offset_deg[0]:g}..{c.jam_offset_deg[1]:g} deg from where the FCS had the surface and stick. "
         f"Every design sets its thresholds for {BUDGET:g} false alarms per flight hour. "
         f"{js['flight_hours']:.2f} fault-free flight hours; {res.elapsed_s:.0f} s on {res.workers} worker{'s' if res.workers != 1 else ''}.")
@@ -62,7 +68,7 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rows = []
     for n in sb.index:
         for kind, s in js["per_kind"][n].items():
-            rows.append({"design": n, "kind": kind, "runs": s["faulted_runs"],
+            rows.append({"design": n, "kind": kind, "runs": s.get("faulted_runs", 0),
                          "detection_rate": s.get("detection_rate"),
                          "median_delay_s": s.get("median_delay_s"),
                          "isolation_accuracy": s.get("isolation_accuracy")})
