@@ -1,11 +1,20 @@
 """Running the benchmark: fly the campaign block by block, let every design diagnose
 each block, score the verdicts.
 
+Every design is prepared from the designer's knowledge of the campaign's flight
+(:meth:`toolbox.fdi.knowledge.DesignerKnowledge.from_range`: the nominal specification,
+never a run's draws). A design that calibrates (``needs_calibration``) is calibrated
+once, before scoring, on :attr:`BenchmarkCampaign.calibration_runs` fault-free flights
+of the campaign's aircraft drawn from their own stream (``seed +``
+:data:`CALIBRATION_STREAM`: never a scored run), and shipped to the workers calibrated.
+
 A block of runs (``block`` consecutive run indices) is one task: it is flown with each
 run's own failure (:func:`toolbox.flight.range.simulate_scenario_batch` with
-``failures``), handed to every design (prepared once per process) and scored; only the
-scores come back, so memory stays at one block's measurements per worker. Results do not
-depend on ``workers`` or ``block``: a run's draws depend only on the seed and its index.
+``failures``), cut where a run left the aerodynamic data (its measurements and commands
+NaN from there, :meth:`RunBatch.from_simulation`), handed to every design (prepared once
+per process) and scored; only the scores come back, so memory stays at one block's
+measurements per worker. Results do not depend on ``workers`` or ``block``: a run's
+draws depend only on the seed and its index.
 """
 from __future__ import annotations
 
@@ -20,13 +29,21 @@ import pandas as pd
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
+from toolbox.fdi.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
 
 __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
-           "isolable_surfaces", "DEFAULT_SENSORS"]
+           "isolable_surfaces", "DEFAULT_SENSORS", "calibration_flights", "CALIBRATION_STREAM"]
+
+#: added to the campaign seed for the calibration flights (a stream apart from the scored
+#: runs' and the faults')
+CALIBRATION_STREAM = 2_000_003
 
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
+#: every sensor of the range, in the analysis' names
+MDF_SENSORS = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt", "alt", "nx", "ny",
+               "nz", "elevator_pos", "aileron_pos", "rudder_pos")
 #: largest number of simulation steps (runs x steps per run) flown side by side in a task
 MAX_BLOCK_STEPS = 96_000
 
@@ -72,16 +89,46 @@ def resolve_designs(names: Optional[Sequence[str]]) -> Tuple[str, ...]:
 _DESIGN_CACHE: Dict[tuple, object] = {}
 
 
-def _prepared_design(name: str, budget: float, rcfg):
-    key = (name, float(budget), rcfg)
+def _prepared_design(name: str, budget: float, knowledge: DesignerKnowledge, shipped=None):
+    """The design prepared for ``knowledge`` (cached per process); ``shipped``: the
+    pickled calibrated design, used instead of preparing."""
+    import pickle
+
+    key = (name, float(budget), knowledge, None if shipped is None else hash(shipped))
     d = _DESIGN_CACHE.get(key)
     if d is None:
         if len(_DESIGN_CACHE) > 16:
             _DESIGN_CACHE.clear()
-        d = make_design(name, budget)
-        d.prepare(rcfg)
+        if shipped is not None:
+            d = pickle.loads(shipped)
+        else:
+            d = make_design(name, budget)
+            d.prepare(knowledge)
         _DESIGN_CACHE[key] = d
     return d
+
+
+def calibration_flights(campaign: BenchmarkCampaign, runs: Optional[int] = None, *,
+                        workers: Optional[int] = 1, progress: Optional[bool] = None,
+                        executor=None) -> FaultFreeFlights:
+    """Fault-free flights of the campaign's aircraft for the designs that calibrate:
+    ``runs`` (default :attr:`BenchmarkCampaign.calibration_runs`) runs of the campaign's
+    flight from the seed ``campaign.seed + CALIBRATION_STREAM`` (none of them a scored
+    run), each labelled fault free and checked so by
+    :meth:`FaultFreeFlights.from_labelled`."""
+    from toolbox.flight.range import simulate_scenario_batch
+
+    runs = int(campaign.calibration_runs if runs is None else runs)
+    if runs < 1:
+        raise InputError(f"calibration needs at least one flight, got {runs}")
+    kn = DesignerKnowledge.from_range(campaign.rcfg)
+    block = max(1, min(32, int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
+    meas, truth = simulate_scenario_batch(campaign.rcfg, int(campaign.seed) + CALIBRATION_STREAM,
+                                          runs, workers=workers, executor=executor, block=block,
+                                          progress=progress, failures=[((), ())] * runs,
+                                          on_departure="hold")
+    batch = RunBatch.from_simulation(kn, meas, truth)
+    return FaultFreeFlights.from_labelled([batch], [None] * runs)
 
 
 def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
@@ -92,14 +139,18 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
     surf = np.asarray(truth["surfaces"])
     rows = []
     for b, d in enumerate(draws):
-        row = {"run": d.index, "faulty": d.faulty, "kind": d.kind, "surface": d.surface,
+        dep = float(truth["departure_s"][b])
+        # the fault-free time a design saw: up to the onset, and never past a departure
+        end = min(float(rcfg.duration_s), dep) if np.isfinite(dep) else float(rcfg.duration_s)
+        row = {"run": d.index, "faulty": d.faulty, "sensor_fault": bool(d.sensor),
+               "kind": d.kind, "surface": d.surface,
                "label": d.label, "onset_s": d.onset_s, "sign": d.sign,
                "parameter": d.parameter, "frequency_hz": d.frequency_hz,
-               "size": np.nan, "true_value": np.nan,
-               "departure_s": float(truth["departure_s"][b]),
-               "fault_free_s": float(min(d.onset_s, rcfg.duration_s)) if d.faulty
-               else float(rcfg.duration_s)}
-        if d.faulty:
+               "size": np.nan, "true_value": np.nan, "departure_s": dep,
+               "fault_free_s": float(min(d.onset_s, end)) if d.faulty else end}
+        if d.faulty and d.sensor:
+            row.update(_sensor_size(d, truth, b, rcfg.dt_s))
+        elif d.faulty:
             j = SURFACES.index(d.surface)
             k_on = int(round(d.onset_s / rcfg.dt_s))
             pos0 = float(surf[b, max(k_on - 1, 0), 1 + j])
@@ -119,9 +170,30 @@ def _truth_rows(campaign: BenchmarkCampaign, draws, truth) -> List[dict]:
     return rows
 
 
+def _sensor_size(d, truth, b: int, dt_s: float) -> dict:
+    """A sensor failure's size (see :mod:`toolbox.fdi.benchmark.campaign`) and the value
+    an estimate is scored against (a bias in display units)."""
+    if d.kind == "stuck":
+        from toolbox.flight.control import MEAS_NAMES, MEAS_Y_INDEX
+        from toolbox.flight.sensors import TO_MODEL
+
+        j = MEAS_NAMES.index(d.surface)
+        if j < len(MEAS_Y_INDEX):
+            x = np.asarray(truth["outputs"][b, :, MEAS_Y_INDEX[j]])
+        else:
+            x = np.asarray(truth["surfaces"][b, :, 1 + j - len(MEAS_Y_INDEX)])
+        k = int(round(d.onset_s / dt_s))
+        x = x[max(k - 1, 0):] / TO_MODEL[d.surface]
+        return {"size": float(np.max(np.abs(x - x[0]))) if x.size else np.nan}
+    if d.kind == "bias":
+        return {"size": abs(d.parameter), "true_value": d.sign * d.parameter}
+    return {"size": abs(d.parameter)}
+
+
 def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
     """Fly consecutive runs ``indices`` of a campaign with their drawn faults: the
-    designs' :class:`RunBatch`, the draws and the truth."""
+    designs' :class:`RunBatch` (the designer's knowledge, the measurements and commands
+    cut where a run left the data), the draws and the truth."""
     from toolbox.flight.range import simulate_scenario_batch
 
     indices = list(indices)
@@ -130,19 +202,30 @@ def fly_block(campaign: BenchmarkCampaign, indices: Sequence[int]):
                                           block=len(indices), progress=False,
                                           failures=[d.failures() for d in draws],
                                           first_index=indices[0], on_departure="hold")
-    batch = RunBatch(campaign.rcfg, meas, np.asarray(truth["commands"]),
-                     np.asarray(truth["time_s"]))
+    batch = RunBatch.from_simulation(_knowledge(campaign.rcfg), meas, truth)
     return batch, draws, truth
 
 
+_KNOWLEDGE: Dict[object, DesignerKnowledge] = {}
+
+
+def _knowledge(rcfg) -> DesignerKnowledge:
+    k = _KNOWLEDGE.get(rcfg)
+    if k is None:
+        if len(_KNOWLEDGE) > 8:
+            _KNOWLEDGE.clear()
+        k = _KNOWLEDGE[rcfg] = DesignerKnowledge.from_range(rcfg)
+    return k
+
+
 def _block_job(job):
-    campaign, names, budget, indices = job
+    campaign, names, budget, indices, shipped = job
     t0 = time.perf_counter()
     batch, draws, truth = fly_block(campaign, indices)
     base = _truth_rows(campaign, draws, truth)
     rows, secs = [], {"_fly": time.perf_counter() - t0}
     for name in names:
-        d = _prepared_design(name, budget, campaign.rcfg)
+        d = _prepared_design(name, budget, batch.knowledge, shipped.get(name))
         t0 = time.perf_counter()
         verdicts = d.diagnose(batch)
         secs[name] = time.perf_counter() - t0
@@ -150,7 +233,8 @@ def _block_job(job):
             raise InputError(f"design {name!r} gave {len(verdicts)} verdicts for "
                              f"{len(draws)} runs")
         for r, v in zip(base, verdicts):
-            s = score_verdict(r["onset_s"], r["label"], v, r["true_value"], r["kind"])
+            s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
+                              "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
             rows.append(dict(r, design=name, **s))
     return rows, secs
 
@@ -158,7 +242,8 @@ def _block_job(job):
 def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
     """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis`, rank of the fault
     transfer matrices of the designer's linearisation at the campaign's trim) calls
-    detectable and isolable from each other surface's with ``sensors``."""
+    detectable and isolable from each other surface's with ``sensors`` (``rcfg`` a range
+    configuration or the designer's knowledge: only its flight condition is used)."""
     from toolbox.fdi.analysis import detectability_table, fault_model, isolability_matrix
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
@@ -167,6 +252,43 @@ def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[s
     iso, _ = isolability_matrix(fm)
     return tuple(s for s in SURFACES if bool(det.loc[s, "detectable"])
                  and all(bool(iso.loc[s, o]) and bool(iso.loc[o, s]) for o in SURFACES if o != s))
+
+
+def isolable_sensor_faults(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
+    """Measured signals whose sensor faults the analysis calls detectable and isolable
+    from every other fault (the other sensors' and the three surfaces') with ``sensors``
+    (analysis names; the signals a design does not read are not isolable by it)."""
+    from toolbox.fdi.analysis import (SENSOR_FAULT_SUFFIX, detectability_table, fault_model,
+                                      isolability_matrix)
+
+    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
+    sf = tuple(s + SENSOR_FAULT_SUFFIX for s in sensors)
+    fm = fault_model(sys, tuple(sensors), faults=SURFACES + sf)
+    det = detectability_table(fm)
+    iso, _ = isolability_matrix(fm)
+    out = []
+    for s, f in zip(sensors, sf):
+        if bool(det.loc[f, "detectable"]) and all(bool(iso.loc[f, o]) and bool(iso.loc[o, f])
+                                                  for o in fm.faults if o != f):
+            out.append(s[:-len("_pos")] if s.endswith("_pos") else s)
+    return tuple(out)
+
+
+def minimum_detectable_sensor_faults(rcfg, budget: float,
+                                     sensors: Sequence[str] = MDF_SENSORS) -> Dict[str, float]:
+    """The designer's minimum detectable sensor bias per measured signal (display units)
+    at the budget, with the sensors' stated noise (``fdi analyse --range-sensors``)."""
+    from toolbox.fdi.analysis import SENSOR_FAULT_SUFFIX, fault_model, range_sensor_std
+    from toolbox.fdi.mdf import minimum_detectable_faults
+
+    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
+    fm = fault_model(sys, tuple(sensors), None, range_sensor_std(rcfg.sensors, sensors))
+    m = minimum_detectable_faults(sys, fm, false_alarms_per_hour=budget)
+    out = {}
+    for s in sensors:
+        name = s[:-len("_pos")] if s.endswith("_pos") else s
+        out[name] = float(m.loc[s + SENSOR_FAULT_SUFFIX, "mdf_best_window"])
+    return out
 
 
 def _designer_linear(vt_fps: float, alt_ft: float):
@@ -203,6 +325,12 @@ class BenchmarkRun:
     #: seconds before the first block (designs prepared, analysis) and flying the runs
     setup_s: float = 0.0
     fly_s: float = 0.0
+    #: per design: the signals it reads and the sensor faults the analysis calls isolable
+    sensors: Dict[str, Tuple[str, ...]] = field(default_factory=dict)
+    sensor_isolable: Dict[str, Tuple[str, ...]] = field(default_factory=dict)
+    #: the minimum detectable sensor bias per signal, display units
+    mdf_sensor: Dict[str, float] = field(default_factory=dict)
+    uses_surface_positions: Dict[str, bool] = field(default_factory=dict)
 
     def projected_wall_s(self, runs: int, workers: int) -> float:
         """The wall time ``runs`` runs would take on ``workers`` processes at this run's
@@ -230,14 +358,29 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     names = resolve_designs(designs)
     # memory: about 1.5 kB per step and run in a block; long runs fly fewer side by side
     block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
-    first = {n: _prepared_design(n, false_alarms_per_hour, campaign.rcfg) for n in names}
+    kn = _knowledge(campaign.rcfg)
+    first = {n: _prepared_design(n, false_alarms_per_hour, kn) for n in names}
+    shipped: Dict[str, bytes] = {}
+    calibrating = [n for n, d in first.items() if getattr(d, "needs_calibration", False)]
+    if calibrating:
+        import pickle
+
+        flights = calibration_flights(campaign, workers=workers, executor=executor,
+                                      progress=progress)
+        for n in calibrating:
+            _DESIGN_CACHE.pop((n, float(false_alarms_per_hour), kn, None), None)
+            first[n].calibrate(flights)
+            shipped[n] = pickle.dumps(first[n])
+        del flights
     sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
     isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
+    s_isolable = {n: isolable_sensor_faults(campaign.rcfg, s) for n, s in sensors.items()}
     mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
+    mdf_s = minimum_detectable_sensor_faults(campaign.rcfg, false_alarms_per_hour)
     setup_s = time.perf_counter() - t0
     runs = campaign.runs
-    jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))))
-            for i in range(0, runs, int(block))]
+    jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
+             shipped) for i in range(0, runs, int(block))]
     parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
                          desc="benchmark", progress=progress, weights=[len(j[3]) for j in jobs],
                          unit="run")
@@ -249,4 +392,6 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     return BenchmarkRun(campaign, names, float(false_alarms_per_hour), scores,
                         time.perf_counter() - t0, secs, isolable,
                         {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw,
-                        setup_s, fly_s)
+                        setup_s, fly_s, sensors, s_isolable, mdf_s,
+                        {n: bool(getattr(d, "uses_surface_positions", False))
+                         for n, d in first.items()})
