@@ -6,7 +6,8 @@ designer's lo-fi linearisation (gusts, disturbances, sensor biases and delays, t
 commands through the nominal actuators, the exact Euler kinematics in the prediction),
 reading the motion sensors only (``p q r phi theta alpha beta ny nz``: no surface
 position); the source's windowed chi-square test on its whitened innovations
-(:func:`toolbox.fdi.detection.windowed_statistic`, window :attr:`window_s`); isolation
+(eq. 3.2 of :mod:`toolbox.fdi.detection`, window :attr:`window_s`, by cumulative
+sums; NaN once a run is lost); isolation
 by signature pseudo-inverse and identification by hypothesis fits on the innovations
 (:mod:`toolbox.fdi.augmented.isolation`).
 
@@ -25,11 +26,11 @@ import numpy as np
 from scipy import stats
 
 from toolbox.errors import InputError
-from toolbox.fdi.augmented.filter import AugmentedFilter
+from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput
 from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
                                              signature_operator, window_bounds)
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
-                                         manoeuvre_activity)
+                                         expected_rates, manoeuvre_activity)
 from toolbox.fdi.benchmark.design import Design, RunBatch, Verdict
 
 __all__ = ["AugmentedKFDesign"]
@@ -59,6 +60,8 @@ class AugmentedKFDesign(Design):
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
+    #: runs filtered side by side (memory)
+    chunk_runs = 64
 
     def __init__(self, false_alarms_per_hour: float = 0.01,
                  options: FilterOptions = DEFAULT_OPTIONS,
@@ -70,12 +73,9 @@ class AugmentedKFDesign(Design):
         self.floor = 0.0
         self.calibration = None
 
-    @property
-    def uses_surface_positions(self) -> bool:
-        return False
-
     # ------------------------------------------------------------------ building
     def prepare(self, knowledge) -> None:
+        self.knowledge = knowledge
         self.view = designer_view(knowledge)
         self.build(self.options)
 
@@ -85,7 +85,8 @@ class AugmentedKFDesign(Design):
         self.options = options
         self.model = build_model(v, options)
         n = int(round(v.duration_s / v.dt_s))
-        self.filter = AugmentedFilter(self.model, n, manoeuvre_activity(v, n))
+        self.filter = AugmentedFilter(self.model, n, manoeuvre_activity(v, n),
+                                      expected_rates(v, n))
         self.window = max(1, int(round(self.window_s / v.dt_s)))
         M = int(round(self.signature_s / v.dt_s))
         # the gains keep changing slowly (the bias states settle): signatures every
@@ -114,12 +115,24 @@ class AugmentedKFDesign(Design):
     def statistic(self, batch: RunBatch):
         """The window statistic ``(runs, n)`` (NaN until the window is full and after a
         run is lost) and the filter's output."""
-        from toolbox.fdi.detection import windowed_statistic
-
-        out = self.filter.run(_select(batch.measurements), batch.commands,
-                              getattr(batch, "valid_steps", None))
-        z = np.where(np.isfinite(out.whitened), out.whitened, np.nan)
-        stat = windowed_statistic(z, np.eye(len(SIGNALS)), self.window)
+        if batch.knowledge != self.knowledge:
+            raise InputError("the batch's designer's knowledge is not the one this design was "
+                             "prepared for")
+        Y = _select(batch.measurements)
+        vs = getattr(batch, "valid_steps", None)
+        parts = [self.filter.run(Y[a:a + self.chunk_runs], batch.commands[a:a + self.chunk_runs],
+                                 None if vs is None else vs[a:a + self.chunk_runs])
+                 for a in range(0, Y.shape[0], self.chunk_runs)]
+        out = parts[0] if len(parts) == 1 else FilterOutput(
+            *[np.concatenate([getattr(p, f) for p in parts])
+              for f in ("innovations", "whitened", "valid", "positions", "whitened_nominal")])
+        q = np.sum(out.whitened ** 2, axis=2)            # NaN once a run is lost
+        c = np.cumsum(np.nan_to_num(q, nan=0.0), axis=1)
+        N = self.window
+        stat = np.full(q.shape, np.nan)
+        stat[:, N - 1] = c[:, N - 1]
+        stat[:, N:] = c[:, N:] - c[:, :-N]
+        stat[~np.isfinite(q)] = np.nan
         return stat, out
 
     def diagnose(self, batch: RunBatch) -> List[Verdict]:
@@ -159,7 +172,7 @@ class AugmentedKFDesign(Design):
         b = int(np.clip(np.searchsorted(self.signature_steps, k0, side="right") - 1, 0,
                         len(self.signature_steps) - 1))
         T = signature_operator(self.signature_bank[b], k0, L)
-        z = np.nan_to_num(out.whitened[run, k0:k1])
+        z = np.nan_to_num(out.whitened_nominal[run, k0:k1])
         fresh = self.filter.fresh[k0:k1]
         return isolate_alarm(T, z, fresh, raw[run, k0:k1], out.positions[run, k0:k1],
                              k0, ka, self.view.dt_s, self.model.actuators,

@@ -30,20 +30,23 @@ class FilterOutput:
     ``whitened`` (runs, n, 9): ``L_k^-1`` times them (``S_k = L_k L_k'``), so a fault-free
     run's fresh entries are unit white noise under the model; ``valid`` (runs, n) bool;
     ``positions`` (runs, n + 1, 4) the nominal actuators' positions (thrust lbf, surfaces
-    deg) the filter was fed.
+    deg) the filter was fed. ``whitened`` adds, run by run, what the sensors' stated
+    delay and scale tolerances make of the measured motion (the detection's);
+    ``whitened_nominal`` uses ``S_k`` alone (the isolation's, as its signatures).
     """
 
     innovations: np.ndarray
     whitened: np.ndarray
     valid: np.ndarray
     positions: np.ndarray
+    whitened_nominal: np.ndarray = None
 
 
 class AugmentedFilter:
     """The filter of an :class:`~toolbox.fdi.augmented.model.AugmentedModel` for runs of
     ``n_steps`` steps (gains computed here, once)."""
 
-    def __init__(self, model: AugmentedModel, n_steps: int, activity=None):
+    def __init__(self, model: AugmentedModel, n_steps: int, activity=None, rates=None):
         if int(n_steps) < 1:
             raise InputError(f"a run needs at least one step, got {n_steps}")
         self.model = model
@@ -60,11 +63,16 @@ class AugmentedFilter:
         nd = 0 if m.Q_dist is None else m.Q_dist.shape[0]
         act = np.zeros((n, 2)) if activity is None else np.asarray(activity, float)[:n]
         grp = np.asarray(m.dist_groups, int)
+        dv = np.zeros(ns) if m.delay_var is None else m.delay_var
+        #: the noise covariance's scheduled part: delay tolerance times expected rate^2
+        self.R_extra = (np.zeros((n, ns)) if rates is None
+                        else dv * np.asarray(rates, float)[:n] ** 2)
         I = np.eye(nx)
         for i in range(n):
             f = np.flatnonzero(self.fresh[i])
             Hf = H[f]
-            S = Hf @ P @ Hf.T + R[np.ix_(f, f)]
+            Rf = R[np.ix_(f, f)] + np.diag(self.R_extra[i, f])
+            S = Hf @ P @ Hf.T + Rf
             S = 0.5 * (S + S.T)
             L = np.linalg.cholesky(S)
             Kf = np.linalg.solve(S, Hf @ P).T
@@ -72,7 +80,7 @@ class AugmentedFilter:
             self.W[i][np.ix_(f, f)] = np.linalg.inv(L)
             self.S[i][np.ix_(f, f)] = S
             IKH = I - Kf @ Hf
-            P = IKH @ P @ IKH.T + Kf @ R[np.ix_(f, f)] @ Kf.T
+            P = IKH @ P @ IKH.T + Kf @ Rf @ Kf.T
             Qk = Q
             if nd:
                 w = 1.0 + m.manoeuvre_scale * act[i, grp] ** 2
@@ -169,6 +177,39 @@ class AugmentedFilter:
             else:
                 x = x @ FT + Ub[:, k]
         z = np.einsum("rkc,kdc->rkd", nu, self.W[:n])
-        nu[lost] = np.nan
-        z[lost] = np.nan
-        return FilterOutput(nu, z, ~lost, pos)
+        za = self._adaptive_whitening(nu, np.where(bad, 0.0, Y - m.y_trim), n)
+        for a in (nu, z, za):
+            a[lost] = np.nan
+        return FilterOutput(nu, za, ~lost, pos, z)
+
+    def _adaptive_whitening(self, nu: np.ndarray, dY: np.ndarray, n: int) -> np.ndarray:
+        """The innovations whitened with the covariance ``S_k`` plus, per run, step and
+        signal, what the sensors' stated tolerances add: ``delay_var * rate^2 +
+        scale_var * deviation^2`` (the rate from the signal's own samples four updates
+        apart, the deviation from the trim): a unit's delay and scale factor within
+        specification move a manoeuvring signal by that much."""
+        m = self.model
+        if m.delay_var is None or (not np.any(m.delay_var) and not np.any(m.scale_var)):
+            return np.einsum("rkc,kdc->rkd", nu, self.W[:n])
+        runs = nu.shape[0]
+        span = 4 * m.period
+        rate = np.zeros_like(dY)
+        for c in range(dY.shape[2]):
+            P = int(span[c])
+            rate[:, P:, c] = (dY[:, P:, c] - dY[:, :-P, c]) / (P * m.dt_s)
+        # the rates' timing error: on the attitudes only (a gyro's or an accelerometer's
+        # is followed by the filter's own states and disturbances; an attitude's is not)
+        att = np.isin(np.array(SIGNALS), ("phi", "theta")).astype(float)
+        extra = att * np.maximum(m.delay_var * rate ** 2 - self.R_extra[None, :n], 0.0) \
+            + m.scale_var * dY ** 2
+        fresh = self.fresh[:n]
+        out = np.empty_like(nu)
+        d = np.arange(nu.shape[-1])
+        for a in range(0, n, 250):                 # in slices of steps: memory
+            b = min(n, a + 250)
+            S = np.broadcast_to(self.S[a:b], (runs,) + self.S[a:b].shape).copy()
+            S[:, :, d, d] += (np.where(fresh[None, a:b], extra[:, a:b], 0.0)
+                              + np.where(fresh[None, a:b], 0.0, 1.0))
+            L = np.linalg.cholesky(S)
+            out[:, a:b] = np.linalg.solve(L, nu[:, a:b, :, None])[..., 0]
+        return out

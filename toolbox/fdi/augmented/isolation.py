@@ -187,6 +187,9 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             ramp = tt[None, :] - tt[taus][:, None]
             g, c = one(resp(i, ramp))
             add(f"sensor:{name}:drift", g, c / to_model[j], pen1)
+            if name in ("p", "q", "r"):       # a gyro's gain: (1 + k) times the rate
+                g, c = one(resp(i, raw[:, j]))
+                add(f"sensor:{name}:scale", g, c, pen1)
             for t_i, tau in enumerate(taus):
                 f_on = fresh[tau:, j]
                 if f_on.sum() < 5:

@@ -41,7 +41,7 @@ from scipy.linalg import expm, solve_continuous_lyapunov
 from toolbox.errors import InputError
 
 __all__ = ["SIGNALS", "DesignerView", "designer_view", "AugmentedModel", "build_model",
-           "actuator_positions", "FilterOptions", "manoeuvre_activity"]
+           "actuator_positions", "FilterOptions", "manoeuvre_activity", "expected_rates"]
 
 #: the motion sensors the filter reads, in its measurement order
 SIGNALS = ("p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz")
@@ -97,8 +97,9 @@ class DesignerView:
     duration_s: float
     design_aero: str
     severity: str
-    #: per signal name: (noise_sd, bias_sd, rate_hz, delay_s), display units
-    sensors: Tuple[Tuple[str, Tuple[float, float, float, float]], ...]
+    #: per signal name: (noise_sd, bias_sd, rate_hz, delay_s, noise_tolerance,
+    #: scale_tolerance, delay_tolerance_s), display units
+    sensors: Tuple[Tuple[str, Tuple[float, ...]], ...]
     #: stated uncertainty half-widths of the true aircraft
     half_widths: Tuple[Tuple[str, float], ...]
     #: per surface and thrust: (min, max, rate limit per s, bandwidth rad/s)
@@ -107,11 +108,38 @@ class DesignerView:
     manoeuvres: tuple = ()
     modes: Tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     heading_deg: float = 0.0
+    #: the stated turbulence's Dryden intensities (ft/s) and scale lengths (ft), u v w
+    gust_sigma_fps: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_scale_ft: Tuple[float, float, float] = (1750.0, 1750.0, 1750.0)
 
 
 #: manoeuvre activity's decay time (s) and the disturbance groups it inflates
 ACTIVITY_DECAY_S = 1.0
 _GROUP = {"vt": 0, "alpha": 0, "q": 0, "nz": 0, "beta": 1, "p": 1, "r": 1, "ny": 1}
+
+
+def expected_rates(view: DesignerView, n_steps: int) -> np.ndarray:
+    """The attitude rates the FCS's own manoeuvres should produce ``(n, 9)`` (rad/s, in
+    :data:`SIGNALS` order; zero but for phi and theta): the roll-rate command, and the
+    pitch rate of the load-factor command ``g/V (nz - 1)``, each through a 0.3 s lag
+    (the closed loop's response). The filter's noise covariance adds the sensors'
+    delay tolerance times their square, so its gains expect the timing errors a unit
+    within specification makes during a manoeuvre."""
+    from toolbox.flight.manoeuvres import pilot_script
+
+    t = np.arange(int(n_steps)) * view.dt_s
+    pilot, _ = pilot_script(view.manoeuvres, t, view.alt_ft, view.heading_deg, view.vt_fps,
+                            view.modes)
+    raw = np.zeros((t.size, len(SIGNALS)))
+    raw[:, SIGNALS.index("phi")] = np.radians(pilot[:, 1])
+    raw[:, SIGNALS.index("theta")] = 32.17 / view.vt_fps * (pilot[:, 0] - 1.0)
+    a = np.exp(-view.dt_s / 0.3)
+    out = np.zeros_like(raw)
+    acc = np.zeros(len(SIGNALS))
+    for k in range(t.size):
+        acc = a * acc + (1 - a) * raw[k]
+        out[k] = acc
+    return np.abs(out)
 
 
 def manoeuvre_activity(view: DesignerView, n_steps: int) -> np.ndarray:
@@ -140,44 +168,33 @@ def manoeuvre_activity(view: DesignerView, n_steps: int) -> np.ndarray:
 
 def designer_view(knowledge) -> DesignerView:
     """Read the designer's knowledge (:class:`toolbox.fdi.knowledge.DesignerKnowledge`)
-    into a :class:`DesignerView`; anything else is refused."""
-    try:
-        from toolbox.fdi.knowledge import DesignerKnowledge, TruthLeakError
-    except ImportError:       # a build without the knowledge module: the range's config
-        DesignerKnowledge, TruthLeakError = None, InputError
-    if DesignerKnowledge is not None and not isinstance(knowledge, DesignerKnowledge):
-        raise TruthLeakError(f"the augmented filter is designed from a DesignerKnowledge, "
-                             f"not a {type(knowledge).__name__}")
+    into a :class:`DesignerView`; anything else (a range configuration, a truth) is
+    refused with :class:`~toolbox.fdi.knowledge.TruthLeakError`."""
+    from toolbox.fdi.knowledge import check_knowledge
     from toolbox.flight.range import aircraft_model
+    from toolbox.flight.turbulence import Turbulence
 
-    k = knowledge
-    suite = k.sensors
-    sens = tuple((n, (s.noise_sd, s.bias_sd, s.rate_hz, s.delay_s))
-                 for n, s in suite.specs)
-    ch = aircraft_model(k.design_aero).channels
-    acts = {"thrust": (ch[0].min_pos, ch[0].max_pos, ch[0].rate_limit, ch[0].gain_per_s)}
-    specs = getattr(k, "actuators", None)
-    for i, s in enumerate(("elevator", "aileron", "rudder")):
-        c = ch[1 + i]
-        a = dict(specs).get(s) if isinstance(specs, (tuple, list)) else (
-            specs.get(s) if isinstance(specs, dict) else None)
-        if a is not None:
-            acts[s] = (float(a.min_deg), float(a.max_deg), float(a.rate_limit_dps),
-                       float(a.bandwidth_rad_s))
-        else:
-            acts[s] = (c.min_pos, c.max_pos, c.rate_limit, c.gain_per_s)
-    if hasattr(k, "uncertainty_half_widths"):
-        hw = tuple(dict(k.uncertainty_half_widths).items())
-        sev = str(k.turbulence_severity)
-    else:
-        hw = tuple(k.uncertainty.half_widths) if k.uncertainty.enabled else ()
-        sev = str(k.turbulence.severity)
+    k = check_knowledge(knowledge, "the augmented filter")
+    sens = tuple((n, (s.noise_sd, s.bias_sd, s.rate_hz, s.delay_s,
+                      float(getattr(s, "noise_tolerance", 0.0)),
+                      float(getattr(s, "scale_tolerance", 0.0)),
+                      float(getattr(s, "delay_tolerance_s", 0.0))))
+                 for n, s in k.sensors.specs)
+    thrust = aircraft_model(k.design_aero).channels[0]
+    acts = [("thrust", (thrust.min_pos, thrust.max_pos, thrust.rate_limit, thrust.gain_per_s))]
+    for s in ("elevator", "aileron", "rudder"):
+        a = k.actuator(s)
+        acts.append((s, (float(a.min_deg), float(a.max_deg), float(a.rate_limit_dps),
+                         float(a.bandwidth_rad_s))))
+    turb = Turbulence(k.turbulence_severity, k.turbulence_sigma_fps, k.turbulence_scale_ft)
+    sig, L = turb.parameters(k.alt_ft)
     return DesignerView(float(k.vt_fps), float(k.alt_ft), float(k.dt_s), float(k.duration_s),
-                        str(k.design_aero), sev, sens, hw,
-                        tuple((n, tuple(float(x) for x in acts[n]))
-                              for n in ("thrust", "elevator", "aileron", "rudder")),
+                        str(k.design_aero), str(k.turbulence_severity), sens,
+                        tuple(k.uncertainty_half_widths),
+                        tuple((n, tuple(float(x) for x in v)) for n, v in acts),
                         tuple(k.manoeuvres), tuple(float(v) for v in k.modes),
-                        float(k.heading_deg))
+                        float(k.heading_deg), tuple(float(x) for x in sig),
+                        tuple(float(x) for x in L))
 
 
 def actuator_positions(commands: np.ndarray, u0: np.ndarray, actuators, dt_s: float
@@ -206,6 +223,15 @@ def actuator_positions(commands: np.ndarray, u0: np.ndarray, actuators, dt_s: fl
         a = a + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out[:, k + 1] = a
     return out
+
+
+def _step_variance(tol_s: float, dt: float) -> float:
+    """Variance (s^2) of a delay error drawn as whole steps uniformly within +-tol_s."""
+    m = int(round(tol_s / dt))
+    if m <= 0:
+        return 0.0
+    k = np.arange(-m, m + 1)
+    return float(np.mean((k * dt) ** 2))
 
 
 def _van_loan(A, G, Qc, dt):
@@ -266,6 +292,10 @@ class AugmentedModel:
     Q_dist: np.ndarray = None
     dist_groups: Tuple[int, ...] = ()
     manoeuvre_scale: float = 0.0
+    #: per signal: the delay tolerance's variance (s^2) and the scale tolerance's
+    #: (fraction^2): the whitening adds ``delay_var * rate^2 + scale_var * deviation^2``
+    delay_var: np.ndarray = None
+    scale_var: np.ndarray = None
 
     @property
     def nx(self) -> int:
@@ -275,9 +305,7 @@ class AugmentedModel:
 def _dryden(view: DesignerView):
     """Continuous shaping filters of the three gusts with unit white noise inputs:
     (A, B, C) block diagonal, C scaled so each gust's stationary sd is its intensity."""
-    from toolbox.flight.turbulence import dryden_parameters
-
-    sig, L = dryden_parameters(view.alt_ft, view.severity)
+    sig, L = np.asarray(view.gust_sigma_fps, float), np.asarray(view.gust_scale_ft, float)
     blocks = []
     for i in range(3):
         tau = L[i] / view.vt_fps
@@ -435,7 +463,16 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     # sensors
     spec = dict(view.sensors)
     to_model = np.array([TO_MODEL[s] for s in SIGNALS])
-    noise = np.array([spec[s][0] for s in SIGNALS]) * to_model
+    # a unit's noise is up to (1 + noise_tolerance) times the nominal: R at that bound
+    noise = np.array([spec[s][0] * (1.0 + spec[s][4]) for s in SIGNALS]) * to_model
+    # a unit's delay is off by up to delay_tolerance_s (whole steps, uniform) and its
+    # scale by up to scale_tolerance (uniform): variances per (signal rate)^2 and per
+    # (signal deviation)^2, which the detection's whitening adds run by run
+    delay_var = np.array([_step_variance(spec[s][6], dt) for s in SIGNALS])
+    # an attitude's rate comes from its gyro's integration: its delay error adds
+    for att, gyro in (("phi", "p"), ("theta", "q")):
+        delay_var[SIGNALS.index(att)] += _step_variance(spec[gyro][6], dt)
+    scale_var = np.array([spec[s][5] ** 2 / 3.0 for s in SIGNALS])
     bias = np.array([spec[s][1] for s in SIGNALS]) * to_model
     period = np.array([int(round(1.0 / (spec[s][2] * dt))) for s in SIGNALS])
     delay = np.array([int(round(spec[s][3] / dt)) for s in SIGNALS])
@@ -487,4 +524,4 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     return AugmentedModel(F, Bm, Bn, H, Dn, Q, R, P0, period, y_trim, op.u.copy(),
                           tuple(names), noise, bias, to_model, dt, view.actuators,
                           op.x[list(_STATE_IDX)].copy(), Aa[:2].copy(), opts.extended,
-                          Q_dist, groups, float(opts.manoeuvre_scale))
+                          Q_dist, groups, float(opts.manoeuvre_scale), delay_var, scale_var)

@@ -246,6 +246,7 @@ DESIGNS: Dict[str, str] = {
     "kalman": "toolbox.fdi.benchmark.baselines:KalmanDesign",
     "ekf": "toolbox.fdi.benchmark.baselines:EKFDesign",
     "monitor": "toolbox.fdi.monitor:MonitorDesign",
+    "augmented_kf": "toolbox.fdi.augmented.design:AugmentedKFDesign",
 }
 
 

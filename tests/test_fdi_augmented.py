@@ -1,0 +1,198 @@
+"""The augmented Kalman filter design: built from the designer's knowledge only, batched,
+white on fault-free flights, isolating by the model's signatures whatever the size."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toolbox.errors import InputError
+
+
+def _knowledge(duration_s=8.0, manoeuvres=(), severity="moderate"):
+    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.flight.range import RangeConfig
+    from toolbox.flight.turbulence import Turbulence, Wind
+
+    rc = RangeConfig(duration_s=duration_s, manoeuvres=manoeuvres,
+                     turbulence=Turbulence(severity=severity),
+                     wind=Wind(speed_kt=25.0, from_deg=270.0))
+    return rc, DesignerKnowledge.from_range(rc)
+
+
+@pytest.fixture(scope="module")
+def prepared():
+    from toolbox.fdi.augmented.design import AugmentedKFDesign
+
+    rc, kn = _knowledge()
+    d = AugmentedKFDesign(0.01)
+    d.prepare(kn)
+    return rc, kn, d
+
+
+def test_registered_and_reads_no_surface_position():
+    from toolbox.fdi.benchmark.design import DESIGNS, make_design
+
+    assert "augmented_kf" in DESIGNS
+    d = make_design("augmented_kf", 0.01)
+    assert d.needs_calibration
+    assert not d.uses_surface_positions
+    assert set(d.sensors) == {"p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz"}
+
+
+def test_refuses_the_range_configuration():
+    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.augmented.model import designer_view
+    from toolbox.fdi.knowledge import TruthLeakError
+
+    rc, _ = _knowledge()
+    with pytest.raises(TruthLeakError):
+        AugmentedKFDesign(0.01).prepare(rc)
+    with pytest.raises(TruthLeakError):
+        designer_view({"uncertainty": [1.0] * 12})
+
+
+def test_calibration_takes_only_fault_free_flights(prepared):
+    from toolbox.fdi.augmented.calibrate import flight_batches
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.fdi.knowledge import CalibrationError, FaultFreeFlights
+
+    _, kn, d = prepared
+    n = int(round(kn.duration_s / kn.dt_s))
+    b = RunBatch(kn, np.zeros((2, n, 16)), np.zeros((2, n, 4)), np.arange(n) * kn.dt_s)
+    with pytest.raises(CalibrationError):
+        d.calibrate([b])                       # a bare list is no calibration set
+    with pytest.raises(CalibrationError):
+        FaultFreeFlights.from_labelled([b], [None, "elevator:jam"])
+    assert len(flight_batches(FaultFreeFlights.from_labelled([b], [None, None]))) == 1
+
+
+def test_nominal_actuator_lag_and_rate_limit():
+    from toolbox.fdi.augmented.model import actuator_positions
+
+    acts = (("thrust", (1000.0, 19000.0, 10000.0, 1.0)), ("elevator", (-25.0, 25.0, 60.0, 20.2)),
+            ("aileron", (-21.5, 21.5, 80.0, 20.2)), ("rudder", (-30.0, 30.0, 120.0, 20.2)))
+    cmd = np.zeros((1, 100, 4))
+    cmd[..., 0] = 2000.0
+    cmd[0, :, 1] = 10.0             # a 10 deg step: rate limited at 60 deg/s first
+    cmd[0, :, 2] = 0.5              # a small step: the 20.2 rad/s lag alone
+    cmd[0, :, 3] = 99.0             # beyond the travel: saturated at 30 deg
+    pos = actuator_positions(cmd, np.array([2000.0, 0, 0, 0]), acts, 0.01)
+    assert pos[0, 1, 1] == pytest.approx(0.6, rel=1e-9)
+    assert pos[0, 5, 1] == pytest.approx(3.0, rel=1e-9)
+    assert pos[0, 10, 2] == pytest.approx(0.5 * (1 - np.exp(-20.2 * 0.1)), rel=2e-3)
+    assert pos[0, -1, 3] <= 30.0 + 1e-9 and pos[0, -1, 3] > 29.0
+
+
+def test_batched_filter_equals_one_run_at_a_time(prepared):
+    from toolbox.fdi.augmented.model import SIGNALS
+
+    _, kn, d = prepared
+    f, m = d.filter, d.model
+    n = f.n_steps
+    rng = np.random.default_rng(3)
+    Y = m.y_trim + rng.standard_normal((3, n, len(SIGNALS))) * m.noise_sd
+    C = np.broadcast_to(m.u_trim, (3, n, 4)) + rng.standard_normal((3, n, 4)) * [10, .3, .3, .3]
+    both = f.run(Y, C)
+    for i in range(3):
+        one = f.run(Y[i:i + 1], C[i:i + 1])
+        np.testing.assert_allclose(one.whitened, both.whitened[i:i + 1], rtol=1e-9, atol=1e-12)
+    # a run cut at valid_steps has no innovation after the cut
+    cut = f.run(Y, C, valid_steps=[n, n // 2, n])
+    assert np.isnan(cut.whitened[1, n // 2:]).all() and np.isfinite(cut.whitened[0]).all()
+
+
+def test_whitened_innovations_of_the_model_itself_are_white(prepared):
+    """Measurements simulated by the filter's own linear model (process and measurement
+    noise at the model's covariances, signals held between their sensors' updates) give
+    unit whitened innovations: the gains, the delays and the sample-and-hold bookkeeping
+    agree (the linear filter: its kinematics are the simulated model's)."""
+    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.augmented.model import FilterOptions
+
+    _, kn, _ = prepared
+    d = AugmentedKFDesign(0.01, options=FilterOptions(extended=False))
+    d.prepare(kn)
+    f, m = d.filter, d.model
+    n = f.n_steps
+    rng = np.random.default_rng(7)
+    runs = 24
+    x = rng.multivariate_normal(np.zeros(m.nx), m.P0 + 1e-18 * np.eye(m.nx), runs)
+    Lq = np.linalg.cholesky(m.Q + m.Q_dist.sum(axis=0) + 1e-18 * np.eye(m.nx))
+    Y = np.empty((runs, n, m.H.shape[0]))
+    Rsd = np.sqrt(np.diag(m.R))
+    hold = None
+    for k in range(n):
+        y = x @ m.H.T + rng.standard_normal((runs, len(Rsd))) * Rsd
+        fresh = f.fresh[k]
+        hold = y if hold is None else np.where(fresh, y, hold)
+        Y[:, k] = hold + m.y_trim
+        x = x @ m.F.T + rng.standard_normal((runs, m.nx)) @ Lq.T
+    out = f.run(Y, np.broadcast_to(m.u_trim, (runs, n, 4)).copy())
+    z = out.whitened_nominal[:, 50:][:, f.fresh[50:]]
+    assert abs(float(np.mean(z ** 2)) - 1.0) < 0.03
+
+
+def test_a_design_handed_a_batch_of_other_knowledge_is_refused(prepared):
+    from toolbox.fdi.benchmark.design import RunBatch
+
+    _, kn, d = prepared
+    _, other = _knowledge(duration_s=4.0)
+    n = int(round(other.duration_s / other.dt_s))
+    b = RunBatch(other, np.zeros((1, n, 16)), np.zeros((1, n, 4)), np.arange(n) * other.dt_s)
+    with pytest.raises(InputError):
+        d.diagnose(b)
+
+
+@pytest.mark.slow
+def test_fault_free_flights_white_and_sensor_bias_isolated_at_any_size(prepared):
+    """On flown fault-free runs (turbulence, mismatch, unit draws) the whitened
+    innovations are near unit; q-gyro biases of two sizes added to the same flights are
+    detected, isolated as a q-gyro bias by the model's signatures (nothing trained) and
+    sized."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    meas, truth = simulate_scenario_batch(rc, 515, 6, block=6, progress=False,
+                                          on_departure="hold")
+    b = RunBatch.from_simulation(kn, meas, truth)
+    stat, out = d.statistic(b)
+    z = out.whitened_nominal[:, 100:][:, d.filter.fresh[100:]]
+    assert 0.6 < float(np.sqrt(np.nanmean(z ** 2))) < 1.3
+    assert not any(v.alarm_starts_s for v in d.diagnose(b))
+    j = MEAS_NAMES.index("q")
+    k0 = int(5.0 / kn.dt_s)
+    for size in (0.7, 2.0):
+        m = np.array(meas)
+        m[:, k0:, j] += np.radians(size)
+        verdicts = d.diagnose(RunBatch.from_simulation(kn, m, truth))
+        assert all(v.alarm_starts_s and v.alarm_starts_s[0] >= 5.0 for v in verdicts)
+        assert [v.isolated for v in verdicts] == ["sensor:q:bias"] * 6
+        assert np.median([v.estimate for v in verdicts]) == pytest.approx(size, rel=0.15)
+
+
+@pytest.mark.slow
+def test_jams_of_two_sizes_isolated_by_model_signatures(prepared):
+    """Elevator and rudder jams 3 and 8 deg from where the FCS had the surface: the same
+    design (no retraining) names the surface and the kind for both sizes, and places the
+    jam near its true position."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.failures import ActuatorFailure
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    fails, want = [], []
+    for s in ("elevator", "rudder"):
+        for off in (3.0, -8.0):
+            fails.append(((ActuatorFailure("jam", (s,), onset_s=5.0, offset_deg=off),), ()))
+            want.append(f"{s}:jam")
+    meas, truth = simulate_scenario_batch(rc, 616, len(fails), block=len(fails),
+                                          progress=False, failures=fails, on_departure="hold")
+    verdicts = d.diagnose(RunBatch.from_simulation(kn, meas, truth))
+    assert [v.isolated for v in verdicts] == want
+    surf = np.asarray(truth["surfaces"])
+    for i, v in enumerate(verdicts):
+        j = 1 + ("elevator", "aileron", "rudder").index(want[i].split(":")[0])
+        assert abs(v.estimate - surf[i, -1, j]) < 1.5
+        assert 5.0 <= v.alarm_starts_s[0] < 5.5
