@@ -227,9 +227,15 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few runs, fast designs only")
     ap.add_argument("--workers", type=int, default=None, help="worker processes")
     ap.add_argument("--designs", default=None, help="comma-separated designs (default: all)")
+    ap.add_argument("--sizes", default=None, metavar="CAL,FREE,FAULTED,RANGE",
+                    help="calibration, fault-free and faulted JSBSim runs and range runs "
+                         f"(default {','.join(map(str, SIZES[False]))})")
     args = ap.parse_args(argv)
     names = None if args.designs is None else [s.strip() for s in args.designs.split(",") if s.strip()]
-    rep, study = run(args.out, args.quick, args.workers, designs=names)
+    sizes = None if args.sizes is None else tuple(int(x) for x in args.sizes.split(","))
+    if sizes is not None and len(sizes) != 4:
+        raise SystemExit("--sizes needs four numbers")
+    rep, study = run(args.out, args.quick, args.workers, designs=names, sizes=sizes)
     for b in rep.blocks:
         if hasattr(b, "frame"):
             print(f"\n## {b.caption}\n{b.frame.to_string()}")
