@@ -11,7 +11,8 @@ trimmed flight condition; the designs that calibrate fit themselves to the logs)
 scored on ``fault_free_runs`` fault-free and ``faulted_runs`` faulted JSBSim flights with
 the benchmark's drawn actuator failures (:mod:`toolbox.flightlog.jsbsim_bench`). The
 range rows are the same designs on the range's default campaign
-(:func:`toolbox.fdi.benchmark.runner.run_benchmark`).
+(:func:`toolbox.fdi.benchmark.runner.run_benchmark`), those that calibrate calibrated on
+as many fault-free range flights.
 
 The targets read on JSBSim: the best design reading no surface position at most 0.1
 false alarms per flight hour (one-sided 95% upper bound over at least 30 fault-free
@@ -88,8 +89,9 @@ def run(out_dir: Path, quick: bool = False, workers: Optional[int] = None,
     js, js_scores = run_jsbsim_benchmark(camp, names, false_alarms_per_hour=BUDGET,
                                          calibration_runs=int(n_cal), workers=workers,
                                          progress=progress)
-    rng = run_benchmark(base.scaled(int(n_range)), names, false_alarms_per_hour=BUDGET,
-                        workers=workers, progress=progress)
+    # on the range too, the designs that calibrate get as many fault-free flights
+    rng = run_benchmark(replace(base.scaled(int(n_range)), calibration_runs=int(n_cal)), names,
+                        false_alarms_per_hour=BUDGET, workers=workers, progress=progress)
     rjs = benchmark_json(rng)
     rows, jams = [], []
     for n in names:

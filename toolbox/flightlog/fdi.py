@@ -45,7 +45,7 @@ __all__ = ["DEFAULT_LOG_DESIGN", "design_columns", "logs_knowledge", "logs_batch
 
 #: the default design on logs: the shipped design that reads no surface position and
 #: scores best on the range
-DEFAULT_LOG_DESIGN = "ekf"
+DEFAULT_LOG_DESIGN = "augmented_kf"
 CALIBRATION_FILE = "calibration.json"
 DESIGN_FILE = "design.pkl"
 KNOWLEDGE_FILE = "knowledge.pkl"
