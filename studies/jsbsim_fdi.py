@@ -83,7 +83,10 @@ def run(out_dir: Path, quick: bool = False, workers: Optional[int] = None,
     names = tuple(designs or available_designs())
     if quick and designs is None:
         names = tuple(n for n in names if n not in QUICK_SKIP) or names[:1]
+    # actuator failures only (sensor failures are not flown on JSBSim), on both truths
     base = default_campaign()
+    if hasattr(base, "sensor_faulted_runs"):
+        base = replace(base, sensor_faulted_runs=0)
     camp = replace(base, fault_free_runs=int(n_free), faulted_runs=int(n_fault),
                    name="jsbsim (the benchmark's flight)")
     js, js_scores = run_jsbsim_benchmark(camp, names, false_alarms_per_hour=BUDGET,

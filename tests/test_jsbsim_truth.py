@@ -173,7 +173,9 @@ def test_fdi_benchmark_truth_jsbsim_scores_designs_calibrated_on_jsbsim(tmp_path
                  "2", "--designs", "monitor", "--workers", "1", "--out", str(out),
                  "--json"]) == 0
     js = json.loads(capsys.readouterr().out)
-    assert js["truth"] == "jsbsim" and js["calibration_runs"] == 2 and js["runs"] == 4
+    c = js["campaign"]      # the campaign's actuator runs (no sensor failures on JSBSim)
+    assert js["truth"] == "jsbsim" and js["calibration_runs"] == 2
+    assert js["runs"] == c["fault_free_runs"] + c["faulted_runs"] >= 3
     assert js["calibration_flight_hours"] == pytest.approx(60.0 / 3600.0)
     row = js["designs"]["monitor"]
     assert row["uses_surface_positions"] is True and "false_alarms_per_hour_upper95" in row

@@ -32,9 +32,11 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--turbulence", choices=("light", "moderate", "severe"), default=None,
                    help="fly the campaign in this turbulence (default: the campaign's, moderate); "
                         "the designs are told the level")
-    p.add_argument("--truth", choices=("lofi", "hifi"), default=None,
+    p.add_argument("--truth", choices=("lofi", "hifi", "jsbsim"), default=None,
                    help="the true aircraft flown (default lofi; hifi: the hi-fi F-16 under the "
-                        "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights)")
+                        "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights; "
+                        "jsbsim: JSBSim's F-16 with its own FCS, every design calibrated on "
+                        "fault-free JSBSim flights, the jsbsim extra)")
     p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores); results do not depend on it")
     p.add_argument("--seed", type=whole_number(0), default=None,
@@ -56,9 +58,6 @@ def register_bench_command(fsub) -> None:
                         "instead of flying the campaign")
     p.add_argument("--calibration", default=None, metavar="CAL",
                    help="the folder 'fdi calibrate' wrote (with --logs)")
-    p.add_argument("--truth", choices=("range", "jsbsim"), default="range",
-                   help="the true aircraft: faultcast's range or JSBSim's F-16 (needs the "
-                        "jsbsim extra; designs are calibrated on fault-free JSBSim flights)")
     p.add_argument("--calibration-runs", type=whole_number(1, 10 ** 5, " runs"), default=None,
                    help="with --truth jsbsim: fault-free JSBSim flights the designs calibrate "
                         "on (default 240: 2 flight hours of 30 s runs)")
@@ -92,7 +91,7 @@ def cmd_benchmark(args) -> int:
         return cmd_benchmark_logs(args)
     if getattr(args, "calibration", None) is not None:
         raise InputError("--calibration goes with --logs PATH...")
-    if getattr(args, "truth", "range") == "jsbsim":
+    if getattr(args, "truth", None) == "jsbsim":
         from toolbox.cli.fdi_jsbsim import cmd_benchmark_jsbsim
 
         return cmd_benchmark_jsbsim(args)

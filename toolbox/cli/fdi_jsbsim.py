@@ -20,7 +20,13 @@ def cmd_benchmark_jsbsim(args) -> int:
         raise InputError(f"--truth jsbsim: {why}")
     if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
         raise InputError(f"--out {args.out} is a file; give a folder")
-    campaign = campaign_from_args(args)
+    from argparse import Namespace
+    from dataclasses import replace
+
+    campaign = campaign_from_args(Namespace(**dict(vars(args), truth=None)))
+    if getattr(campaign, "sensor_faulted_runs", 0):
+        # sensor failures are not flown on JSBSim: the campaign's actuator runs only
+        campaign = replace(campaign, sensor_faulted_runs=0)
     names = None if args.designs is None else _names(args.designs)
     cal_runs = getattr(args, "calibration_runs", None) or DEFAULT_CALIBRATION_RUNS
     progress = False if (args.json or args.no_progress) else None

@@ -144,6 +144,9 @@ def run_jsbsim_benchmark(campaign, designs: Sequence[str], *, false_alarms_per_h
                 raise InputError(f"design {n} calibrated but does not pickle") from None
             blob = None
         shipped.append((n, c.false_alarms_per_hour, c.knowledge, blob))
+    if getattr(campaign, "sensor_faulted_runs", 0):
+        raise InputError("sensor failures are not flown on JSBSim: a campaign without "
+                         "sensor-faulted runs")
     runs = campaign.runs
     jobs = [(campaign, list(range(i, min(i + block, runs))), shipped)
             for i in range(0, runs, int(block))]
