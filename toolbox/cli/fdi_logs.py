@@ -89,7 +89,8 @@ def cmd_detect_log(args) -> int:
     for flag in ("fault", "scenario"):
         if getattr(args, flag, None) is not None:
             raise InputError(f"--log detects on a recorded flight: leave out --{flag}")
-    out = getattr(args, "out", None)
+    # the per-sample table: --out CSV (or --save FILE where the flag goes by that name)
+    out = getattr(args, "save", None) or getattr(args, "out", None)
     if out is not None:
         check_output_path(out)
     log = read_log(args.log)
