@@ -4,9 +4,24 @@ import json
 
 import bench.fdi_monitor as bm
 
+_DEFAULT_FLIGHT = bm.flight_config
+
+
+def _exact_units_flight():
+    """The default flight with actuator and sensor units exactly their specification's
+    (the figures' bookkeeping is tested here; the monitor on drawn units is scored by the
+    bench itself and the benchmark)."""
+    from dataclasses import replace
+
+    from toolbox.flight.actuators import ActuatorRange
+
+    cfg = _DEFAULT_FLIGHT()
+    return replace(cfg, actuators=ActuatorRange(enabled=False), sensors=cfg.sensors.without_draws())
+
 
 def test_measure_reports_the_design_figures(monkeypatch):
     monkeypatch.setattr(bm, "SIZES", {True: (0.1, 5), False: (0.1, 5)})
+    monkeypatch.setattr(bm, "flight_config", _exact_units_flight)
     r = bm.measure(quick=True)
     json.dumps(r)
     assert r["faulted_runs"] == 5 and r["flight_hours"] > 0.1
