@@ -373,7 +373,12 @@ def test_a_hundred_runs_of_the_default_with_every_baseline():
     assert len(res.scores) == 300 and res.scores["false_alarms"].ge(0).all()
     for d in js["designs"].values():
         assert d["false_alarms_per_hour"] is not None and d["detection_rate"] is not None
-    assert set(js["per_kind"]["thesis"]) == {"jam", "runaway", "float", "loe", "oscillatory"}
+        assert d["sensor_faulted_runs"] == 9 and d["sensor_detection_rate"] is not None
+    kinds = set(js["per_kind"]["thesis"])
+    assert {"jam", "runaway", "float", "loe", "oscillatory"} <= kinds
+    assert {k for k in kinds if k.startswith("sensor:")} <= {
+        "sensor:bias", "sensor:drift", "sensor:stuck", "sensor:noise", "sensor:scale"}
+    assert len(kinds) > 5 and len(js["per_sensor"]["thesis"]) == 9
 
 
 def test_analyse_with_the_range_sensors_gives_the_campaign_mdf(capsys):
