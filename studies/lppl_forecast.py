@@ -152,7 +152,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, sti_csv: Optional[str
         rep.text("**STI 2000.** No Straits Times Index data can be had offline and none ships with "
                  "faultcast, so the STI case was not run. Give a CSV of daily STI closes to run it: "
                  "`python -m studies.lppl_forecast --out DIR --sti-csv FILE --sti-date-column C "
-                 "--sti-value-column C` (or `faultcast lppl fit --csv FILE ...`). The source's STI "
+                 "--sti-value-column C` (or `faultcast lppl fit --input FILE ...`). The source's STI "
                  "figures are listed in the last table for reference.")
 
     lppls_rows = []

@@ -50,7 +50,7 @@ def test_simulate_with_inputs_file(capsys, tmp_path):
     inp.write_text("time_s,elevator_deg\n1.0,1.0\n2.0,-1.0\n3.0,0.0\n")
     out = tmp_path / "run.csv"
     rc, stdout, _ = run(capsys, "simulate", "--duration", "5", "--dt", "0.01",
-                        "--inputs", str(inp), "--out", str(out), "--json")
+                        "--inputs", str(inp), "--save", str(out), "--json")
     assert rc == 0 and json.loads(stdout)["rows"] == 501
     df = pd.read_csv(out)
     expected = ["time_s", "npos_ft", "epos_ft", "alt_ft", "phi_deg", "theta_deg", "psi_deg",
@@ -68,7 +68,7 @@ def test_simulate_with_inputs_file(capsys, tmp_path):
     (["trim", "--alt", "70000"], "--alt"),
     (["trim", "--engine", "rocket"], "invalid choice"),
     (["trim", "--turn-rate", "5", "--pull-up", "5"], "not both"),
-    (["simulate", "--duration", "-3", "--out", "x.csv"], "duration"),
+    (["simulate", "--duration", "-3", "--save", "x.csv"], "duration"),
     (["simulate"], "required"),
 ])
 def test_errors_exit_2_with_one_line(capsys, argv, message):
@@ -89,10 +89,10 @@ def test_bad_inputs_files_name_the_problem(capsys, tmp_path):
         p.write_text(text)
         out = tmp_path / "o.csv"
         rc, _, err = run(capsys, "simulate", "--duration", "1", "--inputs", str(p),
-                         "--out", str(out))
+                         "--save", str(out))
         assert rc == 2 and message in err, (name, err)
         assert not out.exists()
-    rc, _, err = run(capsys, "simulate", "--duration", "1", "--out",
+    rc, _, err = run(capsys, "simulate", "--duration", "1", "--save",
                      str(tmp_path / "missing" / "o.csv"))
     assert rc == 2 and "does not exist" in err
 

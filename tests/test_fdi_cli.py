@@ -42,7 +42,7 @@ def test_detect_no_fault_and_kalman(capsys):
 def test_detect_text_and_csv(capsys, tmp_path):
     out_csv = tmp_path / "r.csv"
     rc, out, _ = run(capsys, "fdi", "detect", "--fault", "F3", "--onset", "7.33",
-                     "--out", str(out_csv))
+                     "--save", str(out_csv))
     assert rc == 0 and "detected at" in out and "isolated as" in out
     import pandas as pd
 

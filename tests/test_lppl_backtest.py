@@ -124,16 +124,16 @@ def _csv(tmp_path, rows, name="x.csv"):
 def test_bad_input_one_line_exit_2(tmp_path, capsys):
     short = _csv(tmp_path, [(d.date(), 100 + i) for i, d in enumerate(pd.bdate_range("2020-01-01", periods=80))])
     cases = [
-        (["lppl", "backtest", "--csv", str(short), "--date-column", "Date", "--value-column", "Close"],
+        (["lppl", "backtest", "--input", str(short), "--date-column", "Date", "--value-column", "Close"],
          "fewer than the smallest window"),
         (["lppl", "backtest", "--index", "sp500", "--horizon", "0"], "at least 1 trading day"),
         (["lppl", "backtest", "--index", "sp500", "--horizon", "60", "x"], "invalid horizon"),
     ]
     unsorted = _csv(tmp_path, [("2020-01-02", 1), ("2020-01-06", 2), ("2020-01-03", 3)], "u.csv")
-    cases.append((["lppl", "backtest", "--csv", str(unsorted), "--date-column", "Date", "--value-column", "Close"],
+    cases.append((["lppl", "backtest", "--input", str(unsorted), "--date-column", "Date", "--value-column", "Close"],
                   "dates must be sorted"))
     dmy = _csv(tmp_path, [("02/01/1985", 1), ("03/01/1985", 2)], "dmy.csv")
-    cases.append((["lppl", "fit", "--csv", str(dmy), "--date-column", "Date", "--value-column", "Close",
+    cases.append((["lppl", "fit", "--input", str(dmy), "--date-column", "Date", "--value-column", "Close",
                    "--start", "1985-01-01", "--end", "1985-02-01"], "dates must be YYYY-MM-DD"))
     cases.append((["lppl", "scan", str(tmp_path / "nothing.csv")], "no such file"))
     for argv, msg in cases:
@@ -148,7 +148,7 @@ def test_csv_dates_with_times_and_zones_are_days(tmp_path, capsys, suffix):
 
     s = load_index("sp500").loc["1985-01-02":"1987-10-02"]
     p = _csv(tmp_path, [(f"{d.date()}{suffix}", v) for d, v in s.items()])
-    rc, out, err = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "Date", "--value-column", "Close",
+    rc, out, err = _run(capsys, ["lppl", "fit", "--input", str(p), "--date-column", "Date", "--value-column", "Close",
                                  "--start", "1985-01-02", "--end", "1987-10-02", "--json"])
     assert rc == 0, err
     assert json.loads(out)["n_obs"] == 696
@@ -165,7 +165,7 @@ def test_dmy_dates_with_an_explicit_format(tmp_path):
 def test_sigint_stops_indicator_within_2s_and_resume_matches(tmp_path):
     out = tmp_path / "run"
     argv = ["lppl", "indicator", "--index", "sp500", "--start", "1986-01-02", "--end", "1987-03-31",
-            "--window", "140", "--smallest", "99", "--inner-step", "20", "--outer-step", "4", "--chunk-days", "2",
+            "--window-max", "140", "--window-min", "100", "--window-step", "20", "--day-step", "4", "--chunk-days", "2",
             "--workers", "1"]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "toolbox", *argv, "--out", str(out), "--json"], cwd=ROOT, env=env,

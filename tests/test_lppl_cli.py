@@ -44,7 +44,7 @@ def test_fit_from_csv_and_text_output(tmp_path, capsys):
     s = load_index("djia").loc["2004-01-02":"2008-09-12"]
     p = tmp_path / "dj.csv"
     s.rename("Adj Close").to_frame().rename_axis("Day").to_csv(p)
-    rc, out, _ = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "Day", "--value-column",
+    rc, out, _ = _run(capsys, ["lppl", "fit", "--input", str(p), "--date-column", "Day", "--value-column",
                                "Adj Close", "--start", "2004-01-02", "--end", "2007-10-09"])
     assert rc == 0
     assert "lppls fit of" in out and "tc =" in out
@@ -52,8 +52,8 @@ def test_fit_from_csv_and_text_output(tmp_path, capsys):
 
 def test_indicator_json(capsys):
     rc, out, _ = _run(capsys, ["lppl", "indicator", "--index", "sp500", "--start", "1987-01-02",
-                               "--end", "1987-10-16", "--window", "120", "--smallest", "80",
-                               "--outer-step", "40", "--inner-step", "20", "--workers", "1", "--json"])
+                               "--end", "1987-10-16", "--window-max", "120", "--window-min", "81",
+                               "--day-step", "40", "--window-step", "20", "--workers", "1", "--json"])
     assert rc == 0
     d = json.loads(out)
     assert d["n_fits"] == 2 * len(d["end_dates"])
@@ -77,14 +77,14 @@ def test_fit_bad_arguments_exit_2_one_line(capsys, argv, message):
 def test_csv_errors(tmp_path, capsys):
     p = tmp_path / "bad.csv"
     p.write_text("Date,Close\n2020-01-02,10\n2020-01-03,-5\n")
-    rc, _, err = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "Date", "--value-column",
+    rc, _, err = _run(capsys, ["lppl", "fit", "--input", str(p), "--date-column", "Date", "--value-column",
                                "Close", "--start", "2020-01-01", "--end", "2020-02-01"])
     assert rc == 2 and "row 2" in err and len(err.strip().splitlines()) == 1
-    rc, _, err = _run(capsys, ["lppl", "fit", "--csv", str(p), "--start", "2020-01-01", "--end", "2020-02-01"])
+    rc, _, err = _run(capsys, ["lppl", "fit", "--input", str(p), "--start", "2020-01-01", "--end", "2020-02-01"])
     assert rc == 2 and "--date-column" in err
-    rc, _, err = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "D", "--value-column", "Close",
+    rc, _, err = _run(capsys, ["lppl", "fit", "--input", str(p), "--date-column", "D", "--value-column", "Close",
                                "--start", "2020-01-01", "--end", "2020-02-01"])
     assert rc == 2 and "date column 'D' not found" in err
     rc, _, err = _run(capsys, ["lppl", "indicator", "--index", "sp500", "--start", "1987-01-02",
-                               "--end", "1987-10-16", "--window", "0"])
+                               "--end", "1987-10-16", "--window-max", "0"])
     assert rc == 2 and "must be >= 1" in err

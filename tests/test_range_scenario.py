@@ -73,14 +73,14 @@ def test_bad_scenarios_name_the_key_one_line_exit_2(tmp_path, capsys, bad, key):
     with pytest.raises(InputError, match=key.replace("[", r"\[").replace("]", r"\]")
                        .replace("(", r"\(").replace(")", r"\)")):
         load_scenario(path)
-    rc = main(["fly", path, "--out", str(tmp_path / "o.csv")])
+    rc = main(["fly", path, "--save", str(tmp_path / "o.csv")])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and key in err
 
 
 def test_not_toml_and_missing_file(tmp_path, capsys):
-    assert main(["fly", _write(tmp_path, "[[[ nope"), "--out", str(tmp_path / "o.csv")]) == 2
-    assert main(["fly", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o.csv")]) == 2
+    assert main(["fly", _write(tmp_path, "[[[ nope"), "--save", str(tmp_path / "o.csv")]) == 2
+    assert main(["fly", str(tmp_path / "none.toml"), "--save", str(tmp_path / "o.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "TOML" in err[0] and "no such file" in err[1]
 
@@ -88,7 +88,7 @@ def test_not_toml_and_missing_file(tmp_path, capsys):
 def test_fly_writes_every_signal_and_a_plot(tmp_path, capsys):
     path = _write(tmp_path, GOOD)
     out, png = tmp_path / "run.csv", tmp_path / "run.png"
-    assert main(["fly", path, "--out", str(out), "--plot", str(png), "--seed", "4",
+    assert main(["fly", path, "--save", str(out), "--plot", str(png), "--seed", "4",
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["seed"] == 4 and summary["steps"] == 300
@@ -104,7 +104,7 @@ def test_fly_writes_every_signal_and_a_plot(tmp_path, capsys):
 def test_a_run_leaving_the_data_is_one_line_exit_2(tmp_path, capsys):
     text = ("duration_s = 30\n[[fault.actuator]]\nkind = 'float'\nsurfaces = ['elevator']\n"
             "onset_s = 1\n")
-    rc = main(["fly", _write(tmp_path, text), "--out", str(tmp_path / "o.csv")])
+    rc = main(["fly", _write(tmp_path, text), "--save", str(tmp_path / "o.csv")])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "alpha" in err and "t = " in err
 
@@ -201,14 +201,14 @@ def test_any_malformed_scenario_is_an_input_error(data):
 
 def test_fly_many_runs_writes_one_row_per_run(tmp_path, capsys):
     out = tmp_path / "batch.csv"
-    assert main(["fly", _write(tmp_path, GOOD), "--out", str(out), "--runs", "3",
+    assert main(["fly", _write(tmp_path, GOOD), "--save", str(out), "--runs", "3",
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     df = pd.read_csv(out, index_col=0)
     assert len(df) == 3 and summary["runs"] == 3
     assert df.mass_scale.nunique() == 3                  # each run its own aircraft
     assert summary["worst_alt_error_ft"] == pytest.approx(df.max_alt_error_ft.max())
-    assert main(["fly", _write(tmp_path, GOOD), "--out", str(out), "--runs", "0"]) == 2
+    assert main(["fly", _write(tmp_path, GOOD), "--save", str(out), "--runs", "0"]) == 2
 
 
 def test_select_measurements_for_fdi():

@@ -35,7 +35,7 @@ def test_leaving_the_data_is_exit_2_naming_time_variable_and_limit(capsys, tmp_p
                                                                    method):
     out = tmp_path / "o.csv"
     rc, so, err = run(capsys, "simulate", "--duration", "30", "--inputs", str(full_csv),
-                      "--method", method, "--out", str(out))
+                      "--method", method, "--save", str(out))
     assert rc == 2 and so == "" and err.count("\n") == 1
     assert "alpha" in err and "t = 1.71 s" in err and "-10 deg" in err
     assert not out.exists()
@@ -87,7 +87,7 @@ def test_large_inputs_file_is_thinned_to_the_samples(op, tmp_path, monkeypatch):
 def test_repeated_inputs_column_named_by_its_real_name(capsys, tmp_path):
     p = tmp_path / "dup.csv"
     p.write_text("time_s,elevator_deg,elevator_deg\n0,1,2\n")
-    rc, _, err = run(capsys, "simulate", "--duration", "1", "--inputs", str(p), "--out",
+    rc, _, err = run(capsys, "simulate", "--duration", "1", "--inputs", str(p), "--save",
                      str(tmp_path / "o.csv"))
     assert rc == 2 and "elevator_deg appears twice" in err and ".1" not in err
 
@@ -95,7 +95,7 @@ def test_repeated_inputs_column_named_by_its_real_name(capsys, tmp_path):
 def test_row_numbers_are_file_lines(capsys, tmp_path):
     p = tmp_path / "bad.csv"
     p.write_text("time_s,elevator_deg\n0,1\n0.5,2,3\n")
-    rc, _, err = run(capsys, "simulate", "--duration", "1", "--inputs", str(p), "--out",
+    rc, _, err = run(capsys, "simulate", "--duration", "1", "--inputs", str(p), "--save",
                      str(tmp_path / "o.csv"))
     assert rc == 2 and "line 3: 3 fields, the header has 2" in err
 

@@ -92,16 +92,16 @@ def test_fifo_is_written_directly_and_sockets_refused(tmp_path):
 def test_dev_full_is_a_one_line_no_space_error(capsys):
     with pytest.raises(OutputError, match="no space"):
         write_csv(FRAME, "/dev/full")
-    rc, out, err = run(capsys, "simulate", "--duration", "0.5", "--out", "/dev/full")
+    rc, out, err = run(capsys, "simulate", "--duration", "0.5", "--save", "/dev/full")
     assert rc == 2 and "no space" in err and err.count("\n") == 1
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)   # the device is still a device
 
 
 def test_empty_csv_name_is_refused_like_empty_out(capsys):
-    rc, _, err = run(capsys, "fdi", "study", "--runs", "1", "--csv", "")
-    assert rc == 2 and "--csv needs a file name" in err
-    rc, _, err = run(capsys, "simulate", "--out", "")
-    assert rc == 2 and "--out needs a file name" in err
+    rc, _, err = run(capsys, "fdi", "study", "--runs", "1", "--save", "")
+    assert rc == 2 and "--save needs a file name" in err
+    rc, _, err = run(capsys, "simulate", "--save", "")
+    assert rc == 2 and "--save needs a file name" in err
 
 
 def test_sigterm_during_a_write_leaves_no_temporary_and_the_old_file(tmp_path):
@@ -130,7 +130,7 @@ def test_sigterm_during_a_write_leaves_no_temporary_and_the_old_file(tmp_path):
 
 
 def test_dev_stdout_is_written_in_place(tmp_path):
-    cmd = [sys.executable, "-m", "toolbox", "simulate", "--duration", "0.05", "--out",
+    cmd = [sys.executable, "-m", "toolbox", "simulate", "--duration", "0.05", "--save",
            "/dev/stdout"]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     piped = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)

@@ -67,7 +67,7 @@ def _wait_for(pred, p, timeout=60):
 def test_interrupted_study_resumes_to_the_uninterrupted_numbers(tmp_path, capsys):
     args = STUDY + ["--runs", "75", "--free-runs", "100", "--json"]
     out = tmp_path / "run"
-    p = _start(args + ["--workers", "2", "--out", str(out), "--csv", str(tmp_path / "x.csv")],
+    p = _start(args + ["--workers", "2", "--out", str(out), "--save", str(tmp_path / "x.csv")],
                tmp_path)
     _wait_for(lambda: any((out / "chunks").glob("chunk-*.parquet")), p)
     kids = _children(p.pid)
@@ -85,10 +85,10 @@ def test_interrupted_study_resumes_to_the_uninterrupted_numbers(tmp_path, capsys
     assert manifest["config"]["seed"] == 3
     # continue it (one worker this time), then the same study uninterrupted
     rc = main(["fdi", "study", "--resume", str(out), "--json", "--workers", "1",
-               "--csv", str(tmp_path / "resumed.csv")])
+               "--save", str(tmp_path / "resumed.csv")])
     resumed = capsys.readouterr().out
     assert rc == 0 and json.loads((out / "manifest.json").read_text())["complete"]
-    rc = main(args + ["--workers", "1", "--csv", str(tmp_path / "fresh.csv")])
+    rc = main(args + ["--workers", "1", "--save", str(tmp_path / "fresh.csv")])
     fresh = capsys.readouterr().out
     assert rc == 0 and resumed == fresh
     a = pd.read_csv(tmp_path / "resumed.csv")
@@ -124,12 +124,12 @@ def test_sigterm_stops_a_parallel_study_at_once(tmp_path):
 def test_dask_scheduler_gives_the_local_numbers(tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     args = STUDY + ["--runs", "3", "--free-runs", "3", "--json"]
-    assert main(args + ["--workers", "1", "--csv", str(tmp_path / "local.csv")]) == 0
+    assert main(args + ["--workers", "1", "--save", str(tmp_path / "local.csv")]) == 0
     local = capsys.readouterr().out
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         rc = main(args + ["--scheduler", cluster.scheduler_address,
-                          "--csv", str(tmp_path / "dask.csv")])
+                          "--save", str(tmp_path / "dask.csv")])
     assert rc == 0 and capsys.readouterr().out == local
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "local.csv"),
                                   pd.read_csv(tmp_path / "dask.csv"))

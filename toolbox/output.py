@@ -30,7 +30,8 @@ from typing import Callable, IO, Optional
 
 from toolbox.errors import InputError, OutputError
 
-__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "is_stdout"]
+__all__ = ["check_output_path", "check_table_path", "write_file", "write_csv", "write_table",
+           "write_text", "is_stdout"]
 
 
 def is_stdout(path) -> bool:
@@ -175,3 +176,43 @@ def write_csv(df, path: str, flag: str = "--out", float_format: Optional[str] = 
 def write_text(text: str, path: str, flag: str = "--out") -> Path:
     """Write a string with :func:`write_file`."""
     return write_file(path, lambda fh: fh.write(text), flag=flag)
+
+
+#: file-name endings of :func:`write_table`'s two formats
+TABLE_SUFFIXES = {".csv": "csv", ".parquet": "parquet"}
+
+
+def table_format(path: str, flag: str = "--save") -> str:
+    """``"csv"`` or ``"parquet"`` from a table file's name (``--save FILE``).
+
+    A ``.parquet`` name is Parquet; a ``.csv`` name, a name without an ending and a
+    device or pipe (``/dev/stdout``) are CSV; any other ending is refused, naming both.
+    """
+    if path is None or str(path).strip() == "":
+        raise InputError(f"{flag} needs a file name (got an empty one)")
+    p = str(path)
+    if p.startswith(("/dev/", "/proc/")) or _direct(Path(p)):
+        return "csv"
+    suffix = Path(p).suffix.lower()
+    if suffix == "":
+        return "csv"
+    if suffix not in TABLE_SUFFIXES:
+        raise InputError(f"{flag} {path}: a table is written as .csv or .parquet (by the "
+                         f"file's ending), not {suffix}")
+    return TABLE_SUFFIXES[suffix]
+
+
+def check_table_path(path: str, flag: str = "--save") -> Path:
+    """:func:`check_output_path` plus the format check of :func:`table_format`."""
+    table_format(path, flag)
+    return check_output_path(path, flag)
+
+
+def write_table(df, path: str, flag: str = "--save", float_format: Optional[str] = "%.10g",
+                **to_csv) -> Path:
+    """Write a DataFrame as CSV or Parquet (by the name's ending, :func:`table_format`)
+    with :func:`write_file`; the index is kept in both."""
+    if table_format(path, flag) == "parquet":
+        return write_file(path, lambda fh: df.to_parquet(fh, index=True), flag=flag,
+                          binary=True)
+    return write_csv(df, path, flag, float_format=float_format, **to_csv)

@@ -108,6 +108,59 @@ def whole_number(lo: int, hi: int = None, what: str = ""):
     return parse
 
 
+def note(text: str) -> None:
+    """A one-line note on stderr (``faultcast: note: ...``)."""
+    print(f"faultcast: note: {one_line(text)}", file=sys.stderr)
+
+
+class _Given(argparse.Action):
+    """Store a value, remembering which flag set it (so a flag and its old name given
+    together are refused instead of the later one silently winning)."""
+
+    def __init__(self, option_strings, dest, convert=None, new_name=None, **kwargs):
+        self.convert = convert
+        self.new_name = new_name
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = getattr(namespace, "_flags_given", None)
+        if given is None:
+            given = {}
+            setattr(namespace, "_flags_given", given)
+        first = given.get(self.dest)
+        if first is not None and first != option_string:
+            parser.error(f"{first} and {option_string} are the same setting; give one of them")
+        given[self.dest] = option_string
+        if self.new_name is not None:
+            if self.convert is None:
+                note(f"{option_string} is the old name of {self.new_name} (it still works)")
+            else:
+                note(f"{option_string} {values} is the old form of {self.new_name} "
+                     f"{self.convert(values)} (it still works)")
+        setattr(namespace, self.dest, values if self.convert is None else self.convert(values))
+
+
+def add_renamed(p, new: str, old, *, old_convert=None, was: str = None, **kwargs):
+    """Add flag ``new`` and keep each name in ``old`` as an alias of it.
+
+    An old name stores into the same destination (through ``old_convert`` when its unit
+    differs, e.g. an excluded bound) and prints a one-line note on stderr naming the new
+    flag; the two given together are refused. The aliases are left out of ``--help``
+    (the new flag's help says which names it replaces, or ``was``)."""
+    old = [old] if isinstance(old, str) else list(old)
+    dest = kwargs.pop("dest", new.lstrip("-").replace("-", "_"))
+    help_text = kwargs.pop("help", "")
+    was = was or ", ".join(old)
+    action = p.add_argument(new, dest=dest, action=_Given,
+                            help=f"{help_text} (old name: {was})" if help_text else None,
+                            **kwargs)
+    alias_kw = {k: v for k, v in kwargs.items() if k in ("type", "metavar", "nargs", "choices")}
+    for name in old:
+        p.add_argument(name, dest=dest, action=_Given, new_name=new, convert=old_convert,
+                       default=argparse.SUPPRESS, help=argparse.SUPPRESS, **alias_kw)
+    return action
+
+
 def one_line(message: str) -> str:
     """A message folded onto one line (library messages may carry newlines)."""
     return " ".join(str(message).split())

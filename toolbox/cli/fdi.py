@@ -17,9 +17,9 @@ import argparse
 import functools
 import sys
 
-from toolbox.cli import emit_json, one_line, require_subcommand, whole_number
+from toolbox.cli import add_renamed, emit_json, one_line, require_subcommand, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
-from toolbox.output import check_output_path, write_csv
+from toolbox.output import check_table_path, write_table
 from toolbox.errors import InputError
 
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
@@ -193,7 +193,7 @@ def detect_result(args) -> dict:
         res["hypothesis"] = None if fit["hypothesis"] is None else \
             {k: fit[k] for k in ("hypothesis", "params", "params_std", "onset_s", "runner_up",
                                  "log_likelihood_ratio", "glr_vs_none")}
-    if args.out is not None:
+    if args.save is not None:
         import pandas as pd
 
         Y, R_open, _ = simulate_runs(cfg, [spec])
@@ -219,8 +219,8 @@ def _condition_text(vt, alt, gamma, turn, pull) -> str:
 
 def cmd_detect(args) -> int:
     if args.scenario is not None:
-        if args.out is not None:
-            raise InputError("--out (residuals per sample) is not available with --scenario; "
+        if args.save is not None:
+            raise InputError("--save (residuals per sample) is not available with --scenario; "
                              "use 'faultcast fly' for the flight itself")
         from toolbox.cli.fdi_range import scenario_detect
 
@@ -229,13 +229,13 @@ def cmd_detect(args) -> int:
         raise InputError("--residual ekf runs on the range: give --scenario FILE")
     if args.fault is None:
         raise InputError("--fault is required (F1..F7 or none), or --scenario FILE")
-    if args.out is not None:
-        check_output_path(args.out)
+    if args.save is not None:
+        check_table_path(args.save)
     res = detect_result(args)
     frame = res.pop("_frame", None)
     if frame is not None:
-        write_csv(frame, args.out)
-        res["out"] = str(args.out)
+        write_table(frame, args.save)
+        res["save"] = str(args.save)
     if args.json:
         emit_json(res)
         return 0
@@ -266,8 +266,8 @@ def cmd_detect(args) -> int:
         f = ", ".join("nan" if v is None else f"{v:.3f}" for v in res["f_hat"])
         print(f"  isolated as {res['isolated_as']} (f_hat = [{f}], margin "
               f"{res['isolation_margin']:.3f})")
-    if res.get("out"):
-        print(f"  wrote residuals and I(k) to {res['out']}")
+    if res.get("save"):
+        print(f"  wrote residuals and I(k) to {res['save']}")
     return 0
 
 
@@ -317,11 +317,12 @@ def study_specs(args):
 
 
 #: study flags that say how to run, not what: never stored with a run, free on resume
-RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "csv", "out", "resume")
+RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "save", "out", "resume")
 
 
 def _study_settings(args) -> dict:
-    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults"}
+    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults",
+                                 "_flags_given"}
     return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
 
 
@@ -420,8 +421,8 @@ def cmd_study(args) -> int:
         _apply_resume(args)
     elif args.runs is None:
         raise InputError("--runs is required (or --resume DIR to continue a run)")
-    if args.csv is not None:
-        check_output_path(args.csv, "--csv")
+    if args.save is not None:
+        check_table_path(args.save)
     if args.out is not None and str(args.out).strip() == "":
         raise InputError("--out needs a folder name (got an empty one)")
     from toolbox.fdi.campaign import NO_FAULT
@@ -432,8 +433,8 @@ def cmd_study(args) -> int:
     js = summary_json(df)
     if store is not None:
         store.mark_complete(summary=js)
-    if args.csv is not None:
-        write_csv(df.set_index("index"), args.csv, "--csv")
+    if args.save is not None:
+        write_table(df.set_index("index"), args.save)
     if args.json:
         emit_json(js)
         return 0
@@ -460,8 +461,8 @@ def cmd_study(args) -> int:
               f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})")
     if store is not None:
         print(f"  runs stored in {store.path} (Parquet, one file per batch)")
-    if args.csv is not None:
-        print(f"  wrote one row per run to {args.csv}")
+    if args.save is not None:
+        print(f"  wrote one row per run to {args.save}")
     return 0
 
 
@@ -518,8 +519,9 @@ def register(sub) -> None:
     p.add_argument("--type", type=_fault_type, default="lock", metavar="|".join(TYPE_CHOICES),
                    help="actuator fault type (lock)")
     p.add_argument("--onset", type=_finite, default=5.0, help="fault onset, s (5)")
-    p.add_argument("--out", default=None, metavar="CSV",
-                   help="also write the residuals and I(k) per sample to this CSV")
+    add_renamed(p, "--save", "--out", default=None, metavar="FILE",
+                help="also write the residuals and I(k) per sample to this table (.csv or "
+                     ".parquet)")
     _common(p, several_magnitudes=False)
     p.set_defaults(func=cmd_detect)
 
@@ -548,7 +550,8 @@ def register(sub) -> None:
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the interrupted run stored in DIR (its settings are used)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument("--csv", default=None, help="also write one row per run to this CSV")
+    add_renamed(p, "--save", "--csv", default=None, metavar="FILE",
+                help="also write one row per run to this table (.csv or .parquet)")
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
     p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})

@@ -5,7 +5,7 @@ from __future__ import annotations
 from toolbox.cli import emit_json
 from toolbox.cli.fdi import config_from_args
 from toolbox.errors import InputError
-from toolbox.output import check_output_path, write_csv
+from toolbox.output import check_table_path, write_table
 
 
 def scenario_frame(args, runs: int):
@@ -65,10 +65,11 @@ def scenario_study(args) -> int:
         raise InputError("--out, --resume and --scheduler are not available with --scenario yet")
     if args.runs is None:
         raise InputError("--runs is required")
+    if args.save is not None:
+        check_table_path(args.save)
     rcfg, seed, df = scenario_frame(args, int(args.runs))
-    if args.csv is not None:
-        check_output_path(args.csv, "--csv")
-        write_csv(df.set_index("run"), args.csv, "--csv")
+    if args.save is not None:
+        write_table(df.set_index("run"), args.save)
     js = dict(range_summary(df), scenario=rcfg.name, seed=int(seed), residual=args.residual,
               decision=args.decision, threshold=float(df["threshold"].iloc[0]))
     if args.json:

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from toolbox import interrupt
-from toolbox.cli import emit_json, one_line
+from toolbox.cli import add_renamed, emit_json, one_line
 from toolbox.errors import DataError, InputError
-from toolbox.output import check_output_path, is_stdout, write_csv
+from toolbox.output import check_table_path, is_stdout, write_table
 
 INPUT_COLUMNS = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")
 
@@ -268,25 +268,27 @@ def cmd_simulate(args) -> int:
     from toolbox.flight.simulate import simulate, time_grid
 
     time_grid(args.duration, args.dt)  # validate before any work
-    check_output_path(args.out)
+    if args.save is None:
+        raise InputError("simulate: --save FILE is required (the run's table, .csv or .parquet)")
+    check_table_path(args.save)
     check_condition_flags(args)
     schedule = (read_inputs_csv(args.inputs, args.engine, args.duration, args.dt)
                 if args.inputs else None)
     op = trim_from_args(args, actuators=not args.no_actuators)
     res = simulate(op, args.duration, args.dt, inputs=schedule, method=args.method)
     df = res.to_pandas()
-    write_csv(df, args.out)
+    write_table(df, args.save)
     if args.json:
         last = df.iloc[-1]
-        emit_json({"out": str(args.out), "rows": len(df), "duration_s": args.duration,
+        emit_json({"save": str(args.save), "rows": len(df), "duration_s": args.duration,
                    "dt_s": args.dt, "method": args.method,
                    "final": {k: float(v) for k, v in last.items()}})
     else:
         import sys
 
         print(f"simulated {args.duration:g} s at dt {args.dt:g} s ({args.method}); "
-              f"wrote {len(df)} rows to {args.out}",
-              file=sys.stderr if is_stdout(args.out) else sys.stdout)
+              f"wrote {len(df)} rows to {args.save}",
+              file=sys.stderr if is_stdout(args.save) else sys.stdout)
     return 0
 
 
@@ -314,6 +316,7 @@ def register(sub) -> None:
     p.add_argument("--method", choices=("rk4", "cvodes"), default="rk4",
                    help="fixed-step RK4 (compiled) or adaptive CVODES")
     p.add_argument("--no-actuators", action="store_true", help="feed commands straight through")
-    p.add_argument("--out", required=True, help="output CSV file")
+    add_renamed(p, "--save", "--out", metavar="FILE", default=None,
+                help="the run's table, one row per sample (.csv or .parquet; required)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_simulate)

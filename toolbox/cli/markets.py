@@ -3,14 +3,18 @@ LPPLS confidence indicator, the early warning system).
 
 ::
 
-    faultcast lppl fit (--index sp500|djia | --csv FILE --date-column C --value-column C)
+    faultcast lppl fit (--index sp500|djia | --input FILE --date-column C --value-column C)
                        --start YYYY-MM-DD --end YYYY-MM-DD [--method lppls|thesis] [--json]
-    faultcast lppl indicator (--index ... | --csv ...) --start ... --end ...
-                       [--window 250] [--smallest 50] [--outer-step 10] [--inner-step 10]
+    faultcast lppl indicator (--index ... | --input ...) --start ... --end ...
+                       [--window-min 60] [--window-max 250] [--window-step 10] [--day-step 10]
                        [--workers N | --scheduler ADDRESS] [--out DIR | --resume DIR] [--json]
-    faultcast lppl backtest (--index djia|sp500 | --csv ...) [--start ...] [--end ...]
+    faultcast lppl backtest (--index djia|sp500 | --input ...) [--start ...] [--end ...]
                        [--horizon 60 250] [--evaluation walk-forward|in-sample] [--quick] [--json]
-    faultcast lppl scan CSV|FOLDER|sp500|djia ... [--json]
+    faultcast lppl scan CSV|FOLDER|sp500|djia ... [--window-min ...] [--json]
+
+The window grid is ``--window-min/--window-max/--window-step`` (observations, both ends
+included) in every command; ``--csv`` (now ``--input``) and the indicator's ``--window``,
+``--smallest``, ``--inner-step`` and ``--outer-step`` are kept as old names.
     faultcast ews [--market sp500] [--start YYYY-MM] [--end YYYY-MM] [--weights ...]
                   [--evaluation in-sample|walk-forward] [--json]
 """
@@ -22,7 +26,7 @@ import sys
 
 import pandas as pd
 
-from toolbox.cli import whole_number
+from toolbox.cli import add_renamed, whole_number
 from toolbox.errors import InputError
 
 
@@ -36,11 +40,12 @@ def _date(text: str) -> pd.Timestamp:
 def _add_source(p: argparse.ArgumentParser, dates_required: bool = True) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--index", choices=["sp500", "djia"], help="a shipped daily index")
-    src.add_argument("--csv", metavar="FILE", help="a CSV of daily closes")
-    p.add_argument("--date-column", metavar="C", help="date column of --csv")
-    p.add_argument("--value-column", metavar="C", help="value column of --csv")
+    add_renamed(src, "--input", "--csv", metavar="FILE", default=None,
+                help="a CSV of daily closes")
+    p.add_argument("--date-column", metavar="C", help="date column of --input")
+    p.add_argument("--value-column", metavar="C", help="value column of --input")
     p.add_argument("--date-format", metavar="FMT",
-                   help="layout of --csv dates when not YYYY-MM-DD (strptime, e.g. %%d/%%m/%%Y)")
+                   help="layout of --input dates when not YYYY-MM-DD (strptime, e.g. %%d/%%m/%%Y)")
     req = " (default: the whole series)" if not dates_required else ""
     p.add_argument("--start", type=_date, required=dates_required, metavar="YYYY-MM-DD",
                    help="first date of the data" + req)
@@ -54,11 +59,13 @@ def _series(args) -> pd.Series:
 
     if args.index:
         if args.date_column or args.value_column or args.date_format:
-            raise InputError("--date-column, --value-column and --date-format go with --csv, not --index")
+            raise InputError("--date-column, --value-column and --date-format go with --input, not --index")
         return load_index(args.index)
+    if args.input is None:
+        raise InputError("give --index NAME or --input FILE")
     if not args.date_column or not args.value_column:
-        raise InputError("--csv needs --date-column and --value-column")
-    return load_csv(args.csv, args.date_column, args.value_column, date_format=args.date_format)
+        raise InputError("--input needs --date-column and --value-column")
+    return load_csv(args.input, args.date_column, args.value_column, date_format=args.date_format)
 
 
 def _fit(args) -> int:
@@ -109,20 +116,17 @@ def _indicator(args) -> int:
     from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
 
     s = _series(args)
-    if not args.smallest < args.window:
-        raise InputError(f"--smallest ({args.smallest}) must be below --window ({args.window})")
-    if args.smallest + 1 < 20:
-        raise InputError(f"--smallest must be at least 19 (windows of at least 20 observations), got {args.smallest}")
+    _check_windows(args)
     win = prepare_window(s, args.start, args.end, min_obs=20)
-    opts = MultiScaleOptions(window_min=args.smallest + 1, window_max=args.window, window_step=args.inner_step,
-                             day_step=args.outer_step, chunk_days=args.chunk_days)
+    opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
+                             day_step=args.day_step, chunk_days=args.chunk_days)
     data = pd.Series(win.price, index=win.dates, name=s.name)
     ind = multiscale_indicator(data, None, None, opts, **_run_kwargs(args))
     tb = ind.table
     if args.json:
         emit_json({
-            "window": args.window, "smallest": args.smallest, "outer_step": args.outer_step,
-            "inner_step": args.inner_step, "n_fits": int(len(ind.fits)), "fits_computed": ind.fits_computed,
+            "window_min": args.window_min, "window_max": args.window_max, "window_step": args.window_step,
+            "day_step": args.day_step, "n_fits": int(len(ind.fits)), "fits_computed": ind.fits_computed,
             "seconds": ind.seconds, "recorded_runs": list(ind.runs), "end_dates": [str(d.date()) for d in tb.index],
             "pos_conf": tb["pos_conf"].tolist(), "neg_conf": tb["neg_conf"].tolist(), "price": tb["price"].tolist(),
         })
@@ -153,9 +157,18 @@ def _fraction(text: str) -> float:
     return v
 
 
+def _check_windows(args) -> None:
+    """The window grid flags checked under their own names."""
+    if args.window_min < 20:
+        raise InputError(f"--window-min must be at least 20 observations, got {args.window_min}")
+    if args.window_max < args.window_min:
+        raise InputError(f"--window-max ({args.window_max}) must be at least --window-min ({args.window_min})")
+
+
 def _ms_options(args):
     from toolbox.markets.lppl.scale import MultiScaleOptions
 
+    _check_windows(args)
     ws, ds = args.window_step, args.day_step
     if args.quick:
         ws, ds = ws if ws != 5 else 25, ds if ds != 1 else 20
@@ -208,6 +221,7 @@ def _scan(args) -> int:
             raise InputError(f"{p}: no .csv files in the folder")
         for f in files:
             named.append((f.stem, _load_any(f, args, load_csv)))
+    _check_windows(args)
     opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
                              day_step=1)
     rows = []
@@ -251,12 +265,27 @@ def _load_any(path, args, load_csv):
     return load_csv(path, dc, vc, name=path.stem, date_format=args.date_format)
 
 
-def _add_windows(p, scan: bool = False) -> None:
-    p.add_argument("--window-min", type=whole_number(1), default=125, help="shortest window (trading days)")
-    p.add_argument("--window-max", type=whole_number(1), default=750, help="longest window (trading days)")
-    p.add_argument("--window-step", type=whole_number(1), default=5, help="step between window lengths")
+def _add_windows(p, scan: bool = False, indicator: bool = False) -> None:
+    """The window grid, the same flags in every command (the indicator keeps the lppls
+    package's names ``--window``, ``--smallest`` (excluded), ``--inner-step`` and
+    ``--outer-step`` as old names)."""
+    count = whole_number(1)
+    if indicator:
+        add_renamed(p, "--window-min", "--smallest", old_convert=lambda v: v + 1, type=count, default=60,
+                    metavar="N", help="shortest window, observations, included",
+                    was="--smallest N, excluded, is --window-min N+1")
+        add_renamed(p, "--window-max", "--window", type=count, default=250, metavar="N",
+                    help="longest window, observations")
+        add_renamed(p, "--window-step", "--inner-step", type=count, default=10, metavar="N",
+                    help="step between window lengths")
+        add_renamed(p, "--day-step", "--outer-step", type=count, default=10, metavar="N",
+                    help="step between end dates (observations)")
+        return
+    p.add_argument("--window-min", type=count, default=125, help="shortest window (trading days)")
+    p.add_argument("--window-max", type=count, default=750, help="longest window (trading days)")
+    p.add_argument("--window-step", type=count, default=5, help="step between window lengths")
     if not scan:
-        p.add_argument("--day-step", type=whole_number(1), default=1, help="step between end dates (trading days)")
+        p.add_argument("--day-step", type=count, default=1, help="step between end dates (trading days)")
         p.add_argument("--quick", action="store_true",
                        help="coarser defaults: window step 25 and day step 20 (unless given)")
 
@@ -274,10 +303,7 @@ def _register_lppl(subparsers) -> None:
     f.set_defaults(func=_fit)
     i = sub.add_parser("indicator", help="the LPPLS confidence indicator over nested windows")
     _add_source(i)
-    i.add_argument("--window", type=whole_number(1), default=250, help="longest window (observations)")
-    i.add_argument("--smallest", type=whole_number(1), default=50, help="shortest window, excluded (observations)")
-    i.add_argument("--outer-step", type=whole_number(1), default=10, help="step between end dates (observations)")
-    i.add_argument("--inner-step", type=whole_number(1), default=10, help="step between window lengths")
+    _add_windows(i, indicator=True)
     _add_run(i)
     i.set_defaults(func=_indicator)
     b = sub.add_parser("backtest", help="score the multi-scale LPPLS confidence as a crash early warning")

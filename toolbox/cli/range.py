@@ -1,10 +1,11 @@
-"""``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
+"""``faultcast fly SCENARIO``: fly a range scenario and save every signal (CSV or Parquet)."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from toolbox.cli import emit_json, whole_number
+from toolbox.cli import add_renamed, emit_json, whole_number
 from toolbox.errors import InputError
+from toolbox.output import check_table_path, write_table
 
 
 def _writable(path: str, what: str) -> Path:
@@ -20,7 +21,11 @@ def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
 
-    out = _writable(args.out, "--out")
+    if args.save is None:
+        raise InputError("fly: --save FILE is required (every signal, or one row per run with "
+                         "--runs; .csv or .parquet)")
+    check_table_path(args.save)
+    out = args.save
     png = _writable(args.plot, "--plot") if args.plot else None
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
@@ -29,7 +34,7 @@ def cmd_fly(args) -> int:
         return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    df.to_csv(out)
+    write_table(df, args.save)
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -39,7 +44,7 @@ def cmd_fly(args) -> int:
     dpsi = (df["psi_deg"] - df["pilot_psi_deg"] + 180.0) % 360.0 - 180.0
     summary = {"scenario": cfg.name, "seed": seed, "aero": cfg.aero,
                "design_aero": cfg.design_aero, "duration_s": cfg.duration_s,
-               "steps": cfg.steps, "out": str(out), "plot": str(png) if png else None,
+               "steps": cfg.steps, "save": str(out), "plot": str(png) if png else None,
                "max_alt_error_ft": dev_alt, "max_heading_error_deg": float(dpsi.abs().max()),
                "final_alt_ft": float(df["alt_ft"].iloc[-1]),
                "final_vt_fps": float(df["vt_fps"].iloc[-1]),
@@ -65,8 +70,8 @@ def _fly_batch(args, cfg, seed, out, png) -> int:
         raise InputError("--plot draws one run; leave it out with --runs")
     meas, truth = simulate_scenario_batch(cfg, seed, args.runs, workers=args.workers)
     df = batch_summary(cfg, meas, truth, seed)
-    df.to_csv(out)
-    summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "out": str(out),
+    write_table(df, args.save)
+    summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "save": str(out),
                "worst_alt_error_ft": float(df.max_alt_error_ft.max()),
                "worst_heading_error_deg": float(df.max_heading_error_deg.max()),
                "worst_vt_error_fps": float(df.max_vt_error_fps.max())}
@@ -86,12 +91,13 @@ def register(sub) -> None:
                                    "manoeuvres, turbulence, sensors and failures. SCENARIO "
                                    "is a file or the name of a shipped scenario.")
     p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
-    p.add_argument("--out", required=True, help="CSV of every signal")
+    add_renamed(p, "--save", "--out", metavar="FILE", default=None,
+                help="table of every signal (.csv or .parquet; required)")
     p.add_argument("--plot", default=None, help="PNG of the run")
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
     p.add_argument("--runs", type=whole_number(1), default=1,
-                   help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
+                   help="fly runs 0..N-1 of the campaign seed; --save then gets one row per run")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)
