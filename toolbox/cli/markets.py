@@ -248,16 +248,19 @@ def _scan(args) -> int:
 
 def _load_any(path, args, load_csv):
     """A scan input: the given columns, else date/close-like names, else the first two."""
-    import csv
-
     from toolbox.errors import DataError
+    from toolbox.markets.data import csv_header, delimiter_hint
 
     if not path.is_file():
         raise DataError(f"{path}: no such file")
     if args.date_column and args.value_column:
         return load_csv(path, args.date_column, args.value_column, name=path.stem, date_format=args.date_format)
-    with open(path, newline="") as fh:
-        header = next(csv.reader(fh), [])
+    header = csv_header(path)
+    if not header:
+        raise DataError(f"{path}: empty file (no header line)")
+    if len(header) < 2 and not (args.date_column and args.value_column):
+        raise DataError(f"{path}: a scan needs a date and a value column"
+                        + (delimiter_hint(header) or f"; the header has one column, {header[0]!r}"))
     low = {h.strip().lower(): h for h in header}
     dc = args.date_column or next((low[k] for k in ("date", "day", "time") if k in low), header[0] if header else "")
     vc = args.value_column or next((low[k] for k in ("close", "adj close", "adj_close", "price", "value")

@@ -142,8 +142,11 @@ def find_daily_crashes(price: pd.Series, rule: CrashRule = CrashRule()) -> pd.Da
         eps = rule.epsilon_sigma * float(np.std(r))
         rows = [x for x in _epsilon_drawdowns(p, eps) if x[2] >= rule.drop]
     idx = price.index
+    # dates taken from the index keep its datetime type with no crash at all (an empty
+    # list would give object columns that cannot be compared with dates)
     return pd.DataFrame({
-        "peak_date": [idx[a] for a, _, _ in rows], "trough_date": [idx[b] for _, b, _ in rows],
+        "peak_date": idx[np.array([a for a, _, _ in rows], int)],
+        "trough_date": idx[np.array([b for _, b, _ in rows], int)],
         "peak": [p[a] for a, _, _ in rows], "trough": [p[b] for _, b, _ in rows],
         "depth": [float(d) for _, _, d in rows], "days": [int(b - a) for a, b, _ in rows],
     })

@@ -7,8 +7,9 @@ header being row 0) or column.
 """
 from __future__ import annotations
 
+import csv
 from pathlib import Path
-from typing import Optional, Union
+from typing import List, Optional, Union
 
 import numpy as np
 import pandas as pd
@@ -36,6 +37,34 @@ INDICES = {
 }
 
 
+def csv_header(path: Union[str, Path]) -> List[str]:
+    """The column names on a CSV file's header line.
+
+    Raises
+    ------
+    DataError
+        The file is not text (does not decode as UTF-8, or holds NUL bytes).
+    """
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return next(csv.reader(fh), [])
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise DataError(f"{path}: not a text CSV file ({exc})") from None
+
+
+def delimiter_hint(columns) -> str:
+    """A note for a header read as one column that holds another separator (``;``, tab,
+    ``|``): the file is not comma separated. Empty otherwise."""
+    columns = list(columns)
+    if len(columns) != 1:
+        return ""
+    for sep, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "vertical bars")):
+        if sep in str(columns[0]):
+            return (f"; the header reads as one column {columns[0]!r}: the file looks separated by {name}, "
+                    "and CSV files here are comma separated")
+    return ""
+
+
 def load_csv(path: Union[str, Path], date_column: str = "date", value_column: str = "close",
              name: Optional[str] = None, date_format: Optional[str] = None) -> pd.Series:
     """Load a daily series from a CSV file.
@@ -43,7 +72,8 @@ def load_csv(path: Union[str, Path], date_column: str = "date", value_column: st
     Parameters
     ----------
     path : str or Path
-        The CSV file (comma separated, one header line).
+        The CSV file (comma separated, one header line; another separator is refused
+        with a message that says so).
     date_column, value_column : str
         Names of the date column and of the value column (prices, positive and finite).
         Dates are ``YYYY-MM-DD``; a time or a time zone after the day (``1985-01-02
@@ -76,7 +106,8 @@ def load_csv(path: Union[str, Path], date_column: str = "date", value_column: st
         raise DataError(f"{path}: cannot read as CSV ({exc})") from exc
     for col, what in ((date_column, "date"), (value_column, "value")):
         if col not in raw.columns:
-            raise DataError(f"{path}: {what} column {col!r} not found (columns: {', '.join(map(str, raw.columns))})")
+            raise DataError(f"{path}: {what} column {col!r} not found (columns: {', '.join(map(str, raw.columns))})"
+                            + delimiter_hint(raw.columns))
     if len(raw) == 0:
         raise DataError(f"{path}: no data rows")
     dates = _parse_days(raw[date_column], date_format, path, date_column)
