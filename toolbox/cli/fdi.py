@@ -85,7 +85,7 @@ def config_from_args(args):
         raise InputError(f"--meas-std must be >= 0, got {args.meas_std:g}")
     check_condition_flags(args)
     noise = NoiseModel(surface_std_deg=args.noise_std, measurement_std=args.meas_std)
-    return FDIConfig(vt_fps=float(args.vt), alt_ft=float(args.alt), xcg=float(args.xcg),
+    cfg = FDIConfig(vt_fps=float(args.vt), alt_ft=float(args.alt), xcg=float(args.xcg),
                      engine=args.engine, gamma_deg=float(args.gamma),
                      turn_rate_dps=float(args.turn_rate), pull_up_dps=float(args.pull_up),
                      heng_slugft2_s=float(args.heng), duration_s=float(args.duration),
@@ -94,6 +94,11 @@ def config_from_args(args):
                      false_alarms_per_hour=args.false_alarms_per_hour,
                      isolation=args.isolation, aero=getattr(args, "aero", "lofi"),
                      lef=getattr(args, "lef", "dynamic"))
+    if cfg.false_alarms_per_hour is not None:   # a budget the thresholds cannot meet: now
+        from toolbox.fdi.decision import Decision
+
+        Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
+    return cfg
 
 
 @functools.lru_cache(maxsize=4)

@@ -16,15 +16,19 @@ import argparse
 import math
 import sys
 
-from toolbox.cli import emit_json, whole_number
+from toolbox.cli import emit_json, note, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, trim_from_args
 from toolbox.errors import InputError
 
 
-def _names(values):
+def _names(values, flag: str = None):
+    """Comma or space separated names; a flag given with no name at all is refused
+    (``--sensors ''`` would otherwise mean the defaults)."""
     out = []
     for v in values or []:
         out += [s.strip() for s in v.split(",") if s.strip()]
+    if flag is not None and values is not None and not out:
+        raise InputError(f"{flag} was given no names; leave it out for the default")
     return out
 
 
@@ -70,8 +74,11 @@ def cmd_analyse(args) -> int:
 
     if args.false_alarms_per_hour <= 0:
         raise InputError("--false-alarms-per-hour must be positive")
-    sensors = _names(args.sensors) or list(DEFAULT_SENSORS)
-    faults = _names(args.faults) or None
+    sensors = _names(args.sensors, "--sensors") or list(DEFAULT_SENSORS)
+    faults = _names(args.faults, "--faults") or None
+    _names(args.candidates, "--candidates")
+    if args.no_placement and (args.candidates is not None or args.costs is not None):
+        raise InputError("--candidates and --costs set the sensor placement; leave out --no-placement")
     op = trim_from_args(args)
     res = analyse(op, sensors, faults, false_alarms_per_hour=args.false_alarms_per_hour,
                   window=args.window, tests_per_s=args.tests_per_s,
@@ -114,10 +121,13 @@ def cmd_thresholds(args) -> int:
 
     from toolbox.fdi.decision import RULES, Decision, chi2_false_alarms_per_hour
 
-    rules = _names(args.rule) or list(RULES)
+    given = _names(args.rule, "--rule")
+    rules = list(dict.fromkeys(given)) or list(RULES)
     bad = [r for r in rules if r not in RULES]
     if bad:
         raise InputError(f"unknown decision rule(s) {', '.join(bad)}; choose from {', '.join(RULES)}")
+    if len(rules) < len(given):
+        note(f"--rule: each rule is given once ({' '.join(rules)})")
     rows = []
     for r in rules:
         d = Decision(r, args.false_alarms_per_hour, args.dt, args.window, args.tests_per_s,
@@ -156,8 +166,8 @@ def cmd_bank(args) -> int:
     from toolbox.fdi.decoupling import design_bank
     from toolbox.flight.linearize import linearize
 
-    sensors = _names(args.sensors) or list(DEFAULT_SENSORS)
-    faults = _names(args.faults) or None
+    sensors = _names(args.sensors, "--sensors") or list(DEFAULT_SENSORS)
+    faults = _names(args.faults, "--faults") or None
     op = trim_from_args(args)
     bank = design_bank(linearize(op, with_actuators=True), sensors, faults, window=args.window)
     st, g = bank.structure(), bank.relative_gain()

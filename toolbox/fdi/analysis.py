@@ -362,6 +362,40 @@ def _fully_isolable(sys, sensors, faults, **kw) -> bool:
     return bool(det.all() and iso.values[off].all())
 
 
+def placement_inputs(sys, sensors: Sequence[str], candidates: Optional[Sequence[str]] = None,
+                     costs: Optional[Mapping[str, float]] = None) -> Tuple[List[str], Dict[str, float]]:
+    """The placement's candidate sensors and costs, checked.
+
+    Raises
+    ------
+    InputError
+        A candidate that is not a sensor of ``sys``; a cost for a name that is not one of
+        the candidates (a misspelt or already measured sensor would be silently ignored),
+        or a cost that is negative or not finite. Messages name the choices.
+    """
+    choices = sensor_choices(sys)
+    if candidates is None:
+        candidates = [c for c in choices if c not in sensors]
+    bad = [c for c in candidates if c not in choices]
+    if bad:
+        raise InputError(f"unknown candidate sensor(s) {', '.join(bad)}; choose from {', '.join(choices)}")
+    candidates = [c for c in candidates if c not in sensors]
+    costs = dict(costs or {})
+    unknown = [c for c in costs if c not in choices]
+    if unknown:
+        raise InputError(f"cost for unknown sensor(s) {', '.join(unknown)}; the sensors are "
+                         f"{', '.join(choices)}")
+    measured = [c for c in costs if c not in candidates]
+    if measured:
+        raise InputError(f"cost for {', '.join(measured)}, which the placement does not consider "
+                         f"(already measured or not a candidate); the candidates are "
+                         f"{', '.join(candidates) or 'none'}")
+    for c, v in costs.items():
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(f"cost of sensor {c} must be non-negative, got {v}")
+    return candidates, costs
+
+
 def sensor_placement(sys, sensors: Sequence[str] = DEFAULT_SENSORS,
                      faults: Optional[Sequence[str]] = None,
                      candidates: Optional[Sequence[str]] = None,
@@ -382,16 +416,7 @@ def sensor_placement(sys, sensors: Sequence[str] = DEFAULT_SENSORS,
     """
     act = actuator_faults(sys)
     faults = tuple(act if faults is None else faults)
-    if candidates is None:
-        candidates = [s for s in sensor_choices(sys) if s not in sensors]
-    candidates = [c for c in candidates if c not in sensors]
-    bad = [c for c in candidates if c not in sensor_choices(sys)]
-    if bad:
-        raise InputError(f"unknown candidate sensor(s) {', '.join(bad)}")
-    costs = dict(costs or {})
-    for c, v in costs.items():
-        if not (np.isfinite(v) and v >= 0):
-            raise InputError(f"cost of sensor {c} must be non-negative, got {v}")
+    candidates, costs = placement_inputs(sys, sensors, candidates, costs)
     cost = {c: float(costs.get(c, 1.0)) for c in candidates}
     rows = []
     if _fully_isolable(sys, sensors, faults, **kw):
@@ -507,6 +532,8 @@ def analyse(op, sensors: Sequence[str] = DEFAULT_SENSORS, faults: Optional[Seque
 
     sys = linearize(op, with_actuators=True)
     fm = fault_model(sys, sensors, faults, sensor_std)
+    if placement:                  # checked before the analysis, not after it
+        placement_inputs(sys, fm.sensors, candidates, costs)
     det = detectability_table(fm)
     iso, ratio = isolability_matrix(fm)
     st = structural_analysis(fm, mso=mso)

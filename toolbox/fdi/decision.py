@@ -84,12 +84,25 @@ def _check_budget(false_alarms_per_hour: float) -> float:
     return r
 
 
+#: the smallest probability per test a threshold is solved for (double precision's
+#: normal range ends near 2.2e-308; the tail integrals need some room above it)
+MIN_TEST_PROBABILITY = 1e-300
+
+
+def _check_target(target: float, budget: float) -> None:
+    if not target >= MIN_TEST_PROBABILITY:
+        raise InputError(f"a budget of {budget:g} false alarms per hour is {target:.3g} per test, "
+                         f"below the smallest probability per test a threshold is computed for "
+                         f"({MIN_TEST_PROBABILITY:g})")
+
+
 @functools.lru_cache(maxsize=256)
 def chi2_rate_threshold(false_alarms_per_hour: float, dt_s: float, window: int, stride: int,
                         p: int) -> float:
     """Threshold ``eta`` of the windowed chi-square test for a rate of episodes per hour."""
     r = _check_budget(false_alarms_per_hour)
     target = r * stride * dt_s / _HOUR_S          # episode starts per test
+    _check_target(target, r)
     if target >= 0.2:
         raise InputError(f"a budget of {r:g} false alarms per hour at {1.0 / (stride * dt_s):g} "
                          f"tests per second is not a small probability per test ({target:.3g})")
@@ -121,6 +134,7 @@ def glr_threshold(false_alarms_per_hour: float, dt_s: float, window: int, p: int
     """Window-limited GLR threshold from the Bonferroni bound (see the module docstring)."""
     r = _check_budget(false_alarms_per_hour)
     target = r * dt_s / (_HOUR_S * window)
+    _check_target(target, r)
     if target >= 0.2:
         raise InputError(f"a budget of {r:g} false alarms per hour is not small at this rate")
     return float(stats.chi2.isf(target, p) / 2.0)
@@ -273,6 +287,23 @@ class Decision:
                                  f"of {self.dt_s:g} s samples apart")
         if self.rule == "cusum" and not self.variance_ratio > 1:
             raise InputError(f"variance_ratio must be > 1, got {self.variance_ratio}")
+        self._check_limits()
+
+    def _check_limits(self) -> None:
+        """The budget within what :meth:`threshold` can solve for (checked at once, before
+        any simulation; the same messages as the solvers)."""
+        r = float(self.false_alarms_per_hour)
+        if self.rule == "cusum":
+            from toolbox.fdi.detection import CUSUM_MAX_ARL_SAMPLES
+
+            arl = _HOUR_S / (r * self.dt_s)
+            if arl > CUSUM_MAX_ARL_SAMPLES:
+                from toolbox.fdi.detection import cusum_threshold
+
+                cusum_threshold(_HOUR_S / r, self.dt_s, 1)   # raises, naming the limit
+            return
+        per = self.stride if self.rule == "chi2" else 1.0 / int(self.window)
+        _check_target(r * per * self.dt_s / _HOUR_S, r)
 
     @property
     def stride(self) -> int:

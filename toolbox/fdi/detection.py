@@ -437,6 +437,13 @@ def cusum_statistic(residuals: ArrayLike, V: ArrayLike, variance_ratio: float = 
     return csum - np.minimum(np.minimum.accumulate(csum, axis=-1), 0.0)
 
 
+#: the longest in-control average run length (samples) :func:`cusum_threshold` solves for:
+#: the chain's linear solve loses about ``ARL * 1e-16`` in relative accuracy (measured
+#: against a formulation without cancellation: 1e-4 at 7e11 samples, 1e-2 at 1e14), so up
+#: to 1e13 the threshold is within about 1e-3 of its exact value
+CUSUM_MAX_ARL_SAMPLES = 1e13
+
+
 def cusum_arl(h: float, p: int, variance_ratio: float = 4.0, n_states: int = 400) -> float:
     """In-control average run length (samples) of the chi-square CUSUM with threshold ``h``.
 
@@ -487,11 +494,26 @@ def _cusum_threshold(mtbfa_s: float, dt_s: float, p: int, variance_ratio: float,
     if target <= 1.5:
         raise InputError(f"target mean time between false alarms {mtbfa_s} s is not longer "
                          f"than the sample time {dt_s} s")
+    if target > CUSUM_MAX_ARL_SAMPLES:
+        raise InputError(
+            f"a mean time between false alarms of {mtbfa_s:.3g} s at {dt_s:g} s samples is "
+            f"{target:.3g} samples; the CUSUM threshold is computed (Brook & Evans chain, "
+            f"double precision) up to {CUSUM_MAX_ARL_SAMPLES:.0e} samples, i.e. a budget of at "
+            f"least {3600.0 / (CUSUM_MAX_ARL_SAMPLES * dt_s):.3g} false alarms per hour at this "
+            f"sample time")
     lorden = float(np.log(target))
-    f = lambda lh: np.log(cusum_arl(np.exp(lh), p, variance_ratio, n_states)) - np.log(target)
-    lo, hi = np.log(1e-3), np.log(max(2.0 * lorden, 1.0))
+
+    def f(lh):
+        arl = cusum_arl(np.exp(lh), p, variance_ratio, n_states)
+        if not (np.isfinite(arl) and arl > 0):   # cannot happen below the limit; stay safe
+            raise InputError(f"the CUSUM's average run length is not resolved at h = "
+                             f"{np.exp(lh):.4g}")
+        return np.log(arl) - np.log(target)
+
+    # Lorden: ARL0 >= exp(h), so h = ln(target) brackets the root from above
+    lo, hi = np.log(1e-3), np.log(max(lorden, 1.0))
     while f(hi) < 0:
-        hi += np.log(2.0)
+        hi += np.log(1.25)
         if hi > np.log(1e4):
             raise InputError(f"no CUSUM threshold reaches an average run length of {target:.3g} samples")
     if f(lo) > 0:
