@@ -78,6 +78,31 @@ def _build(where: str, fn, **kw):
         raise InputError(f"scenario key {where}: {exc}") from None
 
 
+def _one_failure_per_surface(failures: List[ActuatorFailure]) -> None:
+    """Two failures on one surface are refused: the closed loop applies one failure state
+    per surface, so the later one would silently override the earlier."""
+    first: Dict[str, int] = {}
+    for i, f in enumerate(failures):
+        for s in f.surfaces:
+            if s in first:
+                raise InputError(f"scenario key fault.actuator[{i}].surfaces: {s} already fails "
+                                 f"in fault.actuator[{first[s]}]; one failure per surface")
+            first[s] = i
+
+
+def _onsets_before_the_end(cfg: RangeConfig) -> None:
+    """Every failure and manoeuvre starts before the end of the run (one that starts
+    later would never happen, silently)."""
+    end = cfg.duration_s
+    items = [(f"fault.actuator[{i}].onset_s", f.onset_s) for i, f in enumerate(cfg.actuator_failures)]
+    items += [(f"fault.sensor[{i}].onset_s", f.onset_s) for i, f in enumerate(cfg.sensor_failures)]
+    items += [(f"manoeuvre[{i}].start_s", m.start_s) for i, m in enumerate(cfg.manoeuvres)]
+    for key, t in items:
+        if not t < end:
+            raise InputError(f"scenario key {key}: {t:g} s is not before the end of the "
+                             f"{end:g} s run (duration_s)")
+
+
 def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[RangeConfig, int]:
     """A validated :class:`RangeConfig` and the scenario's seed from a parsed TOML table."""
     d = _table(dict(data), TOP, "")
@@ -127,7 +152,11 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
         kw["surfaces"] = tuple(kw["surfaces"])
         if not all(isinstance(s, str) for s in kw["surfaces"]):
             raise InputError(f"scenario key {w}.surfaces: must be a list of surface names")
+        twice = sorted({s for s in kw["surfaces"] if kw["surfaces"].count(s) > 1})
+        if twice:
+            raise InputError(f"scenario key {w}.surfaces: {', '.join(twice)} listed twice")
         afs.append(_build(w, ActuatorFailure, **kw))
+    _one_failure_per_surface(afs)
     for i, f in enumerate(fa.get("sensor", [])):
         w = f"fault.sensor[{i}]"
         _table(f, SENSOR_FAULT, w)
@@ -145,6 +174,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "scenario") -> Tuple[R
         if k in d:
             kw[k] = float(d[k])
     cfg = _build("(top level)", RangeConfig, **kw)
+    _onsets_before_the_end(cfg)
     try:
         from toolbox.flight.closed_loop import ClosedLoopSimulator
 
