@@ -131,7 +131,7 @@ class _Given(argparse.Action):
         if first is not None and first != option_string:
             parser.error(f"{first} and {option_string} are the same setting; give one of them")
         given[self.dest] = option_string
-        if self.new_name is not None:
+        if self.new_name is not None and not getattr(namespace, "_reparse", False):
             if self.convert is None:
                 note(f"{option_string} is the old name of {self.new_name} (it still works)")
             else:
@@ -159,6 +159,42 @@ def add_renamed(p, new: str, old, *, old_convert=None, was: str = None, **kwargs
         p.add_argument(name, dest=dest, action=_Given, new_name=new, convert=old_convert,
                        default=argparse.SUPPRESS, help=argparse.SUPPRESS, **alias_kw)
     return action
+
+
+class _Unset:
+    def __repr__(self):
+        return "<unset>"
+
+
+_UNSET = _Unset()
+
+
+def explicit_dests(args) -> set:
+    """The settings (argparse destinations) the command line gave explicitly, as opposed
+    to defaults: a flag given with its default value counts as given.
+
+    Used where a stored run's settings meet the command line (``--resume``): a flag the
+    user typed that differs from the stored run is refused instead of silently ignored.
+    Needs the ``_argv`` and ``_parser`` that :func:`main` records on ``args``.
+    """
+    argv, parser = getattr(args, "_argv", None), getattr(args, "_parser", None)
+    if argv is None or parser is None:
+        return set()
+    argv = list(argv)
+    while True:   # down the subcommands to the leaf parser
+        sub = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not sub:
+            break
+        idx = next((i for i, tok in enumerate(argv) if tok in sub[0].choices), None)
+        if idx is None:
+            return set()
+        parser, argv = sub[0].choices[argv[idx]], argv[idx + 1:]
+    ns = argparse.Namespace(_reparse=True)
+    dests = {a.dest for a in parser._actions if a.dest is not argparse.SUPPRESS}
+    for d in dests:
+        setattr(ns, d, _UNSET)
+    ns, _ = parser.parse_known_args(argv, ns)
+    return {d for d in dests if getattr(ns, d, _UNSET) is not _UNSET}
 
 
 def one_line(message: str) -> str:
@@ -246,6 +282,8 @@ def _main(argv: Optional[List[str]] = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        args._argv = list(sys.argv[1:] if argv is None else argv)
+        args._parser = parser
         if not getattr(args, "func", None):
             names = ", ".join(sorted(parser._subparsers._group_actions[0].choices))
             print(f"faultcast: choose a command ({names}); faultcast --help for more",

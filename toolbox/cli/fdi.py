@@ -17,7 +17,8 @@ import argparse
 import functools
 import sys
 
-from toolbox.cli import add_renamed, emit_json, one_line, require_subcommand, whole_number
+from toolbox.cli import (add_renamed, emit_json, explicit_dests, one_line, require_subcommand,
+                         whole_number)
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
 from toolbox.output import check_table_path, write_table
 from toolbox.errors import InputError
@@ -232,6 +233,8 @@ def cmd_detect(args) -> int:
         return scenario_detect(args)
     if args.residual == "ekf":
         raise InputError("--residual ekf runs on the range: give --scenario FILE")
+    if args.seed is None:
+        args.seed = 0
     if args.fault is None:
         raise InputError("--fault is required (F1..F7 or none), or --scenario FILE")
     if args.save is not None:
@@ -326,9 +329,12 @@ RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "save", "out", "
 
 
 def _study_settings(args) -> dict:
-    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults",
-                                 "_flags_given"}
-    return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
+    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command"}
+    return {k: v for k, v in sorted(vars(args).items()) if k not in skip and not k.startswith("_")}
+
+
+def _shown(v) -> str:
+    return " ".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
 
 
 def _apply_resume(args) -> None:
@@ -339,12 +345,13 @@ def _apply_resume(args) -> None:
     if manifest.get("kind") != "fdi study":
         raise InputError(f"--resume {args.resume} holds no fdi study run")
     stored = manifest.get("config", {}).get("settings", {})
-    defaults = getattr(args, "_study_defaults", {})
+    given = explicit_dests(args)
     for k, v in _study_settings(args).items():
-        if k in stored and v != defaults.get(k) and v != stored[k]:
+        # a flag given on the command line (even with its default value) must agree
+        if k in stored and k in given and v != stored[k]:
             raise InputError(f"--resume takes the settings of {args.resume}; "
-                             f"--{k.replace('_', '-')} differs from that run's "
-                             f"({stored[k]!r}); leave it out or start a new --out folder")
+                             f"--{k.replace('_', '-')} {_shown(v)} differs from that run's "
+                             f"({_shown(stored[k])}); leave it out or start a new --out folder")
     for k, v in stored.items():
         setattr(args, k, v)
 
@@ -426,6 +433,8 @@ def cmd_study(args) -> int:
         _apply_resume(args)
     elif args.runs is None:
         raise InputError("--runs is required (or --resume DIR to continue a run)")
+    if args.seed is None:
+        args.seed = 0
     if args.save is not None:
         check_table_path(args.save)
     if args.out is not None and str(args.out).strip() == "":
@@ -497,7 +506,8 @@ def _common(p: argparse.ArgumentParser, several_magnitudes: bool) -> None:
                         "+-2 deg phi band at 3 sigma at the end of the run)")
     g.add_argument("--meas-std", type=_finite, default=0.01,
                    help="measurement noise std on each output, deg or deg/s")
-    g.add_argument("--seed", type=_nonneg_int, default=0, help="random seed")
+    g.add_argument("--seed", type=_nonneg_int, default=None,
+                   help="random seed (default 0; with --scenario, the scenario's seed)")
     g.add_argument("--isolation", choices=("signatures", "fit"), default="signatures",
                    help="signatures: the source's residual signatures and A+; fit: one "
                         "bounded fit per fault hypothesis through the nonlinear model "
@@ -559,7 +569,6 @@ def register(sub) -> None:
                 help="also write one row per run to this table (.csv or .parquet)")
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
-    p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})
 
     from toolbox.cli.fdi_design import register_design_commands
 

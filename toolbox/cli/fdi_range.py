@@ -2,7 +2,7 @@
 test range (:mod:`toolbox.fdi.range_runs`)."""
 from __future__ import annotations
 
-from toolbox.cli import emit_json
+from toolbox.cli import emit_json, explicit_dests
 from toolbox.cli.fdi import config_from_args
 from toolbox.errors import InputError
 from toolbox.output import check_table_path, write_table
@@ -15,6 +15,11 @@ def scenario_frame(args, runs: int):
 
     if getattr(args, "fault", None) is not None:
         raise InputError("--scenario sets the failures: leave out --fault")
+    clash = [f"--{d.replace('_', '-')}" for d in ("vt", "alt", "duration", "onset", "type", "magnitude")
+             if d in explicit_dests(args)]
+    if clash:
+        raise InputError(f"--scenario sets the flight condition, length and failures: leave out "
+                         f"{', '.join(clash)}")
     if args.residual == "open-loop":
         raise InputError("--residual open-loop has no meaning on the closed-loop range; "
                          "use kalman or ekf")
@@ -22,7 +27,7 @@ def scenario_frame(args, runs: int):
         raise InputError("--isolation fit is not available on the range yet")
     rcfg, scen_seed = load_scenario(args.scenario)
     cfg = config_from_args(args)
-    seed = scen_seed if args.seed == 0 else args.seed
+    seed = scen_seed if args.seed is None else args.seed
     df = detect_on_range(rcfg, cfg, seed, runs, residual=args.residual,
                          workers=getattr(args, "workers", None) or 1,
                          progress=False if args.json else None)
