@@ -35,7 +35,7 @@ def test_leaving_the_data_is_exit_2_naming_time_variable_and_limit(capsys, tmp_p
                                                                    method):
     out = tmp_path / "o.csv"
     rc, so, err = run(capsys, "simulate", "--duration", "30", "--inputs", str(full_csv),
-                      "--method", method, "--save", str(out))
+                      "--method", method, "--save", str(out), "--envelope", "strict")
     assert rc == 2 and so == "" and err.count("\n") == 1
     assert "alpha" in err and "t = 1.71 s" in err and "-10 deg" in err
     assert not out.exists()

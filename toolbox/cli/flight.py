@@ -10,6 +10,7 @@ import numpy as np
 from toolbox import interrupt
 from toolbox.cli import add_renamed, emit_json, one_line
 from toolbox.errors import DataError, InputError
+from toolbox.flight.validity import ENVELOPE_POLICIES
 from toolbox.output import check_table_path, is_stdout, write_table
 
 INPUT_COLUMNS = ("thrust_lbf", "elevator_deg", "aileron_deg", "rudder_deg")
@@ -275,17 +276,24 @@ def cmd_simulate(args) -> int:
     schedule = (read_inputs_csv(args.inputs, args.engine, args.duration, args.dt)
                 if args.inputs else None)
     op = trim_from_args(args, actuators=not args.no_actuators)
-    res = simulate(op, args.duration, args.dt, inputs=schedule, method=args.method)
+    res = simulate(op, args.duration, args.dt, inputs=schedule, method=args.method,
+                   envelope=args.envelope)
     df = res.to_pandas()
     write_table(df, args.save)
+    import sys
+
+    if res.extrapolated:
+        print(f"faultcast: warning: the run left the aerodynamic data: {res.envelope_note}; "
+              f"completed as the model computes it there (--envelope strict refuses such a "
+              f"run)", file=sys.stderr)
     if args.json:
         last = df.iloc[-1]
         emit_json({"save": str(args.save), "rows": len(df), "duration_s": args.duration,
-                   "dt_s": args.dt, "method": args.method,
+                   "dt_s": args.dt, "method": args.method, "aero": op.model.aero,
+                   "envelope": args.envelope, "extrapolated": bool(res.extrapolated),
+                   "envelope_note": res.envelope_note,
                    "final": {k: float(v) for k, v in last.items()}})
     else:
-        import sys
-
         print(f"simulated {args.duration:g} s at dt {args.dt:g} s ({args.method}); "
               f"wrote {len(df)} rows to {args.save}",
               file=sys.stderr if is_stdout(args.save) else sys.stdout)
@@ -316,6 +324,12 @@ def register(sub) -> None:
     p.add_argument("--method", choices=("rk4", "cvodes"), default="rk4",
                    help="fixed-step RK4 (compiled) or adaptive CVODES")
     p.add_argument("--no-actuators", action="store_true", help="feed commands straight through")
+    p.add_argument("--envelope", choices=ENVELOPE_POLICIES, default="auto",
+                   help="a run that leaves the aerodynamic data: auto completes it with a "
+                        "warning on the lo-fi model (its textbook extrapolates the tables "
+                        "linearly) and refuses it on the hi-fi model (which holds the table "
+                        "edges); strict refuses, warn completes either with a warning; a "
+                        "diverged run is always refused")
     add_renamed(p, "--save", "--out", metavar="FILE", default=None,
                 help="the run's table, one row per sample (.csv or .parquet; required)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

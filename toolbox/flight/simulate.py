@@ -27,7 +27,8 @@ from toolbox.codegen import compile_function
 from toolbox import interrupt
 from toolbox.errors import InputError, SimulationError
 from toolbox.fdi.faults import ActuatorFault, fault_input
-from toolbox.flight.validity import cvodes_message, quiet_native_output, run_violation
+from toolbox.flight.validity import (cvodes_message, extrapolation_allowed, quiet_native_output,
+                                     run_departure, run_violation)
 
 CHUNK = 50
 #: CVODES integrates this many samples per call, checking the run between calls
@@ -113,7 +114,9 @@ class SimulationResult:
 
     ``z`` holds the plant state (aircraft and actuator positions), ``y`` the 18 outputs,
     ``surfaces`` the effective control positions, ``commands`` the commands (the last
-    sample repeats the final command).
+    sample repeats the final command). ``extrapolated`` is True for a run that left the
+    aerodynamic data and was completed (``simulate(..., envelope="warn")``, or "auto" on
+    the lo-fi model); ``envelope_note`` then says where it first left them.
     """
 
     time_s: np.ndarray
@@ -122,6 +125,8 @@ class SimulationResult:
     surfaces: np.ndarray
     commands: np.ndarray
     model: F16Model = field(repr=False)
+    extrapolated: bool = False
+    envelope_note: Optional[str] = None
 
     def to_pandas(self) -> pd.DataFrame:
         """Outputs and actuator positions in display units, indexed by time (s)."""
@@ -239,20 +244,23 @@ class Simulator:
             fun = self._cv_cache[key] = integ.mapaccum("f16_cvodes_run", n)
         return fun
 
-    def states(self, z0, commands, faults=None, dt_s: float = 0.01) -> np.ndarray:
-        """Plant states at the n + 1 samples, for commands ``(n, 4)``; faults ``(n, 12)``."""
+    def states(self, z0, commands, faults=None, dt_s: float = 0.01,
+               extrapolate: bool = False) -> np.ndarray:
+        """Plant states at the n + 1 samples, for commands ``(n, 4)``; faults ``(n, 12)``
+        (CVODES stops where the run leaves the aerodynamic data unless ``extrapolate``)."""
         cmd, flt = self._check(z0, commands, faults, dt_s)
         n = cmd.shape[0]
         z0 = np.asarray(z0, float).ravel()
         if self.method == "cvodes":
-            return self._cvodes_run(z0, cmd, flt, float(dt_s))
+            return self._cvodes_run(z0, cmd, flt, float(dt_s), extrapolate)
         return self._rk4(z0, cmd, flt, dt_s, outputs=False)[0]
 
-    def _cvodes_run(self, z0, cmd, flt, dt_s):
+    def _cvodes_run(self, z0, cmd, flt, dt_s, extrapolate: bool = False):
         """CVODES in segments of :data:`CVODES_SEGMENT` samples: between segments the
         run is checked (it stops with a :class:`SimulationError` where it leaves the
-        aerodynamic data or diverges) and an interrupt is honoured; a CVODES failure is
-        one line, CasADi's dumps are kept off the terminal."""
+        aerodynamic data, unless ``extrapolate``, or diverges) and an interrupt is
+        honoured; a CVODES failure is one line, CasADi's dumps are kept off the
+        terminal."""
         n = cmd.shape[0]
         Z = np.empty((n + 1, z0.size))
         Z[0] = z0
@@ -273,12 +281,15 @@ class Simulator:
                 interrupt.check()
                 raise SimulationError(cvodes_message(captured(), str(err), t[a], t[b]))
             Z[a + 1:b + 1] = np.asarray(res["xf"]).T
-            msg = run_violation(self.model, t[:b + 1], Z[:b + 1])
+            if extrapolate:
+                msg = run_departure(self.model, t[:b + 1], Z[:b + 1])[1]
+            else:
+                msg = run_violation(self.model, t[:b + 1], Z[:b + 1])
             if msg is not None:
                 raise SimulationError(msg)
         return Z
 
-    def run(self, z0, commands, faults=None, dt_s: float = 0.01):
+    def run(self, z0, commands, faults=None, dt_s: float = 0.01, extrapolate: bool = False):
         """States ``(n + 1, nz)``, outputs ``(n + 1, 18)`` and surfaces ``(n + 1, 4)``;
         the last sample's outputs use the last command."""
         cmd, flt = self._check(z0, commands, faults, dt_s)
@@ -286,7 +297,7 @@ class Simulator:
         cmd_full = np.vstack([cmd, cmd[-1:]])
         flt_full = np.vstack([flt, flt[-1:]])
         if self.method == "cvodes":
-            z = self.states(z0, cmd, flt, dt_s)
+            z = self.states(z0, cmd, flt, dt_s, extrapolate)
             y, s = self.outputs(z, cmd_full, flt_full)
             return z, y, s
         z, y, s = self._rk4(z0, cmd, flt, dt_s, outputs=True)
@@ -442,7 +453,7 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
              inputs: Optional[Schedule] = None, offsets: Optional[np.ndarray] = None,
              faults: Iterable[ActuatorFault] = (), method: str = "rk4",
              simulator: Optional[Simulator] = None,
-             check_envelope: bool = True) -> SimulationResult:
+             check_envelope: bool = True, envelope: str = "strict") -> SimulationResult:
     """Simulate the plant from a trimmed operating point.
 
     Parameters
@@ -463,6 +474,13 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
     check_envelope : bool
         Stop with an error where the run leaves the aerodynamic data or diverges
         (default True; False returns the run as computed).
+    envelope : {"strict", "warn", "auto"}
+        Outside the aerodynamic data (with ``check_envelope``): "strict" (default)
+        raises; "warn" completes the run with ``extrapolated`` True and the place in
+        ``envelope_note``; "auto" warns on the lo-fi model (the textbook defines its
+        tables' linear extrapolation) and raises on the hi-fi model (which holds the
+        coefficients at the tables' edges). A diverged run raises whatever the policy
+        (:data:`toolbox.flight.validity.ENVELOPE_POLICIES`).
 
     Raises
     ------
@@ -491,14 +509,25 @@ def simulate(op, duration_s: float = 30.0, dt_s: float = 0.01, *,
                              f"got {off.shape}")
         cmd = cmd + off
     flt = fault_input(tuple(faults), t[:-1], op.model.channels)
-    z, y, s = sim.run(op.z, cmd, flt, dt_s)
+    extrapolate = check_envelope and extrapolation_allowed(op.model, envelope)
+    z, y, s = sim.run(op.z, cmd, flt, dt_s, extrapolate=extrapolate)
+    note = None
     if check_envelope:
-        # outside the tables (held at their edges in hi-fi, extrapolated in lo-fi) the
-        # model means nothing, and a diverged run is NaN: both are errors, never rows
-        msg = run_violation(op.model, t, z, s)
-        if msg is not None:
-            raise SimulationError(msg)
-    return SimulationResult(t, z, y, s, np.vstack([cmd, cmd[-1:]]), op.model)
+        # a diverged run is NaN: an error, never rows. Outside the tables the hi-fi
+        # model holds its coefficients at the edges (no model defines that) and the
+        # lo-fi model extrapolates them linearly (as its textbook does): refused unless
+        # the policy lets the run go on, flagged then
+        outside, diverged = run_departure(op.model, t, z, s)
+        if outside is not None and not extrapolate:
+            hint = ("; --envelope warn completes it anyway" if envelope != "strict" else "")
+            raise SimulationError(f"the simulation left the aerodynamic data: {outside}; the "
+                                  f"model is not valid beyond (shorten --duration or reduce "
+                                  f"the inputs{hint})")
+        if diverged is not None:
+            raise SimulationError(diverged)
+        note = outside
+    return SimulationResult(t, z, y, s, np.vstack([cmd, cmd[-1:]]), op.model,
+                            extrapolated=note is not None, envelope_note=note)
 
 
 def _batch_worker(job):

@@ -2,18 +2,41 @@
 :mod:`toolbox.flight.simulate`.
 
 :func:`run_violation` names where a run leaves the aerodynamic data or diverges (time,
-variable, limit); :func:`cvodes_message` turns a CVODES failure into one line;
+variable, limit; :func:`run_departure` tells the two apart and :func:`extrapolation_allowed`
+says which models may run on outside the data); :func:`cvodes_message` turns a CVODES failure into one line;
 :class:`quiet_native_output` keeps what CasADi and SUNDIALS print on failure off the
 terminal.
 """
 from __future__ import annotations
 
 import os
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 
-__all__ = ["run_violation", "cvodes_message", "quiet_native_output"]
+__all__ = ["run_violation", "run_departure", "ENVELOPE_POLICIES", "extrapolation_allowed",
+           "cvodes_message", "quiet_native_output"]
+
+#: what a run outside the aerodynamic data does (``simulate --envelope``):
+#: ``"strict"`` refuses it; ``"warn"`` completes it and flags it (``extrapolated``);
+#: ``"auto"`` warns for the lo-fi model, whose textbook definition extrapolates its tables
+#: linearly (the run is the book's model), and refuses for the hi-fi model, which holds
+#: the coefficients at the tables' edges (no model defines that). A diverged run
+#: (a state not finite) is refused whatever the policy.
+ENVELOPE_POLICIES = ("auto", "strict", "warn")
+
+
+def extrapolation_allowed(model, policy: str) -> bool:
+    """Whether a run of ``model`` may continue outside the aerodynamic data under
+    ``policy`` (:data:`ENVELOPE_POLICIES`)."""
+    from toolbox.errors import InputError
+
+    if policy not in ENVELOPE_POLICIES:
+        raise InputError(f"envelope policy must be one of {', '.join(ENVELOPE_POLICIES)}, "
+                         f"got {policy!r}")
+    if policy == "auto":
+        return getattr(model, "aero", "lofi") == "lofi"
+    return policy == "warn"
 
 
 class quiet_native_output:
@@ -78,24 +101,33 @@ def cvodes_message(printed: str, error: str, t0: float, t1: float) -> str:
             f"use --method rk4")
 
 
-def run_violation(model, time_s: np.ndarray, z: np.ndarray,
-                  surfaces: Optional[np.ndarray] = None) -> Optional[str]:
-    """Where a run leaves the aerodynamic data or diverges (non-finite state), as a
-    message naming the time, the variable and the limit; None when it stays inside."""
+def run_departure(model, time_s: np.ndarray, z: np.ndarray,
+                  surfaces: Optional[np.ndarray] = None) -> Tuple[Optional[str], Optional[str]]:
+    """``(outside, diverged)``: where a run first leaves the aerodynamic data (the
+    model's message naming time, variable, value and limit) and where a state first
+    becomes non-finite (a message); each None when it does not happen."""
     z = np.asarray(z, float)
     finite = np.isfinite(z).all(axis=1)
     k_bad = int(np.argmin(finite)) if not finite.all() else z.shape[0]
-    msg = None
+    outside = diverged = None
     if k_bad > 0:
-        msg = model.envelope_violation(z[:k_bad], None if surfaces is None else
-                                       surfaces[:k_bad], time_s=time_s[:k_bad])
-    if msg is not None:
-        return (f"the simulation left the aerodynamic data: {msg}; the model is not valid "
-                f"beyond (shorten --duration or reduce the inputs)")
+        outside = model.envelope_violation(z[:k_bad], None if surfaces is None else
+                                           surfaces[:k_bad], time_s=time_s[:k_bad])
     if k_bad < z.shape[0]:
         names = list(getattr(model, "plant_state_names", ()) or ())
         j = int(np.argmin(np.isfinite(z[k_bad])))
         var = names[j] if j < len(names) else f"state {j}"
-        return (f"the simulation diverged: {var} is not finite at t = {time_s[k_bad]:.6g} s "
-                f"(limit: finite values); shorten --duration or reduce the inputs")
-    return None
+        diverged = (f"the simulation diverged: {var} is not finite at t = {time_s[k_bad]:.6g} s "
+                    f"(limit: finite values); shorten --duration or reduce the inputs")
+    return outside, diverged
+
+
+def run_violation(model, time_s: np.ndarray, z: np.ndarray,
+                  surfaces: Optional[np.ndarray] = None) -> Optional[str]:
+    """Where a run leaves the aerodynamic data or diverges (non-finite state), as a
+    message naming the time, the variable and the limit; None when it stays inside."""
+    outside, diverged = run_departure(model, time_s, z, surfaces)
+    if outside is not None:
+        return (f"the simulation left the aerodynamic data: {outside}; the model is not valid "
+                f"beyond (shorten --duration or reduce the inputs)")
+    return diverged
