@@ -112,9 +112,12 @@ def test_bad_inputs():
     with pytest.raises(InputError, match="longer than the run"):
         d.chi2_detect(np.zeros((20, 2)), np.eye(2), dt_s=0.1, window_s=5.0)
     r = np.zeros((20, 2))
-    r[3, 1] = np.nan
-    with pytest.raises(InputError, match="non-finite"):
+    r[3, 1] = np.inf
+    with pytest.raises(InputError, match="infinite"):
         d.chi2_detect(r, np.eye(2), dt_s=0.1, window=5)
+    r[3, 1] = np.nan          # a missing sample: its windows are not tested
+    res = d.chi2_detect(r, np.eye(2), dt_s=0.1, window=5)
+    assert np.isnan(res.statistic[3:8]).all() and (res.statistic[8:] == 0).all()
     with pytest.raises(InputError, match="shape"):
         d.chi2_detect(np.zeros(20), np.eye(2), dt_s=0.1, window=5)
     with pytest.raises(InputError, match="2x2"):

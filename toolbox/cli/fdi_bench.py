@@ -67,6 +67,13 @@ def cmd_benchmark(args) -> int:
     budget = args.false_alarms_per_hour
     if not (math.isfinite(budget) and budget > 0):
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
+    # the designs' chi-square and GLR thresholds on the designer's residual samples:
+    # a budget they cannot meet is refused now, not after the designs are prepared
+    from toolbox.fdi.decision import Decision
+    from toolbox.fdi.pipeline import FDIConfig
+
+    for rule in ("chi2", "glr"):
+        Decision(rule, budget, FDIConfig().sample_s, 5)
     names = resolve_designs(None if args.designs is None else _names(args.designs))
     if args.out is not None:
         from pathlib import Path

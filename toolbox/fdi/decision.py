@@ -6,6 +6,11 @@ One API for three rules on (whitened) residuals sampled every ``dt_s`` seconds::
     d.threshold(n_channels=6)          # from the residual's law, no simulation
     res = d.detect(innovations, V=S)   # alarm times per run
 
+Missing samples: a residual sample that is NaN is not evidence. The chi2 rule does not
+test a window that holds one, the GLR uses only windows clear of it (and does not test at
+the sample itself), the CUSUM holds its value over it. An infinite sample (an overflow)
+is overwhelming evidence: the statistics are +inf there.
+
 A *false alarm* is an alarm episode: the start of a stretch of tests above the threshold
 (for the CUSUM, which restarts at zero after every alarm, each alarm). Budgets are rates of
 episodes per hour of fault-free flight under the white Gaussian null (Kalman innovations
@@ -29,7 +34,8 @@ with their covariance ``S``; for other residuals measure the rate on fault-free 
     process with mean spacing ARL0: ``h`` solves ``ARL0(h) dt = 3600 / budget`` by the
     Brook & Evans chain (:func:`toolbox.fdi.detection.cusum_threshold`).
 ``"glr"`` (window-limited GLR for a mean shift of unknown size and direction)
-    ``g(k) = max_{1 <= w <= M} |sum_{i=k-w+1..k} z_i|^2 / (2 w)``; each term is
+    ``g(k) = max_{1 <= w <= M} |sum_{i=k-w+1..k} z_i|^2 / (2 w)`` (over the windows that
+    hold no NaN sample; NaN at a NaN sample); each term is
     ``chi2(p) / 2`` under the null, so ``P(g(k) > h) <= M chi2.sf(2 h, p)`` (Bonferroni over
     window lengths) and the episode rate is at most ``M chi2.sf(2h, p) 3600 / dt``. The
     threshold holds this *upper bound* to the budget: the achieved rate is lower (measured
@@ -89,7 +95,12 @@ def _check_budget(false_alarms_per_hour: float) -> float:
 MIN_TEST_PROBABILITY = 1e-300
 
 
-def _check_target(target: float, budget: float) -> None:
+def _check_target(target: float, budget: float, tests_per_s: float = None) -> None:
+    """A probability per test a threshold can be solved for (one line naming the limit)."""
+    if target >= 0.2:
+        at = f" at {tests_per_s:g} tests per second" if tests_per_s else " at this rate"
+        raise InputError(f"a budget of {budget:g} false alarms per hour{at} is not a small "
+                         f"probability per test ({target:.3g})")
     if not target >= MIN_TEST_PROBABILITY:
         raise InputError(f"a budget of {budget:g} false alarms per hour is {target:.3g} per test, "
                          f"below the smallest probability per test a threshold is computed for "
@@ -102,10 +113,7 @@ def chi2_rate_threshold(false_alarms_per_hour: float, dt_s: float, window: int, 
     """Threshold ``eta`` of the windowed chi-square test for a rate of episodes per hour."""
     r = _check_budget(false_alarms_per_hour)
     target = r * stride * dt_s / _HOUR_S          # episode starts per test
-    _check_target(target, r)
-    if target >= 0.2:
-        raise InputError(f"a budget of {r:g} false alarms per hour at {1.0 / (stride * dt_s):g} "
-                         f"tests per second is not a small probability per test ({target:.3g})")
+    _check_target(target, r, 1.0 / (stride * dt_s))
     dof = window * p
     hi = float(stats.chi2.isf(target, dof))
     g = lambda eta: np.log(chi2_upcrossing_probability(eta, window, stride, p)) - np.log(target)  # noqa: E731
@@ -135,8 +143,6 @@ def glr_threshold(false_alarms_per_hour: float, dt_s: float, window: int, p: int
     r = _check_budget(false_alarms_per_hour)
     target = r * dt_s / (_HOUR_S * window)
     _check_target(target, r)
-    if target >= 0.2:
-        raise InputError(f"a budget of {r:g} false alarms per hour is not small at this rate")
     return float(stats.chi2.isf(target, p) / 2.0)
 
 
@@ -145,14 +151,25 @@ def glr_statistic(z: np.ndarray, window: int) -> np.ndarray:
     at the start use what is there. Shape ``(..., n)``."""
     z = np.asarray(z, float)
     n = z.shape[-2]
-    cs = np.concatenate([np.zeros(z.shape[:-2] + (1, z.shape[-1])), np.cumsum(z, axis=-2)], axis=-2)
+    nan = np.isnan(z).any(axis=-1)                                 # (..., n) missing samples
+    inf = np.isinf(z).any(axis=-1) & ~nan                          # overflowed samples
+    z0 = np.where((nan | inf)[..., None], 0.0, z)
+    cs = np.concatenate([np.zeros(z.shape[:-2] + (1, z.shape[-1])), np.cumsum(z0, axis=-2)], axis=-2)
+
+    def count(mask):
+        return np.concatenate([np.zeros(mask.shape[:-1] + (1,)), np.cumsum(mask, axis=-1)], axis=-1)
+
+    n_nan, n_inf = count(nan), count(inf)
     g = np.zeros(z.shape[:-1])
     for w in range(1, int(window) + 1):
         if w > n:
             break
         d = cs[..., w:, :] - cs[..., :-w, :]                       # sums ending at k = w-1 ..
         gw = np.einsum("...i,...i->...", d, d) / (2.0 * w)
+        gw[(n_inf[..., w:] - n_inf[..., :-w]) > 0] = np.inf        # overwhelming evidence
+        gw[(n_nan[..., w:] - n_nan[..., :-w]) > 0] = 0.0           # a window with a NaN sample
         g[..., w - 1:] = np.maximum(g[..., w - 1:], gw)
+    g[nan] = np.nan          # a NaN sample is not evidence: no test there
     return g
 
 
@@ -172,7 +189,7 @@ def _cusum_restart(q: np.ndarray, a: float, b: float, h: float,
     Blockwise: from a state ``S0`` at a block's start, ``S(k) = C(k) + max(S0, -min_{j<=k} C(j))``
     with ``C`` the cumulative sum inside the block.
     """
-    llr = a * q - b
+    llr = np.where(np.isnan(q), 0.0, a * q - b)   # a NaN sample leaves S where it was
     n = llr.size
     stat = np.empty(n)
     alarms = np.zeros(n, dtype=bool)
@@ -303,7 +320,8 @@ class Decision:
                 cusum_threshold(_HOUR_S / r, self.dt_s, 1)   # raises, naming the limit
             return
         per = self.stride if self.rule == "chi2" else 1.0 / int(self.window)
-        _check_target(r * per * self.dt_s / _HOUR_S, r)
+        _check_target(r * per * self.dt_s / _HOUR_S, r,
+                      1.0 / (self.stride * self.dt_s) if self.rule == "chi2" else None)
 
     @property
     def stride(self) -> int:
@@ -344,12 +362,11 @@ class Decision:
         at alarms, see :meth:`detect`)."""
         z = np.asarray(z, float)
         if self.rule == "chi2":
+            from toolbox.fdi.detection import window_sums
+
             q = np.einsum("...i,...i->...", z, z)
             N = int(self.window)
-            c = np.cumsum(q, axis=-1)
-            out = np.full(q.shape, np.nan)
-            out[..., N - 1] = c[..., N - 1]
-            out[..., N:] = c[..., N:] - c[..., :-N]
+            out = window_sums(q, N)      # NaN for a window holding a NaN sample: untested
             tested = np.zeros(q.shape[-1], dtype=bool)
             tested[N - 1::self.stride] = True
             out[..., ~tested] = np.nan
@@ -372,7 +389,7 @@ class Decision:
         """
         from toolbox.fdi.detection import _cusum_coeffs, as_residuals, whiten
 
-        r = as_residuals(residuals)
+        r = as_residuals(residuals, missing=True)
         z = whiten(r, V) if V is not None else r
         p, n = z.shape[-1], z.shape[-2]
         if self.rule == "chi2" and self.window > n:

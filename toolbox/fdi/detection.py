@@ -10,7 +10,9 @@ Windowed test (source ch. 3)
     declared at the first ``k`` (with a full window, at or after the arming time) where
     ``I(k) > eps``, ``eps = chi2.isf(Pf, N p)`` (the upper tail: exact for tiny Pf).
     ``I(k)`` is undefined (NaN) for the first ``N - 1`` samples, where the window is
-    not yet full.
+    not yet full, and for every window holding a NaN sample: a missing sample is not
+    evidence, so such a window is not tested (:func:`window_sums`; an infinite sample
+    makes its windows +inf); the CUSUM below holds its value over a NaN sample.
 
 Sequential test
     Page's CUSUM on the log-likelihood ratio of a covariance inflation of the whitened
@@ -42,7 +44,7 @@ ArrayLike = Union[np.ndarray, Sequence]
 
 __all__ = [
     "chi2_threshold", "window_samples", "as_residuals", "estimate_covariance",
-    "whiten", "windowed_statistic", "first_crossing", "count_alarm_episodes",
+    "whiten", "windowed_statistic", "window_sums", "first_crossing", "count_alarm_episodes",
     "DetectionResult", "chi2_detect", "disjoint_window_statistic",
     "cusum_statistic", "cusum_arl", "cusum_threshold", "CusumResult", "cusum_detect",
 ]
@@ -95,18 +97,22 @@ def window_samples(window: Optional[int] = None, window_s: Optional[float] = Non
     return n
 
 
-def as_residuals(residuals: ArrayLike, name: str = "residuals") -> np.ndarray:
-    """Check and return residuals as a float array ``(n_steps, p)`` or ``(n_runs, n_steps, p)``."""
+def as_residuals(residuals: ArrayLike, name: str = "residuals", missing: bool = False) -> np.ndarray:
+    """Check and return residuals as a float array ``(n_steps, p)`` or ``(n_runs, n_steps, p)``.
+
+    With ``missing`` NaN samples are let through (the tests take no evidence from them,
+    see :func:`window_sums`); infinite values are refused either way."""
     r = np.asarray(residuals, dtype=float)
     if r.ndim not in (2, 3):
         raise InputError(f"{name} must have shape (n_steps, p) or (n_runs, n_steps, p), "
                          f"got shape {r.shape}")
     if r.shape[-1] < 1 or r.shape[-2] < 1:
         raise InputError(f"{name} is empty (shape {r.shape})")
-    bad = ~np.isfinite(r)
+    bad = np.isinf(r) if missing else ~np.isfinite(r)
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise InputError(f"{name} contain non-finite values (first at index {idx})")
+        raise InputError(f"{name} contain {'infinite' if missing else 'non-finite'} values "
+                         f"(first at index {idx})")
     return r
 
 
@@ -178,7 +184,7 @@ def estimate_covariance(fault_free: ArrayLike, *, ddof: int = 1, cond_max: float
 
 def whiten(residuals: ArrayLike, V: ArrayLike) -> np.ndarray:
     """Whitened residuals ``z = L^-1 R`` with ``V = L L'`` (same shape as ``residuals``)."""
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     V = _check_cov(V, r.shape[-1])
     L = np.linalg.cholesky(V)
     Linv = np.linalg.inv(L)
@@ -195,19 +201,48 @@ def windowed_statistic(residuals: ArrayLike, V: ArrayLike, window: int) -> np.nd
 
     Returns an array of shape ``(n_steps,)`` or ``(n_runs, n_steps)``.
     """
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     n_steps = r.shape[-2]
     N = int(window)
     if N < 1:
         raise InputError(f"window must be at least 1 sample, got {window}")
     if N > n_steps:
         raise InputError(f"window of {N} samples is longer than the run ({n_steps} samples)")
-    q = _quad(r, V)
-    c = np.cumsum(q, axis=-1)
+    return window_sums(_quad(r, V), N)
+
+
+def window_sums(q: np.ndarray, window: int) -> np.ndarray:
+    """Sums of ``q`` (non-negative per-sample statistics, e.g. ``z'z``) over the last
+    ``window`` samples, along the last axis.
+
+    NaN where the window is not yet full, and where it holds a NaN sample: a NaN sample
+    (a signal a source does not have, a run cut where it left the aerodynamic data) is
+    not evidence, neither of a fault nor of its absence, so a window that holds one is not
+    tested; windows clear of it are tested again. An infinite sample (a residual that
+    overflowed) is overwhelming evidence: its windows sum to +inf.
+    """
+    q = np.asarray(q, float)
+    N = int(window)
     out = np.full(q.shape, np.nan)
+    if N > q.shape[-1]:
+        return out
+    nan, inf = np.isnan(q), np.isinf(q)
+    c = np.cumsum(np.where(nan | inf, 0.0, q), axis=-1)
     out[..., N - 1] = c[..., N - 1]
     out[..., N:] = c[..., N:] - c[..., :-N]
+    for mask, value in ((inf, np.inf), (nan, np.nan)):      # NaN wins over inf
+        if mask.any():
+            out[_windows_holding(mask, N)] = value
     return out
+
+
+def _windows_holding(mask: np.ndarray, N: int) -> np.ndarray:
+    """Where the window of ``N`` samples ending at each sample holds a ``mask`` sample."""
+    nb = np.cumsum(mask, axis=-1)
+    held = np.zeros(mask.shape, dtype=bool)
+    held[..., N - 1] = nb[..., N - 1] > 0
+    held[..., N:] = (nb[..., N:] - nb[..., :-N]) > 0
+    return held
 
 
 def disjoint_window_statistic(residuals: ArrayLike, V: ArrayLike, window: int) -> np.ndarray:
@@ -216,7 +251,7 @@ def disjoint_window_statistic(residuals: ArrayLike, V: ArrayLike, window: int) -
     Independent chi-square(``N p``) draws when the residual is white: the basis of an exact
     binomial check of the false-alarm probability. Shape ``(..., n_steps // N)``.
     """
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     N = int(window)
     n_steps = r.shape[-2]
     if N < 1 or N > n_steps:
@@ -392,7 +427,7 @@ def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Opti
     """
     if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
         raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     N = window_samples(window, window_s, dt_s)
     n_steps, p = r.shape[-2], r.shape[-1]
     if N > n_steps:
@@ -431,7 +466,8 @@ def cusum_statistic(residuals: ArrayLike, V: ArrayLike, variance_ratio: float = 
     q = _quad(residuals, V)
     p = np.asarray(residuals).shape[-1]
     a, b = _cusum_coeffs(p, float(variance_ratio))
-    llr = a * q - b
+    # a NaN sample is not evidence: it leaves S where it was
+    llr = np.where(np.isnan(q), 0.0, a * q - b)
     # S(k) = C(k) - min(0, min_{j<=k} C(j)) with C the cumulative sum of the increments
     csum = np.cumsum(llr, axis=-1)
     return csum - np.minimum(np.minimum.accumulate(csum, axis=-1), 0.0)
@@ -569,7 +605,7 @@ def cusum_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, mtbfa_s: fl
     """
     if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
         raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     p, n_steps = r.shape[-1], r.shape[-2]
     h, lorden = cusum_threshold(mtbfa_s, dt_s, p, variance_ratio)
     if threshold is not None:

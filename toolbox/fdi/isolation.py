@@ -159,7 +159,7 @@ def characteristics(residuals: np.ndarray, thresholds: ResidualThresholds, *,
     """
     from toolbox.fdi.detection import as_residuals
 
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)   # a NaN sample crosses no threshold
     p = r.shape[-1]
     if p != thresholds.tau_h.size:
         raise InputError(f"residuals have {p} channels, thresholds {thresholds.tau_h.size}")

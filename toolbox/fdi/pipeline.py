@@ -170,7 +170,7 @@ def detect_residuals(cfg: FDIConfig, residuals: np.ndarray, V: np.ndarray, *,
     if cfg.false_alarms_per_hour is None:
         return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=cfg.pf,
                            t0_s=cfg.sample_s, arm_time_s=arm_time_s)
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     p = r.shape[-1]
     rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
     if cfg.decision == "chi2":
