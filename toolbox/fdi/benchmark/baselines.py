@@ -90,9 +90,7 @@ class _DesignerBaseline(Design):
         idx = [3, 4, 5, 9, 10, 11]
         Ym = Z[:, e::e][:, :n][:, :, idx] * RAD2DEG
         R = Y - Ym
-        # a diverged nominal model is a residual too; a missing measurement (NaN) is no
-        # evidence and stays NaN (the tests do not use the windows that hold it)
-        R[~np.isfinite(R) & np.isfinite(Y)] = 1e6
+        R[~np.isfinite(R)] = 1e6          # a diverged nominal model is a residual too
         return R
 
     def detection_residuals(self, batch: RunBatch, R_open: np.ndarray):
@@ -106,16 +104,7 @@ class _DesignerBaseline(Design):
         R_open = self.thesis_residuals(batch)
         Z, V = self.detection_residuals(batch, R_open)
         Z = np.array(Z, float)
-        # a filter that diverged is in alarm; where the measurements are missing (NaN)
-        # there is no evidence and the residual stays NaN
-        from toolbox.flight.range import select_measurements
-
-        Y = select_measurements(batch.measurements, _OUTPUTS, every=self.every)[:, :Z.shape[1]]
-        missing = np.isnan(Y).any(axis=-1)
-        if missing.shape != Z.shape[:2]:
-            missing = np.zeros(Z.shape[:2], dtype=bool)
-        Z[~np.isfinite(Z) & ~missing[..., None]] = 1e6
-        Z[missing] = np.nan
+        Z[~np.isfinite(Z)] = 1e6          # a filter that diverged is in alarm
         out = []
         for i in range(batch.runs):
             det = detect_residuals(self.cfg, Z[i], V)
