@@ -362,7 +362,7 @@ class Decision:
         at alarms, see :meth:`detect`)."""
         z = np.asarray(z, float)
         if self.rule == "chi2":
-            from toolbox.fdi.detection import window_sums
+            from toolbox.fdi.windows import window_sums
 
             q = np.einsum("...i,...i->...", z, z)
             N = int(self.window)
