@@ -6,7 +6,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 OUT    ?= out
 
-.PHONY: demo test test-slow bench clean
+.PHONY: demo test test-slow bench docs docs-quick clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,5 +32,17 @@ bench: $(VENV)/.installed
 	$(PY) -m bench.lppl
 	$(PY) -m bench.robust
 
+$(VENV)/.installed-docs: $(VENV)/.installed
+	$(PY) -m pip install -q -e '.[test,docs]'
+	touch $@
+
+# the documentation site in docs/_build/html: API reference and the executed user guide
+docs: $(VENV)/.installed-docs
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
+# the same with the guide's examples on small settings (CI)
+docs-quick: $(VENV)/.installed-docs
+	DOCS_QUICK=1 $(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache docs/_build docs/api docs/guide

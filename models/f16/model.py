@@ -1,6 +1,7 @@
 """The F-16 model object: equations built once as CasADi Functions with named ports.
 
 ``F16Model(params, engine)`` holds
+
 - ``dynamics``: (x, u) -> (xdot, y), the bare aircraft;
 - ``actuators``: the actuator block (on by default; ``actuators=False`` feeds commands
   straight to the aircraft), with fault inputs on every channel;
@@ -9,6 +10,7 @@
   on a channel with override 1 the actuator is driven to ``value`` instead of the command
   (lock-in-place, float, hard-over), and the surface acts with ``effectiveness`` times its
   position (loss of effectiveness).
+
 The model is fixed once built; build another for other parameters.
 
 Aerodynamics: ``aero="lofi"`` (default) is the Stevens & Lewis textbook model, unchanged;
@@ -25,6 +27,7 @@ with its leading-edge flap:
   flap actuator ``1/(0.136 s + 1)`` (25 deg/s, 0..25 deg) move them; with ``lef="hold"``
   their derivatives are zero, so the flap stays where ``z`` starts (``plant_state`` puts
   it at the steady law of the trim point).
+
 Ports and port layouts of ``dynamics``, ``actuators`` and ``plant`` are those of the lo-fi
 model; only ``nz`` grows by 2.
 

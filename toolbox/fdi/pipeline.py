@@ -18,7 +18,7 @@ the signatures from which ``A+`` is built. Campaign runs use other seeds, onsets
 stuck positions.
 
 Where the aircraft leaves the aerodynamic data's range (alpha outside -10..45 deg or
-|beta| > 30 deg) the model is no longer valid; from there on the measurements are held
+``|beta|`` > 30 deg) the model is no longer valid; from there on the measurements are held
 at their last valid value and the run records its ``departure_s``.
 """
 from __future__ import annotations

@@ -44,7 +44,7 @@ MODE_OVERRIDES = {"nz_g": {"alt_hold": 0}, "p_dps": {"hdg_hold": 0, "bank_hold":
                   "phi_deg": {"hdg_hold": 0, "bank_hold": 1}, "beta_deg": {},
                   "alt_ft": {"alt_hold": 1}, "psi_deg": {"hdg_hold": 1},
                   "vt_fps": {"autothrottle": 1}, "thrust_lbf": {"autothrottle": 0}}
-#: largest |amplitude| accepted per command (beyond, the aircraft leaves the data)
+#: largest absolute amplitude accepted per command (beyond, the aircraft leaves the data)
 AMPLITUDE_LIMITS = {"nz_g": 6.0, "p_dps": 180.0, "phi_deg": 80.0, "beta_deg": 10.0,
                     "alt_ft": 20000.0, "psi_deg": 180.0, "vt_fps": 400.0,
                     "thrust_lbf": 15000.0}

@@ -21,6 +21,7 @@ Scale lengths and intensities
       (:data:`HIGH_ALT_SIGMA_FPS`): light 1e-2, moderate 1e-3, severe 1e-5 probability
       of exceedance, interpolated in altitude.
     - Between 1000 and 2000 ft: linear interpolation of both.
+
     The gusts are applied in body axes at every altitude (the specification's low-altitude
     axes follow the mean wind; the difference is a rotation of the u/v components).
 
