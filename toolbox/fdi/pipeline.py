@@ -18,7 +18,7 @@ the signatures from which ``A+`` is built. Campaign runs use other seeds, onsets
 stuck positions.
 
 Where the aircraft leaves the aerodynamic data's range (alpha outside -10..45 deg or
-|beta| > 30 deg) the model is no longer valid; from there on the measurements are held
+``|beta|`` > 30 deg) the model is no longer valid; from there on the measurements are held
 at their last valid value and the run records its ``departure_s``.
 """
 from __future__ import annotations
@@ -170,7 +170,7 @@ def detect_residuals(cfg: FDIConfig, residuals: np.ndarray, V: np.ndarray, *,
     if cfg.false_alarms_per_hour is None:
         return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=cfg.pf,
                            t0_s=cfg.sample_s, arm_time_s=arm_time_s)
-    r = as_residuals(residuals)
+    r = as_residuals(residuals, missing=True)
     p = r.shape[-1]
     rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
     if cfg.decision == "chi2":
