@@ -100,7 +100,8 @@ def cmd_benchmark(args) -> int:
         emit_json(js)
         return 0
     print(f"fdi benchmark: {campaign.name!r}, {campaign.runs} runs ({campaign.fault_free_runs} "
-          f"fault-free, {campaign.faulted_runs} faulted), seed {campaign.seed}, budget "
+          f"fault-free, {campaign.faulted_runs} actuator-faulted, "
+          f"{campaign.sensor_faulted_runs} sensor-faulted), seed {campaign.seed}, budget "
           f"{budget:g} false alarms per hour; {js['flight_hours']:.2f} fault-free flight hours; "
           f"{run.elapsed_s:.0f} s")
     print(format_table(run))
