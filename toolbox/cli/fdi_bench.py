@@ -85,6 +85,13 @@ def cmd_benchmark(args) -> int:
     budget = args.false_alarms_per_hour
     if not (math.isfinite(budget) and budget > 0):
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
+    # the designs' chi-square and GLR thresholds on the designer's residual samples:
+    # a budget they cannot meet is refused now, not after the designs are prepared
+    from toolbox.fdi.decision import Decision
+    from toolbox.fdi.pipeline import FDIConfig
+
+    for rule in ("chi2", "glr"):
+        Decision(rule, budget, FDIConfig().sample_s, 5)
     if getattr(args, "logs", None) is not None:
         from toolbox.cli.fdi_logs import cmd_benchmark_logs
 
@@ -113,7 +120,8 @@ def cmd_benchmark(args) -> int:
         emit_json(js)
         return 0
     print(f"fdi benchmark: {campaign.name!r}, {campaign.runs} runs ({campaign.fault_free_runs} "
-          f"fault-free, {campaign.faulted_runs} faulted), seed {campaign.seed}, budget "
+          f"fault-free, {campaign.faulted_runs} actuator-faulted, "
+          f"{campaign.sensor_faulted_runs} sensor-faulted), seed {campaign.seed}, budget "
           f"{budget:g} false alarms per hour; {js['flight_hours']:.2f} fault-free flight hours; "
           f"{run.elapsed_s:.0f} s")
     print(format_table(run))
