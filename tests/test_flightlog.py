@@ -170,7 +170,7 @@ def test_round_trip_through_fly(tmp_path):
                     '[[fault.actuator]]\nkind = "jam"\nsurfaces = ["aileron"]\nonset_s = 1.5\n'
                     'offset_deg = 2.0\n')
     out = tmp_path / "run.csv"
-    assert main(["fly", str(scen), "--out", str(out)]) == 0
+    assert main(["fly", str(scen), "--save", str(out)]) == 0
     log = read_log(out)
     assert log.label.label == "aileron:jam" and log.label.onset_s == 1.5
     assert log.label.size == 2.0 and log.label.value is not None

@@ -37,8 +37,8 @@ def logs(tmp_path_factory):
     free.mkdir()
     for s in (1, 2):
         assert main(["fly", str(d / "free.toml"), "--seed", str(s),
-                     "--out", str(free / f"f{s}.csv")]) == 0
-    assert main(["fly", str(d / "jam.toml"), "--seed", "7", "--out", str(d / "jam.csv")]) == 0
+                     "--save", str(free / f"f{s}.csv")]) == 0
+    assert main(["fly", str(d / "jam.toml"), "--seed", "7", "--save", str(d / "jam.csv")]) == 0
     return d
 
 
@@ -85,7 +85,7 @@ def test_calibrate_detect_and_benchmark_through_the_command_line(logs, tmp_path,
                                                      "knowledge.pkl"]
     stats = tmp_path / "stats.csv"
     assert main(["fdi", "detect", "--log", str(logs / "jam.csv"), "--calibration", str(cal),
-                 "--out", str(stats), "--json"]) == 0
+                 "--save", str(stats), "--json"]) == 0
     det = json.loads(capsys.readouterr().out)
     assert det["alarms"] >= 1 and 3.0 <= det["first_alarm_s"] < 4.0
     assert det["isolated"] == "elevator:jam" and det["score"]["detected"]
@@ -112,7 +112,7 @@ def test_a_calibration_from_other_columns_is_refused(logs, tmp_path, capsys):
     f.to_csv(tmp_path / "nopos.csv", index=False)
     stats = tmp_path / "s.csv"
     assert main(["fdi", "detect", "--log", str(tmp_path / "nopos.csv"), "--calibration",
-                 str(cal), "--out", str(stats)]) == 2
+                 str(cal), "--save", str(stats)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "has no elevator_deg column" in err[0] and not stats.exists()
     out = tmp_path / "cal2"

@@ -137,13 +137,13 @@ def test_fly_truth_jsbsim_writes_a_log_and_the_bench(tmp_path, capsys):
                     '[[fault.actuator]]\nkind = "jam"\nsurfaces = ["rudder"]\nonset_s = 2\n'
                     'offset_deg = 2.0\n')
     out = tmp_path / "j.parquet"
-    assert main(["fly", str(scen), "--truth", "jsbsim", "--out", str(out), "--json"]) == 0
+    assert main(["fly", str(scen), "--truth", "jsbsim", "--save", str(out), "--json"]) == 0
     js = json.loads(capsys.readouterr().out)
     assert js["truth"] == "jsbsim" and js["jsbsim_step_s"] > 0 and js["adapter_s"] >= 0
     log = read_log(out)
     assert log.label.label == "rudder:jam" and log.label.size == 2.0 and log.steps == 400
     assert main(["fly", str(scen), "--truth", "jsbsim", "--fcs", "faultcast",
-                 "--out", str(tmp_path / "x.csv")]) == 2
+                 "--save", str(tmp_path / "x.csv")]) == 2
     assert "own FCS only" in capsys.readouterr().err
 
 
