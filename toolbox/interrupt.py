@@ -15,6 +15,8 @@ the process at once.
 
 Worker processes call :func:`worker_init` so that a terminal's Ctrl-C (sent to the
 whole process group) does not print a traceback in every worker; the parent stops them.
+They also call :func:`exit_with_parent`, so that a parent killed outright (SIGKILL, which
+runs no cleanup) does not leave them running.
 """
 from __future__ import annotations
 
@@ -25,7 +27,8 @@ from typing import Optional
 
 from toolbox.errors import Interrupted
 
-__all__ = ["install", "check", "requested", "reset", "worker_init", "Interrupted"]
+__all__ = ["install", "check", "requested", "reset", "worker_init", "exit_with_parent",
+           "Interrupted"]
 
 _state = {"signum": None, "installed": False, "count": 0}
 
@@ -77,3 +80,39 @@ def worker_init() -> None:
     _state["signum"] = None
     _state["count"] = 0
     _state["installed"] = False
+
+
+#: PR_SET_PDEATHSIG of prctl(2): a signal the kernel sends when the parent dies (Linux)
+_PR_SET_PDEATHSIG = 1
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    """Make this (worker) process end when process ``parent_pid`` ends.
+
+    On Linux the kernel is asked to send SIGKILL to this process when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``, through ctypes); everywhere, a daemon thread also
+    checks every ``poll_s`` seconds that the parent is still this process's parent and
+    ends the process at once when it is not. A parent that died before this call is
+    caught by the first check.
+    """
+    import ctypes
+    import ctypes.util
+    import sys
+    import time
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no libc: the thread remains
+            pass
+    if os.getppid() != int(parent_pid):
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != int(parent_pid):
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()

@@ -30,7 +30,9 @@ from typing import Callable, IO, Optional
 
 from toolbox.errors import InputError, OutputError
 
-__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "is_stdout"]
+__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "write_parquet",
+           "check_figure_path", "write_figure", "lock_folder", "unlock_folder", "FolderBusy",
+           "is_stdout"]
 
 
 def is_stdout(path) -> bool:
@@ -175,3 +177,122 @@ def write_csv(df, path: str, flag: str = "--out", float_format: Optional[str] = 
 def write_text(text: str, path: str, flag: str = "--out") -> Path:
     """Write a string with :func:`write_file`."""
     return write_file(path, lambda fh: fh.write(text), flag=flag)
+
+
+def write_parquet(df, path: str, flag: str = "--out", index: bool = False,
+                  metadata: Optional[dict] = None) -> Path:
+    """Write a DataFrame to Parquet with :func:`write_file`; ``metadata`` (a JSON-able
+    dict) is stored in the file's schema under the key ``faultcast`` (read it back with
+    ``pyarrow.parquet.read_schema(path).metadata[b"faultcast"]``)."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=bool(index))
+    if metadata is not None:
+        meta = dict(table.schema.metadata or {})
+        meta[b"faultcast"] = json.dumps(metadata, sort_keys=True, default=str).encode()
+        table = table.replace_schema_metadata(meta)
+    return write_file(path, lambda fh: pq.write_table(table, fh), flag=flag, binary=True)
+
+
+#: figure formats a command writes (matplotlib's names), by file extension
+FIGURE_FORMATS = {"png": "png", "pdf": "pdf", "svg": "svg", "eps": "eps", "ps": "ps",
+                  "jpg": "jpeg", "jpeg": "jpeg", "tif": "tiff", "tiff": "tiff", "webp": "webp"}
+
+
+def check_figure_path(path: str, flag: str = "--plot") -> str:
+    """The figure format of ``path`` (from its extension; PNG without one), checked
+    before any work along with the path itself (:func:`check_output_path`).
+
+    A name without an extension (or a device such as ``/dev/stdout``) gets a PNG under
+    exactly that name; an extension that is not an image format (``b.csv``) is refused.
+    """
+    check_output_path(path, flag)
+    name = Path(str(path)).name
+    ext = name.rsplit(".", 1)[1].lower() if "." in name.strip(".") else ""
+    if not ext or str(path).startswith(("/dev/", "/proc/")):
+        return "png"
+    if ext not in FIGURE_FORMATS:
+        raise InputError(f"{flag} {path}: .{ext} is not an image format; use one of "
+                         f"{', '.join('.' + e for e in FIGURE_FORMATS)} (no extension: PNG)")
+    return FIGURE_FORMATS[ext]
+
+
+def write_figure(fig, path: str, flag: str = "--plot", dpi: int = 110) -> Path:
+    """Save a matplotlib figure with :func:`write_file` in the format
+    :func:`check_figure_path` gives (the file written is ``path`` itself)."""
+    fmt = check_figure_path(path, flag)
+    return write_file(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi), flag=flag,
+                      binary=True)
+
+
+# --------------------------------------------------------------------------- folder lock
+class FolderBusy(InputError):
+    """Another running process holds the folder (see :func:`lock_folder`)."""
+
+
+#: this process's locks: resolved folder -> (open lock file, how many holders)
+_LOCKS: dict = {}
+LOCK_NAME = ".lock"
+
+
+def lock_folder(path, flag: str = "--out") -> Path:
+    """Hold an exclusive lock on the results folder ``path`` (created if needed) until
+    :func:`unlock_folder` or the end of the process, whatever ends it (the kernel drops
+    the lock of a killed process: no stale locks).
+
+    A second process asking for the same folder gets :class:`FolderBusy` (an
+    :class:`~toolbox.errors.InputError`: one line, exit status 2) naming the holder's
+    process id; the same process may ask again (the lock counts its holders). The lock
+    is the file ``.lock`` in the folder, which readers of the folder ignore.
+    """
+    import fcntl
+
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot create the folder: {exc.strerror or exc}") from None
+    key = os.path.realpath(p)
+    held = _LOCKS.get(key)
+    if held is not None:
+        _LOCKS[key] = (held[0], held[1] + 1)
+        return p
+    lock = p / LOCK_NAME
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: the folder is not writable ({exc.strerror or exc})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        try:
+            pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        except OSError:
+            pid = "?"
+        os.close(fd)
+        raise FolderBusy(f"{flag} {path} is in use by another run (process {pid}); wait for "
+                         f"it to end or give another folder") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _LOCKS[key] = (fd, 1)
+    return p
+
+
+def unlock_folder(path) -> None:
+    """Release one hold of :func:`lock_folder` on ``path`` (the lock goes with the last)."""
+    key = os.path.realpath(Path(path))
+    held = _LOCKS.get(key)
+    if held is None:
+        return
+    fd, n = held
+    if n > 1:
+        _LOCKS[key] = (fd, n - 1)
+        return
+    del _LOCKS[key]
+    try:
+        os.close(fd)            # closing the file drops the flock
+    except OSError:  # pragma: no cover
+        pass

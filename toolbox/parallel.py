@@ -54,9 +54,12 @@ import numpy as np
 from toolbox import interrupt
 from toolbox.errors import DataError, InputError
 from toolbox.progress import Progress
+from toolbox.scheduler import SCHEDULER_TIMEOUT_S, connect_scheduler
 
 __all__ = ["run_rng", "available_cores", "default_workers", "cap_workers", "chunked",
-           "fingerprint", "ChunkStore", "map_chunks", "parallel_map", "make_executor"]
+           "fingerprint", "ChunkStore", "map_chunks", "parallel_map", "make_executor",
+           "connect_scheduler", "SCHEDULER_TIMEOUT_S", "check_new_folder",
+           "read_stamped_parquet"]
 
 
 def run_rng(seed: int, index: int) -> np.random.Generator:
@@ -111,11 +114,48 @@ def fingerprint(obj: Any) -> str:
 
 
 # --------------------------------------------------------------------------- store
+def _visible(p: Path) -> list:
+    """The entries of a results folder that count (its lock file does not)."""
+    from toolbox.output import LOCK_NAME
+
+    return [q for q in p.iterdir() if q.name != LOCK_NAME]
+
+
+def check_new_folder(path, flag: str = "--out", resume_hint: str = "") -> None:
+    """Refuse (before any work) a folder that cannot take a new run's results: a file,
+    a folder that is not empty (``resume_hint`` says how to continue an earlier run
+    found there), a missing or read-only parent."""
+    p = Path(path)
+    if str(path).strip() == "":
+        raise InputError(f"{flag} needs a folder name (got an empty one)")
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{flag} {path} is a file; give a folder")
+    if p.is_dir():
+        if _visible(p):
+            raise InputError(f"{flag} {path} is not empty{resume_hint}; give a new folder")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise InputError(f"{flag} {path} is not writable")
+        return
+    parent = p.parent if str(p.parent) != "" else Path(".")
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{flag} {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{flag} {path}: cannot create it, {parent} is not writable")
+
+
 class ChunkStore:
     """Finished chunks of a long computation, one Parquet file each, in a folder.
 
     Use :meth:`create` for a new run and :meth:`open` to resume one. ``config`` is any
     JSON-serialisable description (flags, seed) kept in ``manifest.json``.
+
+    While a store is open its folder is locked (:func:`toolbox.output.lock_folder`): a
+    second process creating or resuming it is refused. Every chunk file carries the
+    store's fingerprint and its index in its Parquet metadata, and is checked when read:
+    a chunk of another run (other settings or seed) copied in, a truncated or unreadable
+    one is a :class:`~toolbox.errors.DataError` naming the file.
     """
 
     MANIFEST = "manifest.json"
@@ -126,31 +166,32 @@ class ChunkStore:
 
     # ---- construction
     @classmethod
-    def check_new(cls, path) -> None:
+    def check_new(cls, path, flag: str = "output folder") -> None:
         """Refuse (before any work) a folder that cannot hold a new store."""
         p = Path(path)
-        if str(path).strip() == "":
-            raise InputError("the output folder needs a name (got an empty one)")
-        if p.exists() and not p.is_dir():
-            raise InputError(f"output folder {path} is a file")
-        if p.is_dir() and any(p.iterdir()):
-            hint = (" (an earlier run: continue it with --resume)"
-                    if (p / cls.MANIFEST).exists() else "")
-            raise InputError(f"output folder {path} is not empty{hint}; give a new folder")
-        parent = p.parent if p.parent != Path("") else Path(".")
-        if not p.exists() and not parent.is_dir():
-            raise InputError(f"output folder {path}: {parent} does not exist")
+        hint = ""
+        if p.is_dir() and (p / cls.MANIFEST).exists():
+            hint = " (an earlier run: continue it with --resume)"
+        check_new_folder(path, flag, hint)
 
     @classmethod
     def create(cls, path, config: Dict[str, Any], fingerprint: str, n_chunks: int,
                kind: str = "chunks") -> "ChunkStore":
-        """A new store in ``path`` (created; refused if it holds anything)."""
+        """A new store in ``path`` (created and locked; refused if it holds anything)."""
+        from toolbox.output import lock_folder, unlock_folder
+
         p = Path(path)
         cls.check_new(path)
+        lock_folder(p, "output folder")
         try:
+            cls.check_new(path)          # again under the lock: another run may have begun
             (p / "chunks").mkdir(parents=True, exist_ok=True)
         except OSError as exc:
+            unlock_folder(p)
             raise InputError(f"cannot create output folder {path}: {exc.strerror or exc}") from None
+        except BaseException:
+            unlock_folder(p)
+            raise
         manifest = {"kind": kind, "fingerprint": fingerprint, "n_chunks": int(n_chunks),
                     "complete": False, "config": config}
         store = cls(p, manifest)
@@ -159,23 +200,52 @@ class ChunkStore:
 
     @classmethod
     def read_manifest(cls, path) -> Dict[str, Any]:
-        """The manifest of an existing store (to rebuild its configuration)."""
+        """The manifest of an existing store (to rebuild its configuration), checked."""
         p = Path(path)
-        if not (p / cls.MANIFEST).is_file():
+        f = p / cls.MANIFEST
+        if not f.is_file():
             raise InputError(f"{path} holds no interrupted run (no {cls.MANIFEST})")
         try:
-            return json.loads((p / cls.MANIFEST).read_text())
+            m = json.loads(f.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
-            raise DataError(f"{path}/{cls.MANIFEST} is unreadable: {exc}") from None
+            raise DataError(f"{f} is unreadable (truncated or not JSON: "
+                            f"{' '.join(str(exc).split())})") from None
+        if not isinstance(m, dict):
+            raise DataError(f"{f} is not a run manifest (a JSON object expected)")
+        checks = {"fingerprint": str, "n_chunks": int, "complete": bool, "config": dict,
+                  "kind": str}
+        for k, t in checks.items():
+            v = m.get(k)
+            if not isinstance(v, t) or (t is int and isinstance(v, bool)):
+                raise DataError(f"{f}: {k} is {v!r}, not a {t.__name__}; the manifest is "
+                                f"damaged (start a new folder)")
+        if m["n_chunks"] < 0:
+            raise DataError(f"{f}: n_chunks is {m['n_chunks']}; the manifest is damaged")
+        return m
 
     @classmethod
     def open(cls, path, fingerprint: str, n_chunks: int) -> "ChunkStore":
-        """An existing store, checked to hold the same work (fingerprint, chunks)."""
+        """An existing store, locked and checked to hold the same work (fingerprint,
+        chunks)."""
+        from toolbox.output import lock_folder, unlock_folder
+
         manifest = cls.read_manifest(path)
         if manifest.get("fingerprint") != fingerprint or manifest.get("n_chunks") != n_chunks:
             raise InputError(f"{path} holds a different computation than this one; resume "
                              f"with the same settings or start a new folder")
+        lock_folder(path, "--resume")
+        try:
+            manifest = cls.read_manifest(path)   # as it is now that we hold the folder
+        except BaseException:
+            unlock_folder(path)
+            raise
         return cls(Path(path), manifest)
+
+    def close(self) -> None:
+        """Release the folder's lock (also released when the process ends)."""
+        from toolbox.output import unlock_folder
+
+        unlock_folder(self.path)
 
     # ---- contents
     @property
@@ -199,27 +269,37 @@ class ChunkStore:
                 continue
         return {i for i in out if i < self.manifest["n_chunks"]}
 
+    def _stamp(self, i: int) -> Dict[str, Any]:
+        return {"fingerprint": self.manifest["fingerprint"], "chunk": int(i),
+                "n_chunks": int(self.manifest["n_chunks"])}
+
     def write(self, i: int, frame) -> None:
-        """Store chunk ``i`` (a DataFrame) atomically."""
+        """Store chunk ``i`` (a DataFrame) atomically, stamped with this store's
+        fingerprint and the chunk's index."""
         import pandas as pd
+
+        from toolbox.output import write_parquet
 
         if not isinstance(frame, pd.DataFrame):
             raise InputError(f"a stored chunk must be a DataFrame, got {type(frame).__name__}")
-        final = self._chunk_path(i)
-        tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
-        try:
-            frame.to_parquet(tmp, engine="pyarrow", index=True)
-            os.replace(tmp, final)
-        finally:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
+        write_parquet(frame, str(self._chunk_path(i)), flag="chunk", index=True,
+                      metadata=self._stamp(i))
 
     def read(self, i: int):
-        import pandas as pd
-
-        return pd.read_parquet(self._chunk_path(i), engine="pyarrow")
+        """Chunk ``i``, checked to be this store's (:class:`DataError` naming the file
+        otherwise)."""
+        f = self._chunk_path(i)
+        frame, meta = read_stamped_parquet(f)
+        want = self._stamp(i)
+        if meta is None:
+            raise DataError(f"{f} was not written by this run (no run stamp); remove it to "
+                            f"compute that chunk again, or start a new folder")
+        for k in ("fingerprint", "chunk", "n_chunks"):
+            if meta.get(k) != want[k]:
+                raise DataError(f"{f} belongs to another run ({k} {meta.get(k)!r}, this run's "
+                                f"{want[k]!r}: other settings or seed); remove it to compute "
+                                f"that chunk again, or start a new folder")
+        return frame
 
     def mark_complete(self, **extra) -> None:
         """Record that every chunk finished (and any summary given)."""
@@ -234,18 +314,52 @@ class ChunkStore:
                    str(self.path / self.MANIFEST), flag="manifest")
 
 
+def read_stamped_parquet(path):
+    """``(frame, stamp)`` of a Parquet file written with
+    :func:`toolbox.output.write_parquet` (``stamp``: its ``faultcast`` metadata, or None);
+    a truncated or unreadable file is a :class:`DataError` naming it."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    f = Path(path)
+    try:
+        table = pq.read_table(f)
+        frame = table.to_pandas()
+    except FileNotFoundError:
+        raise DataError(f"{f} is missing") from None
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        raise DataError(f"{f} is unreadable (truncated or not Parquet: "
+                        f"{' '.join(str(exc).split())[:160]}); remove it to compute it again") from None
+    raw = (table.schema.metadata or {}).get(b"faultcast")
+    if raw is None:
+        return frame, None
+    try:
+        meta = json.loads(raw.decode())
+    except ValueError:
+        raise DataError(f"{f}: its run stamp is damaged; remove it to compute it again") from None
+    return frame, meta if isinstance(meta, dict) else None
+
+
 # --------------------------------------------------------------------------- executors
-def _worker_init() -> None:
+def _worker_init(parent_pid: Optional[int] = None, init: Optional[Callable[[], None]] = None) -> None:
     interrupt.worker_init()
     from toolbox import progress
 
     progress.suppress()
+    if parent_pid is not None:
+        interrupt.exit_with_parent(parent_pid)
+    if init is not None:
+        init()
 
 
-def make_executor(workers: int) -> cf.ProcessPoolExecutor:
-    """A local process pool whose workers leave SIGINT to the parent and draw no
-    progress bars of their own."""
-    return cf.ProcessPoolExecutor(max_workers=int(workers), initializer=_worker_init)
+def make_executor(workers: int, initializer: Optional[Callable[[], None]] = None
+                  ) -> cf.ProcessPoolExecutor:
+    """A local process pool whose workers leave SIGINT to the parent, draw no progress
+    bars of their own and end when the parent process ends, however it ends (SIGKILL
+    included: :func:`toolbox.interrupt.exit_with_parent`). ``initializer`` (picklable)
+    runs in each worker after that."""
+    return cf.ProcessPoolExecutor(max_workers=int(workers), initializer=_worker_init,
+                                  initargs=(os.getpid(), initializer))
 
 
 def _stop_pool(ex: cf.ProcessPoolExecutor) -> None:

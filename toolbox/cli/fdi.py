@@ -17,9 +17,9 @@ import argparse
 import functools
 import sys
 
-from toolbox.cli import emit_json, one_line, require_subcommand, whole_number
+from toolbox.cli import emit_json, require_subcommand, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
-from toolbox.output import check_output_path, write_csv
+from toolbox.output import check_output_path, is_stdout, write_csv
 from toolbox.errors import InputError
 
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
@@ -239,35 +239,39 @@ def cmd_detect(args) -> int:
     if args.json:
         emit_json(res)
         return 0
+    # with --out /dev/stdout the CSV is stdout: the summary goes to stderr
+    say = sys.stderr if (args.out is not None and is_stdout(args.out)) else sys.stdout
     what = "no fault" if res["fault"] == "none" else \
         f"{res['fault']} {res['type']} from {res['onset_s']:g} s"
     print(f"fdi detect: {what}, {res['residual']} residual, seed {res['seed']}, "
-          f"{_condition_text(res['vt_fps'], res['alt_ft'], res['gamma_deg'], res['turn_rate_dps'], res['pull_up_dps'])}")
+          f"{_condition_text(res['vt_fps'], res['alt_ft'], res['gamma_deg'], res['turn_rate_dps'], res['pull_up_dps'])}",
+          file=say)
     print(f"  chi-square test: window {res['window_s']:g} s, {res['dof']} dof, Pf {res['pf']:g}, "
-          f"threshold {res['threshold']:.4g}")
+          f"threshold {res['threshold']:.4g}", file=say)
     if res["detected"]:
         extra = f" (delay {res['delay_s']:.2f} s)" if res["delay_s"] is not None else \
             " (a false alarm: no fault was injected)"
-        print(f"  detected at {res['detection_time_s']:.2f} s{extra}")
+        print(f"  detected at {res['detection_time_s']:.2f} s{extra}", file=say)
     else:
-        print("  not detected")
+        print("  not detected", file=say)
     if res["early_alarm"]:
-        print(f"  {res['false_alarm_episodes']} false alarm(s) before the onset")
+        print(f"  {res['false_alarm_episodes']} false alarm(s) before the onset", file=say)
     fit = res.get("hypothesis")
     if fit:
         params = ", ".join(f"{v:.3f} +- {1.96 * sd:.3f}" for v, sd in zip(fit["params"], fit["params_std"]))
         print(f"  isolated as {res['isolated_as']}: {fit['hypothesis']}"
               + (f" ({params})" if params else "")
               + f", onset {fit['onset_s']:.2f} s; runner-up {fit['runner_up']} "
-              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})")
+              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})", file=say)
     elif res.get("isolation") == "fit":
-        print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)")
+        print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)",
+              file=say)
     else:
         f = ", ".join("nan" if v is None else f"{v:.3f}" for v in res["f_hat"])
         print(f"  isolated as {res['isolated_as']} (f_hat = [{f}], margin "
-              f"{res['isolation_margin']:.3f})")
+              f"{res['isolation_margin']:.3f})", file=say)
     if res.get("out"):
-        print(f"  wrote residuals and I(k) to {res['out']}")
+        print(f"  wrote residuals and I(k) to {res['out']}", file=say)
     return 0
 
 
@@ -321,8 +325,52 @@ RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "csv", "out", "r
 
 
 def _study_settings(args) -> dict:
-    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults"}
+    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults",
+                                 "_study_actions"}
     return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
+
+
+def _stored_value_ok(action, value) -> bool:
+    """Whether ``value`` (read from a manifest) is what parsing ``action``'s flag gives."""
+    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+        return isinstance(value, bool)
+    if value is None:
+        return not action.required
+    many = action.nargs in ("+", "*")
+    if many != isinstance(value, list) or (many and not value):
+        return False
+    for x in (value if many else [value]):
+        if isinstance(x, (bool, dict, list)) or x is None:
+            return False
+        if action.type is not None:
+            try:
+                parsed = action.type(str(x))
+            except (argparse.ArgumentTypeError, ValueError, TypeError):
+                return False
+            if parsed != x:
+                return False
+        elif not isinstance(x, str):
+            return False
+        if action.choices is not None and x not in action.choices:
+            return False
+    return True
+
+
+def _check_stored_settings(stored, actions, where: str) -> None:
+    """The settings of a stored study, each checked as its flag would be (a damaged or
+    edited manifest is a :class:`DataError` naming the file and the setting)."""
+    from toolbox.errors import DataError
+
+    if not isinstance(stored, dict):
+        raise DataError(f"{where}: its settings are not a JSON object; the manifest is damaged")
+    for k, v in stored.items():
+        a = actions.get(k)
+        if a is None:
+            raise DataError(f"{where}: unknown setting {k!r}; the manifest is damaged or from "
+                            f"another version (start a new --out folder)")
+        if not _stored_value_ok(a, v):
+            raise DataError(f"{where}: setting {k!r} is {v!r}, not a valid "
+                            f"{'/'.join(a.option_strings) or k} value; the manifest is damaged")
 
 
 def _apply_resume(args) -> None:
@@ -333,6 +381,8 @@ def _apply_resume(args) -> None:
     if manifest.get("kind") != "fdi study":
         raise InputError(f"--resume {args.resume} holds no fdi study run")
     stored = manifest.get("config", {}).get("settings", {})
+    _check_stored_settings(stored, getattr(args, "_study_actions", {}),
+                           f"{args.resume}/{ChunkStore.MANIFEST}")
     defaults = getattr(args, "_study_defaults", {})
     for k, v in _study_settings(args).items():
         if k in stored and v != defaults.get(k) and v != stored[k]:
@@ -355,15 +405,9 @@ def _executor(args):
     if args.workers is not None:
         raise InputError("--workers sets local processes; with --scheduler the cluster's "
                          "workers run the study (give one of the two)")
-    try:
-        from distributed import Client
-    except ImportError:
-        raise InputError("--scheduler needs dask.distributed (pip install distributed)") from None
-    try:
-        client = Client(args.scheduler, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--scheduler {args.scheduler}: cannot reach a dask scheduler "
-                         f"there ({one_line(str(exc))})") from None
+    from toolbox.parallel import connect_scheduler
+
+    client = connect_scheduler(args.scheduler)
     return client.get_executor(), None, client
 
 
@@ -437,11 +481,14 @@ def cmd_study(args) -> int:
     if args.json:
         emit_json(js)
         return 0
+    # with --csv /dev/stdout the CSV is stdout: the summary goes to stderr
+    say = sys.stderr if (args.csv is not None and is_stdout(args.csv)) else sys.stdout
     print(f"fdi study: {js['runs']} runs, {args.residual} residual, seed {args.seed}, "
-          f"{_condition_text(args.vt, args.alt, args.gamma, args.turn_rate, args.pull_up)}")
+          f"{_condition_text(args.vt, args.alt, args.gamma, args.turn_rate, args.pull_up)}",
+          file=say)
     if js["faults"]:
         print(f"  {'fault':12s} {'type':9s} {'detected':>9s} {'median s':>9s} {'max s':>7s} "
-              f"{'isolated':>9s}")
+              f"{'isolated':>9s}", file=say)
 
         def fmt(v, spec):
             width = spec.rstrip("%f").split(".")[0]
@@ -450,18 +497,18 @@ def cmd_study(args) -> int:
         for key, r in js["faults"].items():
             print(f"  {key:12s} {r['type']:9s} {fmt(r['detection_rate'], '9.1%')} "
                   f"{fmt(r['median_delay_s'], '9.2f')} {fmt(r['max_delay_s'], '7.2f')} "
-                  f"{fmt(r['isolation_accuracy'], '9.1%')}")
+                  f"{fmt(r['isolation_accuracy'], '9.1%')}", file=say)
     if (df["fault_code"] == NO_FAULT).any():
         fa = false_alarm_summary(df)
         print(f"  false alarms: {fa['false_alarms_per_hour']:.1f} per flight hour "
               f"(95% {fa['fa_per_hour_lo']:.1f}..{fa['fa_per_hour_hi']:.1f}) over "
               f"{fa['flight_hours']:.2f} h of {fa['runs']} fault-free runs; share of "
               f"non-overlapping windows above the threshold: "
-              f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})")
+              f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})", file=say)
     if store is not None:
-        print(f"  runs stored in {store.path} (Parquet, one file per batch)")
+        print(f"  runs stored in {store.path} (Parquet, one file per batch)", file=say)
     if args.csv is not None:
-        print(f"  wrote one row per run to {args.csv}")
+        print(f"  wrote one row per run to {args.csv}", file=say)
     return 0
 
 
@@ -552,6 +599,7 @@ def register(sub) -> None:
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
     p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})
+    p.set_defaults(_study_actions={a.dest: a for a in p._actions})
 
     from toolbox.cli.fdi_design import register_design_commands
 

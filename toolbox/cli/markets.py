@@ -210,16 +210,42 @@ def _scan(args) -> int:
             named.append((f.stem, _load_any(f, args, load_csv)))
     opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
                              day_step=1)
-    rows = []
     for name, s in named:
         if s.size < opts.window_max:
             raise InputError(f"{name}: {s.size} observations, fewer than the longest window ({opts.window_max}); "
                              "use a smaller --window-max")
-        ind = multiscale_indicator(s, s.index[-1], None, opts, workers=args.workers,
-                                   progress=None if not args.json else False)
-        r = ind.table.iloc[-1]
-        rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
-                     "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]), "n_fits": int(r["n_fits"])})
+    folder = _scan_folder(args)
+    client = None
+    rows = []
+    try:
+        if args.scheduler is not None:
+            from toolbox.parallel import connect_scheduler
+
+            client = connect_scheduler(args.scheduler)
+        for k, (name, s) in enumerate(named):
+            kw = {}
+            if folder is not None:
+                sub = folder / f"{k:03d}_{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}"
+                kw = {"resume": sub} if (sub / "config.json").is_file() else {"out": sub}
+            try:
+                ind = multiscale_indicator(s, s.index[-1], None, opts, workers=None if client else args.workers,
+                                           client=client, progress=None if not args.json else False, **kw)
+            except KeyboardInterrupt as exc:
+                if folder is not None:
+                    exc.hint = (f"{k} of {len(named)} series are done in {folder}; continue with the same "
+                                f"command and --resume {folder}")
+                raise
+            r = ind.table.iloc[-1]
+            rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
+                         "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]),
+                         "n_fits": int(r["n_fits"])})
+    finally:
+        if client is not None:
+            client.close()
+        if folder is not None:
+            from toolbox.output import unlock_folder
+
+            unlock_folder(folder)
     df = pd.DataFrame(rows).sort_values(["pos_conf", "neg_conf"], ascending=False, kind="stable")
     df.insert(0, "rank", range(1, len(df) + 1))
     if args.json:
@@ -230,6 +256,32 @@ def _scan(args) -> int:
           f"{opts.window_max} step {opts.window_step}), ranked by positive-bubble confidence")
     print(df.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _scan_folder(args):
+    """The folder of ``scan --out DIR`` (new or empty) or ``--resume DIR``, locked; one
+    indicator results folder per series inside it."""
+    from pathlib import Path
+
+    from toolbox.output import lock_folder
+    from toolbox.parallel import check_new_folder
+
+    if args.out is not None and args.resume is not None:
+        raise InputError("give --out DIR for a new scan or --resume DIR to continue one, not both")
+    if args.scheduler is not None and args.workers != 1:
+        raise InputError("--workers and --scheduler exclude each other")
+    if args.resume is not None:
+        d = Path(args.resume)
+        if not str(args.resume).strip() or not d.is_dir():
+            raise InputError(f"--resume {args.resume}: no such folder (start with --out DIR)")
+        lock_folder(d, "--resume")
+        return d
+    if args.out is None:
+        return None
+    check_new_folder(args.out, "--out", " (an earlier scan: continue it with --resume)")
+    d = Path(args.out)
+    lock_folder(d, "--out")
+    return d
 
 
 def _load_any(path, args, load_csv):
@@ -300,6 +352,10 @@ def _register_lppl(subparsers) -> None:
     sc.add_argument("--date-format", metavar="FMT", help="layout of the dates when not YYYY-MM-DD")
     _add_windows(sc, scan=True)
     sc.add_argument("--workers", type=whole_number(1), default=1, help="local worker processes")
+    sc.add_argument("--scheduler", metavar="ADDRESS", help="run the fits on a dask.distributed scheduler")
+    sg = sc.add_mutually_exclusive_group()
+    sg.add_argument("--out", metavar="DIR", help="keep each series' fits here as they finish (Parquet)")
+    sg.add_argument("--resume", metavar="DIR", help="continue an interrupted --out DIR (same settings)")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.set_defaults(func=_scan)
 

@@ -1,35 +1,41 @@
 """``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
 from __future__ import annotations
 
-from pathlib import Path
+import sys
 
 from toolbox.cli import emit_json, whole_number
 from toolbox.errors import InputError
+from toolbox.output import check_figure_path, check_output_path, is_stdout, write_csv
 
 
-def _writable(path: str, what: str) -> Path:
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"{what} {path} is a folder; give a file name")
-    if not p.parent.exists():
-        raise InputError(f"{what} {path}: folder {p.parent} does not exist")
-    return p
+def _say(args):
+    """Where the summary lines go: stderr when the CSV itself goes to stdout."""
+    return sys.stderr if is_stdout(args.out) else sys.stdout
 
 
 def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
 
-    out = _writable(args.out, "--out")
-    png = _writable(args.plot, "--plot") if args.plot else None
+    # every output checked before flying: a bad name costs nothing
+    out = str(args.out)
+    check_output_path(out, "--out")
+    png = str(args.plot) if args.plot is not None else None
+    if png is not None:
+        if args.runs > 1:
+            raise InputError("--plot draws one run; leave it out with --runs")
+        check_figure_path(png, "--plot")
+    if args.runs == 1 and (getattr(args, "resume", None) is not None
+                           or getattr(args, "scheduler", None) is not None):
+        raise InputError("--resume and --scheduler go with --runs N (N > 1)")
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
         seed = args.seed
     if args.runs > 1:
-        return _fly_batch(args, cfg, seed, out, png)
+        return _fly_batch(args, cfg, seed, out)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    df.to_csv(out)
+    write_csv(df, out, "--out", float_format=None)
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -49,23 +55,73 @@ def cmd_fly(args) -> int:
     if args.json:
         emit_json(summary)
         return 0
+    say = _say(args)
     print(f"flew {cfg.name!r} (seed {seed}, {cfg.aero} aircraft, FCS on the {cfg.design_aero} "
-          f"model): {cfg.duration_s:g} s, {cfg.steps} steps")
+          f"model): {cfg.duration_s:g} s, {cfg.steps} steps", file=say)
     print(f"  largest altitude error {dev_alt:.1f} ft, heading error "
           f"{summary['max_heading_error_deg']:.2f} deg; final {summary['final_alt_ft']:.0f} ft, "
-          f"{summary['final_vt_fps']:.1f} ft/s")
-    print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""))
+          f"{summary['final_vt_fps']:.1f} ft/s", file=say)
+    print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""), file=say)
     return 0
 
 
-def _fly_batch(args, cfg, seed, out, png) -> int:
-    from toolbox.flight.range import batch_summary, simulate_scenario_batch
+def _parts_folder(out: str):
+    """Where ``fly --runs`` keeps finished blocks (beside a regular ``--out`` file)."""
+    if str(out).startswith(("/dev/", "/proc/")):
+        return None
+    return f"{out}.parts"
 
-    if png is not None:
-        raise InputError("--plot draws one run; leave it out with --runs")
-    meas, truth = simulate_scenario_batch(cfg, seed, args.runs, workers=args.workers)
-    df = batch_summary(cfg, meas, truth, seed)
-    df.to_csv(out)
+
+def _fly_batch(args, cfg, seed, out) -> int:
+    import shutil
+
+    from toolbox.flight.range_runs import fly_runs, n_blocks, runs_fingerprint
+    from toolbox.parallel import ChunkStore, connect_scheduler
+
+    resume = getattr(args, "resume", None)
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and args.workers != 1:
+        raise InputError("--workers sets local processes; with --scheduler the cluster's "
+                         "workers fly the runs (give one of the two)")
+    fp, n = runs_fingerprint(cfg, seed, args.runs), n_blocks(args.runs)
+    auto = _parts_folder(out)
+    parts = resume if resume is not None else auto
+    store = None
+    if resume is not None:
+        if str(resume).strip() == "":
+            raise InputError("--resume needs a folder name (got an empty one)")
+        manifest = ChunkStore.read_manifest(resume)
+        if manifest.get("kind") != "fly runs":
+            raise InputError(f"--resume {resume} holds no 'fly --runs' run")
+        store = ChunkStore.open(resume, fp, n)
+    elif parts is not None:
+        ChunkStore.check_new(parts, "--out")
+    client = executor = None
+    try:
+        if scheduler is not None:
+            client = connect_scheduler(scheduler)
+            executor = client.get_executor()
+        if store is None and parts is not None:
+            store = ChunkStore.create(parts, {"scenario": str(args.scenario), "seed": int(seed),
+                                              "runs": int(args.runs), "out": out}, fp, n,
+                                      kind="fly runs")
+        df = fly_runs(cfg, seed, args.runs, workers=None if executor else args.workers,
+                      executor=executor, store=store,
+                      progress=False if args.json else None)
+    except KeyboardInterrupt as exc:
+        if store is not None:
+            exc.hint = (f"{len(store.done())} of {n} blocks of runs are stored in {store.path}; "
+                        f"continue with the same command and --resume {store.path}")
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    write_csv(df, out, "--out", float_format=None)
+    if store is not None:
+        store.mark_complete()
+        store.close()
+        if auto is not None and str(store.path) == str(auto):
+            shutil.rmtree(store.path, ignore_errors=True)   # the CSV holds it all now
     summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "out": str(out),
                "worst_alt_error_ft": float(df.max_alt_error_ft.max()),
                "worst_heading_error_deg": float(df.max_heading_error_deg.max()),
@@ -75,7 +131,8 @@ def _fly_batch(args, cfg, seed, out, png) -> int:
         return 0
     print(f"flew {cfg.name!r} {args.runs} times (seed {seed}): worst altitude error "
           f"{summary['worst_alt_error_ft']:.1f} ft, heading {summary['worst_heading_error_deg']:.2f}"
-          f" deg, airspeed {summary['worst_vt_error_fps']:.1f} ft/s; wrote {out} (one row per run)")
+          f" deg, airspeed {summary['worst_vt_error_fps']:.1f} ft/s; wrote {out} (one row per run)",
+          file=_say(args))
     return 0
 
 
@@ -93,5 +150,11 @@ def register(sub) -> None:
     p.add_argument("--runs", type=whole_number(1), default=1,
                    help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="with --runs: continue the interrupted run whose finished blocks are "
+                        "in DIR (OUT.parts; same scenario, seed and runs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --runs: fly on a dask.distributed scheduler (tcp://HOST:PORT) "
+                        "instead of local processes; same numbers")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)

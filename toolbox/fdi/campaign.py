@@ -354,6 +354,21 @@ def check_specs(specs: Sequence[RunSpec]) -> List[RunSpec]:
     return specs
 
 
+def _check_stored_chunk(path, specs: Sequence[RunSpec], frame: pd.DataFrame) -> None:
+    """A chunk read back from a store must hold exactly its specs' runs (run indices and
+    seeds, in order): a chunk of another campaign is refused naming the file."""
+    from toolbox.errors import DataError
+
+    for col in ("index", "seed"):
+        if col not in frame.columns:
+            raise DataError(f"{path} has no {col} column; it is not a chunk of this run")
+    want_i = [s.index for s in specs]
+    want_s = [s.seed for s in specs]
+    if frame["index"].tolist() != want_i or frame["seed"].tolist() != want_s:
+        raise DataError(f"{path} holds other runs than this chunk of the campaign (run indices "
+                        f"or seed differ); remove it to compute it again, or start a new folder")
+
+
 def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
                  executor: Optional[cf.Executor] = None, workers: Optional[int] = None,
                  chunksize: Optional[int] = None, desc: str = "campaign",
@@ -395,6 +410,9 @@ def run_campaign(run_fn: Callable[[RunSpec], Any], specs: Sequence[RunSpec], *,
     frames = map_chunks(_Task(run_fn, batch_size is not None), chunks, store=store,
                         executor=executor, workers=workers, desc=desc, progress=progress,
                         weights=[len(c) for c in chunks], unit="run")
+    if store is not None:
+        for i, (c, f) in enumerate(zip(chunks, frames)):
+            _check_stored_chunk(store._chunk_path(i), c, f)
     df = pd.concat(frames, ignore_index=True).sort_values("index", kind="stable")
     df = df.reset_index(drop=True)
     df["delay_s"] = np.where(df["fault_code"] != NO_FAULT, df["detection_time_s"] - df["onset_s"], np.nan)

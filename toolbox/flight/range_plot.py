@@ -75,5 +75,7 @@ def plot_result(res, path=None):
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        from toolbox.output import write_figure
+
+        write_figure(fig, path, dpi=110)
     return fig

@@ -237,7 +237,9 @@ def write_panel_csv(panel: pd.DataFrame, path: Union[str, Path]) -> Path:
     out = panel.copy()
     out.index = out.index.strftime("%Y-%m")
     out.index.name = "month"
-    out.to_csv(path, float_format="%.6g")
+    from toolbox.output import write_csv
+
+    write_csv(out, str(path), flag="panel", float_format="%.6g")
     return path
 
 

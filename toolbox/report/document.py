@@ -124,7 +124,10 @@ class StudyReport:
             raise InputError(f"figure file name must be a relative .png path inside out_dir, got {filename!r}")
         target = Path(out_dir) / rel
         target.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(target, dpi=dpi, format="png", bbox_inches="tight")
+        from toolbox.output import write_file
+
+        write_file(str(target), lambda fh: fig.savefig(fh, dpi=dpi, format="png", bbox_inches="tight"),
+                   flag="figure", binary=True)
         return self.figure(caption, rel.as_posix())
 
     @property

@@ -289,11 +289,16 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
     benches = list(BENCH_MODULES if benches is None else benches)
     sel_s, sel_b = _select(only, studies, benches)
     if cache is not None:  # before the output folder: a bad cache leaves nothing behind
+        if str(cache).strip() == "":
+            raise InputError("--cache needs a folder name (got an empty one)")
         cache = Path(cache)
+        if cache.exists() and not cache.is_dir():
+            raise InputError(f"--cache {cache} is a file; give a folder")
         try:
             cache.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise InputError(f"cannot create the cache folder {cache}: {exc.strerror or exc}") from None
+        check_cache(cache)
     out = prepare_out_dir(out_dir)
     started = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
     t0 = time.perf_counter()
@@ -339,23 +344,36 @@ def reproduce(out_dir: Union[str, Path], quick: bool = False, *,
     return result
 
 
+def check_cache(cache: Path) -> None:
+    """Check every resumable run kept in the cache folder before any study runs: a
+    damaged or foreign file (a truncated chunk or ``config.json``, a chunk of other
+    settings) is a :class:`~toolbox.errors.DataError` naming it (exit status 2), not a
+    study failing after the others have run."""
+    from toolbox.markets.lppl.scale import check_results_folder
+
+    for cfg in sorted(Path(cache).rglob("config.json")):
+        check_results_folder(cfg.parent)
+
+
 def write_report(result: ReproduceResult) -> Tuple[Path, Path]:
-    """Write ``report.md`` and ``report.html`` into ``result.out_dir`` (each first to a
-    temporary file, then renamed, so a crash never leaves half a report)."""
+    """Write ``report.md`` and ``report.html`` into ``result.out_dir`` through
+    :mod:`toolbox.output` (each written aside, then renamed, so a crash never leaves half
+    a report)."""
+    from toolbox.errors import OutputError
+    from toolbox.output import write_text
+
     written = []
     for path, text in ((result.report_md, render_markdown(result)),
                        (result.report_html, render_html(result))):
-        tmp = path.with_name(f".{path.name}.tmp")
         try:
-            tmp.write_text(text, encoding="utf-8")
-            tmp.replace(path)
+            write_text(text, str(path), flag="report")
+        except OutputError:
+            raise
         except OSError as exc:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
             raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
         written.append(path)
     return written[0], written[1]
 
 
 __all__ = ["STUDY_MODULES", "BENCH_MODULES", "REPORT_FILES", "reproduce", "prepare_out_dir",
-           "write_report", "report_is_complete"]
+           "write_report", "report_is_complete", "check_cache"]

@@ -2,6 +2,7 @@
 size (with its plot), the targets, and the files ``--out`` writes."""
 from __future__ import annotations
 
+import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Dict
@@ -146,8 +147,12 @@ def plot_detection_by_size(run, path=None):
                  "faulted runs)", fontsize=10)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        from toolbox.output import write_figure
+
+        try:
+            write_figure(fig, path, flag="--out", dpi=110)
+        finally:
+            plt.close(fig)
     return fig
 
 
@@ -173,28 +178,54 @@ def format_table(run) -> str:
 
 def write_outputs(run, out) -> Dict[str, str]:
     """``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv``, ``runs.csv`` (every
-    run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``."""
+    run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``.
+
+    Every file goes through :mod:`toolbox.output` (written aside, then renamed); when one
+    cannot be written (a full disk) the files this call wrote are removed again and a
+    folder it created is removed, so a failed write leaves no partial set of outputs.
+    """
     import json
 
+    from toolbox.output import write_csv, write_figure, write_text
+
     out = Path(out)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    files = {}
-    sb = scoreboard(run)
-    sb.to_csv(out / "scoreboard.csv")
-    files["scoreboard"] = str(out / "scoreboard.csv")
-    rows = []
-    for n in sb.index:
-        for kind, s in summarise_by(_design_frame(run, n), "kind", run.isolable[n]).items():
-            rows.append(dict({"design": n, "kind": kind}, **s))
-    pd.DataFrame(rows).to_csv(out / "per_kind.csv", index=False)
-    files["per_kind"] = str(out / "per_kind.csv")
-    ds = [detection_by_size(_design_frame(run, n)).assign(design=n) for n in sb.index]
-    pd.concat(ds, ignore_index=True).to_csv(out / "detection_by_size.csv", index=False)
-    files["detection_by_size"] = str(out / "detection_by_size.csv")
-    run.scores.to_csv(out / "runs.csv", index=False)
-    files["runs"] = str(out / "runs.csv")
-    (out / "benchmark.json").write_text(json.dumps(benchmark_json(run), indent=2))
-    files["json"] = str(out / "benchmark.json")
-    plot_detection_by_size(run, out / "detection_by_size.png")
-    files["plot"] = str(out / "detection_by_size.png")
+    files: Dict[str, str] = {}
+    try:
+        sb = scoreboard(run)
+        files["scoreboard"] = str(write_csv(sb, str(out / "scoreboard.csv"), float_format=None))
+        rows = []
+        for n in sb.index:
+            for kind, s in summarise_by(_design_frame(run, n), "kind", run.isolable[n]).items():
+                rows.append(dict({"design": n, "kind": kind}, **s))
+        files["per_kind"] = str(write_csv(pd.DataFrame(rows), str(out / "per_kind.csv"),
+                                          float_format=None, index=False))
+        ds = [detection_by_size(_design_frame(run, n)).assign(design=n) for n in sb.index]
+        files["detection_by_size"] = str(write_csv(pd.concat(ds, ignore_index=True),
+                                                   str(out / "detection_by_size.csv"),
+                                                   float_format=None, index=False))
+        files["runs"] = str(write_csv(run.scores, str(out / "runs.csv"), float_format=None,
+                                      index=False))
+        files["json"] = str(write_text(json.dumps(benchmark_json(run), indent=2),
+                                       str(out / "benchmark.json")))
+        import matplotlib.pyplot as plt
+
+        fig = plot_detection_by_size(run, None)
+        try:
+            files["plot"] = str(write_figure(fig, str(out / "detection_by_size.png"), "--out"))
+        finally:
+            plt.close(fig)
+    except BaseException:
+        for f in files.values():
+            try:
+                os.unlink(f)
+            except OSError:
+                pass
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        raise
     return files

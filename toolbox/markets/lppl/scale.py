@@ -24,7 +24,6 @@ import concurrent.futures as cf
 import hashlib
 import json
 import os
-import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -194,47 +193,106 @@ def _end_positions(n_total: int, p0: int, p1: int, opts: MultiScaleOptions, date
     return np.arange(p1, lo - 1, -opts.day_step)[::-1]
 
 
-def _worker_init():  # local workers leave interrupts to the parent, which ends them
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _chunk_path(out: Path, i: int) -> Path:
     return out / f"fits_{i:05d}.parquet"
 
 
-def _write_parquet(df: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+def _write_parquet(df: pd.DataFrame, path: Path, stamp: Optional[Dict[str, object]] = None) -> None:
+    from toolbox.output import write_parquet
+
+    write_parquet(df, str(path), flag=path.name, index=False, metadata=stamp)
+
+
+def _config_hash(config: Dict[str, object]) -> str:
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def _read_config(path: Path, flag: str) -> Dict[str, object]:
+    cfg = path / "config.json"
+    if not cfg.is_file():
+        raise InputError(f"{flag} {path}: no config.json there (not a results folder)")
     try:
-        df.to_parquet(tmp, engine="pyarrow", index=False)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+        old = json.loads(cfg.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{cfg} is unreadable (truncated or not JSON: {' '.join(str(exc).split())}); "
+                        f"start a new folder") from None
+    if not isinstance(old, dict) or not isinstance(old.get("options"), dict):
+        raise DataError(f"{cfg} is not an indicator configuration; start a new folder")
+    return old
+
+
+def check_results_folder(path) -> None:
+    """Check an indicator results folder as a resume would read it (``config.json``,
+    every chunk file readable and stamped with that configuration, ``runs.json``):
+    :class:`DataError` naming the first damaged or foreign file."""
+    from toolbox.parallel import read_stamped_parquet
+
+    path = Path(path)
+    config = _read_config(path, "results folder")
+    want = _config_hash(config)
+    for f in sorted(path.glob("fits_*.parquet")):
+        _, stamp = read_stamped_parquet(f)
+        if not stamp or stamp.get("config") != want:
+            raise DataError(f"{f} belongs to another run (other settings or data) or was not "
+                            f"written by this version; remove it to compute it again")
+    _read_runs(path)
 
 
 def _prepare_out(out: Optional[Path], resume: Optional[Path], config: Dict[str, object]) -> Optional[Path]:
+    """The results folder, locked for this run (:func:`toolbox.output.lock_folder`): a
+    second run on the same folder is refused while this one runs."""
+    from toolbox.output import lock_folder, unlock_folder, write_text
+    from toolbox.parallel import check_new_folder
+
     if resume is not None:
         resume = Path(resume)
-        cfg = resume / "config.json"
-        if not cfg.is_file():
-            raise InputError(f"--resume {resume}: no config.json there (not a results folder)")
-        old = json.loads(cfg.read_text())
-        if old != config:
-            diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
-            raise InputError(f"--resume {resume}: the folder was written with other settings ({', '.join(diff)})")
+        _read_config(resume, "--resume")
+        lock_folder(resume, "--resume")
+        try:
+            old = _read_config(resume, "--resume")
+            if old != config:
+                diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+                raise InputError(f"--resume {resume}: the folder was written with other settings "
+                                 f"({', '.join(diff)})")
+        except BaseException:
+            unlock_folder(resume)
+            raise
         return resume
     if out is None:
         return None
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out} exists and is not a folder")
-    if out.is_dir() and any(out.glob("fits_*.parquet")):
-        raise InputError(f"--out {out} already holds results; use --resume {out} to continue them")
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "config.json.tmp"
-    tmp.write_text(json.dumps(config, indent=1, sort_keys=True))
-    os.replace(tmp, out / "config.json")
+
+    def check():
+        hint = (f" (an earlier run: continue it with --resume {out} and the same settings)"
+                if (out / "config.json").is_file() else "")
+        check_new_folder(out, "--out", hint)
+
+    check()
+    lock_folder(out, "--out")
+    try:
+        check()                      # again under the lock: another run may have begun
+        write_text(json.dumps(config, indent=1, sort_keys=True), str(out / "config.json"), flag="config.json")
+    except BaseException:
+        unlock_folder(out)
+        raise
     return out
+
+
+def _check_chunk(path: Path, df: pd.DataFrame, stamp, want_stamp: Dict[str, object], ends_dates, lengths) -> None:
+    """A stored chunk must be this run's: its stamp (configuration hash, chunk index)
+    and its content (the chunk's end dates, every window length)."""
+    if not stamp:
+        raise DataError(f"{path} was not written by this run (no run stamp); remove it to compute it again")
+    for k in ("config", "chunk", "n_chunks"):
+        if stamp.get(k) != want_stamp[k]:
+            raise DataError(f"{path} belongs to another run ({k} {stamp.get(k)!r}, this run's "
+                            f"{want_stamp[k]!r}: other settings or data); remove it to compute it again")
+    missing = [c for c in FIT_COLUMNS if c not in df.columns]
+    if missing:
+        raise DataError(f"{path} lacks the column(s) {', '.join(missing)}; remove it to compute it again")
+    got_ends = pd.DatetimeIndex(pd.to_datetime(df["end"])).unique().sort_values()
+    if len(df) != len(ends_dates) * len(lengths) or not got_ends.equals(pd.DatetimeIndex(ends_dates)):
+        raise DataError(f"{path} holds other end dates than its chunk of this run; remove it to compute it again")
 
 
 def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optional[MultiScaleOptions] = None,
@@ -292,11 +350,25 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
                          opts.engine)
 
     results: Dict[int, pd.DataFrame] = {}
+    chash = _config_hash(config)
+
+    def stamp(i):
+        return {"config": chash, "chunk": int(i), "n_chunks": len(chunks)}
+
     if folder is not None:
-        for i in range(len(chunks)):
-            p = _chunk_path(folder, i)
-            if p.is_file():
-                results[i] = pd.read_parquet(p, engine="pyarrow")
+        from toolbox.parallel import read_stamped_parquet
+
+        try:
+            for i in range(len(chunks)):
+                p = _chunk_path(folder, i)
+                if p.is_file():
+                    df, st = read_stamped_parquet(p)
+                    _check_chunk(p, df, st, stamp(i), dates[chunks[i]], lengths)
+                    results[i] = df
+            _read_runs(folder)
+        except BaseException:
+            _release(folder)
+            raise
     todo = [i for i in range(len(chunks)) if i not in results]
     total = int(ends.size) * len(lengths)
     n_fit = sum(len(chunks[i]) * len(lengths) for i in todo)
@@ -304,7 +376,7 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
     def done(i, df, bar):
         results[i] = df
         if folder is not None:
-            _write_parquet(df, _chunk_path(folder, i))
+            _write_parquet(df, _chunk_path(folder, i), stamp(i))
         bar.update(len(df))
 
     t0 = time.perf_counter()
@@ -314,6 +386,13 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
     try:
         _compute(todo, task, done, total, n_fit, progress, scheduler, client, workers, info)
         finished = True
+    except KeyboardInterrupt as exc:
+        if folder is not None:
+            flag = "--resume" if resume is not None else "--out"
+            exc.hint = (f"{len(results)} of {len(chunks)} chunks are stored in {folder}; continue with "
+                        f"the same command and --resume {folder}"
+                        + (f" instead of --out {folder}" if flag == "--out" else ""))
+        raise
     finally:
         seconds = time.perf_counter() - t0
         if folder is not None and todo and info["workers"] is not None:
@@ -322,11 +401,18 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
             _record_run(folder, {"fits_computed": int(now), "seconds": round(seconds, 3), "workers": info["workers"],
                                  "kernel_build": build,
                                  "finished": finished, "ended_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+        if folder is not None and not finished:
+            _release(folder)
     fits = pd.concat([results[i] for i in range(len(chunks))], ignore_index=True)
     table = confidence_table(fits, pd.Series(price, index=dates))
     if folder is not None:
-        _write_parquet(table.reset_index(), folder / "indicator.parquet")
-    runs = _read_runs(folder) if folder is not None else ()
+        try:
+            _write_parquet(table.reset_index(), folder / "indicator.parquet", {"config": chash})
+            runs = _read_runs(folder)
+        finally:
+            _release(folder)
+    else:
+        runs = ()
     return MultiScaleIndicator(fits=fits, table=table, seconds=seconds, fits_computed=n_fit, options=opts, runs=runs)
 
 
@@ -341,12 +427,33 @@ def _kernel_build(kernel: str) -> str:
     return "numpy" if kernel == "numpy" else native.build()
 
 
+def _release(folder: Path) -> None:
+    from toolbox.output import unlock_folder
+
+    unlock_folder(folder)
+
+
+#: what each record of runs.json holds
+_RUN_KEYS = {"fits_computed": int, "seconds": (int, float)}
+
+
 def _read_runs(folder: Path) -> tuple:
+    """The folder's run record; a damaged one is a :class:`DataError` naming it."""
     p = folder / RUNS_FILE
-    try:
-        return tuple(json.loads(p.read_text())) if p.is_file() else ()
-    except (OSError, ValueError):
+    if not p.is_file():
         return ()
+    try:
+        runs = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{p} is unreadable (truncated or not JSON: {' '.join(str(exc).split())}); "
+                        f"remove it (it only records the runs)") from None
+    ok = isinstance(runs, list) and all(
+        isinstance(r, dict) and all(isinstance(r.get(k), t) and not isinstance(r.get(k), bool)
+                                    for k, t in _RUN_KEYS.items()) for r in runs)
+    if not ok:
+        raise DataError(f"{p} is not a run record (a list of runs with fits_computed and seconds); "
+                        f"remove it (it only records the runs)")
+    return tuple(runs)
 
 
 def _record_run(folder: Path, rec: Dict[str, object]) -> None:
@@ -356,7 +463,7 @@ def _record_run(folder: Path, rec: Dict[str, object]) -> None:
 
     try:
         write_text(json.dumps(list(_read_runs(folder)) + [rec], indent=1), str(folder / RUNS_FILE), flag="runs.json")
-    except OSError:  # OutputError included: a courtesy, the results themselves are already written
+    except (OSError, DataError):  # OutputError included: a courtesy, the results are already written
         pass
 
 
@@ -400,7 +507,9 @@ def _workers(workers: Optional[int], n_tasks: int) -> int:
 
 
 def _run_pool(todo, task, done, bar, nw, got):
-    ex = cf.ProcessPoolExecutor(max_workers=nw, initializer=_worker_init)
+    from toolbox.parallel import make_executor
+
+    ex = make_executor(nw)
     futs = {}
     try:
         pending = list(todo)
@@ -434,10 +543,13 @@ def _run_dask(todo, task, done, bar, scheduler, client, got):
         raise InputError("--scheduler needs the 'distributed' package") from None
     own = client is None
     if own:
-        try:
-            client = distributed.Client(scheduler, timeout=10)
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"cannot reach the dask scheduler at {scheduler} ({exc})") from None
+        from toolbox.parallel import connect_scheduler
+
+        def poll():
+            if stop_requested():
+                _stop(got)
+
+        client = connect_scheduler(scheduler, poll=poll)
     futs = {}
     try:
         futs = {client.submit(fit_chunk, task(i), pure=False, key=f"lppl-chunk-{i}-{time.time_ns()}"): i
