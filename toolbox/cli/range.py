@@ -148,7 +148,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
     p.add_argument("--runs", type=whole_number(1), default=1,
-                   help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run")
+                   help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run "
+                        "(finished blocks are kept in OUT.parts until it is written)")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="with --runs: continue the interrupted run whose finished blocks are "
