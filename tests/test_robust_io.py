@@ -48,6 +48,11 @@ def _cli(*argv, timeout=300, **kw):
                           text=True, env=ENV, timeout=timeout, **kw)
 
 
+def _said(err):
+    """The message lines of stderr (notes such as a renamed flag's left out)."""
+    return [ln for ln in err.splitlines() if "note:" not in ln]
+
+
 def _children(pid):
     out = []
     for d in os.listdir("/proc"):
@@ -133,11 +138,11 @@ def test_fly_plot_format_checked_before_flying_and_written_where_reported(tmp_pa
     t0 = time.perf_counter()
     rc = main(["fly", path, "--out", str(out), "--plot", str(tmp_path / "b.csv")])
     err = capsys.readouterr().err
-    assert rc == 2 and ".csv is not an image format" in err and err.count("\n") == 1
+    assert rc == 2 and ".csv is not an image format" in err and len(_said(err)) == 1
     assert not out.exists() and time.perf_counter() - t0 < 5      # nothing flown
     rc = main(["fly", path, "--out", str(out), "--plot", "/dev/full"])
     err = capsys.readouterr().err
-    assert rc == 2 and "no space left" in err and err.count("\n") == 1
+    assert rc == 2 and "no space left" in err and len(_said(err)) == 1
     rc = main(["fly", path, "--out", str(out), "--plot", str(tmp_path / "noext"), "--json"])
     js = json.loads(capsys.readouterr().out)
     assert rc == 0 and js["plot"] == str(tmp_path / "noext")
@@ -200,7 +205,7 @@ def test_lppl_scheduler_on_a_web_server_times_out_with_one_line(tmp_path):
         web.kill()
         web.wait()
     assert r.returncode == 2 and "not a dask scheduler" in r.stderr
-    assert r.stderr.count("\n") == 1 and 9 < took < 25
+    assert len(_said(r.stderr)) == 1 and 9 < took < 25
     assert "10 s" in r.stderr
 
 
@@ -217,7 +222,7 @@ def test_interrupts_work_while_connecting_and_garbage_is_one_line(tmp_path, argv
     try:
         r = _cli(*argv, "--scheduler", f"tcp://127.0.0.1:{text.port}", timeout=60)
         assert r.returncode == 2 and "not a dask scheduler" in r.stderr, r.stderr
-        assert r.stderr.count("\n") == 1 and "MemoryError" not in r.stderr
+        assert len(_said(r.stderr)) == 1 and "MemoryError" not in r.stderr
         p = subprocess.Popen([sys.executable, "-m", "toolbox", *argv, "--scheduler",
                               f"tcp://127.0.0.1:{silent.port}"], env=ENV,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -304,7 +309,7 @@ def test_two_lppl_runs_on_one_folder_the_second_is_refused(tmp_path):
     ok = [k for k, (_, rc) in res.items() if rc == 0]
     assert len(ok) == 1, res                       # one run wins the folder
     (_, err), rc = res["b" if ok == ["a"] else "a"]
-    assert rc == 2 and err.count("\n") == 1
+    assert rc == 2 and len(_said(err)) == 1
     assert "in use by another run" in err or "not empty" in err
     # the folder holds the winner's run only: resuming it gives the winner's numbers
     r = _cli(*LPPL, "--inner-step", steps[ok[0]], "--resume", str(d), "--json")
@@ -319,7 +324,7 @@ def test_lppl_out_refuses_a_non_empty_folder(tmp_path, capsys):
     (d / "notes.txt").write_text("mine")
     assert main(LPPL + ["--inner-step", "20", "--out", str(d)]) == 2
     err = capsys.readouterr().err
-    assert "not empty" in err and err.count("\n") == 1
+    assert "not empty" in err and len(_said(err)) == 1
     assert sorted(p.name for p in d.iterdir()) == ["notes.txt"]
 
 
@@ -332,22 +337,22 @@ def test_a_foreign_lppl_chunk_or_damaged_file_is_refused_naming_it(tmp_path, cap
     (a / "fits_00001.parquet").write_bytes((b / "fits_00001.parquet").read_bytes())
     assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "fits_00001.parquet belongs to another run" in err and err.count("\n") == 1
+    assert "fits_00001.parquet belongs to another run" in err and len(_said(err)) == 1
     (a / "fits_00001.parquet").write_bytes(good[:len(good) // 2])          # truncated
     assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "fits_00001.parquet is unreadable" in err and err.count("\n") == 1
+    assert "fits_00001.parquet is unreadable" in err and len(_said(err)) == 1
     (a / "fits_00001.parquet").write_bytes(good)
     cfg = (a / "config.json").read_text()
     (a / "config.json").write_text(cfg[:len(cfg) // 2])
     assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "config.json is unreadable" in err and err.count("\n") == 1
+    assert "config.json is unreadable" in err and len(_said(err)) == 1
     (a / "config.json").write_text(cfg)
     (a / "runs.json").write_text('"abc"')
     assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "runs.json is not a run record" in err and err.count("\n") == 1
+    assert "runs.json is not a run record" in err and len(_said(err)) == 1
 
 
 def test_a_foreign_study_chunk_or_damaged_manifest_is_refused_naming_it(tmp_path, capsys):
@@ -360,22 +365,22 @@ def test_a_foreign_study_chunk_or_damaged_manifest_is_refused_naming_it(tmp_path
     chunk.write_bytes((b / "chunks" / "chunk-000000.parquet").read_bytes())
     assert main(["fdi", "study", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "chunk-000000.parquet belongs to another run" in err and err.count("\n") == 1
+    assert "chunk-000000.parquet belongs to another run" in err and len(_said(err)) == 1
     chunk.write_bytes(good[:100])
     assert main(["fdi", "study", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "chunk-000000.parquet is unreadable" in err and err.count("\n") == 1
+    assert "chunk-000000.parquet is unreadable" in err and len(_said(err)) == 1
     chunk.write_bytes(good)
     m = json.loads((a / "manifest.json").read_text())
     m["config"]["settings"]["runs"] = "abc"
     (a / "manifest.json").write_text(json.dumps(m))
     assert main(["fdi", "study", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "manifest.json: setting 'runs' is 'abc'" in err and err.count("\n") == 1
+    assert "manifest.json: setting 'runs' is 'abc'" in err and len(_said(err)) == 1
     (a / "manifest.json").write_text(json.dumps(m)[:50])
     assert main(["fdi", "study", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
-    assert "manifest.json is unreadable" in err and err.count("\n") == 1
+    assert "manifest.json is unreadable" in err and len(_said(err)) == 1
 
 
 def test_a_chunk_with_a_forged_stamp_is_still_checked_against_its_runs(tmp_path):
@@ -403,7 +408,7 @@ def test_reproduce_cache_with_a_damaged_file_is_one_line_exit_2(tmp_path, capsys
     rc = main(["reproduce", "--quick", "--only", "lppl_backtest", "--out", str(tmp_path / "o"),
                "--cache", str(cache)])
     err = capsys.readouterr().err
-    assert rc == 2 and "config.json is unreadable" in err and err.count("\n") == 1
+    assert rc == 2 and "config.json is unreadable" in err and len(_said(err)) == 1
     assert time.perf_counter() - t0 < 10 and not (tmp_path / "o").exists()
 
 
@@ -448,13 +453,13 @@ def test_benchmark_out_checked_before_running(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(runner, "run_benchmark", _no_run)
     rc = main(["fdi", "benchmark", "--runs", "2", "--out", "/proc/faultcast-bench"])
     err = capsys.readouterr().err
-    assert rc == 2 and "cannot write there" in err and err.count("\n") == 1
+    assert rc == 2 and "cannot write there" in err and len(_said(err)) == 1
     full = tmp_path / "full"
     full.mkdir()
     (full / "scoreboard.csv").write_text("an earlier run\n")
     rc = main(["fdi", "benchmark", "--runs", "2", "--out", str(full)])
     err = capsys.readouterr().err
-    assert rc == 2 and "not empty" in err and err.count("\n") == 1
+    assert rc == 2 and "not empty" in err and len(_said(err)) == 1
     assert (full / "scoreboard.csv").read_text() == "an earlier run\n"
 
 
@@ -494,7 +499,7 @@ def test_benchmark_out_on_a_full_disk_leaves_no_partial_files(tmp_path, capsys, 
     rc = main(["fdi", "benchmark", "--runs", "4", "--designs", "stub", "--workers", "1",
                "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
-    assert rc == 2 and "no space left" in err and err.count("\n") == 1
+    assert rc == 2 and "no space left" in err and len(_said(err)) == 1
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == []
 

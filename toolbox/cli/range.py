@@ -95,6 +95,11 @@ def _fly_batch(args, cfg, seed, out) -> int:
             raise InputError(f"--resume {resume} holds no 'fly --runs' run")
         store = ChunkStore.open(resume, fp, n)
     elif parts is not None:
+        from pathlib import Path
+
+        if Path(parts).is_dir() and (Path(parts) / ChunkStore.MANIFEST).is_file():
+            raise InputError(f"{parts} holds the finished blocks of an interrupted run; "
+                             f"continue it with --resume {parts} (or remove the folder)")
         ChunkStore.check_new(parts, "--out")
     client = executor = None
     try:
