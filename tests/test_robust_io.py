@@ -479,27 +479,24 @@ def test_benchmark_caps_workers_with_a_note(capsys, monkeypatch):
 def test_benchmark_out_on_a_full_disk_leaves_no_partial_files(tmp_path, capsys, monkeypatch):
     import errno
 
-    from test_fdi_benchmark import OracleFreeDesign  # noqa: F401 (the stub design)
     from toolbox.fdi.benchmark.design import DESIGNS
 
     monkeypatch.setitem(DESIGNS, "stub", "test_fdi_benchmark:OracleFreeDesign")
-    import toolbox.output as output
-
     calls = []
-    real = output.os.fsync
+    orig = pd.DataFrame.to_csv
 
-    def fsync(fd):
-        calls.append(fd)
+    def full_disk(self, *a, **k):           # the third table no longer fits on the disk
+        calls.append(1)
         if len(calls) == 3:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(fd)
+        return orig(self, *a, **k)
 
-    monkeypatch.setattr(output.os, "fsync", fsync)
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full_disk)
     out = tmp_path / "bench"
     rc = main(["fdi", "benchmark", "--runs", "4", "--designs", "stub", "--workers", "1",
                "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
-    assert rc == 2 and "no space left" in err and len(_said(err)) == 1
+    assert rc == 2 and "no space left" in err.lower() and len(_said(err)) == 1
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == []
 

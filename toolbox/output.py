@@ -19,6 +19,11 @@
 
 :func:`check_output_path` runs the same checks before any work, so a command fails at
 once rather than after a long computation.
+
+On top: :func:`write_parquet` (with a run stamp in the file's metadata),
+:func:`check_figure_path` / :func:`write_figure` (the format from the name, checked
+before any work), :func:`lock_folder` (one run per results folder at a time),
+:func:`check_writable_folder` and :func:`summaries_off_stdout`.
 """
 from __future__ import annotations
 
@@ -30,9 +35,7 @@ from typing import Callable, IO, Optional
 
 from toolbox.errors import InputError, OutputError
 
-__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "write_parquet",
-           "check_figure_path", "write_figure", "lock_folder", "unlock_folder", "FolderBusy",
-           "is_stdout"]
+__all__ = ["check_output_path", "write_file", "write_csv", "write_text", "is_stdout"]
 
 
 def is_stdout(path) -> bool:
@@ -167,18 +170,6 @@ def write_file(path: str, write: Callable[[IO], None], *, flag: str = "--out",
     return target
 
 
-def write_csv(df, path: str, flag: str = "--out", float_format: Optional[str] = "%.10g",
-              **to_csv) -> Path:
-    """Write a DataFrame to CSV with :func:`write_file`."""
-    return write_file(path, lambda fh: df.to_csv(fh, float_format=float_format, **to_csv),
-                      flag=flag)
-
-
-def write_text(text: str, path: str, flag: str = "--out") -> Path:
-    """Write a string with :func:`write_file`."""
-    return write_file(path, lambda fh: fh.write(text), flag=flag)
-
-
 def write_parquet(df, path: str, flag: str = "--out", index: bool = False,
                   metadata: Optional[dict] = None) -> Path:
     """Write a DataFrame to Parquet with :func:`write_file`; ``metadata`` (a JSON-able
@@ -296,3 +287,63 @@ def unlock_folder(path) -> None:
         os.close(fd)            # closing the file drops the flock
     except OSError:  # pragma: no cover
         pass
+
+
+def check_writable_folder(path, flag: str = "--out") -> None:
+    """Before any work: a file can really be written in folder ``path`` (created for the
+    check and removed again when it did not exist). A read-only or missing place is an
+    :class:`~toolbox.errors.InputError` now rather than an error after a long run."""
+    import tempfile
+
+    p = Path(path)
+    made = []
+    try:
+        for q in reversed([p, *p.parents]):
+            if not q.exists():
+                q.mkdir()
+                made.append(q)
+        fd, probe = tempfile.mkstemp(prefix=".probe-", dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    finally:
+        for q in reversed(made):
+            try:
+                q.rmdir()
+            except OSError:
+                pass
+
+
+def summaries_off_stdout(cmd, dests=("out", "save", "csv")):
+    """A command handler whose printed summary goes to stderr when one of its output
+    files (the flags ``dests``) is this process's stdout (``--out /dev/stdout``), so the
+    file on stdout is not followed by text."""
+    import contextlib
+    import functools
+    import sys
+
+    @functools.wraps(cmd)
+    def run(args):
+        if any(is_stdout(getattr(args, d, None)) for d in dests):
+            with contextlib.redirect_stdout(sys.stderr):
+                return cmd(args)
+        return cmd(args)
+
+    return run
+
+
+__all__ += ["write_parquet", "check_figure_path", "write_figure", "lock_folder",
+            "unlock_folder", "FolderBusy", "check_writable_folder", "summaries_off_stdout"]
+
+
+def write_csv(df, path: str, flag: str = "--out", float_format: Optional[str] = "%.10g",
+              **to_csv) -> Path:
+    """Write a DataFrame to CSV with :func:`write_file`."""
+    return write_file(path, lambda fh: df.to_csv(fh, float_format=float_format, **to_csv),
+                      flag=flag)
+
+
+def write_text(text: str, path: str, flag: str = "--out") -> Path:
+    """Write a string with :func:`write_file`."""
+    return write_file(path, lambda fh: fh.write(text), flag=flag)

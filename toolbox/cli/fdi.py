@@ -17,9 +17,9 @@ import argparse
 import functools
 import sys
 
-from toolbox.cli import emit_json, require_subcommand, whole_number
+from toolbox.cli import emit_json, one_line, require_subcommand, whole_number
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
-from toolbox.output import check_output_path, is_stdout, write_csv
+from toolbox.output import check_output_path, write_csv
 from toolbox.errors import InputError
 
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
@@ -239,40 +239,42 @@ def cmd_detect(args) -> int:
     if args.json:
         emit_json(res)
         return 0
-    # with --out /dev/stdout the CSV is stdout: the summary goes to stderr
-    say = sys.stderr if (args.out is not None and is_stdout(args.out)) else sys.stdout
     what = "no fault" if res["fault"] == "none" else \
         f"{res['fault']} {res['type']} from {res['onset_s']:g} s"
     print(f"fdi detect: {what}, {res['residual']} residual, seed {res['seed']}, "
-          f"{_condition_text(res['vt_fps'], res['alt_ft'], res['gamma_deg'], res['turn_rate_dps'], res['pull_up_dps'])}",
-          file=say)
+          f"{_condition_text(res['vt_fps'], res['alt_ft'], res['gamma_deg'], res['turn_rate_dps'], res['pull_up_dps'])}")
     print(f"  chi-square test: window {res['window_s']:g} s, {res['dof']} dof, Pf {res['pf']:g}, "
-          f"threshold {res['threshold']:.4g}", file=say)
+          f"threshold {res['threshold']:.4g}")
     if res["detected"]:
         extra = f" (delay {res['delay_s']:.2f} s)" if res["delay_s"] is not None else \
             " (a false alarm: no fault was injected)"
-        print(f"  detected at {res['detection_time_s']:.2f} s{extra}", file=say)
+        print(f"  detected at {res['detection_time_s']:.2f} s{extra}")
     else:
-        print("  not detected", file=say)
+        print("  not detected")
     if res["early_alarm"]:
-        print(f"  {res['false_alarm_episodes']} false alarm(s) before the onset", file=say)
+        print(f"  {res['false_alarm_episodes']} false alarm(s) before the onset")
     fit = res.get("hypothesis")
     if fit:
         params = ", ".join(f"{v:.3f} +- {1.96 * sd:.3f}" for v, sd in zip(fit["params"], fit["params_std"]))
         print(f"  isolated as {res['isolated_as']}: {fit['hypothesis']}"
               + (f" ({params})" if params else "")
               + f", onset {fit['onset_s']:.2f} s; runner-up {fit['runner_up']} "
-              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})", file=say)
+              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})")
     elif res.get("isolation") == "fit":
-        print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)",
-              file=say)
+        print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)")
     else:
         f = ", ".join("nan" if v is None else f"{v:.3f}" for v in res["f_hat"])
         print(f"  isolated as {res['isolated_as']} (f_hat = [{f}], margin "
-              f"{res['isolation_margin']:.3f})", file=say)
+              f"{res['isolation_margin']:.3f})")
     if res.get("out"):
-        print(f"  wrote residuals and I(k) to {res['out']}", file=say)
+        print(f"  wrote residuals and I(k) to {res['out']}")
     return 0
+
+
+# with --out /dev/stdout the CSV is stdout: the summary lines go to stderr
+from toolbox.output import summaries_off_stdout as _off_stdout  # noqa: E402
+
+cmd_detect = _off_stdout(cmd_detect)
 
 
 # ------------------------------------------------------------------ study
@@ -325,9 +327,19 @@ RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "csv", "out", "r
 
 
 def _study_settings(args) -> dict:
-    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults",
-                                 "_study_actions"}
+    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command", "_study_defaults"}
     return {k: v for k, v in sorted(vars(args).items()) if k not in skip}
+
+
+def _study_actions() -> dict:
+    """The ``fdi study`` parser's actions by destination (to check stored settings)."""
+    from toolbox.cli import build_parser
+
+    def sub(p, name):
+        acts = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        return acts[0].choices[name]
+
+    return {a.dest: a for a in sub(sub(build_parser(), "fdi"), "study")._actions}
 
 
 def _stored_value_ok(action, value) -> bool:
@@ -356,13 +368,14 @@ def _stored_value_ok(action, value) -> bool:
     return True
 
 
-def _check_stored_settings(stored, actions, where: str) -> None:
+def _check_stored_settings(stored, where: str) -> None:
     """The settings of a stored study, each checked as its flag would be (a damaged or
     edited manifest is a :class:`DataError` naming the file and the setting)."""
     from toolbox.errors import DataError
 
     if not isinstance(stored, dict):
         raise DataError(f"{where}: its settings are not a JSON object; the manifest is damaged")
+    actions = _study_actions()
     for k, v in stored.items():
         a = actions.get(k)
         if a is None:
@@ -380,9 +393,9 @@ def _apply_resume(args) -> None:
     manifest = ChunkStore.read_manifest(args.resume)
     if manifest.get("kind") != "fdi study":
         raise InputError(f"--resume {args.resume} holds no fdi study run")
-    stored = manifest.get("config", {}).get("settings", {})
-    _check_stored_settings(stored, getattr(args, "_study_actions", {}),
+    _check_stored_settings(manifest.get("config", {}).get("settings", {}),
                            f"{args.resume}/{ChunkStore.MANIFEST}")
+    stored = manifest.get("config", {}).get("settings", {})
     defaults = getattr(args, "_study_defaults", {})
     for k, v in _study_settings(args).items():
         if k in stored and v != defaults.get(k) and v != stored[k]:
@@ -407,7 +420,7 @@ def _executor(args):
                          "workers run the study (give one of the two)")
     from toolbox.parallel import connect_scheduler
 
-    client = connect_scheduler(args.scheduler)
+    client = connect_scheduler(args.scheduler)    # probed: never hangs, one line
     return client.get_executor(), None, client
 
 
@@ -481,14 +494,11 @@ def cmd_study(args) -> int:
     if args.json:
         emit_json(js)
         return 0
-    # with --csv /dev/stdout the CSV is stdout: the summary goes to stderr
-    say = sys.stderr if (args.csv is not None and is_stdout(args.csv)) else sys.stdout
     print(f"fdi study: {js['runs']} runs, {args.residual} residual, seed {args.seed}, "
-          f"{_condition_text(args.vt, args.alt, args.gamma, args.turn_rate, args.pull_up)}",
-          file=say)
+          f"{_condition_text(args.vt, args.alt, args.gamma, args.turn_rate, args.pull_up)}")
     if js["faults"]:
         print(f"  {'fault':12s} {'type':9s} {'detected':>9s} {'median s':>9s} {'max s':>7s} "
-              f"{'isolated':>9s}", file=say)
+              f"{'isolated':>9s}")
 
         def fmt(v, spec):
             width = spec.rstrip("%f").split(".")[0]
@@ -497,19 +507,22 @@ def cmd_study(args) -> int:
         for key, r in js["faults"].items():
             print(f"  {key:12s} {r['type']:9s} {fmt(r['detection_rate'], '9.1%')} "
                   f"{fmt(r['median_delay_s'], '9.2f')} {fmt(r['max_delay_s'], '7.2f')} "
-                  f"{fmt(r['isolation_accuracy'], '9.1%')}", file=say)
+                  f"{fmt(r['isolation_accuracy'], '9.1%')}")
     if (df["fault_code"] == NO_FAULT).any():
         fa = false_alarm_summary(df)
         print(f"  false alarms: {fa['false_alarms_per_hour']:.1f} per flight hour "
               f"(95% {fa['fa_per_hour_lo']:.1f}..{fa['fa_per_hour_hi']:.1f}) over "
               f"{fa['flight_hours']:.2f} h of {fa['runs']} fault-free runs; share of "
               f"non-overlapping windows above the threshold: "
-              f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})", file=say)
+              f"{fa['disjoint_exceed_fraction']:.2e} (nominal: Pf = {fa['pf']:g})")
     if store is not None:
-        print(f"  runs stored in {store.path} (Parquet, one file per batch)", file=say)
+        print(f"  runs stored in {store.path} (Parquet, one file per batch)")
     if args.csv is not None:
-        print(f"  wrote one row per run to {args.csv}", file=say)
+        print(f"  wrote one row per run to {args.csv}")
     return 0
+
+
+cmd_study = _off_stdout(cmd_study)
 
 
 # ------------------------------------------------------------------ parser
@@ -599,7 +612,6 @@ def register(sub) -> None:
     _common(p, several_magnitudes=True)
     p.set_defaults(func=cmd_study)
     p.set_defaults(_study_defaults={a.dest: a.default for a in p._actions})
-    p.set_defaults(_study_actions={a.dest: a for a in p._actions})
 
     from toolbox.cli.fdi_design import register_design_commands
 

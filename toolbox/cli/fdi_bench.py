@@ -9,7 +9,6 @@ detection-against-size plot).
 from __future__ import annotations
 
 import argparse
-import sys
 
 from toolbox.cli import emit_json, whole_number
 from toolbox.cli.flight import _finite
@@ -59,66 +58,27 @@ def campaign_from_args(args):
     return c.scaled(args.runs) if args.runs is not None else c
 
 
-def check_out_folder(out) -> bool:
-    """Before any work: ``--out`` must be a new or empty folder (the same refusals as
-    ``fdi study --out``) in which a file can really be written (a read-only or missing
-    place fails here, not after the campaign). Returns whether the folder was created
-    (removed again if the run then fails)."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    from toolbox.parallel import check_new_folder
-
-    check_new_folder(out, "--out")
-    p = Path(out)
-    created = not p.exists()
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".probe-", dir=p)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        if created:
-            _remove_if_empty(out)
-        raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
-    return created
-
-
-def _remove_if_empty(out) -> None:
-    from pathlib import Path
-
-    try:
-        Path(out).rmdir()
-    except OSError:
-        pass
-
-
 def cmd_benchmark(args) -> int:
     import math
 
     from toolbox.fdi.benchmark.report import benchmark_json, format_table, write_outputs
     from toolbox.fdi.benchmark.runner import resolve_designs, run_benchmark
-    from toolbox.parallel import cap_workers
 
     budget = args.false_alarms_per_hour
     if not (math.isfinite(budget) and budget > 0):
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
     names = resolve_designs(None if args.designs is None else _names(args.designs))
-    created = check_out_folder(args.out) if args.out is not None else False
-    try:
-        campaign = campaign_from_args(args)
-        _, note = cap_workers(args.workers)
-        if note:
-            print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)
-        progress = False if (args.json or args.no_progress) else None
-        run = run_benchmark(campaign, names, false_alarms_per_hour=budget, workers=args.workers,
-                            block=args.block, progress=progress)
-        files = write_outputs(run, args.out) if args.out is not None else {}
-    except BaseException:
-        if created:
-            _remove_if_empty(args.out)
-        raise
+    _check_before_running(args)
+    if args.out is not None:
+        from pathlib import Path
+
+        if Path(args.out).exists() and not Path(args.out).is_dir():
+            raise InputError(f"--out {args.out} is a file; give a folder")
+    campaign = campaign_from_args(args)
+    progress = False if (args.json or args.no_progress) else None
+    run = run_benchmark(campaign, names, false_alarms_per_hour=budget, workers=args.workers,
+                        block=args.block, progress=progress)
+    files = write_outputs(run, args.out) if args.out is not None else {}
     js = benchmark_json(run)
     if args.json:
         if files:
@@ -136,3 +96,21 @@ def cmd_benchmark(args) -> int:
     for k, v in files.items():
         print(f"  wrote {v}")
     return 0
+
+
+def _check_before_running(args) -> None:
+    """What can be known before the campaign: ``--out`` is a new or empty folder (the
+    refusals of ``fdi study --out``) in which a file can really be written (a read-only
+    place fails now, not after the campaign), and a ``--workers`` above the cores is
+    capped with a note."""
+    import sys
+
+    from toolbox.output import check_writable_folder
+    from toolbox.parallel import cap_workers, check_new_folder
+
+    if getattr(args, "out", None) is not None:
+        check_new_folder(args.out, "--out")
+        check_writable_folder(args.out, "--out")
+    _, note = cap_workers(args.workers)
+    if note:
+        print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)

@@ -1,18 +1,12 @@
 """``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
 from __future__ import annotations
 
-import sys
-
 from toolbox.cli import emit_json, whole_number
 from toolbox.errors import InputError
-from toolbox.output import check_figure_path, check_output_path, is_stdout, write_csv
+from toolbox.output import check_figure_path, check_output_path, summaries_off_stdout, write_csv
 
 
-def _say(args):
-    """Where the summary lines go: stderr when the CSV itself goes to stdout."""
-    return sys.stderr if is_stdout(args.out) else sys.stdout
-
-
+@summaries_off_stdout     # with --out /dev/stdout the summary goes to stderr
 def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
@@ -55,13 +49,12 @@ def cmd_fly(args) -> int:
     if args.json:
         emit_json(summary)
         return 0
-    say = _say(args)
     print(f"flew {cfg.name!r} (seed {seed}, {cfg.aero} aircraft, FCS on the {cfg.design_aero} "
-          f"model): {cfg.duration_s:g} s, {cfg.steps} steps", file=say)
+          f"model): {cfg.duration_s:g} s, {cfg.steps} steps")
     print(f"  largest altitude error {dev_alt:.1f} ft, heading error "
           f"{summary['max_heading_error_deg']:.2f} deg; final {summary['final_alt_ft']:.0f} ft, "
-          f"{summary['final_vt_fps']:.1f} ft/s", file=say)
-    print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""), file=say)
+          f"{summary['final_vt_fps']:.1f} ft/s")
+    print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""))
     return 0
 
 
@@ -136,8 +129,7 @@ def _fly_batch(args, cfg, seed, out) -> int:
         return 0
     print(f"flew {cfg.name!r} {args.runs} times (seed {seed}): worst altitude error "
           f"{summary['worst_alt_error_ft']:.1f} ft, heading {summary['worst_heading_error_deg']:.2f}"
-          f" deg, airspeed {summary['worst_vt_error_fps']:.1f} ft/s; wrote {out} (one row per run)",
-          file=_say(args))
+          f" deg, airspeed {summary['worst_vt_error_fps']:.1f} ft/s; wrote {out} (one row per run)")
     return 0
 
 

@@ -176,56 +176,75 @@ def format_table(run) -> str:
     return "\n".join(lines)
 
 
+def _staged(write):
+    """``write(run, out)`` made all-or-nothing: the files are written into a fresh
+    hidden folder inside ``out`` and each is then renamed into ``out`` (an atomic
+    replace); when anything fails (a full disk, an interrupt) the files already moved
+    are removed again, the hidden folder goes, and a folder this call created is
+    removed, so a failed write leaves no partial set of outputs."""
+    import functools
+    import shutil
+    import tempfile
+
+    @functools.wraps(write)
+    def staged(run, out) -> Dict[str, str]:
+        out = Path(out)
+        created = not out.exists()
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".outputs-", suffix=".partial", dir=out))
+        moved = []
+        try:
+            files = dict(write(run, stage))
+            for key, f in files.items():
+                target = out / Path(f).relative_to(stage)
+                os.replace(f, target)
+                moved.append(target)
+                files[key] = str(target)
+            return files
+        except BaseException:
+            for t in moved:
+                try:
+                    os.unlink(t)
+                except OSError:
+                    pass
+            shutil.rmtree(stage, ignore_errors=True)
+            if created:
+                try:
+                    out.rmdir()
+                except OSError:
+                    pass
+            raise
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+
+    return staged
+
+
+@_staged
 def write_outputs(run, out) -> Dict[str, str]:
     """``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv``, ``runs.csv`` (every
-    run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``.
-
-    Every file goes through :mod:`toolbox.output` (written aside, then renamed); when one
-    cannot be written (a full disk) the files this call wrote are removed again and a
-    folder it created is removed, so a failed write leaves no partial set of outputs.
-    """
+    run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``."""
     import json
 
-    from toolbox.output import write_csv, write_figure, write_text
-
     out = Path(out)
-    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    files: Dict[str, str] = {}
-    try:
-        sb = scoreboard(run)
-        files["scoreboard"] = str(write_csv(sb, str(out / "scoreboard.csv"), float_format=None))
-        rows = []
-        for n in sb.index:
-            for kind, s in summarise_by(_design_frame(run, n), "kind", run.isolable[n]).items():
-                rows.append(dict({"design": n, "kind": kind}, **s))
-        files["per_kind"] = str(write_csv(pd.DataFrame(rows), str(out / "per_kind.csv"),
-                                          float_format=None, index=False))
-        ds = [detection_by_size(_design_frame(run, n)).assign(design=n) for n in sb.index]
-        files["detection_by_size"] = str(write_csv(pd.concat(ds, ignore_index=True),
-                                                   str(out / "detection_by_size.csv"),
-                                                   float_format=None, index=False))
-        files["runs"] = str(write_csv(run.scores, str(out / "runs.csv"), float_format=None,
-                                      index=False))
-        files["json"] = str(write_text(json.dumps(benchmark_json(run), indent=2),
-                                       str(out / "benchmark.json")))
-        import matplotlib.pyplot as plt
-
-        fig = plot_detection_by_size(run, None)
-        try:
-            files["plot"] = str(write_figure(fig, str(out / "detection_by_size.png"), "--out"))
-        finally:
-            plt.close(fig)
-    except BaseException:
-        for f in files.values():
-            try:
-                os.unlink(f)
-            except OSError:
-                pass
-        if created:
-            try:
-                out.rmdir()
-            except OSError:
-                pass
-        raise
+    files = {}
+    sb = scoreboard(run)
+    sb.to_csv(out / "scoreboard.csv")
+    files["scoreboard"] = str(out / "scoreboard.csv")
+    rows = []
+    for n in sb.index:
+        for kind, s in summarise_by(_design_frame(run, n), "kind", run.isolable[n]).items():
+            rows.append(dict({"design": n, "kind": kind}, **s))
+    pd.DataFrame(rows).to_csv(out / "per_kind.csv", index=False)
+    files["per_kind"] = str(out / "per_kind.csv")
+    ds = [detection_by_size(_design_frame(run, n)).assign(design=n) for n in sb.index]
+    pd.concat(ds, ignore_index=True).to_csv(out / "detection_by_size.csv", index=False)
+    files["detection_by_size"] = str(out / "detection_by_size.csv")
+    run.scores.to_csv(out / "runs.csv", index=False)
+    files["runs"] = str(out / "runs.csv")
+    (out / "benchmark.json").write_text(json.dumps(benchmark_json(run), indent=2))
+    files["json"] = str(out / "benchmark.json")
+    plot_detection_by_size(run, out / "detection_by_size.png")
+    files["plot"] = str(out / "detection_by_size.png")
     return files
