@@ -210,42 +210,15 @@ def _scan(args) -> int:
             named.append((f.stem, _load_any(f, args, load_csv)))
     opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
                              day_step=1)
+    rows = []
     for name, s in named:
         if s.size < opts.window_max:
             raise InputError(f"{name}: {s.size} observations, fewer than the longest window ({opts.window_max}); "
                              "use a smaller --window-max")
-    folder = _scan_folder(args)
-    client = None
-    rows = []
-    try:
-        if args.scheduler is not None:
-            from toolbox.parallel import connect_scheduler
-
-            client = connect_scheduler(args.scheduler)
-        for k, (name, s) in enumerate(named):
-            kw = {}
-            if folder is not None:
-                sub = folder / f"{k:03d}_{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}"
-                kw = {"resume": sub} if (sub / "config.json").is_file() else {"out": sub}
-            try:
-                ind = multiscale_indicator(s, s.index[-1], None, opts, workers=None if client else args.workers,
-                                           client=client, progress=None if not args.json else False, **kw)
-            except KeyboardInterrupt as exc:
-                if folder is not None:
-                    exc.hint = (f"{k} of {len(named)} series are done in {folder}; continue with the same "
-                                f"command and --resume {folder}")
-                raise
-            r = ind.table.iloc[-1]
-            rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
-                         "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]),
-                         "n_fits": int(r["n_fits"])})
-    finally:
-        if client is not None:
-            client.close()
-        if folder is not None:
-            from toolbox.output import unlock_folder
-
-            unlock_folder(folder)
+        ind = _scan_one(args, name, s, opts, named)
+        r = ind.table.iloc[-1]
+        rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
+                     "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]), "n_fits": int(r["n_fits"])})
     df = pd.DataFrame(rows).sort_values(["pos_conf", "neg_conf"], ascending=False, kind="stable")
     df.insert(0, "rank", range(1, len(df) + 1))
     if args.json:
@@ -256,6 +229,48 @@ def _scan(args) -> int:
           f"{opts.window_max} step {opts.window_step}), ranked by positive-bubble confidence")
     print(df.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _scan_one(args, name, s, opts, named):
+    """One series' indicator on its last day: in its own results folder inside
+    ``--out``/``--resume`` DIR (resumed when there), on the ``--scheduler`` when given."""
+    from toolbox.markets.lppl.scale import multiscale_indicator
+
+    st = getattr(args, "_scan_state", None)
+    if st is None:
+        st = args._scan_state = {"folder": _scan_folder(args), "client": None}
+        if args.scheduler is not None:
+            from toolbox.parallel import connect_scheduler
+
+            st["client"] = connect_scheduler(args.scheduler)
+    folder, client = st["folder"], st["client"]
+    kw = {}
+    k = next(i for i, (_, x) in enumerate(named) if x is s)
+    if folder is not None:
+        sub = folder / f"{k:03d}_{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}"
+        kw = {"resume": sub} if (sub / "config.json").is_file() else {"out": sub}
+    try:
+        return multiscale_indicator(s, s.index[-1], None, opts, workers=None if client else args.workers,
+                                    client=client, progress=None if not args.json else False, **kw)
+    except KeyboardInterrupt as exc:
+        if folder is not None:
+            exc.hint = (f"{k} of {len(named)} series are done in {folder}; continue with the same "
+                        f"command and --resume {folder}")
+        raise
+
+
+def _scan_run(args) -> int:
+    """``lppl scan``, then its folder's lock and scheduler client released."""
+    try:
+        return _scan(args)
+    finally:
+        st = getattr(args, "_scan_state", None) or {}
+        if st.get("client") is not None:
+            st["client"].close()
+        if st.get("folder") is not None:
+            from toolbox.output import unlock_folder
+
+            unlock_folder(st["folder"])
 
 
 def _scan_folder(args):
@@ -357,7 +372,7 @@ def _register_lppl(subparsers) -> None:
     sg.add_argument("--out", metavar="DIR", help="keep each series' fits here as they finish (Parquet)")
     sg.add_argument("--resume", metavar="DIR", help="continue an interrupted --out DIR (same settings)")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
-    sc.set_defaults(func=_scan)
+    sc.set_defaults(func=_scan_run)
 
 MARKETS = ("sp500",)
 
