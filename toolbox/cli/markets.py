@@ -259,10 +259,14 @@ def _scan_one(args, name, s, opts, named):
         raise
 
 
-def _scan_run(args) -> int:
-    """``lppl scan``, then its folder's lock and scheduler client released."""
+_scan_command = _scan
+
+
+def _scan(args) -> int:  # noqa: F811 - the command above, then its folder and client released
+    """``lppl scan`` (:func:`_scan_command`), then its folder's lock and scheduler client
+    released."""
     try:
-        return _scan(args)
+        return _scan_command(args)
     finally:
         st = getattr(args, "_scan_state", None) or {}
         if st.get("client") is not None:
@@ -372,7 +376,7 @@ def _register_lppl(subparsers) -> None:
     sg.add_argument("--out", metavar="DIR", help="keep each series' fits here as they finish (Parquet)")
     sg.add_argument("--resume", metavar="DIR", help="continue an interrupted --out DIR (same settings)")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
-    sc.set_defaults(func=_scan_run)
+    sc.set_defaults(func=_scan)
 
 MARKETS = ("sp500",)
 
