@@ -1,35 +1,55 @@
 """``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
 from __future__ import annotations
 
+from pathlib import Path
+
 from toolbox.cli import emit_json, whole_number
 from toolbox.errors import InputError
 from toolbox.output import check_figure_path, check_output_path, summaries_off_stdout, write_csv
 
 
+def _writable(path: str, what: str) -> Path:
+    """``path`` checked before flying (:func:`toolbox.output.check_output_path`; a
+    figure's format too), returned as given (the file reported is the file written)."""
+    if what == "--plot":
+        check_figure_path(path, what)
+    else:
+        check_output_path(path, what)
+    return Path(path)
+
+
+def _runs_only_flags(cmd):
+    """``--resume`` and ``--scheduler`` go with ``--runs N`` (N > 1)."""
+    import functools
+
+    @functools.wraps(cmd)
+    def run(args):
+        if args.runs == 1 and (getattr(args, "resume", None) is not None
+                               or getattr(args, "scheduler", None) is not None):
+            raise InputError("--resume and --scheduler go with --runs N (N > 1)")
+        if args.runs > 1 and args.plot is not None:
+            raise InputError("--plot draws one run; leave it out with --runs")
+        return cmd(args)
+
+    return run
+
+
 @summaries_off_stdout     # with --out /dev/stdout the summary goes to stderr
+@_runs_only_flags
 def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
 
-    # every output checked before flying: a bad name costs nothing
-    out = str(args.out)
-    check_output_path(out, "--out")
-    png = str(args.plot) if args.plot is not None else None
-    if png is not None:
-        if args.runs > 1:
-            raise InputError("--plot draws one run; leave it out with --runs")
-        check_figure_path(png, "--plot")
-    if args.runs == 1 and (getattr(args, "resume", None) is not None
-                           or getattr(args, "scheduler", None) is not None):
-        raise InputError("--resume and --scheduler go with --runs N (N > 1)")
+    out = _writable(args.out, "--out")
+    png = _writable(args.plot, "--plot") if args.plot else None
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
         seed = args.seed
     if args.runs > 1:
-        return _fly_batch(args, cfg, seed, out)
+        return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    write_csv(df, out, "--out", float_format=None)
+    write_csv(df, str(out), "--out", float_format=None)
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -65,12 +85,13 @@ def _parts_folder(out: str):
     return f"{out}.parts"
 
 
-def _fly_batch(args, cfg, seed, out) -> int:
+def _fly_batch(args, cfg, seed, out, png) -> int:
     import shutil
 
     from toolbox.flight.range_runs import fly_runs, n_blocks, runs_fingerprint
     from toolbox.parallel import ChunkStore, connect_scheduler
 
+    out = str(out)
     resume = getattr(args, "resume", None)
     scheduler = getattr(args, "scheduler", None)
     if scheduler is not None and args.workers != 1:
