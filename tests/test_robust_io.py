@@ -310,7 +310,7 @@ def test_two_lppl_runs_on_one_folder_the_second_is_refused(tmp_path):
     assert len(ok) == 1, res                       # one run wins the folder
     (_, err), rc = res["b" if ok == ["a"] else "a"]
     assert rc == 2 and len(_said(err)) == 1
-    assert "in use by another run" in err or "not empty" in err
+    assert "in use by another run" in err or "already holds results" in err
     # the folder holds the winner's run only: resuming it gives the winner's numbers
     r = _cli(*LPPL, "--inner-step", steps[ok[0]], "--resume", str(d), "--json")
     assert r.returncode == 0, r.stderr

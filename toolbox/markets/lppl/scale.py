@@ -263,9 +263,10 @@ def _prepare_out(out: Optional[Path], resume: Optional[Path], config: Dict[str, 
     out = Path(out)
 
     def check():
-        hint = (f" (an earlier run: continue it with --resume {out} and the same settings)"
-                if (out / "config.json").is_file() else "")
-        check_new_folder(out, "--out", hint)
+        if out.is_dir() and ((out / "config.json").is_file() or any(out.glob("fits_*.parquet"))):
+            raise InputError(f"--out {out} already holds results; use --resume {out} to continue them "
+                             f"(with the same settings)")
+        check_new_folder(out, "--out")
 
     check()
     lock_folder(out, "--out")
