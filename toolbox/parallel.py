@@ -24,7 +24,13 @@ The pieces, from low to high level:
     A folder ``DIR`` holding ``manifest.json`` (what is computed: the caller's
     configuration, the seed, a fingerprint of the work list, the number of chunks,
     whether the run completed) and ``chunks/chunk-NNNNNN.parquet``, one file per
-    finished chunk, each written to a temporary name and renamed when complete.
+    finished chunk, each written to a temporary name and renamed when complete and
+    stamped with the store's fingerprint and its index (checked when read back: a chunk
+    of another run or a damaged file is a one-line :class:`~toolbox.errors.DataError`
+    naming it). An open store holds a lock on its folder (one run at a time).
+:func:`connect_scheduler`
+    A ``dask.distributed`` client on a scheduler address, probed first so that an
+    address where no dask scheduler answers fails in seconds (:mod:`toolbox.scheduler`).
 
 Typical streaming use (the F-16 campaign and the LPPL indicator follow it)::
 
