@@ -1,11 +1,12 @@
-"""``faultcast fly SCENARIO``: fly a range scenario and write every signal to CSV."""
+"""``faultcast fly SCENARIO``: fly a range scenario and save every signal (CSV or Parquet)."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from toolbox.cli import emit_json, whole_number
+from toolbox.cli import add_renamed, emit_json, whole_number
 from toolbox.errors import InputError
-from toolbox.output import check_figure_path, check_output_path, summaries_off_stdout, write_csv
+from toolbox.output import (check_figure_path, check_output_path, check_table_path,
+                            summaries_off_stdout, write_table)
 
 
 def _writable(path: str, what: str) -> Path:
@@ -34,13 +35,17 @@ def _runs_only_flags(cmd):
     return run
 
 
-@summaries_off_stdout     # with --out /dev/stdout the summary goes to stderr
+@summaries_off_stdout     # with --save /dev/stdout the summary goes to stderr
 @_runs_only_flags
 def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
 
-    out = _writable(args.out, "--out")
+    if args.save is None:
+        raise InputError("fly: --save FILE is required (every signal, or one row per run with "
+                         "--runs; .csv or .parquet)")
+    check_table_path(args.save)
+    out = args.save
     png = _writable(args.plot, "--plot") if args.plot else None
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
@@ -49,7 +54,7 @@ def cmd_fly(args) -> int:
         return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    write_csv(df, str(out), "--out", float_format=None)
+    write_table(df, args.save)
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -59,7 +64,7 @@ def cmd_fly(args) -> int:
     dpsi = (df["psi_deg"] - df["pilot_psi_deg"] + 180.0) % 360.0 - 180.0
     summary = {"scenario": cfg.name, "seed": seed, "aero": cfg.aero,
                "design_aero": cfg.design_aero, "duration_s": cfg.duration_s,
-               "steps": cfg.steps, "out": str(out), "plot": str(png) if png else None,
+               "steps": cfg.steps, "save": str(out), "plot": str(png) if png else None,
                "max_alt_error_ft": dev_alt, "max_heading_error_deg": float(dpsi.abs().max()),
                "final_alt_ft": float(df["alt_ft"].iloc[-1]),
                "final_vt_fps": float(df["vt_fps"].iloc[-1]),
@@ -79,7 +84,7 @@ def cmd_fly(args) -> int:
 
 
 def _parts_folder(out: str):
-    """Where ``fly --runs`` keeps finished blocks (beside a regular ``--out`` file)."""
+    """Where ``fly --runs`` keeps finished blocks (beside a regular ``--save`` file)."""
     if str(out).startswith(("/dev/", "/proc/")):
         return None
     return f"{out}.parts"
@@ -135,13 +140,13 @@ def _fly_batch(args, cfg, seed, out, png) -> int:
     finally:
         if client is not None:
             client.close()
-    write_csv(df, out, "--out", float_format=None)
+    write_table(df, out)
     if store is not None:
         store.mark_complete()
         store.close()
         if auto is not None and str(store.path) == str(auto):
-            shutil.rmtree(store.path, ignore_errors=True)   # the CSV holds it all now
-    summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "out": str(out),
+            shutil.rmtree(store.path, ignore_errors=True)   # the table holds it all now
+    summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "save": str(out),
                "worst_alt_error_ft": float(df.max_alt_error_ft.max()),
                "worst_heading_error_deg": float(df.max_heading_error_deg.max()),
                "worst_vt_error_fps": float(df.max_vt_error_fps.max())}
@@ -161,17 +166,18 @@ def register(sub) -> None:
                                    "manoeuvres, turbulence, sensors and failures. SCENARIO "
                                    "is a file or the name of a shipped scenario.")
     p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
-    p.add_argument("--out", required=True, help="CSV of every signal")
+    add_renamed(p, "--save", "--out", metavar="FILE", default=None,
+                help="table of every signal (.csv or .parquet; required)")
     p.add_argument("--plot", default=None, help="PNG of the run")
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
     p.add_argument("--runs", type=whole_number(1), default=1,
-                   help="fly runs 0..N-1 of the campaign seed; --out then gets one row per run "
-                        "(finished blocks are kept in OUT.parts until it is written)")
+                   help="fly runs 0..N-1 of the campaign seed; --save then gets one row per run "
+                        "(finished blocks are kept in FILE.parts until it is written)")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="with --runs: continue the interrupted run whose finished blocks are "
-                        "in DIR (OUT.parts; same scenario, seed and runs)")
+                        "in DIR (FILE.parts; same scenario, seed and runs)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="with --runs: fly on a dask.distributed scheduler (tcp://HOST:PORT) "
                         "instead of local processes; same numbers")
