@@ -31,7 +31,7 @@ severity = "light"
 """
 LONG_FLY = FLY.replace("duration_s = 3", "duration_s = 120")
 LPPL = ["lppl", "indicator", "--index", "sp500", "--start", "1987-01-02", "--end", "1987-10-16",
-        "--window", "120", "--smallest", "80", "--outer-step", "10", "--workers", "1",
+        "--window-max", "120", "--window-min", "81", "--day-step", "10", "--workers", "1",
         "--chunk-days", "5"]
 STUDY = ["fdi", "study", "--faults", "F1", "--duration", "8", "--runs", "2", "--free-runs", "2",
          "--workers", "1", "--no-progress"]
@@ -126,7 +126,7 @@ def test_fly_interrupted_while_writing_keeps_the_old_file(tmp_path, capsys, monk
         fh.write(text[len(text) // 2:])
 
     monkeypatch.setattr(pd.DataFrame, "to_csv", cut)
-    rc = main(["fly", _scenario(tmp_path), "--out", str(out)])
+    rc = main(["fly", _scenario(tmp_path), "--save", str(out)])
     assert rc == 143
     assert out.read_text() == good
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
@@ -136,14 +136,14 @@ def test_fly_plot_format_checked_before_flying_and_written_where_reported(tmp_pa
     path = _scenario(tmp_path)
     out = tmp_path / "o.csv"
     t0 = time.perf_counter()
-    rc = main(["fly", path, "--out", str(out), "--plot", str(tmp_path / "b.csv")])
+    rc = main(["fly", path, "--save", str(out), "--plot", str(tmp_path / "b.csv")])
     err = capsys.readouterr().err
     assert rc == 2 and ".csv is not an image format" in err and len(_said(err)) == 1
     assert not out.exists() and time.perf_counter() - t0 < 5      # nothing flown
-    rc = main(["fly", path, "--out", str(out), "--plot", "/dev/full"])
+    rc = main(["fly", path, "--save", str(out), "--plot", "/dev/full"])
     err = capsys.readouterr().err
     assert rc == 2 and "no space left" in err and len(_said(err)) == 1
-    rc = main(["fly", path, "--out", str(out), "--plot", str(tmp_path / "noext"), "--json"])
+    rc = main(["fly", path, "--save", str(out), "--plot", str(tmp_path / "noext"), "--json"])
     js = json.loads(capsys.readouterr().out)
     assert rc == 0 and js["plot"] == str(tmp_path / "noext")
     assert (tmp_path / "noext").read_bytes()[:4] == b"\x89PNG"
@@ -151,13 +151,13 @@ def test_fly_plot_format_checked_before_flying_and_written_where_reported(tmp_pa
 
 
 def test_summaries_go_to_stderr_when_the_csv_is_stdout(tmp_path):
-    r = _cli("fly", _scenario(tmp_path), "--out", "/dev/stdout")
+    r = _cli("fly", _scenario(tmp_path), "--save", "/dev/stdout")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert lines[0].startswith("time_s,") and len(lines) == 301
     assert all(ln.count(",") == lines[0].count(",") for ln in lines)
     assert "flew 'test'" in r.stderr and "wrote /dev/stdout" in r.stderr
-    r = _cli("fdi", "detect", "--fault", "F1", "--duration", "8", "--out", "/dev/stdout")
+    r = _cli("fdi", "detect", "--fault", "F1", "--duration", "8", "--save", "/dev/stdout")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert lines[0].startswith("time_s,") and len(lines) == 81
@@ -246,13 +246,13 @@ def test_fly_runs_and_scan_take_resume_and_scheduler(tmp_path, capsys):
     path = _scenario(tmp_path)
     scan = ["lppl", "scan", "sp500", "djia", "--window-min", "125", "--window-max", "250",
             "--window-step", "25", "--json"]
-    assert main(["fly", path, "--runs", "10", "--out", str(tmp_path / "local.csv")]) == 0
+    assert main(["fly", path, "--runs", "10", "--save", str(tmp_path / "local.csv")]) == 0
     capsys.readouterr()
     assert main(scan + ["--out", str(tmp_path / "scan")]) == 0
     local_scan = json.loads(capsys.readouterr().out)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        assert main(["fly", path, "--runs", "10", "--out", str(tmp_path / "dask.csv"),
+        assert main(["fly", path, "--runs", "10", "--save", str(tmp_path / "dask.csv"),
                      "--scheduler", cluster.scheduler_address]) == 0
         assert main(scan + ["--scheduler", cluster.scheduler_address]) == 0
         dask_scan = json.loads(capsys.readouterr().out.splitlines()[-1])
@@ -269,11 +269,11 @@ def test_fly_runs_and_scan_take_resume_and_scheduler(tmp_path, capsys):
 
 def test_fly_runs_interrupted_then_resumed_gives_the_same_csv(tmp_path):
     path = _scenario(tmp_path, FLY.replace("duration_s = 3", "duration_s = 10"))
-    whole = _cli("fly", path, "--runs", "24", "--out", str(tmp_path / "whole.csv"))
+    whole = _cli("fly", path, "--runs", "24", "--save", str(tmp_path / "whole.csv"))
     assert whole.returncode == 0, whole.stderr
     out = tmp_path / "cut.csv"
     parts = tmp_path / "cut.csv.parts"
-    p = subprocess.Popen([sys.executable, "-m", "toolbox", "fly", path, "--runs", "24", "--out",
+    p = subprocess.Popen([sys.executable, "-m", "toolbox", "fly", path, "--runs", "24", "--save",
                           str(out)], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True)
     for _ in range(1200):
@@ -284,13 +284,13 @@ def test_fly_runs_interrupted_then_resumed_gives_the_same_csv(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 143 and f"--resume {parts}" in err, err
     assert not out.exists()
-    again = _cli("fly", path, "--runs", "24", "--out", str(out))
+    again = _cli("fly", path, "--runs", "24", "--save", str(out))
     assert again.returncode == 2 and "--resume" in again.stderr
-    r = _cli("fly", path, "--runs", "24", "--out", str(out), "--resume", str(parts))
+    r = _cli("fly", path, "--runs", "24", "--save", str(out), "--resume", str(parts))
     assert r.returncode == 0, r.stderr
     assert out.read_text() == (tmp_path / "whole.csv").read_text()
     assert not parts.exists()
-    r = _cli("fly", path, "--runs", "25", "--out", str(out), "--resume",
+    r = _cli("fly", path, "--runs", "25", "--save", str(out), "--resume",
              str(tmp_path / "whole.csv.parts"))
     assert r.returncode == 2
 
@@ -301,7 +301,7 @@ def test_two_lppl_runs_on_one_folder_the_second_is_refused(tmp_path):
     steps = {"a": "10", "b": "20"}
     procs = {}
     for k, step in steps.items():
-        procs[k] = subprocess.Popen([sys.executable, "-m", "toolbox", *LPPL, "--inner-step", step,
+        procs[k] = subprocess.Popen([sys.executable, "-m", "toolbox", *LPPL, "--window-step", step,
                                      "--out", str(d), "--json"], env=ENV, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
         time.sleep(0.2)
@@ -312,7 +312,7 @@ def test_two_lppl_runs_on_one_folder_the_second_is_refused(tmp_path):
     assert rc == 2 and len(_said(err)) == 1
     assert "in use by another run" in err or "already holds results" in err
     # the folder holds the winner's run only: resuming it gives the winner's numbers
-    r = _cli(*LPPL, "--inner-step", steps[ok[0]], "--resume", str(d), "--json")
+    r = _cli(*LPPL, "--window-step", steps[ok[0]], "--resume", str(d), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["pos_conf"] == json.loads(res[ok[0]][0][0])["pos_conf"]
     assert json.loads(r.stdout)["fits_computed"] == 0
@@ -322,7 +322,7 @@ def test_lppl_out_refuses_a_non_empty_folder(tmp_path, capsys):
     d = tmp_path / "res"
     d.mkdir()
     (d / "notes.txt").write_text("mine")
-    assert main(LPPL + ["--inner-step", "20", "--out", str(d)]) == 2
+    assert main(LPPL + ["--window-step", "20", "--out", str(d)]) == 2
     err = capsys.readouterr().err
     assert "not empty" in err and len(_said(err)) == 1
     assert sorted(p.name for p in d.iterdir()) == ["notes.txt"]
@@ -330,27 +330,27 @@ def test_lppl_out_refuses_a_non_empty_folder(tmp_path, capsys):
 
 def test_a_foreign_lppl_chunk_or_damaged_file_is_refused_naming_it(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
-    assert main(LPPL + ["--inner-step", "20", "--out", str(a)]) == 0
-    assert main(LPPL + ["--inner-step", "10", "--out", str(b)]) == 0
+    assert main(LPPL + ["--window-step", "20", "--out", str(a)]) == 0
+    assert main(LPPL + ["--window-step", "10", "--out", str(b)]) == 0
     capsys.readouterr()
     good = (a / "fits_00001.parquet").read_bytes()
     (a / "fits_00001.parquet").write_bytes((b / "fits_00001.parquet").read_bytes())
-    assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
+    assert main(LPPL + ["--window-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
     assert "fits_00001.parquet belongs to another run" in err and len(_said(err)) == 1
     (a / "fits_00001.parquet").write_bytes(good[:len(good) // 2])          # truncated
-    assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
+    assert main(LPPL + ["--window-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
     assert "fits_00001.parquet is unreadable" in err and len(_said(err)) == 1
     (a / "fits_00001.parquet").write_bytes(good)
     cfg = (a / "config.json").read_text()
     (a / "config.json").write_text(cfg[:len(cfg) // 2])
-    assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
+    assert main(LPPL + ["--window-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
     assert "config.json is unreadable" in err and len(_said(err)) == 1
     (a / "config.json").write_text(cfg)
     (a / "runs.json").write_text('"abc"')
-    assert main(LPPL + ["--inner-step", "20", "--resume", str(a)]) == 2
+    assert main(LPPL + ["--window-step", "20", "--resume", str(a)]) == 2
     err = capsys.readouterr().err
     assert "runs.json is not a run record" in err and len(_said(err)) == 1
 
@@ -435,11 +435,11 @@ def test_lppl_interrupt_says_how_to_resume(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(scale, "fit_chunk", fit_then_stop)
     d = tmp_path / "res"
-    rc = main(LPPL + ["--inner-step", "20", "--out", str(d)])
+    rc = main(LPPL + ["--window-step", "20", "--out", str(d)])
     err = capsys.readouterr().err
     assert rc == 130 and f"--resume {d}" in err and "chunks are stored" in err
     monkeypatch.setattr(scale, "fit_chunk", orig)
-    assert main(LPPL + ["--inner-step", "20", "--resume", str(d)]) == 0
+    assert main(LPPL + ["--window-step", "20", "--resume", str(d)]) == 0
 
 
 # ------------------------------------------------------------------ fdi benchmark --out
@@ -544,7 +544,7 @@ def test_workers_end_when_their_parent_is_killed(tmp_path, how):
 def test_fly_runs_workers_end_when_the_command_is_killed(tmp_path):
     path = _scenario(tmp_path, LONG_FLY)
     p = subprocess.Popen([sys.executable, "-m", "toolbox", "fly", path, "--runs", "32",
-                          "--workers", "2", "--out", str(tmp_path / "o.csv")], env=ENV,
+                          "--workers", "2", "--save", str(tmp_path / "o.csv")], env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     kids = []
     for _ in range(600):

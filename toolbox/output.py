@@ -273,6 +273,28 @@ def lock_folder(path, flag: str = "--out") -> Path:
     return p
 
 
+def refuse_if_busy(path, flag: str = "--out") -> None:
+    """:class:`FolderBusy` when another process holds :func:`lock_folder` on ``path``
+    (a check before any work; the lock itself is what guarantees one run a folder)."""
+    import fcntl
+
+    lock = Path(path) / LOCK_NAME
+    if os.path.realpath(Path(path)) in _LOCKS or not lock.is_file():
+        return
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+        raise FolderBusy(f"{flag} {path} is in use by another run (process {pid}); wait for "
+                         f"it to end or give another folder") from None
+    finally:
+        os.close(fd)            # releases the test lock, if taken
+
+
 def unlock_folder(path) -> None:
     """Release one hold of :func:`lock_folder` on ``path`` (the lock goes with the last)."""
     key = os.path.realpath(Path(path))
@@ -335,7 +357,8 @@ def summaries_off_stdout(cmd, dests=("out", "save", "csv")):
 
 
 __all__ += ["write_parquet", "check_figure_path", "write_figure", "lock_folder",
-            "unlock_folder", "FolderBusy", "check_writable_folder", "summaries_off_stdout"]
+            "unlock_folder", "refuse_if_busy", "FolderBusy", "check_writable_folder",
+            "summaries_off_stdout"]
 
 
 def write_csv(df, path: str, flag: str = "--out", float_format: Optional[str] = "%.10g",

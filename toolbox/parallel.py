@@ -137,6 +137,9 @@ def check_new_folder(path, flag: str = "--out", resume_hint: str = "") -> None:
     if p.exists() and not p.is_dir():
         raise InputError(f"{flag} {path} is a file; give a folder")
     if p.is_dir():
+        from toolbox.output import refuse_if_busy
+
+        refuse_if_busy(p, flag)
         if _visible(p):
             raise InputError(f"{flag} {path} is not empty{resume_hint}; give a new folder")
         if not os.access(p, os.W_OK | os.X_OK):

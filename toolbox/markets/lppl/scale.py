@@ -263,6 +263,10 @@ def _prepare_out(out: Optional[Path], resume: Optional[Path], config: Dict[str, 
     out = Path(out)
 
     def check():
+        if out.is_dir():
+            from toolbox.output import refuse_if_busy
+
+            refuse_if_busy(out, "--out")
         if out.is_dir() and ((out / "config.json").is_file() or any(out.glob("fits_*.parquet"))):
             raise InputError(f"--out {out} already holds results; use --resume {out} to continue them "
                              f"(with the same settings)")
