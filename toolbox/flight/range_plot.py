@@ -143,6 +143,10 @@ def plot_sensor_traces(cases, path=None, ncols: int = 3):
     fig.suptitle("sensor failures on the range (failure shaded)", fontsize=10)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
+        from toolbox.output import write_figure
+
+        try:
+            write_figure(fig, path, dpi=100)
+        finally:
+            plt.close(fig)
     return fig
