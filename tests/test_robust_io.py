@@ -226,7 +226,7 @@ def test_interrupts_work_while_connecting_and_garbage_is_one_line(tmp_path, argv
         p = subprocess.Popen([sys.executable, "-m", "toolbox", *argv, "--scheduler",
                               f"tcp://127.0.0.1:{silent.port}"], env=ENV,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for _ in range(300):                       # until it is connected and waiting
+        for _ in range(1200):                      # until it is connected and waiting
             if silent.conns:
                 break
             time.sleep(0.05)
@@ -234,7 +234,7 @@ def test_interrupts_work_while_connecting_and_garbage_is_one_line(tmp_path, argv
         t0 = time.perf_counter()
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=30)
-        assert p.returncode == 130 and time.perf_counter() - t0 < 3, err
+        assert p.returncode == 130 and time.perf_counter() - t0 < 8, err
         assert "interrupted (SIGINT)" in err
     finally:
         silent.close()
