@@ -137,3 +137,55 @@ def test_compiled_filter_equals_the_interpreted_one(op):
     b = ExtendedKalman(op, compiled=True).run(Y, U)  # the prediction compiled at -O3 (no fast-math)
     np.testing.assert_allclose(b.normalized, a.normalized, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.S, a.S, rtol=1e-12, atol=0)
+
+
+def test_tables_once_plant_jacobian_equals_casadi_differentiation(op):
+    """The plant's Jacobians with each table's gradient taken once equal CasADi's own
+    differentiation of the model's plant, off trim and off the table breakpoints."""
+    import casadi as ca
+
+    from models.f16 import NO_FAULT
+    from toolbox.fdi.ekf import _plant_jacobian_tables_once
+
+    m = op.model
+    zs, cs, flt = ca.SX.sym("z", m.nz), ca.SX.sym("c", 4), ca.DM(NO_FAULT)
+    fast = ca.Function("fast", [zs, cs], list(_plant_jacobian_tables_once(m, zs, cs, flt)))
+    f = m.plant(zs, cs, flt)[0]
+    ref = ca.Function("ref", [zs, cs], [f, ca.jacobian(f, zs), ca.jacobian(f, cs)])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        z = np.asarray(op.z, float) * (1 + 0.05 * rng.standard_normal(m.nz))
+        u = np.asarray(op.u, float) + rng.normal(0, [300.0, 3.0, 3.0, 3.0])
+        for a, b in zip(fast(z, u), ref(z, u)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
+    assert np.abs(np.asarray(fast(z, u)[1])).max() > 0.1
+
+
+@pytest.mark.slow
+def test_batched_compiled_filter_equals_the_per_run_filter(op):
+    """All runs in one compiled call: the innovations of the interpreted per-run filter
+    with CasADi's whole-substep differentiation, to rounding; a filter that loses
+    itself is flagged."""
+    B = 3
+    Ys, Us = [], []
+    for s in range(B):
+        off = np.zeros((80, 4))
+        off[10:20, 1] = 2.0 + s
+        off[40:50, 2] = -3.0
+        Y, U = simulate_measurements(op, off, np.random.default_rng(20 + s))
+        Ys.append(Y)
+        Us.append(U)
+    Y, U = np.stack(Ys), np.stack(Us)
+    ref = ExtendedKalman(op, compiled=False, tables_once=False)
+    ekf = ExtendedKalman(op, compiled=True)
+    w, lost = ekf.run_batch(Y, U)
+    assert w.shape == Y.shape and not lost.any()
+    for i in range(B):
+        r = ref.run(Y[i], U[i])
+        np.testing.assert_allclose(w[i], r.normalized, rtol=0, atol=1e-9)
+    assert np.abs(w).max() > 0.5                  # real innovations, not zeros
+    # an indefinite initial covariance: S is not positive definite at once
+    w2, lost2 = ekf.run_batch(Y[:1], U[:1], P0=-1e3 * np.eye(ekf.keep.size))
+    assert lost2.all() and not np.all(np.isfinite(w2))
+    with pytest.raises(InputError):
+        ekf.run_batch(Y[0], U[0])

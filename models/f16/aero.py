@@ -52,19 +52,24 @@ DAMP_TABLE = ca.Function("damp", [_a], [ALPHA_TABLE(_a)[1:]])
 del _a, _b
 
 
-def coefficients(alpha_deg, beta_deg, el_deg, ail_deg, rud_deg):
+def coefficients(alpha_deg, beta_deg, el_deg, ail_deg, rud_deg, lookup=None):
     """Static coefficients and damping derivatives.
 
     Returns ``(cx, cy, cz, cl, cm, cn, damp)`` where ``damp`` is the 9-vector
     (CXq, CYr, CYp, CZq, Clr, Clp, Cmq, Cnr, Cnp) at ``alpha_deg``.
+
+    ``lookup(table, args)``, when given, evaluates each table look-up instead of
+    ``table(args)`` (a builder can put a symbol in its place, e.g. to differentiate the
+    model with each table's gradient taken once).
     """
+    look = lookup if lookup is not None else (lambda table, arg: table(arg))
     dail = ail_deg / 20.0
     drud = rud_deg / 30.0
     ab = ca.vertcat(alpha_deg, beta_deg)
-    cx_cm = CX_CM_TABLE(ca.vertcat(alpha_deg, el_deg))
-    cl_cn = CL_CN_TABLE(ab)
-    ctrl = CONTROL_TABLE(ab)
-    a1 = ALPHA_TABLE(alpha_deg)
+    cx_cm = look(CX_CM_TABLE, ca.vertcat(alpha_deg, el_deg))
+    cl_cn = look(CL_CN_TABLE, ab)
+    ctrl = look(CONTROL_TABLE, ab)
+    a1 = look(ALPHA_TABLE, alpha_deg)
     cx = cx_cm[0]
     cy = -0.02 * beta_deg + 0.021 * dail + 0.086 * drud
     cz = a1[0] * (1.0 - (beta_deg / 57.3) ** 2) - 0.19 * (el_deg / 25.0)

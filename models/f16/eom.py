@@ -23,7 +23,7 @@ from models.f16.parameters import RAD2DEG, F16Parameters
 
 
 def derivatives(x, u, prm: F16Parameters, engine_model: str, aero_model: str = "lofi",
-                lef_deg=None):
+                lef_deg=None, lookup=None):
     """State derivative and the 18 outputs for symbolic (or numeric) ``x`` and ``u``.
 
     Parameters
@@ -38,6 +38,9 @@ def derivatives(x, u, prm: F16Parameters, engine_model: str, aero_model: str = "
     lef_deg : casadi expression, optional
         Hi-fi only: the leading-edge-flap deflection, deg; default the steady flap law
         at ``x`` (:func:`models.f16.hifi.lef_steady_deg`).
+    lookup : callable, optional
+        Lo-fi only: ``lookup(table, args)`` in place of each table look-up
+        (:func:`models.f16.aero.coefficients`).
 
     Returns
     -------
@@ -69,7 +72,8 @@ def derivatives(x, u, prm: F16Parameters, engine_model: str, aero_model: str = "
             alpha_deg, beta_deg, el, ail, rud, lef_deg, p, q, r, vt, prm.xcg,
             b_ft=prm.b_ft, cbar_ft=prm.cbar_ft, xcg_ref=prm.xcg_ref)
     else:
-        cx, cy, cz, cl, cm, cn, d = aero.coefficients(alpha_deg, beta_deg, el, ail, rud)
+        cx, cy, cz, cl, cm, cn, d = aero.coefficients(alpha_deg, beta_deg, el, ail, rud,
+                                                     lookup=lookup)
         tvt = 0.5 / vt
         b2v = prm.b_ft * tvt
         cq = prm.cbar_ft * q * tvt

@@ -54,10 +54,79 @@ def _measurement_map(model, sensors):
     return rows
 
 
+def _plant_jacobian_tables_once(model, zs, cs, flt):
+    """``(zdot, dzdot/dz, dzdot/dcmd)`` of a lo-fi model's plant with each table's value
+    and gradient computed once: the model is built with a symbol in place of each
+    look-up (value ``v`` and gradient ``G`` symbols, ``v + G (a - a_hat)``),
+    differentiated in plain scalar code, then the symbols are replaced by the table's
+    value, its gradient and its argument. The chain rule through the tables as CasADi's
+    own differentiation applies it, without re-evaluating a table's gradient for every
+    derivative direction (same numbers to rounding; tested). None for a model this does
+    not cover (hi-fi aerodynamics, the engine model)."""
+    from models.f16.eom import derivatives
+
+    if model.aero != "lofi" or model.engine != "thrust" or not model.with_actuators:
+        return None
+    looked = []
+
+    def lookup(table, arg):
+        a = ca.SX(arg)
+        no = table.size1_out(0)
+        v, G, ah = ca.SX.sym("v", no), ca.SX.sym("G", no, a.numel()), ca.SX.sym("ah", a.numel())
+        looked.append((table, a, v, G, ah))
+        return v + ca.mtimes(G, a - ah)
+
+    x, xa = zs[:model.nx], zs[model.nx:]
+    xa_dot, surf = model.actuators(xa, cs, flt)
+    xdot, _ = derivatives(x, surf, model.params, model.engine, lookup=lookup)
+    f = ca.vertcat(xdot, xa_dot)
+    old, new = [], []
+    for table, a, v, G, ah in looked:
+        jac = table.jacobian()
+        old += [v, ca.vec(G), ah]
+        new += [table(a), ca.vec(jac(a, ca.SX(ca.Sparsity(v.numel(), 1)))), a]
+    return tuple(ca.substitute([f, ca.jacobian(f, zs), ca.jacobian(f, cs)],
+                               [ca.vertcat(*old)], [ca.vertcat(*new)]))
+
+
+def _rk4_substep(model, h, flt, tables_once: bool) -> ca.Function:
+    """One RK4 substep and its Jacobians ``(z, cmd) -> (z+, dz+/dz, dz+/dcmd)``."""
+    zs = ca.SX.sym("z", model.nz)
+    cs = ca.SX.sym("cmd", 4)
+    fj = _plant_jacobian_tables_once(model, zs, cs, flt) if tables_once else None
+    if fj is None:                     # CasADi's differentiation of the whole substep
+        k1 = model.plant(zs, cs, flt)[0]
+        k2 = model.plant(zs + h / 2 * k1, cs, flt)[0]
+        k3 = model.plant(zs + h / 2 * k2, cs, flt)[0]
+        k4 = model.plant(zs + h * k3, cs, flt)[0]
+        zn = zs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("f16_ekf_substep", [zs, cs],
+                           [zn, ca.jacobian(zn, zs), ca.jacobian(zn, cs)])
+    # the same chain rule stage by stage: dk_i = A_i (I + c_i dk_(i-1)), B_i likewise
+    J = ca.Function("f16_plant_jac", [zs, cs], list(fj))
+    I = ca.SX.eye(model.nz)
+    f1, A1, B1 = J(zs, cs)
+    f2, A2, B2 = J(zs + h / 2 * f1, cs)
+    f3, A3, B3 = J(zs + h / 2 * f2, cs)
+    f4, A4, B4 = J(zs + h * f3, cs)
+    zn = zs + h / 6 * (f1 + 2 * f2 + 2 * f3 + f4)
+    d2z, d2c = ca.mtimes(A2, I + h / 2 * A1), ca.mtimes(A2, h / 2 * B1) + B2
+    d3z, d3c = ca.mtimes(A3, I + h / 2 * d2z), ca.mtimes(A3, h / 2 * d2c) + B3
+    d4z, d4c = ca.mtimes(A4, I + h * d3z), ca.mtimes(A4, h * d3c) + B4
+    Az = I + h / 6 * (A1 + 2 * d2z + 2 * d3z + d4z)
+    Bc = h / 6 * (B1 + 2 * d2c + 2 * d3c + d4c)
+    return ca.Function("f16_ekf_substep", [zs, cs], [zn, ca.densify(Az), ca.densify(Bc)])
+
+
 def get_ekf_functions(model, sensors: Sequence[str], sample_s: float, substeps: int,
-                      compiled: bool = False):
-    """The EKF's prediction and measurement Functions (cached per model and settings)."""
-    key = (id(model), tuple(sensors), float(sample_s), int(substeps), bool(compiled))
+                      compiled: bool = False, tables_once: bool = True):
+    """The EKF's prediction and measurement Functions (cached per model and settings).
+
+    ``tables_once``: the substep's Jacobians with each table's gradient taken once
+    (:func:`_plant_jacobian_tables_once`, lo-fi models; about three times cheaper), else
+    CasADi's differentiation of the whole substep (the same numbers to rounding)."""
+    key = (id(model), tuple(sensors), float(sample_s), int(substeps), bool(compiled),
+           bool(tables_once))
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is model:
         return hit[1], hit[2]
@@ -66,14 +135,9 @@ def get_ekf_functions(model, sensors: Sequence[str], sample_s: float, substeps: 
     h = sample_s / substeps
     # one RK4 substep and its Jacobians as scalar (SX) code; the sample chains them
     # (chain rule: the same Phi and Gamma as differentiating the whole sample, cheaper)
+    sub = _rk4_substep(model, h, flt, tables_once)
     zs = ca.SX.sym("z", model.nz)
     cs = ca.SX.sym("cmd", 4)
-    k1 = model.plant(zs, cs, flt)[0]
-    k2 = model.plant(zs + h / 2 * k1, cs, flt)[0]
-    k3 = model.plant(zs + h / 2 * k2, cs, flt)[0]
-    k4 = model.plant(zs + h * k3, cs, flt)[0]
-    zn = zs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    sub = ca.Function("f16_ekf_substep", [zs, cs], [zn, ca.jacobian(zn, zs), ca.jacobian(zn, cs)])
     y = model.plant(zs, cs, flt)[1]
     hs = ca.vertcat(*[(y[i] if src == "y" else zs[i]) * sc for src, i, sc in rows])
     meas = ca.Function("f16_ekf_measure", [zs, cs], [hs, ca.jacobian(hs, zs)], ["z", "cmd"],
@@ -141,11 +205,14 @@ class ExtendedKalman:
         RK4 steps per sample (10: the plant's 0.01 s step).
     compiled : bool
         Compile the prediction and measurement Functions to C.
+    tables_once : bool
+        The substeps' Jacobians with each table's gradient taken once (see
+        :func:`get_ekf_functions`; the same numbers to rounding, cheaper).
     """
 
     def __init__(self, op, sensors: Sequence[str] = ("phi", "theta", "psi", "p", "q", "r"),
                  noise=None, sensor_std: Optional[Sequence[float]] = None, substeps: int = 10,
-                 compiled: bool = False):
+                 compiled: bool = False, tables_once: bool = True):
         from toolbox.fdi.analysis import DEFAULT_SENSOR_STD, fault_model
         from toolbox.fdi.mdf import kalman_for
         from toolbox.fdi.residuals import NoiseModel
@@ -166,8 +233,11 @@ class ExtendedKalman:
         if sensor_std.shape != (len(self.sensors),) or not np.all(sensor_std > 0):
             raise InputError("sensor_std needs one positive value per sensor")
         self.R = np.diag(sensor_std ** 2)
+        self.tables_once = bool(tables_once)
         self._pred, _ = get_ekf_functions(self.model, self.sensors, self.dt_s,
-                                          int(substeps), compiled)
+                                          int(substeps), compiled, self.tables_once)
+        self.substeps = int(substeps)
+        self.compiled = bool(compiled)
         sys = linearize(op, with_actuators=True)
         fm = fault_model(sys, self.sensors, faults=("elevator",),
                          sensor_std=dict(zip(self.sensors, sensor_std)))
@@ -184,6 +254,34 @@ class ExtendedKalman:
         k = ff.kalman
         Ppost = k.P - k.P @ k.C.T @ np.linalg.solve(k.S, k.C @ k.P)
         self.P0 = ff.T_o @ (0.5 * (Ppost + Ppost.T)) @ ff.T_o.T
+
+    def run_batch(self, y: np.ndarray, commands: np.ndarray, z0: Optional[np.ndarray] = None,
+                  P0: Optional[np.ndarray] = None):
+        """:meth:`run` on a batch of runs in one compiled call
+        (:mod:`toolbox.fdi.ekf_batch`): ``y`` (B, n, p), ``commands`` (B, n, 4), ``z0``
+        (nz,) or (B, nz). Returns ``(normalized (B, n, p), lost (B,))``: the whitened
+        innovations and whether the filter lost itself in the run (``S`` not positive
+        definite or a state not finite; its innovations are then not finite from there).
+        The same numbers as :meth:`run` to rounding."""
+        from toolbox.fdi.ekf_batch import get_ekf_step
+
+        Y = np.asarray(y, float)
+        p = len(self.sensors)
+        if Y.ndim != 3 or Y.shape[2] != p:
+            raise InputError(f"y must have shape (runs, n, {p}), got {Y.shape}")
+        U = np.asarray(commands, float)
+        if U.shape != Y.shape[:2] + (4,):
+            raise InputError(f"commands must have shape {Y.shape[:2] + (4,)}, got {U.shape}")
+        if not (np.all(np.isfinite(Y)) and np.all(np.isfinite(U))):
+            raise InputError("measurements and commands must be finite")
+        z = np.asarray(self.op.z if z0 is None else z0, float)
+        Z0 = np.array(np.broadcast_to(z, (Y.shape[0], self.model.nz)))
+        interp, _ = get_ekf_functions(self.model, self.sensors, self.dt_s, self.substeps, False,
+                                      self.tables_once)
+        step = get_ekf_step(interp, self.model.nz, self.keep, p, self.compiled)
+        _, w, _, _, _, lost = step.run(Y, U, Z0, self.P0 if P0 is None else P0, self.R,
+                                       self.Qw)
+        return w, lost
 
     def run(self, y: np.ndarray, commands: Optional[np.ndarray] = None,
             z0: Optional[np.ndarray] = None, P0: Optional[np.ndarray] = None) -> EKFResult:

@@ -172,7 +172,8 @@ class MonitorDesign(Design):
         dt = self.dt_s
         per = pr.period
         x = pr.replica[i, :, j]
-        yc = pr.y[i, :, j] - pr.bias[i, j]
+        yc = pr.y[i, :, j] - (pr.correction[i, :, j] if pr.correction is not None
+                              else pr.bias[i, j])
         samp = np.arange(pr.y.shape[1]) * per
         alarm_step = int(pr.first_alarm[i, j]) * per
         spec = self.rcfg.sensors.spec(SURFACES[j])

@@ -41,12 +41,13 @@ Decision
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy import stats
 
 from toolbox.errors import InputError
+from toolbox.fdi.monitor_nuisance import Tolerances
 from toolbox.flight.control import MEAS_NAMES
 
 __all__ = ["SURFACE_CHANNELS", "ActuatorLaw", "actuator_laws", "actuator_replica",
@@ -217,12 +218,21 @@ class MonitorOptions:
     budget_share : float
         Share of the design's per-hour budget spent by the three position monitors
         together (the rest goes to the effectiveness monitor).
+    nuisance : bool
+        Estimate per run what the stated tolerances leave unknown (actuator bandwidth,
+        rate limit, load effect; position sensor scale factor, bias and delay) and carry
+        its uncertainty in the statistic (:mod:`toolbox.fdi.monitor_nuisance`); False: the
+        bias alone, the actuator and sensor taken as nominal.
+    tolerances : Tolerances
+        The stated half-widths (:class:`toolbox.fdi.monitor_nuisance.Tolerances`).
     """
 
     windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
     guard_s: float = 1.0
     arm_s: float = 2.0
     budget_share: float = 0.75
+    nuisance: bool = True
+    tolerances: Tolerances = Tolerances()
 
     def __post_init__(self):
         if not self.windows or any(int(w) != w or w < 1 for w in self.windows):
@@ -298,6 +308,9 @@ class PositionResiduals:
     sigma : (3,)  noise sd, deg
     period, delay : the sensors' update period and delays, steps
     replica : (R, n + 1, 3)  the nominal actuators' positions at every step, deg
+    correction : (R, m, 3) or None  the estimated deviation of each sample from the
+        nominal replica (bias, scale, actuator and delay terms; frozen after the first
+        alarm), deg; None when only the bias is estimated
     """
 
     time_s: np.ndarray
@@ -313,6 +326,7 @@ class PositionResiduals:
     period: int
     delay: np.ndarray
     replica: np.ndarray
+    correction: Optional[np.ndarray] = None
 
 
 def _whiten(r, sigma, lam, guard, freeze=None):
@@ -370,7 +384,19 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
     bias = np.empty((R, 3))
     first = np.full((R, 3), -1)
     starts: List[List[np.ndarray]] = [[None] * 3 for _ in range(R)]
+    corr = np.zeros_like(r) if opts.nuisance else None
+    qbar = _qbar_psf(rcfg) if opts.nuisance else 0.0
     for j in range(3):
+        if opts.nuisance:
+            gj, zj, bj, fa, above, corr[:, :, j] = _nuisance_surface(
+                C[:, :, 1 + j], x0[j], laws[j], dt, ks, int(delay[j]), qbar, y[:, :, j],
+                float(sigma[j]), float(bias_sd[j]), guard, arm, threshold, opts)
+            z[:, :, j], g[:, :, j] = zj, gj
+            first[:, j] = fa
+            bias[:, j] = bj
+            for i in range(R):
+                starts[i][j] = episode_starts(above[i])
+            continue
         lam = (sigma[j] / bias_sd[j]) ** 2 if bias_sd[j] > 0 else np.inf
         lam = lam if np.isfinite(lam) else 1e300
         zj, bj, vj = _whiten(r[:, :, j], sigma[j], lam, guard)
@@ -393,4 +419,42 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
             starts[i][j] = episode_starts(above[i])
     t = ks * dt
     return PositionResiduals(t, y, nom, bias, z, g, float(threshold), first, starts, sigma,
-                             per, delay, x)
+                             per, delay, x, corr)
+
+
+def _qbar_psf(rcfg) -> float:
+    """The flight condition's dynamic pressure (the designer's: speed and altitude)."""
+    from models.f16.atmosphere import air_data
+
+    return float(air_data(float(rcfg.vt_fps), float(rcfg.alt_ft))[1])
+
+
+def _nuisance_surface(targets, x0, law, dt, ks, delay, qbar, y, sigma, bias_sd, guard, arm,
+                      threshold, opts):
+    """One surface's monitor with the nuisance regression
+    (:mod:`toolbox.fdi.monitor_nuisance`): statistic, standardised residual, bias
+    estimate, first alarm, alarm mask and the correction, estimates frozen at the first
+    alarm."""
+    from toolbox.fdi.monitor_nuisance import nuisance_glr, nuisance_regressors, prior_sd
+
+    tol = opts.tolerances
+    xs, phi = nuisance_regressors(targets, x0, law, dt, ks, delay, qbar, tol)
+    r = y - xs
+    prior = prior_sd(tol, bias_sd)
+    g, th, _, z = nuisance_glr(r, phi, sigma, prior, guard, opts.windows)
+    above = g > threshold
+    above[:, :arm] = False
+    hit = above.any(axis=1)
+    fa = np.where(hit, np.argmax(above, axis=1), -1)
+    if hit.any():                      # freeze the estimate at the first alarm
+        rows = np.flatnonzero(hit)
+        gf, thf, _, zf = nuisance_glr(r[rows], phi[rows], sigma, prior, guard, opts.windows,
+                                      freeze=fa[rows])
+        g[rows], th[rows], z[rows] = gf, thf, zf
+        above = g > threshold
+        above[:, :arm] = False
+    m = r.shape[1]
+    R = r.shape[0]
+    at = np.where(fa >= 0, fa, m - 1)
+    corr = np.einsum("rmi,rmi->rm", phi, th)
+    return g, z, th[np.arange(R), at, 0], fa, above, corr

@@ -164,13 +164,11 @@ class EKFDesign(_DesignerBaseline):
         runs, n_steps = cmd.shape[:2]
         n = min(n_steps // e, Y.shape[1])
         U = cmd[:, :n * e].reshape(runs, n, e, 4).mean(axis=2)
-        Z = np.empty((runs, n, len(_OUTPUTS)))
         z0 = np.asarray(self.plant.op.z, float).copy()
         z0[5] = np.radians(self.rcfg.heading_deg)
-        for i in range(runs):
-            try:
-                with np.errstate(all="ignore"):   # a filter lost after a departure: see below
-                    Z[i] = self.ekf.run(Y[i, :n], U[i], z0=z0).normalized
-            except np.linalg.LinAlgError:   # the filter lost itself: an alarm throughout
-                Z[i] = 1e3
+        # every run of the batch in one compiled call; a run whose filter lost itself
+        # (S not positive definite, a state not finite) is in alarm throughout
+        with np.errstate(all="ignore"):
+            Z, lost = self.ekf.run_batch(Y[:, :n], U, z0=z0)
+        Z[lost] = 1e3
         return Z, np.eye(len(_OUTPUTS))
