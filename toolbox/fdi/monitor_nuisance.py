@@ -14,8 +14,8 @@ linear in the unknown deviations:
     \\partial x / \\partial \\ln\\omega,\\; \\partial x / \\partial \\ln R,\\;
     -\\partial x / \\partial k]
 
-(bias; scale factor and a constant authority loss; the load effect's deflection term;
-bandwidth; rate limit; one step more or less delay), the sensitivities taken from the
+(bias; the sensor's scale factor and the load's loss of deflection; bandwidth; rate
+limit; the load's loss of rate, growing with the deflection; one step more or less delay), the sensitivities taken from the
 replica itself (central differences of the replica at ``(1 +- eps)`` times the nominal
 gain and rate; half the replica's two-step difference for the delay). Each run's
 :math:`\\theta` is estimated online by Bayesian least squares (a Gaussian prior with
@@ -43,90 +43,185 @@ import numpy as np
 
 __all__ = ["Tolerances", "nuisance_regressors", "nuisance_glr", "N_NUISANCE"]
 
-#: regressors: bias, scale, load, bandwidth, rate, delay (one step more, one step less)
-N_NUISANCE = 7
+#: regressors: bias, scale, bandwidth (first, second order), rate limit (first, second
+#: order), their cross term, the load's rate loss, delay (one step more, one step less)
+N_NUISANCE = 10
 _EPS = 0.05
 
 
 @dataclass(frozen=True)
 class Tolerances:
-    """Stated half-widths the monitor is robust to (fractions of nominal unless named).
+    """One surface's stated half-widths the monitor is robust to.
 
-    ``load``: the load effect's largest fractional loss of rate and deflection authority
-    at dynamic pressure ``qbar_ref_psf`` and full deflection; ``scale``: the position
-    sensor's scale factor; ``delay_steps``: the position sensor's delay beyond its
-    nominal one, simulation steps (either way); ``bias_sd``: the sensor's bias, deg (its
-    nominal specification when None).
+    Attributes
+    ----------
+    bandwidth, rate : float
+        The actuator's bandwidth and rate limit, fractions of nominal.
+    position_loss, rate_loss : float
+        The load effect at the flight condition's dynamic pressure: the largest fraction of
+        deflection lost (the surface settles at ``command / (1 + position_loss)``) and of
+        rate lost at full deflection.
+    scale : float
+        The position sensor's scale factor, fraction.
+    delay_steps : float
+        The position sensor's delay beyond or short of its nominal one, simulation steps.
+    noise : float
+        The position sensor's noise sd above its nominal one, fraction.
     """
 
     bandwidth: float = 0.15
     rate: float = 0.10
-    load: float = 0.10
-    qbar_ref_psf: float = 400.0
-    scale: float = 0.02
-    delay_steps: float = 1.0
+    position_loss: float = 0.0
+    rate_loss: float = 0.0
+    scale: float = 0.0
+    delay_steps: float = 0.0
+    noise: float = 0.0
+
+    @classmethod
+    def from_knowledge(cls, knowledge, surface: str) -> "Tolerances":
+        """The tolerances a :class:`~toolbox.fdi.knowledge.DesignerKnowledge` states for
+        one surface, the load's at the knowledge's flight condition."""
+        from models.f16.atmosphere import air_data
+
+        a = knowledge.actuator(surface)
+        s = knowledge.sensors.spec(surface)
+        q = float(air_data(float(knowledge.vt_fps), float(knowledge.alt_ft))[1]) / a.qbar_ref_psf
+        return cls(a.bandwidth_tolerance, a.rate_limit_tolerance, a.load_position_loss * q,
+                   a.load_rate_loss * q, s.scale_tolerance,
+                   s.delay_tolerance_s / float(knowledge.dt_s), s.noise_tolerance)
 
 
 def nuisance_regressors(targets: np.ndarray, x0, law, dt_s: float, ks: np.ndarray,
-                        delay: int, qbar_psf: float, tol: Tolerances):
-    """The nominal replica at the sensor's instants ``(R, m)`` and the regressors
-    ``(R, m, N_NUISANCE)`` of one surface driven by ``targets`` ``(R, n)``; the prior
-    standard deviations ``(N_NUISANCE,)`` come from :func:`prior_sd`."""
+                        delay: int, tol: Tolerances):
+    """The nominal replica at the sensor's instants ``(R, m)``, the regressors
+    ``(R, m, N_NUISANCE)`` of one surface driven by ``targets`` ``(R, n)`` and their
+    coefficients' prior standard deviations (see :func:`prior_sd`). NaN commands (after
+    a run's cut) are taken as 0: the samples there carry no data.
+
+    The actuator's terms are differences of replicas at the tolerances' ends: with
+    ``x(a, b)`` the replica at bandwidth ``(1 + a T_w)`` and rate limit ``(1 + b T_R)``
+    times nominal, ``(x(1,0) - x(-1,0)) / 2`` and ``(x(1,0) + x(-1,0) - 2 x) / 2``
+    (coefficients ``u`` and ``u^2`` of the unit's ``u`` in -1..1; exact at the ends for a
+    response quadratic in ``u``), the same for the rate limit, the cross term
+    ``(x(1,1) - x(1,-1) - x(-1,1) + x(-1,-1)) / 4``, and the load's rate loss as the
+    rate term at the stated loss weighted by ``|x| / x_max``."""
     from dataclasses import replace
 
     from toolbox.fdi.monitor_residual import actuator_replica
 
-    T = np.asarray(targets, float)[:, :, None]
-    rep = lambda lw: actuator_replica(T, x0, (lw,), dt_s, fast=True)[:, :, 0]   # noqa: E731
-    x = rep(law)
+    T = np.nan_to_num(np.asarray(targets, float))[:, :, None]
+
+    def rep(a=0.0, b=0.0, loss=0.0):
+        lw = replace(law, gain_per_s=law.gain_per_s * (1 + a * tol.bandwidth),
+                     rate_limit=law.rate_limit * (1 + b * tol.rate) * (1 - loss))
+        return actuator_replica(T, x0, (lw,), dt_s, fast=True)[:, :, 0]
+
+    x = rep()
     n1 = x.shape[1]
-    xg = (rep(replace(law, gain_per_s=law.gain_per_s * (1 + _EPS)))
-          - rep(replace(law, gain_per_s=law.gain_per_s * (1 - _EPS)))) / (2 * _EPS)
-    xr = (rep(replace(law, rate_limit=law.rate_limit * (1 + _EPS)))
-          - rep(replace(law, rate_limit=law.rate_limit * (1 - _EPS)))) / (2 * _EPS)
     i0 = np.clip(ks - delay, 0, n1 - 1)
     im, ip = np.clip(i0 - 1, 0, n1 - 1), np.clip(i0 + 1, 0, n1 - 1)
     xs = x[:, i0]
+    cols = [np.ones_like(xs), xs]
+    if tol.bandwidth > 0:
+        wp, wm = rep(a=1.0)[:, i0], rep(a=-1.0)[:, i0]
+        cols += [(wp - wm) / 2, (wp + wm - 2 * xs) / 2]
+    else:
+        cols += [np.zeros_like(xs)] * 2
+    if tol.rate > 0:
+        rp, rm = rep(b=1.0)[:, i0], rep(b=-1.0)[:, i0]
+        cols += [(rp - rm) / 2, (rp + rm - 2 * xs) / 2]
+    else:
+        cols += [np.zeros_like(xs)] * 2
+    if tol.bandwidth > 0 and tol.rate > 0:
+        cols.append((rep(1, 1)[:, i0] - rep(1, -1)[:, i0] - rep(-1, 1)[:, i0]
+                     + rep(-1, -1)[:, i0]) / 4)
+    else:
+        cols.append(np.zeros_like(xs))
     travel = max(abs(law.min_pos), abs(law.max_pos))
-    load = -(qbar_psf / tol.qbar_ref_psf) * xs * np.abs(xs) / travel
-    phi = np.stack([np.ones_like(xs), xs, load, xg[:, i0], xr[:, i0],
-                    x[:, im] - xs, x[:, ip] - xs], axis=-1)
-    return xs, phi
+    cols.append((rep(loss=tol.rate_loss)[:, i0] - xs) * np.abs(xs) / travel
+                if tol.rate_loss > 0 else np.zeros_like(xs))
+    cols += [x[:, im] - xs, x[:, ip] - xs]
+    return xs, np.stack(cols, axis=-1)
 
 
 def prior_sd(tol: Tolerances, bias_sd: float) -> np.ndarray:
-    """The prior standard deviation of each regressor's coefficient."""
-    return np.array([bias_sd, tol.scale + tol.load, tol.load, tol.bandwidth, tol.rate,
+    """The prior standard deviation of each regressor's coefficient: the bias's and the
+    scale's (the sensor's scale factor and the load's loss of deflection) in deg and
+    fractions, the actuator's terms in units of the stated tolerance (1: its end), the
+    delay's in steps; a zero means the term is stated absent."""
+    return np.array([bias_sd, tol.scale + tol.position_loss, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
                      tol.delay_steps, tol.delay_steps])
 
 
-def _posterior(phi, r, sigma, prior, guard):
-    """Per sample ``k``: the estimate and covariance from samples ``0 .. k - guard``."""
+def _posterior(phi, r, sigma, prior, guard, every):
+    """Per sample ``k``: the estimate and covariance from the samples up to the last
+    multiple of ``every`` at or before ``k - guard`` (updated every ``every`` samples)."""
     R, m, p = phi.shape
+    nb = -(-m // every)
+    pad = nb * every - m
+    P = np.concatenate([phi, np.zeros((R, pad, p))], axis=1).reshape(R, nb, every, p)
+    rr = np.concatenate([r, np.zeros((R, pad))], axis=1).reshape(R, nb, every)
     A = np.concatenate([np.zeros((R, 1, p, p)),
-                        np.cumsum(phi[..., :, None] * phi[..., None, :], axis=1)], axis=1)
-    b = np.concatenate([np.zeros((R, 1, p)), np.cumsum(phi * r[..., None], axis=1)], axis=1)
-    n_used = np.clip(np.arange(m) - guard + 1, 0, None)
-    prec = A[:, n_used] / sigma ** 2 + np.diag(1.0 / np.maximum(prior, 1e-300) ** 2)
+                        np.cumsum(np.einsum("rbki,rbkj->rbij", P, P), axis=1)], axis=1)
+    b = np.concatenate([np.zeros((R, 1, p)), np.cumsum(np.einsum("rbki,rbk->rbi", P, rr),
+                                                       axis=1)], axis=1)
+    prec = A / sigma ** 2 + np.diag(1.0 / prior ** 2)
     C = np.linalg.inv(prec)
     C = 0.5 * (C + np.swapaxes(C, -1, -2))
-    th = np.einsum("rmij,rmj->rmi", C, b[:, n_used] / sigma ** 2)
+    th = np.einsum("rbij,rbj->rbi", C, b / sigma ** 2)
     return th, C
 
 
+def _per_sample(m, guard, every, nb):
+    """Block index in force at each sample: the whole blocks at or before ``k - guard``."""
+    return np.clip((np.arange(m) - guard + 1) // every, 0, nb)
+
+
+def _quad(sp, Cb, guard, every):
+    """``sp_k' C_(b(k)) sp_k`` per sample, one matrix product per block of samples."""
+    R, m, p = sp.shape
+    nb1 = Cb.shape[1]
+    off = guard - 1
+    out = np.empty((R, m))
+    head = min(off + every, m)                    # samples before the first update: block 0
+    out[:, :head] = (np.matmul(sp[:, :head], Cb[:, 0]) * sp[:, :head]).sum(axis=-1)
+    nfull = (m - head) // every
+    if nfull > 0:
+        lo, hi = head, head + nfull * every
+        blk = sp[:, lo:hi].reshape(R, nfull, every, p)
+        Cs = Cb[:, np.clip(np.arange(1, nfull + 1), 0, nb1 - 1)]
+        out[:, lo:hi] = (np.matmul(blk, Cs) * blk).sum(axis=-1).reshape(R, -1)
+    rest = head + nfull * every
+    if rest < m:
+        b = min(1 + nfull, nb1 - 1)
+        out[:, rest:] = (np.matmul(sp[:, rest:], Cb[:, b]) * sp[:, rest:]).sum(axis=-1)
+    return out
+
+
 def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray,
-                 guard: int, windows: Sequence[int], freeze=None):
+                 guard: int, windows: Sequence[int], freeze=None, every: int = 10):
     """Window-limited GLR of residuals ``r`` ``(R, m)`` with the nuisance regression
     (see the module docstring). Returns ``(g, theta, C, z)``: the statistic, the estimate
-    and covariance in force at each sample (frozen from ``freeze[i]`` on when given) and
-    the one-sample standardised residual."""
-    th, C = _posterior(phi, r, sigma, prior, guard)
-    if freeze is not None:
+    in force at each sample (frozen from ``freeze[i]`` on when given), the covariance of
+    each update (every ``every`` samples) and the one-sample standardised residual."""
+    bad = ~(np.isfinite(r) & np.all(np.isfinite(phi), axis=-1))
+    if bad.any():                       # after a run's cut: no data, no statistic
+        r = np.where(bad, 0.0, r)
+        phi = np.where(bad[..., None], 0.0, phi)
+    keep = np.flatnonzero(np.asarray(prior) > 0)      # a term stated absent is left out
+    phi, prior = phi[..., keep], np.asarray(prior, float)[keep]
+    if guard < max(int(w) for w in windows) + every:
+        raise ValueError("the guard must exceed the longest window plus the update period")
+    thb, Cb = _posterior(phi, r, sigma, prior, guard, every)
+    R, m, p = phi.shape
+    bid = _per_sample(m, guard, every, thb.shape[1] - 1)
+    if freeze is not None:             # the estimate in force at the first alarm, kept
         for i, f in enumerate(freeze):
             if f >= 0:
-                th[i, f:] = th[i, f]
-                C[i, f:] = C[i, f]
-    R, m, p = phi.shape
+                b = bid[f]
+                thb[i, b:] = thb[i, b]
+                Cb[i, b:] = Cb[i, b]
+    th = thb[:, bid]
     cr = np.concatenate([np.zeros((R, 1)), np.cumsum(r, axis=1)], axis=1)
     cp = np.concatenate([np.zeros((R, 1, p)), np.cumsum(phi, axis=1)], axis=1)
     g = np.zeros((R, m))
@@ -136,8 +231,9 @@ def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray
         ww = (k - a + 1).astype(float)
         sr = cr[:, k + 1] - cr[:, a]
         sp = cp[:, k + 1] - cp[:, a]
-        num = sr - np.einsum("rmi,rmi->rm", sp, th)
-        var = ww * sigma ** 2 + np.einsum("rmi,rmij,rmj->rm", sp, C, sp)
+        num = sr - (sp * th).sum(axis=-1)
+        var = ww * sigma ** 2 + _quad(sp, Cb, guard, every)
         np.maximum(g, num * num / (2.0 * var), out=g)
-    z = (r - np.einsum("rmi,rmi->rm", phi, th)) / sigma
-    return g, th, C, z
+    z = (r - (phi * th).sum(axis=-1)) / sigma
+    g[bad] = 0.0
+    return g, th, Cb, z

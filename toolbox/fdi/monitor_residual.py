@@ -47,7 +47,6 @@ import numpy as np
 from scipy import stats
 
 from toolbox.errors import InputError
-from toolbox.fdi.monitor_nuisance import Tolerances
 from toolbox.flight.control import MEAS_NAMES
 
 __all__ = ["SURFACE_CHANNELS", "ActuatorLaw", "actuator_laws", "actuator_replica",
@@ -220,11 +219,11 @@ class MonitorOptions:
         together (the rest goes to the effectiveness monitor).
     nuisance : bool
         Estimate per run what the stated tolerances leave unknown (actuator bandwidth,
-        rate limit, load effect; position sensor scale factor, bias and delay) and carry
-        its uncertainty in the statistic (:mod:`toolbox.fdi.monitor_nuisance`); False: the
-        bias alone, the actuator and sensor taken as nominal.
-    tolerances : Tolerances
-        The stated half-widths (:class:`toolbox.fdi.monitor_nuisance.Tolerances`).
+        rate limit, load effect; position sensor scale factor, bias and delay, the
+        tolerances the designer's knowledge states) and carry its uncertainty in the
+        statistic, the noise taken at its stated upper bound
+        (:mod:`toolbox.fdi.monitor_nuisance`); False: the bias alone, the actuator and
+        sensor taken as nominal.
     """
 
     windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
@@ -232,7 +231,6 @@ class MonitorOptions:
     arm_s: float = 2.0
     budget_share: float = 0.75
     nuisance: bool = True
-    tolerances: Tolerances = Tolerances()
 
     def __post_init__(self):
         if not self.windows or any(int(w) != w or w < 1 for w in self.windows):
@@ -345,7 +343,7 @@ def _whiten(r, sigma, lam, guard, freeze=None):
     return (r - b) / sigma, b, var_b / sigma ** 2
 
 
-def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
+def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge, x0,
                        laws: Sequence[ActuatorLaw], threshold: float,
                        opts: MonitorOptions = MonitorOptions()) -> PositionResiduals:
     """Residuals, statistics and alarms of the three position monitors on a batch.
@@ -353,14 +351,14 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
     ``measurements`` (R, n, 16) as the range returns them, ``commands`` (R, n, 4),
     ``x0`` the surfaces' initial deflections (the trim the FCS is referenced to).
     """
-    dt = float(rcfg.dt_s)
+    dt = float(knowledge.dt_s)
     idx = [MEAS_NAMES.index(s) for s in SURFACE_CHANNELS]
-    specs = [rcfg.sensors.spec(s) for s in SURFACE_CHANNELS]
-    period = rcfg.sensors.period_steps(dt)[idx]
+    specs = [knowledge.sensors.spec(s) for s in SURFACE_CHANNELS]
+    period = knowledge.sensors.period_steps(dt)[idx]
     if len(set(period.tolist())) != 1:
         raise InputError("the monitors need the three position sensors at one rate")
     per = int(period[0])
-    delay = rcfg.sensors.delay_steps(dt)[idx]
+    delay = knowledge.sensors.delay_steps(dt)[idx]
     # a noise-free sensor leaves rounding only: whiten with a floor far above it
     sigma = np.maximum(np.array([s.noise_sd for s in specs]), SIGMA_FLOOR_DEG)
     bias_sd = np.array([s.bias_sd for s in specs])
@@ -385,11 +383,14 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
     first = np.full((R, 3), -1)
     starts: List[List[np.ndarray]] = [[None] * 3 for _ in range(R)]
     corr = np.zeros_like(r) if opts.nuisance else None
-    qbar = _qbar_psf(rcfg) if opts.nuisance else 0.0
-    for j in range(3):
+    for j, s in enumerate(SURFACE_CHANNELS):
         if opts.nuisance:
+            from toolbox.fdi.monitor_nuisance import Tolerances
+
+            tol = Tolerances.from_knowledge(knowledge, s)
+            sigma[j] = sigma[j] * (1.0 + tol.noise)      # the stated upper bound
             gj, zj, bj, fa, above, corr[:, :, j] = _nuisance_surface(
-                C[:, :, 1 + j], x0[j], laws[j], dt, ks, int(delay[j]), qbar, y[:, :, j],
+                C[:, :, 1 + j], x0[j], laws[j], dt, ks, int(delay[j]), tol, y[:, :, j],
                 float(sigma[j]), float(bias_sd[j]), guard, arm, threshold, opts)
             z[:, :, j], g[:, :, j] = zj, gj
             first[:, j] = fa
@@ -422,14 +423,7 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
                              per, delay, x, corr)
 
 
-def _qbar_psf(rcfg) -> float:
-    """The flight condition's dynamic pressure (the designer's: speed and altitude)."""
-    from models.f16.atmosphere import air_data
-
-    return float(air_data(float(rcfg.vt_fps), float(rcfg.alt_ft))[1])
-
-
-def _nuisance_surface(targets, x0, law, dt, ks, delay, qbar, y, sigma, bias_sd, guard, arm,
+def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, guard, arm,
                       threshold, opts):
     """One surface's monitor with the nuisance regression
     (:mod:`toolbox.fdi.monitor_nuisance`): statistic, standardised residual, bias
@@ -437,12 +431,12 @@ def _nuisance_surface(targets, x0, law, dt, ks, delay, qbar, y, sigma, bias_sd, 
     alarm."""
     from toolbox.fdi.monitor_nuisance import nuisance_glr, nuisance_regressors, prior_sd
 
-    tol = opts.tolerances
-    xs, phi = nuisance_regressors(targets, x0, law, dt, ks, delay, qbar, tol)
+    xs, phi = nuisance_regressors(targets, x0, law, dt, ks, delay, tol)
     r = y - xs
     prior = prior_sd(tol, bias_sd)
     g, th, _, z = nuisance_glr(r, phi, sigma, prior, guard, opts.windows)
-    above = g > threshold
+    with np.errstate(invalid="ignore"):
+        above = g > threshold
     above[:, :arm] = False
     hit = above.any(axis=1)
     fa = np.where(hit, np.argmax(above, axis=1), -1)
@@ -456,5 +450,6 @@ def _nuisance_surface(targets, x0, law, dt, ks, delay, qbar, y, sigma, bias_sd, 
     m = r.shape[1]
     R = r.shape[0]
     at = np.where(fa >= 0, fa, m - 1)
-    corr = np.einsum("rmi,rmi->rm", phi, th)
+    keep = np.flatnonzero(prior > 0)
+    corr = np.einsum("rmi,rmi->rm", phi[..., keep], th)
     return g, z, th[np.arange(R), at, 0], fa, above, corr
