@@ -41,8 +41,17 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--block", type=whole_number(1, 1024), default=32,
                    help="runs flown side by side per task (memory: about 5 MB per 30 s run)")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="write scoreboard.csv, per_kind.csv, detection_by_size.csv/.png, "
-                        "runs.csv and benchmark.json here")
+                   help="a new (or empty) folder: every finished block of runs is kept there "
+                        "as it completes (an interrupted run continues with --resume DIR), "
+                        "then scoreboard.csv, per_kind.csv, detection_by_size.csv/.png, "
+                        "runs.csv and benchmark.json")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the interrupted run in DIR with its settings (the blocks "
+                        "already there are not flown again; the same numbers as one "
+                        "uninterrupted run)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the blocks on this dask scheduler's workers (dask.distributed) "
+                        "instead of local processes; the same numbers")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_benchmark)
@@ -58,12 +67,44 @@ def campaign_from_args(args):
     return c.scaled(args.runs) if args.runs is not None else c
 
 
+#: the flags that say what a benchmark run computes (kept in its folder; taken on resume)
+SETTINGS = {"scenario": None, "runs": None, "seed": None, "designs": None,
+            "false_alarms_per_hour": 0.01, "block": 32}
+KIND = "fdi benchmark"
+
+
+def _apply_resume(args) -> None:
+    """Take the settings of the run in ``--resume DIR`` (refusing different ones)."""
+    from toolbox.parallel import ChunkStore
+
+    manifest = ChunkStore.read_manifest(args.resume)
+    if manifest.get("kind") != KIND:
+        raise InputError(f"--resume {args.resume} holds no fdi benchmark run")
+    stored = manifest.get("config", {}).get("settings", {})
+    for k, default in SETTINGS.items():
+        v = getattr(args, k)
+        if v != default and k in stored and v != stored[k]:
+            raise InputError(f"--resume takes the settings of {args.resume}; "
+                             f"--{k.replace('_', '-')} differs from that run's "
+                             f"({stored[k]!r}); leave it out or start a new --out folder")
+    for k, v in stored.items():
+        if k in SETTINGS:
+            setattr(args, k, v)
+
+
 def cmd_benchmark(args) -> int:
     import math
 
+    from toolbox.cli.fdi import _executor
     from toolbox.fdi.benchmark.report import benchmark_json, format_table, write_outputs
-    from toolbox.fdi.benchmark.runner import resolve_designs, run_benchmark
+    from toolbox.fdi.benchmark.runner import (benchmark_fingerprint, n_blocks, resolve_designs,
+                                              run_benchmark)
+    from toolbox.parallel import ChunkStore
 
+    if args.resume is not None and args.out is not None:
+        raise InputError("give --out DIR for a new run or --resume DIR to continue one, not both")
+    if args.resume is not None:
+        _apply_resume(args)
     budget = args.false_alarms_per_hour
     if not (math.isfinite(budget) and budget > 0):
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
@@ -73,11 +114,29 @@ def cmd_benchmark(args) -> int:
 
         if Path(args.out).exists() and not Path(args.out).is_dir():
             raise InputError(f"--out {args.out} is a file; give a folder")
+        ChunkStore.check_new(args.out)
     campaign = campaign_from_args(args)
+    fp = benchmark_fingerprint(campaign, names, budget, args.block)
+    nb = n_blocks(campaign, args.block)
+    folder = args.resume if args.resume is not None else args.out
+    store = None
+    if args.resume is not None:
+        store = ChunkStore.open(args.resume, fp, nb)
     progress = False if (args.json or args.no_progress) else None
-    run = run_benchmark(campaign, names, false_alarms_per_hour=budget, workers=args.workers,
-                        block=args.block, progress=progress)
-    files = write_outputs(run, args.out) if args.out is not None else {}
+    executor, workers, client = _executor(args)
+    if args.out is not None:
+        store = ChunkStore.create(args.out, {"settings": {k: getattr(args, k) for k in SETTINGS}},
+                                  fp, nb, kind=KIND)
+    try:
+        run = run_benchmark(campaign, names, false_alarms_per_hour=budget, workers=workers,
+                            block=args.block, progress=progress, executor=executor,
+                            store=store)
+    finally:
+        if client is not None:
+            client.close()
+    if store is not None:
+        store.mark_complete()
+    files = write_outputs(run, folder) if folder is not None else {}
     js = benchmark_json(run)
     if args.json:
         if files:

@@ -34,6 +34,7 @@ from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
 
 __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
+           "benchmark_fingerprint", "n_blocks",
            "isolable_surfaces", "DEFAULT_SENSORS", "calibration_flights", "CALIBRATION_STREAM"]
 
 #: added to the campaign seed for the calibration flights (a stream apart from the scored
@@ -212,6 +213,31 @@ def _block_job(job):
     return rows, secs
 
 
+#: per-row cost columns of a stored block (its flying and each design's diagnose time,
+#: spread over the block's rows so that sums give the totals)
+_COST_COLUMNS = ("cost_fly_s", "cost_diagnose_s")
+
+
+def _block_frame(job) -> pd.DataFrame:
+    """:func:`_block_job` as one frame (for a chunk store): the scored rows with the
+    block's costs spread over them."""
+    rows, secs = _block_job(job)
+    df = pd.DataFrame(rows)
+    n = max(len(job[3]), 1)
+    df["cost_fly_s"] = secs["_fly"] / max(len(df), 1)
+    df["cost_diagnose_s"] = [secs[d] / n for d in df["design"]]
+    return df
+
+
+def benchmark_fingerprint(campaign: BenchmarkCampaign, names, budget: float, block: int) -> str:
+    """What a stored benchmark run computes (to check a resume): the campaign, the
+    designs, the budget and the blocks."""
+    from toolbox.parallel import fingerprint
+
+    block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
+    return fingerprint(("fdi benchmark", repr(campaign), tuple(names), float(budget), block))
+
+
 def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
     """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis`, rank of the fault
     transfer matrices of the designer's linearisation at the campaign's trim) calls
@@ -270,14 +296,26 @@ class BenchmarkRun:
         return self.setup_s + per_run * runs / max(int(workers), 1)
 
 
+def n_blocks(campaign: BenchmarkCampaign, block: int = 32) -> int:
+    """How many blocks (tasks, stored chunks) :func:`run_benchmark` flies."""
+    block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
+    return -(-campaign.runs // block)
+
+
 def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] = None, *,
                   false_alarms_per_hour: float = 0.01, workers: Optional[int] = 1,
-                  block: int = 32, progress: Optional[bool] = None, executor=None) -> BenchmarkRun:
+                  block: int = 32, progress: Optional[bool] = None, executor=None,
+                  store=None) -> BenchmarkRun:
     """Fly ``campaign`` and score every design (see the module docstring).
 
     ``false_alarms_per_hour`` is the budget each design sets its thresholds for.
+    ``executor``: where the blocks run (e.g. a dask client's executor); ``store``: a
+    :class:`toolbox.parallel.ChunkStore` that keeps every finished block on disk (blocks
+    already there are not flown again: an interrupted run resumes; the store's
+    fingerprint must be :func:`benchmark_fingerprint`'s). The scores are the same either
+    way, whatever the workers.
     """
-    from toolbox.parallel import cap_workers, parallel_map
+    from toolbox.parallel import cap_workers, map_chunks, parallel_map
 
     t0 = time.perf_counter()
     if not (np.isfinite(false_alarms_per_hour) and false_alarms_per_hour > 0):
@@ -309,14 +347,28 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     runs = campaign.runs
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
              shipped) for i in range(0, runs, int(block))]
-    parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
-                         desc="benchmark", progress=progress, weights=[len(j[3]) for j in jobs],
-                         unit="run")
-    rows = [r for p in parts for r in p[0]]
-    secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
-    scores = pd.DataFrame(rows)
+    if store is not None:
+        if store.manifest.get("n_chunks") != len(jobs) or store.manifest.get(
+                "fingerprint") != benchmark_fingerprint(campaign, names, false_alarms_per_hour,
+                                                        block):
+            raise InputError(f"{store.path} holds a different benchmark run than this one")
+        frames = map_chunks(_block_frame, jobs, store=store, executor=executor, workers=workers,
+                            desc="benchmark", progress=progress,
+                            weights=[len(j[3]) for j in jobs], unit="run")
+        scores = pd.concat(frames, ignore_index=True)
+        secs = {n: float(scores.loc[scores["design"] == n, "cost_diagnose_s"].sum())
+                for n in names}
+        fly_s = float(scores["cost_fly_s"].sum())
+        scores = scores.drop(columns=list(_COST_COLUMNS))
+    else:
+        parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
+                             desc="benchmark", progress=progress,
+                             weights=[len(j[3]) for j in jobs], unit="run")
+        rows = [r for p in parts for r in p[0]]
+        secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
+        scores = pd.DataFrame(rows)
+        fly_s = float(sum(p[1]["_fly"] for p in parts))
     nw = cap_workers(workers)[0] if executor is None else -1
-    fly_s = float(sum(p[1]["_fly"] for p in parts))
     return BenchmarkRun(campaign, names, float(false_alarms_per_hour), scores,
                         time.perf_counter() - t0, secs, isolable,
                         {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw,
