@@ -9,9 +9,10 @@ output). Calibration is timed separately: a campaign needs it once.
 
 Then the FDI scoreboard (``faultcast fdi benchmark``): the default benchmark campaign
 (:mod:`toolbox.fdi.benchmark`, 4,450 runs, every available design) on 2 workers, timed
-against the issue's target of 10 minutes; its scoreboard joins the figures. ``--quick``
-flies 8 runs of it in one process and projects the full campaign's wall time on 2 workers
-from the cost per run (perfect scaling assumed; said so).
+against the target of 5 minutes; its scoreboard joins the figures. ``--quick`` flies 16
+runs of it in one process three times and projects the full campaign's wall time on 2
+workers from the cost per run (perfect scaling assumed; said so), quoting the medians;
+the EKF baseline's filter is timed batched against the per-run loop it replaced.
 
 ``python -m bench.fdi [--json] [--quick]``. The machine is shared: compare ratios.
 """
@@ -70,13 +71,53 @@ def measure(quick: bool = False) -> dict:
     }
 
 
-BENCHMARK_TARGET_S = 600.0
-BENCHMARK_QUICK_RUNS = 8
+BENCHMARK_TARGET_S = 300.0
+BENCHMARK_QUICK_RUNS = 16
+#: quick mode: the projection repeated, the medians quoted (the machine is shared)
+BENCHMARK_REPEATS = 3
+
+
+def _ekf_costs(res, repeats: int) -> dict:
+    """The EKF baseline's filter per run: batched in one compiled call against the
+    per-run loop with CasADi's whole-substep differentiation (the implementation it
+    replaces), on one block of the campaign; medians of ``repeats``."""
+    import statistics
+
+    import numpy as np
+
+    from toolbox.fdi.benchmark.runner import _knowledge, _prepared_design, fly_block
+    from toolbox.fdi.ekf import ExtendedKalman
+    from toolbox.flight.range import select_measurements
+
+    c = res.campaign
+    d = _prepared_design("ekf", res.budget, _knowledge(c.rcfg))
+    batch, _, _ = fly_block(c, list(range(min(8, c.runs))))
+    e = d.every
+    Y = select_measurements(batch.measurements, ("phi", "theta", "psi", "p", "q", "r"), every=e)
+    cmd = np.asarray(batch.commands, float)
+    n = min(cmd.shape[1] // e, Y.shape[1], int(np.min(batch.valid_samples(e))))
+    U = cmd[:, :n * e].reshape(cmd.shape[0], n, e, 4).mean(axis=2)
+    Y = Y[:, :n]
+    old = ExtendedKalman(d.plant.op, d.ekf.sensors, noise=d.cfg.noise, compiled=True,
+                         tables_once=False)
+    batched, loop = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        d.ekf.run_batch(Y, U)
+        batched.append((time.perf_counter() - t0) / Y.shape[0])
+        t0 = time.perf_counter()
+        for i in range(Y.shape[0]):
+            old.run(Y[i], U[i])
+        loop.append((time.perf_counter() - t0) / Y.shape[0])
+    b, lp = statistics.median(batched), statistics.median(loop)
+    return {"ekf_batched_s_per_run": b, "ekf_loop_s_per_run": lp, "ekf_speedup": lp / b,
+            "ekf_samples_per_run": int(n)}
 
 
 def measure_benchmark(quick: bool = False) -> dict:
     """The default FDI benchmark's wall time and scoreboard (see the module docstring)."""
     import os
+    import statistics
 
     from toolbox.fdi.benchmark.campaign import default_campaign
     from toolbox.fdi.benchmark.report import benchmark_json
@@ -84,24 +125,38 @@ def measure_benchmark(quick: bool = False) -> dict:
 
     full = default_campaign()
     c = full.scaled(BENCHMARK_QUICK_RUNS) if quick else full
-    res = run_benchmark(c, None, workers=1 if quick else WORKERS, progress=False)
+    reps = BENCHMARK_REPEATS if quick else 1
+    runs_, walls, per_design, fly = [], [], {}, []
+    for _ in range(reps):     # designs are prepared once per process: repeats cost runs only
+        res = run_benchmark(c, None, workers=1 if quick else WORKERS, progress=False)
+        runs_.append(res)
+        walls.append(res.elapsed_s if not quick else res.projected_wall_s(full.runs, WORKERS))
+        for n, v in res.design_seconds.items():
+            per_design.setdefault(n, []).append(v / c.runs)
+        fly.append(res.fly_s / c.runs)
+    res = runs_[0]
     js = benchmark_json(res)
-    wall = res.elapsed_s if not quick else res.projected_wall_s(full.runs, WORKERS)
-    return {"benchmark_runs": c.runs, "benchmark_wall_s": res.elapsed_s,
-            "benchmark_full_runs": full.runs, "benchmark_wall_full_s": wall,
-            "benchmark_wall_extrapolated": bool(quick), "benchmark_target_s": BENCHMARK_TARGET_S,
-            "benchmark_meets_target": wall <= BENCHMARK_TARGET_S,
-            "benchmark_workers": WORKERS, "benchmark_load_1min": os.getloadavg()[0],
-            "benchmark_design_s_per_run": {n: d["diagnose_ms_per_run"] / 1e3
-                                           for n, d in js["designs"].items()},
-            "benchmark_fly_s_per_run": res.fly_s / c.runs, "benchmark_setup_s": res.setup_s,
-            "scoreboard": {"flight_hours": js["flight_hours"], "runs": js["runs"],
-                           "designs": {n: {k: d[k] for k in (
-                               "false_alarms_per_hour", "false_alarms_per_hour_upper95",
-                               "detection_rate", "median_delay_s", "p95_delay_s",
-                               "isolation_accuracy", "isolation_accuracy_lower95",
-                               "estimate_error_median")} for n, d in js["designs"].items()},
-                           "targets_met": js["targets_met"]}}
+    wall = statistics.median(walls)
+    out = {"benchmark_runs": c.runs, "benchmark_wall_s": res.elapsed_s,
+           "benchmark_full_runs": full.runs, "benchmark_wall_full_s": wall,
+           "benchmark_wall_full_s_repeats": walls, "benchmark_repeats": reps,
+           "benchmark_wall_extrapolated": bool(quick), "benchmark_target_s": BENCHMARK_TARGET_S,
+           "benchmark_meets_target": wall <= BENCHMARK_TARGET_S,
+           "benchmark_workers": WORKERS, "benchmark_load_1min": os.getloadavg()[0],
+           "benchmark_design_s_per_run": {n: statistics.median(v)
+                                          for n, v in per_design.items()},
+           "benchmark_fly_s_per_run": statistics.median(fly),
+           "benchmark_setup_s": res.setup_s,
+           "scoreboard": {"flight_hours": js["flight_hours"], "runs": js["runs"],
+                          "designs": {n: {k: d[k] for k in (
+                              "false_alarms_per_hour", "false_alarms_per_hour_upper95",
+                              "detection_rate", "median_delay_s", "p95_delay_s",
+                              "isolation_accuracy", "isolation_accuracy_lower95",
+                              "estimate_error_median")} for n, d in js["designs"].items()},
+                          "targets_met": js["targets_met"]}}
+    if "ekf" in res.designs:
+        out.update(_ekf_costs(res, reps))
+    return out
 
 
 def describe(r: dict) -> None:
@@ -123,7 +178,15 @@ def describe(r: dict) -> None:
     print(f"FDI benchmark (default campaign, {r['benchmark_full_runs']} runs, {r['benchmark_workers']} "
           f"workers): {r['benchmark_wall_full_s']:.0f} s{ext}; target {r['benchmark_target_s']:.0f} s "
           f"({'met' if r['benchmark_meets_target'] else 'NOT met'}); load {r['benchmark_load_1min']:.2f}")
-    print(f"  per run: flying {r['benchmark_fly_s_per_run']:.3f} s; diagnose: " + ", ".join(f"{n} {v:.3f}" for n, v in r["benchmark_design_s_per_run"].items()))
+    med = f"medians of {r['benchmark_repeats']} repeats" if r["benchmark_repeats"] > 1 else "one run"
+    print(f"  per run ({med}): flying {r['benchmark_fly_s_per_run']:.3f} s; diagnose: "
+          + ", ".join(f"{n} {v:.3f}" for n, v in r["benchmark_design_s_per_run"].items())
+          + (f"; projections {', '.join(f'{w:.0f}' for w in r['benchmark_wall_full_s_repeats'])} s"
+             if r["benchmark_repeats"] > 1 else ""))
+    if "ekf_speedup" in r:
+        print(f"  EKF filter per run ({r['ekf_samples_per_run']} samples): batched in one compiled "
+              f"call {r['ekf_batched_s_per_run'] * 1e3:.0f} ms, the per-run loop it replaces "
+              f"{r['ekf_loop_s_per_run'] * 1e3:.0f} ms ({r['ekf_speedup']:.1f}x; median)")
     sb = r["scoreboard"]
     print(f"  scoreboard over {sb['flight_hours']:.2f} fault-free flight hours, {sb['runs']} runs:")
     for n, d in sb["designs"].items():

@@ -61,7 +61,8 @@ def test_replica_follows_the_healthy_surface_to_the_sensor_noise():
     cfg = _cfg()
     M, tr = simulate_scenario_batch(cfg, seed=3, runs=3)
     d = _design()
-    pr = position_residuals(M, tr["commands"], cfg, d.x0, d.laws, d.threshold)
+    pr = position_residuals(M, tr["commands"], DesignerKnowledge.from_range(cfg), d.x0, d.laws,
+                            d.threshold)
     r = (pr.y - pr.nominal)[:, 200:]                  # after the first 2 s
     # what remains is the LVDT: its bias (constant per run) and white noise of sd 0.05 deg
     e = r - r.mean(axis=1, keepdims=True)

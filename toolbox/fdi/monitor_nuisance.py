@@ -91,6 +91,60 @@ class Tolerances:
                    s.delay_tolerance_s / float(knowledge.dt_s), s.noise_tolerance)
 
 
+_BANKS = {}
+
+
+def _bank_loop(k: int):
+    """A compiled loop of ``k`` first-order actuators with their own gains and rate limits
+    driven by one target: the range's step (RK4, the target held), or None."""
+    if k in _BANKS:
+        return _BANKS[k]
+    import casadi as ca
+
+    from toolbox.codegen import compile_step_loop
+
+    x = ca.SX.sym("x", k)
+    u = ca.SX.sym("u", 1)
+    p = ca.SX.sym("p", 2 * k + 1)
+    g, r, h = p[:k], p[k:2 * k], p[2 * k]
+
+    def f(xx):
+        return ca.fmin(ca.fmax(g * (u - xx), -r), r)
+
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    step = ca.Function(f"fc_actuator_bank{k}", [x, u, p],
+                       [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), x])
+    loops = compile_step_loop([step], f"fc_actuator_bank{k}")
+    _BANKS[k] = None if loops is None else loops[step.name()]
+    return _BANKS[k]
+
+
+def replica_bank(targets: np.ndarray, x0: float, law, variants, dt_s: float) -> np.ndarray:
+    """The replica of one surface (``targets`` ``(R, n)``, saturated to the travel here)
+    for each ``(gain_scale, rate_scale)`` of ``variants``: ``(len(variants), R, n + 1)``.
+    All variants in one compiled call (else :func:`actuator_replica` for each)."""
+    from dataclasses import replace
+
+    from toolbox.fdi.monitor_residual import actuator_replica
+
+    T = np.clip(np.asarray(targets, float), law.min_pos, law.max_pos)
+    R, n = T.shape
+    k = len(variants)
+    loop = _bank_loop(k)
+    if loop is None:
+        return np.stack([actuator_replica(T[:, :, None], x0, (replace(
+            law, gain_per_s=law.gain_per_s * a, rate_limit=law.rate_limit * b),), dt_s,
+            fast=True)[:, :, 0] for a, b in variants])
+    P = np.r_[[law.gain_per_s * a for a, _ in variants],
+              [law.rate_limit * b for _, b in variants], float(dt_s)]
+    X, _ = loop(np.full((R, k), float(x0)), T[:, :, None], np.tile(P, (R, 1)),
+                keep_states=True)
+    return np.moveaxis(X, 2, 0)
+
+
 def nuisance_regressors(targets: np.ndarray, x0, law, dt_s: float, ks: np.ndarray,
                         delay: int, tol: Tolerances):
     """The nominal replica at the sensor's instants ``(R, m)``, the regressors
@@ -105,41 +159,22 @@ def nuisance_regressors(targets: np.ndarray, x0, law, dt_s: float, ks: np.ndarra
     response quadratic in ``u``), the same for the rate limit, the cross term
     ``(x(1,1) - x(1,-1) - x(-1,1) + x(-1,-1)) / 4``, and the load's rate loss as the
     rate term at the stated loss weighted by ``|x| / x_max``."""
-    from dataclasses import replace
-
-    from toolbox.fdi.monitor_residual import actuator_replica
-
-    T = np.nan_to_num(np.asarray(targets, float))[:, :, None]
-
-    def rep(a=0.0, b=0.0, loss=0.0):
-        lw = replace(law, gain_per_s=law.gain_per_s * (1 + a * tol.bandwidth),
-                     rate_limit=law.rate_limit * (1 + b * tol.rate) * (1 - loss))
-        return actuator_replica(T, x0, (lw,), dt_s, fast=True)[:, :, 0]
-
-    x = rep()
+    T = np.nan_to_num(np.asarray(targets, float))
+    tb, tr = tol.bandwidth, tol.rate
+    variants = [(1.0, 1.0), (1 + tb, 1.0), (1 - tb, 1.0), (1.0, 1 + tr), (1.0, 1 - tr),
+                (1 + tb, 1 + tr), (1 + tb, 1 - tr), (1 - tb, 1 + tr), (1 - tb, 1 - tr),
+                (1.0, 1 - tol.rate_loss)]
+    bank = replica_bank(T, x0, law, variants, dt_s)
+    x = bank[0]
     n1 = x.shape[1]
     i0 = np.clip(ks - delay, 0, n1 - 1)
     im, ip = np.clip(i0 - 1, 0, n1 - 1), np.clip(i0 + 1, 0, n1 - 1)
     xs = x[:, i0]
-    cols = [np.ones_like(xs), xs]
-    if tol.bandwidth > 0:
-        wp, wm = rep(a=1.0)[:, i0], rep(a=-1.0)[:, i0]
-        cols += [(wp - wm) / 2, (wp + wm - 2 * xs) / 2]
-    else:
-        cols += [np.zeros_like(xs)] * 2
-    if tol.rate > 0:
-        rp, rm = rep(b=1.0)[:, i0], rep(b=-1.0)[:, i0]
-        cols += [(rp - rm) / 2, (rp + rm - 2 * xs) / 2]
-    else:
-        cols += [np.zeros_like(xs)] * 2
-    if tol.bandwidth > 0 and tol.rate > 0:
-        cols.append((rep(1, 1)[:, i0] - rep(1, -1)[:, i0] - rep(-1, 1)[:, i0]
-                     + rep(-1, -1)[:, i0]) / 4)
-    else:
-        cols.append(np.zeros_like(xs))
+    wp, wm, rp, rm, pp, pm, mp, mm, lr = (v[:, i0] for v in bank[1:])
+    cols = [np.ones_like(xs), xs, (wp - wm) / 2, (wp + wm - 2 * xs) / 2, (rp - rm) / 2,
+            (rp + rm - 2 * xs) / 2, (pp - pm - mp + mm) / 4]
     travel = max(abs(law.min_pos), abs(law.max_pos))
-    cols.append((rep(loss=tol.rate_loss)[:, i0] - xs) * np.abs(xs) / travel
-                if tol.rate_loss > 0 else np.zeros_like(xs))
+    cols.append((lr - xs) * np.abs(xs) / travel)
     cols += [x[:, im] - xs, x[:, ip] - xs]
     return xs, np.stack(cols, axis=-1)
 
