@@ -351,6 +351,9 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
     ``measurements`` (R, n, 16) as the range returns them, ``commands`` (R, n, 4),
     ``x0`` the surfaces' initial deflections (the trim the FCS is referenced to).
     """
+    from toolbox.fdi.knowledge import check_knowledge
+
+    check_knowledge(knowledge, "the position monitors")
     dt = float(knowledge.dt_s)
     idx = [MEAS_NAMES.index(s) for s in SURFACE_CHANNELS]
     specs = [knowledge.sensors.spec(s) for s in SURFACE_CHANNELS]
