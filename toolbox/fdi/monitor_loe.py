@@ -35,7 +35,7 @@ the plant mismatch during manoeuvres biases the ratio (measured: most fault-free
 alarm with 0.5 s, none of 256 with 5 s).
 
 Decision: surface ``s`` alarms when the upper confidence bound ``e_s + z se`` of some onset
-falls below ``1 - margin``: ``z`` holds the per-test probability from the budget share
+falls below ``1 - margin`` in ``persist_tests`` consecutive tests: ``z`` holds the per-test probability from the budget share
 (normal law of the estimate, tests every ``stride_s``, Bonferroni over the onsets), and
 the margin covers the estimate's bias from the plant mismatch, which no law gives: it is
 a stated design choice (losses smaller than the margin are not flagged), and the
@@ -83,6 +83,11 @@ class LOEOptions:
     min_scale : float
         Windows whose fitted common scale ``theta_0`` is below this are not tested
         (the axis was not excited enough to identify it).
+    persist_tests : int
+        Consecutive tests whose bound must fall below ``1 - margin`` for an alarm (a loss
+        of effectiveness persists; a single test's estimate can swing on one block of a
+        sensor whose delay is off its nominal value by a step, seen on the range's drawn
+        sensor units).
     """
 
     block_s: float = 0.1
@@ -92,6 +97,7 @@ class LOEOptions:
     margin: float = 0.25
     estimate_s: float = 30.0
     min_scale: float = 0.3
+    persist_tests: int = 2
 
     def __post_init__(self):
         for k in ("block_s", "window_s", "min_post_s", "stride_s", "estimate_s"):
@@ -101,6 +107,8 @@ class LOEOptions:
             raise InputError("min_post_s must not exceed window_s")
         if not (0 < self.margin < 1):
             raise InputError(f"margin must be within (0, 1), got {self.margin}")
+        if int(self.persist_tests) != self.persist_tests or self.persist_tests < 1:
+            raise InputError(f"persist_tests must be a whole number >= 1, got {self.persist_tests}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,6 +320,8 @@ class LOEMonitor:
         # the time of a test: the end of its window (the block boundary after it)
         t_test = (ends + 1) * self.T
         above = np.nan_to_num(upper, nan=np.inf) < 1.0 - self.opts.margin
+        for _ in range(int(self.opts.persist_tests) - 1):   # held over consecutive tests
+            above = above & np.concatenate([np.zeros_like(above[:, :1]), above[:, :-1]], axis=1)
         starts, first, surf = [], np.full(R, np.inf), np.zeros(R, int)
         eff = np.full(R, np.nan)
         itv = np.full((R, 2), np.nan)
