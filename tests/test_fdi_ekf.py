@@ -184,6 +184,11 @@ def test_batched_compiled_filter_equals_the_per_run_filter(op):
         r = ref.run(Y[i], U[i])
         np.testing.assert_allclose(w[i], r.normalized, rtol=0, atol=1e-9)
     assert np.abs(w).max() > 0.5                  # real innovations, not zeros
+    # without a compiled loop: the step's mapaccum, the same numbers
+    w1, lost1 = ref.run_batch(Y[:1, :30], U[:1, :30])
+    np.testing.assert_allclose(w1[0], ref.run(Y[0, :30], U[0, :30]).normalized, rtol=0,
+                               atol=1e-9)
+    assert not lost1.any()
     # an indefinite initial covariance: S is not positive definite at once
     w2, lost2 = ekf.run_batch(Y[:1], U[:1], P0=-1e3 * np.eye(ekf.keep.size))
     assert lost2.all() and not np.all(np.isfinite(w2))
