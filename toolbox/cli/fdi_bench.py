@@ -77,7 +77,7 @@ def campaign_from_args(args):
 
 #: the flags that say what a benchmark run computes (kept in its folder; taken on resume)
 SETTINGS = {"scenario": None, "runs": None, "seed": None, "designs": None,
-            "false_alarms_per_hour": 0.01, "block": 32}
+            "false_alarms_per_hour": 0.01, "block": 32, "turbulence": None, "truth": None}
 KIND = "fdi benchmark"
 
 
