@@ -165,8 +165,15 @@ class MonitorDesign(Design):
         dt = self.dt_s
         per = pr.period
         x = pr.replica[i, :, j]
-        yc = pr.y[i, :, j] - (pr.correction[i, :, j] if pr.correction is not None
-                              else pr.bias[i, j])
+        if pr.correction is None:
+            yc = pr.y[i, :, j] - pr.bias[i, j]
+        else:
+            # before the alarm the run's estimate as a whole; after it the sensor's terms
+            # only (bias, scale): the actuator's terms describe a healthy response to the
+            # command, which a failure no longer follows
+            k_al = int(pr.first_alarm[i, j])
+            yc = pr.y[i, :, j] - pr.correction[i, :, j]
+            yc[k_al:] = (pr.y[i, k_al:, j] - pr.bias[i, j]) / (1.0 + pr.scale[i, j])
         samp = np.arange(pr.y.shape[1]) * per
         alarm_step = int(pr.first_alarm[i, j]) * per
         spec = self.knowledge.sensors.spec(SURFACES[j])

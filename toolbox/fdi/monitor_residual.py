@@ -309,6 +309,8 @@ class PositionResiduals:
     correction : (R, m, 3) or None  the estimated deviation of each sample from the
         nominal replica (bias, scale, actuator and delay terms; frozen after the first
         alarm), deg; None when only the bias is estimated
+    scale : (R, 3) or None  the scale term's coefficient at the first alarm (the sensor's
+        scale factor and the load's loss of deflection), fraction
     """
 
     time_s: np.ndarray
@@ -325,6 +327,7 @@ class PositionResiduals:
     delay: np.ndarray
     replica: np.ndarray
     correction: Optional[np.ndarray] = None
+    scale: Optional[np.ndarray] = None
 
 
 def _whiten(r, sigma, lam, guard, freeze=None):
@@ -386,18 +389,20 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
     first = np.full((R, 3), -1)
     starts: List[List[np.ndarray]] = [[None] * 3 for _ in range(R)]
     corr = np.zeros_like(r) if opts.nuisance else None
+    scale = np.zeros((R, 3)) if opts.nuisance else None
     for j, s in enumerate(SURFACE_CHANNELS):
         if opts.nuisance:
             from toolbox.fdi.monitor_nuisance import Tolerances
 
             tol = Tolerances.from_knowledge(knowledge, s)
             sigma[j] = sigma[j] * (1.0 + tol.noise)      # the stated upper bound
-            gj, zj, bj, fa, above, corr[:, :, j] = _nuisance_surface(
+            gj, zj, bs, fa, above, corr[:, :, j] = _nuisance_surface(
                 C[:, :, 1 + j], x0[j], laws[j], dt, ks, int(delay[j]), tol, y[:, :, j],
                 float(sigma[j]), float(bias_sd[j]), guard, arm, threshold, opts)
             z[:, :, j], g[:, :, j] = zj, gj
             first[:, j] = fa
-            bias[:, j] = bj
+            bias[:, j] = bs[:, 0]
+            scale[:, j] = bs[:, 1]
             for i in range(R):
                 starts[i][j] = episode_starts(above[i])
             continue
@@ -423,7 +428,7 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
             starts[i][j] = episode_starts(above[i])
     t = ks * dt
     return PositionResiduals(t, y, nom, bias, z, g, float(threshold), first, starts, sigma,
-                             per, delay, x, corr)
+                             per, delay, x, corr, scale)
 
 
 def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, guard, arm,
@@ -455,4 +460,9 @@ def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, g
     at = np.where(fa >= 0, fa, m - 1)
     keep = np.flatnonzero(prior > 0)
     corr = np.einsum("rmi,rmi->rm", phi[..., keep], th)
-    return g, z, th[np.arange(R), at, 0], fa, above, corr
+    # the bias and the scale (the first two terms; 0 when stated absent) at the first alarm
+    bs = np.zeros((R, 2))
+    for c in (0, 1):
+        if c in keep:
+            bs[:, c] = th[np.arange(R), at, int(np.flatnonzero(keep == c)[0])]
+    return g, z, bs, fa, above, corr
