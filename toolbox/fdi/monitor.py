@@ -6,11 +6,13 @@ flight control system's own commands. How it decides:
 
 1. Detection of jams, runaways, floats and oscillations
    (:mod:`toolbox.fdi.monitor_residual`): per surface, the measured position against a
-   replica of the nominal actuator driven by the FCS command. The replica is exact for a
-   healthy actuator whatever the aircraft does (the actuator's state depends on its
-   command only), so the residual is the position sensor's own error: white noise of
-   known sd plus a per-run bias that is estimated. A window-limited GLR per surface
-   holds its share of the per-hour budget through a Bonferroni bound.
+   replica of the nominal actuator driven by the FCS command. The design knows the
+   actuators and position sensors only by their nominal specification and stated
+   tolerances, and each run flies its own units: what the tolerances leave unknown
+   (bandwidth, rate limit, the load effect, the sensor's scale factor, bias and delay) is
+   estimated per run, online, and its uncertainty carried in the statistic
+   (:mod:`toolbox.fdi.monitor_nuisance`). A window-limited GLR per surface holds its
+   share of the per-hour budget through a Bonferroni bound.
 2. Isolation (:mod:`toolbox.fdi.monitor_isolation`): the first surface to alarm; its
    failure type by fitting each failure law (jam, float, runaway, oscillatory, none, and
    the position sensor's own bias, drift or stuck output) through the same replica

@@ -12,7 +12,11 @@ Why this residual
     whatever the aircraft does: plant mismatch, turbulence and manoeuvres do not reach
     this residual at all. What remains is the position sensor (LVDT): its white noise,
     its per-run bias, its sample rate and its delay (one 10 ms step by default), all of
-    stated size in :class:`toolbox.flight.sensors.SensorSpec`. A failure of the surface
+    stated size in :class:`toolbox.flight.sensors.SensorSpec`. That holds for a unit that
+    is its specification exactly; a run's drawn unit (bandwidth, rate limit, load effect,
+    the sensor's scale factor and delay within their stated tolerances) leaves a
+    deviation the nuisance regression of :mod:`toolbox.fdi.monitor_nuisance` estimates
+    per run (``MonitorOptions.nuisance``, the default). A failure of the surface
     (jam, runaway, float, oscillation) moves the position away from the replica; a loss
     of effectiveness does not (the LVDT reads the real position) and is left to
     :mod:`toolbox.fdi.monitor_loe`.
