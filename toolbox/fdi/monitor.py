@@ -182,7 +182,13 @@ class MonitorDesign(Design):
         guard = int(round(self.options.guard_s / (dt * per)))
         n_bias = max(1.0, pr.first_alarm[i, j] - guard + 1.0)    # samples in the bias estimate
         sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(n_bias))
-        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
+        law = self.laws[j]
+        if pr.unit is not None:        # the failure laws through the unit as estimated
+            from dataclasses import replace
+
+            law = replace(law, gain_per_s=law.gain_per_s * float(pr.unit[i, j, 0]),
+                          rate_limit=law.rate_limit * float(pr.unit[i, j, 1]))
+        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, law,
                                dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
                                end_step=valid)
         best = fits[0]

@@ -315,6 +315,8 @@ class PositionResiduals:
         alarm), deg; None when only the bias is estimated
     scale : (R, 3) or None  the scale term's coefficient at the first alarm (the sensor's
         scale factor and the load's loss of deflection), fraction
+    unit : (R, 3, 2) or None  the unit's bandwidth and rate limit relative to nominal as
+        estimated at the first alarm (first order, within the stated tolerances)
     """
 
     time_s: np.ndarray
@@ -332,6 +334,7 @@ class PositionResiduals:
     replica: np.ndarray
     correction: Optional[np.ndarray] = None
     scale: Optional[np.ndarray] = None
+    unit: Optional[np.ndarray] = None
 
 
 def _whiten(r, sigma, lam, guard, freeze=None):
@@ -394,6 +397,7 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
     starts: List[List[np.ndarray]] = [[None] * 3 for _ in range(R)]
     corr = np.zeros_like(r) if opts.nuisance else None
     scale = np.zeros((R, 3)) if opts.nuisance else None
+    unit = np.ones((R, 3, 2)) if opts.nuisance else None
     for j, s in enumerate(SURFACE_CHANNELS):
         if opts.nuisance:
             from toolbox.fdi.monitor_nuisance import Tolerances
@@ -407,6 +411,10 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
             first[:, j] = fa
             bias[:, j] = bs[:, 0]
             scale[:, j] = bs[:, 1]
+            # the unit's bandwidth and rate limit as estimated at the alarm (first order,
+            # within the stated tolerances)
+            unit[:, j, 0] = 1.0 + np.clip(bs[:, 2], -1, 1) * tol.bandwidth
+            unit[:, j, 1] = 1.0 + np.clip(bs[:, 4], -1, 1) * tol.rate
             for i in range(R):
                 starts[i][j] = episode_starts(above[i])
             continue
@@ -432,7 +440,7 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge
             starts[i][j] = episode_starts(above[i])
     t = ks * dt
     return PositionResiduals(t, y, nom, bias, z, g, float(threshold), first, starts, sigma,
-                             per, delay, x, corr, scale)
+                             per, delay, x, corr, scale, unit)
 
 
 def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, guard, arm,
@@ -464,9 +472,7 @@ def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, g
     at = np.where(fa >= 0, fa, m - 1)
     keep = np.flatnonzero(prior > 0)
     corr = np.einsum("rmi,rmi->rm", phi[..., keep], th)
-    # the bias and the scale (the first two terms; 0 when stated absent) at the first alarm
-    bs = np.zeros((R, 2))
-    for c in (0, 1):
-        if c in keep:
-            bs[:, c] = th[np.arange(R), at, int(np.flatnonzero(keep == c)[0])]
+    # every term's coefficient at the first alarm (0 for a term stated absent)
+    bs = np.zeros((R, prior.size))
+    bs[:, keep] = th[np.arange(R), at]
     return g, z, bs, fa, above, corr
