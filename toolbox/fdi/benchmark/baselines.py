@@ -175,14 +175,22 @@ class EKFDesign(_DesignerBaseline):
         Z = np.zeros((runs, n, len(_OUTPUTS)))
         z0 = np.asarray(self.plant.op.z, float).copy()
         z0[5] = np.radians(self.knowledge.heading_deg)
-        nv = batch.valid_samples(e)
-        for i in range(runs):
-            k = int(min(nv[i], n))
-            if k < 1:
-                continue
-            try:
-                with np.errstate(all="ignore"):   # a filter lost itself: see below
-                    Z[i, :k] = self.ekf.run(Y[i, :k], U[i, :k], z0=z0).normalized
-            except np.linalg.LinAlgError:   # the filter lost itself: an alarm throughout
-                Z[i, :k] = 1e3
+        nv = np.minimum(np.asarray(batch.valid_samples(e), int), n)
+        # every run of the batch in one compiled call, each up to its last valid sample
+        # (the record after it - NaN - is replaced by that sample and its innovations
+        # dropped); a run whose filter lost itself (S not positive definite, a state not
+        # finite) is in alarm throughout
+        Yb, Ub = np.array(Y[:, :n], float), np.array(U, float)
+        for i in np.flatnonzero(nv < n):
+            k = max(int(nv[i]), 1)
+            Yb[i, k:] = Yb[i, k - 1]
+            Ub[i, k:] = Ub[i, k - 1]
+        ok = np.all(np.isfinite(Yb), axis=(1, 2)) & np.all(np.isfinite(Ub), axis=(1, 2))
+        ok &= nv >= 1
+        if ok.any():
+            with np.errstate(all="ignore"):
+                W, _ = self.ekf.run_batch(Yb[ok], Ub[ok], z0=z0)
+            for w, i in zip(W, np.flatnonzero(ok)):
+                k = int(nv[i])
+                Z[i, :k] = w[:k] if np.all(np.isfinite(w[:k])) else 1e3
         return Z, np.eye(len(_OUTPUTS))
