@@ -497,8 +497,12 @@ def test_benchmark_out_on_a_full_disk_leaves_no_partial_files(tmp_path, capsys, 
                "--no-progress", "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 2 and "no space left" in err.lower() and len(_said(err)) == 1
-    assert not out.exists()
-    assert [p.name for p in tmp_path.iterdir()] == []
+    # no output file of the failed write is left (the streamed runs, if any, stay for
+    # --resume)
+    left = [p.name for p in out.rglob("*")] if out.exists() else []
+    assert not [n for n in left if n.endswith((".csv", ".json", ".png", ".partial"))
+                and n != "manifest.json"], left
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["bench"])
 
 
 # ------------------------------------------------------------------ orphaned workers
