@@ -125,7 +125,8 @@ class AugmentedKFDesign(Design):
                  for a in range(0, Y.shape[0], self.chunk_runs)]
         out = parts[0] if len(parts) == 1 else FilterOutput(
             *[np.concatenate([getattr(p, f) for p in parts])
-              for f in ("innovations", "whitened", "valid", "positions", "whitened_nominal")])
+              for f in ("innovations", "whitened", "valid", "positions", "whitened_nominal",
+                        "weights")])
         q = np.sum(out.whitened ** 2, axis=2)            # NaN once a run is lost
         c = np.cumsum(np.nan_to_num(q, nan=0.0), axis=1)
         N = self.window
@@ -172,7 +173,10 @@ class AugmentedKFDesign(Design):
         b = int(np.clip(np.searchsorted(self.signature_steps, k0, side="right") - 1, 0,
                         len(self.signature_steps) - 1))
         T = signature_operator(self.signature_bank[b], k0, L)
-        z = np.nan_to_num(out.whitened_nominal[run, k0:k1])
+        # the sensors' tolerances weigh each sample down as the detection's whitening does
+        w = out.weights[run, k0:k1]
+        T *= w[None, :, None, :]
+        z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
         fresh = self.filter.fresh[k0:k1]
         return isolate_alarm(T, z, fresh, raw[run, k0:k1], out.positions[run, k0:k1],
                              k0, ka, self.view.dt_s, self.model.actuators,

@@ -40,6 +40,9 @@ class FilterOutput:
     valid: np.ndarray
     positions: np.ndarray
     whitened_nominal: np.ndarray = None
+    #: per run, step and signal: ``sqrt(S / (S + extra))`` of the tolerances' part (the
+    #: isolation's weights)
+    weights: np.ndarray = None
 
 
 class AugmentedFilter:
@@ -177,10 +180,10 @@ class AugmentedFilter:
             else:
                 x = x @ FT + Ub[:, k]
         z = np.einsum("rkc,kdc->rkd", nu, self.W[:n])
-        za = self._adaptive_whitening(nu, np.where(bad, 0.0, Y - m.y_trim), n)
+        za, wt = self._adaptive_whitening(nu, np.where(bad, 0.0, Y - m.y_trim), n)
         for a in (nu, z, za):
             a[lost] = np.nan
-        return FilterOutput(nu, za, ~lost, pos, z)
+        return FilterOutput(nu, za, ~lost, pos, z, wt)
 
     def _adaptive_whitening(self, nu: np.ndarray, dY: np.ndarray, n: int) -> np.ndarray:
         """The innovations whitened with the covariance ``S_k`` plus, per run, step and
@@ -190,7 +193,7 @@ class AugmentedFilter:
         specification move a manoeuvring signal by that much."""
         m = self.model
         if m.delay_var is None or (not np.any(m.delay_var) and not np.any(m.scale_var)):
-            return np.einsum("rkc,kdc->rkd", nu, self.W[:n])
+            return np.einsum("rkc,kdc->rkd", nu, self.W[:n]), np.ones_like(nu)
         runs = nu.shape[0]
         span = 4 * m.period
         rate = np.zeros_like(dY)
@@ -212,4 +215,7 @@ class AugmentedFilter:
                               + np.where(fresh[None, a:b], 0.0, 1.0))
             L = np.linalg.cholesky(S)
             out[:, a:b] = np.linalg.solve(L, nu[:, a:b, :, None])[..., 0]
-        return out
+        Sd = np.diagonal(self.S[:n], axis1=1, axis2=2)[None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wt = np.where(fresh[None], np.sqrt(Sd / (Sd + extra)), 1.0)
+        return out, np.nan_to_num(wt, nan=1.0)

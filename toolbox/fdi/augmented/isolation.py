@@ -16,7 +16,8 @@ After an alarm, in a window from ``before_s`` before it to ``after_s`` after it:
 2. *Hypothesis fits* on the kept inputs (one bounded least-squares fit each, over the
    candidate onsets): a surface jammed at an unknown position ``p`` (``u_j = p - a_j``,
    ``a`` the nominal actuator's position the commands give), a runaway to either limit
-   and a float to 0 deg (the surface moving there at its rate limit; no parameter), a
+   and a float to 0 deg (the surface moving there at a rate taken from a grid about the
+   nominal rate limit: the unit's tolerance, not a parameter of the fault), a
    loss of effectiveness ``e`` (``u_j = (e - 1) a_j``), an oscillation (sine and cosine
    over a grid of frequencies); a sensor bias ``b`` (a step), a drift (a ramp), a stuck
    sensor (its fresh samples exactly constant from the onset: the specification's noise
@@ -41,6 +42,10 @@ SURFACES = ("elevator", "aileron", "rudder")
 #: the fault inputs: three surfaces, then the measured signals
 INPUTS = SURFACES + SIGNALS
 _OSC_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+#: a runaway's or float's speed, as factors of the nominal rate limit and bandwidth
+RATE_FACTORS = (0.6, 0.8, 1.0)
+#: an oscillation's penalty, in parameters (amplitude, phase, frequency searched)
+OSC_PARAMETERS = 8
 
 
 @dataclass(frozen=True)
@@ -154,12 +159,20 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             g, c = one(R1, R0)
             add(f"{name}:jam", g, np.clip(c, lo, hi), pen1)
             for kind, target in (("runaway", hi), ("runaway", lo), ("float", 0.0)):
-                traj = np.zeros((len(taus), L))
-                for t_i, tau in enumerate(taus):
-                    traj[t_i, tau:] = _ramp_to(float(a0[t_i]), target, rate, bw, dt_s, L - tau)
-                g = fixed(resp(i, traj - a[None, :]))
+                # a unit's rate limit and bandwidth within tolerance, the load's loss of
+                # rate: the movement's speed is fitted on a grid (one parameter)
+                best = None
+                for f_rate in RATE_FACTORS:
+                    traj = np.zeros((len(taus), L))
+                    for t_i, tau in enumerate(taus):
+                        traj[t_i, tau:] = _ramp_to(float(a0[t_i]), target, f_rate * rate,
+                                                   f_rate * bw, dt_s, L - tau)
+                    g = fixed(resp(i, traj - a[None, :]))
+                    best = g if best is None else np.maximum(best, g)
                 est = (1.0 if target == hi else -1.0) if kind == "runaway" else 0.0
-                add(f"{name}:{kind}", g, est, 0.0)
+                # the speed is the unit's (within its stated tolerance), not the fault's:
+                # no parameter of the hypothesis
+                add(f"{name}:{kind}", best, est, 0.0)
             Rl = resp(i, a)
             _, c = one(Rl)
             e = np.clip(1.0 + c, 0.0, 1.0)
@@ -179,7 +192,7 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
                 if best is None or gain[b] > best[0]:
                     best = (gain[b], amp[b], t_on[b])
             out.append(Hypothesis(f"{name}:oscillatory", float(best[1]),
-                                  float(best[0] - 4 * pen1), float(best[2])))
+                                  float(best[0] - OSC_PARAMETERS * pen1), float(best[2])))
         else:
             j = i - 3
             g, c = one(resp(i, ones))

@@ -234,6 +234,11 @@ def _step_variance(tol_s: float, dt: float) -> float:
     return float(np.mean((k * dt) ** 2))
 
 
+def _worst_step(tol_s: float, dt: float) -> float:
+    """The largest delay error (s) of whole steps within +-tol_s."""
+    return int(round(tol_s / dt)) * dt
+
+
 def _van_loan(A, G, Qc, dt):
     n = A.shape[0]
     M = np.zeros((2 * n, 2 * n))
@@ -469,9 +474,12 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     # scale by up to scale_tolerance (uniform): variances per (signal rate)^2 and per
     # (signal deviation)^2, which the detection's whitening adds run by run
     delay_var = np.array([_step_variance(spec[s][6], dt) for s in SIGNALS])
-    # an attitude's rate comes from its gyro's integration: its delay error adds
+    # an attitude is compared with its gyro's integral: the two units' timing errors
+    # add, and they stay for the run (not noise): their worst case, squared
     for att, gyro in (("phi", "p"), ("theta", "q")):
-        delay_var[SIGNALS.index(att)] += _step_variance(spec[gyro][6], dt)
+        delay_var[SIGNALS.index(att)] = _worst_step(spec[att][6], dt) + _worst_step(
+            spec[gyro][6], dt)
+        delay_var[SIGNALS.index(att)] **= 2
     scale_var = np.array([spec[s][5] ** 2 / 3.0 for s in SIGNALS])
     bias = np.array([spec[s][1] for s in SIGNALS]) * to_model
     period = np.array([int(round(1.0 / (spec[s][2] * dt))) for s in SIGNALS])
