@@ -178,9 +178,11 @@ class AugmentedKFDesign(Design):
         T *= w[None, :, None, :]
         z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
         fresh = self.filter.fresh[k0:k1]
-        return isolate_alarm(T, z, fresh, raw[run, k0:k1], out.positions[run, k0:k1],
+        r = raw[run, k0:k1]
+        pred = r - np.nan_to_num(out.innovations[run, k0:k1])
+        return isolate_alarm(T, z, fresh, r, out.positions[run, k0:k1],
                              k0, ka, self.view.dt_s, self.model.actuators,
-                             self.model.to_model, self.isolation)
+                             self.model.to_model, self.isolation, pred)
 
     # ------------------------------------------------------------------ calibration
     def calibrate(self, flights) -> None:

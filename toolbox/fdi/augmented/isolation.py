@@ -95,16 +95,18 @@ def _ramp_to(start: float, target: float, rate: float, bw: float, dt: float, n: 
 
 def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarray,
                   pos: np.ndarray, k0: int, ka: int, dt_s: float, actuators,
-                  to_model: np.ndarray, opts: IsolationOptions = IsolationOptions()
-                  ) -> List[Hypothesis]:
+                  to_model: np.ndarray, opts: IsolationOptions = IsolationOptions(),
+                  pred: np.ndarray = None) -> List[Hypothesis]:
     """The hypotheses ranked best first (each label once, at its best onset) for one
     alarm.
 
     ``T`` from :func:`signature_operator` for the window starting at run step ``k0``;
     ``z`` the window's whitened innovations (L, 9) (0 where not fresh); ``fresh``
     (L, 9); ``raw`` the window's measurements (L, 9), model units; ``pos`` the nominal
-    actuators' positions (L, 4); ``ka`` the alarm's run step.
+    actuators' positions (L, 4); ``ka`` the alarm's run step; ``pred`` (L, 9) the
+    filter's predicted measurements, model units (default ``raw``).
     """
+    pred = raw if pred is None else pred
     L = z.shape[0]
     n_obs = max(int(fresh.sum()), 1)
     pen1 = 0.5 * np.log(n_obs)
@@ -201,7 +203,9 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             g, c = one(resp(i, ramp))
             add(f"sensor:{name}:drift", g, c / to_model[j], pen1)
             if name in ("p", "q", "r"):       # a gyro's gain: (1 + k) times the rate
-                g, c = one(resp(i, raw[:, j]))
+                # the true rate as the filter predicts it (the measurement less its
+                # innovation), so a bias's own step is not taken for a rate
+                g, c = one(resp(i, pred[:, j]))
                 add(f"sensor:{name}:scale", g, c, pen1)
             for t_i, tau in enumerate(taus):
                 f_on = fresh[tau:, j]
