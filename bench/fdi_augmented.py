@@ -32,12 +32,15 @@ import pandas as pd
 SEED = 424242
 BUDGET = 0.01
 #: (fault-free, actuator-faulted, sensor-faulted, calibration runs): default and --quick
-SIZES = {False: (480, 150, 86, 240), True: (96, 50, 43, 96)}
+SIZES = {False: (480, 150, 86, 240), True: (64, 40, 43, 64)}
+#: the calibration grid of each variant (the design's own in the full ablation; --quick
+#: the two candidates the design's calibration chooses between on the default flight)
+QUICK_GRID = ((1.0, 10.0), (1.0, 30.0))
 VARIANTS = ("full", "no gust states", "no bias states", "no disturbance states",
             "no calibration")
 
 
-def _variant(name: str, knowledge, flights):
+def _variant(name: str, knowledge, flights, grid=None):
     from toolbox.fdi.augmented.design import DEFAULT_OPTIONS, AugmentedKFDesign
 
     opts = DEFAULT_OPTIONS
@@ -50,7 +53,12 @@ def _variant(name: str, knowledge, flights):
     d = AugmentedKFDesign(BUDGET, options=opts)
     d.prepare(knowledge)
     if name != "no calibration":
-        d.calibrate(flights)
+        if grid is None:
+            d.calibrate(flights)
+        else:
+            from toolbox.fdi.augmented.calibrate import calibrate
+
+            d.calibration = calibrate(d, flights, grid=grid)
     return d
 
 
@@ -94,7 +102,7 @@ def run(quick: bool = False) -> dict:
     designs, cal_s = {}, {}
     for v in VARIANTS:
         t = time.perf_counter()
-        designs[v] = _variant(v, kn, flights)
+        designs[v] = _variant(v, kn, flights, QUICK_GRID if quick else None)
         cal_s[v] = time.perf_counter() - t
     rows = {v: [] for v in VARIANTS}
     for a in range(0, camp.runs, 32):
