@@ -18,8 +18,11 @@ Two parameterisations are provided.
       p1(t) = A + B (tc - t)^z                                                  (5.2)
       p2(t) = C (tc' - t)^m cos(omega ln(tc' - t) + phi)                        (5.3)
 
-Time ``t`` and ``tc`` are in any linear unit (faultcast uses decimal years); every
-expression requires ``tc > t``. Each Function is built once (cached) and reused.
+Time ``t`` and ``tc`` are in any linear unit (faultcast uses decimal years). The LPPLS
+Functions use ``|tc - t|`` (the literature's treatment of a tc before the last
+observation: the window then extends past the critical time, e.g. Filimonov & Sornette
+2013, the ``lppls`` package); the source's Functions require ``tc > t``. Each Function
+is built once (cached) and reused.
 """
 from __future__ import annotations
 
@@ -39,9 +42,8 @@ def lppls_price() -> ca.Function:
     vectors of times.
     """
     t, tc, m, om, A, B, C1, C2 = (ca.SX.sym(n) for n in ("t", "tc", "m", "omega", "A", "B", "C1", "C2"))
-    dt = tc - t
-    f = dt ** m
-    lg = ca.log(dt)
+    lg = _abs_log(tc - t)[0]
+    f = ca.exp(m * lg)
     y = A + B * f + C1 * f * ca.cos(om * lg) + C2 * f * ca.sin(om * lg)
     return ca.Function("lppls_price", [t, tc, m, om, A, B, C1, C2], [y],
                        ["t", "tc", "m", "omega", "A", "B", "C1", "C2"], ["y"])
@@ -90,9 +92,21 @@ def lppls_design(n: int) -> ca.Function:
     return ca.Function(f"lppls_design_{n}", [tc, m, om, t], [X], ["tc", "m", "omega", "t"], ["X"])
 
 
+#: added to |tc - t| in the LPPLS graphs (scaled or year units): a tc exactly on an
+#: observation gives finite numbers (that point's regressors ~0) instead of NaN
+TINY = 1e-12
+
+
+def _abs_log(dt):
+    """``ln |dt|`` and ``1 / dt`` of the LPPLS form for tc on either side of t (the
+    literature's ``|tc - t|``): d/dtc of ``|tc - t|^m`` is ``m |tc - t|^m / (tc - t)``."""
+    a = ca.fabs(dt) + TINY
+    return ca.log(a), ca.sign(dt) / a
+
+
 def _regressors(tc, m, om, t):
     dt = tc - t
-    lg = ca.log(dt)
+    lg = _abs_log(dt)[0]
     f = ca.exp(m * lg)
     return ca.horzcat(ca.SX.ones(t.shape[0], 1), f, f * ca.cos(om * lg), f * ca.sin(om * lg))
 
@@ -117,7 +131,7 @@ def lppls_profile(n: int) -> ca.Function:
     """
     tc, m, om = ca.SX.sym("tc"), ca.SX.sym("m"), ca.SX.sym("omega")
     t, y, w = ca.SX.sym("t", n), ca.SX.sym("y", n), ca.SX.sym("w", n)
-    lg = ca.log(tc - t)
+    lg = _abs_log(tc - t)[0]
     e1 = ca.exp(m * lg)
     e2 = e1 * e1
     c1, s1 = ca.cos(om * lg), ca.sin(om * lg)
@@ -198,9 +212,7 @@ def lppls_profile_derivatives(n: int) -> ca.Function:
     """
     tc, m, om = ca.SX.sym("tc"), ca.SX.sym("m"), ca.SX.sym("omega")
     t, y, w = ca.SX.sym("t", n), ca.SX.sym("y", n), ca.SX.sym("w", n)
-    dt = tc - t
-    L = ca.log(dt)
-    r = 1 / dt
+    L, r = _abs_log(tc - t)
     e1 = ca.exp(m * L)
     c1, s1 = ca.cos(om * L), ca.sin(om * L)
     E = {(1, 0): (e1, None), (1, 1): (e1 * c1, e1 * s1), (2, 0): (e1 * e1, None)}

@@ -23,7 +23,7 @@ def test_screen_matches_the_casadi_profile(sp500, kernel):
     s = sp500.loc["1985-01-02":"1987-10-02"]
     t, y = decimal_year(s.index), np.log(s.to_numpy())
     lengths = [400, 250, 125]
-    sse, (dtc, m, om) = screen_end_date(t, y, lengths, EngineOptions(kernel=kernel))
+    sse, (dtc, m, om) = screen_end_date(t, y, lengths, EngineOptions.preset("legacy", kernel=kernel))
     rng = np.random.default_rng(3)
     for _ in range(8):
         k = int(rng.integers(len(lengths)))
@@ -39,8 +39,9 @@ def test_screen_matches_the_casadi_profile(sp500, kernel):
 
 def test_engine_reaches_the_single_window_optimum(sp500):
     s = sp500.loc["1980-01-02":"1990-12-31"]
-    ref = LpplsOptions(grid=(4, 3, 8), polish=8, min_obs=8)
-    df = share_at_optimum(s, [200, 175, 150, 125], n_windows=5, seed=7, reference=ref)
+    leg = EngineOptions.preset("legacy")
+    ref = LpplsOptions(bounds=leg.bounds, grid=(4, 3, 8), polish=8, min_obs=8)
+    df = share_at_optimum(s, [200, 175, 150, 125], n_windows=5, seed=7, options=leg, reference=ref)
     assert len(df) == 5
     assert (df["rel_excess"] <= 1e-6).all(), df
 
@@ -144,10 +145,11 @@ def test_only_gives_the_rows_of_the_full_run(sp500):
     s = sp500.loc["1984-01-02":"1987-10-16"]
     t = decimal_year(s.index)
     lengths = [500, 450, 400, 350, 300, 250, 200]
-    full = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions())
-    one = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(), only=[350])
+    leg = EngineOptions.preset("legacy")
+    full = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, leg)
+    one = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, leg, only=[350])
     assert len(one) == 1 and one[0] == full[3]
-    ip = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(method="ipopt"))
+    ip = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions.preset("legacy", method="ipopt"))
     for a, b in zip(full, ip):  # the numpy polish does at least as well as the IPOPT one
         assert a["sse"] <= b["sse"] * (1 + 1e-6), (a["n_obs"], a["sse"], b["sse"])
     with pytest.raises(InputError, match="method"):
@@ -160,9 +162,9 @@ def test_ipopt_takes_over_where_newton_does_not_converge(sp500):
     s = sp500.loc["1985-01-02":"1987-10-02"]
     t = decimal_year(s.index)
     lengths = [600, 400, 250]
-    ref = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions(neighbours=0))
+    ref = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths, EngineOptions.preset("legacy", neighbours=0))
     cut = fit_end_dates(s.index, s.to_numpy(), t, [s.size - 1], lengths,
-                        EngineOptions(neighbours=0, newton_max_iter=1))
+                        EngineOptions.preset("legacy", neighbours=0, newton_max_iter=1))
     for a, b in zip(cut, ref):
         assert a["n_polished"] == b["n_polished"] + 1  # the IPOPT fallback ran
         assert a["sse"] <= b["sse"] * (1 + 1e-6)

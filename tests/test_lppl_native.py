@@ -23,8 +23,8 @@ def djia():
 def test_screen_equals_the_numpy_screen(djia, end):
     s, t, p = djia
     y = np.log(p)
-    a, ax_a = screen_end_date(t[:end + 1], y[:end + 1], LENGTHS, EngineOptions(kernel="numpy"))
-    b, ax_b = screen_end_date(t[:end + 1], y[:end + 1], LENGTHS, EngineOptions(kernel="c"))
+    a, ax_a = screen_end_date(t[:end + 1], y[:end + 1], LENGTHS, EngineOptions.preset("legacy", kernel="numpy"))
+    b, ax_b = screen_end_date(t[:end + 1], y[:end + 1], LENGTHS, EngineOptions.preset("legacy", kernel="c"))
     for u, v in zip(ax_a, ax_b):
         np.testing.assert_array_equal(u, v)
     fin = np.isfinite(a)
@@ -103,7 +103,7 @@ def test_scalar_and_vector_builds_agree(djia):
         try:
             with native.forced_build(which):
                 assert native.build() == which
-                sse, _ = screen_end_date(t[:20_001], y[:20_001], LENGTHS, EngineOptions(kernel="c"))
+                sse, _ = screen_end_date(t[:20_001], y[:20_001], LENGTHS, EngineOptions.preset("legacy", kernel="c"))
                 out[which] = (sse, _moments(X, S, Y, W, native=True))
         except FitError:
             assert which == "simd"  # a processor without AVX2/FMA or no libmvec: only the scalar build

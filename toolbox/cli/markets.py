@@ -7,10 +7,12 @@ LPPLS confidence indicator, the early warning system).
                        --start YYYY-MM-DD --end YYYY-MM-DD [--method lppls|thesis] [--json]
     faultcast lppl indicator (--index ... | --csv ...) --start ... --end ...
                        [--window 250] [--smallest 50] [--outer-step 10] [--inner-step 10]
-                       [--workers N | --scheduler ADDRESS] [--out DIR | --resume DIR] [--json]
+                       [--workers N | --scheduler ADDRESS] [--out DIR | --resume DIR]
+                       [--filter sornette2015|lppls|legacy] [--json]
     faultcast lppl backtest (--index djia|sp500 | --csv ...) [--start ...] [--end ...]
-                       [--horizon 60 250] [--evaluation walk-forward|in-sample] [--quick] [--json]
-    faultcast lppl scan CSV|FOLDER|sp500|djia ... [--json]
+                       [--horizon 60 250] [--evaluation walk-forward|in-sample] [--quick]
+                       [--filter PRESET] [--json]
+    faultcast lppl scan CSV|FOLDER|sp500|djia ... [--filter PRESET] [--json]
     faultcast ews [--market sp500] [--start YYYY-MM] [--end YYYY-MM] [--weights ...]
                   [--evaluation in-sample|walk-forward] [--json]
 """
@@ -84,6 +86,28 @@ def _fit(args) -> int:
     return 0
 
 
+def _add_filter(p: argparse.ArgumentParser) -> None:
+    from toolbox.markets.lppl.common import DEFAULT_FILTER, FILTER_PRESETS
+
+    # checked by _engine (an unknown name: one line, exit 2, like every bad input)
+    p.add_argument("--filter", default=DEFAULT_FILTER, metavar="PRESET",
+                   help=f"qualification filters, searched in their box: {', '.join(FILTER_PRESETS)} "
+                        f"(default {DEFAULT_FILTER}; see docs/lppl_filters.md)")
+
+
+def _engine(args):
+    """The engine options of ``--filter`` (an InputError for an unknown preset)."""
+    from toolbox.markets.lppl.engine import EngineOptions
+
+    return EngineOptions.preset(args.filter)
+
+
+def _edge_keys(ind) -> dict:
+    from toolbox.markets.lppl.backtest import fit_edge_counts
+
+    return {"filter": ind.options.engine.filters.name, **fit_edge_counts(ind.fits)}
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores; capped at the cores)")
@@ -115,7 +139,7 @@ def _indicator(args) -> int:
         raise InputError(f"--smallest must be at least 19 (windows of at least 20 observations), got {args.smallest}")
     win = prepare_window(s, args.start, args.end, min_obs=20)
     opts = MultiScaleOptions(window_min=args.smallest + 1, window_max=args.window, window_step=args.inner_step,
-                             day_step=args.outer_step, chunk_days=args.chunk_days)
+                             day_step=args.outer_step, chunk_days=args.chunk_days, engine=_engine(args))
     data = pd.Series(win.price, index=win.dates, name=s.name)
     ind = multiscale_indicator(data, None, None, opts, **_run_kwargs(args))
     tb = ind.table
@@ -125,9 +149,10 @@ def _indicator(args) -> int:
             "inner_step": args.inner_step, "n_fits": int(len(ind.fits)), "fits_computed": ind.fits_computed,
             "seconds": ind.seconds, "recorded_runs": list(ind.runs), "end_dates": [str(d.date()) for d in tb.index],
             "pos_conf": tb["pos_conf"].tolist(), "neg_conf": tb["neg_conf"].tolist(), "price": tb["price"].tolist(),
+            **_edge_keys(ind),
         })
         return 0
-    print(f"LPPLS confidence indicator: {len(tb)} end dates, {len(ind.fits)} fits "
+    print(f"LPPLS confidence indicator ({args.filter} filters): {len(tb)} end dates, {len(ind.fits)} fits "
           f"({ind.fits_computed} computed now), {ind.seconds:.2f} s")
     print(tb.to_string(float_format=lambda v: f"{v:.3f}"))
     return 0
@@ -160,7 +185,7 @@ def _ms_options(args):
     if args.quick:
         ws, ds = ws if ws != 5 else 25, ds if ds != 1 else 20
     return MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=ws, day_step=ds,
-                             chunk_days=args.chunk_days)
+                             chunk_days=args.chunk_days, engine=_engine(args))
 
 
 def _backtest(args) -> int:
@@ -177,15 +202,19 @@ def _backtest(args) -> int:
     if args.json:
         emit_json(d)
         return 0
-    print(f"LPPLS backtest {d['first_day']}..{d['last_day']}: {d['fits']} fits in {d['seconds']:.1f} s; "
-          f"{d['n_crashes']} crashes ({d['crash_definition']}); {d['evaluation']} thresholds")
+    print(f"LPPLS backtest {d['first_day']}..{d['last_day']}: {d['fits']} fits in {d['seconds']:.1f} s "
+          f"({d['filter']} filters); {d['n_crashes']} crashes ({d['crash_definition']}; "
+          f"{d['crash_types']['run_up_top']} run-up tops); {d['evaluation']} thresholds")
     rows = []
-    for h, v in d["by_horizon"].items():
-        for name, r in [("lppls", v), *v["baselines"].items()]:
-            n_al = r["alarms"] if isinstance(r["alarms"], int) else len(r["alarms"])
-            rows.append({"horizon_days": int(h), "signal": name, "alarms": n_al, "hit_rate": r["hit_rate"],
-                         "precision": r["precision"], "false_alarms_per_year": r["false_alarms_per_year"],
-                         "auroc": r["auroc"], "lead_time_days_median": r["lead_time_days_median"]})
+    for rule, rv in d["by_alarm_rule"].items():
+        for crashes, cv in [("all", rv), *rv["by_crash_type"].items()]:
+            for h, v in cv["by_horizon"].items():
+                for name, r in [("lppls", v), *v["baselines"].items()]:
+                    n_al = r["alarms"] if isinstance(r["alarms"], int) else len(r["alarms"])
+                    rows.append({"alarm_rule": rule, "crashes": crashes, "horizon_days": int(h), "signal": name,
+                                 "alarms": n_al, "hit_rate": r["hit_rate"], "precision": r["precision"],
+                                 "false_alarms_per_year": r["false_alarms_per_year"], "auroc": r["auroc"],
+                                 "lead_time_days_median": r["lead_time_days_median"]})
     print(pd.DataFrame(rows).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
 
@@ -197,6 +226,7 @@ def _scan(args) -> int:
     from toolbox.markets.data import load_csv, load_index
     from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
 
+    eng = _engine(args)  # an unknown preset fails before any file is read
     named = []
     for item in args.paths:
         if item in ("sp500", "djia"):
@@ -209,8 +239,9 @@ def _scan(args) -> int:
         for f in files:
             named.append((f.stem, _load_any(f, args, load_csv)))
     opts = MultiScaleOptions(window_min=args.window_min, window_max=args.window_max, window_step=args.window_step,
-                             day_step=1)
+                             day_step=1, engine=eng)
     rows = []
+    edge = {"qualified_on_search_edge": 0}
     for name, s in named:
         if s.size < opts.window_max:
             raise InputError(f"{name}: {s.size} observations, fewer than the longest window ({opts.window_max}); "
@@ -218,13 +249,15 @@ def _scan(args) -> int:
         ind = multiscale_indicator(s, s.index[-1], None, opts, workers=args.workers,
                                    progress=None if not args.json else False)
         r = ind.table.iloc[-1]
+        edge["qualified_on_search_edge"] += _edge_keys(ind)["qualified_on_search_edge"]
         rows.append({"name": name, "date": str(ind.table.index[-1].date()), "close": float(r["price"]),
                      "pos_conf": float(r["pos_conf"]), "neg_conf": float(r["neg_conf"]), "n_fits": int(r["n_fits"])})
     df = pd.DataFrame(rows).sort_values(["pos_conf", "neg_conf"], ascending=False, kind="stable")
     df.insert(0, "rank", range(1, len(df) + 1))
     if args.json:
         emit_json({"ranking": df.to_dict(orient="records"), "windows": [opts.window_min, opts.window_max,
-                                                                        opts.window_step]})
+                                                                        opts.window_step],
+                   "filter": args.filter, **edge})
         return 0
     print(f"bubble state on each series' last day (DS LPPLS confidence, windows {opts.window_min}.."
           f"{opts.window_max} step {opts.window_step}), ranked by positive-bubble confidence")
@@ -278,6 +311,7 @@ def _register_lppl(subparsers) -> None:
     i.add_argument("--smallest", type=whole_number(1), default=50, help="shortest window, excluded (observations)")
     i.add_argument("--outer-step", type=whole_number(1), default=10, help="step between end dates (observations)")
     i.add_argument("--inner-step", type=whole_number(1), default=10, help="step between window lengths")
+    _add_filter(i)
     _add_run(i)
     i.set_defaults(func=_indicator)
     b = sub.add_parser("backtest", help="score the multi-scale LPPLS confidence as a crash early warning")
@@ -291,6 +325,7 @@ def _register_lppl(subparsers) -> None:
                    help="peak: a fall within --crash-days; epsilon: Johansen-Sornette epsilon-drawdowns")
     b.add_argument("--crash-drop", type=_fraction, default=0.15, help="smallest fall counted as a crash")
     b.add_argument("--crash-days", type=whole_number(1), default=60, help="longest peak-to-trough (trading days)")
+    _add_filter(b)
     _add_run(b)
     b.set_defaults(func=_backtest)
     sc = sub.add_parser("scan", help="rank many series by today's LPPLS bubble state")
@@ -301,6 +336,7 @@ def _register_lppl(subparsers) -> None:
     _add_windows(sc, scan=True)
     sc.add_argument("--workers", type=whole_number(1), default=1, help="local worker processes")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_filter(sc)
     sc.set_defaults(func=_scan)
 
 MARKETS = ("sp500",)

@@ -36,10 +36,21 @@ from toolbox.markets.crashes import CrashRule, find_daily_crashes
 from toolbox.markets.ews.signals import auroc
 
 __all__ = ["BacktestOptions", "Score", "alarm_positions", "score_alarms", "crash_warnings", "choose_threshold", "evaluate_signal",
-           "baseline_signals", "backtest_signal", "SCORE_KEYS"]
+           "baseline_signals", "backtest_signal", "SCORE_KEYS", "ALARM_RULES", "CRASH_TYPES", "label_crashes",
+           "RUN_UP_CRITERION"]
 
 SCORE_KEYS = ("alarms", "hit_rate", "precision", "false_alarms_per_year", "auroc", "lead_time_days_median")
 DAYS_PER_YEAR_TRADING = 252.0
+#: ``crossing``: an alarm when the signal crosses the threshold upward; ``above``: the
+#: signal above the threshold at any time in the horizon warns of the crash (alarms: the
+#: days above it, one per ``min_gap`` trading days, so a signal already high counts)
+ALARM_RULES = ("crossing", "above")
+#: the crash types of :func:`label_crashes`
+CRASH_TYPES = ("run_up_top", "mid_drawdown")
+#: trading days of the run-up-top criterion
+RUN_UP_DAYS = 250
+RUN_UP_CRITERION = (f"run-up top: the peak close is the highest close of the {RUN_UP_DAYS} trading days up to and "
+                    f"including the peak (a {RUN_UP_DAYS}-day high); otherwise a mid-drawdown fall")
 
 
 @dataclass(frozen=True)
@@ -100,14 +111,17 @@ class Score:
         return 2 * p * r / (p + r)
 
 
-def alarm_positions(pos: np.ndarray, signal: np.ndarray, threshold, min_gap: int) -> np.ndarray:
+def alarm_positions(pos: np.ndarray, signal: np.ndarray, threshold, min_gap: int, rule: str = "crossing") -> np.ndarray:
     """Alarm days (positions) of ``signal`` sampled at ``pos`` (increasing trading-day
-    positions): upward crossings of ``threshold`` (scalar or one value per sample), at
-    least ``min_gap`` trading days after the previous alarm."""
+    positions): upward crossings of ``threshold`` (scalar or one value per sample;
+    ``rule="above"``: every sample above it), at least ``min_gap`` trading days after the
+    previous alarm."""
+    if rule not in ALARM_RULES:
+        raise InputError(f"alarm rule must be one of {', '.join(ALARM_RULES)}, got {rule!r}")
     s = np.asarray(signal, float)
     th = np.broadcast_to(np.asarray(threshold, float), s.shape)
     above = np.isfinite(s) & np.isfinite(th) & (s > th)
-    prev = np.concatenate([[False], above[:-1]])
+    prev = np.concatenate([[False], above[:-1]]) if rule == "crossing" else np.zeros_like(above)
     cross = np.flatnonzero(above & ~prev)
     out, last = [], -10 ** 12
     for i in cross:
@@ -118,12 +132,18 @@ def alarm_positions(pos: np.ndarray, signal: np.ndarray, threshold, min_gap: int
 
 
 def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first: int, last: int,
-                 pos: Optional[np.ndarray] = None, signal: Optional[np.ndarray] = None) -> Score:
-    """Score alarm positions against crash-peak positions over trading days ``first..last``."""
+                 pos: Optional[np.ndarray] = None, signal: Optional[np.ndarray] = None,
+                 warn: Optional[np.ndarray] = None) -> Score:
+    """Score alarm positions against crash-peak positions over trading days ``first..last``.
+
+    ``warn``: the days that warn of a crash (detection and lead time; default the
+    alarms): the ``above`` rule passes every day the signal is above its threshold."""
     if horizon < 1:
         raise InputError(f"horizon must be at least one trading day, got {horizon}")
     a = np.asarray(alarms, int)
     a = a[(a >= first) & (a + horizon <= last)]
+    wa = a if warn is None else np.asarray(warn, int)
+    wa = wa[(wa >= first) & (wa + horizon <= last)]
     c = np.asarray(crash_pos, int)
     c = c[(c - horizon >= first) & (c <= last)]
     cs = np.sort(np.asarray(crash_pos, int))
@@ -131,7 +151,7 @@ def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first:
     hit = (j < cs.size) & (cs[np.minimum(j, cs.size - 1)] <= a + horizon) if cs.size else np.zeros(a.size, bool)
     leads = []
     for ci in c:
-        w = a[(a >= ci - horizon) & (a < ci)]
+        w = wa[(wa >= ci - horizon) & (wa < ci)]
         if w.size:
             leads.append(int(ci - w.min()))
     au = float("nan")
@@ -200,11 +220,25 @@ def _grid(signal: np.ndarray) -> np.ndarray:
     return np.unique(np.quantile(s, np.linspace(0.5, 0.995, 40)))
 
 
-def choose_threshold(pos, signal, crash_pos, horizon, first, last, min_gap) -> float:
+def _warn_days(pos, signal, ths, rule):
+    """The days that warn of a crash under ``rule`` (None: the alarms themselves)."""
+    if rule == "crossing":
+        return None
+    th = np.broadcast_to(np.asarray(ths, float), np.shape(signal))
+    return np.asarray(pos, int)[np.isfinite(signal) & np.isfinite(th) & (signal > th)]
+
+
+def _alarm_score(pos, signal, ths, crash_pos, horizon, first, last, min_gap, rule, with_auroc=False):
+    al = alarm_positions(pos, signal, ths, min_gap, rule)
+    extra = (pos, signal) if with_auroc else (None, None)
+    return score_alarms(al, crash_pos, horizon, first, last, *extra, warn=_warn_days(pos, signal, ths, rule))
+
+
+def choose_threshold(pos, signal, crash_pos, horizon, first, last, min_gap, rule: str = "crossing") -> float:
     """The grid threshold of best F1 on ``first..last`` (ties: the higher); inf without crashes."""
     best, th_best = -1.0, np.inf
     for th in _grid(signal[(pos >= first) & (pos <= last)]):
-        sc = score_alarms(alarm_positions(pos, signal, th, min_gap), crash_pos, horizon, first, last)
+        sc = _alarm_score(pos, signal, th, crash_pos, horizon, first, last, min_gap, rule)
         if sc.crashes == 0:
             return np.inf
         if sc.f1 >= best:
@@ -212,12 +246,13 @@ def choose_threshold(pos, signal, crash_pos, horizon, first, last, min_gap) -> f
     return th_best if best > 0 else np.inf
 
 
-def evaluate_signal(pos, signal, crash_pos, horizon, first, last, evaluation, opts: BacktestOptions):
+def evaluate_signal(pos, signal, crash_pos, horizon, first, last, evaluation, opts: BacktestOptions,
+                    rule: str = "crossing"):
     """(Score, threshold per sample, first scored position) for one signal."""
     pos = np.asarray(pos, int)
     signal = np.asarray(signal, float)
     if evaluation == "in-sample":
-        th = choose_threshold(pos, signal, crash_pos, horizon, first, last, opts.min_gap)
+        th = choose_threshold(pos, signal, crash_pos, horizon, first, last, opts.min_gap, rule)
         ths = np.full(signal.shape, th)
         start = first
     elif evaluation == "walk-forward":
@@ -228,7 +263,7 @@ def evaluate_signal(pos, signal, crash_pos, horizon, first, last, evaluation, op
             known_last = t - horizon  # days whose outcome is known at t
             if known_last <= first or not np.any((cp > first + horizon) & (cp <= t)):
                 continue
-            th = choose_threshold(pos, signal, cp[cp <= t], horizon, first, known_last, opts.min_gap)
+            th = choose_threshold(pos, signal, cp[cp <= t], horizon, first, known_last, opts.min_gap, rule)
             seg = (pos >= t) & (pos < t + opts.refit_days)
             ths[seg] = th
             if start is None and np.isfinite(th):
@@ -236,8 +271,7 @@ def evaluate_signal(pos, signal, crash_pos, horizon, first, last, evaluation, op
         start = last if start is None else start
     else:
         raise InputError(f"evaluation must be 'in-sample' or 'walk-forward', got {evaluation!r}")
-    al = alarm_positions(pos, signal, ths, opts.min_gap)
-    return score_alarms(al, crash_pos, horizon, start, last, pos, signal), ths, start
+    return _alarm_score(pos, signal, ths, crash_pos, horizon, start, last, opts.min_gap, rule, True), ths, start
 
 
 def baseline_signals(price: pd.Series, dates: pd.DatetimeIndex) -> Dict[str, pd.Series]:
@@ -280,9 +314,13 @@ def _random_baseline(sc_ref: Score, pos, crash_pos, horizon, first, last, rng) -
 
 
 def backtest_signal(price: pd.Series, signal: pd.Series, crashes: pd.DataFrame, evaluation: str,
-                    options: BacktestOptions) -> Dict[int, Dict[str, object]]:
+                    options: BacktestOptions, rule: str = "crossing") -> Dict[int, Dict[str, object]]:
     """Score ``signal`` (on a subset of the trading days of ``price``) and the baselines
-    for every horizon: ``{horizon: {keys..., "threshold", "baselines": {name: keys}}}``."""
+    for every horizon under the alarm ``rule``:
+    ``{horizon: {keys..., "threshold", "baselines": {name: keys}}}``.
+
+    The random baseline draws as many alarm days as the signal raised; under the
+    ``above`` rule they warn only on their own days (the rate is the signal's)."""
     options.check()
     dates = price.index
     pos = dates.get_indexer(signal.index)
@@ -294,7 +332,7 @@ def backtest_signal(price: pd.Series, signal: pd.Series, crashes: pd.DataFrame, 
     out = {}
     for h in options.horizons:
         sc, ths, start = evaluate_signal(pos, signal.to_numpy(float), crash_pos, int(h), first, last, evaluation,
-                                         options)
+                                         options, rule)
         d = _score_dict(sc, dates)
         fin = ths[np.isfinite(ths)]
         d["threshold"] = float(fin[-1]) if fin.size else float("nan")
@@ -304,7 +342,8 @@ def backtest_signal(price: pd.Series, signal: pd.Series, crashes: pd.DataFrame, 
                "n": int(options.n_random)}
         bl["random"] = _random_baseline(sc, pos, crash_pos, int(h), start, last, rng)
         for name, s in base.items():
-            bsc, bth, _ = evaluate_signal(pos, s.to_numpy(float), crash_pos, int(h), first, last, evaluation, options)
+            bsc, bth, _ = evaluate_signal(pos, s.to_numpy(float), crash_pos, int(h), first, last, evaluation, options,
+                                          rule)
             bd = _score_dict(bsc, dates)
             fin = bth[np.isfinite(bth)]
             bd["threshold"] = float(fin[-1]) if fin.size else float("nan")
@@ -314,10 +353,56 @@ def backtest_signal(price: pd.Series, signal: pd.Series, crashes: pd.DataFrame, 
     return out
 
 
+def label_crashes(price: pd.Series, crashes: pd.DataFrame, days: int = RUN_UP_DAYS) -> pd.Series:
+    """The type of each crash (:data:`CRASH_TYPES`, :data:`RUN_UP_CRITERION`): a
+    ``run_up_top`` when its peak close is the highest of the ``days`` trading days up to
+    and including the peak (fewer at the start of the data), else a ``mid_drawdown``
+    fall (the second leg of a decline, which a positive-bubble indicator is not meant to
+    see)."""
+    if int(days) < 1:
+        raise InputError(f"days must be a positive number of trading days, got {days}")
+    hi = price.rolling(int(days), min_periods=1).max()
+    out = []
+    for d in crashes["peak_date"]:
+        d = pd.Timestamp(d)
+        out.append("run_up_top" if float(price.loc[d]) >= float(hi.loc[d]) else "mid_drawdown")
+    return pd.Series(out, index=crashes.index, name="type", dtype=object)
+
+
 def crash_list(price: pd.Series, rule: CrashRule) -> Tuple[pd.DataFrame, List[Dict[str, object]]]:
-    """The crashes and their JSON form (peak dates and depths)."""
+    """The crashes (with their ``type``, :func:`label_crashes`) and their JSON form (peak
+    dates, depths and types)."""
     c = find_daily_crashes(price, rule)
-    return c, [{"peak_date": str(r.peak_date.date()), "depth": float(r.depth)} for r in c.itertuples()]
+    c = c.assign(type=label_crashes(price, c)) if len(c) else c.assign(type=pd.Series([], dtype=object))
+    return c, [{"peak_date": str(r.peak_date.date()), "depth": float(r.depth), "type": r.type}
+               for r in c.itertuples()]
+
+
+def _scores(price, signal, crashes, evaluation, opts, rule) -> Dict[str, object]:
+    """The current keys of the backtest JSON for one crash set and alarm rule."""
+    res = backtest_signal(price, signal, crashes, evaluation, opts, rule)
+    by_h = {}
+    for h, d in res.items():
+        by_h[str(h)] = {**{k: d[k] for k in SCORE_KEYS}, "evaluation": evaluation, "threshold": d["threshold"],
+                        "scored_from": d["scored_from"], "crashes_scored": d["crashes_scored"],
+                        "crashes_detected": d["crashes_detected"], "baselines": d["baselines"]}
+    top = dict(by_h[str(opts.horizons[0])])
+    return {**{k: top[k] for k in SCORE_KEYS}, "evaluation": evaluation, "baselines": top["baselines"],
+            "horizon": int(opts.horizons[0]), "threshold": top["threshold"], "alarm_rule": rule,
+            "crashes_scored": top["crashes_scored"], "crashes_detected": top["crashes_detected"], "by_horizon": by_h}
+
+
+def _by_type(price, signal, crashes, evaluation, opts, rule) -> Dict[str, object]:
+    return {t: _scores(price, signal, crashes[crashes["type"] == t], evaluation, opts, rule) for t in CRASH_TYPES}
+
+
+def fit_edge_counts(fits: pd.DataFrame) -> Dict[str, object]:
+    """How many fits (and qualified fits) sit on the edge of the search box."""
+    edge = fits["on_edge"].astype(bool) if "on_edge" in fits else pd.Series(False, index=fits.index)
+    q = fits["qualified"].astype(bool)
+    return {"qualified_on_search_edge": int((edge & q).sum()), "qualified_fits": int(q.sum()),
+            "share_on_search_edge": float(edge.mean()) if len(fits) else float("nan"),
+            "share_qualified_on_search_edge": float((edge & q).sum() / q.sum()) if q.any() else float("nan")}
 
 
 def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None,
@@ -331,7 +416,12 @@ def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None
     Returns the JSON object: ``crashes``, ``alarms``, ``hit_rate``, ``precision``,
     ``false_alarms_per_year``, ``auroc``, ``lead_time_days_median``, ``evaluation``,
     ``baselines``, ``fits``, ``seconds`` for the first horizon, with ``horizon``,
-    ``threshold`` and ``by_horizon`` (the same keys for every horizon).
+    ``threshold`` and ``by_horizon`` (the same keys for every horizon), all under the
+    ``crossing`` alarm rule on every crash; ``by_crash_type`` (``run_up_top``,
+    ``mid_drawdown``: the same keys on each set of crashes, :func:`label_crashes`);
+    ``by_alarm_rule`` (``crossing``, ``above``: the same keys with their own
+    ``by_crash_type``); ``alarm_rule`` in each; ``filter`` (the preset) and the
+    search-edge counts of :func:`fit_edge_counts`.
     """
     from toolbox.markets.lppl.scale import multiscale_indicator
 
@@ -346,21 +436,26 @@ def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None
     price = series.loc[:tb.index[-1]]
     crashes, clist = crash_list(price, opts.crash)
     crashes_in = crashes[(crashes["peak_date"] > tb.index[0]) & (crashes["peak_date"] <= tb.index[-1])]
-    res = backtest_signal(price, tb["pos_conf"], crashes, evaluation, opts)
-    by_h = {}
-    for h, d in res.items():
-        by_h[str(h)] = {**{k: d[k] for k in SCORE_KEYS}, "evaluation": evaluation, "threshold": d["threshold"],
-                        "scored_from": d["scored_from"], "crashes_scored": d["crashes_scored"],
-                        "crashes_detected": d["crashes_detected"], "baselines": d["baselines"]}
-    h0 = str(opts.horizons[0])
-    top = dict(by_h[h0])
+    sig = tb["pos_conf"]
+    rules = {}
+    for rule in ALARM_RULES:
+        rules[rule] = {**_scores(price, sig, crashes, evaluation, opts, rule),
+                       "by_crash_type": _by_type(price, sig, crashes, evaluation, opts, rule)}
+    top = rules["crossing"]
+    eng = getattr(getattr(ind, "options", None), "engine", None)
     return {
         "crashes": [c for c in clist if tb.index[0] < pd.Timestamp(c["peak_date"]) <= tb.index[-1]],
         **{k: top[k] for k in SCORE_KEYS}, "evaluation": evaluation, "baselines": top["baselines"],
         "fits": int(len(ind.fits)), "seconds": float(ind.seconds),
         "horizon": int(opts.horizons[0]), "threshold": top["threshold"], "crash_definition": opts.crash.describe(),
         "n_crashes": int(len(crashes_in)), "first_day": str(tb.index[0].date()), "last_day": str(tb.index[-1].date()),
-        "by_horizon": by_h,
+        "by_horizon": top["by_horizon"], "alarm_rule": "crossing",
+        "filter": eng.filters.name if eng is not None else None,
+        "search_box": eng.bounds.describe() if eng is not None else None,
+        **fit_edge_counts(ind.fits),
+        "crash_types": {"criterion": RUN_UP_CRITERION,
+                        **{t: int((crashes_in["type"] == t).sum()) for t in CRASH_TYPES}},
+        "by_crash_type": top["by_crash_type"], "by_alarm_rule": rules,
     }
 
 

@@ -110,13 +110,17 @@ def prepare_window(series: pd.Series, start=None, end=None, min_obs: int = 20) -
 class LpplsBounds:
     """The search box of the ``lppls`` method.
 
-    ``tc`` lies in ``(t2, t2 + tc_frac_max (t2 - t1)]``; the open lower end is
-    implemented as ``t2 + tc_gap_days``.
+    ``tc`` lies in ``[t2 + tc_frac_min (t2 - t1), t2 + tc_frac_max (t2 - t1)]`` (a tc
+    before t2 uses ``|tc - t|``, as the literature); without ``tc_frac_min`` (the
+    legacy box) in ``(t2, t2 + tc_frac_max (t2 - t1)]``, the open lower end implemented
+    as ``t2 + tc_gap_days``. The defaults are the legacy box; :data:`WIDE_BOX` is the box
+    the published filters are searched in.
     """
     m: Tuple[float, float] = (0.1, 0.9)
     omega: Tuple[float, float] = (6.0, 13.0)
     tc_frac_max: float = 0.2
     tc_gap_days: float = 1.0
+    tc_frac_min: Optional[float] = None
 
     def check(self) -> None:
         for name in ("m", "omega"):
@@ -129,53 +133,171 @@ class LpplsBounds:
             raise InputError(f"tc_frac_max must be positive, got {self.tc_frac_max}")
         if not self.tc_gap_days > 0:
             raise InputError(f"tc_gap_days must be positive, got {self.tc_gap_days}")
+        if self.tc_frac_min is not None and not -1 < self.tc_frac_min < self.tc_frac_max:
+            raise InputError(f"tc_frac_min must lie in (-1, tc_frac_max), got {self.tc_frac_min}")
 
     def box(self, win_span_years: float) -> Tuple[np.ndarray, np.ndarray]:
         """Bounds on the scaled variables (s_c = (tc - t2)/span, m, omega)."""
-        lo_s = self.tc_gap_days / DAYS_PER_YEAR / win_span_years
+        if self.tc_frac_min is not None:
+            lo_s = float(self.tc_frac_min)
+        else:
+            lo_s = self.tc_gap_days / DAYS_PER_YEAR / win_span_years
         hi_s = self.tc_frac_max
         if not lo_s < hi_s:
             raise FitError(f"the tc box is empty: t2 + {self.tc_gap_days} days is beyond t2 + "
                            f"{self.tc_frac_max} x window span")
         return (np.array([lo_s, self.m[0], self.omega[0]]), np.array([hi_s, self.m[1], self.omega[1]]))
 
+    def describe(self) -> str:
+        lo = f"t2 {self.tc_frac_min:+g} dt" if self.tc_frac_min is not None else "t2 (open)"
+        return (f"tc in [{lo}, t2 + {self.tc_frac_max:g} dt], m in [{self.m[0]:g}, {self.m[1]:g}], "
+                f"omega in [{self.omega[0]:g}, {self.omega[1]:g}]")
+
+
+#: the search box around the published filters: tc from t2 - 0.2 dt to t2 + 0.5 dt, m in
+#: [0.01, 2], omega in [1, 50]. It contains each filter with a margin except at m = 0.01
+#: (the filters' own lower end, or below it): under m ~ 0.01 the power law is numerically
+#: a constant plus a logarithm and the normal equations lose digits (the slaved cost at
+#: m = 0.001 is off by 3% in the uncentred CasADi graph, 1e-5 at m = 0.01); an optimum
+#: there is on the box's edge and never qualifies
+WIDE_BOX = LpplsBounds(m=(0.01, 2.0), omega=(1.0, 50.0), tc_frac_max=0.5, tc_frac_min=-0.2)
+
+
+def on_search_edge(x, lb, ub, rtol: float = 1e-6) -> bool:
+    """Whether a scaled optimum ``x`` (s_c, m, omega) lies on an edge of its box."""
+    x, lb, ub = (np.asarray(v, float) for v in (x, lb, ub))
+    tol = rtol * np.maximum(ub - lb, 1e-12) + 1e-10  # as the fits' active bounds
+    return bool(np.any((x <= lb + tol) | (x >= ub - tol)))
+
 
 @dataclass(frozen=True)
 class Filters:
-    """The literature's qualification filters for an LPPLS fit (all configurable).
+    """The qualification filters of an LPPLS fit, as a named preset (all configurable).
 
-    A fit qualifies when ``m`` and ``omega`` lie in their ranges, tc lies within
-    ``tc_frac`` window spans after t2, the number of oscillations
-    ``O = omega / (2 pi) ln((tc - t1)/(tc - t2))`` is at least ``oscillations_min``, the
-    damping ``D = m |B| / (omega |C|)`` (``|C| = hypot(C1, C2)``) is at least
-    ``damping_min``, and the relative error (RMSE of the log-price residuals, i.e.
-    the typical relative price error) is at most ``rel_error_max``. The defaults
-    follow Filimonov & Sornette (2013) and Sornette et al. (2015).
+    A fit qualifies when ``m`` and ``omega`` lie in their ranges; tc lies in
+    ``[t2 + tc_frac[0] dt, t2 + tc_frac[1] dt]`` (``dt = t2 - t1``; and, with
+    ``tc_days``, within ``[t2 - tc_days[0], t2 + tc_days[1]]`` calendar days); the number
+    of oscillations ``O = omega / (2 pi) ln|(tc - t1)/(tc - t2)|`` is at least
+    ``oscillations_min`` (without ``oscillations_abs`` O is undefined, so failed, for
+    ``t1 < tc < t2``); the damping ``D = m |B| / (omega |C|)`` (``|C| = hypot(C1, C2)``;
+    infinite when C = 0) is at least ``damping_min``; the relative error (RMSE of the
+    log-price residuals, the typical relative price error) is at most
+    ``rel_error_max``; ``strict`` makes every inequality strict (the ``lppls`` package).
+
+    Two conditions hold for every preset: the power law must carry a trend (the log
+    price it moves over the window, ``|B| | |tc - t1|^m - |tc - t2|^m |``, at least
+    ``trend_min``: a flat price has B ~ 0 and no bubble), and, with
+    ``reject_search_edge``, the optimum must not lie on the edge of the search box
+    (an optimum pinned to the box is not an optimum of the model).
+
+    Presets (:func:`filter_preset`): ``sornette2015`` (the default), ``lppls`` and
+    ``legacy``; :data:`FILTER_SOURCES` names each one's source.
     """
-    m: Tuple[float, float] = (0.01, 0.99)
-    omega: Tuple[float, float] = (2.0, 15.0)
-    tc_frac: Tuple[float, float] = (0.0, 0.2)
+    name: str = "sornette2015"
+    m: Tuple[float, float] = (0.01, 1.2)
+    omega: Tuple[float, float] = (2.0, 25.0)
+    tc_frac: Tuple[float, float] = (-0.05, 0.1)
+    tc_days: Optional[Tuple[float, float]] = None
     oscillations_min: float = 2.5
-    damping_min: float = 0.5
+    oscillations_abs: bool = True
+    damping_min: float = 0.8
     rel_error_max: float = 0.05
+    strict: bool = False
+    trend_min: float = 0.01
+    reject_search_edge: bool = True
 
-    def evaluate(self, tc, m, omega, B, C1, C2, rmse, t1, t2) -> Dict[str, float]:
-        """The filter quantities and each condition's verdict."""
+    def evaluate(self, tc, m, omega, B, C1, C2, rmse, t1, t2, on_edge: bool = False) -> Dict[str, float]:
+        """The filter quantities and each condition's verdict (``on_edge``: the optimum
+        lies on the edge of the search box)."""
         span = t2 - t1
         C = math.hypot(C1, C2)
-        osc = omega / (2 * math.pi) * math.log((tc - t1) / (tc - t2)) if tc > t2 else float("nan")
+        ratio = (tc - t1) / (tc - t2) if tc != t2 else float("inf")
+        if self.oscillations_abs:
+            osc = omega / (2 * math.pi) * math.log(abs(ratio)) if ratio != 0 else float("nan")
+        else:
+            osc = omega / (2 * math.pi) * math.log(ratio) if ratio > 0 else float("nan")
         damp = m * abs(B) / (omega * C) if C > 0 and omega > 0 else float("inf")
+        trend = abs(B) * abs(abs(tc - t1) ** m - abs(tc - t2) ** m)
+        le = (lambda a, b: a < b) if self.strict else (lambda a, b: a <= b)
+        tc_lo, tc_hi = t2 + self.tc_frac[0] * span, t2 + self.tc_frac[1] * span
+        if self.tc_days is not None:
+            tc_lo = max(tc_lo, t2 - self.tc_days[0] / DAYS_PER_YEAR)
+            tc_hi = min(tc_hi, t2 + self.tc_days[1] / DAYS_PER_YEAR)
         out = {
-            "oscillations": osc, "damping": damp, "rel_error": rmse,
-            "ok_m": self.m[0] <= m <= self.m[1],
-            "ok_omega": self.omega[0] <= omega <= self.omega[1],
-            "ok_tc": t2 + self.tc_frac[0] * span <= tc <= t2 + self.tc_frac[1] * span + 1e-12,
-            "ok_oscillations": bool(osc >= self.oscillations_min),
-            "ok_damping": bool(damp >= self.damping_min),
-            "ok_rel_error": bool(rmse <= self.rel_error_max),
+            "oscillations": osc, "damping": damp, "rel_error": rmse, "trend": trend,
+            "ok_m": le(self.m[0], m) and le(m, self.m[1]),
+            "ok_omega": le(self.omega[0], omega) and le(omega, self.omega[1]),
+            "ok_tc": le(tc_lo - 1e-12, tc) and le(tc, tc_hi + 1e-12),
+            "ok_oscillations": bool(le(self.oscillations_min, osc)),
+            "ok_damping": bool(le(self.damping_min, damp)),
+            "ok_rel_error": bool(le(rmse, self.rel_error_max)),
+            "ok_trend": bool(trend >= self.trend_min),
+            "ok_search_edge": not (self.reject_search_edge and bool(on_edge)),
         }
         out["qualified"] = all(v for k, v in out.items() if k.startswith("ok_"))
         return out
+
+    def qualify(self, fits) -> np.ndarray:
+        """:meth:`evaluate` on every row of a fit table (:data:`engine.FIT_COLUMNS`:
+        start and end dates, tc, m, omega, B, C1, C2, rmse, on_edge): the verdicts."""
+        t1 = decimal_year(fits["start"])
+        t2 = decimal_year(fits["end"])
+        edge = fits["on_edge"].to_numpy(bool) if "on_edge" in fits else np.zeros(len(fits), bool)
+        cols = [fits[c].to_numpy(float) for c in ("tc", "m", "omega", "B", "C1", "C2", "rmse")]
+        return np.array([self.evaluate(*(c[i] for c in cols), t1[i], t2[i], edge[i])["qualified"]
+                         for i in range(len(fits))], bool)
+
+
+#: the presets' sources
+FILTER_SOURCES = {
+    "sornette2015": "condition 1 of Sornette, Demos, Zhang, Cauwels, Filimonov & Zhang (2015), 'Real-time "
+                    "prediction and post-mortem analysis of the Shanghai 2015 stock market bubble and crash', "
+                    "J. Investment Strategies 4(4): tc in [t2 - 0.05 dt, t2 + 0.1 dt], m in [0.01, 1.2], "
+                    "omega in [2, 25], oscillations >= 2.5, damping >= 0.8, relative error <= 0.05",
+    "lppls": "the indicator filter of the lppls Python package (0.6.x, compute_indicators defaults): "
+             "max(t2 - 60 days, t2 - 0.5 dt) < tc < min(t2 + 252 days, t2 + 0.5 dt) (days of its ordinal "
+             "time axis, i.e. calendar days), 0 < m < 1, 2 < omega < 15, O > 2.5 (undefined, so failed, "
+             "for tc inside the window), D > 0.5, no relative-error bound",
+    "legacy": "the filter faultcast used before the presets (m in [0.01, 0.99], omega in [2, 15], tc in "
+              "(t2, t2 + 0.2 dt], O >= 2.5, D >= 0.5, relative error <= 0.05) on its old search box "
+              "(tc in (t2, t2 + 0.2 dt], m in [0.1, 0.9], omega in [6, 13]), which lies inside the filter: "
+              "kept for comparison; an optimum on that box's edge is not rejected",
+}
+
+_PRESETS = {
+    "sornette2015": Filters(),
+    "lppls": Filters(name="lppls", m=(0.0, 1.0), omega=(2.0, 15.0), tc_frac=(-0.5, 0.5), tc_days=(60.0, 252.0),
+                     oscillations_min=2.5, oscillations_abs=False, damping_min=0.5, rel_error_max=float("inf"),
+                     strict=True),
+    "legacy": Filters(name="legacy", m=(0.01, 0.99), omega=(2.0, 15.0), tc_frac=(0.0, 0.2), oscillations_min=2.5,
+                      oscillations_abs=False, damping_min=0.5, rel_error_max=0.05, reject_search_edge=False),
+}
+
+#: the search box of each preset
+SEARCH_BOXES = {"sornette2015": WIDE_BOX, "lppls": WIDE_BOX, "legacy": LpplsBounds()}
+
+#: the preset names, the default first
+FILTER_PRESETS = tuple(_PRESETS)
+DEFAULT_FILTER = "sornette2015"
+
+
+def filter_preset(name: str) -> Filters:
+    """The filters of a named preset (:data:`FILTER_PRESETS`).
+
+    Raises
+    ------
+    InputError
+        An unknown name.
+    """
+    if name not in _PRESETS:
+        raise InputError(f"unknown filter preset {name!r} (choose {', '.join(FILTER_PRESETS)})")
+    return _PRESETS[name]
+
+
+def search_box(name: str) -> LpplsBounds:
+    """The search box the preset ``name`` is searched in."""
+    filter_preset(name)
+    return SEARCH_BOXES[name]
 
 
 @dataclass(frozen=True)
@@ -185,7 +307,7 @@ class LpplsOptions:
     Parameters
     ----------
     bounds : LpplsBounds
-        The search box.
+        The search box (default :data:`WIDE_BOX`, around the default filters).
     starts : str
         ``"grid"`` (cell midpoints of a ``grid`` = (n_tc, n_m, n_omega) lattice of the
         box) or ``"sobol"`` (the first ``n_sobol`` points of an unscrambled Sobol
@@ -203,13 +325,13 @@ class LpplsOptions:
     min_obs : int
         Smallest window accepted.
     filters : Filters
-        Qualification filters.
+        Qualification filters (default the ``sornette2015`` preset).
     """
-    bounds: LpplsBounds = field(default_factory=LpplsBounds)
+    bounds: LpplsBounds = WIDE_BOX
     starts: str = "grid"
-    grid: Tuple[int, int, int] = (4, 3, 5)
+    grid: Tuple[int, int, int] = (5, 4, 16)
     n_sobol: int = 64
-    polish: Optional[int] = 3
+    polish: Optional[int] = 4
     tol: float = 1e-7
     max_iter: int = 200
     mu_init: float = 0.1

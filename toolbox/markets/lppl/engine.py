@@ -33,7 +33,9 @@ import numpy as np
 import pandas as pd
 
 from toolbox.errors import FitError, InputError
-from toolbox.markets.lppl.common import DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window
+from models.lppl import TINY
+from toolbox.markets.lppl.common import (DAYS_PER_YEAR, DEFAULT_FILTER, WIDE_BOX, Filters, LpplsBounds, LpplsOptions,
+                                        Window, filter_preset, on_search_edge, search_box)
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
 from toolbox.markets.lppl.native import KERNELS, screen_sse, use_native
 from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _near, _newton_windows, _run_newton
@@ -42,7 +44,7 @@ __all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", 
 
 #: the columns of one fit row (the engine's output and the indicator's chunk files)
 FIT_COLUMNS = ("end", "start", "n_obs", "tc", "m", "omega", "A", "B", "C1", "C2", "sse", "rmse", "qualified",
-               "oscillations", "damping", "n_polished")
+               "oscillations", "damping", "n_polished", "on_edge")
 
 
 @dataclass(frozen=True)
@@ -52,8 +54,10 @@ class EngineOptions:
     Parameters
     ----------
     n_tc, n_m, n_omega : int
-        Screen grid: ``tc - t2`` log-spaced over the longest window's tc range, ``m``
-        and ``omega`` evenly spaced over their box, end points included.
+        Screen grid: ``tc - t2`` log-spaced over the longest window's tc range after t2
+        (``n_tc`` cells) and, when the box lets tc fall before t2, ``n_tc_before`` cells
+        log-spaced before it (on half days, never on an observation), ``m`` and ``omega``
+        evenly spaced over their box, end points included.
     polish : int
         Best local minima of the screen refined by IPOPT in each window.
     tol, max_iter, mu_init : IPOPT settings (``mu_init`` small: polish in the basin).
@@ -63,11 +67,14 @@ class EngineOptions:
         The screen's and the Newton polish's inner loops: compiled C
         (:mod:`toolbox.markets.lppl.native`; ``"auto"`` when a C compiler works) or numpy.
         Both give the same results to rounding.
-    bounds, filters : the box and the qualification filters.
+    bounds, filters : the box and the qualification filters (:meth:`preset` gives a
+        preset's filters with its box; the default is ``sornette2015`` in
+        :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
     """
     n_tc: int = 20
     n_m: int = 5
     n_omega: int = 13
+    n_tc_before: int = 6
     polish: int = 2
     method: str = "newton"
     newton_rtol: float = 1e-10
@@ -81,12 +88,21 @@ class EngineOptions:
     mu_init: float = 1e-4
     pad_bucket: int = 50
     kernel: str = "auto"
-    bounds: LpplsBounds = field(default_factory=LpplsBounds)
+    bounds: LpplsBounds = WIDE_BOX
     filters: Filters = field(default_factory=Filters)
+
+    @classmethod
+    def preset(cls, name: str = DEFAULT_FILTER, **kw) -> "EngineOptions":
+        """The engine with a filter preset, in that preset's search box (the legacy box
+        with its legacy grid)."""
+        box = search_box(name)
+        if box.tc_frac_min is None:
+            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, **kw}
+        return cls(bounds=box, filters=filter_preset(name), **kw)
 
     def check(self) -> None:
         self.bounds.check()
-        for nm in ("n_tc", "n_m", "n_omega", "polish", "max_iter", "pad_bucket"):
+        for nm in ("n_tc", "n_m", "n_omega", "n_tc_before", "polish", "max_iter", "pad_bucket"):
             if int(getattr(self, nm)) < 1:
                 raise InputError(f"{nm} must be a positive integer, got {getattr(self, nm)}")
         if not self.tol > 0 or not self.mu_init > 0 or not self.newton_rtol > 0:
@@ -112,6 +128,14 @@ def _axes(opts: EngineOptions, span_max: float) -> Tuple[np.ndarray, np.ndarray,
         raise FitError("the tc box of the longest window is empty")
     # end points included: LPPLS optima often sit on the box (tc_max, omega_min, m_max)
     dtc = np.exp(np.linspace(lo, hi, opts.n_tc))
+    if b.tc_frac_min is not None and b.tc_frac_min < 0:
+        # before t2: half days back from t2 (a trading day is a whole number of days, so
+        # a cell never falls on an observation), log-spaced up to the box's lower end
+        half = 0.5 / DAYS_PER_YEAR
+        hi_b = math.log(-b.tc_frac_min * span_max)
+        back = np.exp(np.linspace(math.log(half), hi_b, opts.n_tc_before))
+        back = np.unique((np.floor(back * DAYS_PER_YEAR) + 0.5) / DAYS_PER_YEAR)
+        dtc = np.concatenate([-back[::-1], dtc])
     m = np.linspace(b.m[0], b.m[1], opts.n_m)
     om = np.linspace(b.omega[0], b.omega[1], opts.n_omega)
     return dtc, m, om
@@ -154,6 +178,8 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     spans = t2 - t[-lengths]  # t1 of each window is t[-L]
     dtc, m, om = _axes(opts, float(spans.max()))
     inbox = dtc[None, :] <= opts.bounds.tc_frac_max * spans[:, None] * (1 + 1e-12)   # (K, T)
+    if opts.bounds.tc_frac_min is not None:
+        inbox &= dtc[None, :] >= opts.bounds.tc_frac_min * spans[:, None] * (1 + 1e-12)
     if use_native(opts.kernel):
         sse = screen_sse(t2 - tt, yy, dtc, m, om, lengths)
         sse = np.where(inbox[:, :, None, None] & np.isfinite(sse), sse, np.inf)
@@ -162,7 +188,7 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     bs = int(np.gcd.reduce(lengths))
     J = Lmax // bs
     idx = lengths // bs - 1                                       # (K,) block index of each window's end
-    lg = np.log(dtc[:, None] + (t2 - tt)[None, :])                # (T, N)
+    lg = np.log(np.abs(dtc[:, None] + (t2 - tt)[None, :]) + TINY)  # (T, N): ln |tc - t|
     e1 = np.exp(m[None, :, None] * lg[:, None, :])                # (T, M, N)
     e2 = e1 * e1
     ph = om[None, :, None] * lg[:, None, :]                       # (T, W, N)
@@ -258,11 +284,13 @@ def _row(end, start, t1, t2, L, x, sse, beta, ymean, opts: EngineOptions, n_poli
     sse = max(float(sse), 0.0)
     tc = t2 + sc * span
     rmse = math.sqrt(sse / L)
-    flt = opts.filters.evaluate(tc, m, om, B * k, C1y, C2y, rmse, t1, t2)
+    lb, ub = opts.bounds.box(span)
+    edge = on_search_edge(x, lb, ub)
+    flt = opts.filters.evaluate(tc, m, om, B * k, C1y, C2y, rmse, t1, t2, on_edge=edge)
     return {"end": end, "start": start, "n_obs": int(L), "tc": float(tc), "m": m, "omega": om,
             "A": A + ymean, "B": B * k, "C1": C1y, "C2": C2y, "sse": sse, "rmse": rmse,
             "qualified": bool(flt["qualified"]), "oscillations": float(flt["oscillations"]),
-            "damping": float(flt["damping"]), "n_polished": int(n_polished)}
+            "damping": float(flt["damping"]), "n_polished": int(n_polished), "on_edge": bool(edge)}
 
 
 def _polish_ipopt(dates, price, t, lengths, sel, sse, lmin, axes, opts, should_stop, n_starts):
@@ -299,7 +327,7 @@ def _ipopt_row(prob, fopts, X0, opts, should_stop):
             "omega": fit.omega, "A": fit.A, "B": fit.B, "C1": fit.C1, "C2": fit.C2, "sse": fit.sse,
             "rmse": fit.rmse, "qualified": bool(fit.qualified),
             "oscillations": float(fit.filters["oscillations"]), "damping": float(fit.filters["damping"]),
-            "n_polished": int(pol.shape[0])}
+            "n_polished": int(pol.shape[0]), "on_edge": bool(fit.active_bounds)}
 
 
 def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: Sequence[int],

@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 
 from toolbox.errors import FitError, InputError
-from toolbox.markets.lppl.common import LpplsOptions, Window, _interrupts, _stop, decimal_year, prepare_window
+from toolbox.markets.lppl.common import (LpplsOptions, Window, _interrupts, _stop, decimal_year, filter_preset,
+                                        prepare_window, search_box)
 from toolbox.markets.lppl.lppls import _LpplsProblem, _fit_problem, _make_fit
 
 
@@ -27,7 +28,9 @@ class IndicatorOptions:
     lengths). Sub-windows are padded to multiples of ``pad_bucket`` observations so that
     a handful of solvers serve every length. ``warm_start`` adds the neighbouring
     (next longer) window's optimum to the ranked starts. The default per-window
-    multi-start is a 2 x 2 x 8 grid (omega, the most multimodal direction, finest)
+    multi-start is a 2 x 2 x 8 grid (omega, the most multimodal direction, finest) over
+    the legacy box with the legacy filters (this indicator is kept as the benchmark of
+    the single-window fit; the multi-scale indicator of :mod:`.scale` is the one used)
     with the two best-ranked starts (on distinct omega levels) polished by IPOPT started
     with a small barrier parameter (``mu_init=1e-4``).
     """
@@ -37,7 +40,9 @@ class IndicatorOptions:
     inner_step: int = 10
     pad_bucket: int = 50
     warm_start: bool = True
-    fit: LpplsOptions = field(default_factory=lambda: LpplsOptions(grid=(2, 2, 8), polish=2, mu_init=1e-4))
+    fit: LpplsOptions = field(default_factory=lambda: LpplsOptions(bounds=search_box("legacy"),
+                                                                   filters=filter_preset("legacy"), grid=(2, 2, 8),
+                                                                   polish=2, mu_init=1e-4))
 
     def check(self) -> None:
         self.fit.check()

@@ -247,13 +247,14 @@ def _make_fit(prob: _LpplsProblem, opts: LpplsOptions, x, X, pol, seconds) -> Lp
     sse = max(sse, 0.0)
     tc = win.t2 + x[0] * win.span
     rmse = math.sqrt(sse / win.n)
-    flt = opts.filters.evaluate(tc, x[1], x[2], B, C1, C2, rmse, win.t1, win.t2)
+    active = _active(x, prob.lb, prob.ub, ("tc", "m", "omega"))
+    flt = opts.filters.evaluate(tc, x[1], x[2], B, C1, C2, rmse, win.t1, win.t2, on_edge=bool(active))
     fbest = np.nanmin(pol[:, 7]) if pol.size else sse
     n_at_best = int(np.sum(np.abs(pol[:, 7] - fbest) <= 1e-6 * max(fbest, 1e-12))) if pol.size else 0
     return LpplsFit(
         method="lppls", start=win.dates[0], end=win.dates[-1], tc=float(tc), m=float(x[1]),
         omega=float(x[2]), A=A, B=B, C1=C1, C2=C2, sse=sse, rmse=rmse, n_obs=win.n,
-        t1=win.t1, t2=win.t2, active_bounds=_active(x, prob.lb, prob.ub, ("tc", "m", "omega")),
+        t1=win.t1, t2=win.t2, active_bounds=active,
         qualified=bool(flt["qualified"]), filters=flt, n_starts=int(X.shape[0]),
         n_polished=int(pol.shape[0]), n_at_best=n_at_best, seconds=float(seconds),
         dates=win.dates, price=win.price, starts=X, polished=pol)

@@ -71,6 +71,9 @@ int fc_lppl_cpu_avx2(void)
 }
 
 #define PB 64 /* points per block */
+/* |tc - t| + FC_TINY: the literature's form for tc on either side of t, finite when tc
+   falls on an observation (models.lppl.TINY) */
+#define FC_TINY 1e-12
 
 /* cos and sin of ph[0..n) (two loops: a merged sincos has no vector form) */
 static void fc_cos_sin(int64_t n, const double *restrict ph, double *restrict c, double *restrict s)
@@ -109,7 +112,7 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
         for (int64_t n0 = 0; n0 < N && p < K; n0 += PB) {
             const int64_t nb = N - n0 < PB ? N - n0 : PB;
 #pragma omp simd
-            for (int64_t q = 0; q < nb; ++q) lgb[q] = log(d + gap[n0 + q]);
+            for (int64_t q = 0; q < nb; ++q) lgb[q] = log(__builtin_fabs(d + gap[n0 + q]) + FC_TINY);
             for (int64_t q = 0; q < nb; ++q) {
                 for (int64_t i = 0; i < M; ++i) ea[q * M + i] = mm[i] * lgb[q];
                 for (int64_t j = 0; j < W; ++j) ph[q * W + j] = om[j] * lgb[q];
@@ -223,9 +226,9 @@ int fc_lppl_moments(int64_t B, int64_t N, const double *x, const double *s, cons
             double *restrict L = fac[1], *restrict ri = fac[0];
 #pragma omp simd
             for (int64_t i = 0; i < nb; ++i) {
-                const double dt = sc - sb[n0 + i];
-                L[i] = log(dt);
-                ri[i] = 1.0 / dt;
+                const double dt = sc - sb[n0 + i], ad = __builtin_fabs(dt) + FC_TINY;
+                L[i] = log(ad);
+                ri[i] = __builtin_copysign(1.0, dt) / ad;
                 ph[i] = om * L[i];
             }
             double *restrict we1 = ch[0];

@@ -16,8 +16,9 @@ r L, L^2}`` (eleven weighted channels times six factors: one batched matrix prod
 the envelope theorem gives the derivatives of the concentrated cost.
 
 The iteration is a Levenberg-Marquardt-damped Newton method in the transformed, box-scaled
-variables ``u = ((ln s_c, m, omega) - lo) / (hi - lo)`` in [0, 1]^3 (the tc direction in
-logarithm: the cost changes fastest near t2). Bounds are handled by an active set (a
+variables ``u = ((asinh(s_c / a), m, omega) - lo) / (hi - lo)`` in [0, 1]^3 (the tc
+direction nearly logarithmic away from t2, where the cost changes fastest, and smooth
+through t2 for a box that lets tc fall before it; ``|tc - t|`` as in the literature). Bounds are handled by an active set (a
 variable on its bound whose gradient points outwards is held) and projection of each
 step onto the box; the damping is raised until the Hessian on the free variables is
 positive definite and the step lowers the cost. A problem stops when its Newton
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from models.lppl import TINY
 from toolbox.markets.lppl import native as _native
 
 __all__ = ["NewtonResult", "profile_derivatives", "profile_value", "newton_polish", "linear_parameters"]
@@ -99,8 +101,10 @@ def _moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=No
         sb, yb, wb, xb = s[sel], y[sel], w[sel], x[i0:i1]
         fac, ch = fac_all[:nb], ch_all[:nb]
         dt = np.subtract(xb[:, 0:1], sb, out=fac[:, 0])           # scratch row, set to 1 below
-        L = np.log(dt, out=fac[:, 2])
-        r = np.divide(1.0, dt, out=fac[:, 1])
+        ad = np.abs(dt, out=fac[:, 3])                             # |tc - t| (scratch row)
+        ad += TINY
+        L = np.log(ad, out=fac[:, 2])
+        r = np.divide(np.copysign(1.0, dt), ad, out=fac[:, 1])
         mul(r, r, out=fac[:, 3])
         mul(r, L, out=fac[:, 4])
         mul(L, L, out=fac[:, 5])
@@ -195,7 +199,7 @@ def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, na
         i1 = min(B, i0 + cb)
         xb, sb, yb, wb = x[i0:i1], s[i0:i1], y[i0:i1], w[i0:i1]
         ch = ch_all[:i1 - i0]
-        L = np.log(np.subtract(xb[:, 0:1], sb, out=ch[:, 10]), out=ch[:, 10])
+        L = np.log(np.abs(np.subtract(xb[:, 0:1], sb, out=ch[:, 10]), out=ch[:, 10]) + TINY, out=ch[:, 10])
         we1 = np.exp(mul(xb[:, 1:2], L, out=ch[:, 0]), out=ch[:, 0])
         mul(we1, wb, out=we1)
         ph = mul(xb[:, 2:3], L, out=ch[:, 10])
@@ -233,14 +237,24 @@ def linear_parameters(x, s, y, w):
     return sse, beta
 
 
+#: the tc direction of the polish is ``asinh(s_c / TC_SCALE)``: about ``ln s_c`` away from
+#: t2 (the cost changes fastest near t2), smooth through ``s_c = 0`` (a tc before t2)
+TC_SCALE = 1e-3
+
+
+def tc_var(sc):
+    """The polish's tc variable of scaled tc values ``sc``."""
+    return np.arcsinh(np.asarray(sc, float) / TC_SCALE)
+
+
 def _to_u(x, lo, hi):
-    v = np.column_stack([np.log(x[:, 0]), x[:, 1], x[:, 2]])
+    v = np.column_stack([tc_var(x[:, 0]), x[:, 1], x[:, 2]])
     return np.clip((v - lo) / (hi - lo), 0.0, 1.0)
 
 
 def _from_u(u, lo, hi):
     v = lo + u * (hi - lo)
-    return np.column_stack([np.exp(v[:, 0]), v[:, 1], v[:, 2]])
+    return np.column_stack([TC_SCALE * np.sinh(v[:, 0]), v[:, 1], v[:, 2]])
 
 
 def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
@@ -248,12 +262,13 @@ def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
     x = _from_u(u, lo, hi)
     sse, g, H, beta = profile_derivatives(x, s, y, w, sums, rows, native)
     sc = x[:, 0]
-    # chain rule to v = (ln s_c, m, omega): d/dv0 = s_c d/ds_c
+    # chain rule to v = (asinh(s_c / a), m, omega): ds_c/dv0 = hypot(a, s_c), d2s_c/dv0^2 = s_c
+    jac = np.hypot(TC_SCALE, sc)
     gv = g.copy()
-    gv[:, 0] *= sc
+    gv[:, 0] *= jac
     Hv = H.copy()
-    Hv[:, 0, :] *= sc[:, None]
-    Hv[:, :, 0] *= sc[:, None]
+    Hv[:, 0, :] *= jac[:, None]
+    Hv[:, :, 0] *= jac[:, None]
     Hv[:, 0, 0] += sc * g[:, 0]
     D = hi - lo
     gu = gv * D
@@ -264,7 +279,7 @@ def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
 def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray,
                   rtol: float = 1e-10, max_iter: int = 60, native: bool = False) -> NewtonResult:
     """Refine every problem from ``x0`` (B, 3 scaled ``s_c, m, omega``) inside its box
-    ``[lb, ub]`` (B, 3; ``lb[:, 0] > 0``) on its data ``s, y, w`` (B, N).
+    ``[lb, ub]`` (B, 3; tc on either side of t2) on its data ``s, y, w`` (B, N).
 
     Returns
     -------
@@ -273,8 +288,8 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
         iterations (or the damping ran away); ``x`` is then the best point reached.
     """
     B = x0.shape[0]
-    lo = np.column_stack([np.log(lb[:, 0]), lb[:, 1], lb[:, 2]])
-    hi = np.column_stack([np.log(ub[:, 0]), ub[:, 1], ub[:, 2]])
+    lo = np.column_stack([tc_var(lb[:, 0]), lb[:, 1], lb[:, 2]])
+    hi = np.column_stack([tc_var(ub[:, 0]), ub[:, 1], ub[:, 2]])
     sums = (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
     u = _to_u(np.clip(x0, lb, ub), lo, hi)
     f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums, native=native)

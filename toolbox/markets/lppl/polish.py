@@ -9,7 +9,7 @@ import numpy as np
 
 from toolbox.markets.lppl.lppls import _pad
 from toolbox.markets.lppl.native import use_native
-from toolbox.markets.lppl.newton import newton_polish, profile_value
+from toolbox.markets.lppl.newton import newton_polish, profile_value, tc_var
 
 
 class Interrupted(Exception):
@@ -126,9 +126,9 @@ def _near(lengths, k, n) -> List[int]:
 
 def _vunit(X, lb, ub):
     """Starts (P, 3) in the box-scaled units of the polish (tc direction in logarithm)."""
-    lo = np.column_stack([np.log(lb[:, 0]), lb[:, 1], lb[:, 2]])
-    hi = np.column_stack([np.log(ub[:, 0]), ub[:, 1], ub[:, 2]])
-    return (np.column_stack([np.log(X[:, 0]), X[:, 1], X[:, 2]]) - lo) / (hi - lo)
+    lo = np.column_stack([tc_var(lb[:, 0]), lb[:, 1], lb[:, 2]])
+    hi = np.column_stack([tc_var(ub[:, 0]), ub[:, 1], ub[:, 2]])
+    return (np.column_stack([tc_var(X[:, 0]), X[:, 1], X[:, 2]]) - lo) / (hi - lo)
 
 
 def _from_neighbours(wins, best, lengths, opts, should_stop):

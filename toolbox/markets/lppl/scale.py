@@ -4,11 +4,14 @@ At each end date ``t2`` the LPPLS model is fitted (by the batched
 :mod:`~toolbox.markets.lppl.engine`) on every window length of
 :meth:`MultiScaleOptions.lengths` (125..750 trading days in steps of 5 by default: 126
 fits a day); the positive-bubble confidence is the share of those fits that qualify
-(:class:`~toolbox.markets.lppl.common.Filters`: m in [0.01, 0.99], omega in [2, 15], tc
-within 0.2 window spans after t2, at least 2.5 oscillations, damping at least 0.5,
-relative error at most 5%) with ``B < 0``, the negative-bubble confidence the share with
-``B > 0`` (Sornette et al. 2015; Zhang, Zhang & Sornette 2016). The search box is that
-of the ``lppls`` fit (tc in (t2, t2 + 0.2 span], m in [0.1, 0.9], omega in [6, 13]).
+(:class:`~toolbox.markets.lppl.common.Filters`, a named preset: by default condition 1 of
+Sornette et al. 2015, tc in [t2 - 0.05 dt, t2 + 0.1 dt], m in [0.01, 1.2], omega in
+[2, 25], at least 2.5 oscillations, damping at least 0.8, relative error at most 5%, a
+trend, and the optimum inside the search box) with ``B < 0``, the negative-bubble
+confidence the share with ``B > 0`` (Sornette et al. 2015; Zhang et al. 2016). The
+search box contains the filter with a margin (by default tc in [t2 - 0.2 dt, t2 + 0.5 dt],
+m in [0.001, 2], omega in [1, 50]), so an implausible optimum lands outside the filter
+or on the box's edge and is rejected instead of being pinned to the box and accepted.
 
 End dates are cut into chunks processed by the pure, picklable :func:`fit_chunk`, so
 local processes (:mod:`concurrent.futures`) or a ``dask.distributed`` scheduler run the
@@ -278,7 +281,11 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
         raise InputError(f"start {pd.Timestamp(start).date()} is after the last date {dates[-1].date()}")
     ends = _end_positions(dates.size, p0, p1, opts, dates)
     lengths = tuple(opts.lengths())
-    config = {"options": opts.to_dict(), "data": _fingerprint(pd.Series(price, index=dates, name=series.name)),
+    # the settings a folder is checked against: the options (engine, box and filters
+    # included), the preset and box by name, the data, the period and the columns
+    config = {"options": opts.to_dict(), "filter": opts.engine.filters.name,
+              "search_box": opts.engine.bounds.describe(),
+              "data": _fingerprint(pd.Series(price, index=dates, name=series.name)),
               "start": str(dates[p0].date()), "end": str(dates[p1].date()), "seed": SEED,
               "columns": list(FIT_COLUMNS)}
     folder = _prepare_out(out, resume, config)
