@@ -178,7 +178,7 @@ class BenchError(Exception):
     """A comparison that cannot be made (its reason)."""
 
 
-def _engine(quick: bool) -> dict:
+def _engine(quick: bool, preset: str = "sornette2015") -> dict:
     from toolbox.markets.lppl import decimal_year
     from toolbox.errors import FitError
     from toolbox.markets.lppl import native
@@ -186,7 +186,7 @@ def _engine(quick: bool) -> dict:
 
     dj = load_index("djia")
     lengths = list(range(750, 124, -5))
-    opts = EngineOptions()
+    opts = EngineOptions.preset(preset)
     t = decimal_year(dj.index)
     p = dj.to_numpy()
     n_chunks, days = (2, 5) if quick else (8, 10)
@@ -207,7 +207,7 @@ def _engine(quick: bool) -> dict:
     sub = starts[1::3][:3]
     for _ in range(2 if not quick else 1):
         for name in ("simd", "scalar", "numpy"):
-            o = EngineOptions(kernel="numpy") if name == "numpy" else opts
+            o = EngineOptions.preset(preset, kernel="numpy") if name == "numpy" else opts
             try:
                 ctx = native.forced_build(name) if name != "numpy" else contextlib.nullcontext()
                 with ctx:
@@ -218,7 +218,7 @@ def _engine(quick: bool) -> dict:
             except FitError:
                 by_build[name] = None  # that build does not exist on this machine
     # the same screen with the IPOPT polish (the previous engine), on one end date
-    iopts = EngineOptions(method="ipopt")
+    iopts = EngineOptions.preset(preset, method="ipopt")
     e = int(starts[len(starts) // 2])
     fit_end_dates(dj.index, p, t, [e], lengths[:3], iopts)  # builds solvers for the first lengths
     c0 = time.process_time()
@@ -227,7 +227,13 @@ def _engine(quick: bool) -> dict:
     total = (dj.size - 749) * len(lengths)
     n_win = 20 if quick else 200
     df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
-    return {"engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
+    rows = fit_end_dates(dj.index, p, t, np.arange(starts[0], starts[0] + days), lengths, opts)
+    edge = np.array([r["on_edge"] for r in rows])
+    qual = np.array([r["qualified"] for r in rows])
+    return {"filter": preset, "search_box": opts.bounds.describe(),
+            "engine_share_on_search_edge": float(edge.mean()),
+            "qualified_on_search_edge": int((edge & qual).sum()), "engine_qualified_fits": int(qual.sum()),
+            "engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
             "engine_fits_per_s_per_core": rate, "engine_fits_per_s_per_core_chunks": [round(r, 1) for r in rates],
             "engine_fits_per_s_wall": n / wall_all,
             "engine_ipopt_polish_fits_per_s_per_core": ipopt_rate,
@@ -245,10 +251,13 @@ def _engine(quick: bool) -> dict:
             "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 
-def measure(quick: bool = False, engine_only: bool = False) -> dict:
+def measure(quick: bool = False, engine_only: bool = False, preset: str = "sornette2015") -> dict:
     """The benchmark figures (see the module docstring)."""
+    from toolbox.markets.lppl.common import filter_preset
+
+    filter_preset(preset)  # an unknown name fails before any work
     if engine_only:
-        return _engine(quick)
+        return _engine(quick, preset)
     s = load_index("sp500")
     out = {}
     f, fit_s, all_s, at_opt, n_all = _our_fit(s, 3 if quick else 15)
@@ -264,7 +273,7 @@ def measure(quick: bool = False, engine_only: bool = False) -> dict:
     out["indicator_s"] = ind.seconds
     out["indicator_fits"] = int(len(ind.fits))
     out["indicator_fits_per_s_per_core"] = len(ind.fits) / (time.process_time() - c0)
-    out.update(_engine(quick))
+    out.update(_engine(quick, preset))
     if quick:
         out["lppls_comparison"] = "not run with --quick (it needs the lppls package and minutes)"
         return out
@@ -284,10 +293,14 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and windows, no lppls comparison")
     ap.add_argument("--engine-only", action="store_true", help="only the batched engine's figures")
+    ap.add_argument("--filter", default="sornette2015", metavar="PRESET",
+                    help="the engine's filter preset and its search box (sornette2015, lppls, legacy)")
     args = ap.parse_args(argv)
+    from toolbox.errors import InputError
+
     try:
-        res = measure(args.quick, args.engine_only)
-    except BenchError as exc:
+        res = measure(args.quick, args.engine_only, args.filter)
+    except (BenchError, InputError) as exc:
         print(f"bench.lppl: {exc}", file=sys.stderr)
         return 2
     if args.json:

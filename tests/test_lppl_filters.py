@@ -297,3 +297,25 @@ def test_backtest_json_by_crash_type_and_rule():
     assert [c["type"] for c in d["crashes"]] == ["run_up_top", "mid_drawdown", "run_up_top"]
     n = {t: d["by_crash_type"][t]["crashes_scored"] for t in CRASH_TYPES}
     assert n["run_up_top"] + n["mid_drawdown"] == d["by_horizon"]["60"]["crashes_scored"]
+
+
+@pytest.mark.parametrize("name", FILTER_PRESETS)
+def test_table_qualification_equals_the_fit_by_fit_verdicts(name):
+    rng = np.random.default_rng(4)
+    n = 400
+    end = pd.Timestamp("2002-01-01")
+    start = end - pd.to_timedelta(rng.integers(150, 1100, n), unit="D")
+    from toolbox.markets.lppl.common import decimal_year
+
+    t1, t2 = decimal_year(start), decimal_year([end] * n)
+    span = t2 - t1
+    fits = pd.DataFrame({"start": start, "end": end, "tc": t2 + rng.uniform(-0.25, 0.55, n) * span,
+                         "m": rng.uniform(0, 1.4, n), "omega": rng.uniform(1, 30, n), "B": -rng.uniform(0, 1, n),
+                         "C1": rng.uniform(-0.1, 0.1, n), "C2": rng.uniform(-0.1, 0.1, n),
+                         "rmse": rng.uniform(0, 0.08, n), "on_edge": rng.uniform(size=n) < 0.2})
+    f = filter_preset(name)
+    want = [f.evaluate(*fits.loc[i, ["tc", "m", "omega", "B", "C1", "C2", "rmse"]], t1[i], t2[i],
+                       on_edge=bool(fits.loc[i, "on_edge"]))["qualified"] for i in range(n)]
+    got = f.qualify(fits)
+    assert 0 < got.sum() < n
+    np.testing.assert_array_equal(got, want)

@@ -398,8 +398,9 @@ def _by_type(price, signal, crashes, evaluation, opts, rule) -> Dict[str, object
 
 def fit_edge_counts(fits: pd.DataFrame) -> Dict[str, object]:
     """How many fits (and qualified fits) sit on the edge of the search box."""
-    edge = fits["on_edge"].astype(bool) if "on_edge" in fits else pd.Series(False, index=fits.index)
-    q = fits["qualified"].astype(bool)
+    none = pd.Series(False, index=fits.index)
+    edge = fits["on_edge"].astype(bool) if "on_edge" in fits else none
+    q = fits["qualified"].astype(bool) if "qualified" in fits else none
     return {"qualified_on_search_edge": int((edge & q).sum()), "qualified_fits": int(q.sum()),
             "share_on_search_edge": float(edge.mean()) if len(fits) else float("nan"),
             "share_qualified_on_search_edge": float((edge & q).sum() / q.sum()) if q.any() else float("nan")}

@@ -243,9 +243,26 @@ class Filters:
         t1 = decimal_year(fits["start"])
         t2 = decimal_year(fits["end"])
         edge = fits["on_edge"].to_numpy(bool) if "on_edge" in fits else np.zeros(len(fits), bool)
-        cols = [fits[c].to_numpy(float) for c in ("tc", "m", "omega", "B", "C1", "C2", "rmse")]
-        return np.array([self.evaluate(*(c[i] for c in cols), t1[i], t2[i], edge[i])["qualified"]
-                         for i in range(len(fits))], bool)
+        tc, m, om, B, C1, C2, rmse = (fits[c].to_numpy(float) for c in ("tc", "m", "omega", "B", "C1", "C2", "rmse"))
+        span = t2 - t1
+        C = np.hypot(C1, C2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = (tc - t1) / (tc - t2)
+            lr = np.log(np.abs(ratio)) if self.oscillations_abs else np.where(ratio > 0, np.log(ratio), np.nan)
+            osc = om / (2 * np.pi) * lr
+            damp = np.where((C > 0) & (om > 0), m * np.abs(B) / (om * C), np.inf)
+        trend = np.abs(B) * np.abs(np.abs(tc - t1) ** m - np.abs(tc - t2) ** m)
+        le = np.less if self.strict else np.less_equal
+        tc_lo, tc_hi = t2 + self.tc_frac[0] * span, t2 + self.tc_frac[1] * span
+        if self.tc_days is not None:
+            tc_lo = np.maximum(tc_lo, t2 - self.tc_days[0] / DAYS_PER_YEAR)
+            tc_hi = np.minimum(tc_hi, t2 + self.tc_days[1] / DAYS_PER_YEAR)
+        ok = (le(self.m[0], m) & le(m, self.m[1]) & le(self.omega[0], om) & le(om, self.omega[1])
+              & le(tc_lo - 1e-12, tc) & le(tc, tc_hi + 1e-12) & le(self.oscillations_min, osc)
+              & le(self.damping_min, damp) & le(rmse, self.rel_error_max) & (trend >= self.trend_min))
+        if self.reject_search_edge:
+            ok &= ~edge
+        return ok
 
 
 #: the presets' sources

@@ -71,10 +71,10 @@ class EngineOptions:
         preset's filters with its box; the default is ``sornette2015`` in
         :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
     """
-    n_tc: int = 20
-    n_m: int = 5
-    n_omega: int = 13
-    n_tc_before: int = 6
+    n_tc: int = 24
+    n_m: int = 9
+    n_omega: int = 49
+    n_tc_before: int = 8
     polish: int = 2
     method: str = "newton"
     newton_rtol: float = 1e-10
@@ -410,8 +410,9 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
     ``numpy.random.default_rng(seed)`` among the end dates with ``max(lengths)`` of
     history and the given lengths. For each, the engine runs the screen of all
     ``lengths`` at that end date and polishes that length; the reference is
-    :func:`~toolbox.markets.lppl.lppls.fit_lppls` with a dense start grid
-    (default 6 x 4 x 12 = 288 starts, the 24 best-ranked polished by IPOPT). Columns:
+    :func:`~toolbox.markets.lppl.lppls.fit_lppls` with a dense start grid over the same
+    box (default 6 x 4 x 12 = 288 starts on the legacy box, 8 x 6 x 40 = 1,920 on the
+    wide box, the 24 best-ranked polished by IPOPT). Columns:
     end, n_obs, sse_engine, sse_reference, rel_excess, at_optimum
     (``sse_engine <= sse_reference (1 + rtol)``).
     """
@@ -419,7 +420,10 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
     from toolbox.markets.lppl.lppls import fit_lppls
 
     opts = options or EngineOptions()
-    ref = reference or LpplsOptions(bounds=opts.bounds, grid=(6, 4, 12), polish=24, tol=opts.tol, min_obs=8)
+    # the legacy box: 6 x 4 x 12 starts; the wide box (omega over [1, 50]): 8 x 6 x 40
+    grid = (6, 4, 12) if opts.bounds.tc_frac_min is None else (8, 6, 40)
+    ref = reference or LpplsOptions(bounds=opts.bounds, grid=grid, polish=24, tol=opts.tol, min_obs=8,
+                                    filters=opts.filters)
     lengths = [int(v) for v in lengths]
     dates = series.index
     price = series.to_numpy(float)
