@@ -23,8 +23,12 @@ from toolbox.markets.crashes import find_daily_crashes
 from toolbox.markets.data import load_index
 from toolbox.markets.lppl.backtest import (BacktestOptions, crash_warnings, lppl_indicator_spec,
                                            monthly_lppl_indicator, run_backtest)
+from toolbox.markets.lppl.backtest import RUN_UP_CRITERION
+from toolbox.markets.lppl.common import FILTER_SOURCES
+from toolbox.markets.lppl.engine import EngineOptions
 from toolbox.markets.lppl.scale import MultiScaleOptions, multiscale_indicator
 from toolbox.report.document import StudyReport
+from studies import lppl_claims
 
 TITLE = "Does LPPL forecast? The multi-scale LPPLS confidence scored as a crash early warning"
 
@@ -67,7 +71,8 @@ def _rows(name, d):
     for h, v in d["by_horizon"].items():
         for sig, r in [("LPPLS confidence", v), *v["baselines"].items()]:
             n_al = r["alarms"] if isinstance(r["alarms"], int) else len(r["alarms"])
-            row = {"index": name, "evaluation": v["evaluation"], "horizon (days)": int(h), "signal": sig,
+            row = {"index": name, "filter": d["filter"], "evaluation": v["evaluation"], "horizon (days)": int(h),
+                   "signal": sig,
                    "alarms": n_al, "hit rate": r["hit_rate"], "precision": r["precision"],
                    "false alarms / year": r["false_alarms_per_year"], "AUROC": r["auroc"],
                    "median lead (days)": r["lead_time_days_median"]}
@@ -91,17 +96,21 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
     runs_dir.mkdir(parents=True, exist_ok=True)
     cfg = SETTINGS["quick" if quick else "full"]
     opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"])
+    opts_legacy = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"],
+                                    engine=EngineOptions.preset("legacy"))
     bt = BacktestOptions()
     rep = StudyReport("lppl_backtest", TITLE)
     rep.text(
         f"**Indicator.** At each end date the LPPLS model is fitted on windows of {opts.window_min}.."
         f"{opts.window_max} trading days in steps of {opts.window_step} ({len(opts.lengths())} fits a day; the "
         "DS LPPLS grid of the literature uses steps of 5, 126 fits), every "
-        f"{opts.day_step} trading days (the literature: every day), in the box of the `lppls` fit (tc in "
-        "(t2, t2 + 0.2 span], m in [0.1, 0.9], omega in [6, 13]). A fit qualifies when m is in [0.01, 0.99], "
-        "omega in [2, 15], tc within 0.2 spans after t2, with at least 2.5 oscillations, damping at least "
-        "0.5 and a relative error at most 5%; the positive-bubble confidence is the share of qualified fits "
-        "with B < 0. The batched engine screens a (tc, m, omega) grid for all lengths of an end date at once "
+        f"{opts.day_step} trading days (the literature: every day), in a search box wider than the filters "
+        f"({opts.engine.bounds.describe()}; a tc before t2 uses |tc - t|, as the literature). A fit qualifies "
+        f"under the default filter preset `sornette2015` ({FILTER_SOURCES['sornette2015']}), when the power law "
+        "carries a trend and when its optimum is not on the search box's edge; the positive-bubble confidence "
+        "is the share of qualified fits with B < 0. Beside it: the `lppls` package's filter on the same fits "
+        f"({FILTER_SOURCES['lppls']}), and the `legacy` filter on its own box ({FILTER_SOURCES['legacy']}); "
+        "the legacy tables are the study's earlier figures. The batched engine screens a (tc, m, omega) grid for all lengths of an end date at once "
         "(shared moment sums), polishes the two best local minima of each window by a batched bounded "
         "Newton method on the same cost (exact derivatives from moment sums) and restarts each window from "
         "the optima of its neighbouring lengths; IPOPT polishes the rare windows where Newton does not "
@@ -115,12 +124,15 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         f"{bt.n_random} draws, 90% interval), price above its 250-day average (trailing return), 21-day "
         "realised volatility.")
     tables, overlap, inds, deepest = [], [], {}, {}
+    claims, answers, edges, types = [], [], [], {}
     fig, axes = plt.subplots(len(INDICES), 1, figsize=(11, 3.6 * len(INDICES)))
     timing = []
     for ax, (key, name) in zip(np.atleast_1d(axes), INDICES.items()):
 
-        s, ind = _indicator(key, runs_dir, opts, progress)
+        s, ind = _indicator(key, runs_dir, opts, progress, tag="_" + opts.engine.filters.name)
+        _, leg = _indicator(key, runs_dir, opts_legacy, progress, tag="_legacy")
         inds[key] = (s, ind)
+        variants = {"sornette2015": ind, "lppls": lppl_claims.requalified(ind, "lppls"), "legacy": leg}
         timing.append((name, len(ind.fits), ind.fits_computed, ind.seconds, ind.recorded_fits, ind.recorded_seconds,
                        ", ".join(str(r["workers"]) for r in ind.runs)))
         ind.table.to_csv(out_dir / f"indicator_{key}.csv")
@@ -130,12 +142,20 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         ind.plot(s, ax=ax, crashes=list(crashes["peak_date"]))
         ax.set_title(f"{name}: DS LPPLS confidence ({len(ind.fits):,} fits) with the crash peaks "
                      f"({len(crashes)} crashes)")
-        for ev in ("in-sample", "walk-forward"):
-            d = run_backtest(s, indicator=ind, options=bt, evaluation=ev)
-            tables.extend(_rows(name, d))
-        warn = _warnings(s.loc[:ind.table.index[-1]].index, crashes, d)  # d: walk-forward
+        for preset, v in variants.items():
+            for ev in ("in-sample", "walk-forward"):
+                dv = run_backtest(s, indicator=v, options=bt, evaluation=ev)
+                tables.extend(_rows(name, dv))
+            claims.extend(lppl_claims.type_rows(name, dv))  # walk-forward
+            answers.extend(lppl_claims.run_up_rows(name, dv))
+            edges.append(lppl_claims.edge_row(name, dv, v))
+            if preset == "sornette2015":
+                d = dv
+                n_types = dv["crash_types"]
+        warn = _warnings(s.loc[:ind.table.index[-1]].index, crashes, d)  # d: walk-forward, default preset
         warn.to_csv(out_dir / f"crash_warnings_{key}.csv")
         deepest[name] = warn.sort_values("depth", ascending=False).head(12)
+        types[name] = n_types
         # the years the 2016 paper's data share with ours (up to August 2014)
         cut = _until(ind, PAPER_END)
         if cut is not None:
@@ -149,13 +169,19 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
     tab = pd.DataFrame(tables)
     tab.to_csv(out_dir / "backtest.csv", index=False)
     for name in INDICES.values():
-        sub = tab[tab["index"] == name].drop(columns="index")
-        piv = sub.set_index(["horizon (days)", "signal", "evaluation"]).unstack("evaluation")
-        piv.columns = [f"{a}, {b}" for a, b in piv.columns]
-        order = ("alarms", "hit rate", "precision", "false alarms / year", "AUROC", "median lead (days)")
-        keep = [c for c in piv.columns if c.split(",")[0] in order]
-        rep.table(f"{name} backtest: the LPPLS confidence beside the baselines, in-sample beside walk-forward",
-                  piv[sorted(keep, key=lambda c: (order.index(c.split(",")[0]), c))].round(3))
+        for preset in lppl_claims.PRESETS:
+            sub = tab[(tab["index"] == name) & (tab["filter"] == preset)].drop(columns=["index", "filter"])
+            piv = sub.set_index(["horizon (days)", "signal", "evaluation"]).unstack("evaluation")
+            piv.columns = [f"{a}, {b}" for a, b in piv.columns]
+            order = ("alarms", "hit rate", "precision", "false alarms / year", "AUROC", "median lead (days)")
+            keep = [c for c in piv.columns if c.split(",")[0] in order]
+            what = {"sornette2015": "the default filters (sornette2015)",
+                    "lppls": "the lppls package's filter on the same fits",
+                    "legacy": "the legacy filter and box (the earlier figures)"}[preset]
+            rep.table(f"{name} backtest, {what}: the LPPLS confidence beside the baselines, in-sample beside "
+                      "walk-forward (alarms by upward crossing, every crash)",
+                      piv[sorted(keep, key=lambda c: (order.index(c.split(",")[0]), c))].round(3))
+    _claim_section(rep, out_dir, claims, answers, edges, types)
     for name, w in deepest.items():
         rep.table(f"{name}: the deepest crashes of the scored period - did the walk-forward LPPLS alarm warn of "
                   "each within the horizon, and how many trading days before the peak (the earliest alarm)? "
@@ -189,6 +215,37 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
               "I. Yetkiner (Physica A 2016); its claims are qualitative, on monthly data with its own "
               "bubble list, so they are set beside our figures, not tested by them", claims)
     return rep
+
+
+def _claim_section(rep, out_dir, claims, answers, edges, types) -> None:
+    """The end-of-bubble claim by crash type and alarm rule, the run-up-top answer and the
+    box-pinned fits (:mod:`studies.lppl_claims`)."""
+    counts = "; ".join(f"{n}: {t['run_up_top']} run-up tops, {t['mid_drawdown']} mid-drawdown falls"
+                       for n, t in types.items())
+    rep.text("**The claim as it is made.** LPPLS diagnoses the end of a bubble: a crash that ends a run-up, not "
+             "the second leg of a decline. Each crash peak is labelled (" + RUN_UP_CRITERION + "; " + counts +
+             ") and the indicator is scored on each set and on both together, with the baselines on the same "
+             "sets. Alarms are counted two ways: an upward crossing of the threshold (a signal already high "
+             "when the horizon opens raises none), and the signal above the threshold at any time in the "
+             "horizon (alarm days: the days above it, one per 20 trading days). Walk-forward thresholds, "
+             "chosen for each set and rule.")
+    pd.DataFrame(claims).to_csv(out_dir / "backtest_by_crash_type.csv", index=False)
+    for name in INDICES.values():
+        if any(r["index"] == name for r in claims):
+            rep.table(f"{name}: walk-forward scores by alarm rule and crash set, for each filter preset",
+                      lppl_claims.pivot(claims, name))
+    ans = pd.DataFrame(answers)
+    ans.to_csv(out_dir / "run_up_tops.csv", index=False)
+    rep.table("Run-up tops alone (walk-forward): the share warned of with its exact 95% binomial interval over "
+              "the crashes scored, random alarms at the same rate, and the AUROC beside the baselines'",
+              ans.set_index(["index", "filter", "alarm rule", "horizon (days)"]).round(3))
+    rep.text("**The run-up-top answer** (default filters, the above-the-threshold rule): "
+             + lppl_claims.run_up_statement(answers))
+    ed = pd.DataFrame(edges).set_index(["index", "filter"])
+    ed.to_csv(out_dir / "box_pinned_fits.csv")
+    rep.table("Fits pinned to the search box: the legacy box lies inside its filter, so its optima on the box's "
+              "edge were accepted; the wide box contains the filters, and an optimum on its edge never qualifies",
+              ed.round(3))
 
 
 def _warnings(dates, crashes, d) -> pd.DataFrame:
@@ -228,7 +285,8 @@ def _ews_section(rep, out_dir, runs_dir, cfg, progress, sp500_ind) -> str:
     if cfg["ews_day_step"] == cfg["day_step"]:  # the S&P 500 run has every day the EWS needs
         ind = sp500_ind
     else:
-        _, ind = _indicator("sp500", runs_dir, opts, progress, start="1980-06-01", end="2006-12-31", tag="_ews")
+        _, ind = _indicator("sp500", runs_dir, opts, progress, start="1980-06-01", end="2006-12-31",
+                            tag="_ews_" + opts.engine.filters.name)
     panel = load_us_panel().copy()
     panel["lppl_pos_conf"] = monthly_lppl_indicator(ind.table).reindex(panel.index)
     base, _ = specs_with_data(panel, us_indicator_specs(), "1981-01", "2005-12")

@@ -319,3 +319,17 @@ def test_table_qualification_equals_the_fit_by_fit_verdicts(name):
     got = f.qualify(fits)
     assert 0 < got.sum() < n
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", ["sornette2015", "legacy"])
+def test_indicator_json_names_the_preset_and_counts_edge_fits(capsys, name):
+    rc = main(["lppl", "indicator", "--index", "djia", "--start", "1928-01-03", "--end", "1929-10-31",
+               "--window", "250", "--smallest", "149", "--outer-step", "60", "--inner-step", "50",
+               "--workers", "1", "--filter", name, "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["filter"] == name
+    assert {"qualified_on_search_edge", "qualified_fits", "share_on_search_edge"} <= set(d)
+    if name == "sornette2015":
+        assert d["qualified_on_search_edge"] == 0
