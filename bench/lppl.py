@@ -3,7 +3,11 @@ confidence-indicator grid (S&P 500 1985-01-02..1987-10-16, window 250, smallest 
 steps 10 and 10: 920 fits), side by side with the ``lppls`` package when it is
 installed (the optional extra ``bench``).
 
-Run ``python -m bench.lppl [--json] [--quick] [--engine-only]``.
+Run ``python -m bench.lppl [--json] [--quick] [--engine-only] [--filter PRESET]``; the
+engine's figures are measured with the preset's filters in its search box (default
+``sornette2015`` in the wide box; ``legacy`` gives the earlier box and grid), and
+``filter``, ``search_box``, ``engine_share_on_search_edge`` and
+``qualified_on_search_edge`` (on the first chunk) say which.
 
 Figures (seconds are wall-clock medians on this machine):
 
@@ -25,7 +29,11 @@ Figures (seconds are wall-clock medians on this machine):
   is at most 1e-6 relative above a dense-grid reference optimum
   (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
   ``engine_share_max_rel_excess`` and ``engine_share_below_reference`` (the engine
-  found a lower optimum than the reference); ``engine_projected_djia_minutes_1_core``
+  found a lower optimum than the reference), ``engine_share_at_optimum_reference_inside``
+  and ``engine_share_at_optimum_both_inside`` (the same share over the windows whose
+  reference optimum, or both optima, lie inside the box: an optimum on the box's edge
+  never qualifies, so these are the fits whose verdict the search decides);
+  ``engine_projected_djia_minutes_1_core``
   and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
   day at the measured rate; ``engine_kernel_build``: which build of the compiled kernels
   ran (``simd``: AVX2 with glibc's vector math, ``scalar``, or ``numpy`` without a
@@ -33,7 +41,9 @@ Figures (seconds are wall-clock medians on this machine):
   paths on the same three chunks, interleaved in one process (null for a build this
   machine lacks); ``load_average_1min``: the machine's load when it ended (the machine is
   shared: read the rates with it). ``--engine-only`` prints just these.
-- with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
+- with ``lppls``: ``lppls_fit_s`` (a loop the bench builds: 25 single-search ``fit(1)``
+  calls keeping the lowest cost, median over seeds; the package's own ``fit(25)`` returns
+  the first converged search, not the best of 25),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
   ``lppls_indicator_s`` (its ``mp_compute_nested_fits`` on 2 workers), and
@@ -240,6 +250,11 @@ def _engine(quick: bool, preset: str = "sornette2015") -> dict:
             "engine_share_at_optimum": float(df["at_optimum"].mean()),
             "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
             "engine_share_below_reference": float((df["rel_excess"] < -1e-6).mean()),
+            # the windows whose reference optimum lies inside the box (where a fit can qualify)
+            "engine_share_windows_reference_inside": int((~df["reference_on_edge"]).sum()),
+            "engine_share_at_optimum_reference_inside": float(df.loc[~df["reference_on_edge"], "at_optimum"].mean()),
+            "engine_share_at_optimum_both_inside": float(
+                df.loc[~df["reference_on_edge"] & ~df["engine_on_edge"], "at_optimum"].mean()),
             "engine_kernel_build": native.build(),
             "engine_fits_per_s_per_core_by_build": {k: (None if v is None else statistics.median(v))
                                                     for k, v in by_build.items()},

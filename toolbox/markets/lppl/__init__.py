@@ -32,14 +32,16 @@ confidence at every trading day: chunks, Parquet output, resume, workers or dask
 :mod:`.backtest` (alarms scored against crashes, baselines).
 
 Public API: ``fit_lppls``, ``fit_thesis``, ``fit``, ``tc_profile``, ``confidence_indicator``
-with their options and results (``LpplsOptions``, ``LpplsBounds``, ``Filters``,
+with their options and results (``LpplsOptions``, ``LpplsBounds``, ``Filters`` and the
+named presets of ``filter_preset``/``FILTER_PRESETS`` with their search boxes ``search_box``,
 ``ThesisOptions``, ``IndicatorOptions``, ``LpplsFit``, ``ThesisFit``, ``TcProfile``,
 ``Indicator``), ``fft_omega``/``FftPeak``, ``prepare_window``/``Window`` and the time
 conversions ``decimal_year``/``from_decimal_year``; at scale ``multiscale_indicator``
 (``MultiScaleOptions``, ``EngineOptions``) and ``run_backtest`` (``BacktestOptions``).
 """
-from toolbox.markets.lppl.common import (DAYS_PER_YEAR, Filters, LpplsBounds, LpplsOptions, Window, decimal_year,
-                                        from_decimal_year, prepare_window)
+from toolbox.markets.lppl.common import (DAYS_PER_YEAR, DEFAULT_FILTER, FILTER_PRESETS, FILTER_SOURCES, WIDE_BOX,
+                                        Filters, LpplsBounds, LpplsOptions, Window, decimal_year, filter_preset,
+                                        from_decimal_year, prepare_window, search_box)
 from toolbox.markets.lppl.lppls import LpplsFit, TcProfile, fit_lppls, tc_profile
 from toolbox.markets.lppl.thesis import FftPeak, ThesisFit, ThesisOptions, fft_omega, fit, fit_thesis
 from toolbox.markets.lppl.indicator import Indicator, IndicatorOptions, confidence_indicator
@@ -49,7 +51,8 @@ from toolbox.markets.lppl.backtest import BacktestOptions, run_backtest
 
 __all__ = [
     "DAYS_PER_YEAR", "decimal_year", "from_decimal_year", "Window", "prepare_window", "LpplsBounds", "LpplsOptions",
-    "Filters", "LpplsFit", "fit_lppls", "TcProfile", "tc_profile", "ThesisOptions", "ThesisFit", "fit_thesis",
+    "Filters", "filter_preset", "search_box", "FILTER_PRESETS", "FILTER_SOURCES", "DEFAULT_FILTER", "WIDE_BOX",
+    "LpplsFit", "fit_lppls", "TcProfile", "tc_profile", "ThesisOptions", "ThesisFit", "fit_thesis",
     "fft_omega", "FftPeak", "fit", "IndicatorOptions", "Indicator", "confidence_indicator", "EngineOptions",
     "MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "BacktestOptions", "run_backtest",
 ]

@@ -1,8 +1,12 @@
 """Scoring a daily crash signal like an early-warning system (the LPPLS backtest).
 
-Alarms: an alarm is raised on a scored day when the signal crosses its threshold upward
-(above it that day, not the scored day before) and no alarm was raised in the
-``min_gap`` trading days before. An alarm at day ``a`` is a *hit* when a crash peak
+Alarms (rule ``crossing``): an alarm is raised on a scored day when the signal crosses its
+threshold upward (above it that day, not the scored day before) and no alarm was raised
+in the ``min_gap`` trading days before. Rule ``above``: a crash is warned of when the
+signal is above the threshold at any time in its horizon (the lead time from the first
+such day); its alarm days are the days above the threshold, one per ``min_gap``.
+Crash peaks are labelled run-up tops (a 250-day high) or mid-drawdown falls
+(:func:`label_crashes`) and scored as two sets as well as together. An alarm at day ``a`` is a *hit* when a crash peak
 (:mod:`toolbox.markets.crashes`) follows in ``(a, a + horizon]`` trading days. A crash is
 *detected* when an alarm falls in the ``horizon`` trading days before its peak; its lead
 time is the distance from the first such alarm to the peak.
