@@ -144,7 +144,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
                      f"({len(crashes)} crashes)")
         for preset, v in variants.items():
             for ev in ("in-sample", "walk-forward"):
-                dv = run_backtest(s, indicator=v, options=bt, evaluation=ev)
+                dv = run_backtest(s, indicator=v, options=bt, evaluation=ev, breakdown=ev == "walk-forward")
                 tables.extend(_rows(name, dv))
             claims.extend(lppl_claims.type_rows(name, dv))  # walk-forward
             answers.extend(lppl_claims.run_up_rows(name, dv))
@@ -159,7 +159,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         # the years the 2016 paper's data share with ours (up to August 2014)
         cut = _until(ind, PAPER_END)
         if cut is not None:
-            d = run_backtest(s, indicator=cut, options=bt, evaluation="walk-forward")
+            d = run_backtest(s, indicator=cut, options=bt, evaluation="walk-forward", breakdown=False)
             overlap.extend(_rows(f"{name} to {PAPER_END[:7]}", d))
 
     fig.tight_layout()

@@ -412,7 +412,7 @@ def fit_edge_counts(fits: pd.DataFrame) -> Dict[str, object]:
 
 def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None,
                  options: Optional[BacktestOptions] = None, evaluation: str = "walk-forward",
-                 indicator=None, **run) -> Dict[str, object]:
+                 indicator=None, breakdown: bool = True, **run) -> Dict[str, object]:
     """The LPPLS backtest: the DS LPPLS confidence (positive bubbles) over
     ``[start, end]`` (:func:`~toolbox.markets.lppl.scale.multiscale_indicator`, ``run``
     passes ``out``, ``resume``, ``workers``, ``scheduler``, ``progress``), scored for every
@@ -426,7 +426,9 @@ def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None
     ``mid_drawdown``: the same keys on each set of crashes, :func:`label_crashes`);
     ``by_alarm_rule`` (``crossing``, ``above``: the same keys with their own
     ``by_crash_type``); ``alarm_rule`` in each; ``filter`` (the preset) and the
-    search-edge counts of :func:`fit_edge_counts`.
+    search-edge counts of :func:`fit_edge_counts`. ``breakdown=False`` leaves out the
+    other rule and the crash sets (``by_crash_type`` and ``by_alarm_rule`` then hold only
+    the crossing rule on every crash).
     """
     from toolbox.markets.lppl.scale import multiscale_indicator
 
@@ -443,9 +445,9 @@ def run_backtest(series: pd.Series, start=None, end=None, indicator_options=None
     crashes_in = crashes[(crashes["peak_date"] > tb.index[0]) & (crashes["peak_date"] <= tb.index[-1])]
     sig = tb["pos_conf"]
     rules = {}
-    for rule in ALARM_RULES:
+    for rule in (ALARM_RULES if breakdown else ALARM_RULES[:1]):
         rules[rule] = {**_scores(price, sig, crashes, evaluation, opts, rule),
-                       "by_crash_type": _by_type(price, sig, crashes, evaluation, opts, rule)}
+                       "by_crash_type": _by_type(price, sig, crashes, evaluation, opts, rule) if breakdown else {}}
     top = rules["crossing"]
     eng = getattr(getattr(ind, "options", None), "engine", None)
     return {
