@@ -127,6 +127,8 @@ def alarm_positions(pos: np.ndarray, signal: np.ndarray, threshold, min_gap: int
     above = np.isfinite(s) & np.isfinite(th) & (s > th)
     prev = np.concatenate([[False], above[:-1]]) if rule == "crossing" else np.zeros_like(above)
     cross = np.flatnonzero(above & ~prev)
+    if min_gap <= 1 or cross.size < 2 or np.all(np.diff(np.asarray(pos)[cross]) >= min_gap):
+        return np.asarray(pos, int)[cross].astype(int)  # nothing to thin
     out, last = [], -10 ** 12
     for i in cross:
         if pos[i] - last >= min_gap:
@@ -144,20 +146,7 @@ def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first:
     alarms): the ``above`` rule passes every day the signal is above its threshold."""
     if horizon < 1:
         raise InputError(f"horizon must be at least one trading day, got {horizon}")
-    a = np.asarray(alarms, int)
-    a = a[(a >= first) & (a + horizon <= last)]
-    wa = a if warn is None else np.asarray(warn, int)
-    wa = wa[(wa >= first) & (wa + horizon <= last)]
-    c = np.asarray(crash_pos, int)
-    c = c[(c - horizon >= first) & (c <= last)]
-    cs = np.sort(np.asarray(crash_pos, int))
-    j = np.searchsorted(cs, a, side="right")  # first crash peak after each alarm
-    hit = (j < cs.size) & (cs[np.minimum(j, cs.size - 1)] <= a + horizon) if cs.size else np.zeros(a.size, bool)
-    leads = []
-    for ci in c:
-        w = wa[(wa >= ci - horizon) & (wa < ci)]
-        if w.size:
-            leads.append(int(ci - w.min()))
+    a, c, cs, hit, leads = _counts(alarms, crash_pos, horizon, first, last, warn)
     au = float("nan")
     if pos is not None and signal is not None:
         p = np.asarray(pos, int)
@@ -167,7 +156,34 @@ def score_alarms(alarms: np.ndarray, crash_pos: np.ndarray, horizon: int, first:
             if cs.size else np.zeros(int(keep.sum()))
         au = auroc(np.asarray(signal, float)[keep], y)
     years = max(last - horizon - first + 1, 0) / DAYS_PER_YEAR_TRADING
-    return Score(tuple(int(v) for v in a), int(hit.sum()), int(c.size), len(leads), years, tuple(leads), au)
+    return Score(tuple(a.tolist()), int(hit.sum()), int(c.size), int(leads.size), years, tuple(leads.tolist()), au)
+
+
+def _counts(alarms, crash_pos, horizon, first, last, warn=None):
+    """The scored alarms, the scored crashes, all crash peaks sorted, which alarms hit, and
+    the lead times of the crashes warned of (earliest warning day in the horizon)."""
+    a = np.asarray(alarms, dtype=np.int64)
+    a = a[(a >= first) & (a + horizon <= last)]
+    wa = a if warn is None else np.asarray(warn, dtype=np.int64)
+    wa = np.sort(wa[(wa >= first) & (wa + horizon <= last)])
+    c = np.asarray(crash_pos, dtype=np.int64)
+    c = c[(c - horizon >= first) & (c <= last)]
+    cs = np.sort(np.asarray(crash_pos, dtype=np.int64))
+    j = np.searchsorted(cs, a, side="right")  # first crash peak after each alarm
+    hit = (j < cs.size) & (cs[np.minimum(j, cs.size - 1)] <= a + horizon) if cs.size else np.zeros(a.size, bool)
+    k = np.searchsorted(wa, c - horizon, side="left")  # first warning day in each crash's horizon
+    ok = k < wa.size
+    ok[ok] &= wa[k[ok]] < c[ok]
+    leads = (c[ok] - wa[k[ok]]).astype(int)
+    return a, c, cs, hit, leads
+
+
+def _f1(alarms, crash_pos, horizon, first, last, warn=None):
+    """(F1 of precision and hit rate, crashes scored) without the rest of a Score."""
+    a, c, _, hit, leads = _counts(alarms, crash_pos, horizon, first, last, warn)
+    p = hit.sum() / a.size if a.size else 0.0
+    r = leads.size / c.size if c.size else 0.0
+    return (2 * p * r / (p + r) if p > 0 and r > 0 else 0.0), int(c.size)
 
 
 def crash_warnings(dates: pd.DatetimeIndex, crashes: pd.DataFrame, alarms: Sequence, horizon: int,
@@ -242,11 +258,12 @@ def choose_threshold(pos, signal, crash_pos, horizon, first, last, min_gap, rule
     """The grid threshold of best F1 on ``first..last`` (ties: the higher); inf without crashes."""
     best, th_best = -1.0, np.inf
     for th in _grid(signal[(pos >= first) & (pos <= last)]):
-        sc = _alarm_score(pos, signal, th, crash_pos, horizon, first, last, min_gap, rule)
-        if sc.crashes == 0:
+        al = alarm_positions(pos, signal, th, min_gap, rule)
+        f1, n_crashes = _f1(al, crash_pos, horizon, first, last, _warn_days(pos, signal, th, rule))
+        if n_crashes == 0:
             return np.inf
-        if sc.f1 >= best:
-            best, th_best = sc.f1, float(th)
+        if f1 >= best:
+            best, th_best = f1, float(th)
     return th_best if best > 0 else np.inf
 
 
