@@ -261,7 +261,7 @@ def _warnings(dates, crashes, d) -> pd.DataFrame:
     for c in out.columns:
         if c.startswith("warned"):
             out[c] = out[c].fillna("not scored")  # the crash's horizon starts before that horizon's scoring
-    out["peak_date"] = out["peak_date"].dt.date
+    out["peak_date"] = pd.to_datetime(out["peak_date"]).dt.date  # (an empty frame has no dates)
     return out.set_index("peak_date")
 
 
