@@ -413,7 +413,9 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
     :func:`~toolbox.markets.lppl.lppls.fit_lppls` with a dense start grid over the same
     box (default 6 x 4 x 12 = 288 starts on the legacy box, 8 x 6 x 40 = 1,920 on the
     wide box, the 24 best-ranked polished by IPOPT). Columns:
-    end, n_obs, sse_engine, sse_reference, rel_excess, at_optimum
+    end, n_obs, sse_engine, sse_reference, engine_on_edge, reference_on_edge (the
+    optimum on the edge of the box: such a fit never qualifies under the published
+    presets), rel_excess, at_optimum
     (``sse_engine <= sse_reference (1 + rtol)``).
     """
     from toolbox.markets.lppl.common import decimal_year
@@ -439,7 +441,8 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
         e, L = int(e), int(L)
         r = fit_end_date(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, opts, only=[L])[0]
         f = fit_lppls(series.iloc[e + 1 - L:e + 1], options=ref)
-        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": f.sse})
+        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": f.sse,
+                     "engine_on_edge": bool(r["on_edge"]), "reference_on_edge": bool(f.active_bounds)})
     df = pd.DataFrame(rows)
     df["rel_excess"] = df["sse_engine"] / df["sse_reference"] - 1.0
     df["at_optimum"] = df["rel_excess"] <= rtol
