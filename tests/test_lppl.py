@@ -7,7 +7,7 @@ import pytest
 
 from toolbox.markets.data import load_index
 from toolbox.errors import DataError, FitError, InputError
-from toolbox.markets.lppl import (Filters, LpplsBounds, LpplsOptions, ThesisOptions, decimal_year, fft_omega, fit,
+from toolbox.markets.lppl import (Filters, LpplsBounds, LpplsOptions, search_box, ThesisOptions, decimal_year, fft_omega, fit,
                           fit_lppls, fit_thesis, from_decimal_year, tc_profile)
 
 START, END = "1985-01-02", "1987-10-02"
@@ -42,20 +42,26 @@ def test_sp500_1987_box_optimum(sp_fit):
     assert sp_fit.filters["oscillations"] > 2.5 and sp_fit.filters["damping"] > 0.5
 
 
+# on the legacy box (tc in (t2, t2 + 0.2 dt], m in [0.1, 0.9], omega in [6, 13]) every start
+# configuration reaches the optimum; on the wide default box a few starts do not (omega up
+# to 50 has many more basins), so only the default configuration is checked there
+LEGACY_BOX = search_box("legacy")
+
+
 @pytest.mark.parametrize("opts", [
     LpplsOptions(),
-    LpplsOptions(grid=(2, 2, 2)),
-    LpplsOptions(grid=(1, 1, 1)),
-    LpplsOptions(grid=(5, 4, 6), polish=1),
-    LpplsOptions(starts="sobol", n_sobol=16),
-    LpplsOptions(starts="sobol", n_sobol=128, polish=2),
+    LpplsOptions(bounds=LEGACY_BOX, grid=(2, 2, 2)),
+    LpplsOptions(bounds=LEGACY_BOX, grid=(1, 1, 1)),
+    LpplsOptions(bounds=LEGACY_BOX, grid=(5, 4, 6), polish=1),
+    LpplsOptions(bounds=LEGACY_BOX, starts="sobol", n_sobol=16),
+    LpplsOptions(bounds=LEGACY_BOX, starts="sobol", n_sobol=128, polish=2),
 ], ids=["default", "grid8", "grid1", "grid120-p1", "sobol16", "sobol128"])
 def test_sp500_1987_optimum_from_every_start_configuration(sp500, opts):
     _assert_reference(fit_lppls(sp500, START, END, opts))
 
 
 def test_every_single_start_converges_to_the_optimum(sp500):
-    f = fit_lppls(sp500, START, END, LpplsOptions(grid=(3, 2, 3), polish=None))
+    f = fit_lppls(sp500, START, END, LpplsOptions(bounds=LEGACY_BOX, grid=(3, 2, 3), polish=None))
     assert f.n_polished == 18
     assert np.all(np.abs(f.polished[:, 7] - f.sse) <= 1e-6 * f.sse)
     assert f.n_at_best == 18
