@@ -1,6 +1,8 @@
 # Two commands for a fresh machine:
 #   make demo   create .venv, install faultcast, run the main job (writes out/)
 #   make test   create .venv, install faultcast with its test extra, run the tests
+#   make test-slow  the slow tests (CI runs both)
+#   make bench  also installs the bench extra (the lppls package, for the comparison)
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -23,7 +25,11 @@ test: $(VENV)/.installed
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
 
-bench: $(VENV)/.installed
+$(VENV)/.bench-installed: $(VENV)/.installed
+	$(PY) -m pip install -q -e '.[test,bench]'
+	touch $@
+
+bench: $(VENV)/.bench-installed
 	$(PY) -m bench.f16
 	$(PY) -m bench.fdi
 	$(PY) -m bench.fdi_design

@@ -5,14 +5,15 @@ installed (the optional extra ``bench``).
 
 Run ``python -m bench.lppl [--json] [--quick] [--engine-only]``.
 
-Figures (seconds are wall-clock medians on this machine):
+Figures (seconds are wall-clock medians on the machine that runs it):
 
 - ``fit_s``: one multi-start fit (screening + IPOPT polish, solver already built);
   ``fit_sse``, ``fit_tc_date``, ``fit_m``, ``fit_omega``: its optimum;
   ``fit_all_starts_s`` and ``fit_all_starts_at_optimum``: IPOPT from every one of the
   60 grid starts, and how many end at the optimum.
 - ``indicator_s``: the 920-fit grid on one core (workers=1), solvers already built;
-  ``indicator_cold_s``: the same including the one-off solver builds.
+  ``indicator_cold_s``: the same including the one-off solver builds;
+  ``indicator_fits_per_s_per_core``: its fits per CPU-second of the one process.
 - the batched engine (:mod:`toolbox.markets.lppl.engine`) on the DJIA with the
   multi-scale windows 125..750 step 5 (126 fits a day): ``engine_fits_per_s_per_core``,
   the median over ``engine_chunks`` chunks of ``engine_days_per_chunk`` consecutive end
@@ -20,7 +21,8 @@ Figures (seconds are wall-clock medians on this machine):
   one process, ``engine_fits_per_s_wall``; ``engine_ipopt_polish_fits_per_s_per_core``:
   the same screen with the previous IPOPT polish (``method="ipopt"``) on one end date;
   beside them ``indicator_fits_per_s_per_core`` (the multi-start indicator on the
-  920-fit grid) and ``lppls_fits_per_s_per_core``; ``engine_share_at_optimum``: on
+  920-fit grid, the same measure; the comparison with ``lppls`` below is measured its
+  way, on wall clock); ``engine_share_at_optimum``: on
   ``engine_share_windows`` (200) randomly drawn DJIA windows, the share whose engine SSE
   is at most 1e-6 relative above a dense-grid reference optimum
   (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
@@ -33,10 +35,19 @@ Figures (seconds are wall-clock medians on this machine):
   paths on the same three chunks, interleaved in one process (null for a build this
   machine lacks); ``load_average_1min``: the machine's load when it ended (the machine is
   shared: read the rates with it). ``--engine-only`` prints just these.
-- with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
+- without ``lppls`` (the optional extra ``bench``) ``lppls_comparison`` says the
+  comparison was skipped (also on stderr) and the figures above are reported; with
+  ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
   ``lppls_indicator_s`` (its ``mp_compute_nested_fits`` on 2 workers), and
+  ``lppls_fits_per_s_per_core`` (its fits per 2 x wall clock, pool start-up included);
+  ours measured the same ways: ``fit_with_build_s`` (one fit with its solver build,
+  wall clock, median of 5) and ``indicator_fits_per_s_per_core_2_workers_wall`` (the
+  920-fit grid on 2 workers, fits per 2 x wall clock, pool start-up and solver builds
+  included), with ``fit_speedup_vs_lppls_best_of_25`` (lppls's time over
+  ``fit_with_build_s``; ``..._solver_prebuilt`` over ``fit_s``) and
+  ``indicator_speedup_vs_lppls_2_workers_wall``; and
   ``share_sse_le_lppls``: the share of the 920 windows where our SSE is at or below
   lppls's (relative tolerance 1e-6, IPOPT's accuracy), with
   ``share_sse_le_lppls_in_box`` restricted to the windows where lppls's optimum lies in
@@ -62,6 +73,22 @@ from toolbox.markets.lppl.lppls import _LpplsProblem, _fit_problem
 
 FIT_WINDOW = ("1985-01-02", "1987-10-02")
 IND_WINDOW = ("1985-01-02", "1987-10-16")
+
+
+def _our_fit_with_build(s, repeats):
+    """Wall-clock seconds of one fit including the build of its solvers (the caches
+    cleared before each), measured as the ``lppls`` package's fits are: everything a
+    first fit in a fresh process does."""
+    from toolbox.markets.lppl import lppls as ours
+
+    times = []
+    for _ in range(repeats):
+        ours._lppls_solver.cache_clear()
+        ours._lppls_screen.cache_clear()
+        t0 = time.perf_counter()
+        fit_lppls(s, *FIT_WINDOW)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def _our_fit(s, repeats):
@@ -216,7 +243,7 @@ def _engine(quick: bool) -> dict:
                         k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + days), lengths, o))
                         by_build.setdefault(name, []).append(k / (time.process_time() - c0))
             except FitError:
-                by_build[name] = None  # that build does not exist on this machine
+                by_build[name] = None  # that build does not exist where the benchmark ran
     # the same screen with the IPOPT polish (the previous engine), on one end date
     iopts = EngineOptions(method="ipopt")
     e = int(starts[len(starts) // 2])
@@ -268,15 +295,34 @@ def measure(quick: bool = False, engine_only: bool = False) -> dict:
     if quick:
         out["lppls_comparison"] = "not run with --quick (it needs the lppls package and minutes)"
         return out
+    # measured as the lppls package is below: a first fit with its solver build, and the
+    # grid on 2 worker processes, fits per (2 x wall clock) including the pool's start-up
+    out["fit_with_build_s"] = _our_fit_with_build(s, 5)
+    t0 = time.perf_counter()
+    ind2 = confidence_indicator(s, *IND_WINDOW, options=opts, workers=2, progress=False)
+    wall2 = time.perf_counter() - t0
+    out["indicator_2_workers_s"] = wall2
+    out["indicator_fits_per_s_per_core_2_workers_wall"] = len(ind2.fits) / (2 * wall2)
     try:
         import lppls  # noqa: F401
     except ImportError:
-        raise BenchError("the lppls package is not installed (pip install -e '.[bench]'): "
-                         "no comparison with lppls can be made") from None
+        out["lppls_comparison"] = LPPLS_MISSING
+        print(f"bench.lppl: {LPPLS_MISSING}", file=sys.stderr)
+        return out
     out.update(_lppls_fit(s, 20, f.sse))
     out.update(_lppls_indicator(s, ind.fits, opts.fit.bounds))
-    out["fit_speedup_vs_lppls_best_of_25"] = out["lppls_fit_s"] / out["fit_s"]
+    out["lppls_comparison"] = "run"
+    # like for like: both times include everything a fit does (our solver build too)
+    out["fit_speedup_vs_lppls_best_of_25"] = out["lppls_fit_s"] / out["fit_with_build_s"]
+    out["fit_speedup_vs_lppls_best_of_25_solver_prebuilt"] = out["lppls_fit_s"] / out["fit_s"]
+    out["indicator_speedup_vs_lppls_2_workers_wall"] = (
+        out["indicator_fits_per_s_per_core_2_workers_wall"] / out["lppls_fits_per_s_per_core"])
     return out
+
+
+#: what the figures say when the optional ``lppls`` package is missing
+LPPLS_MISSING = ("comparison with the lppls package skipped: it is not installed "
+                 "(pip install -e '.[bench]'); our own figures are above")
 
 
 def main(argv=None) -> int:
