@@ -1,9 +1,9 @@
 """F-16 benchmark: RK4 throughput (single run and batch), trim time, and the flight test
 range's closed loop (lo-fi, and hi-fi when the hi-fi model is present).
 
-``python -m bench.f16 [--json] [--quick]``. Figures are medians over repeats; the
-machine is shared, so compare ratios rather than single numbers. The closed-loop batches
-are also given per CPU-second of this process (``time.process_time``: the work runs in
+``python -m bench.f16 [--json] [--quick]``. Figures are medians over repeats; on a
+shared machine compare ratios rather than single numbers. The closed-loop batches
+are also given per CPU-second of the process (``time.process_time``: the work runs in
 it, single-threaded), which other jobs on the machine disturb much less than the wall
 clock: ``*_steps_per_cpu_s`` beside the wall-clock ``*_steps_per_s_per_core``.
 """
@@ -104,7 +104,13 @@ def hifi_available() -> bool:
 def measure_closed_loop(quick: bool = False, aero: str = "lofi") -> dict:
     """The range's closed loop (true aircraft, FCS designed on the same aerodynamics,
     sensors, moderate turbulence, the default uncertainty; hi-fi with its dynamic
-    leading-edge flap): one 30 s run end to end, and a batch in steps/s/core."""
+    leading-edge flap): one 30 s run end to end, and a batch in steps/s/core.
+
+    ``*_closed_loop_batch_*`` and ``*_records_batch_*`` time the compiled flight alone,
+    on inputs built beforehand; ``*_closed_loop_end_to_end_*`` time what a campaign
+    does for each run (build its inputs - turbulence, uncertainty, sensor draws - fly it
+    and keep its record; :func:`toolbox.flight.range.simulate_scenario_batch`), with
+    ``*_inputs_share_of_end_to_end`` the share the inputs take."""
     from toolbox.flight.range import RangeConfig, fly, prepare
     from toolbox.flight.turbulence import Turbulence
 
@@ -130,7 +136,18 @@ def measure_closed_loop(quick: bool = False, aero: str = "lofi") -> dict:
     rec_s, rec_cpu = _median_times(
         lambda: sim.run_batch(X0, U, P, full=True, keep_states=False), reps)
     states_s = _median_time(lambda: sim.run(X0[0], U[0], P[0], full=False), 3 if quick else 11)
+    # end to end as a campaign flies it: each run's inputs (turbulence, uncertainty and
+    # sensor draws), the flight and the record, blocks of 8 runs in this process
+    from toolbox.flight.range import simulate_scenario_batch
+
+    inputs_s, _ = _median_times(lambda: [prep.run_inputs(0, i) for i in range(block)], reps)
+    simulate_scenario_batch(cfg, 0, 2, workers=1, block=2, progress=False)   # warm-up
+    e2e_s, e2e_cpu = _median_times(
+        lambda: simulate_scenario_batch(cfg, 0, block, workers=1, block=8, progress=False), reps)
     return {f"{aero}_closed_loop_single_run_s": single_s,
+            f"{aero}_closed_loop_end_to_end_steps_per_s_per_core": block * n / e2e_s,
+            f"{aero}_closed_loop_end_to_end_steps_per_cpu_s": block * n / e2e_cpu,
+            f"{aero}_closed_loop_inputs_share_of_end_to_end": inputs_s / e2e_s,
             f"{aero}_closed_loop_single_run_steps_only_s": states_s,
             f"{aero}_closed_loop_batch_runs": block,
             f"{aero}_closed_loop_batch_steps_per_s_per_core": block * n / batch_s,
@@ -163,6 +180,10 @@ def describe(r: dict) -> None:
                   f"{r[k]:.3g} steps/s/core (target 3e5), "
                   f"{r[f'{aero}_closed_loop_batch_steps_per_cpu_s']:.3g} steps per CPU-second; "
                   f"beside the lo-fi open loop {r['batch_steps_per_s_per_core']:.3g}")
+            print(f"  end to end (inputs, flight and record, as a campaign): "
+                  f"{r[f'{aero}_closed_loop_end_to_end_steps_per_s_per_core']:.3g} steps/s/core, "
+                  f"{r[f'{aero}_closed_loop_end_to_end_steps_per_cpu_s']:.3g} per CPU-second "
+                  f"(the inputs {r[f'{aero}_closed_loop_inputs_share_of_end_to_end']:.0%} of it)")
             print(f"  the range's campaign batch (all 45 records, states not kept): "
                   f"{r[f'{aero}_closed_loop_records_batch_steps_per_s_per_core']:.3g} "
                   f"steps/s/core, "

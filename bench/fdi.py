@@ -3,13 +3,13 @@
 Fault-free 30 s runs of the F-16 at the source's operating point, each simulated (RK4
 at 0.01 s with input noise), filtered (Kalman innovations) and tested (windowed
 chi-square, isolation after any alarm) through :func:`toolbox.fdi.pipeline.run_fdi_campaign` on
-2 worker processes. Full mode runs 10,000 runs (the issue's target: within 3 minutes on
+2 worker processes. Full mode runs 10,000 runs (target: within 3 minutes on
 2 cores); ``--quick`` runs 300 and extrapolates the time for 10,000 (said so in the
 output). Calibration is timed separately: a campaign needs it once.
 
 Then the FDI scoreboard (``faultcast fdi benchmark``): the default benchmark campaign
 (:mod:`toolbox.fdi.benchmark`, 4,450 runs, every available design) on 2 workers, timed
-against the issue's target of 10 minutes; its scoreboard joins the figures. ``--quick``
+against a target of 10 minutes; its scoreboard joins the figures. ``--quick``
 flies 8 runs of it in one process and projects the full campaign's wall time on 2 workers
 from the cost per run (perfect scaling assumed; said so).
 

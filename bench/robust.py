@@ -6,7 +6,7 @@
   streamed and thinned to the run's samples) and the peak memory of a child process
   doing it (``simulate --inputs`` end to end);
 * the median time from SIGINT to exit of ``fdi study --workers 2`` sent after its
-  first batch is stored (the issue's target: under 2 s).
+  first batch is stored (target: under 2 s).
 
 The machine is shared, so compare with the targets rather than across runs.
 """

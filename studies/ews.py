@@ -60,7 +60,7 @@ def _table8(res) -> pd.DataFrame:
         row = {"source indicator": src, "source threshold": SOURCE_THRESHOLDS[src],
                "A src": a, "B src": b, "C src": c, "D src": d}
         if ours is None:
-            row.update({"our series": "not available offline", "our threshold": "",
+            row.update({"our series": "not shipped with faultcast", "our threshold": "",
                         "A": np.nan, "B": np.nan, "C": np.nan, "D": np.nan, "months": np.nan})
         else:
             r = res.indicator(ours)
@@ -77,7 +77,7 @@ def _table9(res) -> pd.DataFrame:
     rows = []
     for src, ours in OURS:
         tot, det, aac, bbd, nsr, aab = SOURCE_TABLE9[src]
-        row = {"source indicator": src, "our series": ours or "not available offline",
+        row = {"source indicator": src, "our series": ours or "not shipped with faultcast",
                "crashes src": f"{det}/{tot}", "A/(A+C) src": aac, "B/(B+D) src": bbd, "NSR src": nsr,
                "A/(A+B) src": aab}
         if ours is not None:
@@ -134,7 +134,7 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         f"With month-end closes we find **{len(cr_close.months)} crash months** "
         f"({cr_close.n_episodes} episodes once consecutive months are merged); the source reports 15. "
         f"With the *monthly average* of daily closes the same rule gives **{len(cr_mean.months)} crash months** "
-        f"({cr_mean.n_episodes} episodes), which suggests the source used monthly averages; the issue fixes "
+        f"({cr_mean.n_episodes} episodes), which suggests the source used monthly averages; the study uses "
         f"month-end closes, so the tables below use them and the average-price variant is shown as a "
         f"sensitivity. Crash counts per indicator are episodes with the indicator observed in the "
         f"{base.horizon_months} months before the onset.")
@@ -155,8 +155,8 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     cpi_min, cpi_at = float(cpi_v.min()), str(cpi_v.idxmin())
     rep.text(
         "Why the counts differ. (1) Crashes: 25 months / 19 episodes against the source's 15 (see above). "
-        "(2) Series: the bank lending rate, the current and capital accounts and reserves are not to be had "
-        "offline (external sector: not computed; it is supported as a k-of-n indicator for user CSVs); the "
+        "(2) Series: the bank lending rate, the current and capital accounts and reserves are not shipped "
+        "with faultcast (external sector: not computed; it is supported as a k-of-n indicator for user CSVs); the "
         "fed funds rate stands in for the lending rate with a KLR threshold because the source's 9.4% is a "
         "prime-rate level; the exchange rate is the bilateral USD/GBP rate (Ecdat Forward, ends 2001-12), "
         "more volatile than the IMF trade-weighted dollar, so +-4% signals more often; the 10y-3m yield curve "

@@ -1,4 +1,4 @@
-"""The FDI scoreboard on the flight test range (issue 10): every design on the default
+"""The FDI scoreboard on the flight test range: every design on the default
 randomised campaign, the thesis's method first.
 
 Writes ``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv`` and ``.png``,

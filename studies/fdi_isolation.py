@@ -400,7 +400,7 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rep.text(
         f"Over all {len(df)} held-out lock runs, {a_all:.1%} are isolated correctly from "
         f"characteristics over 0.5 s from the alarm (worst code {worst}: "
-        f"{acc.loc[worst, '0.5 s, open-loop alarm: accuracy']:.1%}); the issue's bar is 95% "
+        f"{acc.loc[worst, '0.5 s, open-loop alarm: accuracy']:.1%}); the target is 95% "
         f"per code. With whole-run characteristics (the source's rule) "
         f"{float((dfw['isolated_as'] == dfw['fault_code']).mean()):.1%}. Every held-out fault "
         f"is detected: {int(det_h['detected'].sum())}/{int(det_h['runs'].sum())}, median "

@@ -1,5 +1,5 @@
 """Does LPPL forecast? The multi-scale DS LPPLS confidence over the DJIA (1885-2023) and
-S&P 500 (1950-2018) histories, scored like an early-warning system (issue 11).
+S&P 500 (1950-2018) histories, scored like an early-warning system.
 
 The indicator is computed by the batched engine on a day grid (every ``day_step``
 trading days, windows ``125..750`` in steps of ``window_step``); the crash list, the
@@ -184,7 +184,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         ours or "no alarm scored",
         "baselines here: random alarms, trailing return, realised volatility (no GSADF)",
     ]
-    rep.table("The 2016 paper's claims beside what we measure. Note: the paper the issue names as "
+    rep.table("The 2016 paper's claims beside what we measure. Note: the paper often cited as "
               "'Zhang, Zhang & Sornette' is by Q. Zhang, D. Sornette, M. Balcilar, R. Gupta, Z. Ozdemir and "
               "I. Yetkiner (Physica A 2016); its claims are qualitative, on monthly data with its own "
               "bubble list, so they are set beside our figures, not tested by them", claims)

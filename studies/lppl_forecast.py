@@ -2,11 +2,11 @@
 
 Cases: S&P 500 before Black Monday (19 Oct 1987), DJIA before the autumn-2008 falls,
 and the Straits Times Index before the dot-com crash (3 Jan 2000) when its CSV is
-given (no STI data ships with faultcast: it is not available offline). For each case
+given (STI closes are not shipped with faultcast: pass a CSV with ``--sti-csv``). For each case
 the source's three-step method (``thesis``) is run with bounded NLPs and its
 parameters are tabled beside the source's; the field's standard ``lppls`` fit is run
 on the same windows, and on the S&P 500 1985-01-02..1987-10-02 window compared with
-the dense-grid box optimum quoted by the issue. The S&P 500 confidence indicator over
+a dense-grid optimum over the same search box. The S&P 500 confidence indicator over
 1985-01-02..1987-10-16 closes the study.
 
 Run ``python -m studies.lppl_forecast --out DIR [--quick] [--sti-csv FILE
@@ -29,7 +29,7 @@ from toolbox.report.document import StudyReport
 
 TITLE = "LPPL crash-time forecasts: S&P 500 1987, DJIA 2008, STI 2000 (source ch. 5)"
 
-#: the source's figures (DIGEST, ch. 5); times as decimal years (two-digit years made four)
+#: the source's figures (the thesis, ch. 5); times as decimal years (two-digit years made four)
 SOURCE = {
     "sp500": dict(A=317.8275, B=-78.9302, tc=1987.5703, z=0.6764, f_hat=1.95, omega_fft=12.246,
                   C=-7.6722, m=0.5000, tc_osc=1987.4443, omega=13.0280, phi=3.3849),
@@ -149,8 +149,8 @@ def run(out_dir: Path, quick: bool = False, progress=None, sti_csv: Optional[str
     if sti_csv:
         series["sti"] = load_csv(sti_csv, sti_date_column, sti_value_column, name="sti")
     else:
-        rep.text("**STI 2000.** No Straits Times Index data can be had offline and none ships with "
-                 "faultcast, so the STI case was not run. Give a CSV of daily STI closes to run it: "
+        rep.text("**STI 2000.** STI closes are not shipped with faultcast, so the STI case was "
+                 "not run. Give a CSV of daily STI closes to run it: "
                  "`python -m studies.lppl_forecast --out DIR --sti-csv FILE --sti-date-column C "
                  "--sti-value-column C` (or `faultcast lppl fit --csv FILE ...`). The source's STI "
                  "figures are listed in the last table for reference.")
@@ -188,7 +188,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, sti_csv: Optional[str
         f = fit_lppls(s, case["start"], case["end"])
         lppls_rows.append(_lppls_row(case["label"], f, None if quick else tc_profile(s, f, n_grid=15)))
 
-    # the issue's reference window
+    # the reference window (a dense-grid optimum over the box)
     f = fit_lppls(s_sp, LPPLS_REF["start"], LPPLS_REF["end"])
     prof = tc_profile(s_sp, f, n_grid=11 if quick else 31)
     lppls_rows.insert(0, _lppls_row("S&P 500 reference window", f, prof))
@@ -231,7 +231,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, sti_csv: Optional[str
 
     if "sti" not in series:
         src = SOURCE["sti"]
-        rep.table("Straits Times Index 2000, the source's figures (not run: no STI data offline)",
+        rep.table("Straits Times Index 2000, the source's figures (not run: pass STI closes with --sti-csv)",
                   pd.DataFrame({"source": pd.Series(src)}))
     rep.text(
         "**Why we differ from the source.** (i) Its critical times lie inside its own data windows (S&P "

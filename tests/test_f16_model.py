@@ -1,4 +1,5 @@
-"""The F-16 model against the reference figures (../shared/f16/REFERENCE.md)."""
+"""The F-16 model against the reference figures of Stevens & Lewis, "Aircraft Control and
+Simulation" (tests/data/f16_reference.md)."""
 import numpy as np
 import pytest
 

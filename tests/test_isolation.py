@@ -13,14 +13,14 @@ from toolbox.fdi import identification as ident
 from toolbox.fdi import isolation as iso
 from toolbox.errors import InputError
 
-# Table 5 of the source (inputs, typed from the digest): reduced 9-vector signatures
+# Table 5 of the thesis (inputs, typed from it): reduced 9-vector signatures
 TABLE5 = {
     "F1": (1, 1, 0, 1, 1, 1, 1, 1, 1), "F2": (0, 0, 1, 0, 1, 0, 1, 0, 1),
     "F3": (1, 1, 1, 1, 1, 1, 1, 1, 1), "F4": (1, 1, 1, 1, 0, 1, 1, 1, 1),
     "F5": (0, 0, 1, 0, 1, 0, 1, 1, 1), "F6": (0, 1, 1, 1, 1, 0, 1, 1, 1),
     "F7": (0, 1, 1, 1, 1, 1, 1, 1, 1),
 }
-# the source's thresholds (phi, theta, psi, P, Q, R), inputs from the digest
+# the thesis's thresholds (phi, theta, psi, P, Q, R), inputs from it
 SOURCE_TAU_H = (2, 0.4, 1.7, 1.1, 0.4, 0.25)
 SOURCE_TAU_L = (-0.2, -0.3, -0.1, -1.3, -0.45, -0.1)
 

@@ -11,7 +11,7 @@ from toolbox.markets.lppl import (Filters, LpplsBounds, LpplsOptions, ThesisOpti
                           fit_lppls, fit_thesis, from_decimal_year, tc_profile)
 
 START, END = "1985-01-02", "1987-10-02"
-# the dense-grid reference quoted by the issue (what we compare against)
+# a dense-grid optimum over the search box (what we compare against)
 REF_SSE, REF_TC_DATE, REF_M, REF_OMEGA = 0.52624, pd.Timestamp("1987-12-26"), 0.623, 8.58
 
 

@@ -16,7 +16,7 @@ def test_study_quick(tmp_path):
     ref = pd.read_csv(tmp_path / "lppls_reference.csv", index_col=0)
     assert abs(float(ref.loc["SSE (log-price^2)", "faultcast lppls"]) - 0.52624) < 5e-6
     texts = " ".join(b.markdown for b in rep.blocks if hasattr(b, "markdown"))
-    assert "STI" in texts and "offline" in texts
+    assert "STI closes are not shipped with faultcast" in texts and "--sti-csv FILE" in texts
     for b in rep.blocks:
         if hasattr(b, "path"):
             assert (tmp_path / b.path).is_file()

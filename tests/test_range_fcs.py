@@ -121,7 +121,7 @@ def test_speed_change_with_autothrottle():
 
 
 def test_hifi_true_aircraft_under_the_lofi_design_holds_in_moderate_turbulence():
-    # the range: the hi-fi F-16 (dynamic leading-edge flap) is the true aircraft,
+    # the range: the hi-fi F-16 (dynamic leading-edge flap) is the true aircraft,
     # the flight control system is designed on the lo-fi model
     cfg = RangeConfig(aero="hifi", design_aero="lofi", duration_s=60.0,
                       turbulence=Turbulence("moderate"),

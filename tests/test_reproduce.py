@@ -541,7 +541,7 @@ def test_report_complete_helper_on_standins(standins, tmp_path):
 
 
 def test_quick_run_of_the_real_studies(tmp_path):
-    """The issue's CI check: `reproduce --quick` on the shipped data, every study ok."""
+    """The CI check: `reproduce --quick` on the shipped data, every study ok."""
     res = rp.reproduce(tmp_path / "report", quick=True, log=io.StringIO())
     assert [s.module for s in res.studies] == list(rp.STUDY_MODULES)
     assert res.failed == [], res.failure_message()

@@ -1,4 +1,4 @@
-"""Issue 13, fault-detection and command-line rows: exact thresholds, sensible refusals,
+"""Fault detection and the command line: exact thresholds, sensible refusals,
 help and version."""
 import json
 

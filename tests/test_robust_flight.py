@@ -1,4 +1,4 @@
-"""Issue 13, flight rows: runs that leave the data, CVODES failures, large inputs files,
+"""Flights: runs that leave the data, CVODES failures, large inputs files,
 and the small refusals (channels, descents, actuator modes, flag names)."""
 import numpy as np
 import pandas as pd

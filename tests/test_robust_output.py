@@ -1,4 +1,4 @@
-"""Issue 13, output files: one safe writer (toolbox.output) behind every --out / --csv."""
+"""Output files: one safe writer (toolbox.output) behind every --out / --csv."""
 import os
 import signal
 import socket

@@ -1,4 +1,4 @@
-"""Issue 12/13, progress: tqdm bars, silent off a terminal and with --json, counting runs."""
+"""Progress: tqdm bars, silent off a terminal and with --json, counting runs."""
 import io
 
 import toolbox.fdi.campaign as c

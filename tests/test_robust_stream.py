@@ -1,4 +1,4 @@
-"""Issue 13, campaigns: chunks streamed to Parquet, resume after an interrupt gives the
+"""Campaigns: chunks streamed to Parquet, resume after an interrupt gives the
 uninterrupted numbers, prompt stops with no workers left, and a dask scheduler."""
 import json
 import os

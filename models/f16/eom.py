@@ -1,7 +1,7 @@
 """Equations of motion of the low-fidelity F-16: rigid body, flat earth, 6 DOF.
 
-Standard Stevens & Lewis forms (the source's extracted text carries typos in three of
-them; see DIGEST.md): ``w_dot = q u - p v + g cos(phi) cos(theta) + Fz/m``,
+Standard Stevens & Lewis forms (the thesis, "Fault Detection and Forecast in Dynamical
+Systems", prints three of them with typos): ``w_dot = q u - p v + g cos(phi) cos(theta) + Fz/m``,
 ``phi_dot = p + tan(theta) (q sin phi + r cos phi)``,
 ``psi_dot = (q sin phi + r cos phi) / cos(theta)``.
 

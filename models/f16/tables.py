@@ -2,7 +2,7 @@
 
 The numbers are the textbook's (Stevens & Lewis, "Aircraft Control and Simulation",
 appendix A; aerodynamic data from NASA TP-1538), typed in for this project. Entries that
-public copies disagree on follow ../shared/f16/REFERENCE.md: CZ(5 deg) = -.416,
+public copies disagree on follow the textbook (tests/data/f16_reference.md): CZ(5 deg) = -.416,
 CZ(20 deg) = -1.366, the Cl table at alpha 15..25 deg unmodified, and CXq(-5 deg) = +.110
 (as in nlplant, the source's model; several other copies print -.110; no check case
 discriminates, since it only acts with q != 0 at alpha between -10 and 0 deg).

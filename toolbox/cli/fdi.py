@@ -25,7 +25,7 @@ from toolbox.errors import InputError
 FAULT_CHOICES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "none")
 TYPE_CHOICES = ("lock", "float", "hardover", "loe")
 RESIDUAL_CHOICES = ("open-loop", "kalman", "ekf")
-#: keys of ``fdi detect --json`` required by the issue (more follow them)
+#: keys of ``fdi detect --json`` that come first (more follow them)
 DETECT_KEYS = ("fault", "type", "detected", "detection_time_s", "threshold", "dof",
                "isolated_as", "f_hat")
 

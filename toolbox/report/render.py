@@ -144,7 +144,7 @@ def _sections(result: ReproduceResult):
     items.append(("h2", ("benchmarks", "Benchmark figures")))
     items.append(("md", "Each benchmark's `measure(quick)` figures"
                         + (" (quick mode: small sizes, fewer repeats)." if result.quick else ".")
-                        + " Speed figures are medians measured on this machine."))
+                        + " Speed figures are medians measured on the machine that ran the report."))
     items.append(("table", ("Benchmarks: status and time", _bench_summary(result))))
     for b in result.benchmarks:
         if b.status == OK:

@@ -15,7 +15,7 @@ from toolbox.fdi.benchmark.scoring import (SIZE_UNITS, detection_by_size, summar
 __all__ = ["SCOREBOARD_KEYS", "scoreboard", "benchmark_json", "plot_detection_by_size",
            "write_outputs", "format_table"]
 
-#: the issue's keys of each design's row, in order
+#: the leading keys of each design's row, in order
 SCOREBOARD_KEYS = ("false_alarms_per_hour", "false_alarms_per_hour_upper95", "detection_rate",
                    "median_delay_s", "p95_delay_s", "isolation_accuracy",
                    "isolation_accuracy_lower95", "estimate_error_median")
@@ -42,7 +42,7 @@ def _design_frame(run, name: str) -> pd.DataFrame:
 
 def scoreboard(run) -> pd.DataFrame:
     """One row per design (in the order asked; the thesis first when present), the
-    issue's columns first."""
+    leading columns first."""
     order = sorted(run.designs, key=lambda n: (n != "thesis", run.designs.index(n)))
     rows = []
     for n in order:

@@ -32,7 +32,7 @@ _ONE_SIDED_95 = 0.90
 __all__ = ["score_verdict", "summarise", "summarise_by", "detection_by_size", "targets",
            "TARGETS", "TARGET_KINDS", "SIZE_UNITS"]
 
-#: the issue's targets on the default benchmark
+#: the targets on the default benchmark
 TARGETS = {"false_alarms_per_hour_upper95": 0.1, "min_flight_hours": 30.0,
            "detection_rate": 0.99, "median_delay_s": 0.3, "p95_delay_s": 1.0,
            "isolation_accuracy": 0.98, "jam_position_error_deg": 0.5,
@@ -152,7 +152,7 @@ def detection_by_size(df: pd.DataFrame, bins: int = 5) -> pd.DataFrame:
 
 def targets(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None,
             elapsed_s: Optional[float] = None) -> Dict[str, object]:
-    """Which of the issue's targets one design meets on these runs: ``{name: {"value",
+    """Which of the targets one design meets on these runs: ``{name: {"value",
     "target", "met"}}``. The detection targets use jams, runaways and floats of at least
     2 deg (size) only; the isolation target the runs :func:`summarise` uses."""
     T = TARGETS
