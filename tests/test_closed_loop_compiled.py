@@ -58,6 +58,7 @@ def test_compiled_loop_flies_the_same_trajectory_as_casadi(aero):
 def test_single_runs_chunks_and_last_states_agree_with_the_batch():
     prep, (X0, U, P) = _inputs("hifi", runs=2)
     sim = prep.sim
+    assert sim.compiled                      # a compiler exists: the C loop, not the fallback
     X, R = sim.run_batch(X0, U, P, full=True)
     seen = []
     Xs, Rs = sim.run(X0[1], U[1], P[1], full=True, check=lambda k, rows: seen.append((k, len(rows))))

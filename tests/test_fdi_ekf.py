@@ -133,7 +133,11 @@ def test_compiled_filter_equals_the_interpreted_one(op):
     off = np.zeros((60, 4))
     off[10:20, 1] = 4.0
     Y, U = simulate_measurements(op, off, np.random.default_rng(4))
+    from toolbox.codegen import builds, compiler
+
     a = ExtendedKalman(op, compiled=False).run(Y, U)
     b = ExtendedKalman(op, compiled=True).run(Y, U)  # the prediction compiled at -O3 (no fast-math)
+    if compiler() is not None:                       # the compiled path really ran
+        assert builds().get("f16_ekf_predict") == "compiled"
     np.testing.assert_allclose(b.normalized, a.normalized, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.S, a.S, rtol=1e-12, atol=0)

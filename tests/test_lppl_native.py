@@ -13,8 +13,12 @@ LENGTHS = list(range(300, 99, -25))
 
 @pytest.fixture(scope="module")
 def djia():
-    if not native.use_native("auto"):
-        pytest.skip("no working C compiler: the compiled kernels are not built")
+    from toolbox.codegen import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler: the compiled kernels cannot be built")
+    assert native.use_native("auto"), "a compiler exists but the kernels did not build"
+    assert native.build() in ("simd", "scalar")
     s = load_index("djia")
     return s, decimal_year(s.index), s.to_numpy()
 

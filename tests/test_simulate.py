@@ -77,8 +77,11 @@ def test_batch_equals_single_runs_for_any_split(op):
 
 
 def test_interpreted_fallback_matches_compiled(op):
+    from toolbox.codegen import compiler
+
     interp = Simulator(op.model, compiled=False)
     assert not interp.compiled
+    assert get_simulator(op.model).compiled == (compiler() is not None)
     cmd = np.tile(op.u, (120, 1))
     cmd[20:60, 1] += 1.0
     a = get_simulator(op.model).states(op.z, cmd)

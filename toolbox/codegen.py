@@ -18,6 +18,11 @@ math functions. Neither changes a floating-point result (no ``-ffast-math``, and
 ``-ffp-contract=off`` keeps a multiply-add two roundings where the processor has FMA:
 the results are bit-identical to CasADi's own evaluation). ``FAULTCAST_CFLAGS``
 replaces the optimisation flags.
+
+Which build ran is never silent: :func:`builds` lists, per compiled part, ``"compiled"``
+or the interpreted fallback with its reason (the command line adds it to ``--json``
+output as ``"build"``), and a fallback is said once on stderr (no compiler: CasADi's
+interpreter runs the same functions, several times slower).
 """
 from __future__ import annotations
 
@@ -27,7 +32,9 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -41,6 +48,40 @@ FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", " ".join(_OPT)).split()) + ("-f
 #: takes seconds, once)
 LOOP_FLAGS = tuple(os.environ.get("FAULTCAST_CFLAGS", "-O3 " + " ".join(_OPT[1:])).split()) \
     + ("-fPIC", "-shared")
+
+
+#: which build ran, per compiled part (see :func:`builds`)
+_BUILDS: dict = {}
+_SAID: set = set()
+_BUILD_LOCK = threading.Lock()
+#: the last compile error per library name (for callers that fall back quietly)
+LAST_ERROR: dict = {}
+NO_COMPILER = ("no C compiler found (set CC, or install cc/gcc/clang): CasADi's interpreter "
+               "runs the same functions, several times slower")
+
+
+def note_build(part: str, build: str, reason: str | None = None) -> None:
+    """Record that ``part`` runs ``build`` (``"compiled"``, ``"interpreted"``, ...); a
+    fallback (``reason`` given) is said once per reason on stderr."""
+    with _BUILD_LOCK:
+        _BUILDS[part] = build if reason is None else f"{build}: {reason}"
+        if reason is None or reason in _SAID:
+            return
+        _SAID.add(reason)
+    print(f"faultcast: note: {part} runs {build}: {reason}", file=sys.stderr)
+
+
+def reset_builds() -> None:
+    """Forget the builds recorded so far (the command line does at each command)."""
+    with _BUILD_LOCK:
+        _BUILDS.clear()
+
+
+def builds() -> dict:
+    """Which build ran for each compiled part used so far in this process:
+    ``{part: "compiled" | "<fallback>: <reason>"}``."""
+    with _BUILD_LOCK:
+        return dict(_BUILDS)
 
 
 def cache_dir() -> Path:
@@ -84,8 +125,16 @@ def _build(name: str, src: bytes, cc: str, flags, libs=("-lm",)) -> Path | None:
         finally:
             c_file.unlink(missing_ok=True)
             tmp_so.unlink(missing_ok=True)
+    LAST_ERROR[name] = _one_line(err)
     warnings.warn(f"compiling {name} failed ({err}); using the interpreted function")
     return None
+
+
+def _one_line(err) -> str:
+    text = getattr(err, "stderr", None)
+    text = text.decode(errors="replace") if isinstance(text, bytes) else (text or str(err))
+    lines = [ln.strip() for ln in str(text).splitlines() if ln.strip()]
+    return (lines[0] if lines else str(err))[:200]
 
 
 def build_shared(name: str, src: str, flags=None, libs=("-lm",), quiet: bool = False) -> Path | None:
@@ -118,12 +167,19 @@ def compile_function(fun: ca.Function, enabled: bool = True, flags=None) -> ca.F
     """A compiled copy of ``fun`` (same name and ports), or ``fun`` itself on failure.
     ``flags`` default to :data:`FLAGS` (-O2); :data:`LOOP_FLAGS` (-O3) suits a Function
     called millions of times (a longer compile, once)."""
-    cc = compiler() if enabled else None
-    if cc is None:
+    if not enabled:
         return fun
     name = fun.name()
+    cc = compiler()
+    if cc is None:
+        note_build(name, "interpreted", NO_COMPILER)
+        return fun
     so = _build(name, _generate(name, [fun]), cc, FLAGS if flags is None else flags)
-    return fun if so is None else ca.external(name, str(so))
+    if so is None:
+        note_build(name, "interpreted", f"compiling it failed ({LAST_ERROR.get(name, '?')})")
+        return fun
+    note_build(name, "compiled")
+    return ca.external(name, str(so))
 
 
 # ------------------------------------------------------------------ step loops
@@ -354,8 +410,11 @@ def compile_step_loop(funs, name: str, enabled: bool = True):
         Function name -> :class:`StepLoop`; None without a compiler or when the compile
         fails (a warning says why).
     """
-    cc = compiler() if enabled else None
+    if not enabled:
+        return None
+    cc = compiler()
     if cc is None:
+        note_build(name, "interpreted", NO_COMPILER)
         return None
     for f in funs:
         ok = f.n_in() == 3 and f.n_out() == 2
@@ -370,12 +429,17 @@ def compile_step_loop(funs, name: str, enabled: bool = True):
                                              nr=f.size1_out(1)) for f in funs)
     so = _build(name, _generate(name, funs, _PRELUDE, extra, _route_lookups), cc, LOOP_FLAGS)
     if so is None:
+        note_build(name, "interpreted", f"compiling it failed ({LAST_ERROR.get(name, '?')})")
         return None
     try:
         lib = ctypes.CDLL(str(so))
         if getattr(lib, f"{name}_casadi_int_size")() != 8:
+            note_build(name, "interpreted", "the compiled loop's integers are not 64-bit")
             return None
-        return {f.name(): StepLoop(lib, f, so) for f in funs}
+        loops = {f.name(): StepLoop(lib, f, so) for f in funs}
     except (OSError, AttributeError) as exc:
         warnings.warn(f"loading {so} failed ({exc}); using the interpreted function")
+        note_build(name, "interpreted", f"loading it failed ({exc})")
         return None
+    note_build(name, "compiled")
+    return loops

@@ -138,7 +138,15 @@ def guarded(fn, *args) -> int:
 
 
 def emit_json(obj: Any) -> None:
-    """Print one JSON object on stdout (non-finite floats become null)."""
+    """Print one JSON object on stdout (non-finite floats become null). A dict gets a
+    ``"build"`` entry saying which build of each compiled part ran
+    (:func:`toolbox.codegen.builds`), when any ran."""
+    if isinstance(obj, dict) and "build" not in obj:
+        from toolbox.codegen import builds
+
+        b = builds()
+        if b:
+            obj = {**obj, "build": b}
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
 
 
@@ -155,12 +163,17 @@ def build_parser() -> Parser:
     for name in COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+        except ImportError as exc:     # say which commands are missing, and why
+            if name not in _SAID_MISSING:
+                _SAID_MISSING.add(name)
+                print(f"faultcast: note: the commands of {name} are not available: "
+                      f"{type(exc).__name__}: {exc}", file=sys.stderr)
+            continue
         mod.register(sub)
     return parser
+
+
+_SAID_MISSING: set = set()
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -173,7 +186,10 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from toolbox import interrupt
 
+    from toolbox.codegen import reset_builds
+
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    reset_builds()              # the JSON's "build" names what this command built
     interrupt.reset()
     interrupt.install()
     try:

@@ -79,6 +79,10 @@ def cmd_benchmark(args) -> int:
                         block=args.block, progress=progress)
     files = write_outputs(run, args.out) if args.out is not None else {}
     js = benchmark_json(run)
+    if args.designs is None:
+        from toolbox.fdi.benchmark.runner import left_out_designs
+
+        js["designs_left_out"] = left_out_designs()      # said on stderr too
     if args.json:
         if files:
             js["files"] = files

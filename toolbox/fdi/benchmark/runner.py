@@ -10,6 +10,7 @@ depend on ``workers`` or ``block``: a run's draws depend only on the seed and it
 from __future__ import annotations
 
 import importlib
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -43,9 +44,29 @@ def _importable(name: str) -> Optional[str]:
     return None
 
 
+_SAID_LEFT_OUT: set = set()
+
+
+def left_out_designs() -> dict:
+    """The registered designs whose classes do not import, with the reason."""
+    out = {}
+    for n in DESIGNS:
+        why = _importable(n)
+        if why is not None:
+            out[n] = why
+    return out
+
+
 def available_designs() -> Tuple[str, ...]:
-    """The registered designs whose classes import (the default ``--designs``)."""
-    return tuple(n for n in DESIGNS if _importable(n) is None)
+    """The registered designs whose classes import (the default ``--designs``); each
+    one left out is said once on stderr with the reason (never dropped silently)."""
+    gone = left_out_designs()
+    for n, why in gone.items():
+        if n not in _SAID_LEFT_OUT:
+            _SAID_LEFT_OUT.add(n)
+            print(f"faultcast: note: design {n!r} is left out of the scoreboard: {why}",
+                  file=sys.stderr)
+    return tuple(n for n in DESIGNS if n not in gone)
 
 
 def resolve_designs(names: Optional[Sequence[str]]) -> Tuple[str, ...]:

@@ -321,9 +321,32 @@ def _library() -> Optional[ctypes.CDLL]:
     with _lock:
         if not _tried:
             _tried = True
-            lib = _compiled("simd") if os.environ.get("FAULTCAST_LPPL_SIMD", "1") != "0" else None
+            want_simd = os.environ.get("FAULTCAST_LPPL_SIMD", "1") != "0"
+            lib = _compiled("simd") if want_simd else None
             _lib = lib if lib is not None else _compiled("scalar")
+            _note(want_simd)
         return _lib
+
+
+def _note(want_simd: bool) -> None:
+    """Say which build runs (:func:`toolbox.codegen.note_build`): a fallback once on
+    stderr, with its reason."""
+    from toolbox.codegen import LAST_ERROR, NO_COMPILER, compiler, note_build
+
+    part = "LPPLS kernels"
+    if _lib is None:
+        why = NO_COMPILER if compiler() is None else \
+            f"compiling them failed ({LAST_ERROR.get('fc_lppl', 'they did not load')})"
+        note_build(part, "numpy", why)
+    elif _lib.fc_lppl_simd():
+        note_build(part, "simd")
+    elif not want_simd:
+        note_build(part, "scalar")           # asked for (FAULTCAST_LPPL_SIMD=0)
+    elif not _lib.fc_lppl_cpu_avx2():
+        note_build(part, "scalar")           # the processor has no AVX2/FMA: nothing lost
+    else:
+        note_build(part, "scalar", "the vector build (AVX2, libmvec) failed "
+                   f"({LAST_ERROR.get('fc_lppl_simd', 'it did not load')})")
 
 
 @contextlib.contextmanager
@@ -337,7 +360,7 @@ def forced_build(which: str):
     with _lock:
         lib = _compiled(which)
     if lib is None:
-        raise FitError(f"the {which} build of the LPPLS kernels is not available on this machine")
+        raise FitError(f"the {which} build of the LPPLS kernels is not available here")
     old = (_lib, _tried)
     _lib, _tried = lib, True
     try:
