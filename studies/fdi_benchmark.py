@@ -77,11 +77,39 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rep.savefig("Detection probability against fault size per kind (equal-count bins, 95% intervals)",
                 fig, out_dir, "detection_by_size_report.png")
     plt.close(fig)
-    rep.text("The designer's filters and the thesis's residual are built on the nominal aircraft without "
-             "turbulence, sensor errors or the FCS; on the range their whitened residuals sit far above "
-             "their design law, so they alarm from the first window and stay in alarm: the scoreboard "
-             "shows that as measured, untuned.")
+    rep.text(budget_text(sb, c.fault_free_runs + c.faulted_runs, BUDGET))
     return rep
+
+
+def budget_text(sb: pd.DataFrame, runs: int, budget: float) -> str:
+    """What the scoreboard says about the false-alarm budget, from its numbers: which
+    designs keep to it, which exceed it and by how much, and - only where the counts
+    show it - that an over-budget design alarms about once a run and detects almost
+    nothing (an alarm that starts early and does not end: a fault arriving during it
+    starts no new episode)."""
+    def per_h(n):
+        v = sb.loc[n, "false_alarms_per_hour"]
+        return float("nan") if v is None else float(v)
+
+    over = [n for n in sb.index if per_h(n) > budget]
+    keep = [n for n in sb.index if n not in over]
+    parts = []
+    if keep:
+        parts.append(f"{', '.join(keep)} keep{'s' if len(keep) == 1 else ''} to the budget of "
+                     f"{budget:g} false alarms per hour ("
+                     + "; ".join(f"{n} {per_h(n):.3g}" for n in keep) + ").")
+    if over:
+        parts.append(f"{', '.join(over)} exceed{'s' if len(over) == 1 else ''} it ("
+                     + "; ".join(f"{n} {per_h(n):.3g} per hour, {int(sb.loc[n, 'false_alarms'])} "
+                                 f"alarms in {runs} runs" for n in over) + ").")
+        stuck = [n for n in over if sb.loc[n, "false_alarms"] >= 0.9 * runs
+                 and (sb.loc[n, "detection_rate"] or 0.0) < 0.05]
+        if stuck:
+            parts.append(f"{', '.join(stuck)} alarm{'s' if len(stuck) == 1 else ''} about once "
+                         f"a run and detect{'s' if len(stuck) == 1 else ''} under 5% of the faults: "
+                         "an alarm that starts before the onset and does not end, so a fault "
+                         "arriving during it starts no new episode.")
+    return " ".join(parts)
 
 
 def main(argv=None) -> int:

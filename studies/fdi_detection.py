@@ -200,6 +200,43 @@ def _table4(cfgs_cal, n_runs, progress):
     return out, pd.concat(frames, ignore_index=True)
 
 
+def rate_relation(rate: float, reference: float) -> str:
+    """How ``rate`` compares with ``reference``, in words chosen by their ratio: "far
+    above" (10x or more), "above" (2x), "near" (within a factor 2), "below", "far below"
+    (a tenth or less)."""
+    if not (np.isfinite(rate) and np.isfinite(reference)) or reference <= 0:
+        return "beside"
+    r = rate / reference
+    if r >= 10:
+        return "far above"
+    if r >= 2:
+        return "above"
+    if r > 0.5:
+        return "near"
+    return "below" if r > 0.1 else "far below"
+
+
+def first_sample_text(df: pd.DataFrame, sample_s: float) -> str:
+    """Whether every fault code was detected at the first sample after its onset, from
+    the runs (columns ``fault_code``, ``detected``, ``delay_s``): the codes that took
+    longer are named with their largest delay."""
+    det = df[df["detected"].astype(bool)]
+    if not len(det):
+        return "No run was detected."
+    worst = det.groupby("fault_code")["delay_s"].max()
+    late = worst[worst > sample_s + 1e-9]
+    missed = sorted(set(df["fault_code"]) - set(det["fault_code"]))
+    if not len(late) and not missed:
+        return f"Every code was detected at the first sample after the onset ({sample_s:g} s) or earlier."
+    out = []
+    if len(late):
+        out.append("Detected later than the first sample: "
+                   + ", ".join(f"{c} (up to {d:.1f} s)" for c, d in late.items()) + ".")
+    if missed:
+        out.append(f"Never detected: {', '.join(missed)}.")
+    return " ".join(out)
+
+
 def _white_reference(n_runs: int, n_samples: int, window: int, pf: float, dt_s: float):
     """Episodes per hour of the same test on a truly white Gaussian residual (6 outputs)."""
     rng = np.random.default_rng(SEED_WHITE)
@@ -425,9 +462,9 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rep.text(f"Every one of the {len(df4)} fault runs is "
              f"{'detected' if df4['detected'].all() else 'not detected in ' + str(int((~df4['detected'].astype(bool)).sum())) + ' cases'}"
              f"; delays {all_d.min():.2f}-{all_d.max():.2f} s after the onset (the source: "
-             f"0.1-0.2 s). With the onset on a sample instant, 0.1 s is the first residual "
-             f"sample that can show the fault, so both residual generators detect at the "
-             f"earliest possible sample." + zero_note)
+             f"0.1-0.2 s). With the onset on a sample instant, {cfg.sample_s:g} s is the first "
+             f"residual sample that can show the fault. {first_sample_text(df4, cfg.sample_s)}"
+             + zero_note)
 
     # ---------------------------------------------------------------- false alarms
     free_specs = fault_free_specs(SEED_FREE, n_pass, cfg.duration_s, "kalman")
@@ -496,7 +533,8 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
         f"{s_k['false_alarms_per_hour']:.1f} alarms per hour (95% {s_k['fa_per_hour_lo']:.1f}-"
         f"{s_k['fa_per_hour_hi']:.1f}) beside {white[0]:.1f} per hour for a truly white "
         f"residual. The source saw no false alarm in its single 30 s run (Fig. 9); over many "
-        f"runs the open-loop test alarms far more often than Pf says.")
+        f"runs the open-loop test alarms {rate_relation(s_o['false_alarms_per_hour'], white[0])} "
+        f"the white residual's rate.")
 
     # ---------------------------------------------------------------- CUSUM
     cus = _cusum_rows(agg, agg_fault, cfg.duration_s, fault_specs, n_table4)
@@ -552,10 +590,12 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
              f"calibrates its own noise ({cal2.surface_std_deg:.4f} deg), covariance and filter, "
              f"and detects {int(df42['detected'].sum())} of {len(df42)} lock faults with delays "
              f"{d2.min():.2f}-{d2.max():.2f} s; the open-loop test "
-             f"again alarms far above its nominal rate "
-             f"({fa2['open-loop']['false_alarms_per_hour']:.0f} per hour) and the innovations "
-             f"test near it ({fa2['kalman']['false_alarms_per_hour']:.1f} per hour). Nothing "
-             f"in the pipeline is tied to 500 ft/s and 15,000 ft.")
+             f"alarms {rate_relation(fa2['open-loop']['false_alarms_per_hour'], white[0])} "
+             f"the rate of a white residual "
+             f"({fa2['open-loop']['false_alarms_per_hour']:.0f} per hour beside {white[0]:.1f}) "
+             f"and the innovations test "
+             f"{rate_relation(fa2['kalman']['false_alarms_per_hour'], white[0])} it "
+             f"({fa2['kalman']['false_alarms_per_hour']:.1f} per hour).")
 
     # ---------------------------------------------------------------- differences
     rep.difference(
@@ -572,9 +612,8 @@ def run(out_dir: Path, quick: bool = False, progress=None) -> StudyReport:
     rep.difference(
         f"**Detection times.** Ours are {np.median(all_d):.1f} s after the onset (median; "
         f"range {all_d.min():.1f}-{all_d.max():.1f} s) for every code and both residuals; the source's are 0.1 s (F2, F4, F6, F7) or 0.2 s "
-        f"(F1, F3, F5). With faults stuck at 90% of the limit every code shows in the first "
-        f"sample after the onset here; the source's stuck positions are only 'near the "
-        f"threshold values' and its noise is unknown, which may delay some codes by one sample.")
+        f"(F1, F3, F5). {first_sample_text(df4, cfg.sample_s)} The source's stuck positions "
+        f"are only 'near the threshold values' and its noise is unknown.")
     rep.difference(
         f"**False alarms.** The source checks one fault-free run (I(k) below 59.7, Fig. 9). "
         f"Over {n_free} runs its open-loop test alarms {s_o['false_alarms_per_hour']:.0f} times "

@@ -507,6 +507,10 @@ def test_header_flags_a_run_over_its_time_target(tmp_path):
     note = render._time_note(r)
     assert "the source's studies 300 s, within the 20-minute target of a full run" in note
     assert "the studies beyond the source 1500 s; the benchmarks 100 s" in note
+    assert "the whole run 1900 s, over that target" in note      # the whole run is checked too
+    r3 = runner.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", False, "2026-01-01T00:00:00Z",
+                                1150.0, "0", (src, beyond), ())
+    assert "the whole run 1150 s, within that target" in render._time_note(r3)
     slow = runner.StudyOutcome("studies.ews", "ews", "EWS", runner.OK, 1300.0)
     r2 = runner.ReproduceResult(tmp_path, tmp_path / "r.md", tmp_path / "r.html", False, "2026-01-01T00:00:00Z",
                                 2800.0, "0", (slow, beyond), ())

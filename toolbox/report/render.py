@@ -71,8 +71,10 @@ def _time_note(result: ReproduceResult) -> str:
     bey = sum(s.elapsed_s for s in beyond)
     ben = sum(b.elapsed_s for b in result.benchmarks if b.status != NOT_RUN)
     verdict = "within" if src <= target else "over"
+    whole = "within" if result.elapsed_s <= target else "over"
     return (f" (the source's studies {src:.0f} s, {verdict} the {target / 60:.0f}-minute target of a {kind} run; "
-            f"the studies beyond the source {bey:.0f} s; the benchmarks {ben:.0f} s)")
+            f"the studies beyond the source {bey:.0f} s; the benchmarks {ben:.0f} s; the whole run "
+            f"{result.elapsed_s:.0f} s, {whole} that target)")
 
 
 def _header_lines(result: ReproduceResult) -> List[str]:
