@@ -151,8 +151,6 @@ def test_failures_are_detected_and_isolated_with_their_estimate(kind, surface):
 
 
 def test_jam_with_an_offset_is_isolated_with_its_position():
-    if "offset_deg" not in ActuatorFailure.__dataclass_fields__:
-        pytest.skip("this range has no jams with an offset (toolbox.flight.failures)")
     rng = np.random.default_rng(2024)
     for surface in SURF:
         off = float(rng.choice([-1, 1]) * rng.uniform(2.0, 9.0))
