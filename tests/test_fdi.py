@@ -24,7 +24,9 @@ def test_noise_gives_the_source_band(cfg, cal):
     # fault-free phi residual: 3 sigma at 30 s = 2 deg by construction; check by simulation
     _, R, _ = simulate_runs(cfg, fault_free_specs(3, 200))
     end_std = R[:, -1, 0].std()
-    assert 0.5 < 3 * end_std < 3.5
+    # 200 runs estimate a standard deviation to 1/sqrt(2 * 200) = 5 % (one sigma): three
+    # sigmas about the 2 deg the calibration builds on the linearisation
+    assert 3 * end_std == pytest.approx(2.0, rel=0.15)
     assert cal.surface_std_deg == pytest.approx(2.0 / (3 * plant_for(cfg)._output_std_per_unit()[0]))
 
 

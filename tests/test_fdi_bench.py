@@ -11,6 +11,17 @@ def test_measure_reports_rates(monkeypatch):
     assert r["runs"] == 20 and r["workers"] == 2
     assert r["runs_per_s"] > 0 and r["campaign_s"] > 0
     assert r["time_for_10000_extrapolated"] is True
-    assert abs(r["time_for_10000_runs_s"] - 10_000 / r["runs_per_s"]) < 1e-6
-    assert 0 <= r["false_alarms_per_hour"] and r["pf"] == 0.001
+    assert r["time_for_10000_runs_s"] > r["campaign_s"]          # 10,000 runs take longer than 20
+    assert r["meets_target"] == (r["time_for_10000_runs_s"] <= r["target_s"])
+    # the false-alarm figures are those of the same campaign run by the library
+    from toolbox.fdi.campaign import fault_free_specs
+    from toolbox.fdi.pipeline import FDIConfig, calibrate, run_fdi_campaign
+    from toolbox.fdi.summaries import false_alarm_summary
+
+    cfg = FDIConfig()
+    df = run_fdi_campaign(cfg, calibrate(cfg), fault_free_specs(bf.SEED, 20, cfg.duration_s, "kalman"),
+                          workers=1, progress=False)
+    fa = false_alarm_summary(df)
+    assert r["false_alarms_per_hour"] == fa["false_alarms_per_hour"] and r["pf"] == 0.001
+    assert r["flight_hours"] == fa["flight_hours"]
     json.dumps(r)

@@ -290,7 +290,21 @@ def test_a_hundred_runs_of_the_default_with_every_baseline():
                         progress=False)
     js = benchmark_json(res)
     assert js["runs"] == 100 and set(js["designs"]) == {"thesis", "kalman", "ekf"}
-    assert len(res.scores) == 300 and res.scores["false_alarms"].ge(0).all()
-    for d in js["designs"].values():
-        assert d["false_alarms_per_hour"] is not None and d["detection_rate"] is not None
+    assert len(res.scores) == 300
+    sc = res.scores
+    by = {n: sc[sc["design"] == n].sort_values("run") for n in js["designs"]}
+    ref = by["thesis"]
+    hours = ref["fault_free_s"].sum() / 3600.0
+    assert js["flight_hours"] == pytest.approx(hours)
+    for n, d in js["designs"].items():
+        g = by[n]
+        # every design is scored on the same 100 runs ...
+        assert list(g["run"]) == list(range(100))
+        assert (g["faulty"].values == ref["faulty"].values).all()
+        assert (g["kind"].values == ref["kind"].values).all()
+        # ... and its scoreboard row is those runs' scores
+        assert d["false_alarms_per_hour"] == pytest.approx(g["false_alarms"].sum() / hours)
+        f = g[g["faulty"]]
+        assert d["detection_rate"] == pytest.approx(f["detected"].mean())
+        assert d["false_alarms_per_hour_upper95"] > d["false_alarms_per_hour"]
     assert set(js["per_kind"]["thesis"]) == {"jam", "runaway", "float", "loe", "oscillatory"}

@@ -34,9 +34,9 @@ def test_detect_no_fault_and_kalman(capsys):
     d = json.loads(out)
     assert rc == 0 and d["fault"] == "none" and d["type"] == "none"
     assert d["residual"] == "kalman" and d["onset_s"] is None and d["delay_s"] is None
-    assert isinstance(d["detected"], bool)
-    if not d["detected"]:
-        assert d["detection_time_s"] is None
+    # a fault-free run of the thesis's plant: the Kalman innovations are white, so at
+    # Pf = 0.001 this seed's run does not alarm
+    assert d["detected"] is False and d["detection_time_s"] is None
 
 
 def test_detect_text_and_csv(capsys, tmp_path):

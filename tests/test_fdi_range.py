@@ -22,9 +22,17 @@ def test_detect_on_a_jam_scenario(capsys):
     d = json.loads(out)
     assert rc == 0
     assert d["scenario"] == "elevator jam" and d["residual"] == "ekf" and d["onset_s"] == 12.0
-    assert isinstance(d["detected"], bool) and isinstance(d["false_alarm_episodes"], int)
-    if d["detected"]:
-        assert d["detection_time_s"] >= d["onset_s"]
+    # the command reports the library's run of the same scenario and seed, field by field
+    rcfg, seed = load_scenario("elevator_jam")
+    row = detect_on_range(rcfg, FDIConfig(false_alarms_per_hour=0.1), d["seed"], 1,
+                          residual="ekf").iloc[0]
+    assert d["seed"] == seed
+    for k in ("detected", "early_alarm", "false_alarm_episodes", "detection_time_s", "delay_s"):
+        assert d[k] == row[k], k
+    # the EKF is designed on the nominal aircraft (no turbulence, sensor errors or FCS):
+    # on the range it alarms before the onset, and that alarm runs into the fault
+    assert d["early_alarm"] is True and d["false_alarm_episodes"] >= 1
+    assert d["detection_time_s"] == d["onset_s"] + d["delay_s"]
 
 
 def test_range_runs_do_not_depend_on_workers():
@@ -35,7 +43,11 @@ def test_range_runs_do_not_depend_on_workers():
     assert a.equals(b)
     s = range_summary(a)
     assert s["runs"] == 2 and s["fault_free_hours"] == pytest.approx(2 * 12.0 / 3600)
-    assert 0.0 <= s["detection_rate"] <= 1.0 and np.isfinite(s["false_alarms_per_hour_upper95"])
+    # the summary is of these runs: detections, false alarms and their rate per hour
+    assert s["detection_rate"] == a["detected"].mean()
+    assert s["false_alarms"] == int(a["false_alarm_episodes"].sum())
+    assert s["false_alarms_per_hour"] == pytest.approx(s["false_alarms"] / s["fault_free_hours"])
+    assert s["false_alarms_per_hour_upper95"] > s["false_alarms_per_hour"]
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -36,6 +36,13 @@ def test_fit_json_thesis(capsys):
     assert FIT_KEYS <= set(d)
     assert set(d) - FIT_KEYS == {"power_law", "omega_fft", "C", "phi"}
     assert {"A", "B", "tc", "tc_date", "z"} <= set(d["power_law"])
+    # the command reports the library's three-step fit of the same window
+    from toolbox.markets.data import load_index
+    from toolbox.markets.lppl import fit_thesis
+
+    f = fit_thesis(load_index("sp500"), "1985-01-02", "1987-10-16")
+    assert d["sse"] == pytest.approx(f.sse, rel=1e-9) and d["tc"] == pytest.approx(f.tc, rel=1e-9)
+    assert d["n_obs"] == f.n_obs and d["method"] == "thesis"
 
 
 def test_fit_from_csv_and_text_output(tmp_path, capsys):
@@ -48,6 +55,15 @@ def test_fit_from_csv_and_text_output(tmp_path, capsys):
                                "Adj Close", "--start", "2004-01-02", "--end", "2007-10-09"])
     assert rc == 0
     assert "lppls fit of" in out and "tc =" in out
+    # the CSV path fits the same closes as the shipped index: the same optimum
+    rc, out, _ = _run(capsys, ["lppl", "fit", "--csv", str(p), "--date-column", "Day", "--value-column",
+                               "Adj Close", "--start", "2004-01-02", "--end", "2007-10-09", "--json"])
+    from toolbox.markets.lppl import fit_lppls
+
+    ref = fit_lppls(s, "2004-01-02", "2007-10-09")
+    d = json.loads(out)
+    assert rc == 0 and d["n_obs"] == ref.n_obs
+    assert d["sse"] == pytest.approx(ref.sse, rel=1e-9) and d["tc"] == pytest.approx(ref.tc, rel=1e-9)
 
 
 def test_indicator_json(capsys):
