@@ -41,9 +41,19 @@ def _design(loe: bool = False, duration_s: float = 20.0):
     return d
 
 
-def _diagnose(design, cfg, runs=2, seed=0):
-    M, tr = simulate_scenario_batch(cfg, seed=seed, runs=runs)
+def _diagnose(design, cfg, runs=2, seed=0, on_departure="raise"):
+    M, tr = simulate_scenario_batch(cfg, seed=seed, runs=runs, on_departure=on_departure)
     return design.diagnose(RunBatch(cfg, M, tr["commands"], tr["time_s"])), tr
+
+
+def _around(onset_s: float):
+    """Pitch and roll doublets from half a second before ``onset_s``: at the onset every
+    surface is away from its trim (a jam is not at the float position), and after it the
+    commands move on while a failed surface does not - the failure shows by construction,
+    whatever the draws."""
+    t0 = round(onset_s - 0.5, 2)
+    return (Manoeuvre("doublet", t0, "nz_g", 0.8, width_s=1.0),
+            Manoeuvre("doublet", t0, "p_dps", 25.0, width_s=1.0))
 
 
 # ---------------------------------------------------------------------- the residual
@@ -121,15 +131,21 @@ def _draw(kind, surface, rng):
 def test_failures_are_detected_and_isolated_with_their_estimate(kind, surface):
     rng = np.random.default_rng(10 * KINDS.index(kind) + SURF.index(surface))
     fail, value = _draw(kind, surface, rng)
-    # a few seconds after the onset (a hard-over on the elevator soon leaves the data)
-    cfg = _cfg(round(fail.onset_s + (1.1 if kind == "runaway" else 4.0), 2), failures=(fail,))
-    v, tr = _diagnose(_design(), cfg, runs=2, seed=int(rng.integers(1000)))
+    # a few seconds after the onset; a hard-over may leave the aerodynamic data soon after
+    # it: the record is held from there and the alarm must come before
+    cfg = _cfg(round(fail.onset_s + (1.1 if kind == "runaway" else 4.0), 2), failures=(fail,),
+               manoeuvres=_around(fail.onset_s))
+    v, tr = _diagnose(_design(), cfg, runs=2, seed=int(rng.integers(1000)), on_departure="hold")
     j = SURF.index(surface)
     k_on = int(round(fail.onset_s / cfg.dt_s))
     for i, vi in enumerate(v):
         assert vi.alarm_starts_s, f"{kind} on {surface} not detected"
         first = min(vi.alarm_starts_s)
         assert fail.onset_s <= first
+        dep = tr["departure_s"][i]
+        assert not np.isfinite(dep) or first < dep, "alarmed only after the run left the data"
+        if kind != "runaway":
+            assert not np.isfinite(dep)            # only hard-overs may leave the data
         moved = np.abs(tr["surfaces"][i, k_on:, 1 + j] - tr["commands"][i, k_on:, 1 + j]) > 0.5
         # detected within a second of the surface leaving its command by half a degree
         assert first <= tr["time_s"][k_on + int(np.argmax(moved))] + 1.0
