@@ -22,9 +22,17 @@ def test_ews_json(capsys):
 
 
 def test_ews_text_walk_forward(capsys):
-    assert main(["ews", "--evaluation", "walk-forward", "--weights", "nsr", "--horizon", "24"]) == 0
+    argv = ["ews", "--evaluation", "walk-forward", "--weights", "nsr", "--horizon", "24"]
+    assert main(argv) == 0
     out = capsys.readouterr().out
     assert "walk-forward" in out and "composite (nsr weights" in out
+    # the text states the composite's own counts (the same run as --json)
+    assert main(argv + ["--json"]) == 0
+    c = json.loads(capsys.readouterr().out)["composite"]
+    assert c["evaluation"] == "walk-forward" and sum(c["weights"].values()) == pytest.approx(1.0)
+    assert (f"{c['crashes_detected']} of 13 crashes detected, {c['right_signals']} right signals, "
+            f"{c['false_signals']} false signals") in out
+    assert c["crashes_detected"] <= 13 and c["right_signals"] + c["false_signals"] > 0
 
 
 @pytest.mark.parametrize("argv, msg", [
