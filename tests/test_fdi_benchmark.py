@@ -301,7 +301,7 @@ def test_a_hundred_runs_of_the_default_with_every_baseline():
         # every design is scored on the same 100 runs ...
         assert list(g["run"]) == list(range(100))
         assert (g["faulty"].values == ref["faulty"].values).all()
-        assert (g["kind"].values == ref["kind"].values).all()
+        assert list(g["kind"].fillna("none")) == list(ref["kind"].fillna("none"))
         # ... and its scoreboard row is those runs' scores
         assert d["false_alarms_per_hour"] == pytest.approx(g["false_alarms"].sum() / hours)
         f = g[g["faulty"]]
