@@ -43,9 +43,15 @@ class HypothesisBank:
     refine : int
         Every hypothesis is first fitted from one start with few iterations; the best
         ``refine`` are then refitted from every start to convergence.
-    step_s : float
-        RK4 step of the fit's model (a whole fraction of the sample time; the RK4 error
-        at 0.02 s is far below the measurement noise).
+    step_s : float, optional
+        RK4 step of the fit's model (a whole fraction of the sample time); default the
+        plant's own step ``plant.dt_s``. A coarser step is not a small error: a lock or
+        hard-over drives the surface at its rate limit, a kink in the dynamics where
+        RK4's error is first order, and the onset falls between the coarser steps; at
+        twice the plant's step, an elevator locked 11 deg from trim leaves a model error
+        some hundred times the measurement noise, which the fit then absorbs with extra
+        parameters (a second surface locked near trim, another fault kind) and the wrong
+        hypothesis wins.
     compiled : bool
         Compile the fit's model to C (cached on disk; :mod:`toolbox.codegen`): about twice
         as fast to evaluate, but the first compilation takes minutes; worth it for campaigns.
@@ -54,7 +60,7 @@ class HypothesisBank:
     def __init__(self, plant, hypotheses: Optional[Sequence[Hypothesis]] = None, *,
                  before_s: float = 0.8, after_s: float = 0.5, meas_std: Optional[float] = None,
                  bias_max: float = 10.0, onset_starts: int = 2, refine: int = 4,
-                 step_s: float = 0.02,
+                 step_s: Optional[float] = None,
                  compiled: bool = False):
         from toolbox.fdi.residuals import RESIDUAL_OUTPUTS, _STATE_INDEX
 
@@ -77,6 +83,8 @@ class HypothesisBank:
         self.outputs = tuple(RESIDUAL_OUTPUTS)
         self._state_index = tuple(_STATE_INDEX)
         self.sample_s = plant.sample_s
+        if step_s is None:
+            step_s = plant.dt_s
         ratio = self.sample_s / step_s if step_s > 0 else 0.0
         self.hold = int(round(ratio))
         if self.hold < 1 or abs(self.hold - ratio) > 1e-9:
@@ -298,9 +306,10 @@ class HypothesisBank:
             for f in top:
                 tries = [self._fit_one(f.hypothesis, data, ts, float(alarm_s), n_y,
                                        starts=self.onset_starts, nfev=60, x_start=f,
-                                       theta_from=src)
+                                       theta_from=src, full=True)
                          for src in (("screen", "linear") if f.hypothesis.kind == "lock" else ("screen",))]
-                fits.append(min(tries, key=lambda g: g.cost))
+                g, x = min(tries, key=lambda gx: gx[0].cost)
+                fits.append(self._walk_onset(g, x, data, ts, float(alarm_s), n_y))
             fits += screen[self.refine:]
         fits.sort(key=lambda f: f.score)
         return IsolationByFit(tuple(fits), (ts + self.sample_s, ts + self.n_window * self.sample_s))
@@ -359,18 +368,53 @@ class HypothesisBank:
             return np.asarray(self.plant.op.u[1:4], float)
         return np.asarray(fit.stuck_position(self.plant.op.u), float)
 
+    def _walk_onset(self, fit: HypothesisFit, x: np.ndarray, data, ts, t_alarm, n_y,
+                    max_moves: int = 10) -> HypothesisFit:
+        """The fit refitted from onsets one and two RK4 steps either side of its own,
+        moved while the cost falls.
+
+        The cost is smooth in the onset only within one RK4 step (the fault's activation
+        ramps over one step) and has a kink at every step boundary, where the gradient
+        method stops: a lock that slews at the rate limit from an onset two steps late
+        leaves a residual far above the noise (an aileron and rudder lock: cost 1,600 at
+        5.04 s against 60 at the true 5.02 s), and another hypothesis wins the ranking.
+        Each move starts from the whole current solution (initial state, input noise,
+        parameters); the first move that lowers the cost is taken."""
+        if fit.hypothesis.kind == "none":
+            return fit
+        for _ in range(max_moves):
+            better = None
+            for k in (-1, 1, -2, 2):
+                t = fit.onset_s + k * self.dt_s
+                if not ts < t < t_alarm:
+                    continue
+                g, y = self._fit_one(fit.hypothesis, data, ts, t_alarm, n_y, starts=0, nfev=40,
+                                     x_init=x, tf_starts=[t], full=True)
+                if g.cost < fit.cost - 1e-6:
+                    better = (g, y)
+                    break
+            if better is None:
+                return fit
+            fit, x = better
+        return fit
+
     def _fit_one(self, h, data, ts, t_alarm, n_y, *, starts: int, nfev: int,
-                 x_start: Optional[HypothesisFit] = None, theta_from: str = "screen") -> HypothesisFit:
+                 x_start: Optional[HypothesisFit] = None, theta_from: str = "screen",
+                 x_init: Optional[np.ndarray] = None, tf_starts: Optional[Sequence[float]] = None,
+                 full: bool = False):
         """One hypothesis fitted from ``starts`` onsets; without ``x_start`` the stuck
         positions start at trim; with it, at the screened fit's values
-        (``theta_from="screen"``) or the linearisation's estimate (``"linear"``)."""
-        from scipy.optimize import least_squares
-
+        (``theta_from="screen"``) or the linearisation's estimate (``"linear"``).
+        ``x_init`` (a whole decision vector) and ``tf_starts`` replace the starting
+        point and the onsets; ``full`` returns ``(fit, decision vector)``."""
         lay = self._layout
         cols, lb, ub, flags = self._columns(h)
         if h.kind != "none":
             k = int(np.nonzero(cols == lay["tf"].start)[0][0])
             lb[k], ub[k] = ts, t_alarm
+        if x_init is not None:
+            return self._solve(h, data, n_y, cols, lb, ub, flags, np.array(x_init, float),
+                               list(tf_starts), nfev, full)
         x_full = np.zeros(lay["n"])
         x_full[lay["tf"]] = ts
         names = [c.name for c in self.model.channels]
@@ -387,6 +431,18 @@ class HypothesisBank:
                 x_full[lay["theta"].start + kk] = float(np.clip(g, lo_t + 1e-6, hi_t - 1e-6))
             elif h.kind == "loe":
                 x_full[lay["theta"].start + SURFACES.index(t)] = 0.5
+        tf_starts = [None] if h.kind == "none" else list(
+            np.linspace(ts + 0.25 * (t_alarm - ts), t_alarm, starts))
+        if x_start is not None and h.kind != "none":
+            tf_starts.append(x_start.onset_s)
+        return self._solve(h, data, n_y, cols, lb, ub, flags, x_full, tf_starts, nfev, full)
+
+    def _solve(self, h, data, n_y, cols, lb, ub, flags, x_full, tf_starts, nfev, full):
+        """Bounded least squares over the columns ``cols`` of ``x_full`` from each onset
+        in ``tf_starts`` (None: no onset); the best fit (and its decision vector)."""
+        from scipy.optimize import least_squares
+
+        lay = self._layout
         cache = {}
 
         def evaluate(xr):
@@ -399,10 +455,6 @@ class HypothesisBank:
                 cache[key] = (r, J[:, cols])
             return cache[key]
 
-        tf_starts = [None] if h.kind == "none" else list(
-            np.linspace(ts + 0.25 * (t_alarm - ts), t_alarm, starts))
-        if x_start is not None and h.kind != "none":
-            tf_starts.append(x_start.onset_s)
         best = None
         for tf0 in tf_starts:
             x0 = x_full[cols].copy()
@@ -421,8 +473,9 @@ class HypothesisBank:
         n_th = h.n_params
         score = best.cost + 0.5 * (n_th + (0 if h.kind == "none" else 1)) * np.log(n_y)
         onset = float(x[lay["tf"].start]) if h.kind != "none" else float("nan")
-        return HypothesisFit(h, float(best.cost), float(score), onset,
-                             tuple(float(v) for v in params), tuple(std), bool(best.success))
+        fit = HypothesisFit(h, float(best.cost), float(score), onset,
+                            tuple(float(v) for v in params), tuple(std), bool(best.success))
+        return (fit, x) if full else fit
 
     @staticmethod
     def _param_std(J: np.ndarray, cols: np.ndarray, lay) -> List[float]:
