@@ -21,6 +21,8 @@ def _fun(name):
 
 
 def test_no_compiler_is_said_once_and_recorded(fresh_builds, monkeypatch, capsys):
+    from toolbox.cli import emit_json
+
     monkeypatch.setattr(codegen, "compiler", lambda: None)
     f = codegen.compile_function(_fun("fc_test_a"))
     g = codegen.compile_function(_fun("fc_test_b"))
@@ -30,6 +32,9 @@ def test_no_compiler_is_said_once_and_recorded(fresh_builds, monkeypatch, capsys
     assert err.count("no C compiler found") == 1            # once, not per function
     b = codegen.builds()
     assert b["fc_test_a"].startswith("interpreted: no C compiler") and "fc_test_loop" in b
+    emit_json({"x": 1})                                      # the JSON says it too
+    d = json.loads(capsys.readouterr().out)
+    assert d["x"] == 1 and d["build"]["fc_test_b"].startswith("interpreted: no C compiler")
 
 
 def test_a_failed_compile_is_recorded_with_its_reason(fresh_builds, monkeypatch, tmp_path, capsys):
@@ -51,8 +56,8 @@ def test_compiled_build_is_recorded_and_reaches_the_json(fresh_builds, capsys):
     assert codegen.builds() == {"fc_test_d": "compiled"}
     emit_json({"x": 1})
     out, err = capsys.readouterr()
-    assert json.loads(out) == {"x": 1, "build": {"fc_test_d": "compiled"}}
-    assert err == ""                                 # only a fallback is said on stderr
+    assert json.loads(out) == {"x": 1}               # every part compiled: output unchanged
+    assert err == ""                                 # only a fallback is said
 
 
 def test_a_failed_vector_build_of_the_lppls_kernels_is_said(fresh_builds, monkeypatch, capsys):

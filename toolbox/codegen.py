@@ -20,8 +20,8 @@ the results are bit-identical to CasADi's own evaluation). ``FAULTCAST_CFLAGS``
 replaces the optimisation flags.
 
 Which build ran is never silent: :func:`builds` lists, per compiled part, ``"compiled"``
-or the interpreted fallback with its reason (the command line adds it to ``--json``
-output as ``"build"``), and a fallback is said once on stderr (no compiler: CasADi's
+or the fallback with its reason (after a fallback the command line adds them to its
+``--json`` output as ``"build"``), and a fallback is said once on stderr (no compiler: CasADi's
 interpreter runs the same functions, several times slower).
 """
 from __future__ import annotations
@@ -69,12 +69,6 @@ def note_build(part: str, build: str, reason: str | None = None) -> None:
             return
         _SAID.add(reason)
     print(f"faultcast: note: {part} runs {build}: {reason}", file=sys.stderr)
-
-
-def reset_builds() -> None:
-    """Forget the builds recorded so far (the command line does at each command)."""
-    with _BUILD_LOCK:
-        _BUILDS.clear()
 
 
 def builds() -> dict:

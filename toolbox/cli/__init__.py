@@ -138,14 +138,15 @@ def guarded(fn, *args) -> int:
 
 
 def emit_json(obj: Any) -> None:
-    """Print one JSON object on stdout (non-finite floats become null). A dict gets a
-    ``"build"`` entry saying which build of each compiled part ran
-    (:func:`toolbox.codegen.builds`), when any ran."""
+    """Print one JSON object on stdout (non-finite floats become null). When a compiled
+    part fell back to another build in this process (no compiler, a failed compile), a
+    dict gets a ``"build"`` entry naming which build of each part ran
+    (:func:`toolbox.codegen.builds`); with every part compiled the output is unchanged."""
     if isinstance(obj, dict) and "build" not in obj:
         from toolbox.codegen import builds
 
         b = builds()
-        if b:
+        if any(v not in ("compiled", "simd", "scalar") for v in b.values()):
             obj = {**obj, "build": b}
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
 
@@ -186,10 +187,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     from toolbox import interrupt
 
-    from toolbox.codegen import reset_builds
-
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    reset_builds()              # the JSON's "build" names what this command built
     interrupt.reset()
     interrupt.install()
     try:
