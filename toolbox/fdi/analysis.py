@@ -59,7 +59,8 @@ from toolbox.errors import InputError
 
 __all__ = ["DEFAULT_SENSORS", "DEFAULT_SENSOR_STD", "sensor_choices", "FaultModel",
            "fault_model", "normal_rank", "detectability_table", "isolability_matrix",
-           "structural_model", "structural_analysis", "sensor_placement", "actuator_faults"]
+           "structural_model", "structural_analysis", "sensor_placement", "actuator_faults",
+           "range_sensor_std"]
 
 #: the source's six residual outputs
 DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
@@ -73,6 +74,23 @@ DEFAULT_SENSOR_STD: Dict[str, float] = {
     "rudder_pos": 0.01, "thrust_pos": 1.0,
 }
 SENSOR_FAULT_SUFFIX = "_sensor"
+
+
+def range_sensor_std(suite=None, sensors: Optional[Sequence[str]] = None) -> Dict[str, float]:
+    """The white-noise standard deviation per sensor (analysis names, display units) of
+    a range sensor suite's specification (default: the range's default sensors)."""
+    from toolbox.flight.sensors import SensorSuite
+
+    suite = suite if suite is not None else SensorSuite()
+    names = sensors if sensors is not None else [k for k in DEFAULT_SENSOR_STD if k != "thrust_pos"]
+    out = {}
+    for s in names:
+        sig = s[:-len("_pos")] if s.endswith("_pos") else s
+        try:
+            out[s] = float(max(suite.spec(sig).noise_sd, 1e-9))
+        except KeyError:
+            continue
+    return out
 
 
 def _unit(name: str) -> str:
@@ -362,6 +380,40 @@ def _fully_isolable(sys, sensors, faults, **kw) -> bool:
     return bool(det.all() and iso.values[off].all())
 
 
+def placement_inputs(sys, sensors: Sequence[str], candidates: Optional[Sequence[str]] = None,
+                     costs: Optional[Mapping[str, float]] = None) -> Tuple[List[str], Dict[str, float]]:
+    """The placement's candidate sensors and costs, checked.
+
+    Raises
+    ------
+    InputError
+        A candidate that is not a sensor of ``sys``; a cost for a name that is not one of
+        the candidates (a misspelt or already measured sensor would be silently ignored),
+        or a cost that is negative or not finite. Messages name the choices.
+    """
+    choices = sensor_choices(sys)
+    if candidates is None:
+        candidates = [c for c in choices if c not in sensors]
+    bad = [c for c in candidates if c not in choices]
+    if bad:
+        raise InputError(f"unknown candidate sensor(s) {', '.join(bad)}; choose from {', '.join(choices)}")
+    candidates = [c for c in candidates if c not in sensors]
+    costs = dict(costs or {})
+    unknown = [c for c in costs if c not in choices]
+    if unknown:
+        raise InputError(f"cost for unknown sensor(s) {', '.join(unknown)}; the sensors are "
+                         f"{', '.join(choices)}")
+    measured = [c for c in costs if c not in candidates]
+    if measured:
+        raise InputError(f"cost for {', '.join(measured)}, which the placement does not consider "
+                         f"(already measured or not a candidate); the candidates are "
+                         f"{', '.join(candidates) or 'none'}")
+    for c, v in costs.items():
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(f"cost of sensor {c} must be non-negative, got {v}")
+    return candidates, costs
+
+
 def sensor_placement(sys, sensors: Sequence[str] = DEFAULT_SENSORS,
                      faults: Optional[Sequence[str]] = None,
                      candidates: Optional[Sequence[str]] = None,
@@ -382,16 +434,7 @@ def sensor_placement(sys, sensors: Sequence[str] = DEFAULT_SENSORS,
     """
     act = actuator_faults(sys)
     faults = tuple(act if faults is None else faults)
-    if candidates is None:
-        candidates = [s for s in sensor_choices(sys) if s not in sensors]
-    candidates = [c for c in candidates if c not in sensors]
-    bad = [c for c in candidates if c not in sensor_choices(sys)]
-    if bad:
-        raise InputError(f"unknown candidate sensor(s) {', '.join(bad)}")
-    costs = dict(costs or {})
-    for c, v in costs.items():
-        if not (np.isfinite(v) and v >= 0):
-            raise InputError(f"cost of sensor {c} must be non-negative, got {v}")
+    candidates, costs = placement_inputs(sys, sensors, candidates, costs)
     cost = {c: float(costs.get(c, 1.0)) for c in candidates}
     rows = []
     if _fully_isolable(sys, sensors, faults, **kw):
@@ -507,6 +550,8 @@ def analyse(op, sensors: Sequence[str] = DEFAULT_SENSORS, faults: Optional[Seque
 
     sys = linearize(op, with_actuators=True)
     fm = fault_model(sys, sensors, faults, sensor_std)
+    if placement:                  # checked before the analysis, not after it
+        placement_inputs(sys, fm.sensors, candidates, costs)
     det = detectability_table(fm)
     iso, ratio = isolability_matrix(fm)
     st = structural_analysis(fm, mso=mso)
