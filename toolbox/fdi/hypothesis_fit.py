@@ -298,8 +298,11 @@ class HypothesisBank:
         with threadpool_limits(limits=1):
             # screen every hypothesis from one onset start, then refit the best few from
             # every start with tight tolerances
-            screen = [self._fit_one(h, data, ts, float(alarm_s), n_y, starts=1, nfev=20)
-                      for h in self.hypotheses]
+            # a lock is screened from trim and from the linearisation's estimate of the
+            # stuck positions (the better kept): from trim alone, twenty evaluations leave
+            # a large lock (an aileron at 13 deg and a rudder at -8) far from its optimum
+            # and out of the refined few
+            screen = [self._screen_one(h, data, ts, float(alarm_s), n_y) for h in self.hypotheses]
             screen.sort(key=lambda f: f.score)
             top = screen[:self.refine]
             fits = []
@@ -367,6 +370,16 @@ class HypothesisBank:
         if fit is None:
             return np.asarray(self.plant.op.u[1:4], float)
         return np.asarray(fit.stuck_position(self.plant.op.u), float)
+
+    def _screen_one(self, h, data, ts, t_alarm, n_y) -> HypothesisFit:
+        """The screening fit of ``h``: one onset start, few evaluations; a lock also from
+        the linearisation's stuck positions (``data["stuck_guess"]``)."""
+        fit = self._fit_one(h, data, ts, t_alarm, n_y, starts=1, nfev=20)
+        if h.kind != "lock":
+            return fit
+        lin = self._fit_one(h, data, ts, t_alarm, n_y, starts=1, nfev=20, x_start=fit,
+                            theta_from="linear")
+        return lin if lin.cost < fit.cost else fit
 
     def _walk_onset(self, fit: HypothesisFit, x: np.ndarray, data, ts, t_alarm, n_y,
                     max_moves: int = 10) -> HypothesisFit:
