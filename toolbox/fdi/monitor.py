@@ -6,11 +6,13 @@ flight control system's own commands. How it decides:
 
 1. Detection of jams, runaways, floats and oscillations
    (:mod:`toolbox.fdi.monitor_residual`): per surface, the measured position against a
-   replica of the nominal actuator driven by the FCS command. The replica is exact for a
-   healthy actuator whatever the aircraft does (the actuator's state depends on its
-   command only), so the residual is the position sensor's own error: white noise of
-   known sd plus a per-run bias that is estimated. A window-limited GLR per surface
-   holds its share of the per-hour budget through a Bonferroni bound.
+   replica of the nominal actuator driven by the FCS command. The design knows the
+   actuators and position sensors only by their nominal specification and stated
+   tolerances, and each run flies its own units: what the tolerances leave unknown
+   (bandwidth, rate limit, the load effect, the sensor's scale factor, bias and delay) is
+   estimated per run, online, and its uncertainty carried in the statistic
+   (:mod:`toolbox.fdi.monitor_nuisance`). A window-limited GLR per surface holds its
+   share of the per-hour budget through a Bonferroni bound.
 2. Isolation (:mod:`toolbox.fdi.monitor_isolation`): the first surface to alarm; its
    failure type by fitting each failure law (jam, float, runaway, oscillatory, none, and
    the position sensor's own bias, drift or stuck output) through the same replica
@@ -165,14 +167,28 @@ class MonitorDesign(Design):
         dt = self.dt_s
         per = pr.period
         x = pr.replica[i, :, j]
-        yc = pr.y[i, :, j] - pr.bias[i, j]
+        if pr.correction is None:
+            yc = pr.y[i, :, j] - pr.bias[i, j]
+        else:
+            # before the alarm the run's estimate as a whole; after it the sensor's terms
+            # only (bias, scale): the actuator's terms describe a healthy response to the
+            # command, which a failure no longer follows
+            k_al = int(pr.first_alarm[i, j])
+            yc = pr.y[i, :, j] - pr.correction[i, :, j]
+            yc[k_al:] = (pr.y[i, k_al:, j] - pr.bias[i, j]) / (1.0 + pr.scale[i, j])
         samp = np.arange(pr.y.shape[1]) * per
         alarm_step = int(pr.first_alarm[i, j]) * per
         spec = self.knowledge.sensors.spec(SURFACES[j])
         guard = int(round(self.options.guard_s / (dt * per)))
         n_bias = max(1.0, pr.first_alarm[i, j] - guard + 1.0)    # samples in the bias estimate
         sd_b = min(spec.bias_sd, float(pr.sigma[j]) / np.sqrt(n_bias))
-        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, self.laws[j],
+        law = self.laws[j]
+        if pr.unit is not None:        # the failure laws through the unit as estimated
+            from dataclasses import replace
+
+            law = replace(law, gain_per_s=law.gain_per_s * float(pr.unit[i, j, 0]),
+                          rate_limit=law.rate_limit * float(pr.unit[i, j, 1]))
+        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, law,
                                dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
                                end_step=valid)
         best = fits[0]
