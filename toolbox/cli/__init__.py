@@ -227,7 +227,16 @@ def guarded(fn, *args) -> int:
 
 
 def emit_json(obj: Any) -> None:
-    """Print one JSON object on stdout (non-finite floats become null)."""
+    """Print one JSON object on stdout (non-finite floats become null). When a compiled
+    part fell back to another build in this process (no compiler, a failed compile), a
+    dict gets a ``"build"`` entry naming which build of each part ran
+    (:func:`toolbox.codegen.builds`); with every part compiled the output is unchanged."""
+    if isinstance(obj, dict) and "build" not in obj:
+        from toolbox.codegen import builds
+
+        b = builds()
+        if any(v not in ("compiled", "simd", "scalar") for v in b.values()):
+            obj = {**obj, "build": b}
     sys.stdout.write(json.dumps(_jsonable(obj), allow_nan=False) + "\n")
 
 
@@ -244,12 +253,17 @@ def build_parser() -> Parser:
     for name in COMMAND_MODULES:
         try:
             mod = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+        except ImportError as exc:     # say which commands are missing, and why
+            if name not in _SAID_MISSING:
+                _SAID_MISSING.add(name)
+                print(f"faultcast: note: the commands of {name} are not available: "
+                      f"{type(exc).__name__}: {exc}", file=sys.stderr)
+            continue
         mod.register(sub)
     return parser
+
+
+_SAID_MISSING: set = set()
 
 
 def main(argv: Optional[List[str]] = None) -> int:

@@ -174,6 +174,10 @@ def cmd_benchmark(args) -> int:
         store.mark_complete()
     files = write_outputs(run, folder) if folder is not None else {}
     js = benchmark_json(run)
+    if args.designs is None:
+        from toolbox.fdi.benchmark.runner import left_out_designs
+
+        js["designs_left_out"] = left_out_designs()      # said on stderr too
     if args.json:
         if files:
             js["files"] = files
