@@ -12,7 +12,11 @@ Why this residual
     whatever the aircraft does: plant mismatch, turbulence and manoeuvres do not reach
     this residual at all. What remains is the position sensor (LVDT): its white noise,
     its per-run bias, its sample rate and its delay (one 10 ms step by default), all of
-    stated size in :class:`toolbox.flight.sensors.SensorSpec`. A failure of the surface
+    stated size in :class:`toolbox.flight.sensors.SensorSpec`. That holds for a unit that
+    is its specification exactly; a run's drawn unit (bandwidth, rate limit, load effect,
+    the sensor's scale factor and delay within their stated tolerances) leaves a
+    deviation the nuisance regression of :mod:`toolbox.fdi.monitor_nuisance` estimates
+    per run (``MonitorOptions.nuisance``, the default). A failure of the surface
     (jam, runaway, float, oscillation) moves the position away from the replica; a loss
     of effectiveness does not (the LVDT reads the real position) and is left to
     :mod:`toolbox.fdi.monitor_loe`.
@@ -41,7 +45,7 @@ Decision
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy import stats
@@ -217,12 +221,20 @@ class MonitorOptions:
     budget_share : float
         Share of the design's per-hour budget spent by the three position monitors
         together (the rest goes to the effectiveness monitor).
+    nuisance : bool
+        Estimate per run what the stated tolerances leave unknown (actuator bandwidth,
+        rate limit, load effect; position sensor scale factor, bias and delay, the
+        tolerances the designer's knowledge states) and carry its uncertainty in the
+        statistic, the noise taken at its stated upper bound
+        (:mod:`toolbox.fdi.monitor_nuisance`); False: the bias alone, the actuator and
+        sensor taken as nominal.
     """
 
     windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
     guard_s: float = 1.0
     arm_s: float = 2.0
     budget_share: float = 0.75
+    nuisance: bool = True
 
     def __post_init__(self):
         if not self.windows or any(int(w) != w or w < 1 for w in self.windows):
@@ -298,6 +310,13 @@ class PositionResiduals:
     sigma : (3,)  noise sd, deg
     period, delay : the sensors' update period and delays, steps
     replica : (R, n + 1, 3)  the nominal actuators' positions at every step, deg
+    correction : (R, m, 3) or None  the estimated deviation of each sample from the
+        nominal replica (bias, scale, actuator and delay terms; frozen after the first
+        alarm), deg; None when only the bias is estimated
+    scale : (R, 3) or None  the scale term's coefficient at the first alarm (the sensor's
+        scale factor and the load's loss of deflection), fraction
+    unit : (R, 3, 2) or None  the unit's bandwidth and rate limit relative to nominal as
+        estimated at the first alarm (first order, within the stated tolerances)
     """
 
     time_s: np.ndarray
@@ -313,6 +332,9 @@ class PositionResiduals:
     period: int
     delay: np.ndarray
     replica: np.ndarray
+    correction: Optional[np.ndarray] = None
+    scale: Optional[np.ndarray] = None
+    unit: Optional[np.ndarray] = None
 
 
 def _whiten(r, sigma, lam, guard, freeze=None):
@@ -331,7 +353,7 @@ def _whiten(r, sigma, lam, guard, freeze=None):
     return (r - b) / sigma, b, var_b / sigma ** 2
 
 
-def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
+def position_residuals(measurements: np.ndarray, commands: np.ndarray, knowledge, x0,
                        laws: Sequence[ActuatorLaw], threshold: float,
                        opts: MonitorOptions = MonitorOptions()) -> PositionResiduals:
     """Residuals, statistics and alarms of the three position monitors on a batch.
@@ -339,14 +361,17 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
     ``measurements`` (R, n, 16) as the range returns them, ``commands`` (R, n, 4),
     ``x0`` the surfaces' initial deflections (the trim the FCS is referenced to).
     """
-    dt = float(rcfg.dt_s)
+    from toolbox.fdi.knowledge import check_knowledge
+
+    check_knowledge(knowledge, "the position monitors")
+    dt = float(knowledge.dt_s)
     idx = [MEAS_NAMES.index(s) for s in SURFACE_CHANNELS]
-    specs = [rcfg.sensors.spec(s) for s in SURFACE_CHANNELS]
-    period = rcfg.sensors.period_steps(dt)[idx]
+    specs = [knowledge.sensors.spec(s) for s in SURFACE_CHANNELS]
+    period = knowledge.sensors.period_steps(dt)[idx]
     if len(set(period.tolist())) != 1:
         raise InputError("the monitors need the three position sensors at one rate")
     per = int(period[0])
-    delay = rcfg.sensors.delay_steps(dt)[idx]
+    delay = knowledge.sensors.delay_steps(dt)[idx]
     # a noise-free sensor leaves rounding only: whiten with a floor far above it
     sigma = np.maximum(np.array([s.noise_sd for s in specs]), SIGMA_FLOOR_DEG)
     bias_sd = np.array([s.bias_sd for s in specs])
@@ -370,7 +395,29 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
     bias = np.empty((R, 3))
     first = np.full((R, 3), -1)
     starts: List[List[np.ndarray]] = [[None] * 3 for _ in range(R)]
-    for j in range(3):
+    corr = np.zeros_like(r) if opts.nuisance else None
+    scale = np.zeros((R, 3)) if opts.nuisance else None
+    unit = np.ones((R, 3, 2)) if opts.nuisance else None
+    for j, s in enumerate(SURFACE_CHANNELS):
+        if opts.nuisance:
+            from toolbox.fdi.monitor_nuisance import Tolerances
+
+            tol = Tolerances.from_knowledge(knowledge, s)
+            sigma[j] = sigma[j] * (1.0 + tol.noise)      # the stated upper bound
+            gj, zj, bs, fa, above, corr[:, :, j] = _nuisance_surface(
+                C[:, :, 1 + j], x0[j], laws[j], dt, ks, int(delay[j]), tol, y[:, :, j],
+                float(sigma[j]), float(bias_sd[j]), guard, arm, threshold, opts)
+            z[:, :, j], g[:, :, j] = zj, gj
+            first[:, j] = fa
+            bias[:, j] = bs[:, 0]
+            scale[:, j] = bs[:, 1]
+            # the unit's bandwidth and rate limit as estimated at the alarm (first order,
+            # within the stated tolerances)
+            unit[:, j, 0] = 1.0 + np.clip(bs[:, 2], -1, 1) * tol.bandwidth
+            unit[:, j, 1] = 1.0 + np.clip(bs[:, 4], -1, 1) * tol.rate
+            for i in range(R):
+                starts[i][j] = episode_starts(above[i])
+            continue
         lam = (sigma[j] / bias_sd[j]) ** 2 if bias_sd[j] > 0 else np.inf
         lam = lam if np.isfinite(lam) else 1e300
         zj, bj, vj = _whiten(r[:, :, j], sigma[j], lam, guard)
@@ -393,4 +440,39 @@ def position_residuals(measurements: np.ndarray, commands: np.ndarray, rcfg, x0,
             starts[i][j] = episode_starts(above[i])
     t = ks * dt
     return PositionResiduals(t, y, nom, bias, z, g, float(threshold), first, starts, sigma,
-                             per, delay, x)
+                             per, delay, x, corr, scale, unit)
+
+
+def _nuisance_surface(targets, x0, law, dt, ks, delay, tol, y, sigma, bias_sd, guard, arm,
+                      threshold, opts):
+    """One surface's monitor with the nuisance regression
+    (:mod:`toolbox.fdi.monitor_nuisance`): statistic, standardised residual, bias
+    estimate, first alarm, alarm mask and the correction, estimates frozen at the first
+    alarm."""
+    from toolbox.fdi.monitor_nuisance import nuisance_glr, nuisance_regressors, prior_sd
+
+    xs, phi = nuisance_regressors(targets, x0, law, dt, ks, delay, tol)
+    r = y - xs
+    prior = prior_sd(tol, bias_sd)
+    g, th, _, z = nuisance_glr(r, phi, sigma, prior, guard, opts.windows)
+    with np.errstate(invalid="ignore"):
+        above = g > threshold
+    above[:, :arm] = False
+    hit = above.any(axis=1)
+    fa = np.where(hit, np.argmax(above, axis=1), -1)
+    if hit.any():                      # freeze the estimate at the first alarm
+        rows = np.flatnonzero(hit)
+        gf, thf, _, zf = nuisance_glr(r[rows], phi[rows], sigma, prior, guard, opts.windows,
+                                      freeze=fa[rows])
+        g[rows], th[rows], z[rows] = gf, thf, zf
+        above = g > threshold
+        above[:, :arm] = False
+    m = r.shape[1]
+    R = r.shape[0]
+    at = np.where(fa >= 0, fa, m - 1)
+    keep = np.flatnonzero(prior > 0)
+    corr = np.einsum("rmi,rmi->rm", phi[..., keep], th)
+    # every term's coefficient at the first alarm (0 for a term stated absent)
+    bs = np.zeros((R, prior.size))
+    bs[:, keep] = th[np.arange(R), at]
+    return g, z, bs, fa, above, corr
