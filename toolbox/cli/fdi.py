@@ -279,6 +279,12 @@ def cmd_detect(args) -> int:
     return 0
 
 
+# with --out /dev/stdout the CSV is stdout: the summary lines go to stderr
+from toolbox.output import summaries_off_stdout as _off_stdout  # noqa: E402
+
+cmd_detect = _off_stdout(cmd_detect)
+
+
 # ------------------------------------------------------------------ study
 def study_specs(args):
     """The campaign's run specifications (fault runs, then fault-free runs)."""
@@ -337,6 +343,61 @@ def _shown(v) -> str:
     return " ".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
 
 
+def _study_actions() -> dict:
+    """The ``fdi study`` parser's actions by destination (to check stored settings)."""
+    from toolbox.cli import build_parser
+
+    def sub(p, name):
+        acts = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        return acts[0].choices[name]
+
+    return {a.dest: a for a in sub(sub(build_parser(), "fdi"), "study")._actions}
+
+
+def _stored_value_ok(action, value) -> bool:
+    """Whether ``value`` (read from a manifest) is what parsing ``action``'s flag gives."""
+    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+        return isinstance(value, bool)
+    if value is None:
+        return not action.required
+    many = action.nargs in ("+", "*")
+    if many != isinstance(value, list) or (many and not value):
+        return False
+    for x in (value if many else [value]):
+        if isinstance(x, (bool, dict, list)) or x is None:
+            return False
+        if action.type is not None:
+            try:
+                parsed = action.type(str(x))
+            except (argparse.ArgumentTypeError, ValueError, TypeError):
+                return False
+            if parsed != x:
+                return False
+        elif not isinstance(x, str):
+            return False
+        if action.choices is not None and x not in action.choices:
+            return False
+    return True
+
+
+def _check_stored_settings(stored, where: str) -> None:
+    """The settings of a stored study, each checked as its flag would be (a damaged or
+    edited manifest is a :class:`DataError` naming the file and the setting)."""
+    from toolbox.errors import DataError
+
+    if not isinstance(stored, dict):
+        raise DataError(f"{where}: its settings are not a JSON object; the manifest is damaged")
+    actions = _study_actions()
+    for k, v in stored.items():
+        a = actions.get(k)
+        if a is None:
+            raise DataError(f"{where}: unknown setting {k!r}; the manifest is damaged or from "
+                            f"another version (start a new --out folder)")
+        if not _stored_value_ok(a, v):
+            raise DataError(f"{where}: setting {k!r} is {v!r}, not a valid "
+                            f"{'/'.join(a.option_strings) or k} value; the manifest is damaged")
+
+
 def _apply_resume(args) -> None:
     """Take the settings of the interrupted run in ``--resume DIR`` (refusing others)."""
     from toolbox.parallel import ChunkStore
@@ -344,6 +405,8 @@ def _apply_resume(args) -> None:
     manifest = ChunkStore.read_manifest(args.resume)
     if manifest.get("kind") != "fdi study":
         raise InputError(f"--resume {args.resume} holds no fdi study run")
+    _check_stored_settings(manifest.get("config", {}).get("settings", {}),
+                           f"{args.resume}/{ChunkStore.MANIFEST}")
     stored = manifest.get("config", {}).get("settings", {})
     given = explicit_dests(args)
     for k, v in _study_settings(args).items():
@@ -368,15 +431,9 @@ def _executor(args):
     if args.workers is not None:
         raise InputError("--workers sets local processes; with --scheduler the cluster's "
                          "workers run the study (give one of the two)")
-    try:
-        from distributed import Client
-    except ImportError:
-        raise InputError("--scheduler needs dask.distributed (pip install distributed)") from None
-    try:
-        client = Client(args.scheduler, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--scheduler {args.scheduler}: cannot reach a dask scheduler "
-                         f"there ({one_line(str(exc))})") from None
+    from toolbox.parallel import connect_scheduler
+
+    client = connect_scheduler(args.scheduler)    # probed: never hangs, one line
     return client.get_executor(), None, client
 
 
@@ -478,6 +535,9 @@ def cmd_study(args) -> int:
     if args.save is not None:
         print(f"  wrote one row per run to {args.save}")
     return 0
+
+
+cmd_study = _off_stdout(cmd_study)
 
 
 # ------------------------------------------------------------------ parser

@@ -124,6 +124,7 @@ def cmd_benchmark(args) -> int:
     for rule in ("chi2", "glr"):
         Decision(rule, budget, FDIConfig().sample_s, 5)
     names = resolve_designs(None if args.designs is None else _names(args.designs))
+    _check_before_running(args)
     if args.out is not None:
         from pathlib import Path
 
@@ -170,3 +171,21 @@ def cmd_benchmark(args) -> int:
     for k, v in files.items():
         print(f"  wrote {v}")
     return 0
+
+
+def _check_before_running(args) -> None:
+    """What can be known before the campaign: ``--out`` is a new or empty folder (the
+    refusals of ``fdi study --out``) in which a file can really be written (a read-only
+    place fails now, not after the campaign), and a ``--workers`` above the cores is
+    capped with a note."""
+    import sys
+
+    from toolbox.output import check_writable_folder
+    from toolbox.parallel import cap_workers, check_new_folder
+
+    if getattr(args, "out", None) is not None:
+        check_new_folder(args.out, "--out")
+        check_writable_folder(args.out, "--out")
+    _, note = cap_workers(args.workers)
+    if note:
+        print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)

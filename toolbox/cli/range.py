@@ -5,18 +5,38 @@ from pathlib import Path
 
 from toolbox.cli import add_renamed, emit_json, whole_number
 from toolbox.errors import InputError
-from toolbox.output import check_table_path, write_table
+from toolbox.output import (check_figure_path, check_output_path, check_table_path,
+                            summaries_off_stdout, write_table)
 
 
 def _writable(path: str, what: str) -> Path:
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"{what} {path} is a folder; give a file name")
-    if not p.parent.exists():
-        raise InputError(f"{what} {path}: folder {p.parent} does not exist")
-    return p
+    """``path`` checked before flying (:func:`toolbox.output.check_output_path`; a
+    figure's format too), returned as given (the file reported is the file written)."""
+    if what == "--plot":
+        check_figure_path(path, what)
+    else:
+        check_output_path(path, what)
+    return Path(path)
 
 
+def _runs_only_flags(cmd):
+    """``--resume`` and ``--scheduler`` go with ``--runs N`` (N > 1)."""
+    import functools
+
+    @functools.wraps(cmd)
+    def run(args):
+        if args.runs == 1 and (getattr(args, "resume", None) is not None
+                               or getattr(args, "scheduler", None) is not None):
+            raise InputError("--resume and --scheduler go with --runs N (N > 1)")
+        if args.runs > 1 and args.plot is not None:
+            raise InputError("--plot draws one run; leave it out with --runs")
+        return cmd(args)
+
+    return run
+
+
+@summaries_off_stdout     # with --save /dev/stdout the summary goes to stderr
+@_runs_only_flags
 def cmd_fly(args) -> int:
     from toolbox.flight.range import fly
     from toolbox.flight.scenario import load_scenario
@@ -63,14 +83,69 @@ def cmd_fly(args) -> int:
     return 0
 
 
-def _fly_batch(args, cfg, seed, out, png) -> int:
-    from toolbox.flight.range import batch_summary, simulate_scenario_batch
+def _parts_folder(out: str):
+    """Where ``fly --runs`` keeps finished blocks (beside a regular ``--save`` file)."""
+    if str(out).startswith(("/dev/", "/proc/")):
+        return None
+    return f"{out}.parts"
 
-    if png is not None:
-        raise InputError("--plot draws one run; leave it out with --runs")
-    meas, truth = simulate_scenario_batch(cfg, seed, args.runs, workers=args.workers)
-    df = batch_summary(cfg, meas, truth, seed)
-    write_table(df, args.save)
+
+def _fly_batch(args, cfg, seed, out, png) -> int:
+    import shutil
+
+    from toolbox.flight.range_runs import fly_runs, n_blocks, runs_fingerprint
+    from toolbox.parallel import ChunkStore, connect_scheduler
+
+    out = str(out)
+    resume = getattr(args, "resume", None)
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and args.workers != 1:
+        raise InputError("--workers sets local processes; with --scheduler the cluster's "
+                         "workers fly the runs (give one of the two)")
+    fp, n = runs_fingerprint(cfg, seed, args.runs), n_blocks(args.runs)
+    auto = _parts_folder(out)
+    parts = resume if resume is not None else auto
+    store = None
+    if resume is not None:
+        if str(resume).strip() == "":
+            raise InputError("--resume needs a folder name (got an empty one)")
+        manifest = ChunkStore.read_manifest(resume)
+        if manifest.get("kind") != "fly runs":
+            raise InputError(f"--resume {resume} holds no 'fly --runs' run")
+        store = ChunkStore.open(resume, fp, n)
+    elif parts is not None:
+        from pathlib import Path
+
+        if Path(parts).is_dir() and (Path(parts) / ChunkStore.MANIFEST).is_file():
+            raise InputError(f"{parts} holds the finished blocks of an interrupted run; "
+                             f"continue it with --resume {parts} (or remove the folder)")
+        ChunkStore.check_new(parts, "--out")
+    client = executor = None
+    try:
+        if scheduler is not None:
+            client = connect_scheduler(scheduler)
+            executor = client.get_executor()
+        if store is None and parts is not None:
+            store = ChunkStore.create(parts, {"scenario": str(args.scenario), "seed": int(seed),
+                                              "runs": int(args.runs), "out": out}, fp, n,
+                                      kind="fly runs")
+        df = fly_runs(cfg, seed, args.runs, workers=None if executor else args.workers,
+                      executor=executor, store=store,
+                      progress=False if args.json else None)
+    except KeyboardInterrupt as exc:
+        if store is not None:
+            exc.hint = (f"{len(store.done())} of {n} blocks of runs are stored in {store.path}; "
+                        f"continue with the same command and --resume {store.path}")
+        raise
+    finally:
+        if client is not None:
+            client.close()
+    write_table(df, out)
+    if store is not None:
+        store.mark_complete()
+        store.close()
+        if auto is not None and str(store.path) == str(auto):
+            shutil.rmtree(store.path, ignore_errors=True)   # the table holds it all now
     summary = {"scenario": cfg.name, "seed": seed, "runs": args.runs, "save": str(out),
                "worst_alt_error_ft": float(df.max_alt_error_ft.max()),
                "worst_heading_error_deg": float(df.max_heading_error_deg.max()),
@@ -97,7 +172,14 @@ def register(sub) -> None:
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
     p.add_argument("--runs", type=whole_number(1), default=1,
-                   help="fly runs 0..N-1 of the campaign seed; --save then gets one row per run")
+                   help="fly runs 0..N-1 of the campaign seed; --save then gets one row per run "
+                        "(finished blocks are kept in FILE.parts until it is written)")
     p.add_argument("--workers", type=whole_number(1), default=1, help="worker processes for --runs")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="with --runs: continue the interrupted run whose finished blocks are "
+                        "in DIR (FILE.parts; same scenario, seed and runs)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="with --runs: fly on a dask.distributed scheduler (tcp://HOST:PORT) "
+                        "instead of local processes; same numbers")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)

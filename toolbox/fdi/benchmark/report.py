@@ -4,6 +4,7 @@ look-alike pairs, detection against size (with its plot), the targets, and the f
 ``--out`` writes."""
 from __future__ import annotations
 
+import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Dict
@@ -179,8 +180,12 @@ def plot_detection_by_size(run, path=None):
     fig.suptitle(f"detection probability against fault size ({nf} faulted runs)", fontsize=10)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        from toolbox.output import write_figure
+
+        try:
+            write_figure(fig, path, flag="--out", dpi=110)
+        finally:
+            plt.close(fig)
     return fig
 
 
@@ -206,6 +211,51 @@ def format_table(run) -> str:
     return "\n".join(lines)
 
 
+def _staged(write):
+    """``write(run, out)`` made all-or-nothing: the files are written into a fresh
+    hidden folder inside ``out`` and each is then renamed into ``out`` (an atomic
+    replace); when anything fails (a full disk, an interrupt) the files already moved
+    are removed again, the hidden folder goes, and a folder this call created is
+    removed, so a failed write leaves no partial set of outputs."""
+    import functools
+    import shutil
+    import tempfile
+
+    @functools.wraps(write)
+    def staged(run, out) -> Dict[str, str]:
+        out = Path(out)
+        created = not out.exists()
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".outputs-", suffix=".partial", dir=out))
+        moved = []
+        try:
+            files = dict(write(run, stage))
+            for key, f in files.items():
+                target = out / Path(f).relative_to(stage)
+                os.replace(f, target)
+                moved.append(target)
+                files[key] = str(target)
+            return files
+        except BaseException:
+            for t in moved:
+                try:
+                    os.unlink(t)
+                except OSError:
+                    pass
+            shutil.rmtree(stage, ignore_errors=True)
+            if created:
+                try:
+                    out.rmdir()
+                except OSError:
+                    pass
+            raise
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+
+    return staged
+
+
+@_staged
 def write_outputs(run, out) -> Dict[str, str]:
     """``scoreboard.csv``, ``per_kind.csv``, ``detection_by_size.csv``, ``runs.csv`` (every
     run's score per design), ``benchmark.json`` and ``detection_by_size.png`` in ``out``."""
