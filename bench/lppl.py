@@ -3,7 +3,11 @@ confidence-indicator grid (S&P 500 1985-01-02..1987-10-16, window 250, smallest 
 steps 10 and 10: 920 fits), side by side with the ``lppls`` package when it is
 installed (the optional extra ``bench``).
 
-Run ``python -m bench.lppl [--json] [--quick] [--engine-only]``.
+Run ``python -m bench.lppl [--json] [--quick] [--engine-only] [--filter PRESET]``; the
+engine's figures are measured with the preset's filters in its search box (default
+``sornette2015`` in the wide box; ``legacy`` gives the earlier box and grid), and
+``filter``, ``search_box``, ``engine_share_on_search_edge`` and
+``qualified_on_search_edge`` (on the first chunk) say which.
 
 Figures (seconds are wall-clock medians on this machine):
 
@@ -25,7 +29,11 @@ Figures (seconds are wall-clock medians on this machine):
   is at most 1e-6 relative above a dense-grid reference optimum
   (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
   ``engine_share_max_rel_excess`` and ``engine_share_below_reference`` (the engine
-  found a lower optimum than the reference); ``engine_projected_djia_minutes_1_core``
+  found a lower optimum than the reference), ``engine_share_at_optimum_reference_inside``
+  and ``engine_share_at_optimum_both_inside`` (the same share over the windows whose
+  reference optimum, or both optima, lie inside the box: an optimum on the box's edge
+  never qualifies, so these are the fits whose verdict the search decides);
+  ``engine_projected_djia_minutes_1_core``
   and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
   day at the measured rate; ``engine_kernel_build``: which build of the compiled kernels
   ran (``simd``: AVX2 with glibc's vector math, ``scalar``, or ``numpy`` without a
@@ -33,7 +41,9 @@ Figures (seconds are wall-clock medians on this machine):
   paths on the same three chunks, interleaved in one process (null for a build this
   machine lacks); ``load_average_1min``: the machine's load when it ended (the machine is
   shared: read the rates with it). ``--engine-only`` prints just these.
-- with ``lppls``: ``lppls_fit_s`` (best of 25 Nelder-Mead searches, median over seeds),
+- with ``lppls``: ``lppls_fit_s`` (a loop the bench builds: 25 single-search ``fit(1)``
+  calls keeping the lowest cost, median over seeds; the package's own ``fit(25)`` returns
+  the first converged search, not the best of 25),
   ``lppls_fit_best_sse``, ``lppls_default_sse_median`` and
   ``lppls_default_share_above_2x_opt`` (its default ``fit(25)`` over 20 seeds),
   ``lppls_indicator_s`` (its ``mp_compute_nested_fits`` on 2 workers), and
@@ -178,7 +188,7 @@ class BenchError(Exception):
     """A comparison that cannot be made (its reason)."""
 
 
-def _engine(quick: bool) -> dict:
+def _engine(quick: bool, preset: str = "sornette2015") -> dict:
     from toolbox.markets.lppl import decimal_year
     from toolbox.errors import FitError
     from toolbox.markets.lppl import native
@@ -186,7 +196,7 @@ def _engine(quick: bool) -> dict:
 
     dj = load_index("djia")
     lengths = list(range(750, 124, -5))
-    opts = EngineOptions()
+    opts = EngineOptions.preset(preset)
     t = decimal_year(dj.index)
     p = dj.to_numpy()
     n_chunks, days = (2, 5) if quick else (8, 10)
@@ -207,7 +217,7 @@ def _engine(quick: bool) -> dict:
     sub = starts[1::3][:3]
     for _ in range(2 if not quick else 1):
         for name in ("simd", "scalar", "numpy"):
-            o = EngineOptions(kernel="numpy") if name == "numpy" else opts
+            o = EngineOptions.preset(preset, kernel="numpy") if name == "numpy" else opts
             try:
                 ctx = native.forced_build(name) if name != "numpy" else contextlib.nullcontext()
                 with ctx:
@@ -218,7 +228,7 @@ def _engine(quick: bool) -> dict:
             except FitError:
                 by_build[name] = None  # that build does not exist on this machine
     # the same screen with the IPOPT polish (the previous engine), on one end date
-    iopts = EngineOptions(method="ipopt")
+    iopts = EngineOptions.preset(preset, method="ipopt")
     e = int(starts[len(starts) // 2])
     fit_end_dates(dj.index, p, t, [e], lengths[:3], iopts)  # builds solvers for the first lengths
     c0 = time.process_time()
@@ -227,13 +237,24 @@ def _engine(quick: bool) -> dict:
     total = (dj.size - 749) * len(lengths)
     n_win = 20 if quick else 200
     df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
-    return {"engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
+    rows = fit_end_dates(dj.index, p, t, np.arange(starts[0], starts[0] + days), lengths, opts)
+    edge = np.array([r["on_edge"] for r in rows])
+    qual = np.array([r["qualified"] for r in rows])
+    return {"filter": preset, "search_box": opts.bounds.describe(),
+            "engine_share_on_search_edge": float(edge.mean()),
+            "qualified_on_search_edge": int((edge & qual).sum()), "engine_qualified_fits": int(qual.sum()),
+            "engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
             "engine_fits_per_s_per_core": rate, "engine_fits_per_s_per_core_chunks": [round(r, 1) for r in rates],
             "engine_fits_per_s_wall": n / wall_all,
             "engine_ipopt_polish_fits_per_s_per_core": ipopt_rate,
             "engine_share_at_optimum": float(df["at_optimum"].mean()),
             "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
             "engine_share_below_reference": float((df["rel_excess"] < -1e-6).mean()),
+            # the windows whose reference optimum lies inside the box (where a fit can qualify)
+            "engine_share_windows_reference_inside": int((~df["reference_on_edge"]).sum()),
+            "engine_share_at_optimum_reference_inside": float(df.loc[~df["reference_on_edge"], "at_optimum"].mean()),
+            "engine_share_at_optimum_both_inside": float(
+                df.loc[~df["reference_on_edge"] & ~df["engine_on_edge"], "at_optimum"].mean()),
             "engine_kernel_build": native.build(),
             "engine_fits_per_s_per_core_by_build": {k: (None if v is None else statistics.median(v))
                                                     for k, v in by_build.items()},
@@ -245,10 +266,13 @@ def _engine(quick: bool) -> dict:
             "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 
-def measure(quick: bool = False, engine_only: bool = False) -> dict:
+def measure(quick: bool = False, engine_only: bool = False, preset: str = "sornette2015") -> dict:
     """The benchmark figures (see the module docstring)."""
+    from toolbox.markets.lppl.common import filter_preset
+
+    filter_preset(preset)  # an unknown name fails before any work
     if engine_only:
-        return _engine(quick)
+        return _engine(quick, preset)
     s = load_index("sp500")
     out = {}
     f, fit_s, all_s, at_opt, n_all = _our_fit(s, 3 if quick else 15)
@@ -264,7 +288,7 @@ def measure(quick: bool = False, engine_only: bool = False) -> dict:
     out["indicator_s"] = ind.seconds
     out["indicator_fits"] = int(len(ind.fits))
     out["indicator_fits_per_s_per_core"] = len(ind.fits) / (time.process_time() - c0)
-    out.update(_engine(quick))
+    out.update(_engine(quick, preset))
     if quick:
         out["lppls_comparison"] = "not run with --quick (it needs the lppls package and minutes)"
         return out
@@ -284,10 +308,14 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and windows, no lppls comparison")
     ap.add_argument("--engine-only", action="store_true", help="only the batched engine's figures")
+    ap.add_argument("--filter", default="sornette2015", metavar="PRESET",
+                    help="the engine's filter preset and its search box (sornette2015, lppls, legacy)")
     args = ap.parse_args(argv)
+    from toolbox.errors import InputError
+
     try:
-        res = measure(args.quick, args.engine_only)
-    except BenchError as exc:
+        res = measure(args.quick, args.engine_only, args.filter)
+    except (BenchError, InputError) as exc:
         print(f"bench.lppl: {exc}", file=sys.stderr)
         return 2
     if args.json:

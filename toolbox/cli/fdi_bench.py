@@ -32,9 +32,11 @@ def register_bench_command(fsub) -> None:
     p.add_argument("--turbulence", choices=("light", "moderate", "severe"), default=None,
                    help="fly the campaign in this turbulence (default: the campaign's, moderate); "
                         "the designs are told the level")
-    p.add_argument("--truth", choices=("lofi", "hifi"), default=None,
+    p.add_argument("--truth", choices=("lofi", "hifi", "jsbsim"), default=None,
                    help="the true aircraft flown (default lofi; hifi: the hi-fi F-16 under the "
-                        "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights)")
+                        "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights; "
+                        "jsbsim: JSBSim's F-16 with its own FCS, every design calibrated on "
+                        "fault-free JSBSim flights, the jsbsim extra)")
     p.add_argument("--workers", type=whole_number(1), default=None,
                    help="local worker processes (default: all cores); results do not depend on it")
     p.add_argument("--seed", type=whole_number(0), default=None,
@@ -60,6 +62,14 @@ def register_bench_command(fsub) -> None:
                         "instead of local processes; the same numbers")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--logs", nargs="+", default=None, metavar="PATH",
+                   help="score these labelled flight logs (files or folders) with --calibration "
+                        "instead of flying the campaign")
+    p.add_argument("--calibration", default=None, metavar="CAL",
+                   help="the folder 'fdi calibrate' wrote (with --logs)")
+    p.add_argument("--calibration-runs", type=whole_number(1, 10 ** 5, " runs"), default=None,
+                   help="with --truth jsbsim: fault-free JSBSim flights the designs calibrate "
+                        "on (default 240: 2 flight hours of 30 s runs)")
     p.set_defaults(func=cmd_benchmark)
 
 
@@ -123,6 +133,16 @@ def cmd_benchmark(args) -> int:
 
     for rule in ("chi2", "glr"):
         Decision(rule, budget, FDIConfig().sample_s, 5)
+    if getattr(args, "logs", None) is not None:
+        from toolbox.cli.fdi_logs import cmd_benchmark_logs
+
+        return cmd_benchmark_logs(args)
+    if getattr(args, "calibration", None) is not None:
+        raise InputError("--calibration goes with --logs PATH...")
+    if getattr(args, "truth", None) == "jsbsim":
+        from toolbox.cli.fdi_jsbsim import cmd_benchmark_jsbsim
+
+        return cmd_benchmark_jsbsim(args)
     names = resolve_designs(None if args.designs is None else _names(args.designs))
     _check_before_running(args)
     if args.out is not None:

@@ -50,11 +50,18 @@ def cmd_fly(args) -> int:
     cfg, seed = load_scenario(args.scenario)
     if args.seed is not None:
         seed = args.seed
+    if getattr(args, "truth", "range") == "jsbsim":
+        return _fly_jsbsim(args, cfg, seed, out, png)
+    if getattr(args, "fcs", None) is not None:
+        raise InputError("--fcs chooses the FCS flying JSBSim's F-16; add --truth jsbsim")
     if args.runs > 1:
         return _fly_batch(args, cfg, seed, out, png)
     res = fly(cfg, seed)
     df = res.to_pandas()
-    write_table(df, args.save)
+    from toolbox.flightlog.convert import range_log_frame
+    from toolbox.flightlog.format import write_log
+
+    write_log(range_log_frame(res), str(out), "--save")
     if png is not None:
         import matplotlib.pyplot as plt
 
@@ -80,6 +87,38 @@ def cmd_fly(args) -> int:
           f"{summary['max_heading_error_deg']:.2f} deg; final {summary['final_alt_ft']:.0f} ft, "
           f"{summary['final_vt_fps']:.1f} ft/s")
     print(f"  wrote {out} ({len(df.columns)} columns)" + (f" and {png}" if png else ""))
+    return 0
+
+
+def _fly_jsbsim(args, cfg, seed, out, png) -> int:
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+    from toolbox.flightlog.format import write_log
+
+    if png is not None:
+        raise InputError("--plot draws range runs; leave it out with --truth jsbsim")
+    if args.runs > 1:
+        raise InputError("--runs flies range campaigns; with --truth jsbsim fly one run")
+    run = fly_jsbsim(cfg, seed, fcs=args.fcs or "jsbsim")
+    write_log(run.to_log(), str(out), "--save")
+    adapter = run.total_s - run.jsbsim_s
+    summary = {"scenario": cfg.name, "seed": seed, "truth": "jsbsim", "fcs": args.fcs or "jsbsim",
+               "duration_s": float(run.time_s.size * cfg.dt_s), "steps": int(run.time_s.size),
+               "departure_s": run.departure_s, "out": str(out), "trim": run.trim,
+               "jsbsim_step_s": run.step_s, "jsbsim_load_trim_s": run.load_s + run.trim_s,
+               "total_s": run.total_s, "adapter_s": adapter,
+               "adapter_share_of_stepping": adapter / run.step_s if run.step_s > 0 else None,
+               "actuator_failures": [f.kind + ":" + "+".join(f.surfaces)
+                                     for f in run.failures]}
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(f"flew {cfg.name!r} (seed {seed}) on JSBSim's F-16 with its own FCS: "
+          f"{summary['duration_s']:g} s" + (f", left the aerodynamic data at "
+                                            f"{run.departure_s:.2f} s" if run.departure_s else ""))
+    print(f"  JSBSim stepping {run.step_s:.3f} s (load and trim {run.load_s + run.trim_s:.3f} s); "
+          f"the run in all {run.total_s:.3f} s: the adapter adds {adapter:.3f} s "
+          f"({100 * summary['adapter_share_of_stepping']:.0f}% of the stepping)")
+    print(f"  wrote {out}")
     return 0
 
 
@@ -167,7 +206,9 @@ def register(sub) -> None:
                                    "is a file or the name of a shipped scenario.")
     p.add_argument("scenario", help="scenario file (TOML) or shipped scenario name")
     add_renamed(p, "--save", "--out", metavar="FILE", default=None,
-                help="table of every signal (.csv or .parquet; required)")
+                help="the run as a flight log (docs/flight_logs.md; .csv or .parquet), every "
+                     "other signal as extra columns prefixed range_; with --runs one row per "
+                     "run (required)")
     p.add_argument("--plot", default=None, help="PNG of the run")
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default: the scenario's seed, else 0)")
@@ -181,5 +222,10 @@ def register(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="with --runs: fly on a dask.distributed scheduler (tcp://HOST:PORT) "
                         "instead of local processes; same numbers")
+    p.add_argument("--truth", choices=("range", "jsbsim"), default="range",
+                   help="the true aircraft: faultcast's range, or JSBSim's F-16 (the jsbsim "
+                        "extra; docs/jsbsim.md)")
+    p.add_argument("--fcs", choices=("jsbsim", "faultcast"), default=None,
+                   help="with --truth jsbsim: the FCS flying it (jsbsim: its own, the default)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)
