@@ -16,7 +16,8 @@ LPPLS confidence indicator, the early warning system).
 
 The window grid is ``--window-min/--window-max/--window-step`` (observations, both ends
 included) in every command; ``--csv`` (now ``--input``) and the indicator's ``--window``,
-``--smallest``, ``--inner-step`` and ``--outer-step`` are kept as old names.
+``--smallest``, ``--inner-step`` and ``--outer-step`` are kept as old names::
+
     faultcast ews [--market sp500] [--start YYYY-MM] [--end YYYY-MM] [--weights ...]
                   [--evaluation in-sample|walk-forward] [--json]
 """

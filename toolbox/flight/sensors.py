@@ -31,19 +31,19 @@ surfaces    deg        0.05      0.05        100       10 ms  actuator position 
 
 The tolerances (scale, noise, delay; :data:`DEFAULT_TOLERANCES`):
 
-==========  =====  =====  ========  ==============================================
-signal      scale  noise  delay     rationale
-==========  =====  =====  ========  ==============================================
-p, q, r     0.5 %  20 %   +-10 ms   FCS rate gyros: scale factor 0.1-1 %, filter
-                                    and bus latency vary between units
-phi..psi    0      20 %   +-10 ms   INS attitude: no scale factor of its own
-alpha, beta 2 %    20 %   +-10 ms   vane / probe calibration and local-flow
-                                    (upwash) corrections of a few per cent
-vt          0.5 %  20 %   +-10 ms   pitot-static position error
-alt         0.1 %  20 %   +-10 ms   static-source error, ~15 ft at 15,000 ft
-nx, ny, nz  0.3 %  20 %   +-10 ms   accelerometer scale factor (mg at 1 g)
-surfaces    1 %    20 %   +-10 ms   LVDT rigging and gain
-==========  =====  =====  ========  ==============================================
+===========  =====  =====  ========  ==============================================
+signal       scale  noise  delay     rationale
+===========  =====  =====  ========  ==============================================
+p, q, r      0.5 %  20 %   +-10 ms   FCS rate gyros: scale factor 0.1-1 %, filter
+                                     and bus latency vary between units
+phi..psi     0      20 %   +-10 ms   INS attitude: no scale factor of its own
+alpha, beta  2 %    20 %   +-10 ms   vane / probe calibration and local-flow
+                                     (upwash) corrections of a few per cent
+vt           0.5 %  20 %   +-10 ms   pitot-static position error
+alt          0.1 %  20 %   +-10 ms   static-source error, ~15 ft at 15,000 ft
+nx, ny, nz   0.3 %  20 %   +-10 ms   accelerometer scale factor (mg at 1 g)
+surfaces     1 %    20 %   +-10 ms   LVDT rigging and gain
+===========  =====  =====  ========  ==============================================
 
 Delays are rounded to whole steps of the simulation (at most :data:`MAX_DELAY_S`).
 :meth:`SensorSuite.without_draws` states exact sensors (every tolerance zero).

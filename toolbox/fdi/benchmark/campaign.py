@@ -98,7 +98,7 @@ SENSOR_FAULTS = tuple(
     + [(s, k) for s in ("vt", "alt") for k in ("drift", "stuck")]
     + [(s, k) for s in _ACC for k in ("bias", "drift", "stuck")]
     + [(s, k) for s in _POS for k in ("bias", "drift", "stuck")])
-#: size ranges (display units; drift per second, noise a factor, scale |gain - 1|)
+#: size ranges (display units; drift per second, noise a factor, scale the gain minus 1, in absolute value)
 SENSOR_SIZES = {
     **{(s, "bias"): (0.5, 2.0) for s in _GYROS}, **{(s, "drift"): (0.1, 0.5) for s in _GYROS},
     **{(s, "noise"): (5.0, 20.0) for s in _GYROS}, **{(s, "scale"): (0.2, 0.5) for s in _GYROS},
