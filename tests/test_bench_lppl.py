@@ -18,7 +18,7 @@ def quick_parts(monkeypatch):
     monkeypatch.setattr(bl, "_our_fit", lambda s, repeats: (fit, 0.02, 0.3, 40, 60))
     monkeypatch.setattr(bl, "_our_fit_with_build", lambda s, repeats: 0.4)
     monkeypatch.setattr(bl, "confidence_indicator", lambda *a, **k: ind)
-    monkeypatch.setattr(bl, "_engine", lambda quick: {"engine_fits_per_s_per_core": 2000.0})
+    monkeypatch.setattr(bl, "_engine", lambda quick, preset="sornette2015": {"engine_fits_per_s_per_core": 2000.0})
     monkeypatch.setitem(sys.modules, "lppls", None)      # `import lppls` raises ImportError
 
 
