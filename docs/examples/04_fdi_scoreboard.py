@@ -42,8 +42,9 @@ js = benchmark_json(run)
 for name, d in js["designs"].items():
     met = {k: v["met"] for k, v in js["targets"][name].items() if isinstance(v, dict) and "met" in v}
     reads = "reads surface positions" if d["uses_surface_positions"] else "motion sensors only"
-    print(f"{name} ({reads}): targets met {sum(met.values())} of {len(met)}")
-    print("   missed:", ", ".join(k for k, ok in met.items() if not ok) or "none")
+    print(f"{name} ({reads}): targets met {sum(ok is True for ok in met.values())} of {len(met)}")
+    print("   missed:", ", ".join(k for k, ok in met.items() if ok is False) or "none")
+    print("   not measurable on this campaign:", ", ".join(k for k, ok in met.items() if ok is None) or "none")
 
 # %%
 # Detection against fault size
