@@ -117,8 +117,8 @@ def benchmark_json(run) -> Dict[str, object]:
     dep = one[one["departure_s"].notna()] if "departure_s" in one else one.iloc[:0]
     departures = {"runs": int(len(dep)), "fault_free_runs": int((~dep["faulty"]).sum()),
                   "per_kind": {str(k): int(v) for k, v in dep[dep["faulty"]].groupby("kind").size().items()},
-                  "note": "runs that left the aerodynamic data or the envelope; their record is "
-                          "held at the last valid step from then on"}
+                  "note": "runs that left the aerodynamic data or the envelope; they are cut "
+                          "there: designs see nothing after it and the fault-free time stops"}
     return _clean({"flight_hours": hours, "runs": int(c.runs), "designs": designs,
                    "departures": departures,
                    "per_kind": per_kind, "per_surface": per_surface, "per_sensor": per_sensor,
