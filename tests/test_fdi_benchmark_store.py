@@ -128,6 +128,6 @@ def test_resume_errors_are_one_line(pstub, tmp_path, capsys):
 def test_unreachable_scheduler_is_one_line(pstub, capsys):
     pytest.importorskip("distributed")
     rc, _, err = _run(capsys, ARGS + ["--scheduler", "tcp://127.0.0.1:1"])
-    assert rc == 2 and "cannot reach a dask scheduler" in err
+    assert rc == 2 and "cannot connect" in err and "--scheduler tcp://127.0.0.1:1" in err and err.count("\n") == 1
     rc, _, err = _run(capsys, ARGS + ["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"])
     assert rc == 2 and "--workers" in err
