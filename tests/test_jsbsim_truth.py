@@ -117,6 +117,27 @@ def test_failures_act_on_the_aerodynamics_surface(kind, surface, extra, check):
     assert np.abs(run.commands[150:, 1 + j] - p[150:]).max() > 0.5
 
 
+def test_a_held_surface_is_written_only_when_it_moves():
+    """A jam moves the surface at the actuator's rate to its offset, then holds it: the
+    adapter writes JSBSim's property on those few steps only, and the hold stays
+    write-protected against the FCS."""
+    from toolbox.flight.jsbsim_truth import JSBSimF16, fly_jsbsim
+
+    ex = JSBSimF16(0.01)
+    writes = []
+    lock = ex.lock
+    ex.lock = lambda s, v: (writes.append((s, v)), lock(s, v))
+    cfg = RangeConfig(duration_s=4.0, sensors=SensorSuite.perfect(),
+                      turbulence=Turbulence(severity="light"))
+    run = fly_jsbsim(cfg, 3, 0, executive=ex,
+                     failures=[ActuatorFailure("jam", ("elevator",), onset_s=1.0,
+                                               offset_deg=2.0)])
+    # 2 deg at 60 deg/s and 0.01 s a step: 4 steps, against 300 steps held
+    assert 1 <= len(writes) <= 5 and all(s == "elevator" for s, _ in writes)
+    p = run.positions[:, 0]
+    assert np.ptp(p[110:]) == 0.0 and abs(p[-1] - (p[100] + 2.0)) < 1e-9
+
+
 def test_loss_of_effectiveness_scales_the_fcs_surface():
     from toolbox.flight.jsbsim_truth import fly_jsbsim
 

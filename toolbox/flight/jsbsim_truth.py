@@ -36,6 +36,7 @@ surfaces (the inputs of its surface actuators), the throttle JSBSim's.
 """
 from __future__ import annotations
 
+import array
 import os
 import time
 from dataclasses import dataclass, field
@@ -129,16 +130,22 @@ class JSBSimF16:
         for s, node in self.nodes.items():
             if node is None:
                 raise InputError(f"JSBSim's f16 has no property {SURFACE_PROPS[s][0]}")
-        # the per-step reads and writes by node (a name lookup costs more than the step)
-        names = [p for _, p in STATE_PROPS] + [
-            SURFACE_PROPS[s][i] for s in SURFACE_PROPS for i in (0, 1, 2)] + [
-            "propulsion/engine/thrust-lbs", "velocities/h-dot-fps"]
+        # the per-step reads and writes by node (a name lookup costs more than the step),
+        # the reads as bound methods; the record's columns: 0-12 the states (STATE_PROPS),
+        # 13-15 the aerodynamics' surface positions (rad), 16-18 the FCS's commands (norm),
+        # 19 the thrust, 20-21 the FCS's elevator and rudder positions (norm; the
+        # aileron's is its command), read only when a failure may hold a surface
+        names = [p for _, p in STATE_PROPS] + [SURFACE_PROPS[s][0] for s in SURFACE_PROPS] + [
+            SURFACE_PROPS[s][1] for s in SURFACE_PROPS] + [
+            "propulsion/engine/thrust-lbs", "fcs/elevator-pos-norm", "fcs/rudder-pos-norm"]
         self.read_nodes = [pm.get_node(p) for p in names]
+        self.hdot_node = pm.get_node("velocities/h-dot-fps")
         self.write_nodes = [pm.get_node(p) for p in ("fcs/elevator-cmd-norm",
                                                     "fcs/aileron-cmd-norm",
                                                     "fcs/throttle-cmd-norm")]
-        if any(nd is None for nd in self.read_nodes + self.write_nodes):
+        if any(nd is None for nd in self.read_nodes + self.write_nodes + [self.hdot_node]):
             raise InputError("JSBSim's f16 lacks a property this adapter reads")
+        self.getters = [nd.get_double_value for nd in self.read_nodes]
 
     # ------------------------------------------------------------------ set-up
     def reset(self, vt_fps: float, alt_ft: float, heading_deg: float = 0.0,
@@ -408,8 +415,10 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     held = {}                      # surface -> current failed position (textbook deg)
     aux = {}                       # (surface, what) -> a failure's fixed figures
     step_s = 0.0
-    reads = ex.read_nodes
-    w_pitch, w_roll, w_th = ex.write_nodes
+    # without a failure the aerodynamics reads the FCS's positions: no need to read both
+    getters = ex.getters if fails else ex.getters[:20]
+    hdot = ex.hdot_node.get_double_value
+    w_pitch, w_roll, w_th = (nd.set_double_value for nd in ex.write_nodes)
     consts = np.array([[np.degrees(SURFACE_PROPS[s][3]), SURFACE_PROPS[s][4]] for s in SURFACES])
     r2d = 180.0 / np.pi
     dt = float(cfg.dt_s)
@@ -417,76 +426,92 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     kh, khd, gps, kphi, kpsi = (pl.k_alt_g_per_ft, pl.k_hdot_g_per_fps, pl.g_per_stick,
                                 pl.k_phi_per_s, pl.k_psi_bank_per_deg)
     bmax, pps, kv, kiv = pl.max_bank_deg, pl.p_dps_per_stick, pl.k_vt_per_fps, pl.ki_vt_per_fps_s
-    rows, thr = [], []
+    every = max(1, int(round(1.0 / (pl.pilot_hz * dt))))
+    nr = len(getters)
+    rec = array.array("d")                   # the record, row after row (no per-row array)
+    put = rec.extend
+    ths = []                                 # the throttle of each pilot step
     vt_int = 0.0
     th = th_trim
-    every = max(1, int(round(1.0 / (pl.pilot_hz * dt))))
+    last = [None, None, None]                # the pilot's last writes (write on change)
     run = fdm.run
     clock = time.perf_counter
     a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
     departure = None
-    for k, (pk, mk) in enumerate(zip(P.tolist(), M.tolist())):
-        v = [nd.get_double_value() for nd in reads]
-        if not (a_lo <= v[6] <= a_hi and -b_hi <= v[7] <= b_hi and 150.0 <= v[8] <= 1500.0
-                and 0.0 <= v[9] <= 50000.0):
-            departure = k       # left the designer's aerodynamic data or the envelope
-            break
-        rows.append(v)
-        thr.append(th)
-        if k % every:            # the pilot's loops run at pilot_hz; JSBSim's FCS at its rate
-            if fails:
-                _failures(ex, fails, t[k], dt, held, aux, consts, v, r2d)
-            t0 = clock()
-            ok = run()
-            step_s += clock() - t0
-            if not ok:
-                raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
-            continue
-        # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
-        nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
-        if mk[0]:
-            nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - v[23])
-        pitch = (nz_c - nz_trim) / gps
-        pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
-        if mk[1]:
-            dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
-            phi_c = kpsi * dpsi
-            phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
-        if mk[1] or mk[2]:
-            p_c = kphi * (phi_c - v[3] * r2d)
-        roll = p_c / pps
-        roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
-        th = th_trim
-        if mk[3]:
-            th = th_trim + kv * (vt_c - v[8]) + vt_int
-            vt_int += kiv * (vt_c - v[8]) * dt * every
-            vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
-        th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
-        w_pitch.set_double_value(pitch)
-        w_roll.set_double_value(roll)
-        w_th.set_double_value(th)
-        thr[-1] = th
+    script = iter(zip(P[::every].tolist(), M[::every].tolist()))
+    injector = _Injector(ex, fails, dt, consts) if fails else None
+    m = n                                    # samples recorded
+    for k in range(n):
+        v = [g() for g in getters]
+        put(v)
+        if not k % every:
+            # the envelope (checked at the pilot's rate; the record is cut at the first
+            # sample outside it below)
+            if not (a_lo <= v[6] <= a_hi and -b_hi <= v[7] <= b_hi and 150.0 <= v[8] <= 1500.0
+                    and 0.0 <= v[9] <= 50000.0):
+                m = k + 1
+                break
+            # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
+            pk, mk = next(script)
+            nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
+            if mk[0]:
+                nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - hdot())
+            pitch = (nz_c - nz_trim) / gps
+            pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
+            if mk[1]:
+                dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
+                phi_c = kpsi * dpsi
+                phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
+            if mk[1] or mk[2]:
+                p_c = kphi * (phi_c - v[3] * r2d)
+            roll = p_c / pps
+            roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
+            th = th_trim
+            if mk[3]:
+                th = th_trim + kv * (vt_c - v[8]) + vt_int
+                vt_int += kiv * (vt_c - v[8]) * dt * every
+                vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
+            th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
+            if pitch != last[0]:
+                w_pitch(pitch)
+                last[0] = pitch
+            if roll != last[1]:
+                w_roll(roll)
+                last[1] = roll
+            if th != last[2]:
+                w_th(th)
+                last[2] = th
+            ths.append(th)
         # failures act on the step about to be flown (t[k] .. t[k] + dt)
-        if fails:
-            _failures(ex, fails, t[k], dt, held, aux, consts, v, r2d)
+        if injector is not None:
+            injector.step(t[k], v)
         t0 = clock()
         ok = run()
         step_s += clock() - t0
         if not ok:
+            m = k + 1
+            if _outside(np.frombuffer(rec).reshape(-1, nr)).any():
+                break
             raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
-    if departure is not None:
+    V = np.frombuffer(rec).reshape(-1, nr)[:m]
+    bad = _outside(V)
+    if bad.any():
+        departure = int(np.argmax(bad))
         n = departure
         t = t[:n]
+        V = V[:n]
         if n < 2:
-            raise InputError(f"the JSBSim run left the aerodynamic data at t = 0 s")
-    V = np.array(rows)
+            raise InputError("the JSBSim run left the aerodynamic data at t = 0 s")
     truth = V[:, :13].copy()
-    surf = V[:, 13:22].reshape(n, 3, 3)
-    pos = consts[:, 1] * np.degrees(surf[:, :, 0])
-    cmd = np.column_stack([np.array(thr), consts[:, 1] * np.clip(surf[:, :, 1], -1, 1)
-                           * consts[:, 0]])
-    intended = consts[:, 1] * np.clip(surf[:, :, 2], -1, 1) * consts[:, 0]
-    thrust = V[:, 22]
+    sgn, full_deg = consts[:, 1], consts[:, 0]
+    pos = sgn * np.degrees(V[:, 13:16])
+    thr = np.repeat(np.asarray(ths, float), every)[:n]
+    cmd = np.column_stack([thr, sgn * np.clip(V[:, 16:19], -1, 1) * full_deg])
+    if fails:
+        intended = sgn * np.clip(V[:, [20, 17, 21]], -1, 1) * full_deg
+    else:       # JSBSim's surface scale: the position is the FCS's (norm x full deflection)
+        intended = pos.copy()
+    thrust = V[:, 19].copy()
     # JSBSim's heading runs 0..360 deg: continuous about the initial heading
     h0 = np.radians(cfg.heading_deg)
     truth[:, 5] = np.unwrap(truth[:, 5])
@@ -494,61 +519,85 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     ex.unlock_all()
     # sensors: delay (whole steps), sample-and-hold at their rate, bias and noise
     true_meas = np.column_stack([truth, pos])
-    meas = np.empty_like(true_meas)
-    for j in range(nm):
-        d = int(delay[j])
-        v = np.r_[np.full(d, true_meas[0, j]), true_meas[:n - d, j]] if d else true_meas[:, j]
-        idx = (np.arange(n) // int(period[j])) * int(period[j])
-        scale = np.radians(1.0) if MEAS_NAMES[j] in ("p", "q", "r", "phi", "theta", "psi",
-                                                     "alpha", "beta") else 1.0
-        meas[:, j] = v[idx] + (bias[j] + noise[idx, j]) * scale
+    rows = np.arange(n)[:, None]
+    held_at = (rows // period[None, :]) * period[None, :]     # sample-and-hold
+    src = np.maximum(held_at - delay[None, :], 0)               # then the delay
+    cols = np.arange(nm)[None, :]
+    scale = np.array([np.radians(1.0) if name in ("p", "q", "r", "phi", "theta", "psi",
+                                                  "alpha", "beta") else 1.0
+                      for name in MEAS_NAMES])
+    meas = true_meas[src, cols] + (bias[None, :] + noise[held_at, cols]) * scale
     return JSBSimRun(cfg, int(seed), int(index), t, truth, meas, cmd, pos, thrust, fails, trim,
                      step_s, time.perf_counter() - t_start,
                      None if departure is None else float(departure * dt), load_s, trim_s,
                      intended)
 
 
-def _failures(ex, fails, t, dt, held, aux, consts, v, r2d) -> None:
-    from toolbox.flight.failures import SURFACES
+def _outside(V: np.ndarray) -> np.ndarray:
+    """Per recorded sample: outside the designer's aerodynamic data (alpha -10..45 deg,
+    beta +-30 deg) or the envelope (150..1500 ft/s, 0..50,000 ft)."""
+    a, b, vt, h = V[:, 6], V[:, 7], V[:, 8], V[:, 9]
+    return ~((a >= np.radians(-10.0)) & (a <= np.radians(45.0)) & (np.abs(b) <= np.radians(30.0))
+             & (vt >= 150.0) & (vt <= 1500.0) & (h >= 0.0) & (h <= 50000.0))
 
-    for f in fails:
-        for s in f.surfaces:
-            j = SURFACES.index(s)
-            _apply(ex, f, s, t, dt, held, aux, consts[j, 1] * v[13 + 3 * j] * r2d)
-    for s in list(held):
-        if not any(_active(f, t) and s in f.surfaces for f in fails):
-            ex.unlock(s)
+
+class _Injector:
+    """Sets the failed surfaces' aerodynamic properties for each step, writing a property
+    only when its value changes (a held surface stays write-protected in between)."""
+
+    def __init__(self, ex: JSBSimF16, fails, dt: float, consts: np.ndarray):
+        from toolbox.flight.failures import SURFACES
+
+        self.ex, self.fails, self.dt = ex, tuple(fails), float(dt)
+        self.index = {s: j for j, s in enumerate(SURFACES)}
+        self.sign = {s: float(consts[j, 1]) for j, s in enumerate(SURFACES)}
+        self.lim = {s: float(consts[j, 0]) for j, s in enumerate(SURFACES)}
+        self.held = {}       # surface -> its failed position (textbook deg), locked
+        self.aux = {}        # (surface, what, onset) -> a failure's fixed figures
+
+    def step(self, t: float, v) -> None:
+        """Apply the failures active at ``t`` given this step's record ``v``."""
+        r2d = 180.0 / np.pi
+        held = self.held
+        active = set()
+        for f in self.fails:
+            if not _active(f, t):
+                continue
+            for s in f.surfaces:
+                j = self.index[s]
+                sign, lim = self.sign[s], self.lim[s]
+                pos_deg = sign * v[13 + j] * r2d
+                cur = held.get(s, pos_deg)
+                rate = (f.rate_dps or RATE_LIMIT_DPS[s]) * self.dt
+                kind = f.kind
+                if kind in ("jam", "runaway", "float"):
+                    if kind == "jam":
+                        key = (s, "jam_target", f.onset_s)
+                        if key not in self.aux:
+                            self.aux[key] = min(max(pos_deg + (f.offset_deg or 0.0), -lim), lim)
+                        target = self.aux[key]
+                    elif kind == "runaway":
+                        target = lim if f.direction > 0 else -lim
+                    else:
+                        target = 0.0
+                    new = cur + min(max(target - cur, -rate), rate)
+                elif kind in ("loe", "oscillatory"):
+                    # the position JSBSim's FCS computed this step (its sign, norm)
+                    norm = v[20] if s == "elevator" else v[21] if s == "rudder" else v[17]
+                    base = sign * min(max(norm, -1.0), 1.0) * lim
+                    if kind == "loe":
+                        new = f.effectiveness * base
+                    else:
+                        osc = f.amplitude_deg * np.sin(2 * np.pi * f.frequency_hz * (t - f.onset_s))
+                        new = osc + (base if f.mode == "add" else
+                                     self.aux.setdefault((s, "osc0", f.onset_s), pos_deg))
+                else:
+                    raise InputError(f"unknown actuator failure {kind!r}")
+                new = min(max(float(new), -lim), lim)
+                if held.get(s) != new:
+                    self.ex.lock(s, new * (np.pi / 180.0) * sign)
+                held[s] = new
+                active.add(s)
+        for s in [s for s in held if s not in active]:
+            self.ex.unlock(s)
             held.pop(s)
-
-
-def _apply(ex: JSBSimF16, f, surface: str, t: float, dt: float, held: dict, aux: dict,
-           pos_deg: float) -> None:
-    """Set a failed surface's aerodynamic property for the next step."""
-    if not _active(f, t):
-        return
-    _, _, _, full, sign = SURFACE_PROPS[surface]
-    lim = np.degrees(full)
-    rate = (f.rate_dps or RATE_LIMIT_DPS[surface]) * dt
-    cur = held.get(surface, pos_deg)
-    if f.kind == "jam":
-        key = (surface, "jam_target", f.onset_s)
-        if key not in aux:
-            aux[key] = float(np.clip(pos_deg + (f.offset_deg or 0.0), -lim, lim))
-        target = aux[key]
-        new = cur + np.clip(target - cur, -rate, rate)
-    elif f.kind == "runaway":
-        target = lim if f.direction > 0 else -lim
-        new = cur + np.clip(target - cur, -rate, rate)
-    elif f.kind == "float":
-        new = cur + np.clip(0.0 - cur, -rate, rate)
-    elif f.kind == "loe":
-        new = f.effectiveness * sign * np.degrees(ex.intended_rad(surface))
-    elif f.kind == "oscillatory":
-        base = sign * np.degrees(ex.intended_rad(surface))
-        osc = f.amplitude_deg * np.sin(2 * np.pi * f.frequency_hz * (t - f.onset_s))
-        new = osc + (base if f.mode == "add" else aux.setdefault((surface, "osc0", f.onset_s), pos_deg))
-    else:
-        raise InputError(f"unknown actuator failure {f.kind!r}")
-    new = float(np.clip(new, -lim, lim))
-    held[surface] = new
-    ex.lock(surface, np.radians(new) * sign)
