@@ -131,6 +131,26 @@ def test_a_tampered_calibration_is_refused(logs, tmp_path):
         load_calibration(str(tmp_path / "cal"))
 
 
+@pytest.mark.slow
+def test_an_ekf_calibration_loads_without_preparing_again(logs, tmp_path, monkeypatch):
+    """The EKF design (CasADi Functions, a python-control model in a cache) is stored
+    whole: loading it prepares nothing and gives the same verdicts as the design that
+    was calibrated."""
+    from toolbox.fdi.benchmark.baselines import EKFDesign
+
+    cal = calibrate_logs([read_log(logs / "free" / "f1.csv")], "ekf")
+    files = save_calibration(cal, str(tmp_path / "cal"))
+    assert "design" in files
+    monkeypatch.setattr(EKFDesign, "prepare", lambda self, kn: pytest.fail("prepared again"))
+    back = load_calibration(str(tmp_path / "cal"))
+    log = read_log(logs / "jam.csv")
+    a, fa = detect_log(log, cal)
+    b, fb = detect_log(log, back)
+    for k in ("alarms", "alarm_starts_s", "isolated"):
+        assert a[k] == b[k]
+    pd.testing.assert_frame_equal(fa, fb)
+
+
 def test_benchmark_needs_labelled_logs(logs, tmp_path):
     f = pd.read_csv(logs / "free" / "f1.csv").drop(columns=["fault_onset_s", "fault_kind",
                                                             "fault_target", "fault_size",

@@ -52,13 +52,25 @@ from functools import lru_cache
 from typing import Dict, Optional, Sequence, Tuple
 
 import casadi as ca
-import control as ct
 import numpy as np
 import pandas as pd
 
 from models.f16 import F16Model, get_model
 from models.f16.atmosphere import air_data
 from toolbox.errors import InputError
+
+
+class _LazyControl:
+    """python-control, imported on first use: only the design of the control laws needs
+    it, and importing it (with matplotlib and scipy.signal) costs seconds."""
+
+    def __getattr__(self, name):
+        import control
+
+        return getattr(control, name)
+
+
+ct = _LazyControl()
 
 G_FPS2 = 32.17
 DEG = np.pi / 180.0

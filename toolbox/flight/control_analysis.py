@@ -6,13 +6,12 @@ from __future__ import annotations
 from typing import Dict, Optional, Sequence, Tuple
 
 import casadi as ca
-import control as ct
 import numpy as np
 import pandas as pd
 
 from models.f16 import NO_FAULT
 from toolbox.errors import InputError
-from toolbox.flight.control import (DEG, MEAS_NAMES, MEAS_Y_INDEX, N_XC, FCSDesign,
+from toolbox.flight.control import (DEG, ct, MEAS_NAMES, MEAS_Y_INDEX, N_XC, FCSDesign,
                                     fcs_function, get_design, reference_vector)
 
 

@@ -13,9 +13,12 @@ labelled logs.
   calibrates it on the logs as :class:`~toolbox.fdi.knowledge.FaultFreeFlights` (a
   labelled faulted log is refused); :func:`save_calibration` writes the folder
   (``calibration.json``: settings, the trim, the columns, every log's fingerprint;
-  ``knowledge.pkl``: the designer's knowledge; ``design.pkl``: the prepared design when
-  it pickles; both checked against their SHA-256 on loading); :func:`load_calibration` reads it back (re-preparing a design that did not
-  pickle, from the stored knowledge).
+  ``knowledge.pkl``: the designer's knowledge; ``design.pkl``: the prepared design whole
+  - its arrays, its CasADi Functions by CasADi's serialisation, python-control models
+  as their matrices (a cached one left to be computed again) - so loading prepares
+  nothing; both checked against their SHA-256 on loading); :func:`load_calibration`
+  reads it back (re-preparing, from the stored knowledge, only a design that did not
+  pickle).
 * :func:`detect_log` and :func:`benchmark_logs`: verdicts on a log, the scoreboard on
   labelled logs.
 
@@ -23,6 +26,7 @@ A calibration folder holds a pickled Python object: load only folders you wrote.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import pickle
@@ -232,9 +236,9 @@ def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
         raise InputError(f"--out {folder} is a folder that is not empty; give a new one")
     if not out.parent.is_dir():
         raise InputError(f"--out {folder}: folder {out.parent} does not exist")
-    knowledge_blob = pickle.dumps(cal.knowledge)
+    knowledge_blob = _dumps(cal.knowledge)
     try:
-        design_blob = pickle.dumps(cal.design)
+        design_blob = _dumps(cal.design)
     except Exception:       # a design that does not pickle is prepared again on loading
         design_blob = None
     if cal.calibrated and design_blob is None:
@@ -270,6 +274,55 @@ def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
             shutil.rmtree(tmp, ignore_errors=True)
     cal.folder = str(out)
     return files
+
+
+def _statespace(A, B, C, D, dt, states, inputs, outputs, name):
+    """A python-control state-space model rebuilt from its matrices and labels."""
+    import control
+
+    return control.ss(A, B, C, D, dt, states=list(states), inputs=list(inputs),
+                      outputs=list(outputs), name=name)
+
+
+def _is_statespace(obj) -> bool:
+    cls = type(obj)
+    return cls.__name__ == "StateSpace" and cls.__module__.startswith("control")
+
+
+class _DesignPickler(pickle.Pickler):
+    """Pickles a prepared design whole, CasADi Functions by CasADi's own serialisation.
+    A python-control state-space model (whose update functions are local lambdas) goes
+    as its matrices and labels - or, where it is only a ``cached_property``'s cache, not
+    at all (it is computed again on first use, and loading then needs no python-control,
+    whose import costs seconds)."""
+
+    def reducer_override(self, obj):
+        if _is_statespace(obj):
+            return (_statespace, (np.asarray(obj.A), np.asarray(obj.B), np.asarray(obj.C),
+                                  np.asarray(obj.D), obj.dt, list(obj.state_labels),
+                                  list(obj.input_labels), list(obj.output_labels), obj.name))
+        d = getattr(obj, "__dict__", None)
+        cls = type(obj)
+        if (isinstance(d, dict) and not isinstance(obj, type)
+                and cls.__reduce_ex__ is object.__reduce_ex__
+                and getattr(cls, "__getstate__", object.__getstate__) is object.__getstate__):
+            drop = [k for k, v in d.items()
+                    if isinstance(getattr(cls, k, None), functools.cached_property)
+                    and _is_statespace(v)]
+            if drop:
+                import copyreg
+
+                return (copyreg.__newobj__, (cls,),
+                        {k: v for k, v in d.items() if k not in drop})
+        return NotImplemented
+
+
+def _dumps(obj) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    _DesignPickler(buf, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
+    return buf.getvalue()
 
 
 def _umask() -> int:
