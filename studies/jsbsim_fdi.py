@@ -22,7 +22,9 @@ of runs with a median delay of at most 0.5 s.
 Writes ``scoreboard.csv`` (one row per design and truth), ``jams_2deg.csv`` (per
 design, truth and surface), ``jsbsim_runs.csv``, ``range_runs.csv``, ``study.json`` and
 ``scoreboard.png``. Run ``python -m studies.jsbsim_fdi --out DIR [--quick]`` (the full run
-flies 4,590 JSBSim flights: run it niced, in the background).
+flies 4,590 JSBSim flights: run it niced, in the background); ``faultcast reproduce`` runs
+it as a study beyond the source (its quick run, a smoke test: the monitor on a few
+flights).
 """
 from __future__ import annotations
 
@@ -40,8 +42,10 @@ import pandas as pd
 TITLE = "The detectors on JSBSim's F-16, calibrated on its fault-free flights"
 BUDGET = 0.01
 #: (calibration, fault-free, faulted JSBSim runs, range runs): full and quick
-SIZES = {False: (240, 3600, 750, 4450), True: (6, 10, 10, 16)}
-QUICK_SKIP = ("ekf", "thesis", "kalman")
+SIZES = {False: (240, 3600, 750, 4450), True: (3, 4, 6, 8)}
+#: left out of a quick run (a smoke test of the study's making, not a result): the designs
+#: whose preparation or calibration takes tens of seconds
+QUICK_SKIP = ("ekf", "thesis", "kalman", "augmented_kf")
 TARGETS = {"false_alarms_per_hour_upper95": 0.1, "min_flight_hours": 30.0,
            "jam_detection_rate": 0.95, "jam_median_delay_s": 0.5, "jam_size_deg": 2.0}
 SURFACES = ("elevator", "aileron", "rudder")
@@ -67,8 +71,21 @@ def _row(js_design: Dict, hours: float, design: str, truth: str, uses_pos: bool)
                  "flight_hours": hours}, **{k: js_design.get(k) for k in keys})
 
 
-def run(out_dir: Path, quick: bool = False, workers: Optional[int] = None,
-        progress=None, designs=None, sizes=None):
+def run(out_dir: Path, quick: bool = False, progress=None, workers: Optional[int] = None,
+        designs=None, sizes=None):
+    """The study's report section (:class:`~toolbox.report.document.StudyReport`), its
+    files written into ``out_dir`` (``faultcast reproduce`` runs it so)."""
+    return run_study(out_dir, quick, progress, workers, designs, sizes)[0]
+
+
+def run_study(out_dir: Path, quick: bool = False, progress=None,
+              workers: Optional[int] = None, designs=None, sizes=None):
+    """``(report, study)``: the report section and the study's figures (``study.json``)."""
+    from toolbox.flight.jsbsim_truth import jsbsim_available
+
+    why = jsbsim_available()
+    if why is not None:
+        raise RuntimeError(f"the JSBSim study needs JSBSim: {why}")
     from toolbox.fdi.benchmark.campaign import default_campaign
     from toolbox.fdi.benchmark.report import benchmark_json
     from toolbox.fdi.benchmark.runner import available_designs, run_benchmark
@@ -240,7 +257,8 @@ def main(argv=None) -> int:
     sizes = None if args.sizes is None else tuple(int(x) for x in args.sizes.split(","))
     if sizes is not None and len(sizes) != 4:
         raise SystemExit("--sizes needs four numbers")
-    rep, study = run(args.out, args.quick, args.workers, designs=names, sizes=sizes)
+    rep, study = run_study(args.out, args.quick, None, args.workers, designs=names,
+                           sizes=sizes)
     for b in rep.blocks:
         if hasattr(b, "frame"):
             print(f"\n## {b.caption}\n{b.frame.to_string()}")

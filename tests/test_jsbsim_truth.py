@@ -207,13 +207,32 @@ def test_fdi_benchmark_truth_jsbsim_scores_designs_calibrated_on_jsbsim(tmp_path
 def test_the_jsbsim_study_writes_its_tables(tmp_path):
     import pandas as pd
 
-    from studies.jsbsim_fdi import run
+    from studies.jsbsim_fdi import run_study
 
-    rep, study = run(tmp_path, quick=True, workers=1, designs=["monitor"],
-                     sizes=(2, 3, 5, 8))
+    rep, study = run_study(tmp_path, quick=True, workers=1, designs=["monitor"],
+                           sizes=(2, 3, 5, 8))
     sb = pd.read_csv(tmp_path / "scoreboard.csv", index_col=[0, 1])
     assert set(sb.index) == {("monitor", "jsbsim"), ("monitor", "range")}
     jt = pd.read_csv(tmp_path / "jams_2deg.csv")
     assert set(jt["surface"]) == {"elevator", "aileron", "rudder"}
     assert (tmp_path / "scoreboard.png").stat().st_size > 5000
     assert study["jsbsim"]["calibration_runs"] == 2 and study["verdict"] is None  # monitor reads positions
+
+
+@pytest.mark.slow
+def test_the_jsbsim_study_is_in_reproduce_with_a_small_quick_run(tmp_path):
+    """``faultcast reproduce`` runs the JSBSim study (timed apart from the source's own
+    chapters); its quick run is a few flights and returns the report section."""
+    from studies import jsbsim_fdi
+    from toolbox.report.document import StudyReport
+    from toolbox.report.render import BEYOND_SOURCE
+    from toolbox.report.reproduce import STUDY_MODULES
+    from toolbox.report.runner import run_study
+
+    assert "studies.jsbsim_fdi" in STUDY_MODULES and "studies.jsbsim_fdi" in BEYOND_SOURCE
+    cal, free, faulted, rng = jsbsim_fdi.SIZES[True]
+    assert cal + free + faulted <= 20 and rng <= 10
+    res = run_study("studies.jsbsim_fdi", tmp_path, quick=True)
+    assert res.status == "ok", res.reason
+    assert isinstance(res.report, StudyReport) and res.report.tables
+    assert (tmp_path / "jsbsim_fdi" / "scoreboard.csv").is_file()

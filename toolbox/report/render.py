@@ -53,7 +53,7 @@ TARGET_S = {True: 180.0, False: 1200.0}
 
 #: the studies that go beyond the source (the FDI scoreboard, the LPPLS backtest over the
 #: whole histories): timed apart from the source's own chapters
-BEYOND_SOURCE = ("studies.lppl_backtest", "studies.fdi_benchmark")
+BEYOND_SOURCE = ("studies.lppl_backtest", "studies.fdi_benchmark", "studies.jsbsim_fdi")
 
 
 def _time_note(result: ReproduceResult) -> str:

@@ -48,6 +48,7 @@ STUDY_MODULES: Tuple[str, ...] = (
     "studies.ews",
     "studies.lppl_backtest",
     "studies.fdi_benchmark",
+    "studies.jsbsim_fdi",
 )
 
 #: the benchmark modules; each exposes ``measure(quick=False) -> dict``

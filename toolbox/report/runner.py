@@ -27,6 +27,7 @@ STUDY_TITLES: Dict[str, str] = {
     "studies.ews": "Early-warning system (source ch. 6)",
     "studies.lppl_backtest": "Does LPPL forecast? The LPPLS confidence scored as a crash early warning",
     "studies.fdi_benchmark": "The FDI scoreboard on the flight test range",
+    "studies.jsbsim_fdi": "The detectors on JSBSim's F-16, calibrated on its fault-free flights",
 }
 
 
