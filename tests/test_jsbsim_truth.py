@@ -236,3 +236,50 @@ def test_the_jsbsim_study_is_in_reproduce_with_a_small_quick_run(tmp_path):
     assert res.status == "ok", res.reason
     assert isinstance(res.report, StudyReport) and res.report.tables
     assert (tmp_path / "jsbsim_fdi" / "scoreboard.csv").is_file()
+
+
+def _fly_faultcast(manoeuvres, duration_s=4.0, failures=None):
+    from toolbox.flight.jsbsim_truth import fly_jsbsim
+
+    cfg = RangeConfig(duration_s=duration_s, sensors=SensorSuite.perfect(),
+                      manoeuvres=tuple(manoeuvres))
+    return fly_jsbsim(cfg, 4, 0, fcs="faultcast", failures=failures)
+
+
+def test_faultcast_fcs_writes_its_actuators_into_jsbsim_surfaces():
+    """With faultcast's FCS, the surface JSBSim's aerodynamics reads is faultcast's
+    actuator position (textbook deg to JSBSim's sign and radians, read back through the
+    adapter's units), one step later; in level flight the law holds JSBSim's trim."""
+    run = _fly_faultcast([], duration_s=4.0)
+    assert run.departure_s is None and run.time_s.size == 400
+    assert np.allclose(run.positions[1:], run.intended[:-1], atol=1e-9)
+    assert abs(run.commands[0, 1] - run.trim["elevator_deg"]) < 0.5
+    assert np.ptp(run.truth[:, 9]) < 30.0                      # altitude held, ft
+    # the commands are the law's, not JSBSim's FCS's: the actuator lags them
+    assert np.abs(run.commands[:, 1] - run.positions[:, 0]).max() > 0
+
+
+@pytest.mark.parametrize("command,amp,rate_col,surface", [("nz_g", 1.0, 1, "elevator"),
+                                                           ("p_dps", 30.0, 0, "aileron")])
+def test_faultcast_fcs_moves_jsbsim_the_commanded_way(command, amp, rate_col, surface):
+    """A pull-up (roll to the right) commanded to faultcast's law pitches JSBSim's F-16 up
+    (rolls it right) with the surface moved the way faultcast's model says it must."""
+    from toolbox.flight.failures import SURFACES
+    from toolbox.flight.manoeuvres import Manoeuvre
+
+    run = _fly_faultcast([Manoeuvre("doublet", 1.0, command, amp, 1.0)], duration_s=3.0)
+    k0, k1 = 100, 160                                          # the doublet's first half
+    rate = run.truth[k0:k1, rate_col]
+    assert rate.max() > np.radians(3.0) and rate.mean() > 0
+    j = SURFACES.index(surface)
+    moved = run.positions[k0:k1, j] - run.positions[k0 - 1, j]
+    sign = _designer_signs()[surface]
+    assert np.sign(moved[np.argmax(np.abs(moved))]) == sign     # the way that gives +rate
+
+
+def test_a_jam_with_faultcast_fcs_holds_the_surface_against_its_actuator():
+    run = _fly_faultcast([], duration_s=3.0,
+                         failures=[ActuatorFailure("jam", ("rudder",), onset_s=1.0,
+                                                   offset_deg=2.0)])
+    p = run.positions[:, 2]
+    assert abs(p[-1] - (p[100] + 2.0)) < 1e-9 and np.ptp(p[120:]) == 0.0

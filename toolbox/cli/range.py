@@ -112,7 +112,8 @@ def _fly_jsbsim(args, cfg, seed, out, png) -> int:
     if args.json:
         emit_json(summary)
         return 0
-    print(f"flew {cfg.name!r} (seed {seed}) on JSBSim's F-16 with its own FCS: "
+    who = "its own FCS" if summary["fcs"] == "jsbsim" else "faultcast's FCS"
+    print(f"flew {cfg.name!r} (seed {seed}) on JSBSim's F-16 with {who}: "
           f"{summary['duration_s']:g} s" + (f", left the aerodynamic data at "
                                             f"{run.departure_s:.2f} s" if run.departure_s else ""))
     print(f"  JSBSim stepping {run.step_s:.3f} s (load and trim {run.load_s + run.trim_s:.3f} s); "
@@ -226,6 +227,7 @@ def register(sub) -> None:
                    help="the true aircraft: faultcast's range, or JSBSim's F-16 (the jsbsim "
                         "extra; docs/jsbsim.md)")
     p.add_argument("--fcs", choices=("jsbsim", "faultcast"), default=None,
-                   help="with --truth jsbsim: the FCS flying it (jsbsim: its own, the default)")
+                   help="with --truth jsbsim: the FCS flying it (jsbsim: its own, the default; "
+                        "faultcast: faultcast's control law and actuators writing its surfaces)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_fly)

@@ -14,7 +14,9 @@ copied. A run (:func:`fly_jsbsim`) flies a :class:`~toolbox.flight.range.RangeCo
   pilot (:class:`JSBSimPilot`) turns the range's pilot script - altitude, heading, bank
   and airspeed holds, load-factor and roll-rate commands - into JSBSim's stick and
   throttle inputs (normalised stick: about -4 g per unit of pitch stick and 130 deg/s
-  per unit of roll stick, both measured on this aircraft), at 50 Hz;
+  per unit of roll stick, both measured on this aircraft), at 50 Hz; or through
+  faultcast's own FCS and actuators writing JSBSim's surfaces (``fcs="faultcast"``,
+  :mod:`toolbox.flight.jsbsim_fcs`);
 * faultcast's actuator failures (jam, runaway, float, loss of effectiveness,
   oscillatory) injected into the very properties JSBSim's aerodynamics reads -
   ``fcs/elevator-pos-rad``, ``fcs/aileron-pos-rad``, ``fcs/rudder-pos-rad``: from
@@ -369,7 +371,9 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     """Fly one run of ``cfg`` (run ``index`` of campaign ``seed``) on JSBSim's F-16.
 
     ``failures``: actuator failures replacing the configuration's (sensor failures are
-    not flown on JSBSim). ``fcs``: only ``"jsbsim"`` (JSBSim's own FCS) is flown.
+    not flown on JSBSim). ``fcs``: ``"jsbsim"`` (JSBSim's own FCS) or ``"faultcast"``
+    (faultcast's law and actuators writing JSBSim's surfaces:
+    :mod:`toolbox.flight.jsbsim_fcs`).
     ``executive``: by default a new one (a reused executive carries its FCS's state
     from the previous run).
     """
@@ -379,8 +383,9 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     from toolbox.parallel import run_rng
 
     t_start = time.perf_counter()
-    if fcs != "jsbsim":
-        raise InputError(f"--fcs {fcs}: JSBSim flies with its own FCS only (--fcs jsbsim)")
+    if fcs not in ("jsbsim", "faultcast"):
+        raise InputError(f"--fcs {fcs}: JSBSim flies with its own FCS (--fcs jsbsim) or "
+                         "faultcast's (--fcs faultcast)")
     fails = tuple(cfg.actuator_failures if failures is None else failures)
     if failures is None and cfg.sensor_failures:
         raise InputError("sensor failures are not flown on JSBSim; leave them out of the "
@@ -438,62 +443,69 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     clock = time.perf_counter
     a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
     departure = None
-    script = iter(zip(P[::every].tolist(), M[::every].tolist()))
-    injector = _Injector(ex, fails, dt, consts) if fails else None
-    m = n                                    # samples recorded
-    for k in range(n):
-        v = [g() for g in getters]
-        put(v)
-        if not k % every:
-            # the envelope (checked at the pilot's rate; the record is cut at the first
-            # sample outside it below)
-            if not (a_lo <= v[6] <= a_hi and -b_hi <= v[7] <= b_hi and 150.0 <= v[8] <= 1500.0
-                    and 0.0 <= v[9] <= 50000.0):
+    fc = None
+    if fcs == "faultcast":
+        from toolbox.flight.jsbsim_fcs import fly_faultcast_loop
+
+        fc = fly_faultcast_loop(ex, cfg, trim, P, M, fails, bias, noise, delay, period)
+        V, step_s = fc["V"], fc["step_s"]
+    else:
+        script = iter(zip(P[::every].tolist(), M[::every].tolist()))
+        injector = _Injector(ex, fails, dt, consts) if fails else None
+        m = n                                    # samples recorded
+        for k in range(n):
+            v = [g() for g in getters]
+            put(v)
+            if not k % every:
+                # the envelope (checked at the pilot's rate; the record is cut at the first
+                # sample outside it below)
+                if not (a_lo <= v[6] <= a_hi and -b_hi <= v[7] <= b_hi and 150.0 <= v[8] <= 1500.0
+                        and 0.0 <= v[9] <= 50000.0):
+                    m = k + 1
+                    break
+                # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
+                pk, mk = next(script)
+                nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
+                if mk[0]:
+                    nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - hdot())
+                pitch = (nz_c - nz_trim) / gps
+                pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
+                if mk[1]:
+                    dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
+                    phi_c = kpsi * dpsi
+                    phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
+                if mk[1] or mk[2]:
+                    p_c = kphi * (phi_c - v[3] * r2d)
+                roll = p_c / pps
+                roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
+                th = th_trim
+                if mk[3]:
+                    th = th_trim + kv * (vt_c - v[8]) + vt_int
+                    vt_int += kiv * (vt_c - v[8]) * dt * every
+                    vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
+                th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
+                if pitch != last[0]:
+                    w_pitch(pitch)
+                    last[0] = pitch
+                if roll != last[1]:
+                    w_roll(roll)
+                    last[1] = roll
+                if th != last[2]:
+                    w_th(th)
+                    last[2] = th
+                ths.append(th)
+            # failures act on the step about to be flown (t[k] .. t[k] + dt)
+            if injector is not None:
+                injector.step(t[k], v)
+            t0 = clock()
+            ok = run()
+            step_s += clock() - t0
+            if not ok:
                 m = k + 1
-                break
-            # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
-            pk, mk = next(script)
-            nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
-            if mk[0]:
-                nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - hdot())
-            pitch = (nz_c - nz_trim) / gps
-            pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
-            if mk[1]:
-                dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
-                phi_c = kpsi * dpsi
-                phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
-            if mk[1] or mk[2]:
-                p_c = kphi * (phi_c - v[3] * r2d)
-            roll = p_c / pps
-            roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
-            th = th_trim
-            if mk[3]:
-                th = th_trim + kv * (vt_c - v[8]) + vt_int
-                vt_int += kiv * (vt_c - v[8]) * dt * every
-                vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
-            th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
-            if pitch != last[0]:
-                w_pitch(pitch)
-                last[0] = pitch
-            if roll != last[1]:
-                w_roll(roll)
-                last[1] = roll
-            if th != last[2]:
-                w_th(th)
-                last[2] = th
-            ths.append(th)
-        # failures act on the step about to be flown (t[k] .. t[k] + dt)
-        if injector is not None:
-            injector.step(t[k], v)
-        t0 = clock()
-        ok = run()
-        step_s += clock() - t0
-        if not ok:
-            m = k + 1
-            if _outside(np.frombuffer(rec).reshape(-1, nr)).any():
-                break
-            raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
-    V = np.frombuffer(rec).reshape(-1, nr)[:m]
+                if _outside(np.frombuffer(rec).reshape(-1, nr)).any():
+                    break
+                raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
+        V = np.frombuffer(rec).reshape(-1, nr)[:m]
     bad = _outside(V)
     if bad.any():
         departure = int(np.argmax(bad))
@@ -505,11 +517,16 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     truth = V[:, :13].copy()
     sgn, full_deg = consts[:, 1], consts[:, 0]
     pos = sgn * np.degrees(V[:, 13:16])
-    thr = np.repeat(np.asarray(ths, float), every)[:n]
-    cmd = np.column_stack([thr, sgn * np.clip(V[:, 16:19], -1, 1) * full_deg])
-    if fails:
+    if fc is not None:        # faultcast's law: its commands, its actuators' positions
+        cmd = np.column_stack([fc["throttle"][:n], fc["commands"][:n]])
+        intended = fc["intended"][:n].copy()
+    elif fails:
+        thr = np.repeat(np.asarray(ths, float), every)[:n]
+        cmd = np.column_stack([thr, sgn * np.clip(V[:, 16:19], -1, 1) * full_deg])
         intended = sgn * np.clip(V[:, [20, 17, 21]], -1, 1) * full_deg
     else:       # JSBSim's surface scale: the position is the FCS's (norm x full deflection)
+        thr = np.repeat(np.asarray(ths, float), every)[:n]
+        cmd = np.column_stack([thr, sgn * np.clip(V[:, 16:19], -1, 1) * full_deg])
         intended = pos.copy()
     thrust = V[:, 19].copy()
     # JSBSim's heading runs 0..360 deg: continuous about the initial heading
@@ -555,8 +572,9 @@ class _Injector:
         self.held = {}       # surface -> its failed position (textbook deg), locked
         self.aux = {}        # (surface, what, onset) -> a failure's fixed figures
 
-    def step(self, t: float, v) -> None:
-        """Apply the failures active at ``t`` given this step's record ``v``."""
+    def step(self, t: float, v, intended=None) -> None:
+        """Apply the failures active at ``t`` given this step's record ``v`` (and the
+        positions the FCS's actuators hold, textbook deg, when the FCS is not JSBSim's)."""
         r2d = 180.0 / np.pi
         held = self.held
         active = set()
@@ -582,9 +600,11 @@ class _Injector:
                         target = 0.0
                     new = cur + min(max(target - cur, -rate), rate)
                 elif kind in ("loe", "oscillatory"):
-                    # the position JSBSim's FCS computed this step (its sign, norm)
-                    norm = v[20] if s == "elevator" else v[21] if s == "rudder" else v[17]
-                    base = sign * min(max(norm, -1.0), 1.0) * lim
+                    if intended is not None:
+                        base = float(intended[j])
+                    else:    # the position JSBSim's FCS computed this step (its sign, norm)
+                        norm = v[20] if s == "elevator" else v[21] if s == "rudder" else v[17]
+                        base = sign * min(max(norm, -1.0), 1.0) * lim
                     if kind == "loe":
                         new = f.effectiveness * base
                     else:
