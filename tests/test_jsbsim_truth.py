@@ -164,8 +164,11 @@ def test_fly_truth_jsbsim_writes_a_log_and_the_bench(tmp_path, capsys):
     log = read_log(out)
     assert log.label.label == "rudder:jam" and log.label.size == 2.0 and log.steps == 400
     assert main(["fly", str(scen), "--truth", "jsbsim", "--fcs", "faultcast",
-                 "--save", str(tmp_path / "x.csv")]) == 2
-    assert "own FCS only" in capsys.readouterr().err
+                 "--save", str(tmp_path / "x.csv"), "--json"]) == 0
+    js = json.loads(capsys.readouterr().out)
+    assert js["fcs"] == "faultcast" and js["departure_s"] is None
+    log = read_log(tmp_path / "x.csv")
+    assert log.label.label == "rudder:jam" and log.steps == 400
 
 
 def test_detection_on_a_jsbsim_log_with_a_jam():

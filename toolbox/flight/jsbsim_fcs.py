@@ -16,7 +16,7 @@ Units and signs: the law's commands and the actuators are faultcast's (textbook 
 positive elevator pitches nose down, positive aileron rolls left, positive rudder yaws
 left); each surface changes to JSBSim's sign and radians on the way in
 (:data:`toolbox.flight.jsbsim_truth.SURFACE_PROPS`). Failures act on the actuators'
-positions as with JSBSim's FCS (:class:`toolbox.flight.jsbsim_truth._Injector`).
+positions as with JSBSim's FCS (:mod:`toolbox.flight.jsbsim_inject`).
 """
 from __future__ import annotations
 
@@ -68,7 +68,8 @@ def fly_faultcast_loop(ex, cfg, trim: Dict[str, float], P: np.ndarray, M: np.nda
     """
     from toolbox.flight.control import MEAS_NAMES, get_design
     from toolbox.flight.failures import SURFACES
-    from toolbox.flight.jsbsim_truth import SURFACE_PROPS, _Injector, _outside
+    from toolbox.flight.jsbsim_inject import _Injector, _outside
+    from toolbox.flight.jsbsim_truth import SURFACE_PROPS
     from toolbox.flight.range import aircraft_model
 
     model = aircraft_model(cfg.design_aero)
