@@ -149,6 +149,18 @@ def test_an_ekf_calibration_loads_without_preparing_again(logs, tmp_path, monkey
     for k in ("alarms", "alarm_starts_s", "isolated"):
         assert a[k] == b[k]
     pd.testing.assert_frame_equal(fa, fb)
+    # loading and detecting in a new process needs no python-control (seconds to import)
+    import subprocess
+    import sys
+
+    code = ("import sys; from toolbox.flightlog.fdi import load_calibration, detect_log; "
+            "from toolbox.flightlog.format import read_log; "
+            f"c = load_calibration({str(tmp_path / 'cal')!r}); "
+            f"detect_log(read_log({str(logs / 'jam.csv')!r}), c); "
+            "print('control' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_benchmark_needs_labelled_logs(logs, tmp_path):
