@@ -66,7 +66,18 @@ def stepping(runs: int = 10):
             "run_total_s": float(np.median(total)),
             "adapter_s": float(np.median(total - own)),
             "adapter_share_of_stepping": float(np.median((total - own) / step)),
-            "adapter_share_of_jsbsim": float(np.median((total - own) / own))}
+            "adapter_share_of_jsbsim": float(np.median((total - own) / own)),
+            "load_average_1min": _load()}
+
+
+def _load():
+    """The machine's 1-minute load average (None where the system does not say)."""
+    import os
+
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
 
 
 def main(argv=None) -> int:
@@ -97,7 +108,9 @@ def main(argv=None) -> int:
           f"JSBSim stepping {cost['jsbsim_step_s']:.3f} s, its load and trim "
           f"{cost['jsbsim_load_trim_s']:.3f} s; the whole run {cost['run_total_s']:.3f} s; the "
           f"adapter adds {cost['adapter_s']:.3f} s = {100 * cost['adapter_share_of_stepping']:.0f}% "
-          f"of the stepping ({100 * cost['adapter_share_of_jsbsim']:.0f}% of JSBSim's own time)")
+          f"of the stepping ({100 * cost['adapter_share_of_jsbsim']:.0f}% of JSBSim's own time)"
+          + (f"; load average {cost['load_average_1min']:.1f}"
+             if cost["load_average_1min"] is not None else ""))
     return 0
 
 
