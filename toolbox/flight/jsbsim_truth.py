@@ -405,8 +405,6 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     fdm = ex.fdm
     th_trim = trim["throttle"]
     nz_trim = fdm["accelerations/Nz"]
-    held = {}                      # surface -> current failed position (textbook deg)
-    aux = {}                       # (surface, what) -> a failure's fixed figures
     step_s = 0.0
     # without a failure the aerodynamics reads the FCS's positions: no need to read both
     getters = ex.getters if fails else ex.getters[:20]
