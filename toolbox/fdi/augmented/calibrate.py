@@ -10,11 +10,12 @@ What the design cannot derive from the model and the specification:
   smallest, over the three surfaces, of the window statistic a 2 deg step of the surface
   adds (from the model's own signatures, :meth:`AugmentedFilter.impulse_responses`:
   no fault is flown) over the threshold's excess above the statistic's mean;
-* the threshold: the window chi-square's at the budget times a tail factor, the largest
-  ratio of the calibration statistic's upper quantiles (1e-3, 1e-4 of the windows) to
-  the chi-square's at the same quantiles (1 if the innovations are as white as the model
-  says), and never below the largest statistic of the calibration flights times
-  ``margin``.
+* the threshold: where the window statistic's fitted upper tail
+  (:func:`toolbox.fdi.augmented.tail.fit_tail`: peaks over a high level of the
+  declustered excursions, a generalised Pareto law, extrapolated) predicts the budget's
+  alarms per flight hour; never below the largest statistic of the calibration flights.
+  The grid's candidates are compared on the first :data:`GRID_FLIGHTS` flights; the
+  chosen candidate's tail is then fitted on every calibration flight.
 
 The flights must be fault free: :class:`toolbox.fdi.knowledge.FaultFreeFlights` is the
 only way to hand them over (it refuses a faulted run); a list of batches is accepted
@@ -30,15 +31,15 @@ from scipy import stats
 
 from toolbox.errors import InputError
 
-__all__ = ["CalibrationResult", "calibrate", "flight_batches", "GRID", "MARGIN"]
+__all__ = ["CalibrationResult", "calibrate", "flight_batches", "GRID", "GRID_FLIGHTS"]
 
 #: candidate (disturbance_scale, manoeuvre_scale)
 GRID: Tuple[Tuple[float, float], ...] = ((0.3, 10.0), (1.0, 0.0), (1.0, 3.0), (1.0, 10.0),
                                          (1.0, 30.0), (3.0, 10.0))
-#: the threshold stays this factor above the calibration flights' largest statistic
-MARGIN = 1.1
-#: tail quantiles (exceedance per window) the tail factor compares
-TAIL_P = (1e-3, 1e-4)
+#: the grid's candidates are compared on this many of the calibration flights
+GRID_FLIGHTS = 420
+#: the tail fit's excursions (the largest ones of the calibration flights)
+TAIL_EPISODES = 200
 STEP_DEG = 2.0
 #: the predicted margin looks at windows ending up to this long after the step (s)
 DELAY_S = 0.3
@@ -50,7 +51,8 @@ class CalibrationResult:
 
     disturbance_scale: float
     manoeuvre_scale: float
-    tail_factor: float
+    #: the chosen candidate's tail model (all calibration flights)
+    tail: object
     floor: float
     threshold: float
     flights: int
@@ -97,22 +99,47 @@ def _step_margin(design) -> float:
     return worst
 
 
-def _evaluate(design, batches) -> Dict[str, float]:
-    stats_all = []
+def _statistics(design, batches) -> list:
+    """Each calibration flight's window statistic once the window is full."""
+    out = []
     for b in batches:
-        s, _ = design.statistic(b)
-        stats_all.append(s[:, design.window:].ravel())
-    x = np.concatenate(stats_all)
+        st, _ = design.statistic(b)
+        out.extend(list(st[:, design.window:]))
+    return out
+
+
+def _evaluate(design, batches) -> Dict[str, float]:
+    from toolbox.fdi.augmented.tail import fit_tail
+
+    runs = _statistics(design, batches)
+    x = np.concatenate(runs)
     x = x[np.isfinite(x)]
-    dof = design.window_dof
-    tail = max(float(np.quantile(x, 1 - p) / stats.chi2.isf(p, dof)) for p in TAIL_P)
-    floor = MARGIN * float(x.max())
-    thr = max(tail * design.chi2_threshold(), floor)
+    tail = fit_tail(runs, design.view.dt_s, gap=design.window, base_episodes=TAIL_EPISODES)
+    floor = float(x.max())
+    thr = max(tail.level_at(design.false_alarms_per_hour), floor)
     mean = float(x.mean())
     energy = _step_margin(design)
-    return {"tail_factor": tail, "floor": floor, "threshold": thr, "mean_statistic": mean,
-            "dof": float(dof), "step_energy": energy,
-            "predicted_margin": energy / max(thr - mean, 1e-9)}
+    return {"tail_scale": tail.scale, "tail_shape": tail.shape, "floor": floor,
+            "threshold": thr, "mean_statistic": mean, "dof": float(design.window_dof),
+            "step_energy": energy, "predicted_margin": energy / max(thr - mean, 1e-9),
+            "tail": tail, "statistics": runs}
+
+
+def _subset(batches, runs: int) -> list:
+    """The first ``runs`` flights of the batches."""
+    out, left = [], int(runs)
+    for b in batches:
+        if left <= 0:
+            break
+        n = int(b.measurements.shape[0])
+        if n <= left:
+            out.append(b)
+        else:
+            vs = getattr(b, "valid_steps", None)
+            out.append(replace(b, measurements=b.measurements[:left], commands=b.commands[:left],
+                            **({} if vs is None else {"valid_steps": vs[:left]})))
+        left -= n
+    return out
 
 
 def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
@@ -120,22 +147,28 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
     """Choose the scalings and set the threshold of ``design`` (prepared) from
     fault-free ``flights`` (see the module docstring); the design is left built with
     the choice."""
+    from toolbox.fdi.augmented.tail import fit_tail
+
     batches = flight_batches(flights)
     runs = sum(int(b.measurements.shape[0]) for b in batches)
     hours = sum(float(b.measurements.shape[0] * b.measurements.shape[1]) for b in batches) \
         * design.view.dt_s / 3600.0
     base = design.options
+    head = _subset(batches, GRID_FLIGHTS)
     rows = []
     for ds, ms in grid:
         design.build(replace(base, disturbance_scale=float(ds), manoeuvre_scale=float(ms)))
-        r = _evaluate(design, batches)
+        r = _evaluate(design, head)
         r.update(disturbance_scale=float(ds), manoeuvre_scale=float(ms))
         rows.append(r)
     best = max(rows, key=lambda r: r["predicted_margin"])
     design.build(replace(base, disturbance_scale=best["disturbance_scale"],
                          manoeuvre_scale=best["manoeuvre_scale"]))
-    design.tail_factor = best["tail_factor"]
-    design.floor = best["floor"]
-    return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"],
-                             best["tail_factor"], best["floor"], design.threshold, runs,
-                             hours, tuple(rows))
+    stat = best["statistics"] if runs <= GRID_FLIGHTS else _statistics(design, batches)
+    tail = fit_tail(stat, design.view.dt_s, gap=design.window, base_episodes=TAIL_EPISODES)
+    design.tail = tail
+    design.floor = float(max(np.nanmax(s) for s in stat))
+    summary = tuple({k: v for k, v in r.items() if k not in ("tail", "statistics")}
+                    for r in rows)
+    return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"], tail,
+                             design.floor, design.threshold, runs, hours, summary)

@@ -11,11 +11,14 @@ sums; NaN once a run is lost); isolation
 by signature pseudo-inverse and identification by hypothesis fits on the innovations
 (:mod:`toolbox.fdi.augmented.isolation`).
 
-The threshold: the chi-square's at the budget (the probability of one window's
-exceedance ``budget * dt_s / 3600``, which bounds the alarm episodes per hour), times the
-tail factor calibration measures (:mod:`toolbox.fdi.augmented.calibrate`); never below the
-largest statistic of the calibration flights times the margin. Uncalibrated, the tail
-factor is 1.
+The threshold: where the tail of the window statistic, fitted on the fault-free
+calibration flights (:mod:`toolbox.fdi.augmented.tail`, :mod:`~toolbox.fdi.augmented.calibrate`),
+predicts the budget's alarms per flight hour; never below the calibration flights' largest
+statistic. Uncalibrated, the chi-square's at the budget (one window's exceedance
+probability ``budget * dt_s / 3600``). An alarm lasts while the statistic is above the
+threshold and ends once it has stayed below for a window
+(:func:`toolbox.fdi.augmented.tail.alarm_starts`): a statistic that dips under it for a
+step and comes back is one alarm, as the tail model counts them.
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ from toolbox.errors import InputError
 from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput
 from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
                                              signature_operator, window_bounds)
+from toolbox.fdi.augmented.tail import alarm_starts
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
                                          expected_rates, manoeuvre_activity)
 from toolbox.fdi.benchmark.design import Design, RunBatch, Verdict
@@ -69,7 +73,8 @@ class AugmentedKFDesign(Design):
         super().__init__(false_alarms_per_hour)
         self.options = options
         self.isolation = isolation
-        self.tail_factor = 1.0
+        #: the calibrated tail model (:class:`toolbox.fdi.augmented.tail.TailModel`)
+        self.tail = None
         self.floor = 0.0
         self.calibration = None
 
@@ -109,7 +114,9 @@ class AugmentedKFDesign(Design):
 
     @property
     def threshold(self) -> float:
-        return max(self.tail_factor * self.chi2_threshold(), self.floor)
+        if self.tail is None:
+            return max(self.chi2_threshold(), self.floor)
+        return max(self.tail.level_at(self.false_alarms_per_hour), self.floor)
 
     # ------------------------------------------------------------------ running
     def statistic(self, batch: RunBatch):
@@ -137,6 +144,13 @@ class AugmentedKFDesign(Design):
         return stat, out
 
     def diagnose(self, batch: RunBatch) -> List[Verdict]:
+        from threadpoolctl import threadpool_limits
+
+        # small dense products: threaded BLAS only contends on a shared machine
+        with threadpool_limits(limits=1):
+            return self._diagnose(batch)
+
+    def _diagnose(self, batch: RunBatch) -> List[Verdict]:
         stat, out = self.statistic(batch)
         thr = self.threshold
         above = np.nan_to_num(stat, nan=-np.inf) > thr
@@ -144,8 +158,7 @@ class AugmentedKFDesign(Design):
         raw = _select(batch.measurements)
         verdicts = []
         for i in range(batch.runs):
-            a = above[i]
-            starts = np.flatnonzero(a & ~np.r_[False, a[:-1]])
+            starts = alarm_starts(above[i], self.window)
             if not starts.size:
                 verdicts.append(Verdict())
                 continue
@@ -186,7 +199,7 @@ class AugmentedKFDesign(Design):
 
     # ------------------------------------------------------------------ calibration
     def calibrate(self, flights) -> None:
-        """Set the process-noise scalings and the threshold's tail factor and floor from
+        """Set the process-noise scalings and the threshold's tail model and floor from
         fault-free flights only (:func:`toolbox.fdi.augmented.calibrate.calibrate`)."""
         from toolbox.fdi.augmented.calibrate import calibrate
 

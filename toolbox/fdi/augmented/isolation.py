@@ -81,15 +81,17 @@ def signature_operator(h: np.ndarray, k0: int, L: int) -> np.ndarray:
     return T
 
 
-def _ramp_to(start: float, target: float, rate: float, bw: float, dt: float, n: int
-             ) -> np.ndarray:
-    """The nominal actuator (lag at ``bw``, rate limit) driven from ``start`` to
-    ``target``: ``n`` positions."""
-    x = np.empty(n)
-    a = float(start)
-    for k in range(n):
-        a += float(np.clip(bw * (target - a), -rate, rate)) * dt
-        x[k] = a
+def _ramp_to(start, target: float, rate, bw, dt: float, n: int) -> np.ndarray:
+    """The nominal actuator (lag at ``bw``, rate limit ``rate``) driven from ``start``
+    to ``target``: ``n`` positions per start (``start``, ``rate`` and ``bw`` broadcast
+    together: one trajectory per element), shape ``broadcast.shape + (n,)``."""
+    a, rate, bw = np.broadcast_arrays(np.asarray(start, float), np.asarray(rate, float),
+                                      np.asarray(bw, float))
+    a = a.astype(float).copy()
+    x = np.empty(a.shape + (max(int(n), 0),))
+    for k in range(int(n)):
+        a += np.clip(bw * (target - a), -rate, rate) * dt
+        x[..., k] = a
     return x
 
 
@@ -118,10 +120,15 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
     t_on = (k0 + taus) * dt_s
     out: List[Hypothesis] = []
 
+    # each input's operator as one contiguous (j, k*c) matrix: a response is one product
+    Tm = {}
+
     def resp(i, u):
         """Responses (ntau, L*9) of input i to ``u`` (L,) or (ntau, L), from each onset."""
+        if i not in Tm:
+            Tm[i] = np.ascontiguousarray(T[i].transpose(1, 0, 2)).reshape(L, -1)
         U = np.where(on, u, 0.0)
-        return np.tensordot(U, T[i], axes=([1], [1])).reshape(len(taus), -1)
+        return U @ Tm[i]
 
     def one(R, base=None):
         """Best single coefficient per onset: gains (ntau,), coefficients (ntau,)."""
@@ -163,12 +170,14 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             for kind, target in (("runaway", hi), ("runaway", lo), ("float", 0.0)):
                 # a unit's rate limit and bandwidth within tolerance, the load's loss of
                 # rate: the movement's speed is fitted on a grid (one parameter)
+                fr = np.asarray(RATE_FACTORS)[:, None]
+                moved = _ramp_to(a0[None, :], target, fr * rate, fr * bw, dt_s, L)
                 best = None
-                for f_rate in RATE_FACTORS:
+                for f_i in range(len(RATE_FACTORS)):
+                    # from each onset tau the ramp's first L - tau positions
                     traj = np.zeros((len(taus), L))
                     for t_i, tau in enumerate(taus):
-                        traj[t_i, tau:] = _ramp_to(float(a0[t_i]), target, f_rate * rate,
-                                                   f_rate * bw, dt_s, L - tau)
+                        traj[t_i, tau:] = moved[f_i, t_i, :L - tau]
                     g = fixed(resp(i, traj - a[None, :]))
                     best = g if best is None else np.maximum(best, g)
                 est = (1.0 if target == hi else -1.0) if kind == "runaway" else 0.0

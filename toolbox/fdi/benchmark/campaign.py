@@ -145,7 +145,7 @@ class BenchmarkCampaign:
     name: str = "default"
     #: fault-free flights of their own stream for the designs that calibrate
     #: (:func:`toolbox.fdi.benchmark.runner.calibration_flights`)
-    calibration_runs: int = 420
+    calibration_runs: int = 1260
     sensor_faulted_runs: int = 430
     sensor_faults: Tuple[Tuple[str, str], ...] = SENSOR_FAULTS
     sensor_sizes: Tuple[Tuple[Tuple[str, str], Tuple[float, float]], ...] = tuple(
