@@ -14,8 +14,10 @@ What the design cannot derive from the model and the specification:
   (:func:`toolbox.fdi.augmented.tail.fit_tail`: peaks over a high level of the
   declustered excursions, a generalised Pareto law, extrapolated) predicts the budget's
   alarms per flight hour; never below the largest statistic of the calibration flights.
-  The grid's candidates are compared on the first :data:`GRID_FLIGHTS` flights; the
-  chosen candidate's tail is then fitted on every calibration flight.
+  The grid's candidates are compared on the first :data:`GRID_FLIGHTS` flights (the
+  short window); the chosen candidate's tails - the short window's and the long
+  window's, each at its share of the budget - are then fitted on every calibration
+  flight.
 
 The flights must be fault free: :class:`toolbox.fdi.knowledge.FaultFreeFlights` is the
 only way to hand them over (it refuses a faulted run); a list of batches is accepted
@@ -51,10 +53,11 @@ class CalibrationResult:
 
     disturbance_scale: float
     manoeuvre_scale: float
-    #: the chosen candidate's tail model (all calibration flights)
-    tail: object
-    floor: float
-    threshold: float
+    #: per window (the design's :attr:`windows`), the chosen candidate's tail model, the
+    #: largest statistic and the threshold (every calibration flight)
+    tails: tuple
+    floors: tuple
+    thresholds: tuple
     flights: int
     flight_hours: float
     candidates: Tuple[Dict[str, float], ...]
@@ -99,10 +102,25 @@ def _step_margin(design) -> float:
     return worst
 
 
+def _pieces(batches, size: int = 128):
+    """The batches in pieces of at most ``size`` runs (the filter's output of a
+    thousand runs does not fit in memory at once)."""
+    for b in batches:
+        n = int(b.measurements.shape[0])
+        for a in range(0, n, size):
+            if a == 0 and n <= size:
+                yield b
+                continue
+            vs = getattr(b, "valid_steps", None)
+            yield replace(b, measurements=b.measurements[a:a + size],
+                          commands=b.commands[a:a + size],
+                          **({} if vs is None else {"valid_steps": vs[a:a + size]}))
+
+
 def _statistics(design, batches) -> list:
     """Each calibration flight's window statistic once the window is full."""
     out = []
-    for b in batches:
+    for b in _pieces(batches):
         st, _ = design.statistic(b)
         out.extend(list(st[:, design.window:]))
     return out
@@ -116,13 +134,12 @@ def _evaluate(design, batches) -> Dict[str, float]:
     x = x[np.isfinite(x)]
     tail = fit_tail(runs, design.view.dt_s, gap=design.window, base_episodes=TAIL_EPISODES)
     floor = float(x.max())
-    thr = max(tail.level_at(design.false_alarms_per_hour), floor)
+    thr = max(tail.level_at(design.window_budget), floor)
     mean = float(x.mean())
     energy = _step_margin(design)
     return {"tail_scale": tail.scale, "tail_shape": tail.shape, "floor": floor,
             "threshold": thr, "mean_statistic": mean, "dof": float(design.window_dof),
-            "step_energy": energy, "predicted_margin": energy / max(thr - mean, 1e-9),
-            "tail": tail, "statistics": runs}
+            "step_energy": energy, "predicted_margin": energy / max(thr - mean, 1e-9)}
 
 
 def _subset(batches, runs: int) -> list:
@@ -164,11 +181,15 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
     best = max(rows, key=lambda r: r["predicted_margin"])
     design.build(replace(base, disturbance_scale=best["disturbance_scale"],
                          manoeuvre_scale=best["manoeuvre_scale"]))
-    stat = best["statistics"] if runs <= GRID_FLIGHTS else _statistics(design, batches)
-    tail = fit_tail(stat, design.view.dt_s, gap=design.window, base_episodes=TAIL_EPISODES)
-    design.tail = tail
-    design.floor = float(max(np.nanmax(s) for s in stat))
-    summary = tuple({k: v for k, v in r.items() if k not in ("tail", "statistics")}
-                    for r in rows)
-    return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"], tail,
-                             design.floor, design.threshold, runs, hours, summary)
+    # every window's tail on every calibration flight
+    per_window = [[] for _ in design.windows]
+    for b in _pieces(batches):
+        sts, _ = design.statistics(b)
+        for w, (N, st) in enumerate(zip(design.windows, sts)):
+            per_window[w].extend(list(st[:, N:]))
+    design.tails = tuple(fit_tail(st, design.view.dt_s, gap=N, base_episodes=TAIL_EPISODES)
+                         for N, st in zip(design.windows, per_window))
+    design.floors = tuple(float(max(np.nanmax(s) for s in st)) for st in per_window)
+    summary = tuple(rows)
+    return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"], design.tails,
+                             design.floors, design.thresholds, runs, hours, summary)

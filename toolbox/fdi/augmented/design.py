@@ -59,8 +59,12 @@ class AugmentedKFDesign(Design):
                    "flights, signature pseudo-inverse and hypothesis-fit isolation")
     sensors = SIGNALS
     needs_calibration = True
-    #: the chi-square window (s)
+    #: the chi-square window (s): the source's short window
     window_s = 0.2
+    #: the second, longer window (s) beside it (a fault whose innovations the filter's
+    #: disturbance states soon absorb, small but lasting, shows in a longer sum); each
+    #: window gets half the budget. ``None``: the short window alone
+    long_window_s: Optional[float] = 1.0
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
@@ -73,9 +77,10 @@ class AugmentedKFDesign(Design):
         super().__init__(false_alarms_per_hour)
         self.options = options
         self.isolation = isolation
-        #: the calibrated tail model (:class:`toolbox.fdi.augmented.tail.TailModel`)
-        self.tail = None
-        self.floor = 0.0
+        #: the calibrated tail models (:class:`toolbox.fdi.augmented.tail.TailModel`), one
+        #: per window, and the calibration flights' largest statistics
+        self.tails = None
+        self.floors = None
         self.calibration = None
 
     # ------------------------------------------------------------------ building
@@ -93,6 +98,8 @@ class AugmentedKFDesign(Design):
         self.filter = AugmentedFilter(self.model, n, manoeuvre_activity(v, n),
                                       expected_rates(v, n))
         self.window = max(1, int(round(self.window_s / v.dt_s)))
+        self.windows = (self.window,) if self.long_window_s is None else (
+            self.window, max(self.window + 1, int(round(self.long_window_s / v.dt_s))))
         M = int(round(self.signature_s / v.dt_s))
         # the gains keep changing slowly (the bias states settle): signatures every
         # ``signature_every_s`` of the run, the nearest before a window's start is used
@@ -107,21 +114,43 @@ class AugmentedKFDesign(Design):
     def window_dof(self) -> int:
         return int(self.filter.dof[:self.window].sum())
 
-    def chi2_threshold(self) -> float:
-        """The window statistic's threshold for white innovations at the budget."""
-        pf = self.false_alarms_per_hour * self.view.dt_s / 3600.0
-        return float(stats.chi2.isf(pf, self.window_dof))
+    @property
+    def window_budget(self) -> float:
+        """Each window's share of the budget (alarms per hour)."""
+        return self.false_alarms_per_hour / len(self.windows)
+
+    def chi2_threshold(self, N: Optional[int] = None) -> float:
+        """A window's (``N`` steps, default the short one) threshold for white
+        innovations at its share of the budget."""
+        N = self.window if N is None else int(N)
+        pf = self.window_budget * self.view.dt_s / 3600.0
+        return float(stats.chi2.isf(pf, int(self.filter.dof[:N].sum())))
+
+    @property
+    def thresholds(self) -> tuple:
+        """Each window's threshold: the calibrated tail's level at the window's share of
+        the budget, never below the calibration flights' largest statistic; uncalibrated
+        the chi-square's."""
+        if self.tails is None:
+            return tuple(self.chi2_threshold(N) for N in self.windows)
+        return tuple(max(t.level_at(self.window_budget), f)
+                     for t, f in zip(self.tails, self.floors))
 
     @property
     def threshold(self) -> float:
-        if self.tail is None:
-            return max(self.chi2_threshold(), self.floor)
-        return max(self.tail.level_at(self.false_alarms_per_hour), self.floor)
+        """The short window's threshold."""
+        return self.thresholds[0]
 
     # ------------------------------------------------------------------ running
     def statistic(self, batch: RunBatch):
-        """The window statistic ``(runs, n)`` (NaN until the window is full and after a
-        run is lost) and the filter's output."""
+        """The short window's statistic ``(runs, n)`` (NaN until the window is full and
+        after a run is lost) and the filter's output."""
+        stats_, out = self.statistics(batch)
+        return stats_[0], out
+
+    def statistics(self, batch: RunBatch):
+        """Every window's statistic (a tuple of ``(runs, n)`` arrays, in
+        :attr:`windows` order) and the filter's output."""
         if batch.knowledge != self.knowledge:
             raise InputError("the batch's designer's knowledge is not the one this design was "
                              "prepared for")
@@ -136,12 +165,15 @@ class AugmentedKFDesign(Design):
                         "weights")])
         q = np.sum(out.whitened ** 2, axis=2)            # NaN once a run is lost
         c = np.cumsum(np.nan_to_num(q, nan=0.0), axis=1)
-        N = self.window
-        stat = np.full(q.shape, np.nan)
-        stat[:, N - 1] = c[:, N - 1]
-        stat[:, N:] = c[:, N:] - c[:, :-N]
-        stat[~np.isfinite(q)] = np.nan
-        return stat, out
+        res = []
+        for N in self.windows:
+            stat = np.full(q.shape, np.nan)
+            if N <= q.shape[1]:
+                stat[:, N - 1] = c[:, N - 1]
+                stat[:, N:] = c[:, N:] - c[:, :-N]
+            stat[~np.isfinite(q)] = np.nan
+            res.append(stat)
+        return tuple(res), out
 
     def diagnose(self, batch: RunBatch) -> List[Verdict]:
         from threadpoolctl import threadpool_limits
@@ -151,9 +183,10 @@ class AugmentedKFDesign(Design):
             return self._diagnose(batch)
 
     def _diagnose(self, batch: RunBatch) -> List[Verdict]:
-        stat, out = self.statistic(batch)
-        thr = self.threshold
-        above = np.nan_to_num(stat, nan=-np.inf) > thr
+        stats_, out = self.statistics(batch)
+        above = np.zeros(stats_[0].shape, bool)
+        for st, thr in zip(stats_, self.thresholds):
+            above |= np.nan_to_num(st, nan=-np.inf) > thr
         dt = self.view.dt_s
         raw = _select(batch.measurements)
         verdicts = []
