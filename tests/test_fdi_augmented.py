@@ -192,3 +192,31 @@ def test_jams_of_two_sizes_isolated_by_model_signatures(prepared):
     assert [v.isolated for v in verdicts] == want
     for v in verdicts:
         assert 5.0 <= v.alarm_starts_s[0] < 6.0
+
+
+def test_isolation_oscillation_bounded_by_travel_and_runaway_named(prepared):
+    """Innovations made by the model's own signatures of a rudder runaway to its upper
+    limit (plus unit noise): the runaway is named, and no hypothesis of an oscillation
+    larger than half the surface's travel is fitted to it."""
+    from toolbox.fdi.augmented.isolation import (IsolationOptions, _ramp_to, isolate_alarm,
+                                                 signature_operator)
+
+    _, kn, d = prepared
+    dt = d.view.dt_s
+    k0, L = 400, 91
+    T = signature_operator(d.signature_bank[0], k0, L)
+    lo, hi, rate, bw = d.model.actuators[3][1]
+    tau = 40
+    u = np.zeros(L)
+    u[tau:] = _ramp_to(0.0, hi, rate, bw, dt, L - tau)
+    rng = np.random.default_rng(11)
+    fresh = d.filter.fresh[k0:k0 + L]
+    z = np.einsum("j,kjc->kc", u, T[2]) + rng.standard_normal((L, T.shape[3])) * fresh
+    z = z * fresh
+    pos = np.broadcast_to(d.model.u_trim, (L, 4)).copy()
+    raw = np.tile(d.model.y_trim, (L, 1)) + rng.standard_normal((L, T.shape[3])) * 1e-3
+    hyps = isolate_alarm(T, z, fresh, raw, pos, k0, k0 + tau + 10, dt, d.model.actuators,
+                         d.model.to_model, IsolationOptions())
+    assert hyps[0].label == "rudder:runaway"
+    osc = [h for h in hyps if h.label.endswith(":oscillatory")]
+    assert osc and all(h.estimate <= 0.5 * (hi - lo) + 1e-9 for h in osc)

@@ -46,16 +46,29 @@ _OSC_HZ = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
 RATE_FACTORS = (0.6, 0.8, 1.0)
 #: an oscillation's penalty, in parameters (amplitude, phase, frequency searched)
 OSC_PARAMETERS = 8
+#: the range of a runaway's or float's fitted movement factor
+MOVE_GAIN = (0.5, 1.5)
 
 
 @dataclass(frozen=True)
 class IsolationOptions:
     """The isolation window and search."""
 
-    before_s: float = 0.5
+    before_s: float = 1.0
     after_s: float = 0.4
     onset_step_s: float = 0.05
     directions: int = 3
+    #: how hypotheses are compared: ``"estimated"`` - the Gaussian likelihood with the
+    #: residual variance estimated (``n/2 log(RSS_0 / RSS_h)``: the designer's model is
+    #: linear and a large fault's response is only approximately its signature, so the
+    #: fit's residual is larger than unit and the unit-variance gain would take every
+    #: small improvement of a richer hypothesis for evidence); ``"unit"`` - the
+    #: innovations' unit variance (``(RSS_0 - RSS_h) / 2``)
+    scoring: str = "estimated"
+    #: a runaway's and float's movement scaled by a fitted factor within
+    #: :data:`MOVE_GAIN` (the linear signature's error at a large deflection, the
+    #: load's loss of authority), one parameter
+    move_gain: bool = True
 
 
 @dataclass(frozen=True)
@@ -143,10 +156,13 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
         y = zf[None, :] - base
         return 0.5 * (zz - np.einsum("tk,tk->t", y, y))
 
+    #: (label, estimate, gain, penalty, onset): scored at the end
+    found = []
+
     def add(label, gains, est, pen):
         b = int(np.argmax(gains))
-        out.append(Hypothesis(label, float(np.asarray(est)[b] if np.ndim(est) else est),
-                              float(gains[b] - pen), float(t_on[b])))
+        found.append((label, float(np.asarray(est)[b] if np.ndim(est) else est),
+                      float(gains[b]), float(pen), float(t_on[b])))
 
     # 1. directions: step signatures and their single-column pseudo-inverses
     ones = np.ones(L)
@@ -178,12 +194,17 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
                     traj = np.zeros((len(taus), L))
                     for t_i, tau in enumerate(taus):
                         traj[t_i, tau:] = moved[f_i, t_i, :L - tau]
-                    g = fixed(resp(i, traj - a[None, :]))
+                    Rm = resp(i, traj - a[None, :])
+                    if opts.move_gain:
+                        _, c = one(Rm)
+                        g = fixed(np.clip(c, *MOVE_GAIN)[:, None] * Rm)
+                    else:
+                        g = fixed(Rm)
                     best = g if best is None else np.maximum(best, g)
                 est = (1.0 if target == hi else -1.0) if kind == "runaway" else 0.0
                 # the speed is the unit's (within its stated tolerance), not the fault's:
-                # no parameter of the hypothesis
-                add(f"{name}:{kind}", best, est, 0.0)
+                # no parameter of the hypothesis; the movement's factor is one
+                add(f"{name}:{kind}", best, est, pen1 if opts.move_gain else 0.0)
             Rl = resp(i, a)
             _, c = one(Rl)
             e = np.clip(1.0 + c, 0.0, 1.0)
@@ -197,13 +218,19 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
                 G = np.einsum("tki,tkj->tij", A, A) + 1e-12 * np.eye(2)
                 r = np.einsum("tki,k->ti", A, zf)
                 c = np.linalg.solve(G, r[..., None])[..., 0]
-                gain = 0.5 * np.einsum("ti,ti->t", c, r)
                 amp = np.hypot(c[:, 0], c[:, 1])
+                # no surface oscillates beyond its travel: the amplitude is bounded by
+                # half of it (the likelihood then at the bounded coefficients)
+                amax = 0.5 * (hi - lo)
+                c = c * np.minimum(1.0, amax / np.maximum(amp, 1e-12))[:, None]
+                amp = np.minimum(amp, amax)
+                gain = (np.einsum("ti,ti->t", c, r)
+                        - 0.5 * np.einsum("ti,tij,tj->t", c, G, c))
                 b = int(np.argmax(gain))
                 if best is None or gain[b] > best[0]:
                     best = (gain[b], amp[b], t_on[b])
-            out.append(Hypothesis(f"{name}:oscillatory", float(best[1]),
-                                  float(best[0] - OSC_PARAMETERS * pen1), float(best[2])))
+            found.append((f"{name}:oscillatory", float(best[1]), float(best[0]),
+                          OSC_PARAMETERS * pen1, float(best[2])))
         else:
             j = i - 3
             g, c = one(resp(i, ones))
@@ -223,13 +250,22 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
                 v = raw[tau:, j][f_on]
                 zc = z[tau:, j][f_on]
                 if np.all(v == v[0]):
-                    out.append(Hypothesis(f"sensor:{name}:stuck", float(v[0] / to_model[j]),
-                                          1e9 + zc.size, float(t_on[t_i])))
+                    found.append((f"sensor:{name}:stuck", float(v[0] / to_model[j]), np.inf,
+                                  -float(zc.size), float(t_on[t_i])))
                     break
                 rho = float(np.mean(zc ** 2))
                 g = 0.5 * zc.size * (rho - 1.0 - np.log(max(rho, 1e-12)))
-                out.append(Hypothesis(f"sensor:{name}:noise", float(np.sqrt(rho)), g - pen1,
-                                      float(t_on[t_i])))
+                found.append((f"sensor:{name}:noise", float(np.sqrt(rho)), float(g), pen1,
+                              float(t_on[t_i])))
+    for label, est, gain, pen, onset in found:
+        if not np.isfinite(gain):          # exactly constant samples: nothing else fits
+            score = 1e9 - pen
+        elif opts.scoring == "estimated":
+            rss = max(zz - 2.0 * gain, 1e-12 * max(zz, 1.0))
+            score = 0.5 * n_obs * np.log(max(zz, 1e-300) / rss) - pen
+        else:
+            score = gain - pen
+        out.append(Hypothesis(label, est, float(score), onset))
     out.sort(key=lambda h: -h.score)
     seen, ranked = set(), []
     for h in out:
