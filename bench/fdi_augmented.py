@@ -8,10 +8,18 @@ each variant on the campaign's own fault-free calibration flights (its calibrati
 stream) and scores it on the campaign's scored runs:
 
 * ``full``: the shipped design (``augmented_kf``), calibrated;
+* ``short window only``: the 0.2 s window alone (the whole budget), no 1 s window;
 * ``no gust states``, ``no bias states``, ``no disturbance states``: the same design
   with that part of the filter's model removed, calibrated the same way;
-* ``no calibration``: the full filter with its default scalings and the chi-square
-  threshold at the budget (tail factor 1, no floor).
+* ``no calibration``: the full filter with its default scalings and each window's
+  chi-square threshold at its share of the budget (no tail model, no floor).
+
+``python -m bench.fdi_augmented --tail [--quick]`` checks the threshold's tail model
+instead: the design calibrated on the campaign's calibration flights (:data:`TAIL_SIZES`),
+then every window's statistic on held-out fault-free flights of another seed's calibration
+stream (neither a scored run nor a calibration flight): per window and predicted rate
+(alarms per hour), the level, the alarms the tail predicts on the held-out hours and the
+alarms observed there.
 
 Per variant: false alarms per flight hour (and the one-sided 95% upper bound), the
 detection rate and median delay of jams, runaways and floats of at least 2 deg, the
@@ -36,8 +44,12 @@ SIZES = {False: (480, 150, 86, 240), True: (64, 40, 43, 64)}
 #: the calibration grid of each variant (the design's own in the full ablation; --quick
 #: the two candidates the design's calibration chooses between on the default flight)
 QUICK_GRID = ((1.0, 10.0), (1.0, 30.0))
-VARIANTS = ("full", "no gust states", "no bias states", "no disturbance states",
-            "no calibration")
+#: (calibration flights, held-out flights): --tail and --tail --quick
+TAIL_SIZES = {False: (1260, 1260), True: (420, 840)}
+#: the predicted rates (alarms per flight hour) --tail compares
+TAIL_RATES = (30.0, 10.0, 3.0, 1.0, 0.3, 0.1)
+VARIANTS = ("full", "short window only", "no gust states", "no bias states",
+            "no disturbance states", "no calibration")
 
 
 def _variant(name: str, knowledge, flights, grid=None):
@@ -51,6 +63,8 @@ def _variant(name: str, knowledge, flights, grid=None):
     elif name == "no disturbance states":
         opts = replace(opts, disturbance_states=False)
     d = AugmentedKFDesign(BUDGET, options=opts)
+    if name == "short window only":
+        d.long_window_s = None
     d.prepare(knowledge)
     if name != "no calibration":
         if grid is None:
@@ -124,6 +138,64 @@ def run(quick: bool = False) -> dict:
     return out
 
 
+def tail_check(quick: bool = False) -> dict:
+    """The tail model's predicted alarm rates against held-out fault-free flights (see
+    the module docstring)."""
+    from toolbox.fdi.augmented.calibrate import flight_batches
+    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.augmented.tail import observed_rate
+    from toolbox.fdi.benchmark.campaign import BenchmarkCampaign
+    from toolbox.fdi.benchmark.runner import calibration_flights
+    from toolbox.fdi.knowledge import DesignerKnowledge
+
+    ncal, nheld = TAIL_SIZES[bool(quick)]
+    t0 = time.perf_counter()
+    camp = BenchmarkCampaign(calibration_runs=ncal, seed=SEED)
+    d = AugmentedKFDesign(BUDGET)
+    d.prepare(DesignerKnowledge.from_range(camp.rcfg))
+    from toolbox.fdi.augmented.calibrate import calibrate
+
+    d.calibration = calibrate(d, calibration_flights(camp, progress=False),
+                              **({"grid": QUICK_GRID} if quick else {}))
+    held = flight_batches(calibration_flights(BenchmarkCampaign(seed=SEED + 1), nheld,
+                                              progress=False))
+    per_window = [[] for _ in d.windows]
+    for b in held:
+        for a in range(0, b.runs, 128):
+            part = replace(b, measurements=b.measurements[a:a + 128],
+                           commands=b.commands[a:a + 128], valid_steps=b.valid_steps[a:a + 128])
+            sts, _ = d.statistics(part)
+            for w, (N, st) in enumerate(zip(d.windows, sts)):
+                per_window[w].append(st[:, N:])
+    rows = []
+    for w, (N, tail) in enumerate(zip(d.windows, d.tails)):
+        st = np.concatenate(per_window[w])
+        rates = TAIL_RATES + (d.window_budget,)
+        for r in rates:
+            level = tail.level_at(r)
+            n, hours, _ = observed_rate(st, level, d.view.dt_s, gap=N)
+            rows.append({"window_s": N * d.view.dt_s, "predicted_per_h": r, "level": level,
+                         "held_out_hours": hours, "predicted_alarms": r * hours,
+                         "observed_alarms": n, "observed_per_h": n / hours,
+                         "threshold": bool(r == d.window_budget)})
+    return {"seed": SEED, "budget": BUDGET, "calibration_flights": ncal,
+            "held_out_flights": nheld,
+            "tails": [dict(t.__dict__) for t in d.tails],
+            "thresholds": list(d.thresholds), "rows": rows,
+            "elapsed_s": time.perf_counter() - t0}
+
+
+def _tail_table(res: dict) -> str:
+    lines = [f"calibrated on {res['calibration_flights']} flights, held out "
+             f"{res['held_out_flights']}; thresholds {', '.join(f'{t:.1f}' for t in res['thresholds'])}",
+             "window s  predicted/h     level  held-out h  predicted  observed"]
+    for r in res["rows"]:
+        lines.append(f"{r['window_s']:8.2f}  {r['predicted_per_h']:11.3g}  {r['level']:8.1f}  "
+                     f"{r['held_out_hours']:10.2f}  {r['predicted_alarms']:9.2f}  "
+                     f"{r['observed_alarms']:8d}" + ("  (threshold)" if r["threshold"] else ""))
+    return "\n".join(lines)
+
+
 def _table(res: dict) -> str:
     cols = (("false_alarms_per_hour", "FA/h"), ("false_alarms_per_hour_upper95", "FA/h 95%"),
             ("detection_rate_2deg", "det >=2deg"), ("median_delay_s_2deg", "median s"),
@@ -142,16 +214,18 @@ def _table(res: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.fdi_augmented", description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="a smaller campaign")
+    p.add_argument("--tail", action="store_true",
+                   help="check the threshold's tail model on held-out fault-free flights")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON here")
     a = p.parse_args(argv)
-    res = run(a.quick)
+    res = tail_check(a.quick) if a.tail else run(a.quick)
     text = json.dumps(res, indent=2, default=float)
     if a.out:
         from toolbox.output import write_text
 
         write_text(text + "\n", a.out)
-    print(text if a.json else _table(res))
+    print(text if a.json else (_tail_table(res) if a.tail else _table(res)))
     return 0
 
 

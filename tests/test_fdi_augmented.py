@@ -220,3 +220,39 @@ def test_isolation_oscillation_bounded_by_travel_and_runaway_named(prepared):
     assert hyps[0].label == "rudder:runaway"
     osc = [h for h in hyps if h.label.endswith(":oscillatory")]
     assert osc and all(h.estimate <= 0.5 * (hi - lo) + 1e-9 for h in osc)
+
+
+def test_two_windows_share_the_budget_and_thresholds_come_from_the_tails(prepared):
+    """The 0.2 s and 1 s windows' statistics are the sums of the whitened innovations'
+    squares over their windows; each threshold is its calibrated tail's level at half
+    the budget (never below the calibration's largest statistic)."""
+    from toolbox.fdi.augmented.tail import TailModel
+
+    _, kn, d = prepared
+    assert len(d.windows) == 2 and d.windows[1] == int(round(1.0 / kn.dt_s))
+    f, m = d.filter, d.model
+    n = f.n_steps
+    rng = np.random.default_rng(5)
+    Y = m.y_trim + rng.standard_normal((2, n, len(m.noise_sd))) * m.noise_sd
+    C = np.broadcast_to(m.u_trim, (2, n, 4)).copy()
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.fdi.augmented.model import SIGNALS
+
+    M = np.zeros((2, n, len(MEAS_NAMES)))
+    M[:, :, [MEAS_NAMES.index(s) for s in SIGNALS]] = Y
+    sts, out = d.statistics(RunBatch(kn, M, C, np.arange(n) * kn.dt_s))
+    q = np.sum(out.whitened ** 2, axis=2)
+    for N, st in zip(d.windows, sts):
+        k = n - 1
+        assert st[0, k] == pytest.approx(q[0, k - N + 1:k + 1].sum(), rel=1e-9)
+        assert np.isnan(st[:, :N - 1]).all()
+    tails = tuple(TailModel(100.0 * (w + 1), 50.0, 10.0, 0.0, 200, 3.0) for w in range(2))
+    saved = (d.tails, d.floors)
+    try:
+        d.tails, d.floors = tails, (0.0, 1e6)
+        assert d.window_budget == pytest.approx(d.false_alarms_per_hour / 2)
+        assert d.thresholds[0] == pytest.approx(tails[0].level_at(d.false_alarms_per_hour / 2))
+        assert d.thresholds[1] == 1e6
+    finally:
+        d.tails, d.floors = saved
