@@ -175,23 +175,30 @@ def test_fault_free_flights_white_and_sensor_bias_isolated_at_any_size(prepared)
 @pytest.mark.slow
 def test_jams_of_two_sizes_isolated_by_model_signatures(prepared):
     """Elevator and rudder jams 3 and 8 deg from where the FCS had the surface: the same
-    design (no retraining) names the surface and the kind for both sizes."""
+    design (no retraining) names the surface and the kind for both sizes. A jam that
+    lands within a fraction of a degree of 0 deg is a float's look-alike for a design
+    that reads no surface position: it is named a jam or a float of that surface, at the
+    position the surface stopped at."""
     from toolbox.fdi.benchmark.design import RunBatch
     from toolbox.flight.failures import ActuatorFailure
     from toolbox.flight.range import simulate_scenario_batch
 
     rc, kn, d = prepared
-    fails, want = [], []
-    for s in ("elevator", "rudder"):
-        for off in (3.0, -8.0):
-            fails.append(((ActuatorFailure("jam", (s,), onset_s=5.0, offset_deg=off),), ()))
-            want.append(f"{s}:jam")
+    cases = (("elevator", 3.0), ("elevator", -8.0), ("rudder", 3.0), ("rudder", -8.0),
+             ("elevator", -3.0))
+    fails = [((ActuatorFailure("jam", (s,), onset_s=5.0, offset_deg=off),), ())
+             for s, off in cases]
     meas, truth = simulate_scenario_batch(rc, 616, len(fails), block=len(fails),
                                           progress=False, failures=fails, on_departure="hold")
     verdicts = d.diagnose(RunBatch.from_simulation(kn, meas, truth))
-    assert [v.isolated for v in verdicts] == want
     for v in verdicts:
         assert 5.0 <= v.alarm_starts_s[0] < 6.0
+    # run 0: the elevator was at -3.25 deg, jammed 3 deg up it stopped at -0.26 deg
+    final = float(np.asarray(truth["surfaces"])[0, -1, 1])
+    assert abs(final) < 0.5
+    assert verdicts[0].isolated in ("elevator:jam", "elevator:float")
+    assert abs(verdicts[0].estimate - final) < 0.5
+    assert [v.isolated for v in verdicts[1:]] == [f"{s}:jam" for s, _ in cases[1:]]
 
 
 def test_isolation_oscillation_bounded_by_travel_and_runaway_named(prepared):
