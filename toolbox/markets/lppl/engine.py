@@ -357,7 +357,8 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
         if should_stop is not None and should_stop():
             raise Interrupted("stopped between end dates")
         sse, axes = screen_end_date(t[:e + 1], y[:e + 1], lengths, opts)
-        lmin = _local_minima(sse)
+        native = opts.method != "ipopt" and use_native(opts.kernel)
+        lmin = None if native else _local_minima(sse)
         sel = [k for k, L in enumerate(lengths) if only is None or L in only]
         if opts.method == "ipopt":
             rows.extend(_polish_ipopt(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, sel, sse, lmin, axes, opts,

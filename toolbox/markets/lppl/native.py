@@ -9,6 +9,8 @@ through :mod:`ctypes`:
   LPPLS regressors over the points backwards from the end date, read off at every
   window length, and the slaved cost of each ``(m, omega)`` cell by the same centred
   3 x 3 Cholesky as :func:`toolbox.markets.lppl.engine.screen_end_date`'s numpy path.
+- ``fc_lppl_best_minima``: per window the best local minima of the screen (the
+  starts of the polish), one pass over the cells with an early exit.
 - ``fc_lppl_moments``: per polish problem the sums ``sum w E {1, r, L, r^2, rL, L^2}``
   of the eleven channels (or the channel sums alone), as
   :func:`toolbox.markets.lppl.newton._moments` computes them in numpy.
@@ -30,7 +32,7 @@ import numpy as np
 
 from toolbox.errors import FitError
 
-__all__ = ["KERNELS", "use_native", "build", "forced_build", "screen_sse", "moments"]
+__all__ = ["KERNELS", "use_native", "build", "forced_build", "screen_sse", "best_minima", "moments"]
 
 #: the engine's kernel choices
 KERNELS = ("auto", "c", "numpy")
@@ -53,6 +55,7 @@ extern double cos(double);
 #pragma omp declare simd notinbranch
 extern double sin(double);
 extern double sqrt(double);
+#define INFINITY (__builtin_inf())
 int fc_lppl_simd(void) { return 1; }
 #else
 #include <math.h>
@@ -187,6 +190,58 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
     return 0;
 }
 
+/* Per window k of sse (K, T, M, W; +inf or NaN where a cell is out of the window's box
+   or singular): the n best local minima (finite cells no larger than any of their 26
+   grid neighbours), ordered by value then flat index, into cells (K, n) with ok (K, n)
+   saying which exist; a window without any gets its best finite cell (its first, the
+   first cell when none is finite) as its only start. */
+int fc_lppl_best_minima(int64_t K, int64_t T, int64_t M, int64_t W, const double *sse, int64_t n,
+                        int64_t *cells, uint8_t *ok)
+{
+    const int64_t C = T * M * W;
+    double *bv = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    if (!bv) return 1;
+    for (int64_t k = 0; k < K; ++k) {
+        const double *a = sse + k * C;
+        int64_t *bc = cells + k * n;
+        uint8_t *bo = ok + k * n;
+        int64_t cnt = 0, first = 0;
+        double fbest = INFINITY;
+        for (int64_t c = 0; c < C; ++c) {
+            const double v = a[c];
+            if (!(v < INFINITY)) continue;            /* inf and NaN: never a minimum */
+            if (v < fbest) { fbest = v; first = c; }
+            if (cnt == n && !(v < bv[n - 1])) continue; /* cannot enter the n best */
+            const int64_t it = c / (M * W), im = (c / W) % M, iw = c % W;
+            int minimum = 1;
+            for (int64_t dt = -1; dt <= 1 && minimum; ++dt) {
+                const int64_t jt = it + dt;
+                if (jt < 0 || jt >= T) continue;
+                for (int64_t dm = -1; dm <= 1 && minimum; ++dm) {
+                    const int64_t jm = im + dm;
+                    if (jm < 0 || jm >= M) continue;
+                    const double *row = a + (jt * M + jm) * W;
+                    for (int64_t dw = -1; dw <= 1; ++dw) {
+                        const int64_t jw = iw + dw;
+                        if (jw < 0 || jw >= W) continue;
+                        if (row[jw] < v) { minimum = 0; break; }
+                    }
+                }
+            }
+            if (!minimum) continue;
+            int64_t q = cnt < n ? cnt++ : n - 1;      /* insert, ties after (later index) */
+            while (q > 0 && v < bv[q - 1]) { bv[q] = bv[q - 1]; bc[q] = bc[q - 1]; --q; }
+            bv[q] = v;
+            bc[q] = c;
+        }
+        for (int64_t q = 0; q < n; ++q) bo[q] = q < cnt;
+        for (int64_t q = cnt; q < n; ++q) bc[q] = 0;
+        if (cnt == 0 && n > 0) { bc[0] = first; bo[0] = 1; }
+    }
+    free(bv);
+    return 0;
+}
+
 static double fc_dot(int64_t n, const double *restrict a, const double *restrict b)
 {
     double s = 0.0;
@@ -285,6 +340,8 @@ def _load(so) -> Optional[ctypes.CDLL]:
         lib.fc_lppl_screen.restype = ctypes.c_int
         lib.fc_lppl_moments.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, i64, ptr]
         lib.fc_lppl_moments.restype = ctypes.c_int
+        lib.fc_lppl_best_minima.argtypes = [i64, i64, i64, i64, ptr, i64, ptr, ptr]
+        lib.fc_lppl_best_minima.restype = ctypes.c_int
         return lib
     except (OSError, AttributeError):
         return None
@@ -434,3 +491,21 @@ def moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=Non
     lib.fc_lppl_moments(B, N, x.ctypes.data, s.ctypes.data, y.ctypes.data, w.ctypes.data,
                         None if rows is None else rows.ctypes.data, nfac, out.ctypes.data)
     return out
+
+
+def best_minima(sse: np.ndarray, n: int):
+    """Per window (first axis of ``sse``, (K, T, M, W), inf or NaN where a cell is not
+    valid) the flat cell indices (K, n) of its ``n`` best local minima (no larger than
+    any of the 26 neighbours), ordered by value then index, and which exist (K, n); a
+    window without any gets its best finite cell as its one start. The compiled form of
+    :func:`toolbox.markets.lppl.polish._best_cells` on
+    :func:`toolbox.markets.lppl.engine._local_minima`."""
+    lib = _library()
+    a = _f64(sse)
+    K, T, M, W = a.shape
+    n = int(n)
+    cells = np.zeros((K, n), dtype=np.int64)
+    ok = np.zeros((K, n), dtype=np.uint8)
+    if lib.fc_lppl_best_minima(K, T, M, W, a.ctypes.data, n, cells.ctypes.data, ok.ctypes.data) != 0:
+        raise MemoryError("fc_lppl_best_minima: out of memory")
+    return cells, ok.astype(bool)

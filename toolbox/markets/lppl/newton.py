@@ -185,12 +185,14 @@ def profile_derivatives(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarr
     return sse, grad, H, beta
 
 
-def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, native: bool = False) -> np.ndarray:
+def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, native: bool = False,
+                  data_sums=None) -> np.ndarray:
     """The concentrated cost alone at ``x`` (B, 3): the eleven channel sums, no
-    derivative factors (about half the work of :func:`profile_derivatives`)."""
+    derivative factors (about half the work of :func:`profile_derivatives`);
+    ``data_sums`` as ``sums`` in :func:`newton_polish`."""
     B, N = s.shape
     if native:
-        return _value_from_sums(_native.moments(x, s, y, w, factors=False), y, w)
+        return _value_from_sums(_native.moments(x, s, y, w, factors=False), y, w, data_sums)
     cb = max(1, min(B, _BLOCK_POINTS // N))
     sums = np.empty((B, 11))
     ch_all = np.empty((cb, 11, N))
@@ -207,15 +209,17 @@ def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, na
         s1 = np.sin(ph, out=ch[:, 9])
         _fill_channels(ch, we1, c1, s1, yb)
         sums[i0:i1] = ch.sum(-1)
-    return _value_from_sums(sums, y, w)
+    return _value_from_sums(sums, y, w, data_sums)
 
 
-def _value_from_sums(sums: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The concentrated cost from the eleven channel sums (B, 11)."""
+def _value_from_sums(sums: np.ndarray, y: np.ndarray, w: np.ndarray, data_sums=None) -> np.ndarray:
+    """The concentrated cost from the eleven channel sums (B, 11) (and ``data_sums``,
+    ``(sum w, sum w y, sum w y^2)``, computed from ``w`` and ``y`` when None)."""
     B = sums.shape[0]
+    sw, swy, swyy = data_sums if data_sums is not None else (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
     f, gg, hh, ff, fg, fh, c2s, s2s, yf, yg, yh = sums.T
     M = np.empty((B, 4, 4))
-    M[:, 0, 0] = w.sum(1)
+    M[:, 0, 0] = sw
     M[:, 0, 1] = M[:, 1, 0] = f
     M[:, 0, 2] = M[:, 2, 0] = gg
     M[:, 0, 3] = M[:, 3, 0] = hh
@@ -225,10 +229,10 @@ def _value_from_sums(sums: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarr
     M[:, 2, 2] = 0.5 * (ff + c2s)
     M[:, 2, 3] = M[:, 3, 2] = 0.5 * s2s
     M[:, 3, 3] = 0.5 * (ff - c2s)
-    b = np.column_stack([(w * y).sum(1), yf, yg, yh])
+    b = np.column_stack([swy, yf, yg, yh])
     d = np.sqrt(np.maximum(np.einsum("bii->bi", M), 1e-300))
     beta = np.linalg.solve(M / (d[:, :, None] * d[:, None, :]), (b / d)[..., None])[..., 0] / d
-    return (w * y * y).sum(1) - np.einsum("bi,bi->b", b, beta)
+    return swyy - np.einsum("bi,bi->b", b, beta)
 
 
 def linear_parameters(x, s, y, w):
@@ -277,9 +281,12 @@ def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
 
 
 def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray,
-                  rtol: float = 1e-10, max_iter: int = 60, native: bool = False) -> NewtonResult:
+                  rtol: float = 1e-10, max_iter: int = 60, native: bool = False, sums=None) -> NewtonResult:
     """Refine every problem from ``x0`` (B, 3 scaled ``s_c, m, omega``) inside its box
     ``[lb, ub]`` (B, 3; tc on either side of t2) on its data ``s, y, w`` (B, N).
+    ``sums``: ``(sum w, sum w y, sum w y^2)`` per problem (B each), computed from the
+    rows when None; given from the unpadded data, a problem's numbers do not depend on
+    how far its rows are padded.
 
     Returns
     -------
@@ -290,7 +297,8 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
     B = x0.shape[0]
     lo = np.column_stack([tc_var(lb[:, 0]), lb[:, 1], lb[:, 2]])
     hi = np.column_stack([tc_var(ub[:, 0]), ub[:, 1], ub[:, 2]])
-    sums = (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
+    if sums is None:
+        sums = (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
     u = _to_u(np.clip(x0, lb, ub), lo, hi)
     f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums, native=native)
     lam = np.full(B, 1e-4)

@@ -8,7 +8,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 
 from toolbox.markets.lppl.lppls import _pad
-from toolbox.markets.lppl.native import use_native
+from toolbox.markets.lppl.native import best_minima, use_native
 from toolbox.markets.lppl.newton import newton_polish, profile_value, tc_var
 
 
@@ -38,11 +38,15 @@ def _best_cells(sse: np.ndarray, lmin: np.ndarray, n: int) -> Tuple[np.ndarray, 
 
 def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
     """The polish problems of one end date: per selected window its scaled data, box and
-    the starts (its best screen cells)."""
+    the starts (its best screen cells; ``lmin`` the local-minimum mask, or None for the
+    compiled search of :func:`~toolbox.markets.lppl.native.best_minima`)."""
     dtc, m, om = axes
     T, Mm, W = sse.shape[1:]
     sel = list(sel)
-    cells, ok = _best_cells(sse[sel], lmin[sel], opts.polish)
+    if lmin is None:  # the compiled search (the same cells as the numpy one, ties by index)
+        cells, ok = best_minima(sse[sel], opts.polish)
+    else:
+        cells, ok = _best_cells(sse[sel], lmin[sel], opts.polish)
     it, im, iw = np.unravel_index(cells, (T, Mm, W))
     out = []
     te, ye = t[:e + 1], y[:e + 1]
@@ -62,13 +66,11 @@ def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
 def _run_newton(wins, opts, should_stop):
     """Polish every window's starts in batches of similar (padded) length; per window the
     best converged start (else the best reached): (x, sse, beta, converged)."""
-    groups: Dict[int, list] = {}
-    for i, wn in enumerate(wins):
-        groups.setdefault(_pad(wn["L"], opts.pad_bucket), []).append(i)
+    groups = _groups([wn["L"] for wn in wins], opts)
     best = [None] * len(wins)
     for npad in sorted(groups):
         members = groups[npad]
-        cap = max(1, _BATCH_POINTS // npad)  # problems per batch
+        cap = _NATIVE_BATCH if use_native(opts.kernel) else max(1, _BATCH_POINTS // npad)  # problems per batch
         batch, count = [], 0
         for pos, i in enumerate(members):
             batch.append(i)
@@ -82,16 +84,38 @@ def _run_newton(wins, opts, should_stop):
     return best
 
 
+def _groups(lengths, opts) -> Dict[int, list]:
+    """Problems (by their window lengths) grouped by padded length. The compiled kernels
+    skip a problem's trailing zero weights, so there every problem shares one group
+    padded to the longest (a problem's sums, and so its iterations, do not depend on its
+    padding): fewer, larger batches and fewer numpy calls per Newton iteration."""
+    groups: Dict[int, list] = {}
+    if use_native(opts.kernel) and len(lengths):
+        groups[max(_pad(L, opts.pad_bucket) for L in lengths)] = list(range(len(lengths)))
+        return groups
+    for i, L in enumerate(lengths):
+        groups.setdefault(_pad(L, opts.pad_bucket), []).append(i)
+    return groups
+
+
 def _newton_batch(items, ids, npad, opts, best):
     S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
     res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter,
-                        native=use_native(opts.kernel))
+                        native=use_native(opts.kernel), sums=_data_sums(items, owner))
     for q, wid in enumerate(ids):
         j = np.flatnonzero(owner == q)
         ok = j[res.converged[j]]
         pick = ok if ok.size else j
         b = int(pick[np.argmin(res.sse[pick])])
         best[wid] = (res.x[b], float(res.sse[b]), res.beta[b], bool(ok.size))
+
+
+def _data_sums(items, owner):
+    """Per problem ``(sum w, sum w y, sum w y^2)`` over its window's own points (not its
+    padded row), so that its numbers do not depend on the batch it shares."""
+    per = np.array([[float(it["L"]), float(it["y"].sum()), float((it["y"] * it["y"]).sum())] for it in items])
+    per = per[owner]
+    return per[:, 0], per[:, 1], per[:, 2]
 
 
 def _stack(items, npad):
@@ -164,13 +188,10 @@ def _from_neighbours(wins, best, lengths, opts, should_stop):
     if not I.size:
         return best
     f0 = np.empty(I.size)
-    groups: Dict[int, list] = {}
-    for q, i in enumerate(I):
-        groups.setdefault(_pad(wins[i]["L"], opts.pad_bucket), []).append(q)
-    for npad, qs in groups.items():
+    for npad, qs in _groups([wins[i]["L"] for i in I], opts).items():
         items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
-        S, Yb, Wb, X0, _, _, _ = _stack(items, npad)
-        f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel))
+        S, Yb, Wb, X0, _, _, owner = _stack(items, npad)
+        f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(items, owner))
     better = f0 < F[I] * (1 + opts.neighbour_margin)
     if not better.any():
         return best
@@ -189,3 +210,6 @@ def _from_neighbours(wins, best, lengths, opts, should_stop):
 #: points (problems x padded length) per Newton batch: large enough to amortise numpy's
 #: per-call overhead, small enough to stay in cache
 _BATCH_POINTS = 400_000
+#: problems per Newton batch with the compiled kernels (each problem's points are
+#: streamed in blocks, so the batch's size is bounded by its per-problem arrays only)
+_NATIVE_BATCH = 4096
