@@ -8,7 +8,7 @@ alarm rule, the thresholds (in-sample and walk-forward) and the baselines are th
 the EWS of source ch. 6 as one more indicator. Results are cached under
 ``out_dir/indicator_*`` (Parquet chunks), so a rerun resumes.
 
-Run ``python -m studies.lppl_backtest --out DIR [--quick]``.
+Run ``python -m studies.lppl_backtest --out DIR [--quick] [--cache DIR] [--index djia|sp500]``.
 """
 from __future__ import annotations
 
@@ -83,13 +83,16 @@ def _rows(name, d):
     return rows
 
 
-def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> StudyReport:
+def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None, indices=None) -> StudyReport:
     """The study; the indicator runs are written (chunk by chunk) under ``cache_dir`` when
-    given, else under ``out_dir``, and a rerun resumes them."""
+    given, else under ``out_dir``, and a rerun resumes them. ``indices``: some of the keys
+    of :data:`INDICES` (default all; the EWS section needs ``sp500`` and is left out
+    without it)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    chosen = _chosen(indices)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs_dir = Path(cache_dir) if cache_dir is not None else out_dir
@@ -125,9 +128,9 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
         "realised volatility.")
     tables, overlap, inds, deepest = [], [], {}, {}
     claims, answers, edges, types = [], [], [], {}
-    fig, axes = plt.subplots(len(INDICES), 1, figsize=(11, 3.6 * len(INDICES)))
+    fig, axes = plt.subplots(len(chosen), 1, figsize=(11, 3.6 * len(chosen)))
     timing = []
-    for ax, (key, name) in zip(np.atleast_1d(axes), INDICES.items()):
+    for ax, (key, name) in zip(np.atleast_1d(axes), chosen.items()):
 
         s, ind = _indicator(key, runs_dir, opts, progress, tag="_" + opts.engine.filters.name)
         _, leg = _indicator(key, runs_dir, opts_legacy, progress, tag="_legacy")
@@ -168,7 +171,7 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
     plt.close(fig)
     tab = pd.DataFrame(tables)
     tab.to_csv(out_dir / "backtest.csv", index=False)
-    for name in INDICES.values():
+    for name in chosen.values():
         for preset in lppl_claims.PRESETS:
             sub = tab[(tab["index"] == name) & (tab["filter"] == preset)].drop(columns=["index", "filter"])
             piv = sub.set_index(["horizon (days)", "signal", "evaluation"]).unstack("evaluation")
@@ -197,7 +200,8 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
               pd.DataFrame(rate, columns=["index", "fits", "computed now", "seconds now", "fits computed (recorded runs)",
                                           "seconds (recorded runs)", "fits/s (recorded runs, all workers)",
                                           "workers per run"]).set_index("index"))
-    rep.text(_ews_section(rep, out_dir, runs_dir, cfg, progress, inds["sp500"][1]))
+    if "sp500" in inds:
+        rep.text(_ews_section(rep, out_dir, runs_dir, cfg, progress, inds["sp500"][1]))
     lppl = pd.DataFrame(overlap) if overlap else tab.iloc[:0]
     lppl = lppl[(lppl["signal"] == "LPPLS confidence") & (lppl["evaluation"] == "walk-forward")] if len(lppl) else lppl
     ours = "; ".join(f"{r['index']} h={r['horizon (days)']}: hit rate {r['hit rate']:.2f}, precision "
@@ -215,6 +219,20 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None) -> St
               "I. Yetkiner (Physica A 2016); its claims are qualitative, on monthly data with its own "
               "bubble list, so they are set beside our figures, not tested by them", claims)
     return rep
+
+
+def _chosen(indices) -> dict:
+    """The indices to run (keys of :data:`INDICES`, in its order); an unknown key is an
+    InputError."""
+    from toolbox.errors import InputError
+
+    if indices is None:
+        return dict(INDICES)
+    keys = [str(k) for k in indices]
+    bad = [k for k in keys if k not in INDICES]
+    if bad or not keys:
+        raise InputError(f"unknown index {', '.join(bad) or '(none given)'}; choose from {', '.join(INDICES)}")
+    return {k: v for k, v in INDICES.items() if k in keys}
 
 
 def _claim_section(rep, out_dir, claims, answers, edges, types) -> None:
@@ -314,8 +332,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m studies.lppl_backtest", description=TITLE)
     ap.add_argument("--out", type=Path, required=True, help="output folder (indicator chunks are cached there)")
     ap.add_argument("--quick", action="store_true", help="coarse windows and day grid")
+    ap.add_argument("--cache", type=Path, default=None,
+                    help="folder of the indicator runs (default: the output folder); a rerun resumes them")
+    ap.add_argument("--index", action="append", choices=list(INDICES), default=None,
+                    help="run only this index (repeatable; default both)")
     args = ap.parse_args(argv)
-    rep = run(args.out, args.quick)
+    rep = run(args.out, args.quick, cache_dir=args.cache, indices=args.index)
     for b in rep.blocks:
         if hasattr(b, "frame"):
             print(f"\n## {b.caption}\n{b.frame.to_string()}")
