@@ -8,7 +8,8 @@ alarm rule, the thresholds (in-sample and walk-forward) and the baselines are th
 the EWS of source ch. 6 as one more indicator. Results are cached under
 ``out_dir/indicator_*`` (Parquet chunks), so a rerun resumes.
 
-Run ``python -m studies.lppl_backtest --out DIR [--quick] [--cache DIR] [--index djia|sp500]``.
+Run ``python -m studies.lppl_backtest --out DIR [--quick] [--cache DIR] [--index djia|sp500]
+[--day-step N]``.
 """
 from __future__ import annotations
 
@@ -83,11 +84,13 @@ def _rows(name, d):
     return rows
 
 
-def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None, indices=None) -> StudyReport:
+def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None, indices=None,
+        day_step=None) -> StudyReport:
     """The study; the indicator runs are written (chunk by chunk) under ``cache_dir`` when
     given, else under ``out_dir``, and a rerun resumes them. ``indices``: some of the keys
     of :data:`INDICES` (default all; the EWS section needs ``sp500`` and is left out
-    without it)."""
+    without it). ``day_step``: fit every ``day_step``-th trading day instead of the
+    setting's (the EWS reads the same run)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -97,7 +100,12 @@ def run(out_dir: Path, quick: bool = False, progress=None, cache_dir=None, indic
     out_dir.mkdir(parents=True, exist_ok=True)
     runs_dir = Path(cache_dir) if cache_dir is not None else out_dir
     runs_dir.mkdir(parents=True, exist_ok=True)
-    cfg = SETTINGS["quick" if quick else "full"]
+    cfg = dict(SETTINGS["quick" if quick else "full"])
+    if day_step is not None:
+        if int(day_step) < 1:
+            from toolbox.errors import InputError
+            raise InputError(f"day_step must be a positive integer, got {day_step}")
+        cfg["day_step"] = cfg["ews_day_step"] = int(day_step)
     opts = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"])
     opts_legacy = MultiScaleOptions(window_step=cfg["window_step"], day_step=cfg["day_step"],
                                     engine=EngineOptions.preset("legacy"))
@@ -336,8 +344,10 @@ def main(argv=None) -> int:
                     help="folder of the indicator runs (default: the output folder); a rerun resumes them")
     ap.add_argument("--index", action="append", choices=list(INDICES), default=None,
                     help="run only this index (repeatable; default both)")
+    ap.add_argument("--day-step", type=int, default=None, metavar="N",
+                    help="fit every N-th trading day (default: every day; 250 with --quick)")
     args = ap.parse_args(argv)
-    rep = run(args.out, args.quick, cache_dir=args.cache, indices=args.index)
+    rep = run(args.out, args.quick, cache_dir=args.cache, indices=args.index, day_step=args.day_step)
     for b in rep.blocks:
         if hasattr(b, "frame"):
             print(f"\n## {b.caption}\n{b.frame.to_string()}")

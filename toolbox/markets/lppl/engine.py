@@ -71,10 +71,10 @@ class EngineOptions:
         preset's filters with its box; the default is ``sornette2015`` in
         :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
     """
-    n_tc: int = 24
+    n_tc: int = 48
     n_m: int = 9
     n_omega: int = 49
-    n_tc_before: int = 8
+    n_tc_before: int = 16
     polish: int = 2
     method: str = "newton"
     newton_rtol: float = 1e-10
@@ -97,7 +97,9 @@ class EngineOptions:
         with its legacy grid)."""
         box = search_box(name)
         if box.tc_frac_min is None:
-            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, **kw}
+            # the legacy grid (n_tc_before is unused in a box without tc before t2; pinned
+            # so that the legacy settings, and so its results folders, stay as they were)
+            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, **kw}
         return cls(bounds=box, filters=filter_preset(name), **kw)
 
     def check(self) -> None:
