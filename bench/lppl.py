@@ -3,7 +3,8 @@ confidence-indicator grid (S&P 500 1985-01-02..1987-10-16, window 250, smallest 
 steps 10 and 10: 920 fits), side by side with the ``lppls`` package when it is
 installed (the optional extra ``bench``).
 
-Run ``python -m bench.lppl [--json] [--quick] [--engine-only] [--filter PRESET]``; the
+Run ``python -m bench.lppl [--json] [--quick] [--engine-only] [--filter PRESET]
+[--reference-cache CSV]``; the
 engine's figures are measured with the preset's filters in its search box (default
 ``sornette2015`` in the wide box; ``legacy`` gives the earlier box and grid), and
 ``filter``, ``search_box``, ``engine_share_on_search_edge`` and
@@ -34,7 +35,9 @@ Figures (seconds are wall-clock medians on the machine that runs it):
   found a lower optimum than the reference), ``engine_share_at_optimum_reference_inside``
   and ``engine_share_at_optimum_both_inside`` (the same share over the windows whose
   reference optimum, or both optima, lie inside the box: an optimum on the box's edge
-  never qualifies, so these are the fits whose verdict the search decides);
+  never qualifies, so these are the fits whose verdict the search decides;
+  ``--reference-cache`` keeps the reference optima between runs, since they do not
+  depend on the engine);
   ``engine_projected_djia_minutes_1_core``
   and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
   day at the measured rate; ``engine_kernel_build``: which build of the compiled kernels
@@ -215,7 +218,7 @@ class BenchError(Exception):
     """A comparison that cannot be made (its reason)."""
 
 
-def _engine(quick: bool, preset: str = "sornette2015") -> dict:
+def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> dict:
     from toolbox.markets.lppl import decimal_year
     from toolbox.errors import FitError
     from toolbox.markets.lppl import native
@@ -263,7 +266,7 @@ def _engine(quick: bool, preset: str = "sornette2015") -> dict:
     ipopt_rate = k / (time.process_time() - c0)
     total = (dj.size - 749) * len(lengths)
     n_win = 20 if quick else 200
-    df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts)
+    df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts, reference_cache=reference_cache)
     rows = fit_end_dates(dj.index, p, t, np.arange(starts[0], starts[0] + days), lengths, opts)
     edge = np.array([r["on_edge"] for r in rows])
     qual = np.array([r["qualified"] for r in rows])
@@ -293,13 +296,14 @@ def _engine(quick: bool, preset: str = "sornette2015") -> dict:
             "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 
-def measure(quick: bool = False, engine_only: bool = False, preset: str = "sornette2015") -> dict:
+def measure(quick: bool = False, engine_only: bool = False, preset: str = "sornette2015",
+            reference_cache=None) -> dict:
     """The benchmark figures (see the module docstring)."""
     from toolbox.markets.lppl.common import filter_preset
 
     filter_preset(preset)  # an unknown name fails before any work
     if engine_only:
-        return _engine(quick, preset)
+        return _engine(quick, preset, reference_cache)
     s = load_index("sp500")
     out = {}
     f, fit_s, all_s, at_opt, n_all = _our_fit(s, 3 if quick else 15)
@@ -315,7 +319,7 @@ def measure(quick: bool = False, engine_only: bool = False, preset: str = "sorne
     out["indicator_s"] = ind.seconds
     out["indicator_fits"] = int(len(ind.fits))
     out["indicator_fits_per_s_per_core"] = len(ind.fits) / (time.process_time() - c0)
-    out.update(_engine(quick, preset))
+    out.update(_engine(quick, preset, reference_cache))
     if quick:
         out["lppls_comparison"] = "not run with --quick (it needs the lppls package and minutes)"
         return out
@@ -356,11 +360,14 @@ def main(argv=None) -> int:
     ap.add_argument("--engine-only", action="store_true", help="only the batched engine's figures")
     ap.add_argument("--filter", default="sornette2015", metavar="PRESET",
                     help="the engine's filter preset and its search box (sornette2015, lppls, legacy)")
+    ap.add_argument("--reference-cache", default=None, metavar="CSV",
+                    help="reference optima of the share at the optimum, read where present and "
+                         "written back (the dense-grid reference does not depend on the engine)")
     args = ap.parse_args(argv)
     from toolbox.errors import InputError
 
     try:
-        res = measure(args.quick, args.engine_only, args.filter)
+        res = measure(args.quick, args.engine_only, args.filter, args.reference_cache)
     except (BenchError, InputError) as exc:
         print(f"bench.lppl: {exc}", file=sys.stderr)
         return 2

@@ -18,7 +18,8 @@ def quick_parts(monkeypatch):
     monkeypatch.setattr(bl, "_our_fit", lambda s, repeats: (fit, 0.02, 0.3, 40, 60))
     monkeypatch.setattr(bl, "_our_fit_with_build", lambda s, repeats: 0.4)
     monkeypatch.setattr(bl, "confidence_indicator", lambda *a, **k: ind)
-    monkeypatch.setattr(bl, "_engine", lambda quick, preset="sornette2015": {"engine_fits_per_s_per_core": 2000.0})
+    monkeypatch.setattr(bl, "_engine", lambda quick, preset="sornette2015", reference_cache=None:
+                        {"engine_fits_per_s_per_core": 2000.0})
     monkeypatch.setitem(sys.modules, "lppls", None)      # `import lppls` raises ImportError
 
 
@@ -48,3 +49,24 @@ def test_make_bench_installs_the_bench_extra(tmp_path):
     install = [i for i, c in enumerate(cmds) if "pip install" in c and ("[bench]" in c or ",bench]" in c)]
     first_bench = next(i for i, c in enumerate(cmds) if "-m bench." in c)
     assert install and install[0] < first_bench
+
+
+def test_unknown_filter_preset_one_line_exit_2(capsys):
+    rc = bl.main(["--engine-only", "--quick", "--filter", "nope"])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "unknown filter preset 'nope'" in err
+
+
+def test_filter_preset_reaches_the_engine_figures(monkeypatch, capsys):
+    seen = []
+
+    def engine(quick, preset="sornette2015", reference_cache=None):
+        seen.append(preset)
+        return {"filter": preset, "engine_fits_per_s_per_core": 1.0}
+
+    monkeypatch.setattr(bl, "_engine", engine)
+    for name in ("legacy", "lppls", "sornette2015"):
+        assert bl.main(["--engine-only", "--json", "--filter", name]) == 0
+        assert json.loads(capsys.readouterr().out)["filter"] == name
+    assert seen == ["legacy", "lppls", "sornette2015"]

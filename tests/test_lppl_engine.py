@@ -168,3 +168,29 @@ def test_ipopt_takes_over_where_newton_does_not_converge(sp500):
     for a, b in zip(cut, ref):
         assert a["n_polished"] == b["n_polished"] + 1  # the IPOPT fallback ran
         assert a["sse"] <= b["sse"] * (1 + 1e-6)
+
+
+def test_share_at_optimum_reads_its_reference_cache(tmp_path, monkeypatch):
+    """The dense-grid reference is fitted once per window and settings, then read back."""
+    from toolbox.markets.data import load_index
+    from toolbox.markets.lppl import lppls as lp
+    from toolbox.markets.lppl.engine import EngineOptions, share_at_optimum
+
+    s = load_index("djia").loc["1950-01-01":"1953-12-31"]
+    opts = EngineOptions.preset("legacy")
+    ref = lp.LpplsOptions(bounds=opts.bounds, grid=(3, 2, 4), polish=2, min_obs=8)
+    cache = tmp_path / "ref.csv"
+    a = share_at_optimum(s, [200, 150], n_windows=3, seed=1, options=opts, reference=ref, reference_cache=cache)
+    assert cache.is_file() and len(a) == 3
+
+    def refuse(*args, **kw):
+        raise AssertionError("the reference was refitted")
+
+    monkeypatch.setattr(lp, "fit_lppls", refuse)
+    b = share_at_optimum(s, [200, 150], n_windows=3, seed=1, options=opts, reference=ref, reference_cache=cache)
+    assert np.array_equal(a["sse_reference"].to_numpy(), b["sse_reference"].to_numpy())
+    assert list(a["at_optimum"]) == list(b["at_optimum"])
+    # other reference settings are not read from it
+    ref2 = lp.LpplsOptions(bounds=opts.bounds, grid=(3, 2, 5), polish=2, min_obs=8)
+    with pytest.raises(AssertionError, match="refitted"):
+        share_at_optimum(s, [200, 150], n_windows=1, seed=1, options=opts, reference=ref2, reference_cache=cache)

@@ -183,8 +183,8 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     if opts.bounds.tc_frac_min is not None:
         inbox &= dtc[None, :] >= opts.bounds.tc_frac_min * spans[:, None] * (1 + 1e-12)
     if use_native(opts.kernel):
-        sse = screen_sse(t2 - tt, yy, dtc, m, om, lengths)
-        sse = np.where(inbox[:, :, None, None] & np.isfinite(sse), sse, np.inf)
+        sse = screen_sse(t2 - tt, yy, dtc, m, om, lengths, valid=inbox)
+        sse[~np.isfinite(sse)] = np.inf     # outside the box (not read off) and singular cells
         return sse, (dtc, m, om)
     T, Mm, W = dtc.size, m.size, om.size
     bs = int(np.gcd.reduce(lengths))
@@ -406,7 +406,7 @@ def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, leng
 
 def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int = 200, seed: int = 0,
                      options: Optional[EngineOptions] = None, reference: Optional[LpplsOptions] = None,
-                     rtol: float = 1e-6) -> pd.DataFrame:
+                     rtol: float = 1e-6, reference_cache=None) -> pd.DataFrame:
     """The engine against a dense-grid reference optimum on randomly drawn windows.
 
     Windows: ``n_windows`` (end date, length) pairs drawn with
@@ -420,6 +420,12 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
     optimum on the edge of the box: such a fit never qualifies under the published
     presets), rel_excess, at_optimum
     (``sse_engine <= sse_reference (1 + rtol)``).
+
+    ``reference_cache``: a CSV file of reference optima (end, n_obs, the reference's
+    settings, sse_reference, reference_on_edge). The reference does not depend on the
+    engine, so the optima found there for the same window and settings are read instead
+    of refitted (minutes each on the wide box); the others are fitted and the file is
+    written again with them (through :mod:`toolbox.output`).
     """
     from toolbox.markets.lppl.common import decimal_year
     from toolbox.markets.lppl.lppls import fit_lppls
@@ -439,14 +445,50 @@ def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int =
         raise FitError(f"{dates.size} observations, fewer than the longest window of {max(lengths)}")
     ends = rng.integers(lo, dates.size, size=int(n_windows))
     Ls = rng.choice(lengths, size=int(n_windows))
-    rows = []
+    key = _reference_key(ref)
+    cache = _read_reference_cache(reference_cache)
+    rows, new = [], []
     for e, L in zip(ends, Ls):
         e, L = int(e), int(L)
         r = fit_end_date(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, opts, only=[L])[0]
-        f = fit_lppls(series.iloc[e + 1 - L:e + 1], options=ref)
-        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": f.sse,
-                     "engine_on_edge": bool(r["on_edge"]), "reference_on_edge": bool(f.active_bounds)})
+        hit = cache.get((str(dates[e].date()), L, key))
+        if hit is None:
+            f = fit_lppls(series.iloc[e + 1 - L:e + 1], options=ref)
+            hit = (float(f.sse), bool(f.active_bounds))
+            new.append({"end": str(dates[e].date()), "n_obs": L, "reference": key, "sse_reference": hit[0],
+                        "reference_on_edge": hit[1]})
+            cache[(new[-1]["end"], L, key)] = hit
+        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": hit[0],
+                     "engine_on_edge": bool(r["on_edge"]), "reference_on_edge": hit[1]})
+    if reference_cache is not None and new:
+        from toolbox.output import write_csv
+
+        out = pd.DataFrame([{"end": k[0], "n_obs": k[1], "reference": k[2], "sse_reference": v[0],
+                             "reference_on_edge": v[1]} for k, v in cache.items()])
+        write_csv(out, str(reference_cache), flag="reference cache", float_format="%.17g", index=False)
     df = pd.DataFrame(rows)
     df["rel_excess"] = df["sse_engine"] / df["sse_reference"] - 1.0
     df["at_optimum"] = df["rel_excess"] <= rtol
     return df
+
+
+def _reference_key(ref: LpplsOptions) -> str:
+    """The settings a reference optimum depends on, as one string (box, grid, polish, tol)."""
+    b = ref.bounds
+    return (f"tc[{b.tc_frac_min},{b.tc_frac_max}] gap{b.tc_gap_days} m{list(b.m)} omega{list(b.omega)} "
+            f"grid{list(ref.grid)} polish{ref.polish} tol{ref.tol:g}")
+
+
+def _read_reference_cache(path) -> Dict[tuple, tuple]:
+    """(end, n_obs, settings) -> (sse, on_edge) from a reference cache file (empty when
+    there is none); a file that is not one is an InputError."""
+    from pathlib import Path
+
+    if path is None or not Path(path).is_file():
+        return {}
+    try:
+        df = pd.read_csv(path, dtype={"end": str, "reference": str})
+        return {(str(r.end), int(r.n_obs), str(r.reference)): (float(r.sse_reference), bool(r.reference_on_edge))
+                for r in df.itertuples(index=False)}
+    except (ValueError, AttributeError, KeyError, pd.errors.ParserError) as exc:
+        raise InputError(f"{path}: not a reference cache of share_at_optimum ({exc})") from None

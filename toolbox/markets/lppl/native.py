@@ -89,12 +89,13 @@ static void fc_cos_sin(int64_t n, const double *restrict ph, double *restrict c,
 
 /* One end date. gap[n] = t2 - t(n-th point backwards from the end date), yy the log
    prices (same order, centred on the last), dtc the tc - t2 cells, mm and om the m and
-   omega cells; lengths[order[p]] ascending. Output sse (K, T, M, W);
-   NaN where the centred Gram matrix is not positive definite. */
+   omega cells; lengths[order[p]] ascending; valid (K, T) or NULL: the tc cells inside
+   each window's box (the others are not read off). Output sse (K, T, M, W), left as
+   given outside valid; NaN where the centred Gram matrix is not positive definite. */
 int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                    int64_t T, const double *dtc, int64_t M, const double *mm,
                    int64_t W, const double *om, int64_t K, const int64_t *lengths,
-                   const int64_t *order, double *sse)
+                   const int64_t *order, const uint8_t *valid, double *sse)
 {
     const int64_t MW = M * W;
     double *acc = malloc(sizeof(double) * (size_t)(8 * MW + 3 * M + PB * (1 + 2 * M + 6 * W)));
@@ -155,6 +156,7 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                 }
                 while (p < K && lengths[order[p]] == n + 1) {
                     const int64_t k = order[p++];
+                    if (valid && !valid[k * T + it]) continue;   /* outside this window's box */
                     const double nn = (double)(n + 1);
                     const double ym = sy / nn, syyc = syy - sy * ym;
                     double *out = sse + (k * T + it) * MW;
@@ -336,7 +338,7 @@ def _load(so) -> Optional[ctypes.CDLL]:
     try:
         lib = ctypes.CDLL(str(so))
         i64, ptr = ctypes.c_int64, ctypes.c_void_p
-        lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr]
+        lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr, ptr]
         lib.fc_lppl_screen.restype = ctypes.c_int
         lib.fc_lppl_moments.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, i64, ptr]
         lib.fc_lppl_moments.restype = ctypes.c_int
@@ -456,9 +458,11 @@ def _f64(a) -> np.ndarray:
 
 
 def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, om: np.ndarray,
-               lengths: np.ndarray) -> np.ndarray:
-    """The screen's slaved cost (K, T, M, W) of one end date (NaN where singular); the
-    points ordered backwards from the end date (``gap = t2 - t``, ``yy`` centred prices)."""
+               lengths: np.ndarray, valid: Optional[np.ndarray] = None) -> np.ndarray:
+    """The screen's slaved cost (K, T, M, W) of one end date (NaN where singular, and
+    outside ``valid``, (K, T) booleans: the tc cells inside each window's box, when
+    given); the points ordered backwards from the end date (``gap = t2 - t``, ``yy``
+    centred prices)."""
     lib = _library()
     gap, yy, dtc, m, om = (_f64(a) for a in (gap, yy, dtc, m, om))
     lengths = np.ascontiguousarray(lengths, dtype=np.int64)
@@ -467,8 +471,12 @@ def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, 
     if int(lengths.max()) > gap.size or int(lengths.min()) < 1:
         raise FitError("window lengths must lie between 1 and the number of points")
     out = np.full((K, T, M, W), np.nan)
+    ok = None if valid is None else np.ascontiguousarray(valid, dtype=np.uint8)
+    if ok is not None and ok.shape != (K, T):
+        raise ValueError("valid must have one row per window length and one column per tc cell")
     if lib.fc_lppl_screen(gap.size, gap.ctypes.data, yy.ctypes.data, T, dtc.ctypes.data, M, m.ctypes.data, W,
-                          om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data, out.ctypes.data) != 0:
+                          om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data,
+                          None if ok is None else ok.ctypes.data, out.ctypes.data) != 0:
         raise MemoryError("fc_lppl_screen: out of memory")
     return out
 
