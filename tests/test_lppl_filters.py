@@ -333,3 +333,28 @@ def test_indicator_json_names_the_preset_and_counts_edge_fits(capsys, name):
     assert {"qualified_on_search_edge", "qualified_fits", "share_on_search_edge"} <= set(d)
     if name == "sornette2015":
         assert d["qualified_on_search_edge"] == 0
+
+
+def test_scan_json_names_the_preset_asked_for(tmp_path, capsys):
+    f = tmp_path / "constant.csv"
+    _flat().rename_axis("date").rename("close").to_csv(f)
+    rc = main(["lppl", "scan", str(f), "--window-min", "125", "--window-max", "250", "--window-step", "25",
+               "--filter", "legacy", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert json.loads(out)["filter"] == "legacy"
+
+
+def test_backtest_json_names_the_preset_asked_for(tmp_path, capsys):
+    f = tmp_path / "path.csv"
+    s = _path([(0, 100), (400, 200), (430, 160), (480, 170), (510, 136), (700, 150)])
+    s.rename_axis("date").rename("close").to_csv(f)
+    rc = main(["lppl", "backtest", "--input", str(f), "--date-column", "date", "--value-column", "close",
+               "--window-min", "125", "--window-max", "250",
+               "--window-step", "125", "--day-step", "50", "--horizon", "60", "--workers", "1",
+               "--filter", "lppls", "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["filter"] == "lppls" and d["qualified_on_search_edge"] == 0
+    assert set(d["by_crash_type"]) == set(CRASH_TYPES)
