@@ -45,8 +45,15 @@ def type_rows(name: str, d: dict) -> List[dict]:
                                  "horizon (days)": int(h), "signal": sig, "crashes scored": v["crashes_scored"],
                                  "alarms": n_al, "hit rate": r["hit_rate"], "precision": r["precision"],
                                  "false alarms / year": r["false_alarms_per_year"], "AUROC": r["auroc"],
-                                 "median lead (days)": r["lead_time_days_median"]})
+                                 "median lead (days)": r["lead_time_days_median"],
+                                 "90% interval of the hit rate (random)": _iv90(r) if sig == "random" else ""})
     return rows
+
+
+def _iv90(r) -> str:
+    """The random alarms' 90% Monte Carlo interval of the hit rate, as text."""
+    lo, hi = (r.get("interval_90") or {}).get("hit_rate", (None, None))
+    return "n/a" if lo is None or hi is None else f"{lo:.2f}..{hi:.2f}"
 
 
 def edge_row(name: str, d: dict, ind) -> dict:
