@@ -114,12 +114,20 @@ def _ekf_costs(res, repeats: int) -> dict:
             "ekf_samples_per_run": int(n)}
 
 
+def _transfer_bytes(res) -> dict:
+    """What one block of runs sends to a local worker (pickled) and what the calibrated
+    designs weigh (sent once per worker)."""
+    return {"benchmark_block_job_bytes": int(res.block_job_bytes),
+            "benchmark_calibrated_design_bytes": int(sum(res.shipped_bytes.values()))}
+
+
 def measure_benchmark(quick: bool = False) -> dict:
     """The default FDI benchmark's wall time and scoreboard (see the module docstring)."""
     import os
     import statistics
 
     from toolbox.fdi.benchmark.campaign import default_campaign
+    from toolbox.fdi.benchmark.costs import SETUP_PREFIX, per_run_ms, projected_wall_s
     from toolbox.fdi.benchmark.report import benchmark_json
     from toolbox.fdi.benchmark.runner import run_benchmark
 
@@ -127,6 +135,7 @@ def measure_benchmark(quick: bool = False) -> dict:
     c = full.scaled(BENCHMARK_QUICK_RUNS) if quick else full
     reps = BENCHMARK_REPEATS if quick else 1
     runs_, walls, per_design, fly = [], [], {}, []
+    stage_ms: dict = {}
     for _ in range(reps):     # designs are prepared once per process: repeats cost runs only
         res = run_benchmark(c, None, workers=1 if quick else WORKERS, progress=False)
         runs_.append(res)
@@ -134,9 +143,16 @@ def measure_benchmark(quick: bool = False) -> dict:
         for n, v in res.design_seconds.items():
             per_design.setdefault(n, []).append(v / c.runs)
         fly.append(res.fly_s / c.runs)
+        for k, v in per_run_ms(res.stage_cpu_s, c.runs).items():
+            stage_ms.setdefault(k, []).append(v)
     res = runs_[0]
     js = benchmark_json(res)
     wall = statistics.median(walls)
+    # the set-up as the first repeat paid it (designs prepared; later repeats reuse them)
+    setup_cpu = {k: v for k, v in res.stage_cpu_s.items() if k.startswith(SETUP_PREFIX)}
+    run_ms = {k: statistics.median(v) for k, v in stage_ms.items()}
+    cpu_wall = projected_wall_s({**setup_cpu, **{k: v * c.runs / 1e3 for k, v in run_ms.items()}},
+                                c.runs, full.runs, WORKERS)
     out = {"benchmark_runs": c.runs, "benchmark_wall_s": res.elapsed_s,
            "benchmark_full_runs": full.runs, "benchmark_wall_full_s": wall,
            "benchmark_wall_full_s_repeats": walls, "benchmark_repeats": reps,
@@ -147,6 +163,14 @@ def measure_benchmark(quick: bool = False) -> dict:
                                           for n, v in per_design.items()},
            "benchmark_fly_s_per_run": statistics.median(fly),
            "benchmark_setup_s": res.setup_s,
+           # where the time goes, in CPU time (the machine is shared; see the docstring)
+           "benchmark_stage_cpu_ms_per_run": run_ms,
+           "benchmark_per_run_cpu_ms": sum(run_ms.values()),
+           "benchmark_setup_stage_cpu_s": setup_cpu,
+           "benchmark_setup_cpu_s": sum(setup_cpu.values()),
+           "benchmark_wall_full_cpu_s": cpu_wall,
+           "benchmark_meets_target_cpu": cpu_wall <= BENCHMARK_TARGET_S,
+           **_transfer_bytes(res),
            "scoreboard": {"flight_hours": js["flight_hours"], "runs": js["runs"],
                           "designs": {n: {k: d[k] for k in (
                               "false_alarms_per_hour", "false_alarms_per_hour_upper95",
@@ -183,6 +207,17 @@ def describe(r: dict) -> None:
           + ", ".join(f"{n} {v:.3f}" for n, v in r["benchmark_design_s_per_run"].items())
           + (f"; projections {', '.join(f'{w:.0f}' for w in r['benchmark_wall_full_s_repeats'])} s"
              if r["benchmark_repeats"] > 1 else ""))
+    sm = r["benchmark_stage_cpu_ms_per_run"]
+    print(f"  CPU per run {r['benchmark_per_run_cpu_ms']:.1f} ms ({med}): "
+          + ", ".join(f"{k} {v:.1f}" for k, v in sm.items()))
+    print(f"  set-up CPU {r['benchmark_setup_cpu_s']:.1f} s: "
+          + ", ".join(f"{k[len('setup:'):]} {v:.1f}" for k, v in
+                      r["benchmark_setup_stage_cpu_s"].items() if v >= 0.05))
+    print(f"  projected from CPU time on {r['benchmark_workers']} idle cores: "
+          f"{r['benchmark_wall_full_cpu_s']:.0f} s for {r['benchmark_full_runs']} runs; target "
+          f"{r['benchmark_target_s']:.0f} s ({'met' if r['benchmark_meets_target_cpu'] else 'NOT met'})")
+    print(f"  sent to a worker: {r['benchmark_block_job_bytes']} bytes per block of runs, "
+          f"{r['benchmark_calibrated_design_bytes'] / 1e6:.1f} MB of calibrated designs once")
     if "ekf_speedup" in r:
         print(f"  EKF filter per run ({r['ekf_samples_per_run']} samples): batched in one compiled "
               f"call {r['ekf_batched_s_per_run'] * 1e3:.0f} ms, the per-run loop it replaces "

@@ -400,7 +400,8 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
                store: Optional[ChunkStore] = None, executor: Optional[cf.Executor] = None,
                workers: Optional[int] = None, desc: str = "",
                progress: Optional[bool] = None,
-               weights: Optional[Sequence[int]] = None, unit: str = "it") -> List[Any]:
+               weights: Optional[Sequence[int]] = None, unit: str = "it",
+               initializer: Optional[Callable[[], None]] = None) -> List[Any]:
     """Apply ``fn`` to every chunk and return the results in chunk order.
 
     Parameters
@@ -424,6 +425,10 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
         Units of each chunk for the progress bar (e.g. runs per chunk; default 1).
     unit : str
         Name of a unit on the bar ("run", "fit").
+    initializer : callable, optional
+        Picklable; run once in each local worker process before its first chunk (e.g.
+        to hand every worker a large object once instead of with every chunk). Not run
+        for an ``executor`` nor in this process.
 
     Notes
     -----
@@ -459,7 +464,7 @@ def map_chunks(fn: Callable[[Any], Any], chunks: Sequence[Any], *,
                 bar.update(w[i])
         elif todo:
             own = executor is None
-            ex = make_executor(nw) if own else executor
+            ex = make_executor(nw, initializer) if own else executor
             futs: Dict[Any, int] = {}
             try:
                 futs = {ex.submit(fn, chunks[i]): i for i in todo}
@@ -487,7 +492,8 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
                  executor: Optional[cf.Executor] = None, workers: Optional[int] = None,
                  chunksize: Optional[int] = None, desc: str = "",
                  progress: Optional[bool] = None, weights: Optional[Sequence[int]] = None,
-                 unit: str = "it") -> List[Any]:
+                 unit: str = "it", initializer: Optional[Callable[[], None]] = None
+                 ) -> List[Any]:
     """Apply ``fn`` to every item, in parallel, and return the results in item order.
 
     Parameters
@@ -504,6 +510,8 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
         Items per submitted task (default: about four tasks per worker).
     weights, unit : sequence of int, str, optional
         Units of each item on the progress bar (e.g. runs per block) and their name.
+    initializer : callable, optional
+        Run once in each local worker process (see :func:`map_chunks`).
     """
     items = list(items)
     n = len(items)
@@ -521,7 +529,7 @@ def parallel_map(fn: Callable[[Any], Any], items: Sequence[Any], *,
         cw.append(sum(iw[k:k + len(c)]))
         k += len(c)
     parts = map_chunks(partial_apply(fn), chunks, executor=executor, workers=nw, desc=desc,
-                       progress=progress, weights=cw, unit=unit)
+                       progress=progress, weights=cw, unit=unit, initializer=initializer)
     return [r for part in parts for r in part]
 
 

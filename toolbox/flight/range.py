@@ -20,6 +20,7 @@ to the last bit as one of a range that does not draw units.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Dict, Optional, Tuple
 
@@ -338,9 +339,34 @@ def _check_failures(failures, runs: int):
     return out
 
 
+#: this process's seconds flying, per stage: ``{stage: [wall_s, cpu_s]}`` (see
+#: :func:`fly_seconds`)
+_FLY_SECONDS: Dict[str, list] = {}
+
+
+def _clocked(stage: str, w0: float, c0: float) -> Tuple[float, float]:
+    w, c = time.perf_counter(), time.process_time()
+    acc = _FLY_SECONDS.setdefault(stage, [0.0, 0.0])
+    acc[0] += w - w0
+    acc[1] += c - c0
+    return w, c
+
+
+def fly_seconds(reset: bool = True) -> Dict[str, Tuple[float, float]]:
+    """Wall and CPU seconds this process has spent flying batches of runs since the last
+    reset, per stage: ``inputs`` (each run's draws: uncertainty, turbulence, sensor
+    errors and units, failure inputs), ``simulate`` (the compiled closed loop),
+    ``checks`` (departures from the data, the truth's flags and units)."""
+    out = {k: (v[0], v[1]) for k, v in _FLY_SECONDS.items()}
+    if reset:
+        _FLY_SECONDS.clear()
+    return out
+
+
 def _batch_worker(job):
     cfg, seed, indices = job[:3]
     fails = job[3] if len(job) > 3 else None
+    w0, c0 = time.perf_counter(), time.process_time()
     prep = _cached_prepared(cfg)
     parts = [prep.run_inputs(seed, i, None if fails is None else fails[b])
              for b, i in enumerate(indices)]
@@ -348,8 +374,10 @@ def _batch_worker(job):
     U = np.stack([p[1] for p in parts])
     P = np.stack([p[2] for p in parts])
     hold = len(job) > 4 and job[4] == "hold"
+    w0, c0 = _clocked("inputs", w0, c0)
     with np.errstate(all="ignore"):
         _, R = prep.sim.run_batch(X0, U, P, full=True, keep_states=False)
+    w0, c0 = _clocked("simulate", w0, c0)
     dep = np.full(len(indices), np.nan)
     for b, i in enumerate(indices):
         try:
@@ -366,6 +394,7 @@ def _batch_worker(job):
     if fails is not None:
         flags = np.stack([actuator_inputs(f[0], prep.t[:-1], prep.true_model.channels)[1]
                           for f in fails])
+    _clocked("checks", w0, c0)
     return (R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts]), dep, flags,
             units)
 

@@ -33,6 +33,7 @@ naming several surfaces are ``"elevator+rudder:jam"``, never right here. No esti
 """
 from __future__ import annotations
 
+import weakref
 from typing import List, Optional
 
 import numpy as np
@@ -52,6 +53,10 @@ def code_label(code: str) -> Optional[str]:
     if code not in FAULT_CODES:
         return None
     return "+".join(s for s, on in zip(_SURF, FAULT_CODES[code]) if on) + ":jam"
+
+
+#: per batch (while it lives), the thesis residual by nominal model, trim, sample and step
+_SHARED_RESIDUALS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 class _DesignerBaseline(Design):
@@ -80,7 +85,19 @@ class _DesignerBaseline(Design):
     # -------------------------------------------------------------- residuals
     def thesis_residuals(self, batch: RunBatch) -> np.ndarray:
         """Measured minus nominal-model outputs ``(runs, n_samples, 6)`` (deg, deg/s), the
-        model fed the FCS's commands step by step."""
+        model fed the FCS's commands step by step.
+
+        The three baselines compute this same residual of a batch (the same nominal
+        model, trim and sample): it is computed once per batch and shared (kept with the
+        batch while it lives, :data:`_SHARED_RESIDUALS`); a caller gets its own copy."""
+        key = (id(self._sim), self.z0.tobytes(), int(self.every), float(self.knowledge.dt_s))
+        per_batch = _SHARED_RESIDUALS.setdefault(batch, {})
+        R = per_batch.get(key)
+        if R is None:
+            R = per_batch[key] = self._thesis_residuals(batch)
+        return R.copy()
+
+    def _thesis_residuals(self, batch: RunBatch) -> np.ndarray:
         from models.f16.parameters import RAD2DEG
         from toolbox.flight.range import select_measurements
 
@@ -186,6 +203,7 @@ class EKFDesign(_DesignerBaseline):
 
         super().prepare(knowledge)
         self.ekf = ExtendedKalman(self.plant.op, _OUTPUTS, noise=self.cfg.noise, compiled=True)
+        self.ekf.batch_step()       # built here: worker processes inherit it
 
     def detection_residuals(self, batch: RunBatch, R_open: np.ndarray):
         from toolbox.flight.range import select_measurements

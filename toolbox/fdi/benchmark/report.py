@@ -128,10 +128,24 @@ def benchmark_json(run) -> Dict[str, object]:
                    "elapsed_s": run.elapsed_s, "workers": run.workers,
                    "setup_s": run.setup_s, "fly_s": run.fly_s,
                    "fly_ms_per_run": 1e3 * run.fly_s / max(c.runs, 1),
+                   "costs": _costs(run),
                    "false_alarms_per_hour_budget": run.budget,
                    "minimum_detectable_fault_deg": run.mdf_deg,
                    "minimum_detectable_sensor_fault": getattr(run, "mdf_sensor", {}),
                    "campaign": camp})
+
+
+def _costs(run) -> dict:
+    """Where the time went (:mod:`toolbox.fdi.benchmark.costs`): wall and CPU seconds
+    per stage, the per-run stages' CPU milliseconds per run."""
+    from toolbox.fdi.benchmark.costs import per_run_ms
+
+    wall = dict(getattr(run, "stage_seconds", {}) or {})
+    cpu = dict(getattr(run, "stage_cpu_s", {}) or {})
+    return {"stage_wall_s": wall, "stage_cpu_s": cpu,
+            "cpu_ms_per_run": per_run_ms(cpu, run.campaign.runs),
+            "note": "CPU seconds per stage of the set-up (once) and of the runs (summed over "
+                    "the workers); wall seconds stretch with the machine's load"}
 
 
 def plot_detection_by_size(run, path=None):

@@ -18,6 +18,7 @@ draws depend only on the seed and its index.
 """
 from __future__ import annotations
 
+import functools
 import importlib
 import sys
 import time
@@ -29,6 +30,7 @@ import pandas as pd
 
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
+from toolbox.fdi.benchmark.costs import StageClock
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
 from toolbox.fdi.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
@@ -109,20 +111,51 @@ def resolve_designs(names: Optional[Sequence[str]]) -> Tuple[str, ...]:
 
 
 _DESIGN_CACHE: Dict[tuple, object] = {}
+#: calibrated designs by digest, pickled: put here by the parent process (and by
+#: :func:`_install_shipped` in each local worker, once), looked up by the blocks' digests
+_SHIPPED: Dict[str, bytes] = {}
+
+
+def _install_shipped(blobs: Dict[str, bytes]) -> None:
+    """A local worker's initializer: the calibrated designs, once per worker (not with
+    every block of runs)."""
+    _SHIPPED.update(blobs)
+
+
+def _ship(blob: bytes) -> str:
+    import hashlib
+
+    digest = hashlib.sha256(blob).hexdigest()
+    if len(_SHIPPED) > 8:
+        _SHIPPED.clear()
+    _SHIPPED[digest] = blob
+    return digest
 
 
 def _prepared_design(name: str, budget: float, knowledge: DesignerKnowledge, shipped=None):
     """The design prepared for ``knowledge`` (cached per process); ``shipped``: the
-    pickled calibrated design, used instead of preparing."""
+    calibrated design to use instead of preparing - its pickle, its digest (a key of
+    :data:`_SHIPPED`) or both ``(digest, pickle)``."""
     import pickle
 
-    key = (name, float(budget), knowledge, None if shipped is None else hash(shipped))
+    digest, blob = None, None
+    if isinstance(shipped, tuple):
+        digest, blob = shipped
+    elif isinstance(shipped, str):
+        digest = shipped
+    elif shipped is not None:
+        digest, blob = str(hash(shipped)), shipped
+    key = (name, float(budget), knowledge, digest)
     d = _DESIGN_CACHE.get(key)
     if d is None:
         if len(_DESIGN_CACHE) > 16:
             _DESIGN_CACHE.clear()
-        if shipped is not None:
-            d = pickle.loads(shipped)
+        if digest is not None:
+            blob = _SHIPPED.get(digest) if blob is None else blob
+            if blob is None:
+                raise InputError(f"design {name!r}: its calibrated state did not reach this "
+                                 "worker")
+            d = pickle.loads(blob)
         else:
             d = make_design(name, budget)
             d.prepare(knowledge)
@@ -241,23 +274,42 @@ def _knowledge(rcfg) -> DesignerKnowledge:
 
 
 def _block_job(job):
+    """Fly one block, let every design diagnose it, score: ``(rows, secs)`` with
+    ``secs`` the block's wall seconds flying (``_fly``) and per design, and
+    ``secs["_stages"]``: the per-stage ``(wall, cpu)`` seconds
+    (:mod:`toolbox.fdi.benchmark.costs`)."""
+    from toolbox.flight.range import fly_seconds
+
     campaign, names, budget, indices, shipped = job
+    clock = StageClock()
+    fly_seconds(reset=True)
     t0 = time.perf_counter()
-    batch, draws, truth = fly_block(campaign, indices)
-    base = _truth_rows(campaign, draws, truth)
+    with clock("fly:all"):
+        batch, draws, truth = fly_block(campaign, indices)
+        base = _truth_rows(campaign, draws, truth)
     rows, secs = [], {"_fly": time.perf_counter() - t0}
+    flown = fly_seconds(reset=True)
+    for k, (w, c) in flown.items():
+        clock.add("fly:" + k, w, c)
+    # what flying cost beyond the range's stages: the record handed to the designs and
+    # the truth's rows
+    clock.add("fly:record", clock.wall.pop("fly:all") - sum(w for w, _ in flown.values()),
+              clock.cpu.pop("fly:all") - sum(c for _, c in flown.values()))
     for name in names:
         d = _prepared_design(name, budget, batch.knowledge, shipped.get(name))
         t0 = time.perf_counter()
-        verdicts = d.diagnose(batch)
+        with clock("diagnose:" + name):
+            verdicts = d.diagnose(batch)
         secs[name] = time.perf_counter() - t0
         if len(verdicts) != len(draws):
             raise InputError(f"design {name!r} gave {len(verdicts)} verdicts for "
                              f"{len(draws)} runs")
-        for r, v in zip(base, verdicts):
-            s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
-                              "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
-            rows.append(dict(r, design=name, **s))
+        with clock("score"):
+            for r, v in zip(base, verdicts):
+                s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
+                                  "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
+                rows.append(dict(r, design=name, **s))
+    secs["_stages"] = clock.as_dicts()
     return rows, secs
 
 
@@ -274,7 +326,25 @@ def _block_frame(job) -> pd.DataFrame:
     n = max(len(job[3]), 1)
     df["cost_fly_s"] = secs["_fly"] / max(len(df), 1)
     df["cost_diagnose_s"] = [secs[d] / n for d in df["design"]]
+    wall, cpu = secs["_stages"]
+    for k in sorted(wall):
+        df[_STAGE_COLUMN + "wall:" + k] = wall[k] / max(len(df), 1)
+        df[_STAGE_COLUMN + "cpu:" + k] = cpu[k] / max(len(df), 1)
     return df
+
+
+#: a stored block's per-stage costs, spread over its rows: ``stage_s:wall:<stage>`` and
+#: ``stage_s:cpu:<stage>`` (a store written without them gives no stage breakdown)
+_STAGE_COLUMN = "stage_s:"
+
+
+def _stored_stages(scores: pd.DataFrame) -> Tuple[Dict[str, float], Dict[str, float]]:
+    wall, cpu = {}, {}
+    for col in scores.columns:
+        if col.startswith(_STAGE_COLUMN):
+            kind, stage = col[len(_STAGE_COLUMN):].split(":", 1)
+            (wall if kind == "wall" else cpu)[stage] = float(scores[col].fillna(0.0).sum())
+    return wall, cpu
 
 
 def benchmark_fingerprint(campaign: BenchmarkCampaign, names, budget: float, block: int) -> str:
@@ -378,6 +448,17 @@ class BenchmarkRun:
     #: the minimum detectable sensor bias per signal, display units
     mdf_sensor: Dict[str, float] = field(default_factory=dict)
     uses_surface_positions: Dict[str, bool] = field(default_factory=dict)
+    #: wall and CPU seconds per stage, summed over the set-up and every block
+    #: (:mod:`toolbox.fdi.benchmark.costs`: ``setup:prepare:<design>``,
+    #: ``setup:calibration_flights``, ``setup:calibrate:<design>``, ``setup:analysis``,
+    #: ``fly:inputs``, ``fly:simulate``, ``fly:checks``, ``fly:record``,
+    #: ``diagnose:<design>``, ``score``)
+    stage_seconds: Dict[str, float] = field(default_factory=dict)
+    stage_cpu_s: Dict[str, float] = field(default_factory=dict)
+    #: what a block of runs sends to a worker (pickled bytes) and each calibrated
+    #: design's pickle (sent once per local worker)
+    block_job_bytes: int = 0
+    shipped_bytes: Dict[str, int] = field(default_factory=dict)
 
     def projected_wall_s(self, runs: int, workers: int) -> float:
         """The wall time ``runs`` runs would take on ``workers`` processes at this run's
@@ -385,6 +466,15 @@ class BenchmarkRun:
         workers, plus this run's set-up."""
         per_run = (self.fly_s + sum(self.design_seconds.values())) / max(self.campaign.runs, 1)
         return self.setup_s + per_run * runs / max(int(workers), 1)
+
+    def projected_cpu_wall_s(self, runs: int, workers: int) -> float:
+        """The same projection from the CPU seconds of every stage
+        (:func:`toolbox.fdi.benchmark.costs.projected_wall_s`): the wall time on
+        ``workers`` otherwise idle cores, whatever the load this run shared its cores
+        with."""
+        from toolbox.fdi.benchmark.costs import projected_wall_s
+
+        return projected_wall_s(self.stage_cpu_s, self.campaign.runs, runs, workers)
 
 
 def n_blocks(campaign: BenchmarkCampaign, block: int = 32) -> int:
@@ -417,29 +507,50 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     names = resolve_designs(designs)
     # memory: about 1.5 kB per step and run in a block; long runs fly fewer side by side
     block = max(1, min(int(block), int(MAX_BLOCK_STEPS // max(campaign.rcfg.steps, 1))))
-    kn = _knowledge(campaign.rcfg)
-    first = {n: _prepared_design(n, false_alarms_per_hour, kn) for n in names}
+    clock = StageClock()
+    with clock("setup:knowledge"):
+        kn = _knowledge(campaign.rcfg)
+    with clock("setup:range"):
+        from toolbox.flight.range import _cached_prepared
+
+        # trimmed and compiled here once: local worker processes inherit it
+        _cached_prepared(campaign.rcfg)
+    first = {}
+    for n in names:
+        with clock("setup:prepare:" + n):
+            first[n] = _prepared_design(n, false_alarms_per_hour, kn)
     shipped: Dict[str, bytes] = {}
     calibrating = [n for n, d in first.items() if getattr(d, "needs_calibration", False)]
     if calibrating:
         import pickle
 
-        flights = calibration_flights(campaign, workers=workers, executor=executor,
-                                      progress=progress)
+        # flown once, shared by every design that calibrates
+        with clock("setup:calibration_flights"):
+            flights = calibration_flights(campaign, workers=workers, executor=executor,
+                                          progress=progress)
         for n in calibrating:
-            _DESIGN_CACHE.pop((n, float(false_alarms_per_hour), kn, None), None)
-            first[n].calibrate(flights)
-            shipped[n] = pickle.dumps(first[n])
+            with clock("setup:calibrate:" + n):
+                _DESIGN_CACHE.pop((n, float(false_alarms_per_hour), kn, None), None)
+                first[n].calibrate(flights)
+                shipped[n] = pickle.dumps(first[n])
         del flights
-    sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
-    isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
-    s_isolable = {n: isolable_sensor_faults(campaign.rcfg, s) for n, s in sensors.items()}
-    mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
-    mdf_s = minimum_detectable_sensor_faults(campaign.rcfg, false_alarms_per_hour)
+    with clock("setup:analysis"):
+        sensors = {n: tuple(getattr(d, "sensors", DEFAULT_SENSORS)) for n, d in first.items()}
+        isolable = {n: isolable_surfaces(campaign.rcfg, s) for n, s in sensors.items()}
+        s_isolable = {n: isolable_sensor_faults(campaign.rcfg, s) for n, s in sensors.items()}
+        mdf = minimum_detectable(campaign.rcfg, false_alarms_per_hour)
+        mdf_s = minimum_detectable_sensor_faults(campaign.rcfg, false_alarms_per_hour)
     setup_s = time.perf_counter() - t0
     runs = campaign.runs
+    # the calibrated designs travel once: to local workers by their initializer (each
+    # block names them by digest), to an executor's workers with every block
+    digests = {n: _ship(b) for n, b in shipped.items()}
+    per_block = ({n: (digests[n], shipped[n]) for n in shipped} if executor is not None
+                 else digests)
+    init = (functools.partial(_install_shipped, {digests[n]: shipped[n] for n in shipped})
+            if shipped and executor is None else None)
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
-             shipped) for i in range(0, runs, int(block))]
+             per_block) for i in range(0, runs, int(block))]
     if store is not None:
         if store.manifest.get("n_chunks") != len(jobs) or store.manifest.get(
                 "fingerprint") != benchmark_fingerprint(campaign, names, false_alarms_per_hour,
@@ -447,24 +558,33 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
             raise InputError(f"{store.path} holds a different benchmark run than this one")
         frames = map_chunks(_block_frame, jobs, store=store, executor=executor, workers=workers,
                             desc="benchmark", progress=progress,
-                            weights=[len(j[3]) for j in jobs], unit="run")
+                            weights=[len(j[3]) for j in jobs], unit="run", initializer=init)
         scores = pd.concat(frames, ignore_index=True)
         secs = {n: float(scores.loc[scores["design"] == n, "cost_diagnose_s"].sum())
                 for n in names}
         fly_s = float(scores["cost_fly_s"].sum())
-        scores = scores.drop(columns=list(_COST_COLUMNS))
+        clock.merge(*_stored_stages(scores))
+        scores = scores.drop(columns=list(_COST_COLUMNS) + [
+            c for c in scores.columns if c.startswith(_STAGE_COLUMN)])
     else:
         parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
                              desc="benchmark", progress=progress,
-                             weights=[len(j[3]) for j in jobs], unit="run")
+                             weights=[len(j[3]) for j in jobs], unit="run", initializer=init)
         rows = [r for p in parts for r in p[0]]
         secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
         scores = pd.DataFrame(rows)
         fly_s = float(sum(p[1]["_fly"] for p in parts))
+        for p in parts:
+            clock.merge(*p[1]["_stages"])
     nw = cap_workers(workers)[0] if executor is None else -1
+    wall, cpu = clock.as_dicts()
+    import pickle
+
+    job_bytes = len(pickle.dumps(jobs[0])) if jobs else 0
     return BenchmarkRun(campaign, names, float(false_alarms_per_hour), scores,
                         time.perf_counter() - t0, secs, isolable,
                         {n: str(getattr(d, "description", "")) for n, d in first.items()}, mdf, nw,
                         setup_s, fly_s, sensors, s_isolable, mdf_s,
                         {n: bool(getattr(d, "uses_surface_positions", False))
-                         for n, d in first.items()})
+                         for n, d in first.items()}, wall, cpu, job_bytes,
+                        {n: len(b) for n, b in shipped.items()})
