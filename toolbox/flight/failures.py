@@ -215,14 +215,13 @@ def sensor_inputs(failures: Sequence[SensorFailure], t: np.ndarray, suite, dt_s:
     bias = suite.draw_bias(rng)
     white = rng.standard_normal((n, nm))
     unit_scale, unit_noise, delay = suite.draw_run(rng, dt_s, max_delay_steps)
-    scale = np.ones((n, nm))
+    # the noise-scale and stuck arrays only where a failure needs them (a scale of 1 and
+    # no stuck step change nothing: the same numbers)
+    scale, stuck = None, None
     gain = np.tile(unit_scale, (n, 1))
     add = np.zeros((n, nm))
-    stuck = np.zeros((n, nm), bool)
     flags = np.zeros((n, nm))
-    k = np.arange(n)
-    period = suite.period_steps(dt_s)
-    upd = (k[:, None] % period[None, :]) == 0
+    upd = _update_pattern(n, tuple(int(p) for p in suite.period_steps(dt_s)))
     for f in failures:
         i = MEAS_NAMES.index(f.signal)
         act, since = active_windows(t, f.onset_s, f.duration_s, f.period_s)
@@ -233,12 +232,33 @@ def sensor_inputs(failures: Sequence[SensorFailure], t: np.ndarray, suite, dt_s:
         elif f.kind == "drift":
             add[act, i] += f.size * u * since[act]
         elif f.kind == "stuck":
+            stuck = np.zeros((n, nm), bool) if stuck is None else stuck
             stuck[act, i] = True
         elif f.kind == "scale":
             gain[act, i] *= f.size
         else:
+            scale = np.ones((n, nm)) if scale is None else scale
             scale[act, i] *= f.size
-    add += bias[None, :] + white * scale * (suite.noise_sd_model() * unit_noise)[None, :]
+    noise = white if scale is None else white * scale
+    noise *= (suite.noise_sd_model() * unit_noise)[None, :]
+    noise += bias[None, :]
+    add += noise
     units = {"sensor_scale": unit_scale, "sensor_noise": unit_noise,
              "sensor_delay_steps": np.asarray(delay, int)}
-    return add, (upd & ~stuck).astype(float), flags, gain, units
+    return add, (upd if stuck is None else upd * ~stuck), flags, gain, units
+
+
+_UPDATES: dict = {}
+
+
+def _update_pattern(n: int, period: Tuple[int, ...]) -> np.ndarray:
+    """The sample instants (1.0) of signals sampled every ``period`` steps, ``(n, 16)``
+    (a fresh copy of a cached pattern)."""
+    key = (int(n), period)
+    pat = _UPDATES.get(key)
+    if pat is None:
+        if len(_UPDATES) > 8:
+            _UPDATES.clear()
+        k = np.arange(n)
+        pat = _UPDATES[key] = ((k[:, None] % np.asarray(period)[None, :]) == 0).astype(float)
+    return pat.copy()

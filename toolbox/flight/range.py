@@ -163,11 +163,13 @@ class _Prepared:
         self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s))  # delays must fit
         cfg.sensors.period_steps(cfg.dt_s)  # rates must divide the simulation rate
 
-    def run_inputs(self, seed: int, index: int, failures=None):
+    def run_inputs(self, seed: int, index: int, failures=None, out=None):
         """One run's initial state, step inputs, parameters, uncertainty, sensor flags and
         units (``{"actuators": (3, 4), "sensor_scale", "sensor_noise", "sensor_delay_steps":
         (16,)}``); ``failures`` ``(actuator_failures, sensor_failures)`` replaces the
-        configuration's for this run (the random draws are the same either way)."""
+        configuration's for this run (the random draws are the same either way); ``out``,
+        optional: the ``(n, NU)`` array the step inputs are written to (returned as
+        ``U``)."""
         from toolbox.flight.closed_loop import MAX_DELAY_STEPS, NU, U_SLICES
         from toolbox.parallel import run_rng
 
@@ -184,14 +186,15 @@ class _Prepared:
         s_add, s_upd, s_flags, s_gain, units = sensor_inputs(
             s_fail, self.t[:-1], cfg.sensors, cfg.dt_s, rng, MAX_DELAY_STEPS)
         a_unit = cfg.actuators.draw(rng)
-        U = np.empty((n, NU))
-        dgust = np.vstack([np.zeros((1, 3)), np.diff(gust, axis=0)])
+        U = np.empty((n, NU)) if out is None else out
         for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
-                          ("gust_step", dgust),
                           ("sensor_add", s_add), ("sensor_update", s_upd),
                           ("actuator", act), ("sensor_gain", s_gain)):
             a, b = U_SLICES[name]
             U[:, a:b] = arr
+        a, b = U_SLICES["gust_step"]      # each step's gust increment (none at the first)
+        U[0, a:b] = 0.0
+        np.subtract(gust[1:], gust[:-1], out=U[1:, a:b])
         ref, sched, wind = self.p_fixed
         P = np.r_[ref, sched, unc, wind, self.sim.delay_weights(units["sensor_delay_steps"]),
                   cfg.actuators.run_vector(a_unit)]
@@ -368,10 +371,12 @@ def _batch_worker(job):
     fails = job[3] if len(job) > 3 else None
     w0, c0 = time.perf_counter(), time.process_time()
     prep = _cached_prepared(cfg)
-    parts = [prep.run_inputs(seed, i, None if fails is None else fails[b])
+    from toolbox.flight.closed_loop import NU
+
+    U = np.empty((len(indices), cfg.steps, NU))       # each run's inputs written in place
+    parts = [prep.run_inputs(seed, i, None if fails is None else fails[b], out=U[b])
              for b, i in enumerate(indices)]
     X0 = np.stack([p[0] for p in parts])
-    U = np.stack([p[1] for p in parts])
     P = np.stack([p[2] for p in parts])
     hold = len(job) > 4 and job[4] == "hold"
     w0, c0 = _clocked("inputs", w0, c0)
