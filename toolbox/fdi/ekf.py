@@ -259,7 +259,7 @@ class ExtendedKalman:
         """The compiled sample of :meth:`run_batch` (:mod:`toolbox.fdi.ekf_batch`), built
         on first use and cached per model and settings: call it once before handing the
         filter to worker processes so that they inherit it instead of building it."""
-        from toolbox.fdi.ekf_batch import get_ekf_step
+        from .ekf_batch import get_ekf_step
 
         interp, _ = get_ekf_functions(self.model, self.sensors, self.dt_s, self.substeps, False,
                                       self.tables_once)
@@ -273,6 +273,8 @@ class ExtendedKalman:
         innovations and whether the filter lost itself in the run (``S`` not positive
         definite or a state not finite; its innovations are then not finite from there).
         The same numbers as :meth:`run` to rounding."""
+        from toolbox.fdi.ekf_batch import get_ekf_step
+
         Y = np.asarray(y, float)
         p = len(self.sensors)
         if Y.ndim != 3 or Y.shape[2] != p:
@@ -284,7 +286,9 @@ class ExtendedKalman:
             raise InputError("measurements and commands must be finite")
         z = np.asarray(self.op.z if z0 is None else z0, float)
         Z0 = np.array(np.broadcast_to(z, (Y.shape[0], self.model.nz)))
-        step = self.batch_step()
+        interp, _ = get_ekf_functions(self.model, self.sensors, self.dt_s, self.substeps, False,
+                                      self.tables_once)
+        step = get_ekf_step(interp, self.model.nz, self.keep, p, self.compiled)
         _, w, _, _, _, lost = step.run(Y, U, Z0, self.P0 if P0 is None else P0, self.R,
                                        self.Qw)
         return w, lost
