@@ -132,7 +132,7 @@ def test_a_calibrated_design_travels_once_per_worker_not_with_every_block(cstub)
 
 def test_a_shipped_design_is_found_by_digest_or_carried(cstub):
     from toolbox.fdi.benchmark import runner as R
-    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.design import DesignerKnowledge
 
     kn = DesignerKnowledge.from_range(_campaign().rcfg)
     d = CalibratedStub()
@@ -175,8 +175,11 @@ def test_map_chunks_runs_the_initializer_in_each_worker():
 # ------------------------------------------------------------------ the baselines
 @pytest.mark.slow
 def test_baselines_share_the_thesis_residual_and_keep_their_numbers(monkeypatch, cstub):
-    from toolbox.fdi.benchmark import baselines
+    import importlib
+
     from toolbox.fdi.benchmark.runner import run_benchmark
+
+    baselines = importlib.import_module(DESIGNS["ekf"].split(":")[0])
 
     calls = []
     real = baselines._DesignerBaseline._thesis_residuals
