@@ -127,10 +127,10 @@ def test_a_calibrated_design_travels_once_per_worker_not_with_every_block(cstub)
     two = run_benchmark(c, ["cstub"], workers=2, block=2, progress=False)
     pd.testing.assert_frame_equal(one.scores, two.scores)
     assert two.shipped_bytes["cstub"] > 2_000_000
-    assert two.block_job_bytes < 20_000          # a digest, not the pickle
+    assert two.block_job_bytes < 20_000          # a tag, not the pickle
 
 
-def test_a_shipped_design_is_found_by_digest_or_carried(cstub):
+def test_a_shipped_design_is_found_by_tag_or_carried(cstub):
     from toolbox.fdi.benchmark import runner as R
     from toolbox.fdi.benchmark.design import DesignerKnowledge
 
@@ -139,14 +139,14 @@ def test_a_shipped_design_is_found_by_digest_or_carried(cstub):
     d.prepare(kn)
     d.threshold = 3.25
     blob = pickle.dumps(d)
-    digest = R._ship(blob)
-    assert R._prepared_design("cstub", 0.01, kn, digest).threshold == 3.25
+    tag = R._ship(blob)
+    assert R._prepared_design("cstub", 0.01, kn, tag).threshold == 3.25
     R._SHIPPED.clear()
     R._DESIGN_CACHE.clear()
-    assert R._prepared_design("cstub", 0.01, kn, (digest, blob)).threshold == 3.25
+    assert R._prepared_design("cstub", 0.01, kn, (tag, blob)).threshold == 3.25
     R._DESIGN_CACHE.clear()
     with pytest.raises(InputError, match="did not reach this worker"):
-        R._prepared_design("cstub", 0.01, kn, digest)
+        R._prepared_design("cstub", 0.01, kn, tag)
 
 
 def _initialised():

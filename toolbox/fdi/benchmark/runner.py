@@ -111,8 +111,8 @@ def resolve_designs(names: Optional[Sequence[str]]) -> Tuple[str, ...]:
 
 
 _DESIGN_CACHE: Dict[tuple, object] = {}
-#: calibrated designs by digest, pickled: put here by the parent process (and by
-#: :func:`_install_shipped` in each local worker, once), looked up by the blocks' digests
+#: calibrated designs by tag, pickled: put here by the parent process (and by
+#: :func:`_install_shipped` in each local worker, once), looked up by the blocks' tags
 _SHIPPED: Dict[str, bytes] = {}
 
 
@@ -125,33 +125,33 @@ def _install_shipped(blobs: Dict[str, bytes]) -> None:
 def _ship(blob: bytes) -> str:
     import hashlib
 
-    digest = hashlib.sha256(blob).hexdigest()
+    tag = hashlib.sha256(blob).hexdigest()
     if len(_SHIPPED) > 8:
         _SHIPPED.clear()
-    _SHIPPED[digest] = blob
-    return digest
+    _SHIPPED[tag] = blob
+    return tag
 
 
 def _prepared_design(name: str, budget: float, knowledge: DesignerKnowledge, shipped=None):
     """The design prepared for ``knowledge`` (cached per process); ``shipped``: the
-    calibrated design to use instead of preparing - its pickle, its digest (a key of
-    :data:`_SHIPPED`) or both ``(digest, pickle)``."""
+    calibrated design to use instead of preparing - its pickle, its tag (a key of
+    :data:`_SHIPPED`) or both ``(tag, pickle)``."""
     import pickle
 
-    digest, blob = None, None
+    tag, blob = None, None
     if isinstance(shipped, tuple):
-        digest, blob = shipped
+        tag, blob = shipped
     elif isinstance(shipped, str):
-        digest = shipped
+        tag = shipped
     elif shipped is not None:
-        digest, blob = str(hash(shipped)), shipped
-    key = (name, float(budget), knowledge, digest)
+        tag, blob = str(hash(shipped)), shipped
+    key = (name, float(budget), knowledge, tag)
     d = _DESIGN_CACHE.get(key)
     if d is None:
         if len(_DESIGN_CACHE) > 16:
             _DESIGN_CACHE.clear()
-        if digest is not None:
-            blob = _SHIPPED.get(digest) if blob is None else blob
+        if tag is not None:
+            blob = _SHIPPED.get(tag) if blob is None else blob
             if blob is None:
                 raise InputError(f"design {name!r}: its calibrated state did not reach this "
                                  "worker")
@@ -543,11 +543,11 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     setup_s = time.perf_counter() - t0
     runs = campaign.runs
     # the calibrated designs travel once: to local workers by their initializer (each
-    # block names them by digest), to an executor's workers with every block
-    digests = {n: _ship(b) for n, b in shipped.items()}
-    per_block = ({n: (digests[n], shipped[n]) for n in shipped} if executor is not None
-                 else digests)
-    init = (functools.partial(_install_shipped, {digests[n]: shipped[n] for n in shipped})
+    # block names them by tag), to an executor's workers with every block
+    tags = {n: _ship(b) for n, b in shipped.items()}
+    per_block = ({n: (tags[n], shipped[n]) for n in shipped} if executor is not None
+                 else tags)
+    init = (functools.partial(_install_shipped, {tags[n]: shipped[n] for n in shipped})
             if shipped and executor is None else None)
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
              per_block) for i in range(0, runs, int(block))]
