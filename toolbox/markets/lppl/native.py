@@ -9,6 +9,8 @@ through :mod:`ctypes`:
   LPPLS regressors over the points backwards from the end date, read off at every
   window length, and the slaved cost of each ``(m, omega)`` cell by the same centred
   3 x 3 Cholesky as :func:`toolbox.markets.lppl.engine.screen_end_date`'s numpy path.
+- ``fc_lppl_best_minima``: per window the best local minima of the screen (the
+  starts of the polish), one pass over the cells with an early exit.
 - ``fc_lppl_moments``: per polish problem the sums ``sum w E {1, r, L, r^2, rL, L^2}``
   of the eleven channels (or the channel sums alone), as
   :func:`toolbox.markets.lppl.newton._moments` computes them in numpy.
@@ -30,7 +32,7 @@ import numpy as np
 
 from toolbox.errors import FitError
 
-__all__ = ["KERNELS", "use_native", "build", "forced_build", "screen_sse", "moments"]
+__all__ = ["KERNELS", "use_native", "build", "forced_build", "screen_sse", "best_minima", "moments"]
 
 #: the engine's kernel choices
 KERNELS = ("auto", "c", "numpy")
@@ -53,6 +55,7 @@ extern double cos(double);
 #pragma omp declare simd notinbranch
 extern double sin(double);
 extern double sqrt(double);
+#define INFINITY (__builtin_inf())
 int fc_lppl_simd(void) { return 1; }
 #else
 #include <math.h>
@@ -86,12 +89,13 @@ static void fc_cos_sin(int64_t n, const double *restrict ph, double *restrict c,
 
 /* One end date. gap[n] = t2 - t(n-th point backwards from the end date), yy the log
    prices (same order, centred on the last), dtc the tc - t2 cells, mm and om the m and
-   omega cells; lengths[order[p]] ascending. Output sse (K, T, M, W);
-   NaN where the centred Gram matrix is not positive definite. */
+   omega cells; lengths[order[p]] ascending; valid (K, T) or NULL: the tc cells inside
+   each window's box (the others are not read off). Output sse (K, T, M, W), left as
+   given outside valid; NaN where the centred Gram matrix is not positive definite. */
 int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                    int64_t T, const double *dtc, int64_t M, const double *mm,
                    int64_t W, const double *om, int64_t K, const int64_t *lengths,
-                   const int64_t *order, double *sse)
+                   const int64_t *order, const uint8_t *valid, double *sse)
 {
     const int64_t MW = M * W;
     double *acc = malloc(sizeof(double) * (size_t)(8 * MW + 3 * M + PB * (1 + 2 * M + 6 * W)));
@@ -152,6 +156,7 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
                 }
                 while (p < K && lengths[order[p]] == n + 1) {
                     const int64_t k = order[p++];
+                    if (valid && !valid[k * T + it]) continue;   /* outside this window's box */
                     const double nn = (double)(n + 1);
                     const double ym = sy / nn, syyc = syy - sy * ym;
                     double *out = sse + (k * T + it) * MW;
@@ -184,6 +189,58 @@ int fc_lppl_screen(int64_t N, const double *gap, const double *yy,
         }
     }
     free(acc);
+    return 0;
+}
+
+/* Per window k of sse (K, T, M, W; +inf or NaN where a cell is out of the window's box
+   or singular): the n best local minima (finite cells no larger than any of their 26
+   grid neighbours), ordered by value then flat index, into cells (K, n) with ok (K, n)
+   saying which exist; a window without any gets its best finite cell (its first, the
+   first cell when none is finite) as its only start. */
+int fc_lppl_best_minima(int64_t K, int64_t T, int64_t M, int64_t W, const double *sse, int64_t n,
+                        int64_t *cells, uint8_t *ok)
+{
+    const int64_t C = T * M * W;
+    double *bv = malloc(sizeof(double) * (size_t)(n > 0 ? n : 1));
+    if (!bv) return 1;
+    for (int64_t k = 0; k < K; ++k) {
+        const double *a = sse + k * C;
+        int64_t *bc = cells + k * n;
+        uint8_t *bo = ok + k * n;
+        int64_t cnt = 0, first = 0;
+        double fbest = INFINITY;
+        for (int64_t c = 0; c < C; ++c) {
+            const double v = a[c];
+            if (!(v < INFINITY)) continue;            /* inf and NaN: never a minimum */
+            if (v < fbest) { fbest = v; first = c; }
+            if (cnt == n && !(v < bv[n - 1])) continue; /* cannot enter the n best */
+            const int64_t it = c / (M * W), im = (c / W) % M, iw = c % W;
+            int minimum = 1;
+            for (int64_t dt = -1; dt <= 1 && minimum; ++dt) {
+                const int64_t jt = it + dt;
+                if (jt < 0 || jt >= T) continue;
+                for (int64_t dm = -1; dm <= 1 && minimum; ++dm) {
+                    const int64_t jm = im + dm;
+                    if (jm < 0 || jm >= M) continue;
+                    const double *row = a + (jt * M + jm) * W;
+                    for (int64_t dw = -1; dw <= 1; ++dw) {
+                        const int64_t jw = iw + dw;
+                        if (jw < 0 || jw >= W) continue;
+                        if (row[jw] < v) { minimum = 0; break; }
+                    }
+                }
+            }
+            if (!minimum) continue;
+            int64_t q = cnt < n ? cnt++ : n - 1;      /* insert, ties after (later index) */
+            while (q > 0 && v < bv[q - 1]) { bv[q] = bv[q - 1]; bc[q] = bc[q - 1]; --q; }
+            bv[q] = v;
+            bc[q] = c;
+        }
+        for (int64_t q = 0; q < n; ++q) bo[q] = q < cnt;
+        for (int64_t q = cnt; q < n; ++q) bc[q] = 0;
+        if (cnt == 0 && n > 0) { bc[0] = first; bo[0] = 1; }
+    }
+    free(bv);
     return 0;
 }
 
@@ -281,10 +338,12 @@ def _load(so) -> Optional[ctypes.CDLL]:
     try:
         lib = ctypes.CDLL(str(so))
         i64, ptr = ctypes.c_int64, ctypes.c_void_p
-        lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr]
+        lib.fc_lppl_screen.argtypes = [i64, ptr, ptr, i64, ptr, i64, ptr, i64, ptr, i64, ptr, ptr, ptr, ptr]
         lib.fc_lppl_screen.restype = ctypes.c_int
         lib.fc_lppl_moments.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, i64, ptr]
         lib.fc_lppl_moments.restype = ctypes.c_int
+        lib.fc_lppl_best_minima.argtypes = [i64, i64, i64, i64, ptr, i64, ptr, ptr]
+        lib.fc_lppl_best_minima.restype = ctypes.c_int
         return lib
     except (OSError, AttributeError):
         return None
@@ -399,9 +458,11 @@ def _f64(a) -> np.ndarray:
 
 
 def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, om: np.ndarray,
-               lengths: np.ndarray) -> np.ndarray:
-    """The screen's slaved cost (K, T, M, W) of one end date (NaN where singular); the
-    points ordered backwards from the end date (``gap = t2 - t``, ``yy`` centred prices)."""
+               lengths: np.ndarray, valid: Optional[np.ndarray] = None) -> np.ndarray:
+    """The screen's slaved cost (K, T, M, W) of one end date (NaN where singular, and
+    outside ``valid``, (K, T) booleans: the tc cells inside each window's box, when
+    given); the points ordered backwards from the end date (``gap = t2 - t``, ``yy``
+    centred prices)."""
     lib = _library()
     gap, yy, dtc, m, om = (_f64(a) for a in (gap, yy, dtc, m, om))
     lengths = np.ascontiguousarray(lengths, dtype=np.int64)
@@ -410,8 +471,12 @@ def screen_sse(gap: np.ndarray, yy: np.ndarray, dtc: np.ndarray, m: np.ndarray, 
     if int(lengths.max()) > gap.size or int(lengths.min()) < 1:
         raise FitError("window lengths must lie between 1 and the number of points")
     out = np.full((K, T, M, W), np.nan)
+    ok = None if valid is None else np.ascontiguousarray(valid, dtype=np.uint8)
+    if ok is not None and ok.shape != (K, T):
+        raise ValueError("valid must have one row per window length and one column per tc cell")
     if lib.fc_lppl_screen(gap.size, gap.ctypes.data, yy.ctypes.data, T, dtc.ctypes.data, M, m.ctypes.data, W,
-                          om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data, out.ctypes.data) != 0:
+                          om.ctypes.data, K, lengths.ctypes.data, order.ctypes.data,
+                          None if ok is None else ok.ctypes.data, out.ctypes.data) != 0:
         raise MemoryError("fc_lppl_screen: out of memory")
     return out
 
@@ -434,3 +499,21 @@ def moments(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, rows=Non
     lib.fc_lppl_moments(B, N, x.ctypes.data, s.ctypes.data, y.ctypes.data, w.ctypes.data,
                         None if rows is None else rows.ctypes.data, nfac, out.ctypes.data)
     return out
+
+
+def best_minima(sse: np.ndarray, n: int):
+    """Per window (first axis of ``sse``, (K, T, M, W), inf or NaN where a cell is not
+    valid) the flat cell indices (K, n) of its ``n`` best local minima (no larger than
+    any of the 26 neighbours), ordered by value then index, and which exist (K, n); a
+    window without any gets its best finite cell as its one start. The compiled form of
+    :func:`toolbox.markets.lppl.polish._best_cells` on
+    :func:`toolbox.markets.lppl.engine._local_minima`."""
+    lib = _library()
+    a = _f64(sse)
+    K, T, M, W = a.shape
+    n = int(n)
+    cells = np.zeros((K, n), dtype=np.int64)
+    ok = np.zeros((K, n), dtype=np.uint8)
+    if lib.fc_lppl_best_minima(K, T, M, W, a.ctypes.data, n, cells.ctypes.data, ok.ctypes.data) != 0:
+        raise MemoryError("fc_lppl_best_minima: out of memory")
+    return cells, ok.astype(bool)
