@@ -255,6 +255,16 @@ class ExtendedKalman:
         Ppost = k.P - k.P @ k.C.T @ np.linalg.solve(k.S, k.C @ k.P)
         self.P0 = ff.T_o @ (0.5 * (Ppost + Ppost.T)) @ ff.T_o.T
 
+    def batch_step(self):
+        """The compiled sample of :meth:`run_batch` (:mod:`toolbox.fdi.ekf_batch`), built
+        on first use and cached per model and settings: call it once before handing the
+        filter to worker processes so that they inherit it instead of building it."""
+        from .ekf_batch import get_ekf_step
+
+        interp, _ = get_ekf_functions(self.model, self.sensors, self.dt_s, self.substeps, False,
+                                      self.tables_once)
+        return get_ekf_step(interp, self.model.nz, self.keep, len(self.sensors), self.compiled)
+
     def run_batch(self, y: np.ndarray, commands: np.ndarray, z0: Optional[np.ndarray] = None,
                   P0: Optional[np.ndarray] = None):
         """:meth:`run` on a batch of runs in one compiled call

@@ -20,6 +20,7 @@ to the last bit as one of a range that does not draw units.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Dict, Optional, Tuple
 
@@ -162,11 +163,13 @@ class _Prepared:
         self.sim.delay_weights(cfg.sensors.delay_steps(cfg.dt_s))  # delays must fit
         cfg.sensors.period_steps(cfg.dt_s)  # rates must divide the simulation rate
 
-    def run_inputs(self, seed: int, index: int, failures=None):
+    def run_inputs(self, seed: int, index: int, failures=None, out=None):
         """One run's initial state, step inputs, parameters, uncertainty, sensor flags and
         units (``{"actuators": (3, 4), "sensor_scale", "sensor_noise", "sensor_delay_steps":
         (16,)}``); ``failures`` ``(actuator_failures, sensor_failures)`` replaces the
-        configuration's for this run (the random draws are the same either way)."""
+        configuration's for this run (the random draws are the same either way); ``out``,
+        optional: the ``(n, NU)`` array the step inputs are written to (returned as
+        ``U``)."""
         from toolbox.flight.closed_loop import MAX_DELAY_STEPS, NU, U_SLICES
         from toolbox.parallel import run_rng
 
@@ -183,14 +186,15 @@ class _Prepared:
         s_add, s_upd, s_flags, s_gain, units = sensor_inputs(
             s_fail, self.t[:-1], cfg.sensors, cfg.dt_s, rng, MAX_DELAY_STEPS)
         a_unit = cfg.actuators.draw(rng)
-        U = np.empty((n, NU))
-        dgust = np.vstack([np.zeros((1, 3)), np.diff(gust, axis=0)])
+        U = np.empty((n, NU)) if out is None else out
         for name, arr in (("pilot", self.pilot), ("modes", self.modes), ("gust", gust),
-                          ("gust_step", dgust),
                           ("sensor_add", s_add), ("sensor_update", s_upd),
                           ("actuator", act), ("sensor_gain", s_gain)):
             a, b = U_SLICES[name]
             U[:, a:b] = arr
+        a, b = U_SLICES["gust_step"]      # each step's gust increment (none at the first)
+        U[0, a:b] = 0.0
+        np.subtract(gust[1:], gust[:-1], out=U[1:, a:b])
         ref, sched, wind = self.p_fixed
         P = np.r_[ref, sched, unc, wind, self.sim.delay_weights(units["sensor_delay_steps"]),
                   cfg.actuators.run_vector(a_unit)]
@@ -338,18 +342,47 @@ def _check_failures(failures, runs: int):
     return out
 
 
+#: this process's seconds flying, per stage: ``{stage: [wall_s, cpu_s]}`` (see
+#: :func:`fly_seconds`)
+_FLY_SECONDS: Dict[str, list] = {}
+
+
+def _clocked(stage: str, w0: float, c0: float) -> Tuple[float, float]:
+    w, c = time.perf_counter(), time.process_time()
+    acc = _FLY_SECONDS.setdefault(stage, [0.0, 0.0])
+    acc[0] += w - w0
+    acc[1] += c - c0
+    return w, c
+
+
+def fly_seconds(reset: bool = True) -> Dict[str, Tuple[float, float]]:
+    """Wall and CPU seconds this process has spent flying batches of runs since the last
+    reset, per stage: ``inputs`` (each run's draws: uncertainty, turbulence, sensor
+    errors and units, failure inputs), ``simulate`` (the compiled closed loop),
+    ``checks`` (departures from the data, the truth's flags and units)."""
+    out = {k: (v[0], v[1]) for k, v in _FLY_SECONDS.items()}
+    if reset:
+        _FLY_SECONDS.clear()
+    return out
+
+
 def _batch_worker(job):
     cfg, seed, indices = job[:3]
     fails = job[3] if len(job) > 3 else None
+    w0, c0 = time.perf_counter(), time.process_time()
     prep = _cached_prepared(cfg)
-    parts = [prep.run_inputs(seed, i, None if fails is None else fails[b])
+    from toolbox.flight.closed_loop import NU
+
+    U = np.empty((len(indices), cfg.steps, NU))       # each run's inputs written in place
+    parts = [prep.run_inputs(seed, i, None if fails is None else fails[b], out=U[b])
              for b, i in enumerate(indices)]
     X0 = np.stack([p[0] for p in parts])
-    U = np.stack([p[1] for p in parts])
     P = np.stack([p[2] for p in parts])
     hold = len(job) > 4 and job[4] == "hold"
+    w0, c0 = _clocked("inputs", w0, c0)
     with np.errstate(all="ignore"):
         _, R = prep.sim.run_batch(X0, U, P, full=True, keep_states=False)
+    w0, c0 = _clocked("simulate", w0, c0)
     dep = np.full(len(indices), np.nan)
     for b, i in enumerate(indices):
         try:
@@ -366,6 +399,7 @@ def _batch_worker(job):
     if fails is not None:
         flags = np.stack([actuator_inputs(f[0], prep.t[:-1], prep.true_model.channels)[1]
                           for f in fails])
+    _clocked("checks", w0, c0)
     return (R, np.stack([p[4] for p in parts]), np.stack([p[3] for p in parts]), dep, flags,
             units)
 
