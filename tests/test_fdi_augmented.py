@@ -175,20 +175,91 @@ def test_fault_free_flights_white_and_sensor_bias_isolated_at_any_size(prepared)
 @pytest.mark.slow
 def test_jams_of_two_sizes_isolated_by_model_signatures(prepared):
     """Elevator and rudder jams 3 and 8 deg from where the FCS had the surface: the same
-    design (no retraining) names the surface and the kind for both sizes."""
+    design (no retraining) names the surface and the kind for both sizes. A jam that
+    lands within a fraction of a degree of 0 deg is a float's look-alike for a design
+    that reads no surface position: it is named a jam or a float of that surface, at the
+    position the surface stopped at."""
     from toolbox.fdi.benchmark.design import RunBatch
     from toolbox.flight.failures import ActuatorFailure
     from toolbox.flight.range import simulate_scenario_batch
 
     rc, kn, d = prepared
-    fails, want = [], []
-    for s in ("elevator", "rudder"):
-        for off in (3.0, -8.0):
-            fails.append(((ActuatorFailure("jam", (s,), onset_s=5.0, offset_deg=off),), ()))
-            want.append(f"{s}:jam")
+    cases = (("elevator", 3.0), ("elevator", -8.0), ("rudder", 3.0), ("rudder", -8.0),
+             ("elevator", -3.0))
+    fails = [((ActuatorFailure("jam", (s,), onset_s=5.0, offset_deg=off),), ())
+             for s, off in cases]
     meas, truth = simulate_scenario_batch(rc, 616, len(fails), block=len(fails),
                                           progress=False, failures=fails, on_departure="hold")
     verdicts = d.diagnose(RunBatch.from_simulation(kn, meas, truth))
-    assert [v.isolated for v in verdicts] == want
     for v in verdicts:
         assert 5.0 <= v.alarm_starts_s[0] < 6.0
+    # run 0: the elevator was at -3.25 deg, jammed 3 deg up it stopped at -0.26 deg
+    final = float(np.asarray(truth["surfaces"])[0, -1, 1])
+    assert abs(final) < 0.5
+    assert verdicts[0].isolated in ("elevator:jam", "elevator:float")
+    assert abs(verdicts[0].estimate - final) < 0.5
+    assert [v.isolated for v in verdicts[1:]] == [f"{s}:jam" for s, _ in cases[1:]]
+
+
+def test_isolation_oscillation_bounded_by_travel_and_runaway_named(prepared):
+    """Innovations made by the model's own signatures of a rudder runaway to its upper
+    limit (plus unit noise): the runaway is named, and no hypothesis of an oscillation
+    larger than half the surface's travel is fitted to it."""
+    from toolbox.fdi.augmented.isolation import (IsolationOptions, _ramp_to, isolate_alarm,
+                                                 signature_operator)
+
+    _, kn, d = prepared
+    dt = d.view.dt_s
+    k0, L = 400, 91
+    T = signature_operator(d.signature_bank[0], k0, L)
+    lo, hi, rate, bw = d.model.actuators[3][1]
+    tau = 40
+    u = np.zeros(L)
+    u[tau:] = _ramp_to(0.0, hi, rate, bw, dt, L - tau)
+    rng = np.random.default_rng(11)
+    fresh = d.filter.fresh[k0:k0 + L]
+    z = np.einsum("j,kjc->kc", u, T[2]) + rng.standard_normal((L, T.shape[3])) * fresh
+    z = z * fresh
+    pos = np.broadcast_to(d.model.u_trim, (L, 4)).copy()
+    raw = np.tile(d.model.y_trim, (L, 1)) + rng.standard_normal((L, T.shape[3])) * 1e-3
+    hyps = isolate_alarm(T, z, fresh, raw, pos, k0, k0 + tau + 10, dt, d.model.actuators,
+                         d.model.to_model, IsolationOptions())
+    assert hyps[0].label == "rudder:runaway"
+    osc = [h for h in hyps if h.label.endswith(":oscillatory")]
+    assert osc and all(h.estimate <= 0.5 * (hi - lo) + 1e-9 for h in osc)
+
+
+def test_two_windows_share_the_budget_and_thresholds_come_from_the_tails(prepared):
+    """The 0.2 s and 1 s windows' statistics are the sums of the whitened innovations'
+    squares over their windows; each threshold is its calibrated tail's level at half
+    the budget (never below the calibration's largest statistic)."""
+    from toolbox.fdi.augmented.tail import TailModel
+
+    _, kn, d = prepared
+    assert len(d.windows) == 2 and d.windows[1] == int(round(1.0 / kn.dt_s))
+    f, m = d.filter, d.model
+    n = f.n_steps
+    rng = np.random.default_rng(5)
+    Y = m.y_trim + rng.standard_normal((2, n, len(m.noise_sd))) * m.noise_sd
+    C = np.broadcast_to(m.u_trim, (2, n, 4)).copy()
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.fdi.augmented.model import SIGNALS
+
+    M = np.zeros((2, n, len(MEAS_NAMES)))
+    M[:, :, [MEAS_NAMES.index(s) for s in SIGNALS]] = Y
+    sts, out = d.statistics(RunBatch(kn, M, C, np.arange(n) * kn.dt_s))
+    q = np.sum(out.whitened ** 2, axis=2)
+    for N, st in zip(d.windows, sts):
+        k = n - 1
+        assert st[0, k] == pytest.approx(q[0, k - N + 1:k + 1].sum(), rel=1e-9)
+        assert np.isnan(st[:, :N - 1]).all()
+    tails = tuple(TailModel(100.0 * (w + 1), 50.0, 10.0, 0.0, 200, 3.0) for w in range(2))
+    saved = (d.tails, d.floors)
+    try:
+        d.tails, d.floors = tails, (0.0, 1e6)
+        assert d.window_budget == pytest.approx(d.false_alarms_per_hour / 2)
+        assert d.thresholds[0] == pytest.approx(tails[0].level_at(d.false_alarms_per_hour / 2))
+        assert d.thresholds[1] == 1e6
+    finally:
+        d.tails, d.floors = saved
