@@ -2,7 +2,7 @@
 
 Fault-free 30 s runs of the F-16 at the source's operating point, each simulated (RK4
 at 0.01 s with input noise), filtered (Kalman innovations) and tested (windowed
-chi-square, isolation after any alarm) through :func:`toolbox.fdi.pipeline.run_fdi_campaign` on
+chi-square, isolation after any alarm) through :func:`toolbox.fdi.thesis.pipeline.run_fdi_campaign` on
 2 worker processes. Full mode runs 10,000 runs (target: within 3 minutes on
 2 cores); ``--quick`` runs 300 and extrapolates the time for 10,000 (said so in the
 output). Calibration is timed separately: a campaign needs it once.
@@ -28,9 +28,9 @@ SEED = 5001
 
 
 def measure(quick: bool = False) -> dict:
-    from toolbox.fdi.campaign import fault_free_specs
-    from toolbox.fdi.summaries import false_alarm_summary
-    from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign
+    from toolbox.fdi.thesis.campaign import fault_free_specs
+    from toolbox.fdi.thesis.summaries import false_alarm_summary
+    from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign
 
     cfg = FDIConfig()
     t0 = time.perf_counter()
@@ -86,7 +86,7 @@ def _ekf_costs(res, repeats: int) -> dict:
     import numpy as np
 
     from toolbox.fdi.benchmark.runner import _knowledge, _prepared_design, fly_block
-    from toolbox.fdi.ekf import ExtendedKalman
+    from toolbox.fdi.residuals.ekf import ExtendedKalman
     from toolbox.flight.range import select_measurements
 
     c = res.campaign

@@ -41,7 +41,7 @@ VARIANTS = ("full", "no gust states", "no bias states", "no disturbance states",
 
 
 def _variant(name: str, knowledge, flights, grid=None):
-    from toolbox.fdi.augmented.design import DEFAULT_OPTIONS, AugmentedKFDesign
+    from toolbox.fdi.designs.augmented_kf import DEFAULT_OPTIONS, AugmentedKFDesign
 
     opts = DEFAULT_OPTIONS
     if name == "no gust states":
@@ -91,7 +91,7 @@ def run(quick: bool = False) -> dict:
     from toolbox.fdi.benchmark.campaign import BenchmarkCampaign
     from toolbox.fdi.benchmark.runner import _truth_rows, calibration_flights, fly_block
     from toolbox.fdi.benchmark.scoring import score_verdict
-    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
 
     nff, nf, ns, ncal = SIZES[bool(quick)]
     camp = BenchmarkCampaign(fault_free_runs=nff, faulted_runs=nf, sensor_faulted_runs=ns,

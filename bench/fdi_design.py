@@ -30,7 +30,7 @@ SEED = 7101
 
 
 def white(hours: float, budget: float = BUDGET_PER_H) -> dict:
-    from toolbox.fdi.decision import Decision, poisson_rate_interval
+    from toolbox.fdi.decision.rules import Decision, poisson_rate_interval
 
     rng = np.random.default_rng(SEED)
     n = int(hours * 36000)
@@ -45,8 +45,8 @@ def white(hours: float, budget: float = BUDGET_PER_H) -> dict:
 
 
 def plant(hours: float, budget: float = BUDGET_PER_H) -> dict:
-    from toolbox.fdi.decision import Decision, poisson_rate_interval
-    from toolbox.fdi.residuals import FDIPlant
+    from toolbox.fdi.decision.rules import Decision, poisson_rate_interval
+    from toolbox.fdi.residuals.plant import FDIPlant
     from toolbox.flight.trim import trim
 
     op = trim(500.0, 15000.0)
@@ -76,9 +76,9 @@ def bank(hours: float, budget: float = BUDGET_PER_H) -> dict:
     :meth:`ResidualBank.diagnose`'s rule (a per-hour bound)."""
     from scipy import stats
 
-    from toolbox.fdi.decision import alarm_episode_starts, poisson_rate_interval
-    from toolbox.fdi.decoupling import design_bank
-    from toolbox.fdi.residuals import FDIPlant, NoiseModel
+    from toolbox.fdi.decision.rules import alarm_episode_starts, poisson_rate_interval
+    from toolbox.fdi.residuals.decoupling import design_bank
+    from toolbox.fdi.residuals.plant import FDIPlant, NoiseModel
     from toolbox.flight.linearize import linearize
     from toolbox.flight.trim import trim
 
@@ -106,8 +106,8 @@ def bank(hours: float, budget: float = BUDGET_PER_H) -> dict:
 
 
 def ekf_speed(steps: int = 200) -> dict:
-    from toolbox.fdi.ekf import ExtendedKalman, simulate_measurements
-    from toolbox.fdi.analysis import analyse
+    from toolbox.fdi.residuals.ekf import ExtendedKalman, simulate_measurements
+    from toolbox.fdi.analysis.diagnosability import analyse
     from toolbox.flight.trim import trim
 
     op = trim(500.0, 15000.0)

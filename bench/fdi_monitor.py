@@ -111,9 +111,9 @@ def _fly(cfg, seed, runs, failures=None):
 
 def measure(quick: bool = False) -> dict:
     from toolbox.fdi.benchmark.design import RunBatch
-    from toolbox.fdi.decision import poisson_rate_interval
-    from toolbox.fdi.knowledge import DesignerKnowledge
-    from toolbox.fdi.monitor import MonitorDesign
+    from toolbox.fdi.decision.rules import poisson_rate_interval
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+    from toolbox.fdi.designs.monitor import MonitorDesign
 
     hours, m = SIZES[bool(quick)]
     cfg = flight_config()

@@ -22,7 +22,7 @@ LIMITS_DEG = {"F1": 25.0, "F2": 21.5, "F3": 30.0}
 def _specs(n: int):
     import numpy as np
 
-    from toolbox.fdi.campaign import make_specs
+    from toolbox.fdi.thesis.campaign import make_specs
 
     rng = np.random.default_rng(SEED)
     codes = [f"F{k}" for k in range(1, 8)]
@@ -41,8 +41,8 @@ def measure(quick: bool = False) -> dict:
 
     import numpy as np
 
-    from toolbox.fdi.pipeline import FDIConfig, calibrate, run_fdi_campaign
-    from toolbox.fdi.summaries import clopper_pearson
+    from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, run_fdi_campaign
+    from toolbox.fdi.thesis.summaries import clopper_pearson
 
     specs = _specs(QUICK_RUNS if quick else RUNS)
     base = FDIConfig(duration_s=DURATION_S)

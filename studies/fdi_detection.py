@@ -16,15 +16,15 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from toolbox.fdi.campaign import fault_free_specs, make_specs
-from toolbox.fdi.summaries import (clopper_pearson, detection_summary, false_alarm_summary, poisson_interval)
-from toolbox.fdi.detection import (chi2_detect, chi2_threshold, count_alarm_episodes,
+from toolbox.fdi.thesis.campaign import fault_free_specs, make_specs
+from toolbox.fdi.thesis.summaries import (clopper_pearson, detection_summary, false_alarm_summary, poisson_interval)
+from toolbox.fdi.decision.detection import (chi2_detect, chi2_threshold, count_alarm_episodes,
                                cusum_detect, disjoint_window_statistic, whiten)
-from toolbox.fdi.faults import FAULT_CODES
-from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
+from toolbox.fdi.thesis.faults import FAULT_CODES
+from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
 from toolbox.parallel import parallel_map
 from toolbox.report.document import StudyReport, study_main
-from toolbox.fdi.residuals import RESIDUAL_OUTPUTS, RESIDUAL_UNITS
+from toolbox.fdi.residuals.plant import RESIDUAL_OUTPUTS, RESIDUAL_UNITS
 
 TITLE = "Fault detection: residuals, chi-square test and false alarms (source ch. 3)"
 
@@ -33,7 +33,7 @@ SOURCE_TABLE4 = {"F1": 5.2, "F2": 5.1, "F3": 5.2, "F4": 5.1, "F5": 5.2, "F6": 5.
 CODES = tuple(FAULT_CODES)
 RESIDUALS = ("open-loop", "kalman")
 ONSET_S = 5.0
-#: campaign seeds (calibration uses seeds of its own inside toolbox.fdi.pipeline)
+#: campaign seeds (calibration uses seeds of its own inside toolbox.fdi.thesis.pipeline)
 SEED_TABLE4 = 3001
 SEED_FREE = 3002
 SEED_PLOTS = 3003

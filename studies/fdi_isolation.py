@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from toolbox.fdi.campaign import fault_free_specs, make_specs
-from toolbox.fdi.summaries import confusion_matrix, detection_summary, isolation_summary
-from toolbox.fdi.detection import chi2_detect
-from toolbox.fdi.faults import FAULT_CODES
-from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
-from toolbox.fdi.identification import identify_input_offsets, identify_with_unknown_onset
-from toolbox.fdi.isolation import build_isolator
+from toolbox.fdi.thesis.campaign import fault_free_specs, make_specs
+from toolbox.fdi.thesis.summaries import confusion_matrix, detection_summary, isolation_summary
+from toolbox.fdi.decision.detection import chi2_detect
+from toolbox.fdi.thesis.faults import FAULT_CODES
+from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
+from toolbox.fdi.isolation.identification import identify_input_offsets, identify_with_unknown_onset
+from toolbox.fdi.isolation.signatures import build_isolator
 from toolbox.report.document import StudyReport, study_main
-from toolbox.fdi.residuals import RESIDUAL_OUTPUTS
+from toolbox.fdi.residuals.plant import RESIDUAL_OUTPUTS
 
 TITLE = "Fault isolation: residual characteristics, signatures and A+ (source ch. 4)"
 
@@ -110,7 +110,7 @@ def _threshold_figure(R, cal, cal_source_thr, t):
 
 def _run_characteristics(cfg, cal, R, t):
     """R_all of one open-loop residual over ``isolation_span_s`` from time ``t``."""
-    from toolbox.fdi.isolation import characteristics
+    from toolbox.fdi.isolation.signatures import characteristics
 
     return characteristics(R, cal.thresholds, dt_s=cfg.sample_s, from_s=t,
                            to_s=t + cfg.isolation_span_s, t0_s=cfg.sample_s)
@@ -119,7 +119,7 @@ def _run_characteristics(cfg, cal, R, t):
 def _negative_bank(cfg, cal, names12):
     """A second signature bank: training runs locked at -0.9 of the limit from 5 s (seeds
     of this study's own), characteristics over the span from the first alarm."""
-    from toolbox.fdi.isolation import signatures_from_runs
+    from toolbox.fdi.isolation.signatures import signatures_from_runs
 
     train = make_specs(SEED_BANK, cfg.training_runs, list(CODES), ("lock",), (5.0,), (-0.9,),
                        duration_s=cfg.duration_s, residual="open-loop")
@@ -133,11 +133,11 @@ def _negative_bank(cfg, cal, names12):
 
 
 def _isolate_with_banks(cfg, cal, banks, specs):
-    """Alarm-by-alarm isolation as :func:`toolbox.fdi.pipeline.run_batch` does, but with several
+    """Alarm-by-alarm isolation as :func:`toolbox.fdi.thesis.pipeline.run_batch` does, but with several
     signature banks: at each alarm every bank isolates; the first alarm at which some bank
     names a fault decides, and among banks naming a fault the one whose A+ R lies nearest
     its code wins. Returns the isolated code per run."""
-    from toolbox.fdi.pipeline import alarm_times
+    from toolbox.fdi.thesis.pipeline import alarm_times
 
     _, R, _ = simulate_runs(cfg, specs)
     out = []

@@ -5,10 +5,10 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from toolbox.fdi import campaign as c
-from toolbox.fdi import synthetic as syn
-from toolbox.fdi import summaries as summ
-from toolbox.fdi.detection import chi2_detect
+from toolbox.fdi.thesis import campaign as c
+from toolbox.fdi.thesis import synthetic as syn
+from toolbox.fdi.thesis import summaries as summ
+from toolbox.fdi.decision.detection import chi2_detect
 from toolbox.errors import InputError
 
 

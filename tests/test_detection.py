@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from toolbox.fdi import detection as d
+from toolbox.fdi.decision import detection as d
 from toolbox.errors import InputError
 
 

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from toolbox.fdi.campaign import RunSpec, fault_free_specs, make_specs
+from toolbox.fdi.thesis.campaign import RunSpec, fault_free_specs, make_specs
 from toolbox.errors import InputError
-from toolbox.fdi.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
-from toolbox.fdi.residuals import NoiseModel
+from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, plant_for, run_fdi_campaign, simulate_runs
+from toolbox.fdi.residuals.plant import NoiseModel
 
 CODES = ["F1", "F2", "F3", "F4", "F5", "F6", "F7"]
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from toolbox.errors import InputError
-from toolbox.fdi.analysis import (DEFAULT_SENSORS, actuator_faults, analyse, detectability_table,
+from toolbox.fdi.analysis.diagnosability import (DEFAULT_SENSORS, actuator_faults, analyse, detectability_table,
                                   fault_model, isolability_matrix, sensor_placement,
                                   structural_analysis)
 
@@ -99,7 +99,7 @@ def test_f16_one_added_sensor_isolates_everything(f16):
 def test_minimum_detectable_faults_consistent_with_noncentrality(f16):
     from scipy import stats
 
-    from toolbox.fdi.mdf import minimum_detectable_faults
+    from toolbox.fdi.analysis.mdf import minimum_detectable_faults
 
     _, sys = f16
     fm = fault_model(sys, DEFAULT_SENSORS, ("thrust", "elevator", "aileron", "psi_sensor"))
@@ -190,7 +190,7 @@ def test_hifi_asymmetry_lets_six_outputs_separate_thrust_and_elevator():
 
 
 def test_minimum_detectable_over_envelope():
-    from toolbox.fdi.mdf import minimum_detectable_over_envelope
+    from toolbox.fdi.analysis.mdf import minimum_detectable_over_envelope
 
     df = minimum_detectable_over_envelope([{"vt_fps": 500.0, "alt_ft": 15000.0},
                                            {"vt_fps": 150.0, "alt_ft": 40000.0}],

@@ -9,7 +9,7 @@ from toolbox.errors import InputError
 
 
 def _knowledge(duration_s=8.0, manoeuvres=(), severity="moderate"):
-    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
     from toolbox.flight.range import RangeConfig
     from toolbox.flight.turbulence import Turbulence, Wind
 
@@ -21,7 +21,7 @@ def _knowledge(duration_s=8.0, manoeuvres=(), severity="moderate"):
 
 @pytest.fixture(scope="module")
 def prepared():
-    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
 
     rc, kn = _knowledge()
     d = AugmentedKFDesign(0.01)
@@ -40,9 +40,9 @@ def test_registered_and_reads_no_surface_position():
 
 
 def test_refuses_the_range_configuration():
-    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
     from toolbox.fdi.augmented.model import designer_view
-    from toolbox.fdi.knowledge import TruthLeakError
+    from toolbox.fdi.benchmark.knowledge import TruthLeakError
 
     rc, _ = _knowledge()
     with pytest.raises(TruthLeakError):
@@ -54,7 +54,7 @@ def test_refuses_the_range_configuration():
 def test_calibration_takes_only_fault_free_flights(prepared):
     from toolbox.fdi.augmented.calibrate import flight_batches
     from toolbox.fdi.benchmark.design import RunBatch
-    from toolbox.fdi.knowledge import CalibrationError, FaultFreeFlights
+    from toolbox.fdi.benchmark.knowledge import CalibrationError, FaultFreeFlights
 
     _, kn, d = prepared
     n = int(round(kn.duration_s / kn.dt_s))
@@ -106,7 +106,7 @@ def test_whitened_innovations_of_the_model_itself_are_white(prepared):
     noise at the model's covariances, signals held between their sensors' updates) give
     unit whitened innovations: the gains, the delays and the sample-and-hold bookkeeping
     agree (the linear filter: its kinematics are the simulated model's)."""
-    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
     from toolbox.fdi.augmented.model import FilterOptions
 
     _, kn, _ = prepared

@@ -16,9 +16,9 @@ def test_measure_reports_rates(monkeypatch):
     assert r["time_for_10000_runs_s"] > r["campaign_s"]          # 10,000 runs take longer than 20
     assert r["meets_target"] == (r["time_for_10000_runs_s"] <= r["target_s"])
     # the false-alarm figures are those of the same campaign run by the library
-    from toolbox.fdi.campaign import fault_free_specs
-    from toolbox.fdi.pipeline import FDIConfig, calibrate, run_fdi_campaign
-    from toolbox.fdi.summaries import false_alarm_summary
+    from toolbox.fdi.thesis.campaign import fault_free_specs
+    from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, run_fdi_campaign
+    from toolbox.fdi.thesis.summaries import false_alarm_summary
 
     cfg = FDIConfig()
     df = run_fdi_campaign(cfg, calibrate(cfg), fault_free_specs(bf.SEED, 20, cfg.duration_s, "kalman"),

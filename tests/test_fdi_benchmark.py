@@ -13,7 +13,7 @@ from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, default_campaign, 
 from toolbox.fdi.benchmark.design import DESIGNS, Design, Verdict
 from toolbox.fdi.benchmark.scoring import (detection_by_size, score_verdict, summarise,
                                            targets)
-from toolbox.fdi.summaries import clopper_pearson, poisson_interval
+from toolbox.fdi.thesis.summaries import clopper_pearson, poisson_interval
 from toolbox.flight.failures import ActuatorFailure
 from toolbox.flight.range import RangeConfig, fly, simulate_scenario_batch
 

@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 
 from toolbox.errors import InputError
-from toolbox.fdi.decision import (Decision, chi2_upcrossing_probability, glr_statistic,
+from toolbox.fdi.decision.rules import (Decision, chi2_upcrossing_probability, glr_statistic,
                                   poisson_rate_interval)
 
 HOURS = 20.0
@@ -87,7 +87,7 @@ def test_glr_bound_is_conservative(white):
 
 
 def test_cusum_restart_matches_page_recursion():
-    from toolbox.fdi.decision import _cusum_restart
+    from toolbox.fdi.decision.rules import _cusum_restart
 
     rng = np.random.default_rng(5)
     q = rng.chisquare(3, 5000)

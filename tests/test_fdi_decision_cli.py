@@ -1,5 +1,5 @@
 """`fdi detect --decision chi2|cusum|glr --false-alarms-per-hour`: thresholds from the
-budget (as toolbox.fdi.decision computes them), detection through the same pipeline, and
+budget (as toolbox.fdi.decision.rules computes them), detection through the same pipeline, and
 one-line errors."""
 import json
 
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from toolbox.cli import main
-from toolbox.fdi.decision import Decision
-from toolbox.fdi.pipeline import FDIConfig, detect_residuals
+from toolbox.fdi.decision.rules import Decision
+from toolbox.fdi.thesis.pipeline import FDIConfig, detect_residuals
 from toolbox.errors import InputError
 
 

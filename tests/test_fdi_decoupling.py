@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from toolbox.errors import InputError
-from toolbox.fdi.decoupling import design_bank
+from toolbox.fdi.residuals.decoupling import design_bank
 
 SEVEN = ("phi", "theta", "psi", "p", "q", "r", "alpha")
 
@@ -61,7 +61,7 @@ def test_six_outputs_thrust_and_elevator_separate_only_weakly(sys):
 
 
 def test_whitened_residuals_have_unit_covariance_under_noise(sys):
-    from toolbox.fdi.residuals import FDIPlant, NoiseModel
+    from toolbox.fdi.residuals.plant import FDIPlant, NoiseModel
     from toolbox.flight.trim import trim
 
     op = trim(500.0, 15000.0)
@@ -97,8 +97,8 @@ def test_bank_isolates_jams_on_the_nonlinear_plant(sys):
     """With alpha measured the bank names each surface jammed 2 deg off trim from the
     pattern right after the first alarm, and stays quiet without a fault."""
     from models.f16.parameters import RAD2DEG
-    from toolbox.fdi.ekf import simulate_measurements
-    from toolbox.fdi.faults import ActuatorFault
+    from toolbox.fdi.residuals.ekf import simulate_measurements
+    from toolbox.fdi.thesis.faults import ActuatorFault
     from toolbox.flight.trim import trim
 
     op = trim(500.0, 15000.0)
@@ -117,7 +117,7 @@ def test_bank_isolates_jams_on_the_nonlinear_plant(sys):
 
 
 def test_bank_schedule_over_the_envelope():
-    from toolbox.fdi.decoupling import BankSchedule
+    from toolbox.fdi.residuals.decoupling import BankSchedule
 
     sched = BankSchedule([400.0, 700.0], [5000.0, 25000.0], SEVEN)
     pts = sched.points

@@ -5,8 +5,8 @@ import pytest
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
-from toolbox.fdi.ekf import ExtendedKalman, simulate_measurements
-from toolbox.fdi.residuals import FDIPlant, NoiseModel
+from toolbox.fdi.residuals.ekf import ExtendedKalman, simulate_measurements
+from toolbox.fdi.residuals.plant import FDIPlant, NoiseModel
 
 SIX = [3, 4, 5, 9, 10, 11]
 
@@ -73,8 +73,8 @@ def test_ekf_bad_input(op):
 
 
 def test_ekf_on_the_decision_layer_manoeuvre_is_not_a_fault_but_a_jam_is(op):
-    from toolbox.fdi.decision import Decision
-    from toolbox.fdi.faults import ActuatorFault
+    from toolbox.fdi.decision.rules import Decision
+    from toolbox.fdi.thesis.faults import ActuatorFault
 
     ekf = ExtendedKalman(op)
     n = 150
@@ -101,7 +101,7 @@ def test_chained_substep_jacobians_equal_the_whole_sample_derivative(op):
     import casadi as ca
 
     from models.f16 import NO_FAULT
-    from toolbox.fdi.ekf import get_ekf_functions
+    from toolbox.fdi.residuals.ekf import get_ekf_functions
 
     model, sensors, dt, n_sub = op.model, ("phi", "theta", "psi", "p", "q", "r"), 0.1, 10
     pred, meas = get_ekf_functions(model, sensors, dt, n_sub)
@@ -149,7 +149,7 @@ def test_tables_once_plant_jacobian_equals_casadi_differentiation(op):
     import casadi as ca
 
     from models.f16 import NO_FAULT
-    from toolbox.fdi.ekf import _plant_jacobian_tables_once
+    from toolbox.fdi.residuals.ekf import _plant_jacobian_tables_once
 
     m = op.model
     zs, cs, flt = ca.SX.sym("z", m.nz), ca.SX.sym("c", 4), ca.DM(NO_FAULT)

@@ -8,7 +8,7 @@ import pytest
 
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.design import DESIGNS, Design, RunBatch, Verdict, make_design
-from toolbox.fdi.knowledge import (ActuatorSpec, CalibrationError, DesignerKnowledge,
+from toolbox.fdi.benchmark.knowledge import (ActuatorSpec, CalibrationError, DesignerKnowledge,
                                    FaultFreeFlights, TruthLeakError)
 from toolbox.flight.failures import ActuatorFailure, SensorFailure
 from toolbox.flight.range import RangeConfig, simulate_scenario_batch

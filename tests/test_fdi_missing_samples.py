@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from toolbox.cli import main
-from toolbox.fdi.decision import Decision, glr_statistic
-from toolbox.fdi.detection import cusum_statistic, window_sums, windowed_statistic
+from toolbox.fdi.decision.rules import Decision, glr_statistic
+from toolbox.fdi.decision.detection import cusum_statistic, window_sums, windowed_statistic
 
 
 @pytest.fixture(autouse=True)

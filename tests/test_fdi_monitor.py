@@ -1,4 +1,4 @@
-"""The monitor design (toolbox.fdi.monitor*): residual law, detection, isolation, estimates.
+"""The monitor design (toolbox.fdi.designs.monitor*): residual law, detection, isolation, estimates.
 
 Fault sizes, signs, onsets and frequencies are drawn here from a seeded generator over
 wide ranges: none of them appears in the design's code or settings.
@@ -13,9 +13,9 @@ from scipy import stats
 
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.design import RunBatch, Verdict, make_design
-from toolbox.fdi.knowledge import DesignerKnowledge, TruthLeakError
-from toolbox.fdi.monitor import MonitorDesign
-from toolbox.fdi.monitor_residual import (actuator_laws, actuator_replica,
+from toolbox.fdi.benchmark.knowledge import DesignerKnowledge, TruthLeakError
+from toolbox.fdi.designs.monitor import MonitorDesign
+from toolbox.fdi.monitor.residual import (actuator_laws, actuator_replica,
                                           glr_windows_statistic, glr_windows_threshold,
                                           position_residuals)
 from toolbox.flight.actuators import ActuatorRange

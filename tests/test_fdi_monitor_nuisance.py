@@ -1,14 +1,14 @@
 """The monitor on nominal specifications only: per-run estimates of what the stated
-tolerances leave unknown (toolbox.fdi.monitor_nuisance)."""
+tolerances leave unknown (toolbox.fdi.monitor.nuisance)."""
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from toolbox.fdi.knowledge import DesignerKnowledge
-from toolbox.fdi.monitor_nuisance import (N_NUISANCE, Tolerances, nuisance_glr,
+from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+from toolbox.fdi.monitor.nuisance import (N_NUISANCE, Tolerances, nuisance_glr,
                                           nuisance_regressors, prior_sd, replica_bank)
-from toolbox.fdi.monitor_residual import (ActuatorLaw, actuator_replica, glr_windows_statistic,
+from toolbox.fdi.monitor.residual import (ActuatorLaw, actuator_replica, glr_windows_statistic,
                                           glr_windows_threshold)
 
 LAW = ActuatorLaw(-21.5, 21.5, 80.0, 20.2)
@@ -105,8 +105,8 @@ def test_drawn_units_on_the_range_no_alarm_where_the_nominal_monitor_alarms():
     per-run estimates raises no alarm; with the bias alone it alarms in most runs."""
     from toolbox.fdi.benchmark.campaign import default_campaign
     from toolbox.fdi.benchmark.runner import fly_block
-    from toolbox.fdi.monitor import MonitorDesign
-    from toolbox.fdi.monitor_residual import MonitorOptions
+    from toolbox.fdi.designs.monitor import MonitorDesign
+    from toolbox.fdi.monitor.residual import MonitorOptions
 
     c = default_campaign()
     batch, _, _ = fly_block(c, list(range(12)))

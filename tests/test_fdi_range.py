@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from toolbox.cli import main
-from toolbox.fdi.pipeline import FDIConfig
-from toolbox.fdi.range_runs import detect_on_range, range_summary
+from toolbox.fdi.thesis.pipeline import FDIConfig
+from toolbox.fdi.thesis.range_runs import detect_on_range, range_summary
 from toolbox.flight.scenario import load_scenario
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from toolbox.cli import main
 from toolbox.errors import DataError
-from toolbox.fdi.knowledge import CalibrationError
+from toolbox.fdi.benchmark.knowledge import CalibrationError
 from toolbox.flightlog.fdi import (DEFAULT_LOG_DESIGN, benchmark_logs, calibrate_logs,
                                    design_columns, detect_log, load_calibration, logs_batch,
                                    save_calibration)

@@ -1,4 +1,4 @@
-"""Model-based isolation by one bounded fit per hypothesis (toolbox.fdi.hypotheses).
+"""Model-based isolation by one bounded fit per hypothesis (toolbox.fdi.isolation.hypotheses).
 
 Fault sizes, signs and onsets are drawn here from a seed at test time: they appear
 nowhere in the code, and nothing in the method is trained or tuned on faults.
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from toolbox.errors import InputError
-from toolbox.fdi.detection import chi2_detect
-from toolbox.fdi.faults import ActuatorFault
-from toolbox.fdi.hypotheses import Hypothesis, default_hypotheses
-from toolbox.fdi.hypothesis_fit import HypothesisBank
-from toolbox.fdi.residuals import FDIPlant
+from toolbox.fdi.decision.detection import chi2_detect
+from toolbox.fdi.thesis.faults import ActuatorFault
+from toolbox.fdi.isolation.hypotheses import Hypothesis, default_hypotheses
+from toolbox.fdi.isolation.hypothesis_fit import HypothesisBank
+from toolbox.fdi.residuals.plant import FDIPlant
 from toolbox.flight.trim import trim
 
 
@@ -117,7 +117,7 @@ def test_fdi_detect_isolation_fit_json(monkeypatch, capsys, plant):
     import json
 
     from toolbox.cli import main
-    from toolbox.fdi import pipeline
+    from toolbox.fdi.thesis import pipeline
 
     hyps = (Hypothesis("none"), Hypothesis("lock", ("elevator",)), Hypothesis("bias", ("q",)))
     monkeypatch.setattr(pipeline, "hypothesis_bank_for",

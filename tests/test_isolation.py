@@ -6,11 +6,11 @@ import control
 import numpy as np
 import pytest
 
-from toolbox.fdi import campaign as c
-from toolbox.fdi import synthetic as syn
-from toolbox.fdi import summaries as summ
-from toolbox.fdi import identification as ident
-from toolbox.fdi import isolation as iso
+from toolbox.fdi.thesis import campaign as c
+from toolbox.fdi.thesis import synthetic as syn
+from toolbox.fdi.thesis import summaries as summ
+from toolbox.fdi.isolation import identification as ident
+from toolbox.fdi.isolation import signatures as iso
 from toolbox.errors import InputError
 
 # Table 5 of the thesis (inputs, typed from it): reduced 9-vector signatures

@@ -150,7 +150,7 @@ def test_fly_truth_jsbsim_writes_a_log_and_the_bench(tmp_path, capsys):
 def test_detection_on_a_jsbsim_log_with_a_jam():
     """Fault-free JSBSim logs set up the position monitors; an aileron jam on JSBSim is
     alarmed within 0.2 s of its onset, a fault-free log of the same flight is not."""
-    from toolbox.fdi.monitor import MonitorDesign
+    from toolbox.fdi.designs.monitor import MonitorDesign
     from toolbox.flightlog.fdi import logs_batch, logs_knowledge
     from toolbox.flightlog.jsbsim_bench import jsbsim_logs
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy import integrate, linalg, signal, stats
 
-from toolbox.fdi import detection as d
+from toolbox.fdi.decision import detection as d
 from toolbox.errors import InputError
-from toolbox.fdi.kalman import design_kalman, discretize_zoh, observable_subsystem
+from toolbox.fdi.residuals.kalman import design_kalman, discretize_zoh, observable_subsystem
 
 A = np.array([[-0.5, 1.0, 0.0], [-1.0, -0.5, 0.0], [0.2, 0.0, -2.0]])
 B = np.array([[0.0, 1.0], [1.0, 0.0], [0.5, 1.0]])

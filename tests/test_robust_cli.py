@@ -8,9 +8,9 @@ from scipy import stats
 
 from toolbox.cli import build_parser, main
 from toolbox.errors import InputError
-from toolbox.fdi.campaign import make_specs
-from toolbox.fdi.summaries import poisson_interval
-from toolbox.fdi.detection import chi2_threshold
+from toolbox.fdi.thesis.campaign import make_specs
+from toolbox.fdi.thesis.summaries import poisson_interval
+from toolbox.fdi.decision.detection import chi2_threshold
 from toolbox.parallel import cap_workers
 
 
@@ -57,7 +57,7 @@ def test_fault_none_with_a_magnitude_is_refused(capsys):
 
 
 def test_faults_none_is_refused_before_computing(capsys, monkeypatch):
-    import toolbox.fdi.pipeline as pipeline
+    import toolbox.fdi.thesis.pipeline as pipeline
 
     def no_work(*a, **k):
         raise AssertionError("calibrated before refusing")

@@ -385,8 +385,8 @@ def test_a_foreign_study_chunk_or_damaged_manifest_is_refused_naming_it(tmp_path
 
 def test_a_chunk_with_a_forged_stamp_is_still_checked_against_its_runs(tmp_path):
     from toolbox.errors import DataError
-    from toolbox.fdi.campaign import make_specs, run_campaign
-    from toolbox.fdi.synthetic import synthetic_run
+    from toolbox.fdi.thesis.campaign import make_specs, run_campaign
+    from toolbox.fdi.thesis.synthetic import synthetic_run
     from toolbox.parallel import ChunkStore, fingerprint
 
     specs = make_specs(0, 4, ["F1"])

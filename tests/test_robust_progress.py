@@ -1,8 +1,8 @@
 """Progress: tqdm bars, silent off a terminal and with --json, counting runs."""
 import io
 
-import toolbox.fdi.campaign as c
-from toolbox.fdi import synthetic as syn
+import toolbox.fdi.thesis.campaign as c
+from toolbox.fdi.thesis import synthetic as syn
 from toolbox import progress
 from toolbox.progress import Progress
 

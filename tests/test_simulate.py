@@ -3,7 +3,7 @@ import pytest
 
 from models.f16 import F16Model
 from toolbox.errors import InputError
-from toolbox.fdi.faults import ActuatorFault, code_faults
+from toolbox.fdi.thesis.faults import ActuatorFault, code_faults
 from toolbox.flight.simulate import Schedule, Simulator, get_simulator, simulate, simulate_batch
 from toolbox.flight.trim import trim
 

@@ -13,9 +13,9 @@ campaign then flies runs with seeds of their own.
 # Calibrate, then fly a small campaign
 # ------------------------------------
 import os
-from toolbox.fdi.campaign import fault_free_specs, make_specs
-from toolbox.fdi.pipeline import FDIConfig, calibrate, detect_residuals, plant_for, run_fdi_campaign, simulate_runs
-from toolbox.fdi.summaries import confusion_matrix, detection_summary
+from toolbox.fdi.thesis.campaign import fault_free_specs, make_specs
+from toolbox.fdi.thesis.pipeline import FDIConfig, calibrate, detect_residuals, plant_for, run_fdi_campaign, simulate_runs
+from toolbox.fdi.thesis.summaries import confusion_matrix, detection_summary
 
 quick = os.environ.get("DOCS_QUICK") == "1"
 cfg = FDIConfig(vt_fps=500.0, alt_ft=15000.0)

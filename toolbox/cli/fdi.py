@@ -69,9 +69,9 @@ def _check_duration(duration_s: float) -> None:
 
 
 def config_from_args(args):
-    """An :class:`toolbox.fdi.pipeline.FDIConfig` from the flags (validated, no simulation yet)."""
-    from toolbox.fdi.pipeline import FDIConfig
-    from toolbox.fdi.residuals import NoiseModel
+    """An :class:`toolbox.fdi.thesis.pipeline.FDIConfig` from the flags (validated, no simulation yet)."""
+    from toolbox.fdi.thesis.pipeline import FDIConfig
+    from toolbox.fdi.residuals.plant import NoiseModel
 
     _check_duration(args.duration)
     if not (0 < args.pf < 1):
@@ -96,7 +96,7 @@ def config_from_args(args):
                      isolation=args.isolation, aero=getattr(args, "aero", "lofi"),
                      lef=getattr(args, "lef", "dynamic"))
     if cfg.false_alarms_per_hour is not None:   # a budget the thresholds cannot meet: now
-        from toolbox.fdi.decision import Decision
+        from toolbox.fdi.decision.rules import Decision
 
         Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
     return cfg
@@ -104,8 +104,8 @@ def config_from_args(args):
 
 @functools.lru_cache(maxsize=4)
 def cached_calibration(cfg):
-    """:func:`toolbox.fdi.pipeline.calibrate` once per configuration and process."""
-    from toolbox.fdi.pipeline import calibrate
+    """:func:`toolbox.fdi.thesis.pipeline.calibrate` once per configuration and process."""
+    from toolbox.fdi.thesis.pipeline import calibrate
 
     return calibrate(cfg)
 
@@ -129,8 +129,8 @@ def _magnitude(ftype: str, mag) -> float:
 
 # ------------------------------------------------------------------ detect
 def _detect_spec(args):
-    from toolbox.fdi.campaign import RunSpec
-    from toolbox.fdi.pipeline import spec_faults
+    from toolbox.fdi.thesis.campaign import RunSpec
+    from toolbox.fdi.thesis.pipeline import spec_faults
 
     if args.fault == "none":
         if args.magnitude is not None:
@@ -153,8 +153,8 @@ def _detect_spec(args):
 
 def detect_result(args) -> dict:
     """Run ``fdi detect``; returns the JSON object (and the per-sample frame in ``_frame``)."""
-    from toolbox.fdi.pipeline import detect_residuals, plant_for, run_batch, simulate_runs
-    from toolbox.fdi.residuals import RESIDUAL_OUTPUTS
+    from toolbox.fdi.thesis.pipeline import detect_residuals, plant_for, run_batch, simulate_runs
+    from toolbox.fdi.residuals.plant import RESIDUAL_OUTPUTS
 
     cfg = config_from_args(args)
     spec = _detect_spec(args)
@@ -294,8 +294,8 @@ cmd_detect = _off_stdout(cmd_detect)
 # ------------------------------------------------------------------ study
 def study_specs(args):
     """The campaign's run specifications (fault runs, then fault-free runs)."""
-    from toolbox.fdi.campaign import fault_free_specs, make_specs
-    from toolbox.fdi.pipeline import spec_faults
+    from toolbox.fdi.thesis.campaign import fault_free_specs, make_specs
+    from toolbox.fdi.thesis.pipeline import spec_faults
 
     # repeated values name the same runs: keep each once, in the order given
     if "none" in args.faults:
@@ -444,7 +444,7 @@ def _executor(args):
 
 
 def study_frame(args, store_dir=None, resume=False):
-    from toolbox.fdi.pipeline import campaign_store, run_fdi_campaign
+    from toolbox.fdi.thesis.pipeline import campaign_store, run_fdi_campaign
 
     cfg = config_from_args(args)
     specs = study_specs(args)
@@ -502,8 +502,8 @@ def cmd_study(args) -> int:
         check_table_path(args.save)
     if args.out is not None and str(args.out).strip() == "":
         raise InputError("--out needs a folder name (got an empty one)")
-    from toolbox.fdi.campaign import NO_FAULT
-    from toolbox.fdi.summaries import false_alarm_summary, summary_json
+    from toolbox.fdi.thesis.campaign import NO_FAULT
+    from toolbox.fdi.thesis.summaries import false_alarm_summary, summary_json
 
     store_dir = args.resume if args.resume is not None else args.out
     df, store = study_frame(args, store_dir, resume=args.resume is not None)

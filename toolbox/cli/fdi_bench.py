@@ -128,8 +128,8 @@ def cmd_benchmark(args) -> int:
         raise InputError(f"--false-alarms-per-hour must be positive, got {budget:g}")
     # the designs' chi-square and GLR thresholds on the designer's residual samples:
     # a budget they cannot meet is refused now, not after the designs are prepared
-    from toolbox.fdi.decision import Decision
-    from toolbox.fdi.pipeline import FDIConfig
+    from toolbox.fdi.decision.rules import Decision
+    from toolbox.fdi.thesis.pipeline import FDIConfig
 
     for rule in ("chi2", "glr"):
         Decision(rule, budget, FDIConfig().sample_s, 5)

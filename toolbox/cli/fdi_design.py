@@ -70,7 +70,7 @@ def _fmt(v) -> str:
 
 
 def cmd_analyse(args) -> int:
-    from toolbox.fdi.analysis import DEFAULT_SENSORS, analyse
+    from toolbox.fdi.analysis.diagnosability import DEFAULT_SENSORS, analyse
 
     if args.false_alarms_per_hour <= 0:
         raise InputError("--false-alarms-per-hour must be positive")
@@ -82,7 +82,7 @@ def cmd_analyse(args) -> int:
     op = trim_from_args(args)
     std = None
     if getattr(args, "range_sensors", False):
-        from toolbox.fdi.analysis import range_sensor_std
+        from toolbox.fdi.analysis.diagnosability import range_sensor_std
 
         std = range_sensor_std(None, sensors)
     res = analyse(op, sensors, faults, sensor_std=std,
@@ -125,7 +125,7 @@ def cmd_analyse(args) -> int:
 def cmd_thresholds(args) -> int:
     from scipy import stats
 
-    from toolbox.fdi.decision import RULES, Decision, chi2_false_alarms_per_hour
+    from toolbox.fdi.decision.rules import RULES, Decision, chi2_false_alarms_per_hour
 
     given = _names(args.rule, "--rule")
     rules = list(dict.fromkeys(given)) or list(RULES)
@@ -168,8 +168,8 @@ def cmd_thresholds(args) -> int:
 
 
 def cmd_bank(args) -> int:
-    from toolbox.fdi.analysis import DEFAULT_SENSORS
-    from toolbox.fdi.decoupling import design_bank
+    from toolbox.fdi.analysis.diagnosability import DEFAULT_SENSORS
+    from toolbox.fdi.residuals.decoupling import design_bank
     from toolbox.flight.linearize import linearize
 
     sensors = _names(args.sensors, "--sensors") or list(DEFAULT_SENSORS)

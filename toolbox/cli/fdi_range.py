@@ -1,5 +1,5 @@
 """``faultcast fdi detect|study --scenario FILE``: the designer's detectors on the flight
-test range (:mod:`toolbox.fdi.range_runs`)."""
+test range (:mod:`toolbox.fdi.thesis.range_runs`)."""
 from __future__ import annotations
 
 from toolbox.cli import emit_json, explicit_dests
@@ -11,7 +11,7 @@ from toolbox.output import check_table_path, write_table
 def scenario_frame(args, runs: int):
     """Detection on ``runs`` seeds of ``--scenario`` (the range)."""
     from toolbox.flight.scenario import load_scenario
-    from toolbox.fdi.range_runs import detect_on_range
+    from toolbox.fdi.thesis.range_runs import detect_on_range
 
     if getattr(args, "fault", None) is not None:
         raise InputError("--scenario sets the failures: leave out --fault")
@@ -64,7 +64,7 @@ def scenario_detect(args) -> int:
 
 
 def scenario_study(args) -> int:
-    from toolbox.fdi.range_runs import range_summary
+    from toolbox.fdi.thesis.range_runs import range_summary
 
     if args.resume is not None or args.out is not None or args.scheduler is not None:
         raise InputError("--out, --resume and --scheduler are not available with --scenario yet")

@@ -1,22 +1,21 @@
-"""Fault detection and isolation: :mod:`~toolbox.fdi.faults` (fault codes and types),
-:mod:`~toolbox.fdi.residuals` (the F-16 plant and residual generators),
-:mod:`~toolbox.fdi.kalman` (steady-state Kalman innovations), :mod:`~toolbox.fdi.detection`
-(chi-square and CUSUM tests), :mod:`~toolbox.fdi.isolation` (residual signatures and their
-pseudo-inverse), :mod:`~toolbox.fdi.campaign` (model-independent Monte Carlo harness and
-summaries) and :mod:`~toolbox.fdi.pipeline` (F-16 calibration and campaigns).
+"""Fault detection and isolation, one subpackage per role.
 
-Design before simulating: :mod:`~toolbox.fdi.analysis` (detectability, isolability, sensor
-placement), :mod:`~toolbox.fdi.mdf` (minimum detectable faults), :mod:`~toolbox.fdi.decision`
-(thresholds from false alarms per hour for chi2 / CUSUM / GLR), :mod:`~toolbox.fdi.ekf`
-(extended Kalman filter on the nonlinear model) and :mod:`~toolbox.fdi.decoupling`
-(fault-decoupling parity residual banks).
+* :mod:`toolbox.fdi.residuals` - residual generators: the source's F-16 plant and its
+  open-loop residuals, steady-state Kalman innovations, the extended Kalman filter,
+  fault-decoupling parity banks;
+* :mod:`toolbox.fdi.decision` - decision rules: the windowed chi-square test, CUSUM, GLR,
+  thresholds from false alarms per flight hour;
+* :mod:`toolbox.fdi.isolation` - isolation and identification: the signature
+  pseudo-inverse, least-squares identification, hypothesis fits through the model;
+* :mod:`toolbox.fdi.analysis` - design before simulating: detectability, isolability,
+  sensor placement, minimum detectable faults;
+* :mod:`toolbox.fdi.benchmark` - the scoreboard on the flight test range and the design
+  contract (:mod:`~toolbox.fdi.benchmark.knowledge`, :mod:`~toolbox.fdi.benchmark.design`);
+* :mod:`toolbox.fdi.designs` - the shipped designs, one module each; the parts of the larger
+  ones in :mod:`toolbox.fdi.monitor` and :mod:`toolbox.fdi.augmented`;
+* :mod:`toolbox.fdi.thesis` - the source's pipeline: fault codes, the Monte Carlo harness,
+  its summaries, the F-16 calibration and campaigns.
 
-On the range: :mod:`~toolbox.fdi.monitor` (the ``monitor`` benchmark design), built from
-:mod:`~toolbox.fdi.monitor_residual` (surface positions against an exact replica of the
-commanded actuator, GLR at a per-hour budget), :mod:`~toolbox.fdi.monitor_isolation`
-(failure laws fitted through the replica, BIC) and :mod:`~toolbox.fdi.monitor_loe`
-(loss of effectiveness from the angular rates).
-
-Import from the stage modules, e.g. ``from toolbox.fdi.pipeline import FDIConfig, calibrate,
-run_fdi_campaign`` and ``from toolbox.fdi.campaign import make_specs, detection_summary``.
+Import from the stage modules, e.g. ``from toolbox.fdi.thesis.pipeline import FDIConfig,
+calibrate, run_fdi_campaign`` and ``from toolbox.fdi.thesis.campaign import make_specs``.
 """

@@ -31,7 +31,7 @@ changed).
 Timing: active from ``onset_s`` for ``duration_s`` (default: to the end); with
 ``period_s`` the pattern repeats (intermittent: on for ``duration_s`` every
 ``period_s``). These are the range's failures; the thesis reproduction keeps
-:mod:`toolbox.fdi.faults` (lock, float, hard-over, LOE at fixed values).
+:mod:`toolbox.fdi.thesis.faults` (lock, float, hard-over, LOE at fixed values).
 """
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ Two integrators built from the same CasADi model:
   ``mapaccum``-ed over the run; inputs are held constant over each interval.
 
 Commands are absolute (thrust lbf or throttle, surfaces deg) at every sample; the fault
-input comes from :func:`toolbox.fdi.faults.fault_input`.
+input comes from :func:`toolbox.fdi.thesis.faults.fault_input`.
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from models.f16.parameters import RAD2DEG
 from toolbox.codegen import compile_function
 from toolbox import interrupt
 from toolbox.errors import InputError, SimulationError
-from toolbox.fdi.faults import ActuatorFault, fault_input
+from toolbox.fdi.thesis.faults import ActuatorFault, fault_input
 from toolbox.flight.validity import (cvodes_message, extrapolation_allowed, quiet_native_output,
                                      run_departure, run_violation)
 

@@ -10,7 +10,7 @@ labelled logs.
   :class:`~toolbox.fdi.benchmark.design.RunBatch` (model units, NaN for a signal a log
   lacks; logs shorter than the batch are cut with ``valid_steps``).
 * :func:`calibrate_logs`: prepares a design from that knowledge and, if it calibrates,
-  calibrates it on the logs as :class:`~toolbox.fdi.knowledge.FaultFreeFlights` (a
+  calibrates it on the logs as :class:`~toolbox.fdi.benchmark.knowledge.FaultFreeFlights` (a
   labelled faulted log is refused); :func:`save_calibration` writes the folder
   (``calibration.json``: settings, the trim, the columns, every log's fingerprint;
   ``knowledge.pkl``: the designer's knowledge; ``design.pkl``: the prepared design when
@@ -76,7 +76,7 @@ def _mean(logs: Sequence[FlightLog], col: str, default: float) -> float:
 
 def logs_knowledge(logs: Sequence[FlightLog], turbulence: str = "moderate"):
     """The designer's knowledge for ``logs`` (see the module docstring)."""
-    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
     from toolbox.flight.range import RangeConfig
     from toolbox.flight.sensors import SensorSuite
     from toolbox.flight.turbulence import Turbulence
@@ -182,7 +182,7 @@ def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
     """Prepare (and calibrate) a design on fault-free logs (see the module docstring)."""
     from toolbox.fdi.benchmark.design import make_design
     from toolbox.fdi.benchmark.runner import resolve_designs
-    from toolbox.fdi.knowledge import CalibrationError, FaultFreeFlights
+    from toolbox.fdi.benchmark.knowledge import CalibrationError, FaultFreeFlights
 
     t0 = time.perf_counter()
     name = design or DEFAULT_LOG_DESIGN

@@ -16,7 +16,7 @@ What the design cannot derive from the model and the specification:
   says), and never below the largest statistic of the calibration flights times
   ``margin``.
 
-The flights must be fault free: :class:`toolbox.fdi.knowledge.FaultFreeFlights` is the
+The flights must be fault free: :class:`toolbox.fdi.benchmark.knowledge.FaultFreeFlights` is the
 only way to hand them over (it refuses a faulted run); a list of batches is accepted
 where that module is absent.
 """
@@ -61,11 +61,11 @@ class CalibrationResult:
 def flight_batches(flights) -> list:
     """The fault-free batches of a :class:`FaultFreeFlights` (or a list of batches)."""
     try:
-        from toolbox.fdi.knowledge import FaultFreeFlights
+        from toolbox.fdi.benchmark.knowledge import FaultFreeFlights
     except ImportError:
         FaultFreeFlights = None
     if FaultFreeFlights is not None and not isinstance(flights, FaultFreeFlights):
-        from toolbox.fdi.knowledge import CalibrationError
+        from toolbox.fdi.benchmark.knowledge import CalibrationError
 
         raise CalibrationError(f"calibration takes FaultFreeFlights, not a "
                                f"{type(flights).__name__}")

@@ -167,10 +167,10 @@ def manoeuvre_activity(view: DesignerView, n_steps: int) -> np.ndarray:
 
 
 def designer_view(knowledge) -> DesignerView:
-    """Read the designer's knowledge (:class:`toolbox.fdi.knowledge.DesignerKnowledge`)
+    """Read the designer's knowledge (:class:`toolbox.fdi.benchmark.knowledge.DesignerKnowledge`)
     into a :class:`DesignerView`; anything else (a range configuration, a truth) is
-    refused with :class:`~toolbox.fdi.knowledge.TruthLeakError`."""
-    from toolbox.fdi.knowledge import check_knowledge
+    refused with :class:`~toolbox.fdi.benchmark.knowledge.TruthLeakError`."""
+    from toolbox.fdi.benchmark.knowledge import check_knowledge
     from toolbox.flight.range import aircraft_model
     from toolbox.flight.turbulence import Turbulence
 

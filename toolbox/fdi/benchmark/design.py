@@ -2,15 +2,15 @@
 
 A design is built for a false-alarm budget (alarms per fault-free flight hour), prepared
 once from the designer's knowledge (:meth:`Design.prepare` with a
-:class:`~toolbox.fdi.knowledge.DesignerKnowledge`: the nominal specification of the
+:class:`~toolbox.fdi.benchmark.knowledge.DesignerKnowledge`: the nominal specification of the
 aircraft, actuators, sensors and flight; filters, thresholds, hypothesis banks built
 here, never per run), calibrated if it says so (:attr:`Design.needs_calibration`,
-:meth:`Design.calibrate` on :class:`~toolbox.fdi.knowledge.FaultFreeFlights` only) and
+:meth:`Design.calibrate` on :class:`~toolbox.fdi.benchmark.knowledge.FaultFreeFlights` only) and
 then diagnoses batches of range runs (:meth:`Design.diagnose`). It sees only what the
 aircraft's computers see - the sensors' outputs and the flight control system's own
 commands - never the truth nor a run's draws; the benchmark keeps those and scores the
 verdicts. Handed anything but the designer's knowledge, a design refuses it
-(:class:`~toolbox.fdi.knowledge.TruthLeakError`).
+(:class:`~toolbox.fdi.benchmark.knowledge.TruthLeakError`).
 
 A run that leaves the aerodynamic data (or the flight envelope) ends there: its
 measurements and commands are NaN from ``valid_steps[i]`` on (no simulator's held
@@ -35,14 +35,14 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from toolbox.errors import InputError
-from toolbox.fdi.knowledge import (CalibrationError, DesignerKnowledge, FaultFreeFlights,
+from toolbox.fdi.benchmark.knowledge import (CalibrationError, DesignerKnowledge, FaultFreeFlights,
                                    TruthLeakError, check_knowledge)
 
 __all__ = ["RunBatch", "Verdict", "Design", "DESIGNS", "make_design", "fault_label",
            "DesignerKnowledge", "FaultFreeFlights", "TruthLeakError", "CalibrationError",
            "SURFACE_SENSORS"]
 
-#: the surface-position sensors in the analysis' names (:mod:`toolbox.fdi.analysis`)
+#: the surface-position sensors in the analysis' names (:mod:`toolbox.fdi.analysis.diagnosability`)
 SURFACE_SENSORS = ("elevator_pos", "aileron_pos", "rudder_pos")
 
 
@@ -196,7 +196,7 @@ class Design(ABC):
     name: str = ""
     #: one line for the scoreboard's legend
     description: str = ""
-    #: the measured signals the design uses, named as :func:`toolbox.fdi.analysis.fault_model`
+    #: the measured signals the design uses, named as :func:`toolbox.fdi.analysis.diagnosability.fault_model`
     #: names sensors (``phi theta psi p q r alpha beta vt alt nx ny nz`` and
     #: ``elevator_pos`` ...; in ``RunBatch.measurements`` the surface positions are the
     #: columns ``elevator``, ``aileron``, ``rudder``): the benchmark asks the analysis which
@@ -242,11 +242,11 @@ class Design(ABC):
 
 #: design name -> "module:Class" (imported on first use)
 DESIGNS: Dict[str, str] = {
-    "thesis": "toolbox.fdi.benchmark.baselines:ThesisDesign",
-    "kalman": "toolbox.fdi.benchmark.baselines:KalmanDesign",
-    "ekf": "toolbox.fdi.benchmark.baselines:EKFDesign",
-    "monitor": "toolbox.fdi.monitor:MonitorDesign",
-    "augmented_kf": "toolbox.fdi.augmented.design:AugmentedKFDesign",
+    "thesis": "toolbox.fdi.designs.baselines:ThesisDesign",
+    "kalman": "toolbox.fdi.designs.baselines:KalmanDesign",
+    "ekf": "toolbox.fdi.designs.baselines:EKFDesign",
+    "monitor": "toolbox.fdi.designs.monitor:MonitorDesign",
+    "augmented_kf": "toolbox.fdi.designs.augmented_kf:AugmentedKFDesign",
 }
 
 

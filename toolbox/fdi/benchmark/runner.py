@@ -2,7 +2,7 @@
 each block, score the verdicts.
 
 Every design is prepared from the designer's knowledge of the campaign's flight
-(:meth:`toolbox.fdi.knowledge.DesignerKnowledge.from_range`: the nominal specification,
+(:meth:`toolbox.fdi.benchmark.knowledge.DesignerKnowledge.from_range`: the nominal specification,
 never a run's draws). A design that calibrates (``needs_calibration``) is calibrated
 once, before scoring, on :attr:`BenchmarkCampaign.calibration_runs` fault-free flights
 of the campaign's aircraft drawn from their own stream (``seed +``
@@ -30,7 +30,7 @@ import pandas as pd
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
-from toolbox.fdi.knowledge import DesignerKnowledge, FaultFreeFlights
+from toolbox.fdi.benchmark.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
 
@@ -287,11 +287,11 @@ def benchmark_fingerprint(campaign: BenchmarkCampaign, names, budget: float, blo
 
 
 def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
-    """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis`, rank of the fault
+    """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis.diagnosability`, rank of the fault
     transfer matrices of the designer's linearisation at the campaign's trim) calls
     detectable and isolable from each other surface's with ``sensors`` (``rcfg`` a range
     configuration or the designer's knowledge: only its flight condition is used)."""
-    from toolbox.fdi.analysis import detectability_table, fault_model, isolability_matrix
+    from toolbox.fdi.analysis.diagnosability import detectability_table, fault_model, isolability_matrix
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
     fm = fault_model(sys, tuple(sensors), faults=SURFACES)
@@ -305,7 +305,7 @@ def isolable_sensor_faults(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tu
     """Measured signals whose sensor faults the analysis calls detectable and isolable
     from every other fault (the other sensors' and the three surfaces') with ``sensors``
     (analysis names; the signals a design does not read are not isolable by it)."""
-    from toolbox.fdi.analysis import (SENSOR_FAULT_SUFFIX, detectability_table, fault_model,
+    from toolbox.fdi.analysis.diagnosability import (SENSOR_FAULT_SUFFIX, detectability_table, fault_model,
                                       isolability_matrix)
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
@@ -325,8 +325,8 @@ def minimum_detectable_sensor_faults(rcfg, budget: float,
                                      sensors: Sequence[str] = MDF_SENSORS) -> Dict[str, float]:
     """The designer's minimum detectable sensor bias per measured signal (display units)
     at the budget, with the sensors' stated noise (``fdi analyse --range-sensors``)."""
-    from toolbox.fdi.analysis import SENSOR_FAULT_SUFFIX, fault_model, range_sensor_std
-    from toolbox.fdi.mdf import minimum_detectable_faults
+    from toolbox.fdi.analysis.diagnosability import SENSOR_FAULT_SUFFIX, fault_model, range_sensor_std
+    from toolbox.fdi.analysis.mdf import minimum_detectable_faults
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
     fm = fault_model(sys, tuple(sensors), None, range_sensor_std(rcfg.sensors, sensors))
@@ -339,15 +339,15 @@ def minimum_detectable_sensor_faults(rcfg, budget: float,
 
 
 def _designer_linear(vt_fps: float, alt_ft: float):
-    from toolbox.fdi.pipeline import FDIConfig, plant_for
+    from toolbox.fdi.thesis.pipeline import FDIConfig, plant_for
 
     return plant_for(FDIConfig(vt_fps=vt_fps, alt_ft=alt_ft)).linear
 
 
 def minimum_detectable(rcfg, budget: float, sensors: Sequence[str] = DEFAULT_SENSORS) -> Dict[str, float]:
     """The designer's minimum detectable step fault per surface (deg) at the budget."""
-    from toolbox.fdi.analysis import fault_model
-    from toolbox.fdi.mdf import minimum_detectable_faults
+    from toolbox.fdi.analysis.diagnosability import fault_model
+    from toolbox.fdi.analysis.mdf import minimum_detectable_faults
 
     sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
     m = minimum_detectable_faults(sys, fault_model(sys, tuple(sensors), faults=SURFACES),

@@ -31,7 +31,7 @@ from typing import Dict, Iterable, Optional
 import numpy as np
 import pandas as pd
 
-from toolbox.fdi.summaries import clopper_pearson, poisson_interval
+from toolbox.fdi.thesis.summaries import clopper_pearson, poisson_interval
 
 #: two-sided level whose ends are the one-sided 95% bounds
 _ONE_SIDED_95 = 0.90

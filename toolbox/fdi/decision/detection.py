@@ -1,0 +1,592 @@
+"""Residual-based fault detection: the windowed chi-square test of the source (eq. 3.2)
+and a sequential chi-square CUSUM.
+
+Residuals are arrays of shape ``(n_steps, p)`` (one run) or ``(n_runs, n_steps, p)``
+(a batch); sample ``k`` is at time ``t0_s + k * dt_s``.
+
+Windowed test (source ch. 3)
+    ``I(k) = sum_{j=k-N+1..k} R(j)' V^-1 R(j)``, chi-square with ``N p`` degrees of
+    freedom when ``R`` is zero-mean white Gaussian with covariance ``V``. A fault is
+    declared at the first ``k`` (with a full window, at or after the arming time) where
+    ``I(k) > eps``, ``eps = chi2.isf(Pf, N p)`` (the upper tail: exact for tiny Pf).
+    ``I(k)`` is undefined (NaN) for the first ``N - 1`` samples, where the window is
+    not yet full, and for every window holding a NaN sample: a missing sample is not
+    evidence, so such a window is not tested (:func:`window_sums`; an infinite sample
+    makes its windows +inf); the CUSUM below holds its value over a NaN sample.
+
+Sequential test
+    Page's CUSUM on the log-likelihood ratio of a covariance inflation of the whitened
+    residual ``z = V^{-1/2} R`` from ``I`` to ``rho I`` (``rho > 1``):
+    ``l(k) = (1 - 1/rho) q(k) / 2 - p ln(rho) / 2`` with ``q(k) = z(k)' z(k)``,
+    ``S(k) = max(0, S(k-1) + l(k))``, alarm when ``S(k) > h``. A mean shift ``d`` of
+    ``z`` raises ``E q`` from ``p`` to ``p + |d|^2``, so the test reacts to biases
+    (stuck actuators) as well as to noise growth. The threshold ``h`` is set from a
+    target mean time between false alarms ``T`` (average run length ``T / dt`` samples)
+    by the Brook & Evans (1972) Markov-chain computation of the in-control average run
+    length under the white Gaussian null (``q ~ chi2(p)``), exact up to the chain's
+    discretisation; Lorden's bound ``ARL0 >= exp(h)`` is returned beside it as a check.
+    The null is exact for Kalman-filter innovations; for residuals that are not white,
+    the achieved rate differs and should be measured on fault-free runs
+    (:func:`count_alarm_episodes`).
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple, Union
+
+import numpy as np
+from scipy import stats
+
+from toolbox.errors import InputError
+from toolbox.fdi.decision.windows import window_sums
+
+ArrayLike = Union[np.ndarray, Sequence]
+
+__all__ = [
+    "chi2_threshold", "window_samples", "as_residuals", "estimate_covariance",
+    "whiten", "windowed_statistic", "window_sums", "first_crossing", "count_alarm_episodes",
+    "DetectionResult", "chi2_detect", "disjoint_window_statistic",
+    "cusum_statistic", "cusum_arl", "cusum_threshold", "CusumResult", "cusum_detect",
+]
+
+
+# --------------------------------------------------------------------------- helpers
+def chi2_threshold(pf: float, dof: int) -> float:
+    """Threshold ``eps`` with ``P(chi2(dof) > eps) = pf``.
+
+    Parameters
+    ----------
+    pf : float
+        False-alarm probability of one test, in (0, 1).
+    dof : int
+        Degrees of freedom (``N p`` for the windowed test).
+    """
+    pf = float(pf)
+    if not (0.0 < pf < 1.0) or not np.isfinite(pf):
+        raise InputError(f"Pf must lie in (0, 1), got {pf}")
+    if int(dof) != dof or int(dof) < 1:
+        raise InputError(f"degrees of freedom must be a positive integer, got {dof}")
+    # the upper tail directly: 1 - pf rounds to 1 below about 1e-16 (ppf would give inf)
+    eps = float(stats.chi2.isf(pf, int(dof)))
+    if not np.isfinite(eps):
+        raise InputError(f"Pf {pf:g} gives no finite chi-square threshold with {int(dof)} "
+                         f"degrees of freedom; choose a larger Pf")
+    return eps
+
+
+def window_samples(window: Optional[int] = None, window_s: Optional[float] = None,
+                   dt_s: Optional[float] = None) -> int:
+    """Window length in samples, from ``window`` (samples) or ``window_s`` and ``dt_s``.
+
+    With seconds, the window holds ``round(window_s / dt_s)`` samples (so the source's
+    "N = 5 seconds" with 30 degrees of freedom and 6 outputs means ``dt_s = 1``).
+    """
+    if (window is None) == (window_s is None):
+        raise InputError("give exactly one of window (samples) or window_s (seconds)")
+    if window is not None:
+        if int(window) != window or int(window) < 1:
+            raise InputError(f"window must be a positive whole number of samples, got {window}")
+        return int(window)
+    if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
+        raise InputError(f"window_s needs a positive sample time dt_s, got {dt_s}")
+    if not np.isfinite(window_s) or window_s <= 0:
+        raise InputError(f"window_s must be positive, got {window_s}")
+    n = int(round(window_s / dt_s))
+    if n < 1:
+        raise InputError(f"window_s = {window_s} s is shorter than one sample of {dt_s} s")
+    return n
+
+
+def as_residuals(residuals: ArrayLike, name: str = "residuals", missing: bool = False) -> np.ndarray:
+    """Check and return residuals as a float array ``(n_steps, p)`` or ``(n_runs, n_steps, p)``.
+
+    With ``missing`` NaN samples are let through (the tests take no evidence from them,
+    see :func:`window_sums`); infinite values are refused either way."""
+    r = np.asarray(residuals, dtype=float)
+    if r.ndim not in (2, 3):
+        raise InputError(f"{name} must have shape (n_steps, p) or (n_runs, n_steps, p), "
+                         f"got shape {r.shape}")
+    if r.shape[-1] < 1 or r.shape[-2] < 1:
+        raise InputError(f"{name} is empty (shape {r.shape})")
+    bad = np.isinf(r) if missing else ~np.isfinite(r)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise InputError(f"{name} contain {'infinite' if missing else 'non-finite'} values "
+                         f"(first at index {idx})")
+    return r
+
+
+def _check_cov(V: ArrayLike, p: int, name: str = "V", cond_max: float = 1e12) -> np.ndarray:
+    V = np.asarray(V, dtype=float)
+    if V.shape != (p, p):
+        raise InputError(f"{name} must be {p}x{p} to match {p} residual channels, got {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise InputError(f"{name} contains non-finite values")
+    if not np.allclose(V, V.T, rtol=1e-8, atol=1e-12 * max(1.0, np.abs(V).max())):
+        raise InputError(f"{name} is not symmetric")
+    w = np.linalg.eigvalsh(V)
+    if w[0] <= 0:
+        raise InputError(f"{name} is singular or indefinite (smallest eigenvalue {w[0]:.3g})")
+    cond = w[-1] / w[0]
+    if cond > cond_max:
+        raise InputError(f"{name} is ill-conditioned (condition number {cond:.3g} > {cond_max:.3g})")
+    return V
+
+
+def estimate_covariance(fault_free: ArrayLike, *, ddof: int = 1, cond_max: float = 1e10,
+                        names: Optional[Sequence[str]] = None) -> np.ndarray:
+    """Residual covariance ``V`` from fault-free residuals (pooled over runs and time).
+
+    Parameters
+    ----------
+    fault_free : array ``(n_steps, p)`` or ``(n_runs, n_steps, p)``
+        Residuals of runs without fault.
+    ddof : int
+        Delta degrees of freedom of the sample covariance.
+    cond_max : float
+        Largest accepted condition number.
+    names : sequence of str, optional
+        Channel names used in error messages.
+
+    Raises
+    ------
+    InputError
+        Too few samples, a channel with zero variance, or a singular / ill-conditioned
+        covariance (the message names the problem).
+    """
+    r = as_residuals(fault_free, "fault-free residuals")
+    p = r.shape[-1]
+    x = r.reshape(-1, p)
+    n = x.shape[0]
+    names = list(names) if names is not None else [f"channel {i}" for i in range(p)]
+    if len(names) != p:
+        raise InputError(f"names has {len(names)} entries for {p} residual channels")
+    if n - ddof <= p:
+        raise InputError(f"{n} fault-free samples are too few to estimate a {p}x{p} covariance")
+    V = np.cov(x, rowvar=False, ddof=ddof).reshape(p, p)
+    var = np.diag(V)
+    scale = max(float(var.max()), np.finfo(float).tiny)
+    zero = [names[i] for i in range(p) if var[i] <= 1e-14 * scale or var[i] == 0.0]
+    if zero:
+        raise InputError(f"singular residual covariance: zero variance in {', '.join(zero)}")
+    w = np.linalg.eigvalsh(V)
+    cond = w[-1] / w[0] if w[0] > 0 else np.inf
+    if w[0] <= 0 or cond > cond_max:
+        corr = V / np.sqrt(np.outer(var, var))
+        np.fill_diagonal(corr, 0.0)
+        i, j = np.unravel_index(np.argmax(np.abs(corr)), corr.shape)
+        raise InputError(
+            f"singular or ill-conditioned residual covariance (condition number {cond:.3g} > "
+            f"{cond_max:.3g}); most correlated pair: {names[i]} and {names[j]} "
+            f"(correlation {corr[i, j]:.6f})")
+    return V
+
+
+def whiten(residuals: ArrayLike, V: ArrayLike) -> np.ndarray:
+    """Whitened residuals ``z = L^-1 R`` with ``V = L L'`` (same shape as ``residuals``)."""
+    r = as_residuals(residuals, missing=True)
+    V = _check_cov(V, r.shape[-1])
+    L = np.linalg.cholesky(V)
+    Linv = np.linalg.inv(L)
+    return r @ Linv.T
+
+
+def _quad(residuals: ArrayLike, V: ArrayLike) -> np.ndarray:
+    z = whiten(residuals, V)
+    return np.einsum("...i,...i->...", z, z)
+
+
+def windowed_statistic(residuals: ArrayLike, V: ArrayLike, window: int) -> np.ndarray:
+    """``I(k)`` of eq. (3.2) by cumulative sums; NaN where the window is not full.
+
+    Returns an array of shape ``(n_steps,)`` or ``(n_runs, n_steps)``.
+    """
+    r = as_residuals(residuals, missing=True)
+    n_steps = r.shape[-2]
+    N = int(window)
+    if N < 1:
+        raise InputError(f"window must be at least 1 sample, got {window}")
+    if N > n_steps:
+        raise InputError(f"window of {N} samples is longer than the run ({n_steps} samples)")
+    return window_sums(_quad(r, V), N)
+
+
+def disjoint_window_statistic(residuals: ArrayLike, V: ArrayLike, window: int) -> np.ndarray:
+    """The windowed statistic over non-overlapping windows ``[0, N), [N, 2N), ...``.
+
+    Independent chi-square(``N p``) draws when the residual is white: the basis of an exact
+    binomial check of the false-alarm probability. Shape ``(..., n_steps // N)``.
+    """
+    r = as_residuals(residuals, missing=True)
+    N = int(window)
+    n_steps = r.shape[-2]
+    if N < 1 or N > n_steps:
+        raise InputError(f"window of {N} samples does not fit a run of {n_steps} samples")
+    q = _quad(r, V)
+    m = n_steps // N
+    return q[..., : m * N].reshape(q.shape[:-1] + (m, N)).sum(axis=-1)
+
+
+def first_crossing(statistic: np.ndarray, threshold: float, start: int = 0) -> np.ndarray:
+    """Index of the first sample ``k >= start`` with ``statistic[k] > threshold`` (-1 if none)."""
+    s = np.asarray(statistic, dtype=float)
+    above = np.nan_to_num(s, nan=-np.inf) > threshold
+    if start > 0:
+        above[..., :start] = False
+    hit = above.any(axis=-1)
+    idx = np.argmax(above, axis=-1)
+    return np.where(hit, idx, -1)
+
+
+def count_alarm_episodes(statistic: np.ndarray, threshold: float, start: int = 0) -> np.ndarray:
+    """Number of alarm episodes (up-crossings of ``threshold``) from sample ``start`` on.
+
+    A run of consecutive samples above the threshold counts once; the statistic being
+    above the threshold at ``start`` counts as an episode.
+    """
+    s = np.asarray(statistic, dtype=float)[..., start:]
+    above = np.nan_to_num(s, nan=-np.inf) > threshold
+    if above.shape[-1] == 0:
+        return np.zeros(above.shape[:-1], dtype=int)
+    rising = above[..., 1:] & ~above[..., :-1]
+    return rising.sum(axis=-1) + above[..., 0].astype(int)
+
+
+def _times(n_steps: int, dt_s: float, t0_s: float) -> np.ndarray:
+    return t0_s + dt_s * np.arange(n_steps)
+
+
+def _arm_index(arm_time_s: float, dt_s: float, t0_s: float) -> int:
+    if not np.isfinite(arm_time_s):
+        raise InputError(f"arm_time_s must be finite, got {arm_time_s}")
+    return max(0, int(np.ceil((arm_time_s - t0_s) / dt_s - 1e-9)))
+
+
+def _plot_statistic(stat: np.ndarray, threshold: float, dt_s: float, t0_s: float,
+                    det_time, ylabel: str, title: str, ax=None):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3.5))
+    s = np.atleast_2d(stat)
+    t = _times(s.shape[-1], dt_s, t0_s)
+    for row in s:
+        ax.plot(t, row, lw=0.8)
+    ax.axhline(threshold, color="k", ls="--", lw=1, label=f"threshold {threshold:.4g}")
+    for td in np.atleast_1d(det_time):
+        if np.isfinite(td):
+            ax.axvline(td, color="r", ls=":", lw=1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc="upper left")
+    return ax
+
+
+def _common_to_pandas(stat, threshold, dt_s, t0_s, name):
+    import pandas as pd
+
+    s = np.atleast_2d(stat)
+    t = _times(s.shape[-1], dt_s, t0_s)
+    run = np.repeat(np.arange(s.shape[0]), s.shape[1])
+    return pd.DataFrame({"run": run, "time_s": np.tile(t, s.shape[0]), name: s.ravel(),
+                         "threshold": threshold, "alarm": np.nan_to_num(s.ravel(), nan=-np.inf) > threshold})
+
+
+# --------------------------------------------------------------------------- chi-square test
+@dataclass(frozen=True, eq=False)
+class DetectionResult:
+    """Outcome of the windowed chi-square test.
+
+    Attributes
+    ----------
+    statistic : ndarray
+        ``I(k)``, shape ``(n_steps,)`` or ``(n_runs, n_steps)``; NaN before the window fills.
+    threshold : float
+        ``eps = chi2.isf(pf, dof)``.
+    dof : int
+        ``N p``.
+    pf : float
+        False-alarm probability of one test.
+    window : int
+        Window length ``N`` in samples.
+    dt_s, t0_s, arm_time_s : float
+        Sample time, time of sample 0 and arming time (seconds).
+    detected : bool or ndarray of bool
+        Whether ``I(k) > eps`` at some ``k`` at or after the arming time.
+    detection_index : int or ndarray of int
+        First such ``k`` (-1 if none).
+    detection_time_s : float or ndarray
+        ``t0_s + k dt_s`` (NaN if none).
+    """
+
+    statistic: np.ndarray
+    threshold: float
+    dof: int
+    pf: float
+    window: int
+    dt_s: float
+    t0_s: float
+    arm_time_s: float
+    detected: Union[bool, np.ndarray]
+    detection_index: Union[int, np.ndarray]
+    detection_time_s: Union[float, np.ndarray]
+
+    @property
+    def batched(self) -> bool:
+        return np.ndim(self.statistic) == 2
+
+    @property
+    def window_s(self) -> float:
+        return self.window * self.dt_s
+
+    def alarm_episodes(self, start_time_s: Optional[float] = None) -> Union[int, np.ndarray]:
+        """Number of alarm episodes (up-crossings) from ``start_time_s`` (default: arming)."""
+        t = self.arm_time_s if start_time_s is None else start_time_s
+        n = count_alarm_episodes(self.statistic, self.threshold, _arm_index(t, self.dt_s, self.t0_s))
+        return n if self.batched else int(n)
+
+    def to_pandas(self):
+        """Long table: run, time_s, statistic, threshold, alarm."""
+        return _common_to_pandas(self.statistic, self.threshold, self.dt_s, self.t0_s, "statistic")
+
+    def summary(self):
+        """One row per run: detected, detection_time_s, threshold, dof, window_s, pf."""
+        import pandas as pd
+
+        return pd.DataFrame({"detected": np.atleast_1d(self.detected),
+                             "detection_time_s": np.atleast_1d(self.detection_time_s),
+                             "threshold": self.threshold, "dof": self.dof,
+                             "window_s": self.window_s, "pf": self.pf})
+
+    def plot(self, ax=None, title: str = "windowed chi-square statistic"):
+        """Plot ``I(k)`` against time with the threshold; returns the axes."""
+        return _plot_statistic(self.statistic, self.threshold, self.dt_s, self.t0_s,
+                               self.detection_time_s, "I(k) (-)", title, ax)
+
+
+def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Optional[int] = None,
+                window_s: Optional[float] = None, pf: float = 0.001, arm_time_s: float = 0.0,
+                t0_s: float = 0.0) -> DetectionResult:
+    """Windowed chi-square fault detection (source eq. 3.2-3.3).
+
+    Parameters
+    ----------
+    residuals : array ``(n_steps, p)`` or ``(n_runs, n_steps, p)``
+        Residuals ``R(k)`` (plant minus model, or filter innovations).
+    V : array ``(p, p)``
+        Residual covariance under no fault (from :func:`estimate_covariance`, or the
+        innovation covariance ``S`` of a Kalman filter).
+    dt_s : float
+        Sample time (s).
+    window, window_s : int or float
+        Window length ``N`` in samples, or in seconds (exactly one of them).
+    pf : float
+        False-alarm probability of one test, in (0, 1); the threshold is
+        ``chi2.isf(pf, N p)``.
+    arm_time_s : float
+        Crossings before this time are ignored for ``detected``/``detection_time_s``.
+    t0_s : float
+        Time of sample 0.
+    """
+    if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
+        raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
+    r = as_residuals(residuals, missing=True)
+    N = window_samples(window, window_s, dt_s)
+    n_steps, p = r.shape[-2], r.shape[-1]
+    if N > n_steps:
+        raise InputError(f"window of {N} samples ({N * dt_s:g} s) is longer than the run "
+                         f"({n_steps} samples, {n_steps * dt_s:g} s)")
+    dof = N * p
+    eps = chi2_threshold(pf, dof)
+    stat = windowed_statistic(r, V, N)
+    arm = _arm_index(arm_time_s, dt_s, t0_s)
+    if arm >= n_steps:
+        raise InputError(f"arm_time_s = {arm_time_s} s is after the end of the run "
+                         f"({t0_s + (n_steps - 1) * dt_s:g} s)")
+    idx = first_crossing(stat, eps, arm)
+    det = idx >= 0
+    tdet = np.where(det, t0_s + dt_s * idx, np.nan)
+    if r.ndim == 2:
+        det, idx, tdet = bool(det), int(idx), float(tdet)
+    return DetectionResult(stat, eps, dof, float(pf), N, float(dt_s), float(t0_s),
+                           float(arm_time_s), det, idx, tdet)
+
+
+# --------------------------------------------------------------------------- CUSUM
+def _cusum_coeffs(p: int, rho: float) -> Tuple[float, float]:
+    if not np.isfinite(rho) or rho <= 1.0:
+        raise InputError(f"variance_ratio must be > 1, got {rho}")
+    a = 0.5 * (1.0 - 1.0 / rho)
+    b = 0.5 * p * np.log(rho)
+    return a, b
+
+
+def cusum_statistic(residuals: ArrayLike, V: ArrayLike, variance_ratio: float = 4.0) -> np.ndarray:
+    """Page's CUSUM ``S(k)`` of the chi-square log-likelihood ratio (no restart).
+
+    Shape ``(n_steps,)`` or ``(n_runs, n_steps)``; ``S(-1) = 0``.
+    """
+    q = _quad(residuals, V)
+    p = np.asarray(residuals).shape[-1]
+    a, b = _cusum_coeffs(p, float(variance_ratio))
+    # a NaN sample is not evidence: it leaves S where it was
+    llr = np.where(np.isnan(q), 0.0, a * q - b)
+    # S(k) = C(k) - min(0, min_{j<=k} C(j)) with C the cumulative sum of the increments
+    csum = np.cumsum(llr, axis=-1)
+    return csum - np.minimum(np.minimum.accumulate(csum, axis=-1), 0.0)
+
+
+#: the longest in-control average run length (samples) :func:`cusum_threshold` solves for:
+#: the chain's linear solve loses about ``ARL * 1e-16`` in relative accuracy (measured
+#: against a formulation without cancellation: 1e-4 at 7e11 samples, 1e-2 at 1e14), so up
+#: to 1e13 the threshold is within about 1e-3 of its exact value
+CUSUM_MAX_ARL_SAMPLES = 1e13
+
+
+def cusum_arl(h: float, p: int, variance_ratio: float = 4.0, n_states: int = 400) -> float:
+    """In-control average run length (samples) of the chi-square CUSUM with threshold ``h``.
+
+    Brook & Evans Markov chain: state 0 is ``S = 0``; ``(0, h]`` is cut into
+    ``n_states`` cells represented by their midpoints; increments are
+    ``a q - b`` with ``q ~ chi2(p)`` (white Gaussian residual). Returns the expected
+    number of samples to the first ``S > h`` starting from ``S = 0``.
+    """
+    if not np.isfinite(h) or h <= 0:
+        raise InputError(f"CUSUM threshold h must be positive, got {h}")
+    a, b = _cusum_coeffs(int(p), float(variance_ratio))
+    m = int(n_states)
+    w = h / m
+    edges = w * np.arange(m + 1)                     # cell j = (edges[j], edges[j+1]]
+    starts = np.concatenate([[0.0], 0.5 * (edges[:-1] + edges[1:])])   # state values
+
+    def cdf(x):  # P(a q - b <= x)
+        return stats.chi2.cdf((x + b) / a, p)
+
+    # P(next S <= e) from each start state = cdf(e - s); S' = max(0, s + X)
+    Fe = cdf(edges[None, :] - starts[:, None])       # (m+1, m+1)
+    P = np.empty((m + 1, m + 1))
+    P[:, 0] = Fe[:, 0]                                # S' = 0  <=> s + X <= 0
+    P[:, 1:] = np.diff(Fe, axis=1)                    # S' in cell j
+    arl = np.linalg.solve(np.eye(m + 1) - P, np.ones(m + 1))
+    return float(arl[0])
+
+
+def cusum_threshold(mtbfa_s: float, dt_s: float, p: int, variance_ratio: float = 4.0,
+                    n_states: int = 400) -> Tuple[float, float]:
+    """CUSUM threshold ``h`` giving a mean time between false alarms ``mtbfa_s``.
+
+    Solves ``cusum_arl(h) = mtbfa_s / dt_s`` (Brook & Evans chain under the white
+    Gaussian null). Returns ``(h, lorden_h)`` where ``lorden_h = ln(mtbfa_s / dt_s)`` is
+    the threshold from Lorden's bound ``ARL0 >= exp(h)`` (conservative). Cached.
+    """
+    return _cusum_threshold(float(mtbfa_s), float(dt_s), int(p), float(variance_ratio), int(n_states))
+
+
+@functools.lru_cache(maxsize=64)
+def _cusum_threshold(mtbfa_s: float, dt_s: float, p: int, variance_ratio: float,
+                     n_states: int) -> Tuple[float, float]:
+    from scipy.optimize import brentq
+
+    if not np.isfinite(mtbfa_s) or mtbfa_s <= 0 or not np.isfinite(dt_s) or dt_s <= 0:
+        raise InputError(f"mtbfa_s and dt_s must be positive, got {mtbfa_s}, {dt_s}")
+    target = mtbfa_s / dt_s
+    if target <= 1.5:
+        raise InputError(f"target mean time between false alarms {mtbfa_s} s is not longer "
+                         f"than the sample time {dt_s} s")
+    if target > CUSUM_MAX_ARL_SAMPLES:
+        raise InputError(
+            f"a mean time between false alarms of {mtbfa_s:.3g} s at {dt_s:g} s samples is "
+            f"{target:.3g} samples; the CUSUM threshold is computed (Brook & Evans chain, "
+            f"double precision) up to {CUSUM_MAX_ARL_SAMPLES:.0e} samples, i.e. a budget of at "
+            f"least {3600.0 / (CUSUM_MAX_ARL_SAMPLES * dt_s):.3g} false alarms per hour at this "
+            f"sample time")
+    lorden = float(np.log(target))
+
+    def f(lh):
+        arl = cusum_arl(np.exp(lh), p, variance_ratio, n_states)
+        if not (np.isfinite(arl) and arl > 0):   # cannot happen below the limit; stay safe
+            raise InputError(f"the CUSUM's average run length is not resolved at h = "
+                             f"{np.exp(lh):.4g}")
+        return np.log(arl) - np.log(target)
+
+    # Lorden: ARL0 >= exp(h), so h = ln(target) brackets the root from above
+    lo, hi = np.log(1e-3), np.log(max(lorden, 1.0))
+    while f(hi) < 0:
+        hi += np.log(1.25)
+        if hi > np.log(1e4):
+            raise InputError(f"no CUSUM threshold reaches an average run length of {target:.3g} samples")
+    if f(lo) > 0:
+        return float(np.exp(lo)), lorden
+    return float(np.exp(brentq(f, lo, hi, xtol=1e-10))), lorden
+
+
+@dataclass(frozen=True, eq=False)
+class CusumResult:
+    """Outcome of the sequential chi-square CUSUM (see module docstring)."""
+
+    statistic: np.ndarray
+    threshold: float
+    lorden_threshold: float
+    variance_ratio: float
+    mtbfa_s: float
+    dof: int
+    dt_s: float
+    t0_s: float
+    arm_time_s: float
+    detected: Union[bool, np.ndarray]
+    detection_index: Union[int, np.ndarray]
+    detection_time_s: Union[float, np.ndarray]
+
+    @property
+    def batched(self) -> bool:
+        return np.ndim(self.statistic) == 2
+
+    def to_pandas(self):
+        """Long table: run, time_s, statistic, threshold, alarm."""
+        return _common_to_pandas(self.statistic, self.threshold, self.dt_s, self.t0_s, "statistic")
+
+    def plot(self, ax=None, title: str = "chi-square CUSUM"):
+        return _plot_statistic(self.statistic, self.threshold, self.dt_s, self.t0_s,
+                               self.detection_time_s, "S(k) (-)", title, ax)
+
+
+def cusum_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, mtbfa_s: float = 3600.0,
+                 variance_ratio: float = 4.0, arm_time_s: float = 0.0, t0_s: float = 0.0,
+                 threshold: Optional[float] = None) -> CusumResult:
+    """Sequential chi-square CUSUM with threshold from a mean time between false alarms.
+
+    Parameters
+    ----------
+    residuals, V, dt_s, arm_time_s, t0_s
+        As in :func:`chi2_detect`.
+    mtbfa_s : float
+        Target mean time between false alarms (s) under the white Gaussian null.
+    variance_ratio : float
+        Covariance inflation ``rho > 1`` the test is tuned to.
+    threshold : float, optional
+        Use this ``h`` instead (e.g. calibrated on fault-free runs).
+    """
+    if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
+        raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
+    r = as_residuals(residuals, missing=True)
+    p, n_steps = r.shape[-1], r.shape[-2]
+    h, lorden = cusum_threshold(mtbfa_s, dt_s, p, variance_ratio)
+    if threshold is not None:
+        if not np.isfinite(threshold) or threshold <= 0:
+            raise InputError(f"CUSUM threshold must be positive, got {threshold}")
+        h = float(threshold)
+    stat = cusum_statistic(r, V, variance_ratio)
+    arm = _arm_index(arm_time_s, dt_s, t0_s)
+    if arm >= n_steps:
+        raise InputError(f"arm_time_s = {arm_time_s} s is after the end of the run")
+    idx = first_crossing(stat, h, arm)
+    det = idx >= 0
+    tdet = np.where(det, t0_s + dt_s * idx, np.nan)
+    if r.ndim == 2:
+        det, idx, tdet = bool(det), int(idx), float(tdet)
+    return CusumResult(stat, h, lorden, float(variance_ratio), float(mtbfa_s), p, float(dt_s),
+                       float(t0_s), float(arm_time_s), det, idx, tdet)

@@ -1,0 +1,193 @@
+"""The augmented Kalman filter design of the benchmark (``augmented_kf``).
+
+The source's method built for the range: the filter of
+:mod:`toolbox.fdi.augmented.model` / :mod:`~toolbox.fdi.augmented.filter` on the
+designer's lo-fi linearisation (gusts, disturbances, sensor biases and delays, the FCS's
+commands through the nominal actuators, the exact Euler kinematics in the prediction),
+reading the motion sensors only (``p q r phi theta alpha beta ny nz``: no surface
+position); the source's windowed chi-square test on its whitened innovations
+(eq. 3.2 of :mod:`toolbox.fdi.decision.detection`, window :attr:`window_s`, by cumulative
+sums; NaN once a run is lost); isolation
+by signature pseudo-inverse and identification by hypothesis fits on the innovations
+(:mod:`toolbox.fdi.augmented.isolation`).
+
+The threshold: the chi-square's at the budget (the probability of one window's
+exceedance ``budget * dt_s / 3600``, which bounds the alarm episodes per hour), times the
+tail factor calibration measures (:mod:`toolbox.fdi.augmented.calibrate`); never below the
+largest statistic of the calibration flights times the margin. Uncalibrated, the tail
+factor is 1.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import List, Optional
+
+import numpy as np
+from scipy import stats
+
+from toolbox.errors import InputError
+from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput
+from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
+                                             signature_operator, window_bounds)
+from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
+                                         expected_rates, manoeuvre_activity)
+from toolbox.fdi.benchmark.design import Design, RunBatch, Verdict
+
+__all__ = ["AugmentedKFDesign"]
+
+#: the default options before calibration
+DEFAULT_OPTIONS = FilterOptions(manoeuvre_scale=10.0)
+
+
+def _select(measurements: np.ndarray) -> np.ndarray:
+    from toolbox.flight.control import MEAS_NAMES
+
+    return np.asarray(measurements, float)[:, :, [MEAS_NAMES.index(s) for s in SIGNALS]]
+
+
+class AugmentedKFDesign(Design):
+    """Augmented Kalman filter, window chi-square, signature and hypothesis isolation."""
+
+    name = "augmented_kf"
+    description = ("augmented Kalman filter on the designer's linearisation (Dryden gusts, "
+                   "disturbances, sensor biases and delays, FCS commands through the nominal "
+                   "actuators), motion sensors only, window chi-square calibrated on fault-free "
+                   "flights, signature pseudo-inverse and hypothesis-fit isolation")
+    sensors = SIGNALS
+    needs_calibration = True
+    #: the chi-square window (s)
+    window_s = 0.2
+    #: how long the isolation's signatures run (s), and how often along the run
+    signature_s = 1.7
+    signature_every_s = 2.0
+    #: runs filtered side by side (memory)
+    chunk_runs = 64
+
+    def __init__(self, false_alarms_per_hour: float = 0.01,
+                 options: FilterOptions = DEFAULT_OPTIONS,
+                 isolation: IsolationOptions = IsolationOptions()):
+        super().__init__(false_alarms_per_hour)
+        self.options = options
+        self.isolation = isolation
+        self.tail_factor = 1.0
+        self.floor = 0.0
+        self.calibration = None
+
+    # ------------------------------------------------------------------ building
+    def prepare(self, knowledge) -> None:
+        self.knowledge = knowledge
+        self.view = designer_view(knowledge)
+        self.build(self.options)
+
+    def build(self, options: FilterOptions) -> None:
+        """(Re)build the model, the filter's gains and the signatures for ``options``."""
+        v = self.view
+        self.options = options
+        self.model = build_model(v, options)
+        n = int(round(v.duration_s / v.dt_s))
+        self.filter = AugmentedFilter(self.model, n, manoeuvre_activity(v, n),
+                                      expected_rates(v, n))
+        self.window = max(1, int(round(self.window_s / v.dt_s)))
+        M = int(round(self.signature_s / v.dt_s))
+        # the gains keep changing slowly (the bias states settle): signatures every
+        # ``signature_every_s`` of the run, the nearest before a window's start is used
+        every = int(round(self.signature_every_s / v.dt_s))
+        self.signature_steps = np.arange(0, max(n - M - 2, 1), every)
+        self.signature_bank = np.stack([self.filter.impulse_responses(M, int(k))
+                                        for k in self.signature_steps])
+        self.signatures = self.signature_bank[min(len(self.signature_steps) - 1,
+                                                  int(10.0 / self.signature_every_s))]
+
+    @property
+    def window_dof(self) -> int:
+        return int(self.filter.dof[:self.window].sum())
+
+    def chi2_threshold(self) -> float:
+        """The window statistic's threshold for white innovations at the budget."""
+        pf = self.false_alarms_per_hour * self.view.dt_s / 3600.0
+        return float(stats.chi2.isf(pf, self.window_dof))
+
+    @property
+    def threshold(self) -> float:
+        return max(self.tail_factor * self.chi2_threshold(), self.floor)
+
+    # ------------------------------------------------------------------ running
+    def statistic(self, batch: RunBatch):
+        """The window statistic ``(runs, n)`` (NaN until the window is full and after a
+        run is lost) and the filter's output."""
+        if batch.knowledge != self.knowledge:
+            raise InputError("the batch's designer's knowledge is not the one this design was "
+                             "prepared for")
+        Y = _select(batch.measurements)
+        vs = getattr(batch, "valid_steps", None)
+        parts = [self.filter.run(Y[a:a + self.chunk_runs], batch.commands[a:a + self.chunk_runs],
+                                 None if vs is None else vs[a:a + self.chunk_runs])
+                 for a in range(0, Y.shape[0], self.chunk_runs)]
+        out = parts[0] if len(parts) == 1 else FilterOutput(
+            *[np.concatenate([getattr(p, f) for p in parts])
+              for f in ("innovations", "whitened", "valid", "positions", "whitened_nominal",
+                        "weights")])
+        q = np.sum(out.whitened ** 2, axis=2)            # NaN once a run is lost
+        c = np.cumsum(np.nan_to_num(q, nan=0.0), axis=1)
+        N = self.window
+        stat = np.full(q.shape, np.nan)
+        stat[:, N - 1] = c[:, N - 1]
+        stat[:, N:] = c[:, N:] - c[:, :-N]
+        stat[~np.isfinite(q)] = np.nan
+        return stat, out
+
+    def diagnose(self, batch: RunBatch) -> List[Verdict]:
+        stat, out = self.statistic(batch)
+        thr = self.threshold
+        above = np.nan_to_num(stat, nan=-np.inf) > thr
+        dt = self.view.dt_s
+        raw = _select(batch.measurements)
+        verdicts = []
+        for i in range(batch.runs):
+            a = above[i]
+            starts = np.flatnonzero(a & ~np.r_[False, a[:-1]])
+            if not starts.size:
+                verdicts.append(Verdict())
+                continue
+            times = tuple(float(k * dt) for k in starts)
+            iso = self.isolate(out, raw, i, int(starts[0]))
+            if not iso:
+                verdicts.append(Verdict(alarm_starts_s=times))
+                continue
+            best = iso[0]
+            runner = iso[1].label if len(iso) > 1 and iso[0].score - iso[1].score < 3.0 else None
+            verdicts.append(Verdict(alarm_starts_s=times, isolated=best.label,
+                                    estimate=best.estimate, runner_up=runner))
+        return verdicts
+
+    def isolate(self, out, raw: np.ndarray, run: int, ka: int):
+        """The ranked hypotheses for run ``run``'s alarm at step ``ka``."""
+        valid = out.valid[run]
+        n_valid = int(valid.sum()) if valid.all() else int(np.argmin(valid))
+        if n_valid <= ka:
+            return []
+        k0, k1 = window_bounds(ka, n_valid, self.view.dt_s, self.isolation)
+        L = k1 - k0
+        if L < 2:
+            return []
+        b = int(np.clip(np.searchsorted(self.signature_steps, k0, side="right") - 1, 0,
+                        len(self.signature_steps) - 1))
+        T = signature_operator(self.signature_bank[b], k0, L)
+        # the sensors' tolerances weigh each sample down as the detection's whitening does
+        w = out.weights[run, k0:k1]
+        T *= w[None, :, None, :]
+        z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
+        fresh = self.filter.fresh[k0:k1]
+        r = raw[run, k0:k1]
+        pred = r - np.nan_to_num(out.innovations[run, k0:k1])
+        return isolate_alarm(T, z, fresh, r, out.positions[run, k0:k1],
+                             k0, ka, self.view.dt_s, self.model.actuators,
+                             self.model.to_model, self.isolation, pred)
+
+    # ------------------------------------------------------------------ calibration
+    def calibrate(self, flights) -> None:
+        """Set the process-noise scalings and the threshold's tail factor and floor from
+        fault-free flights only (:func:`toolbox.fdi.augmented.calibrate.calibrate`)."""
+        from toolbox.fdi.augmented.calibrate import calibrate
+
+        self.calibration = calibrate(self, flights)
