@@ -310,7 +310,11 @@ def load_calibration(folder: str) -> LogCalibration:
         if hashlib.sha256(blob).hexdigest() != s.get("design_sha256"):
             raise DataError(f"calibration {folder}: {s['design_file']} is missing or does not "
                             "match its fingerprint")
-        design = pickle.loads(blob)
+        try:
+            design = pickle.loads(blob)
+        except Exception as exc:   # e.g. written by a version whose modules have moved
+            raise DataError(f"calibration {folder}: {s['design_file']} does not load "
+                            f"({type(exc).__name__}: {exc}); calibrate again") from None
     else:
         design = make_design(name, budget)
         design.prepare(kn)

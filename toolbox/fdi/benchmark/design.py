@@ -38,7 +38,8 @@ from toolbox.errors import InputError
 from toolbox.fdi.benchmark.knowledge import (CalibrationError, DesignerKnowledge, FaultFreeFlights,
                                    TruthLeakError, check_knowledge)
 
-__all__ = ["RunBatch", "Verdict", "Design", "DESIGNS", "make_design", "fault_label",
+__all__ = ["RunBatch", "Verdict", "Design", "DESIGNS", "make_design", "register_design",
+           "unregister_design", "fault_label",
            "DesignerKnowledge", "FaultFreeFlights", "TruthLeakError", "CalibrationError",
            "SURFACE_SENSORS"]
 
@@ -240,7 +241,8 @@ class Design(ABC):
         """One :class:`Verdict` per run of the batch, in order."""
 
 
-#: design name -> "module:Class" (imported on first use)
+#: design name -> "module:Class" (imported on first use); the shipped designs, one module
+#: each in :mod:`toolbox.fdi.designs`; others join with :func:`register_design`
 DESIGNS: Dict[str, str] = {
     "thesis": "toolbox.fdi.designs.baselines:ThesisDesign",
     "kalman": "toolbox.fdi.designs.baselines:KalmanDesign",
@@ -256,3 +258,48 @@ def make_design(name: str, false_alarms_per_hour: float = 0.01) -> Design:
         raise InputError(f"unknown design {name!r}; choose from {', '.join(DESIGNS)}")
     module, cls = DESIGNS[name].split(":")
     return getattr(importlib.import_module(module), cls)(false_alarms_per_hour)
+
+
+def register_design(name: str, design, *, replace: bool = False) -> str:
+    """Make a design known to the benchmark (``--designs``, :func:`make_design`) by name.
+
+    Parameters
+    ----------
+    name : str
+        The scoreboard's name for it (letters, digits, ``_`` and ``-``).
+    design : type or str
+        A :class:`Design` subclass defined at module level, or its ``"module:Class"``.
+        The registry keeps the ``"module:Class"`` text: processes that score runs import
+        the class by it, so the module must be importable there and, for workers that do
+        not inherit the parent's memory (spawned processes, a dask cluster), register the
+        design when it is imported.
+    replace : bool
+        Allow a name already registered to point elsewhere.
+
+    Returns
+    -------
+    str
+        The ``"module:Class"`` registered.
+    """
+    if not (isinstance(name, str) and name and all(c.isalnum() or c in "_-" for c in name)):
+        raise InputError(f"a design name is letters, digits, '_' and '-', got {name!r}")
+    if isinstance(design, type):
+        if not issubclass(design, Design):
+            raise InputError(f"{design.__name__} is not a toolbox.fdi.benchmark.design.Design")
+        if "." in design.__qualname__:
+            raise InputError(f"design class {design.__qualname__} must be defined at module "
+                             "level (the benchmark imports it by name)")
+        target = f"{design.__module__}:{design.__qualname__}"
+    elif isinstance(design, str) and design.count(":") == 1 and all(design.split(":")):
+        target = design
+    else:
+        raise InputError(f"register a Design subclass or 'module:Class', got {design!r}")
+    if not replace and DESIGNS.get(name, target) != target:
+        raise InputError(f"design {name!r} is already registered as {DESIGNS[name]}")
+    DESIGNS[name] = target
+    return target
+
+
+def unregister_design(name: str) -> None:
+    """Forget a design registered by :func:`register_design` (a no-op for unknown names)."""
+    DESIGNS.pop(name, None)
