@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import functools
-import sys
 
-from toolbox.cli import (add_renamed, emit_json, explicit_dests, one_line, require_subcommand,
-                         whole_number)
+from toolbox.cli import add_renamed, emit_json, require_subcommand, whole_number
+from toolbox.cli.fdi_resume import apply_study_resume, study_settings
 from toolbox.cli.flight import _finite, add_flight_condition, check_condition_flags
+from toolbox.cli.workers import add_worker_flags, executor_from_flags
 from toolbox.output import check_table_path, write_table
 from toolbox.errors import InputError
 
@@ -336,113 +336,6 @@ def study_specs(args):
     return specs
 
 
-#: study flags that say how to run, not what: never stored with a run, free on resume
-RUNTIME_FLAGS = ("workers", "scheduler", "json", "no_progress", "save", "out", "resume")
-
-
-def _study_settings(args) -> dict:
-    skip = set(RUNTIME_FLAGS) | {"func", "command", "fdi_command"}
-    return {k: v for k, v in sorted(vars(args).items()) if k not in skip and not k.startswith("_")}
-
-
-def _shown(v) -> str:
-    return " ".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v)
-
-
-def _study_actions() -> dict:
-    """The ``fdi study`` parser's actions by destination (to check stored settings)."""
-    from toolbox.cli import build_parser
-
-    def sub(p, name):
-        acts = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
-        return acts[0].choices[name]
-
-    return {a.dest: a for a in sub(sub(build_parser(), "fdi"), "study")._actions}
-
-
-def _stored_value_ok(action, value) -> bool:
-    """Whether ``value`` (read from a manifest) is what parsing ``action``'s flag gives."""
-    if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
-        return isinstance(value, bool)
-    if value is None:
-        return not action.required
-    many = action.nargs in ("+", "*")
-    if many != isinstance(value, list) or (many and not value):
-        return False
-    for x in (value if many else [value]):
-        if isinstance(x, (bool, dict, list)) or x is None:
-            return False
-        if action.type is not None:
-            try:
-                parsed = action.type(str(x))
-            except (argparse.ArgumentTypeError, ValueError, TypeError):
-                return False
-            if parsed != x:
-                return False
-        elif not isinstance(x, str):
-            return False
-        if action.choices is not None and x not in action.choices:
-            return False
-    return True
-
-
-def _check_stored_settings(stored, where: str) -> None:
-    """The settings of a stored study, each checked as its flag would be (a damaged or
-    edited manifest is a :class:`DataError` naming the file and the setting)."""
-    from toolbox.errors import DataError
-
-    if not isinstance(stored, dict):
-        raise DataError(f"{where}: its settings are not a JSON object; the manifest is damaged")
-    actions = _study_actions()
-    for k, v in stored.items():
-        a = actions.get(k)
-        if a is None:
-            raise DataError(f"{where}: unknown setting {k!r}; the manifest is damaged or from "
-                            f"another version (start a new --out folder)")
-        if not _stored_value_ok(a, v):
-            raise DataError(f"{where}: setting {k!r} is {v!r}, not a valid "
-                            f"{'/'.join(a.option_strings) or k} value; the manifest is damaged")
-
-
-def _apply_resume(args) -> None:
-    """Take the settings of the interrupted run in ``--resume DIR`` (refusing others)."""
-    from toolbox.parallel import ChunkStore
-
-    manifest = ChunkStore.read_manifest(args.resume)
-    if manifest.get("kind") != "fdi study":
-        raise InputError(f"--resume {args.resume} holds no fdi study run")
-    _check_stored_settings(manifest.get("config", {}).get("settings", {}),
-                           f"{args.resume}/{ChunkStore.MANIFEST}")
-    stored = manifest.get("config", {}).get("settings", {})
-    given = explicit_dests(args)
-    for k, v in _study_settings(args).items():
-        # a flag given on the command line (even with its default value) must agree
-        if k in stored and k in given and v != stored[k]:
-            raise InputError(f"--resume takes the settings of {args.resume}; "
-                             f"--{k.replace('_', '-')} {_shown(v)} differs from that run's "
-                             f"({_shown(stored[k])}); leave it out or start a new --out folder")
-    for k, v in stored.items():
-        setattr(args, k, v)
-
-
-def _executor(args):
-    """``(executor, workers, client)`` from --scheduler / --workers."""
-    from toolbox.parallel import cap_workers
-
-    if args.scheduler is None:
-        nw, note = cap_workers(args.workers)
-        if note:
-            print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)
-        return None, nw, None
-    if args.workers is not None:
-        raise InputError("--workers sets local processes; with --scheduler the cluster's "
-                         "workers run the study (give one of the two)")
-    from toolbox.parallel import connect_scheduler
-
-    client = connect_scheduler(args.scheduler)    # probed: never hangs, one line
-    return client.get_executor(), None, client
-
-
 def study_frame(args, store_dir=None, resume=False):
     from toolbox.fdi.thesis.pipeline import campaign_store, run_fdi_campaign
 
@@ -452,7 +345,7 @@ def study_frame(args, store_dir=None, resume=False):
 
     def open_store():
         return campaign_store(store_dir, cfg, specs,
-                              {"settings": _study_settings(args), "seed": args.seed},
+                              {"settings": study_settings(args), "seed": args.seed},
                               resume=resume)
 
     if store_dir is not None:
@@ -462,7 +355,7 @@ def study_frame(args, store_dir=None, resume=False):
             from toolbox.parallel import ChunkStore
 
             ChunkStore.check_new(store_dir)   # before any work; created once calibrated
-    executor, workers, client = _executor(args)
+    executor, workers, client = executor_from_flags(args)
     try:
         progress = None if not args.no_progress and not args.json else False
         cal = cached_calibration(cfg)
@@ -493,7 +386,7 @@ def cmd_study(args) -> int:
     if args.resume is not None and args.out is not None:
         raise InputError("give --out DIR for a new run or --resume DIR to continue one, not both")
     if args.resume is not None:
-        _apply_resume(args)
+        apply_study_resume(args)
     elif args.runs is None:
         raise InputError("--runs is required (or --resume DIR to continue a run)")
     if args.seed is None:
@@ -622,12 +515,11 @@ def register(sub) -> None:
                    metavar="TYPE", help="fault types (default lock); several give keys CODE/TYPE")
     p.add_argument("--onset", type=_finite, nargs="+", default=[5.0],
                    help="fault onsets, s (5)")
-    p.add_argument("--workers", type=_workers_int, default=None,
-                   help="local worker processes (default: all cores, never more); results "
-                        "do not depend on it")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a dask.distributed cluster (e.g. tcp://host:8786) instead of "
-                        "local processes; same numbers")
+    add_worker_flags(p, workers_type=_workers_int,
+                     workers_help="local worker processes (default: all cores, never more); "
+                                  "results do not depend on it",
+                     scheduler_help="run on a dask.distributed cluster (e.g. tcp://host:8786) "
+                                    "instead of local processes; same numbers")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="stream the runs to this new folder as each batch finishes (Parquet, "
                         "with the settings and seed); an interrupted run continues with "

@@ -12,6 +12,7 @@ import argparse
 
 from toolbox.cli import emit_json, whole_number
 from toolbox.cli.flight import _finite
+from toolbox.cli.workers import add_worker_flags
 from toolbox.errors import InputError
 
 
@@ -37,8 +38,10 @@ def register_bench_command(fsub) -> None:
                         "lo-fi designer's FCS, calibrating designs calibrated on hi-fi flights; "
                         "jsbsim: JSBSim's F-16 with its own FCS, every design calibrated on "
                         "fault-free JSBSim flights, the jsbsim extra)")
-    p.add_argument("--workers", type=whole_number(1), default=None,
-                   help="local worker processes (default: all cores); results do not depend on it")
+    add_worker_flags(p, workers_type=whole_number(1),
+                     scheduler_help="run the blocks on this dask scheduler's workers "
+                                    "(dask.distributed) instead of local processes; the same "
+                                    "numbers")
     p.add_argument("--seed", type=whole_number(0), default=None,
                    help="campaign seed (default 0, or the scenario's)")
     p.add_argument("--designs", default=None, metavar="A,B",
@@ -57,9 +60,6 @@ def register_bench_command(fsub) -> None:
                    help="continue the interrupted run in DIR with its settings (the blocks "
                         "already there are not flown again; the same numbers as one "
                         "uninterrupted run)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the blocks on this dask scheduler's workers (dask.distributed) "
-                        "instead of local processes; the same numbers")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--logs", nargs="+", default=None, metavar="PATH",
@@ -113,7 +113,7 @@ def _apply_resume(args) -> None:
 def cmd_benchmark(args) -> int:
     import math
 
-    from toolbox.cli.fdi import _executor
+    from toolbox.cli.workers import executor_from_flags
     from toolbox.fdi.benchmark.report import benchmark_json, format_table, write_outputs
     from toolbox.fdi.benchmark.runner import (benchmark_fingerprint, n_blocks, resolve_designs,
                                               run_benchmark)
@@ -159,7 +159,7 @@ def cmd_benchmark(args) -> int:
     if args.resume is not None:
         store = ChunkStore.open(args.resume, fp, nb)
     progress = False if (args.json or args.no_progress) else None
-    executor, workers, client = _executor(args)
+    executor, workers, client = executor_from_flags(args)
     if args.out is not None:
         store = ChunkStore.create(args.out, {"settings": {k: getattr(args, k) for k in SETTINGS}},
                                   fp, nb, kind=KIND)
@@ -202,14 +202,11 @@ def _check_before_running(args) -> None:
     refusals of ``fdi study --out``) in which a file can really be written (a read-only
     place fails now, not after the campaign), and a ``--workers`` above the cores is
     capped with a note."""
-    import sys
-
+    from toolbox.cli.workers import note_capped_workers
     from toolbox.output import check_writable_folder
-    from toolbox.parallel import cap_workers, check_new_folder
+    from toolbox.parallel import check_new_folder
 
     if getattr(args, "out", None) is not None:
         check_new_folder(args.out, "--out")
         check_writable_folder(args.out, "--out")
-    _, note = cap_workers(args.workers)
-    if note:
-        print(f"faultcast: note: --workers {args.workers}: {note}", file=sys.stderr)
+    note_capped_workers(args.workers)

@@ -169,12 +169,9 @@ def read_inputs_csv(path: str, engine: str = "thrust", duration_s: float = None,
     if not header:
         raise DataError(f"inputs file {path} is empty (no header line)")
     header = [h.strip() for h in header]
-    seen = {}
-    for j, h in enumerate(header):
-        if h in seen:
-            raise DataError(f"inputs file {path}: column {h} appears twice (columns "
-                            f"{seen[h] + 1} and {j + 1} of the header)")
-        seen[h] = j
+    from toolbox.flightlog.format import check_unique_columns
+
+    check_unique_columns(header, f"inputs file {path}")
     if "time_s" not in header:
         raise DataError(f"inputs file {path} has no time_s column")
     unknown = [c for c in header if c != "time_s" and c not in columns]

@@ -179,13 +179,20 @@ def _where(source: str, csv: bool, row: int) -> str:
     return f"log {source}, line {row + 2}" if csv else f"log {source}, row {row}"
 
 
-def _check_names(cols: List[str], source: str) -> None:
+def check_unique_columns(cols: Sequence[str], where: str) -> None:
+    """A :class:`DataError` naming the first column of a header that appears twice (a log's,
+    an inputs file's); ``where`` starts the message."""
     seen = {}
     for j, c in enumerate(cols):
         if c in seen:
-            raise DataError(f"log {source}: column {c} appears twice (columns {seen[c] + 1} and "
+            raise DataError(f"{where}: column {c} appears twice (columns {seen[c] + 1} and "
                             f"{j + 1})")
         seen[c] = j
+
+
+def _check_names(cols: List[str], source: str) -> None:
+    check_unique_columns(cols, f"log {source}")
+    for c in cols:
         if c in FORMAT_COLUMNS:
             continue
         low = c.strip().lower()
