@@ -256,7 +256,7 @@ class ExtendedKalman:
         self.P0 = ff.T_o @ (0.5 * (Ppost + Ppost.T)) @ ff.T_o.T
 
     def batch_step(self):
-        """The compiled sample of :meth:`run_batch` (:mod:`toolbox.fdi.ekf_batch`), built
+        """The compiled sample of :meth:`run_batch` (:mod:`toolbox.fdi.residuals.ekf_batch`), built
         on first use and cached per model and settings: call it once before handing the
         filter to worker processes so that they inherit it instead of building it."""
         from .ekf_batch import get_ekf_step
