@@ -2,15 +2,15 @@
 
 A design is built for a false-alarm budget (alarms per fault-free flight hour), prepared
 once from the designer's knowledge (:meth:`Design.prepare` with a
-:class:`~toolbox.fdi.knowledge.DesignerKnowledge`: the nominal specification of the
+:class:`~toolbox.fdi.benchmark.knowledge.DesignerKnowledge`: the nominal specification of the
 aircraft, actuators, sensors and flight; filters, thresholds, hypothesis banks built
 here, never per run), calibrated if it says so (:attr:`Design.needs_calibration`,
-:meth:`Design.calibrate` on :class:`~toolbox.fdi.knowledge.FaultFreeFlights` only) and
+:meth:`Design.calibrate` on :class:`~toolbox.fdi.benchmark.knowledge.FaultFreeFlights` only) and
 then diagnoses batches of range runs (:meth:`Design.diagnose`). It sees only what the
 aircraft's computers see - the sensors' outputs and the flight control system's own
 commands - never the truth nor a run's draws; the benchmark keeps those and scores the
 verdicts. Handed anything but the designer's knowledge, a design refuses it
-(:class:`~toolbox.fdi.knowledge.TruthLeakError`).
+(:class:`~toolbox.fdi.benchmark.knowledge.TruthLeakError`).
 
 A run that leaves the aerodynamic data (or the flight envelope) ends there: its
 measurements and commands are NaN from ``valid_steps[i]`` on (no simulator's held
@@ -35,14 +35,15 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 
 from toolbox.errors import InputError
-from toolbox.fdi.knowledge import (CalibrationError, DesignerKnowledge, FaultFreeFlights,
+from toolbox.fdi.benchmark.knowledge import (CalibrationError, DesignerKnowledge, FaultFreeFlights,
                                    TruthLeakError, check_knowledge)
 
-__all__ = ["RunBatch", "Verdict", "Design", "DESIGNS", "make_design", "fault_label",
+__all__ = ["RunBatch", "Verdict", "Design", "DESIGNS", "make_design", "register_design",
+           "unregister_design", "fault_label",
            "DesignerKnowledge", "FaultFreeFlights", "TruthLeakError", "CalibrationError",
            "SURFACE_SENSORS"]
 
-#: the surface-position sensors in the analysis' names (:mod:`toolbox.fdi.analysis`)
+#: the surface-position sensors in the analysis' names (:mod:`toolbox.fdi.analysis.diagnosability`)
 SURFACE_SENSORS = ("elevator_pos", "aileron_pos", "rudder_pos")
 
 
@@ -196,7 +197,7 @@ class Design(ABC):
     name: str = ""
     #: one line for the scoreboard's legend
     description: str = ""
-    #: the measured signals the design uses, named as :func:`toolbox.fdi.analysis.fault_model`
+    #: the measured signals the design uses, named as :func:`toolbox.fdi.analysis.diagnosability.fault_model`
     #: names sensors (``phi theta psi p q r alpha beta vt alt nx ny nz`` and
     #: ``elevator_pos`` ...; in ``RunBatch.measurements`` the surface positions are the
     #: columns ``elevator``, ``aileron``, ``rudder``): the benchmark asks the analysis which
@@ -240,13 +241,14 @@ class Design(ABC):
         """One :class:`Verdict` per run of the batch, in order."""
 
 
-#: design name -> "module:Class" (imported on first use)
+#: design name -> "module:Class" (imported on first use); the shipped designs, one module
+#: each in :mod:`toolbox.fdi.designs`; others join with :func:`register_design`
 DESIGNS: Dict[str, str] = {
-    "thesis": "toolbox.fdi.benchmark.baselines:ThesisDesign",
-    "kalman": "toolbox.fdi.benchmark.baselines:KalmanDesign",
-    "ekf": "toolbox.fdi.benchmark.baselines:EKFDesign",
-    "monitor": "toolbox.fdi.monitor:MonitorDesign",
-    "augmented_kf": "toolbox.fdi.augmented.design:AugmentedKFDesign",
+    "thesis": "toolbox.fdi.designs.baselines:ThesisDesign",
+    "kalman": "toolbox.fdi.designs.baselines:KalmanDesign",
+    "ekf": "toolbox.fdi.designs.baselines:EKFDesign",
+    "monitor": "toolbox.fdi.designs.monitor:MonitorDesign",
+    "augmented_kf": "toolbox.fdi.designs.augmented_kf:AugmentedKFDesign",
 }
 
 
@@ -256,3 +258,48 @@ def make_design(name: str, false_alarms_per_hour: float = 0.01) -> Design:
         raise InputError(f"unknown design {name!r}; choose from {', '.join(DESIGNS)}")
     module, cls = DESIGNS[name].split(":")
     return getattr(importlib.import_module(module), cls)(false_alarms_per_hour)
+
+
+def register_design(name: str, design, *, replace: bool = False) -> str:
+    """Make a design known to the benchmark (``--designs``, :func:`make_design`) by name.
+
+    Parameters
+    ----------
+    name : str
+        The scoreboard's name for it (letters, digits, ``_`` and ``-``).
+    design : type or str
+        A :class:`Design` subclass defined at module level, or its ``"module:Class"``.
+        The registry keeps the ``"module:Class"`` text: processes that score runs import
+        the class by it, so the module must be importable there and, for workers that do
+        not inherit the parent's memory (spawned processes, a dask cluster), register the
+        design when it is imported.
+    replace : bool
+        Allow a name already registered to point elsewhere.
+
+    Returns
+    -------
+    str
+        The ``"module:Class"`` registered.
+    """
+    if not (isinstance(name, str) and name and all(c.isalnum() or c in "_-" for c in name)):
+        raise InputError(f"a design name is letters, digits, '_' and '-', got {name!r}")
+    if isinstance(design, type):
+        if not issubclass(design, Design):
+            raise InputError(f"{design.__name__} is not a toolbox.fdi.benchmark.design.Design")
+        if "." in design.__qualname__:
+            raise InputError(f"design class {design.__qualname__} must be defined at module "
+                             "level (the benchmark imports it by name)")
+        target = f"{design.__module__}:{design.__qualname__}"
+    elif isinstance(design, str) and design.count(":") == 1 and all(design.split(":")):
+        target = design
+    else:
+        raise InputError(f"register a Design subclass or 'module:Class', got {design!r}")
+    if not replace and DESIGNS.get(name, target) != target:
+        raise InputError(f"design {name!r} is already registered as {DESIGNS[name]}")
+    DESIGNS[name] = target
+    return target
+
+
+def unregister_design(name: str) -> None:
+    """Forget a design registered by :func:`register_design` (a no-op for unknown names)."""
+    DESIGNS.pop(name, None)
