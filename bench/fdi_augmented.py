@@ -142,11 +142,11 @@ def tail_check(quick: bool = False) -> dict:
     """The tail model's predicted alarm rates against held-out fault-free flights (see
     the module docstring)."""
     from toolbox.fdi.augmented.calibrate import flight_batches
-    from toolbox.fdi.augmented.design import AugmentedKFDesign
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
     from toolbox.fdi.augmented.tail import observed_rate
     from toolbox.fdi.benchmark.campaign import BenchmarkCampaign
     from toolbox.fdi.benchmark.runner import calibration_flights
-    from toolbox.fdi.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
 
     ncal, nheld = TAIL_SIZES[bool(quick)]
     t0 = time.perf_counter()

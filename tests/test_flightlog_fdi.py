@@ -136,7 +136,7 @@ def test_an_ekf_calibration_loads_without_preparing_again(logs, tmp_path, monkey
     """The EKF design (CasADi Functions, a python-control model in a cache) is stored
     whole: loading it prepares nothing and gives the same verdicts as the design that
     was calibrated."""
-    from toolbox.fdi.benchmark.baselines import EKFDesign
+    from toolbox.fdi.designs.baselines import EKFDesign
 
     cal = calibrate_logs([read_log(logs / "free" / "f1.csv")], "ekf")
     files = save_calibration(cal, str(tmp_path / "cal"))
