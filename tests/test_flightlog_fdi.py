@@ -131,6 +131,23 @@ def test_a_tampered_calibration_is_refused(logs, tmp_path):
         load_calibration(str(tmp_path / "cal"))
 
 
+def test_a_calibration_of_another_format_is_one_line(logs, tmp_path, capsys):
+    import json
+
+    cal = calibrate_logs([read_log(logs / "free" / "f1.csv")], "monitor")
+    save_calibration(cal, str(tmp_path / "cal"))
+    f = tmp_path / "cal" / "calibration.json"
+    s = json.loads(f.read_text())
+    s["format"] = 1                 # a folder written before the objects it pickles changed
+    f.write_text(json.dumps(s))
+    with pytest.raises(DataError, match="has format 1; this faultcast reads format 2"):
+        load_calibration(str(tmp_path / "cal"))
+    assert main(["fdi", "detect", "--log", str(logs / "jam.csv"), "--calibration",
+                 str(tmp_path / "cal")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run 'faultcast fdi calibrate' again" in err[0]
+
+
 @pytest.mark.slow
 def test_an_ekf_calibration_loads_without_preparing_again(logs, tmp_path, monkeypatch):
     """The EKF design (CasADi Functions, a python-control model in a cache) is stored

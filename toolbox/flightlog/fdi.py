@@ -51,6 +51,9 @@ __all__ = ["DEFAULT_LOG_DESIGN", "design_columns", "logs_knowledge", "logs_batch
 #: scores best on the range
 DEFAULT_LOG_DESIGN = "augmented_kf"
 CALIBRATION_FILE = "calibration.json"
+# the layout of a calibration folder and of the objects pickled in it; a folder of
+# another format is refused on loading rather than half read
+CALIBRATION_FORMAT = 2
 DESIGN_FILE = "design.pkl"
 KNOWLEDGE_FILE = "knowledge.pkl"
 #: the residual sample the designs decide on (a log's length is cut to whole samples)
@@ -244,7 +247,7 @@ def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
     if cal.calibrated and design_blob is None:
         raise InputError(f"design {cal.design_name} calibrated but does not pickle; its "
                          "calibration cannot be stored")
-    settings = dict(cal.settings(), format=1, knowledge_file=KNOWLEDGE_FILE,
+    settings = dict(cal.settings(), format=CALIBRATION_FORMAT, knowledge_file=KNOWLEDGE_FILE,
                     knowledge_sha256=hashlib.sha256(knowledge_blob).hexdigest(),
                     design_file=DESIGN_FILE if design_blob is not None else None,
                     design_sha256=(hashlib.sha256(design_blob).hexdigest()
@@ -346,6 +349,10 @@ def load_calibration(folder: str) -> LogCalibration:
         raise DataError(f"calibration {folder} has no {CALIBRATION_FILE}")
     try:
         s = json.loads(f.read_text())
+        if s.get("format") != CALIBRATION_FORMAT:
+            raise DataError(f"calibration {folder} has format {s.get('format')!r}; this "
+                            f"faultcast reads format {CALIBRATION_FORMAT}: run "
+                            "'faultcast fdi calibrate' again")
         kf = p / str(s["knowledge_file"])
         blob = kf.read_bytes() if kf.is_file() else b""
         if hashlib.sha256(blob).hexdigest() != s["knowledge_sha256"]:
