@@ -64,13 +64,16 @@ class MonitorDesign(Design):
     options, isolation : MonitorOptions, IsolationOptions
     loe : bool
         Run the effectiveness monitor (default True).
+    sensor_monitors : bool
+        Run the motion sensors' monitors (:mod:`toolbox.fdi.monitor_sensors`; default
+        True).
     """
 
     name = "monitor"
     #: what it measures, in the analysis' names (:mod:`toolbox.fdi.analysis`): the rates,
     #: attitudes, air data and the three surface positions
-    sensors = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt",
-               "elevator_pos", "aileron_pos", "rudder_pos")
+    sensors = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt", "alt",
+               "nx", "ny", "nz", "elevator_pos", "aileron_pos", "rudder_pos")
     #: runs of 30 s processed together inside diagnose (memory; fewer for longer runs)
     chunk_runs = 32
     description = ("surface-position monitors against the commanded actuator (GLR at the "
@@ -78,11 +81,13 @@ class MonitorDesign(Design):
 
     def __init__(self, false_alarms_per_hour: float = 0.01,
                  options: MonitorOptions = MonitorOptions(),
-                 isolation: IsolationOptions = IsolationOptions(), loe: bool = True):
+                 isolation: IsolationOptions = IsolationOptions(), loe: bool = True,
+                 sensor_monitors: bool = True):
         super().__init__(false_alarms_per_hour)
         self.options = options
         self.isolation = isolation
         self.use_loe = bool(loe)
+        self.use_sensors = bool(sensor_monitors)
         self._prepared = None
 
     # ------------------------------------------------------------------ prepare
@@ -100,16 +105,34 @@ class MonitorDesign(Design):
         from toolbox.flight.control import MEAS_NAMES
 
         p = int(per[MEAS_NAMES.index("elevator")])
-        share = self.options.budget_share if self.use_loe else 1.0
+        sens = self.options.sensor_share if self.use_sensors else 0.0
+        share = self.options.budget_share if self.use_loe else 1.0 - sens
         self.position_budget = self.false_alarms_per_hour * share / 3.0
         self.threshold = glr_windows_threshold(self.position_budget, self.dt_s * p,
                                                len(self.options.windows))
+        from toolbox.fdi.monitor_nuisance import Tolerances
+
+        # per surface, the bandwidths and rate limits the stated tolerances allow a unit
+        # (the load's rate loss at full deflection included)
+        self.unit_ranges = []
+        for law, s in zip(self.laws, SURFACES):
+            tol = Tolerances.from_knowledge(knowledge, s)
+            self.unit_ranges.append(
+                ((law.gain_per_s * (1 - tol.bandwidth), law.gain_per_s * (1 + tol.bandwidth)),
+                 (law.rate_limit * (1 - tol.rate - tol.rate_loss),
+                  law.rate_limit * (1 + tol.rate))))
         self.loe = None
         if self.use_loe:
             from toolbox.fdi.monitor_loe import LOEMonitor
 
             self.loe = LOEMonitor(knowledge, model, op,
-                                  self.false_alarms_per_hour * (1.0 - self.options.budget_share))
+                                  self.false_alarms_per_hour
+                                  * (1.0 - self.options.budget_share - sens))
+        self.sensor_monitor = None
+        if self.use_sensors:
+            from toolbox.fdi.monitor_sensors import SensorMonitor
+
+            self.sensor_monitor = SensorMonitor(knowledge, self.false_alarms_per_hour * sens)
         self._prepared = knowledge
 
     # ------------------------------------------------------------------ diagnose
@@ -134,14 +157,19 @@ class MonitorDesign(Design):
                 pr = position_residuals(Mi, Ci, self.knowledge, self.x0, self.laws,
                                         self.threshold, self.options)
                 loe = self.loe.run(Mi, Ci) if self.loe is not None else None
+                sa = (self.sensor_monitor.run(Mi) if self.sensor_monitor is not None
+                      else None)
             for i in range(Mi.shape[0]):
-                out.append(self._verdict(i, pr, Mi[i], Ci[i], loe, int(valid[a + i])))
+                out.append(self._verdict(i, pr, Mi[i], Ci[i], loe, int(valid[a + i]), sa))
         return out
 
-    def _verdict(self, i, pr, meas, cmd, loe, valid: int) -> Verdict:
+    def _verdict(self, i, pr, meas, cmd, loe, valid: int, sa=None) -> Verdict:
         """Run ``i`` of a chunk: every alarm episode; isolation by the first position
         monitor to alarm (unless the effectiveness monitor alarmed more than a second
-        before it), else the effectiveness monitor's surface and estimate."""
+        before it, or a sensor monitor before it), else the effectiveness monitor's
+        surface and estimate. A stuck position sensor (its output repeating exactly) is
+        named by the sensor monitor even when the position monitor alarmed first: a jammed
+        surface's sensor still carries its noise."""
         starts = []
         for j in range(3):
             starts.extend(pr.time_s[pr.alarm_starts[i][j]].tolist())
@@ -150,11 +178,24 @@ class MonitorDesign(Design):
         if loe is not None:
             starts.extend(loe.alarm_starts_s[i])
             loe_alarm = loe.first_alarm_s[i]
+        t_sens = np.inf
+        if sa is not None:
+            starts.extend(sa.alarm_starts_s[i])
+            t_sens = float(sa.first_alarm_s[i])
         starts = tuple(sorted(set(round(s, 6) for s in starts)))
         if not starts:
             return Verdict()
         pos_alarm = [pr.time_s[f] if f >= 0 else np.inf for f in fa]
         jbest = int(np.argmin(pos_alarm))
+        if np.isfinite(t_sens):
+            sig, kind = sa.signal[i], sa.kind[i]
+            stuck_pos = (kind == "stuck" and sig in SURFACES
+                         and t_sens <= pos_alarm[jbest] + self.isolation.window_s)
+            if stuck_pos or (t_sens < pos_alarm[jbest] and
+                             (loe_alarm is None or t_sens <= loe_alarm + 1.0)):
+                est = float(sa.estimate[i])
+                return Verdict(starts, fault_label(kind, sig, sensor=True),
+                               est if np.isfinite(est) else None, None, None)
         if np.isfinite(pos_alarm[jbest]) and (loe_alarm is None or not np.isfinite(loe_alarm)
                                               or pos_alarm[jbest] <= loe_alarm + 1.0):
             return self._isolate_position(i, jbest, pr, meas, cmd, starts, valid)
@@ -188,9 +229,12 @@ class MonitorDesign(Design):
 
             law = replace(law, gain_per_s=law.gain_per_s * float(pr.unit[i, j, 0]),
                           rate_limit=law.rate_limit * float(pr.unit[i, j, 1]))
-        fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, law,
-                               dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
-                               end_step=valid)
+        try:
+            fits = isolate_surface(yc, samp, int(pr.delay[j]), cmd[:, 1 + j], x, law,
+                                   dt, float(pr.sigma[j]), sd_b, alarm_step, self.isolation,
+                                   end_step=valid, unit_range=self.unit_ranges[j])
+        except InputError:             # the run was cut too soon after the alarm to say
+            return Verdict(starts, None, None, None, None)
         best = fits[0]
         if best.kind == "none":        # the monitor alarmed: name the likeliest failure
             best = fits[1]

@@ -116,6 +116,31 @@ def _lin_coeffs(law: ActuatorLaw, dt: float) -> Tuple[float, float]:
     return a, 1 - a
 
 
+def simulate_paths(targets, x_start, law: ActuatorLaw, dt: float, gain=None, rate=None):
+    """Paths ``(N, L + 1)`` of one actuator from ``x_start`` for targets ``(N, L)`` (saturated
+    to the travel here): the range's step, through the law's unit or per row through
+    units of bandwidth ``gain`` and rate limit ``rate`` ``(N,)``. One compiled call for all
+    rows (the replica bank's loop); without a compiler the replica's numpy loop."""
+    from toolbox.fdi.monitor_nuisance import _bank_loop
+
+    T = np.clip(np.asarray(targets, float), law.min_pos, law.max_pos)
+    N = T.shape[0]
+    g = np.full(N, law.gain_per_s) if gain is None else np.broadcast_to(gain, (N,))
+    r = np.full(N, law.rate_limit) if rate is None else np.broadcast_to(rate, (N,))
+    loop = _bank_loop(1)
+    if loop is None:
+        if gain is None and rate is None:
+            return actuator_replica(T[:, :, None], x_start, [law], dt)[:, :, 0]
+        from dataclasses import replace
+
+        return np.stack([actuator_replica(T[i:i + 1, :, None], x_start, [replace(
+            law, gain_per_s=float(g[i]), rate_limit=float(r[i]))], dt)[0, :, 0]
+            for i in range(N)])
+    P = np.c_[g, r, np.full(N, float(dt))]
+    X, _ = loop(np.full((N, 1), float(x_start)), T[:, :, None], P, keep_states=True)
+    return X[:, :, 0]
+
+
 class _Problem:
     """One surface of one run around one alarm: data, replica, candidate targets."""
 
@@ -125,7 +150,8 @@ class _Problem:
         self.cmd = cmd[k0:k1]
         self.x_start = x_nom[k0]
         self.x_nom = x_nom[k0:k1 + 1]
-        sel = (samp_steps - delay > k0) & (samp_steps - delay <= k1)
+        # samples with data only (a run cut after a departure holds NaN from its cut)
+        sel = (samp_steps - delay > k0) & (samp_steps - delay <= k1) & np.isfinite(yc)
         self.y = yc[sel]
         self.kx = samp_steps[sel] - delay - k0      # replica index of every sample
         self.n = int(self.y.size)
@@ -136,9 +162,10 @@ class _Problem:
         e = self.y - x[:, self.kx]
         return np.einsum("ij,ij->i", e, e)
 
-    def simulate(self, targets):
-        """Replica paths from ``x_start`` for targets (N, L)."""
-        return actuator_replica(targets[:, :, None], self.x_start, [self.law], self.dt)[:, :, 0]
+    def simulate(self, targets, gain=None, rate=None):
+        """Replica paths from ``x_start`` for targets (N, L), through the law's unit or
+        per row through units of bandwidth ``gain`` (N,) and rate limit ``rate`` (N,)."""
+        return simulate_paths(targets, self.x_start, self.law, self.dt, gain, rate)
 
     def targets(self, t0s, make):
         """Targets (N, L): the command before each onset, ``make(t0, since_s, mem)`` after."""
@@ -223,19 +250,22 @@ def _osc_linear(pb: _Problem, t0s, freqs, base_paths):
     return float(ss[jf, it]), int(it), int(jf), (float(c1[jf, it]), float(c2[jf, it]))
 
 
-def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
+def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3,
+                f_min: float = 0.02):
     """Refine (amplitude, frequency, phase) through the exact replica (rate limits
     included): a shrinking 5 x 5 x 5 grid about the best, one replica batch a round."""
     mem = pb.x_nom[t0]
     since = (pb.steps[t0:] - t0) * pb.dt
     base = pb.cmd[t0:] if mode == "add" else np.full(since.size, mem)
-    p = np.array([max(amp, 1e-3), freq, phase])
+    # an oscillation within the travel: a larger amplitude only saturates
+    a_max = pb.law.max_pos - pb.law.min_pos
+    p = np.array([min(max(amp, 1e-3), a_max), freq, phase])
     span = np.array([0.5, 0.08, 0.6])          # relative (amplitude, frequency), absolute phase
     u = np.linspace(-1.0, 1.0, 5)
     best_ss = np.inf
     for _ in range(rounds):
-        A = p[0] * np.exp(span[0] * u)
-        F = np.clip(p[1] * np.exp(span[1] * u), 0.02, 25.0)
+        A = np.minimum(p[0] * np.exp(span[0] * u), a_max)
+        F = np.clip(p[1] * np.exp(span[1] * u), f_min, 25.0)
         P = p[2] + span[2] * u
         G = np.array(np.meshgrid(A, F, P, indexing="ij")).reshape(3, -1).T
         T = np.tile(pb.cmd, (G.shape[0], 1))
@@ -247,6 +277,29 @@ def _osc_polish(pb: _Problem, t0, mode, amp, freq, phase, rounds: int = 3):
             best_ss, p = float(ss[i]), G[i]
         span = span / 2.5
     return best_ss, p
+
+
+def _runaway_units(pb: _Problem, d, rate, t0, ss, unit_range, lo, hi, coarse):
+    """The runaway of direction ``d`` and ramp ``rate`` (``inf``: hard-over) through units
+    across ``unit_range`` (3 bandwidths x 5 rate limits, the ends included) at onsets
+    about ``t0``: the best ``(ss, t0)``, or the given one when no unit does better."""
+    law = pb.law
+    lim = law.max_pos if d > 0 else law.min_pos
+    (g_lo, g_hi), (r_lo, r_hi) = unit_range
+    G, Rr = np.meshgrid(np.linspace(g_lo, g_hi, 3), np.linspace(r_lo, r_hi, 5), indexing="ij")
+    G, Rr = G.ravel(), Rr.ravel()
+    t0s = np.arange(max(lo, t0 - coarse), min(hi, t0 + coarse) + 1)
+    if np.isinf(rate):
+        mk = lambda t0_, s, m: np.full(s.size, lim)
+    else:
+        mk = lambda t0_, s, m: np.clip(m + d * rate * s, law.min_pos, law.max_pos)
+    T = pb.targets(t0s, mk)                                     # (n_on, L)
+    TT = np.repeat(T, G.size, axis=0)
+    sf = pb.ss(pb.simulate(TT, np.tile(G, t0s.size), np.tile(Rr, t0s.size)))
+    k = int(np.argmin(sf))
+    if sf[k] < ss:
+        return float(sf[k]), int(t0s[k // G.size])
+    return ss, t0
 
 
 def _sensor_hypotheses(pb: _Problem, lo, hi, add, s2, bias_sd):
@@ -290,7 +343,9 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
                     x_nom: np.ndarray, law: ActuatorLaw, dt_s: float, sigma: float,
                     bias_sd: float, alarm_step: int,
                     opts: IsolationOptions = IsolationOptions(),
-                    end_step: Optional[int] = None) -> List[HypothesisFit]:
+                    end_step: Optional[int] = None,
+                    unit_range: Optional[Tuple[Tuple[float, float], Tuple[float, float]]] = None
+                    ) -> List[HypothesisFit]:
     """Fit every hypothesis to one surface around an alarm; best (lowest BIC) first.
 
     Parameters
@@ -303,6 +358,11 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     sigma, bias_sd : the sensor's noise sd and the bias estimate's sd, deg
     alarm_step : the simulation step of the alarm
     end_step : optional, the last step with data (a record held after it is ignored)
+    unit_range : optional ``((gain_lo, gain_hi), (rate_lo, rate_hi))``, 1/s and deg/s: the
+        bandwidths and rate limits the stated tolerances allow the unit. A runaway drives
+        the actuator at its rate limit over most of the travel, where the run's
+        manoeuvres seldom took it before the failure, so the runaway is also fitted
+        through units across this range (two more parameters).
     """
     dt = float(dt_s)
     n = cmd.size
@@ -398,11 +458,20 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
         k = int(np.argmin(sf))
         if sf[k] < ss:
             ss, rate, t0 = float(sf[k]), float(fine[k // t0s.size]), int(t0s[k % t0s.size])
-    add("runaway", ss, 2 if np.isinf(rate) else 3, t0, d, None,
-        {"direction": d, "rate_dps": float(rate)})
+    k_run = 2 if np.isinf(rate) else 3
+    if unit_range is not None:
+        ss, t0 = _runaway_units(pb, d, rate, t0, ss, unit_range, lo_t, hi_t, opts.coarse_step)
+        k_run += 2
+    add("runaway", ss, k_run, t0, d, None, {"direction": d, "rate_dps": float(rate)})
     # oscillatory: added to the command, or replacing it about the onset position
     lo_f, hi_f, nf = opts.osc_freqs_hz
     freqs = np.geomspace(lo_f, hi_f, int(nf))
+    # an oscillation shows itself by reversing: slower than half a cycle over the data
+    # after the alarm (the window, or less where the run was cut) it is a ramp or a
+    # hard-over to the data, which the simpler hypotheses describe
+    span_s = max(float(pb.kx.max() - hi_t) * dt, dt)
+    f_min = 0.5 / min(opts.window_s, span_s)
+    freqs = freqs[freqs >= f_min] if (freqs >= f_min).any() else freqs[-1:]
     grid = _onset_grid(lo_t, hi_t, opts.coarse_step, pb.fine_steps)
     grid = grid[::max(1, grid.size // opts.osc_onsets)]   # the sinusoid's fit is not sharp
     lin = []
@@ -415,7 +484,8 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     ss, it, jf, (c1, c2), mode = min(lin, key=lambda b: b[0])   # polish the better mode
     amp = float(np.hypot(c1, c2))
     phase = float(np.arctan2(c2, c1))
-    ss, p = _osc_polish(pb, int(grid[it]), mode, amp, float(freqs[jf]), phase)
+    ss, p = _osc_polish(pb, int(grid[it]), mode, amp, float(freqs[jf]), phase,
+                        f_min=float(freqs[0]))
     best = (ss, int(grid[it]), mode, p)
     ss, t0, mode, p = best
     A = float(abs(p[0]))

@@ -220,7 +220,7 @@ class MonitorOptions:
         No alarm before this time (the bias estimate has no data yet).
     budget_share : float
         Share of the design's per-hour budget spent by the three position monitors
-        together (the rest goes to the effectiveness monitor).
+        together (the rest, less ``sensor_share``, goes to the effectiveness monitor).
     nuisance : bool
         Estimate per run what the stated tolerances leave unknown (actuator bandwidth,
         rate limit, load effect; position sensor scale factor, bias and delay, the
@@ -228,6 +228,9 @@ class MonitorOptions:
         statistic, the noise taken at its stated upper bound
         (:mod:`toolbox.fdi.monitor_nuisance`); False: the bias alone, the actuator and
         sensor taken as nominal.
+    sensor_share : float
+        Share of the budget spent by the motion sensors' monitors
+        (:mod:`toolbox.fdi.monitor_sensors`).
     """
 
     windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
@@ -235,12 +238,16 @@ class MonitorOptions:
     arm_s: float = 2.0
     budget_share: float = 0.75
     nuisance: bool = True
+    sensor_share: float = 0.05
 
     def __post_init__(self):
         if not self.windows or any(int(w) != w or w < 1 for w in self.windows):
             raise InputError("GLR windows must be positive whole numbers of samples")
         if not (0 < self.budget_share <= 1):
             raise InputError(f"budget_share must be within (0, 1], got {self.budget_share}")
+        if not (0 < self.sensor_share < 1 and self.budget_share + self.sensor_share < 1):
+            raise InputError("sensor_share must be positive and leave a share to the "
+                             "effectiveness monitor")
         if not (self.guard_s >= 0 and self.arm_s >= self.guard_s):
             raise InputError("guard_s must be non-negative and arm_s at least guard_s")
 
