@@ -132,7 +132,13 @@ class MonitorDesign(Design):
         if self.use_sensors:
             from toolbox.fdi.monitor_sensors import SensorMonitor
 
-            self.sensor_monitor = SensorMonitor(knowledge, self.false_alarms_per_hour * sens)
+            from toolbox.fdi.monitor_airdata import AirDataMonitor
+
+            # the gyros' six tests and the air-data monitor share the sensors' budget
+            self.sensor_monitor = SensorMonitor(knowledge,
+                                                self.false_alarms_per_hour * sens * 6 / 7)
+            self.airdata = AirDataMonitor(knowledge, model, op,
+                                          self.false_alarms_per_hour * sens / 7)
         self._prepared = knowledge
 
     # ------------------------------------------------------------------ diagnose
@@ -157,8 +163,10 @@ class MonitorDesign(Design):
                 pr = position_residuals(Mi, Ci, self.knowledge, self.x0, self.laws,
                                         self.threshold, self.options)
                 loe = self.loe.run(Mi, Ci) if self.loe is not None else None
-                sa = (self.sensor_monitor.run(Mi) if self.sensor_monitor is not None
-                      else None)
+                sa = None
+                if self.sensor_monitor is not None:
+                    ad, ad_starts = self.airdata.run(Mi, Ci)
+                    sa = self.sensor_monitor.run(Mi, ad, ad_starts)
             for i in range(Mi.shape[0]):
                 out.append(self._verdict(i, pr, Mi[i], Ci[i], loe, int(valid[a + i]), sa))
         return out
@@ -191,8 +199,19 @@ class MonitorDesign(Design):
             sig, kind = sa.signal[i], sa.kind[i]
             stuck_pos = (kind == "stuck" and sig in SURFACES
                          and t_sens <= pos_alarm[jbest] + self.isolation.window_s)
-            if stuck_pos or (t_sens < pos_alarm[jbest] and
-                             (loe_alarm is None or t_sens <= loe_alarm + 1.0)):
+            if kind == "actuator" and t_sens < pos_alarm[jbest]:
+                # the air-data monitor found the aircraft itself off its model, no sensor:
+                # the effectiveness monitor's verdict if it has one, else the surface's loss
+                if loe_alarm is not None and np.isfinite(loe_alarm):
+                    j = loe.surface[i]
+                    return Verdict(starts, fault_label("loe", SURFACES[j]),
+                                   float(loe.effectiveness[i]),
+                                   tuple(map(float, loe.interval[i])), None)
+                e = float(sa.estimate[i])
+                return Verdict(starts, fault_label("loe", sig), e if np.isfinite(e) else None,
+                               None, None)
+            if kind != "actuator" and (stuck_pos or (t_sens < pos_alarm[jbest] and
+                                       (loe_alarm is None or t_sens <= loe_alarm + 1.0))):
                 est = float(sa.estimate[i])
                 return Verdict(starts, fault_label(kind, sig, sensor=True),
                                est if np.isfinite(est) else None, None, None)

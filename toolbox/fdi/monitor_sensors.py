@@ -81,6 +81,9 @@ class SensorMonitorOptions:
     fit_back_s, fit_after_s : float
         The kind's fit: from ``fit_back_s`` before the kinematic alarm to ``fit_after_s``
         after it.
+    prefer_s : float
+        Alarms within this of the first are weighed together: the most specific test's
+        names the signal and kind.
     """
 
     stuck_updates: int = 5
@@ -91,6 +94,7 @@ class SensorMonitorOptions:
     arm_s: float = 6.0
     fit_back_s: float = 3.0
     fit_after_s: float = 3.0
+    prefer_s: float = 1.0
 
     def __post_init__(self):
         if int(self.stuck_updates) != self.stuck_updates or self.stuck_updates < 2:
@@ -291,8 +295,10 @@ class SensorMonitor:
                          s.delay_tolerance_s + a.delay_tolerance_s + hold + self.dt])
 
     # ------------------------------------------------------------------ run
-    def run(self, M) -> SensorAlarms:
-        """Every test on a batch of measurements ``(R, n, 16)``."""
+    def run(self, M, extra=None, extra_starts=None) -> SensorAlarms:
+        """Every test on a batch of measurements ``(R, n, 16)``; ``extra`` per run: more
+        candidates ``(time_s, signal, kind, estimate)`` (the air-data monitor's, the least
+        specific), ``extra_starts`` their episode starts."""
         from toolbox.fdi.monitor_nuisance import nuisance_glr
         from toolbox.fdi.monitor_residual import episode_starts
 
@@ -348,19 +354,25 @@ class SensorMonitor:
                 if kin_first[i, g] >= 0:
                     cand.append((t_blk[kin_first[i, g]], 2, name, "kinematic", g))
                     starts[i].extend(t_blk[kin_starts[i][g]].tolist())
+            if extra is not None:
+                for t, name, kind, v in extra[i]:
+                    cand.append((float(t), 3, name, kind, -1, v))
+                starts[i].extend(extra_starts[i])
             if not cand:
                 continue
-            starts[i].extend(c[0] for c in cand if c[3] != "kinematic")
+            starts[i].extend(c[0] for c in cand if c[3] != "kinematic" and c[1] < 3)
             t0 = min(c[0] for c in cand)
-            # the first alarm names the signal; direct evidence (stuck, noise) on the same
-            # signal within the fit's window wins over the kinematic test's kind
-            c0 = min(cand, key=lambda c: (c[0], c[1]))
-            same = [c for c in cand if c[2] == c0[2] and c[0] <= t0 + o.fit_after_s]
-            c = min(same, key=lambda c: c[1])
+            # the most specific test alarming within prefer_s of the first names the
+            # signal and kind: direct evidence (stuck, noise) over the gyros' kinematics,
+            # these over the air-data monitor (which many failures upset)
+            near = [c for c in cand if c[0] <= t0 + o.prefer_s]
+            c = min(near, key=lambda c: (c[1], c[0]))
             first[i], sigs[i] = t0, c[2]
             if c[3] == "kinematic":
                 kinds[i], est[i] = self._kind(e[i, :, c[4]], phi[i, :, c[4]],
                                               kin_th[i, c[4]], int(kin_first[i, c[4]]), c[4])
+            elif c[1] == 3:
+                kinds[i], est[i] = c[3], c[5]
             else:
                 kinds[i] = c[3]
             starts[i] = sorted(set(round(float(s), 6) for s in starts[i]))
