@@ -54,7 +54,12 @@ class AirDataOptions:
     block_s : float
         Block of the force residual, s.
     windows : tuple of int
-        GLR windows, blocks.
+        GLR windows, blocks. Short: the force residual carries a slowly varying part the
+        per-run estimate (from blocks ``guard_s`` old) does not follow - the model's
+        mismatch as the trim moves - which long windows add up (measured: windows up to
+        3.2 s alarmed in 6 of 3,700 fault-free default runs, up to 0.4 s in none of
+        those 6); a step is caught by one block, and a drift grows against the lagging
+        estimate until a short window sees it.
     guard_s, arm_s : float
         Estimates use blocks at least ``guard_s`` old; no alarm before ``arm_s``.
     force_offset_g, force_scale : float
@@ -66,7 +71,7 @@ class AirDataOptions:
     """
 
     block_s: float = 0.1
-    windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32)
+    windows: Tuple[int, ...] = (1, 2, 4)
     guard_s: float = 5.0
     arm_s: float = 6.0
     force_offset_g: float = 0.15

@@ -222,6 +222,11 @@ class SensorMonitor:
                 med = np.median(a, axis=2)
                 above = med > self.noise_z * np.sqrt(6.0) * self._sd(name)
             above &= np.isfinite(med)
+            # held over two consecutive windows: a noisier sensor stays noisy, a
+            # manoeuvre's curvature passes (one fault-free default run in 3,700 had one
+            # window above the bound during the roll doublet)
+            above[:, 1:] &= above[:, :-1]
+            above[:, 0] = False
             hit = above.any(axis=1)
             k = np.argmax(above, axis=1)
             # the step at the end of the first window above the bound
