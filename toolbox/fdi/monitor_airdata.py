@@ -313,7 +313,8 @@ class AirDataMonitor:
                 g[rows], th[rows] = gf, thf
                 above = g > self.th_force
                 above[:, :arm] = False
-            corr = r - np.einsum("rmi,rmi->rm", ph, th)
+            keep = np.flatnonzero(prior > 0)           # a term stated absent stays at 0
+            corr = r - np.einsum("rmi,rmi->rm", ph[..., keep], th)
             for i in np.flatnonzero(hit):
                 starts[i].extend(((episode_starts(above[i]) + 1) * T).tolist())
                 out[i].append(((fa[i] + 1) * T,) + self._force_kind(

@@ -337,7 +337,8 @@ class SensorMonitor:
                 above[:, :arm] = False
             kin_first[:, g] = fa
             at = np.where(fa >= 0, fa, nb - 1)
-            kin_th[:, g] = th[np.arange(R), at]
+            keep = np.flatnonzero(prior > 0)           # a term stated absent stays at 0
+            kin_th[:, g, keep] = th[np.arange(R), at]
             for i in np.flatnonzero(hit):
                 kin_starts[i][g] = episode_starts(above[i])
         # block b's residual covers steps (b + 1) B .. (b + 2) B: its alarm at the end
