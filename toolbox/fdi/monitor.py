@@ -22,11 +22,19 @@ flight control system's own commands. How it decides:
    model driven by the measured surface positions (an equation-error regression whose
    per-axis scale absorbs the true aircraft's moment and inertia mismatch).
 
-Budget: ``MonitorOptions.budget_share`` of the design's per-hour budget is split evenly
-over the three position monitors, the rest goes to the effectiveness monitor.
+4. Sensor failures (:mod:`toolbox.fdi.monitor_sensors`, :mod:`toolbox.fdi.monitor_airdata`):
+   stuck outputs of every signal read (bit-identical updates), the gyros' noise, the
+   gyros against the attitude's Euler kinematics (bias, drift, scale), and the angle of
+   attack, sideslip, accelerometers and airspeed against the designer's force model,
+   the sensor named by the point-mass kinematics' signatures.
 
-Not covered: failures of the other sensors (rates, air data, attitudes) are not
-diagnosed; a gross one can make the effectiveness monitor alarm and name a surface.
+Budget: ``MonitorOptions.budget_share`` of the design's per-hour budget is split evenly
+over the three position monitors, ``MonitorOptions.sensor_share`` goes to the sensor
+monitors, the rest to the effectiveness monitor.
+
+Not covered: the altimeter's drift and the longitudinal accelerometer's bias or drift
+(their stuck outputs are); an accelerometer failure fed back by the FCS can be taken for
+the elevator's (or rudder's) loss of effectiveness, which it mimics.
 """
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ otherwise the alarm is left to the effectiveness monitor's verdict.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
+from typing import Tuple
 
 import casadi as ca
 import numpy as np
@@ -321,22 +321,6 @@ class AirDataMonitor:
                     ax, corr[i], int(fa[i]), ra[i] if ax == 0 else rb[i], rv[i], nzb[i], vb[i],
                     self.last_shares[ax][i]))
         return [sorted(c) for c in out], starts
-
-    def _step_fit(self, r, alarm, T):
-        """Best step (or, with ``ramp``, ramp) of residual ``r`` about the alarm: (size,
-        onset index)."""
-        o = self.opts
-        lo = max(0, alarm - int(round(o.fit_s / T)))
-        hi = min(r.size, alarm + int(round(o.fit_s / T)) + 1)
-        seg = np.nan_to_num(r[lo:hi])
-        best = (np.inf, 0.0, lo)
-        for t0 in range(0, max(1, alarm - lo + 1)):
-            x = (np.arange(seg.size) >= t0).astype(float)
-            c = float(x @ seg) / max(float(x @ x), 1.0)
-            ss = float(seg @ seg) - c * c * float(x @ x)
-            if ss < best[0]:
-                best = (ss, c, lo + t0)
-        return best[1], best[2]
 
     def _force_kind(self, ax, r, alarm, ra, rv, nzb, vb, shares=None):
         """(signal, kind, estimate) of a force alarm: a step (``bias``) or a ramp
