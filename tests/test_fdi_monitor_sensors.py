@@ -153,3 +153,16 @@ def test_runaway_is_fitted_through_units_within_the_tolerances():
     ref = actuator_replica(T[1:2, :, None], -2.0, [replace(law, gain_per_s=18.0, rate_limit=54.0)],
                            dt)[0, :, 0]
     assert np.allclose(P[1], ref, atol=1e-9)
+
+
+def test_air_data_monitor_can_be_left_out():
+    """Without the air-data monitor a vane's bias is not named by it (the gyros' and the
+    stuck tests still run)."""
+    d = MonitorDesign(0.01, airdata=False)
+    cfg = replace(default_range_config(),
+                  sensor_failures=(SensorFailure("bias", "alpha", onset_s=12.0, size=-2.0),))
+    d.prepare(DesignerKnowledge.from_range(cfg))
+    assert d.airdata is None and d.sensor_monitor is not None
+    M, tr = simulate_scenario_batch(cfg, seed=11, runs=1, on_departure="hold")
+    (v,) = d.diagnose(RunBatch.from_simulation(DesignerKnowledge.from_range(cfg), M, tr))
+    assert v.isolated != "sensor:alpha:bias"

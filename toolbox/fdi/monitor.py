@@ -75,6 +75,11 @@ class MonitorDesign(Design):
     sensor_monitors : bool
         Run the motion sensors' monitors (:mod:`toolbox.fdi.monitor_sensors`; default
         True).
+    airdata : bool
+        With them, the air-data monitor (:mod:`toolbox.fdi.monitor_airdata`; default
+        True): alpha, beta, vt and the nz, ny accelerometers' bias and drift, at the cost
+        of the false alarms its force model's mismatch makes in manoeuvres
+        (docs/fdi_monitor.md).
     """
 
     name = "monitor"
@@ -90,12 +95,13 @@ class MonitorDesign(Design):
     def __init__(self, false_alarms_per_hour: float = 0.01,
                  options: MonitorOptions = MonitorOptions(),
                  isolation: IsolationOptions = IsolationOptions(), loe: bool = True,
-                 sensor_monitors: bool = True):
+                 sensor_monitors: bool = True, airdata: bool = True):
         super().__init__(false_alarms_per_hour)
         self.options = options
         self.isolation = isolation
         self.use_loe = bool(loe)
         self.use_sensors = bool(sensor_monitors)
+        self.use_airdata = bool(airdata)
         self._prepared = None
 
     # ------------------------------------------------------------------ prepare
@@ -145,8 +151,9 @@ class MonitorDesign(Design):
             # the gyros' six tests and the air-data monitor share the sensors' budget
             self.sensor_monitor = SensorMonitor(knowledge,
                                                 self.false_alarms_per_hour * sens * 6 / 7)
-            self.airdata = AirDataMonitor(knowledge, model, op,
-                                          self.false_alarms_per_hour * sens / 7)
+            self.airdata = (AirDataMonitor(knowledge, model, op,
+                                           self.false_alarms_per_hour * sens / 7)
+                            if self.use_airdata else None)
         self._prepared = knowledge
 
     # ------------------------------------------------------------------ diagnose
@@ -173,7 +180,8 @@ class MonitorDesign(Design):
                 loe = self.loe.run(Mi, Ci) if self.loe is not None else None
                 sa = None
                 if self.sensor_monitor is not None:
-                    ad, ad_starts = self.airdata.run(Mi, Ci)
+                    ad, ad_starts = (self.airdata.run(Mi, Ci) if self.airdata is not None
+                                     else (None, None))
                     sa = self.sensor_monitor.run(Mi, ad, ad_starts)
             for i in range(Mi.shape[0]):
                 out.append(self._verdict(i, pr, Mi[i], Ci[i], loe, int(valid[a + i]), sa))
