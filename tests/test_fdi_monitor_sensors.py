@@ -12,11 +12,11 @@ import pytest
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import default_range_config
 from toolbox.fdi.benchmark.design import RunBatch
-from toolbox.fdi.knowledge import DesignerKnowledge
-from toolbox.fdi.monitor import MonitorDesign
-from toolbox.fdi.monitor_isolation import isolate_surface, simulate_paths
-from toolbox.fdi.monitor_residual import ActuatorLaw, MonitorOptions, actuator_replica
-from toolbox.fdi.monitor_sensors import SensorMonitorOptions, stuck_alarms
+from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+from toolbox.fdi.designs.monitor import MonitorDesign
+from toolbox.fdi.monitor.isolation import isolate_surface, simulate_paths
+from toolbox.fdi.monitor.residual import ActuatorLaw, MonitorOptions, actuator_replica
+from toolbox.fdi.monitor.sensors import SensorMonitorOptions, stuck_alarms
 from toolbox.flight import actuators as act_mod
 from toolbox.flight import sensors as sens_mod
 from toolbox.flight.failures import SensorFailure

@@ -22,7 +22,7 @@ flight control system's own commands. How it decides:
    model driven by the measured surface positions (an equation-error regression whose
    per-axis scale absorbs the true aircraft's moment and inertia mismatch).
 
-4. Sensor failures (:mod:`toolbox.fdi.monitor_sensors`, :mod:`toolbox.fdi.monitor_airdata`):
+4. Sensor failures (:mod:`toolbox.fdi.monitor.sensors`, :mod:`toolbox.fdi.monitor.airdata`):
    stuck outputs of every signal read (bit-identical updates), the gyros' noise, the
    gyros against the attitude's Euler kinematics (bias, drift, scale), and the angle of
    attack, sideslip, accelerometers and airspeed against the designer's force model,
@@ -73,10 +73,10 @@ class MonitorDesign(Design):
     loe : bool
         Run the effectiveness monitor (default True).
     sensor_monitors : bool
-        Run the motion sensors' monitors (:mod:`toolbox.fdi.monitor_sensors`; default
+        Run the motion sensors' monitors (:mod:`toolbox.fdi.monitor.sensors`; default
         True).
     airdata : bool
-        With them, the air-data monitor (:mod:`toolbox.fdi.monitor_airdata`; default
+        With them, the air-data monitor (:mod:`toolbox.fdi.monitor.airdata`; default
         True): alpha, beta, vt and the nz, ny accelerometers' bias and drift, at the cost
         of the false alarms its force model's mismatch makes in manoeuvres
         (docs/fdi_monitor.md).
@@ -124,7 +124,7 @@ class MonitorDesign(Design):
         self.position_budget = self.false_alarms_per_hour * share / 3.0
         self.threshold = glr_windows_threshold(self.position_budget, self.dt_s * p,
                                                len(self.options.windows))
-        from toolbox.fdi.monitor_nuisance import Tolerances
+        from toolbox.fdi.monitor.nuisance import Tolerances
 
         # per surface, the bandwidths and rate limits the stated tolerances allow a unit
         # (the load's rate loss at full deflection included)
@@ -144,9 +144,9 @@ class MonitorDesign(Design):
                                   * (1.0 - self.options.budget_share - sens))
         self.sensor_monitor = None
         if self.use_sensors:
-            from toolbox.fdi.monitor_sensors import SensorMonitor
+            from toolbox.fdi.monitor.sensors import SensorMonitor
 
-            from toolbox.fdi.monitor_airdata import AirDataMonitor
+            from toolbox.fdi.monitor.airdata import AirDataMonitor
 
             # the gyros' six tests and the air-data monitor share the sensors' budget
             self.sensor_monitor = SensorMonitor(knowledge,

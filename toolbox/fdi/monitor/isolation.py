@@ -121,7 +121,7 @@ def simulate_paths(targets, x_start, law: ActuatorLaw, dt: float, gain=None, rat
     to the travel here): the range's step, through the law's unit or per row through
     units of bandwidth ``gain`` and rate limit ``rate`` ``(N,)``. One compiled call for all
     rows (the replica bank's loop); without a compiler the replica's numpy loop."""
-    from toolbox.fdi.monitor_nuisance import _bank_loop
+    from toolbox.fdi.monitor.nuisance import _bank_loop
 
     T = np.clip(np.asarray(targets, float), law.min_pos, law.max_pos)
     N = T.shape[0]

@@ -230,7 +230,7 @@ class MonitorOptions:
         sensor taken as nominal.
     sensor_share : float
         Share of the budget spent by the motion sensors' monitors
-        (:mod:`toolbox.fdi.monitor_sensors`).
+        (:mod:`toolbox.fdi.monitor.sensors`).
     """
 
     windows: Tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)

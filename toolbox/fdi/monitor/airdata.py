@@ -8,7 +8,7 @@ factor at the measured state and surface positions (``nz_model``); per block of
 ``block_s``, ``r = nz - nz_model``. The model's force mismatch (its offset and scale, at the
 stated prior sd ``force_offset_g``, ``force_scale``), the sensors' biases, scale factors
 and the delays' tolerance are estimated per run with their stated priors and carried in
-the statistic (:func:`toolbox.fdi.monitor_nuisance.nuisance_glr`; regressors 1,
+the statistic (:func:`toolbox.fdi.monitor.nuisance.nuisance_glr`; regressors 1,
 ``nz_model - 1``, the load factor's derivative); a window-limited GLR holds the
 monitor's share of the budget.
 
@@ -115,7 +115,7 @@ class AirDataMonitor:
 
     def __init__(self, knowledge, model, op, false_alarms_per_hour: float,
                  options: AirDataOptions = AirDataOptions()):
-        from toolbox.fdi.monitor_residual import ActuatorLaw, glr_windows_threshold
+        from toolbox.fdi.monitor.residual import ActuatorLaw, glr_windows_threshold
         from toolbox.flight.sensors import TO_MODEL
 
         self.opts = options
@@ -173,7 +173,7 @@ class AirDataMonitor:
     def force_residual(self, M, C):
         """Block residuals ``nz - nz_model`` and ``ny - ny_model`` (R, nb, 2) and their
         regressors (R, nb, 2, 3)."""
-        from toolbox.fdi.monitor_residual import actuator_replica
+        from toolbox.fdi.monitor.residual import actuator_replica
 
         R, n = M.shape[0], M.shape[1]
         B = self.B
@@ -285,8 +285,8 @@ class AirDataMonitor:
     def run(self, M, C):
         """Candidates ``[(time_s, signal, kind, estimate)]`` per run and the alarm
         episodes' starts."""
-        from toolbox.fdi.monitor_nuisance import nuisance_glr
-        from toolbox.fdi.monitor_residual import episode_starts
+        from toolbox.fdi.monitor.nuisance import nuisance_glr
+        from toolbox.fdi.monitor.residual import episode_starts
 
         o = self.opts
         M = np.asarray(M, float)

@@ -26,7 +26,7 @@ rate and delay with their stated tolerances), none trained on a failure:
     (each signal shifted by its nominal delay). What the tolerances leave unknown per
     run - the gyro's bias, its scale factor, the delays' tolerance and the attitude's
     sample-and-hold - is estimated online with its stated prior and carried in the
-    statistic, exactly as the position monitors do (:func:`toolbox.fdi.monitor_nuisance.nuisance_glr`,
+    statistic, exactly as the position monitors do (:func:`toolbox.fdi.monitor.nuisance.nuisance_glr`,
     regressors: 1, the rate, the rate's derivative); the window-limited GLR holds its
     share of the budget (Bonferroni over the windows). The noise sd of a block residual
     is the stated upper bound of the gyro's and of the attitude differences' (the
@@ -155,7 +155,7 @@ class SensorMonitor:
     def __init__(self, knowledge, false_alarms_per_hour: float,
                  options: SensorMonitorOptions = SensorMonitorOptions(),
                  signals: Sequence[str] = STUCK_SIGNALS):
-        from toolbox.fdi.monitor_residual import glr_windows_threshold
+        from toolbox.fdi.monitor.residual import glr_windows_threshold
         from toolbox.flight.sensors import TO_MODEL
 
         r = float(false_alarms_per_hour)
@@ -304,8 +304,8 @@ class SensorMonitor:
         """Every test on a batch of measurements ``(R, n, 16)``; ``extra`` per run: more
         candidates ``(time_s, signal, kind, estimate)`` (the air-data monitor's, the least
         specific), ``extra_starts`` their episode starts."""
-        from toolbox.fdi.monitor_nuisance import nuisance_glr
-        from toolbox.fdi.monitor_residual import episode_starts
+        from toolbox.fdi.monitor.nuisance import nuisance_glr
+        from toolbox.fdi.monitor.residual import episode_starts
 
         M = np.asarray(M, float)
         R, n = M.shape[0], M.shape[1]
