@@ -135,7 +135,7 @@ def test_a_calibration_naming_modules_that_moved_is_one_line(which, tmp_path):
 
     from toolbox.errors import DataError
     from toolbox.flight.range import RangeConfig
-    from toolbox.flightlog.fdi import CALIBRATION_FILE, load_calibration
+    from toolbox.flightlog.fdi import CALIBRATION_FILE, CALIBRATION_FORMAT, load_calibration
 
     gone = b"ctoolbox.fdi.no_longer_here\nSomething\n)\x81."      # a class by an old path
     blobs = {"knowledge": pickle.dumps(DesignerKnowledge.from_range(RangeConfig())),
@@ -145,7 +145,8 @@ def test_a_calibration_naming_modules_that_moved_is_one_line(which, tmp_path):
         (tmp_path / f"{k}.pkl").write_bytes(b)
     sha = {k: hashlib.sha256(b).hexdigest() for k, b in blobs.items()}
     (tmp_path / CALIBRATION_FILE).write_text(json.dumps({
-        "design": "monitor", "false_alarms_per_hour": 0.01, "columns": [],
+        "format": CALIBRATION_FORMAT, "design": "monitor", "false_alarms_per_hour": 0.01,
+        "columns": [],
         "knowledge_file": "knowledge.pkl", "knowledge_sha256": sha["knowledge"],
         "design_file": "design.pkl", "design_sha256": sha["design"]}))
     with pytest.raises(DataError, match="no_longer_here") as err:
