@@ -4,7 +4,7 @@ random onsets, none of which the fits were tuned on (the signatures are trained 
 locks at +0.9 of the limit, as in the source).
 
 Prints, for each method, the share of runs isolated as the right code (with a 95 %
-Clopper-Pearson interval), and for the fits the median error of the estimated stuck
+Clopper-Pearson interval), and for the fits the runs left ambiguous, the median error of the estimated stuck
 position of single-surface locks and the seconds per isolated alarm.
 
 ``python -m bench.isolation_fit [--json] [--quick]``. The machine is shared: compare ratios.
@@ -57,6 +57,8 @@ def measure(quick: bool = False) -> dict:
         lo, hi = clopper_pearson(ok, len(df))
         res = {"correct": ok, "accuracy": ok / len(df), "accuracy_lower95": lo,
                "accuracy_upper95": hi, "seconds_per_run": secs / len(df)}
+        if name == "fit":
+            res["ambiguous"] = int((df["isolated_as"] == "ambiguous").sum())
         if name == "fit" and "fit_param" in df:
             single = df[df["fault_code"].isin(list(LIMITS_DEG))]
             truth = single["magnitude"] * single["fault_code"].map(LIMITS_DEG)
@@ -73,6 +75,9 @@ def describe(r: dict) -> None:
         print(f"  {name:10s}: {m['correct']}/{r['runs']} right ({100 * m['accuracy']:.0f}%, 95% "
               f"interval {100 * m['accuracy_lower95']:.0f}-{100 * m['accuracy_upper95']:.0f}%), "
               f"{m['seconds_per_run']:.2f} s per run")
+    if "ambiguous" in r["fit"]:
+        print(f"  fit: {r['fit']['ambiguous']}/{r['runs']} runs ambiguous (more than one hypothesis "
+              "within the evidence margin; counted as not right)")
     e = r["fit"].get("stuck_position_error_median_deg")
     if e is not None:
         print(f"  fit: median stuck-position error of single-surface locks {e:.3f} deg")

@@ -198,7 +198,8 @@ def detect_result(args) -> dict:
         fit = fits[0]
         res["hypothesis"] = None if fit["hypothesis"] is None else \
             {k: fit[k] for k in ("hypothesis", "params", "params_std", "onset_s", "runner_up",
-                                 "log_likelihood_ratio", "glr_vs_none")}
+                                 "log_likelihood_ratio", "ambiguous", "plausible",
+                                 "ambiguity_margin", "glr_vs_none")}
     if args.save is not None:
         import pandas as pd
 
@@ -273,7 +274,10 @@ def cmd_detect(args) -> int:
         print(f"  isolated as {res['isolated_as']}: {fit['hypothesis']}"
               + (f" ({params})" if params else "")
               + f", onset {fit['onset_s']:.2f} s; runner-up {fit['runner_up']} "
-              f"(log-likelihood ratio {fit['log_likelihood_ratio']:.1f})")
+              f"(log Bayes factor {fit['log_likelihood_ratio']:.1f})")
+        if fit["ambiguous"]:
+            print(f"  ambiguous: {', '.join(fit['plausible'])} are within "
+                  f"{fit['ambiguity_margin']:g} nats of the best evidence")
     elif res.get("isolation") == "fit":
         print(f"  isolated as {res['isolated_as']} (no alarm with room for the fit's window)")
     else:

@@ -5,7 +5,7 @@ loss of effectiveness; a floating surface; a sensor bias; several surfaces locke
 once) is fitted to the measurements of a window around the alarm through the nonlinear
 CasADi model, and the hypotheses are ranked by likelihood (a generalised likelihood
 ratio across hypotheses). Nothing is trained on faults: the only inputs are the model,
-the noise levels and the data.
+the noise levels, the known commands and the data.
 
 The fit of one hypothesis is a small moving-horizon estimation problem, solved by IPOPT
 with multiple shooting at the measurement samples:
@@ -26,11 +26,40 @@ with multiple shooting at the measurement samples:
   after ``t_f``, 0 on steps ending before it and linear in between, so the fit is
   continuous in ``t_f``.
 
-Hypotheses are compared by ``J + 1/2 n_theta log(n_y)`` (the Bayesian information
-criterion: a hypothesis with more parameters must earn them). The chosen hypothesis is
-reported with its parameters, a 95 % interval for each (from the reduced Hessian of
-``J`` at the optimum, Laplace approximation), the runner-up and the log-likelihood ratio
-between the two. A hard-over is a lock whose stuck position lies at a limit.
+Hypotheses are compared by their evidence (marginal likelihood) ``p(y | H)``, in the
+Laplace approximation about each fit's optimum::
+
+    -log p(y | H) ~ J* + 1/2 log det(H_post) - 1/2 log det(H_prior)      (+ const)
+
+``H_post`` is the Gauss-Newton information ``J' J`` at the optimum over every free
+variable (initial state, input noise, onset, parameters) and ``H_prior`` the information
+of the priors alone: the initial state's and the input noise's Gaussians, and for the
+onset and each parameter the uniform prior over its bounds (a stuck position anywhere
+within the surface's travel, an effectiveness in [0, 1], a bias within
+``bias_max``), represented for the volume by the Gaussian of the same variance
+(``(hi - lo)^2 / 12``). The second and third terms are the Occam factor: a hypothesis
+pays, for every direction the data pin down, the log of how much the prior volume
+shrank. A spare parameter that the data fix tightly (a third surface "locked" where it
+already was, to within hundredths of a degree out of its fifty degrees of travel) costs
+several nats and wins only when it lowers ``J*`` by more; unlike the Bayesian
+information criterion's fixed ``1/2 log n`` per parameter, the penalty follows how well
+each parameter is determined, and input noise a hypothesis does not need to explain
+(the noise of a locked surface) is not charged. The constant (the measurement noise's
+normalisation) is the same for every hypothesis of a window.
+
+A window does not always separate the hypotheses: with the input noise as its only
+excitation, a loss of elevator effectiveness and an elevator locked at the reduced trim
+deflection predict nearly the same flight. Every hypothesis whose evidence lies within
+``ambiguity_margin`` nats of the best (a Bayes factor below ``exp(3) ~ 20`` by default,
+under "strong" on Kass and Raftery's scale) is kept in :attr:`IsolationByFit.plausible`,
+and the result is flagged :attr:`IsolationByFit.ambiguous` when that set holds more than
+the best: the data then do not name the fault, and an excitation (a doublet on the
+suspect surface) is what separates them.
+
+The chosen hypothesis is reported with its parameters, a 95 % interval for each (from
+the reduced Hessian of ``J`` at the optimum, Laplace approximation), the runner-up and
+the log Bayes factor between the two. A hard-over is a lock whose stuck position lies
+at a limit.
 
 The fits themselves are :class:`toolbox.fdi.hypothesis_fit.HypothesisBank`; this module
 holds the hypotheses and the results.
@@ -106,7 +135,9 @@ class HypothesisFit:
     """The fit of one hypothesis to one window."""
 
     hypothesis: Hypothesis
+    #: ``J*``, the negative log-likelihood at the optimum (with the priors' terms)
     cost: float
+    #: ``-log p(y | H)`` up to a constant: ``cost`` plus minus the log Occam factor
     score: float
     onset_s: float
     params: Tuple[float, ...]
@@ -116,37 +147,60 @@ class HypothesisFit:
 
 @dataclass(frozen=True)
 class IsolationByFit:
-    """Hypotheses ranked on one window, best first.
+    """Hypotheses ranked on one window by their evidence, best first.
 
     Attributes
     ----------
     fits : tuple of HypothesisFit
-        Every hypothesis, by score (best first).
+        Every hypothesis, by score (``-log`` evidence, best first).
     window_s : (float, float)
         The window's first and last measurement time, s.
+    ambiguity_margin : float
+        Hypotheses whose score is within this many nats of the best's (log Bayes factor)
+        are :attr:`plausible`; default 3 (a Bayes factor of about 20).
     """
 
     fits: Tuple[HypothesisFit, ...]
     window_s: Tuple[float, float]
-    close_log_lr: float = 3.0
+    ambiguity_margin: float = 3.0
+
+    def __post_init__(self):
+        if not self.fits:
+            raise InputError("an isolation result needs at least one fit")
+        if not self.ambiguity_margin >= 0:
+            raise InputError(f"ambiguity_margin must be non-negative, got {self.ambiguity_margin}")
 
     @property
     def best(self) -> HypothesisFit:
         return self.fits[0]
 
     @property
-    def runner_up(self) -> HypothesisFit:
-        return self.fits[1]
+    def runner_up(self) -> Optional[HypothesisFit]:
+        return self.fits[1] if len(self.fits) > 1 else None
 
     @property
     def log_likelihood_ratio(self) -> float:
-        """Score of the runner-up minus the best's (>= 0; small means close)."""
-        return float(self.fits[1].score - self.fits[0].score)
+        """Score of the runner-up minus the best's: the log Bayes factor of the best
+        against the runner-up (>= 0; small means close; inf with one hypothesis)."""
+        return float(self.fits[1].score - self.fits[0].score) if len(self.fits) > 1 else float("inf")
+
+    @property
+    def plausible(self) -> Tuple[HypothesisFit, ...]:
+        """The hypotheses whose evidence is within ``ambiguity_margin`` nats of the best's
+        (the best first)."""
+        return tuple(f for f in self.fits if f.score - self.best.score < self.ambiguity_margin)
+
+    @property
+    def ambiguous(self) -> bool:
+        """More than one hypothesis is :attr:`plausible`: the window does not name the
+        fault."""
+        return len(self.plausible) > 1
 
     @property
     def close(self) -> bool:
-        """The runner-up is within ``close_log_lr`` of the best."""
-        return self.log_likelihood_ratio < self.close_log_lr
+        """The runner-up is within ``ambiguity_margin`` of the best (same as
+        :attr:`ambiguous`)."""
+        return self.ambiguous
 
     @property
     def glr_vs_none(self) -> float:
@@ -178,6 +232,9 @@ class IsolationByFit:
         rows = []
         for f in self.fits:
             rows.append({"hypothesis": f.hypothesis.name, "kind": f.hypothesis.kind,
-                         "score": f.score, "cost": f.cost, "onset_s": f.onset_s,
+                         "score": f.score, "cost": f.cost,
+                         "log_bayes_factor": f.score - self.best.score,
+                         "plausible": f.score - self.best.score < self.ambiguity_margin,
+                         "onset_s": f.onset_s,
                          "params": f.params, "params_std": f.params_std, "converged": f.success})
         return pd.DataFrame(rows).set_index("hypothesis")

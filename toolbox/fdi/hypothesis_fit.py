@@ -1,7 +1,8 @@
 """The hypothesis fits of :mod:`toolbox.fdi.hypotheses`: one bounded least-squares fit per
 hypothesis through the nonlinear CasADi model (single shooting at the measurement samples,
 sensitivities by the chain rule over one compiled-once sample Function), screened from one
-start and refined from several.
+start and refined from several, each scored by its evidence (Laplace approximation; the
+criterion is described in :mod:`toolbox.fdi.hypotheses`).
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import scipy.linalg as sla
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
-from toolbox.fdi.hypotheses import (SURFACES, Hypothesis, HypothesisFit, IsolationByFit,
+from toolbox.fdi.hypotheses import (KINDS, SURFACES, Hypothesis, HypothesisFit, IsolationByFit,
                                     default_hypotheses)
 
 __all__ = ["HypothesisBank"]
@@ -42,7 +43,9 @@ class HypothesisBank:
         Starting points of the onset in its range for the refined fits (the best is kept).
     refine : int
         Every hypothesis is first fitted from one start with few iterations; the best
-        ``refine`` are then refitted from every start to convergence.
+        ``refine`` (by score) and the best of every other kind are then refitted from
+        every start to convergence, and each refined lock of several surfaces is refitted
+        without each of its surfaces (:meth:`_descend_locks`).
     step_s : float, optional
         RK4 step of the fit's model (a whole fraction of the sample time); default the
         plant's own step ``plant.dt_s``. A coarser step is not a small error: a lock or
@@ -177,7 +180,7 @@ class HypothesisBank:
         bflag = flags[9:]
         for j in range(N):
             t0 = data["ts"] + j * self.sample_s
-            zn, Jj = F(z, data["u_nom"], W[j], t0, tf, th, flags[:9])
+            zn, Jj = F(z, data["u_nom"] + data["U"][j], W[j], t0, tf, th, flags[:9])
             Jj = np.asarray(Jj)
             Sn = Jj[:, :nz] @ S
             Sn[:, lay["w"].start + 3 * j:lay["w"].start + 3 * j + 3] += Jj[:, nz:nz + 3]
@@ -231,6 +234,12 @@ class HypothesisBank:
         cmd = np.tile(plant.op.u, (plant.n_steps, 1))
         return plant._sim.states(plant.op.z, cmd, None, plant.dt_s)[::plant.hold]
 
+    def _commanded_state(self, U: np.ndarray, k0: int) -> np.ndarray:
+        """The noise-free state at sample ``k0`` under the trim plus the known commands."""
+        plant = self.plant
+        cmd = plant.op.u + np.repeat(U[:k0], plant.hold, axis=0)
+        return plant._sim.states(plant.op.z, cmd, None, plant.dt_s)[-1]
+
     # ------------------------------------------------------------------ priors
     def _prior_factor(self, ts: float) -> np.ndarray:
         """``L0`` with ``L0' L0 = P0^-1`` over the free states: the spread the input
@@ -262,8 +271,9 @@ class HypothesisBank:
         k0 = k_alarm - self.n_before + 1
         return k0, k0 + self.n_window
 
-    def fit(self, Y: np.ndarray, alarm_s: float) -> IsolationByFit:
-        """Rank every hypothesis on the window around ``alarm_s``.
+    def fit(self, Y: np.ndarray, alarm_s: float, commands: Optional[np.ndarray] = None,
+            ambiguity_margin: float = 3.0) -> IsolationByFit:
+        """Rank every hypothesis by its evidence on the window around ``alarm_s``.
 
         Parameters
         ----------
@@ -271,10 +281,24 @@ class HypothesisBank:
             Raw measured outputs of one run at the plant's sample times (deg, deg/s).
         alarm_s : float
             Alarm time, s (a sample time).
+        commands : ndarray (n_samples, 4), optional
+            Known command deviations from trim (thrust lbf, elevator, aileron, rudder
+            deg), each held over its sample interval, as
+            :meth:`toolbox.fdi.residuals.FDIPlant.measurements` takes them: a manoeuvre
+            or a test input the fit's model is fed.
+        ambiguity_margin : float
+            See :class:`toolbox.fdi.hypotheses.IsolationByFit`.
         """
         Y = np.asarray(Y, float)
         if Y.ndim != 2 or Y.shape[1] != len(self.outputs):
             raise InputError(f"measurements must be (n_samples, {len(self.outputs)}), got {Y.shape}")
+        if commands is None:
+            U = np.zeros((Y.shape[0], 4))
+        else:
+            U = np.asarray(commands, float)
+            if U.shape != (Y.shape[0], 4) or not np.all(np.isfinite(U)):
+                raise InputError(f"commands must be finite, ({Y.shape[0]}, 4) as the measurements, "
+                                 f"got {np.shape(commands)}")
         k0, k1 = self.window(alarm_s)
         if k0 < 1 or k1 > Y.shape[0]:
             raise InputError(f"the window {self.n_before * self.sample_s:g} s before to "
@@ -283,15 +307,15 @@ class HypothesisBank:
         if not np.all(np.isfinite(Y[k0:k1])):
             raise InputError("the measurements in the window are not finite")
         ts = k0 * self.sample_s                      # the window's start (state z0)
-        z_nom = self._nominal_states[k0]
+        z_nom = self._nominal_states[k0] if not U[:k0].any() else self._commanded_state(U, k0)
         L0 = self._prior_factor(ts)
         data = {"z_nom": np.asarray(z_nom, float), "u_nom": np.asarray(self.plant.op.u, float),
-                "ts": ts, "Y": Y[k0:k1], "L0": L0,
+                "U": U[k0:k1], "ts": ts, "Y": Y[k0:k1], "L0": L0,
                 "sw": np.full(3, max(self.plant.surface_std_deg, 1e-9))}
         n_y = Y[k0:k1].size
         from threadpoolctl import threadpool_limits
 
-        data["stuck_guess"] = self._linear_guess(Y, float(alarm_s))
+        data["stuck_guess"] = self._linear_guess(Y, float(alarm_s), U)
 
         # small dense problems: threaded BLAS only contends (measured 100x slower SVDs
         # on a loaded 2-core machine)
@@ -303,19 +327,28 @@ class HypothesisBank:
             # a large lock (an aileron at 13 deg and a rudder at -8) far from its optimum
             # and out of the refined few
             screen = [self._screen_one(h, data, ts, float(alarm_s), n_y) for h in self.hypotheses]
+            # the best few, and the best of every other kind: a kind whose screening fit
+            # stopped far from its optimum (a loss of effectiveness after twenty
+            # evaluations) must not lose its place to nested variants of one lock
             screen.sort(key=lambda f: f.score)
             top = screen[:self.refine]
-            fits = []
+            for kind in KINDS:
+                if not any(f.hypothesis.kind == kind for f in top):
+                    top += [f for f in screen if f.hypothesis.kind == kind][:1]
+            refined = {}
             for f in top:
                 tries = [self._fit_one(f.hypothesis, data, ts, float(alarm_s), n_y,
                                        starts=self.onset_starts, nfev=60, x_start=f,
                                        theta_from=src, full=True)
                          for src in (("screen", "linear") if f.hypothesis.kind == "lock" else ("screen",))]
                 g, x = min(tries, key=lambda gx: gx[0].cost)
-                fits.append(self._walk_onset(g, x, data, ts, float(alarm_s), n_y))
-            fits += screen[self.refine:]
+                refined[f.hypothesis] = self._walk_onset(g, x, data, ts, float(alarm_s), n_y)
+            self._descend_locks(refined, data, ts, float(alarm_s), n_y)
+            fits = [f for f, _ in refined.values()]
+            fits += [f for f in screen if f.hypothesis not in refined]
         fits.sort(key=lambda f: f.score)
-        return IsolationByFit(tuple(fits), (ts + self.sample_s, ts + self.n_window * self.sample_s))
+        return IsolationByFit(tuple(fits), (ts + self.sample_s, ts + self.n_window * self.sample_s),
+                              ambiguity_margin=float(ambiguity_margin))
 
     def _columns(self, h: Hypothesis) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Free columns of the decision vector under ``h``, their bounds and the flags."""
@@ -352,13 +385,16 @@ class HypothesisBank:
     def _linear_outputs(self):
         return self.plant.residual_output_system()
 
-    def _linear_guess(self, Y: np.ndarray, alarm_s: float) -> np.ndarray:
+    def _linear_guess(self, Y: np.ndarray, alarm_s: float, U: np.ndarray) -> np.ndarray:
         """Starting values from the linearisation: onset and stuck positions of all three
-        surfaces by least squares on the open-loop residual (cheap; biased for large
-        locks, which the actuators reach at their rate limit)."""
-        from toolbox.fdi.identification import identify_with_unknown_onset
+        surfaces by least squares on the open-loop residual, less the linear response to
+        the known commands ``U`` (cheap; biased for large locks, which the actuators
+        reach at their rate limit)."""
+        from toolbox.fdi.identification import identify_with_unknown_onset, input_response
 
         r = np.asarray(Y, float) - self.plant.nominal
+        if U.any():
+            r = r - input_response(self._linear_outputs, U, self.sample_s)
         V = np.eye(r.shape[1]) * self.meas_std ** 2
         try:
             fit = identify_with_unknown_onset(
@@ -381,8 +417,37 @@ class HypothesisBank:
                             theta_from="linear")
         return lin if lin.cost < fit.cost else fit
 
+    def _descend_locks(self, refined: dict, data, ts, t_alarm, n_y) -> None:
+        """Each refined lock of several surfaces refitted without each of its surfaces in
+        turn, from its own solution (``refined``: hypothesis -> (fit, decision vector),
+        updated in place where the sub-lock's cost falls, and descended from again).
+
+        A lock of the faulty surfaces plus a spare one (held where it already was) fits
+        the data as well as the true lock and screens far better when the true lock's
+        screening fit stops far from its optimum (an aileron and rudder lock screened at
+        a cost of 150,000 while the triple lock with the elevator at its trim position
+        reached 43): without this descent the true hypothesis is never refined, and no
+        ranking criterion can choose it."""
+        work = [h for h in refined if h.kind == "lock" and len(h.targets) > 1]
+        bank = set(self.hypotheses)
+        while work:
+            h = work.pop(0)
+            fit, x = refined[h]
+            for drop in h.targets:
+                sub = Hypothesis("lock", tuple(t for t in h.targets if t != drop))
+                if sub not in bank:
+                    continue
+                g, y = self._fit_one(sub, data, ts, t_alarm, n_y, starts=0, nfev=60, x_init=x,
+                                     tf_starts=[fit.onset_s], full=True)
+                cur = refined.get(sub)
+                if cur is not None and g.cost >= cur[0].cost - 1e-6:
+                    continue
+                refined[sub] = self._walk_onset(g, y, data, ts, t_alarm, n_y)
+                if len(sub.targets) > 1 and sub not in work:
+                    work.append(sub)
+
     def _walk_onset(self, fit: HypothesisFit, x: np.ndarray, data, ts, t_alarm, n_y,
-                    max_moves: int = 10) -> HypothesisFit:
+                    max_moves: int = 10) -> Tuple[HypothesisFit, np.ndarray]:
         """The fit refitted from onsets one and two RK4 steps either side of its own,
         moved while the cost falls.
 
@@ -392,9 +457,10 @@ class HypothesisBank:
         leaves a residual far above the noise (an aileron and rudder lock: cost 1,600 at
         5.04 s against 60 at the true 5.02 s), and another hypothesis wins the ranking.
         Each move starts from the whole current solution (initial state, input noise,
-        parameters); the first move that lowers the cost is taken."""
+        parameters); the first move that lowers the cost is taken. Returns the fit and
+        its decision vector."""
         if fit.hypothesis.kind == "none":
-            return fit
+            return fit, x
         for _ in range(max_moves):
             better = None
             for k in (-1, 1, -2, 2):
@@ -407,9 +473,9 @@ class HypothesisBank:
                     better = (g, y)
                     break
             if better is None:
-                return fit
+                return fit, x
             fit, x = better
-        return fit
+        return fit, x
 
     def _fit_one(self, h, data, ts, t_alarm, n_y, *, starts: int, nfev: int,
                  x_start: Optional[HypothesisFit] = None, theta_from: str = "screen",
@@ -483,12 +549,38 @@ class HypothesisBank:
         x[cols] = best.x
         params = [x[c] for c in cols if c >= lay["theta"].start]
         std = self._param_std(best.jac, cols, lay)
-        n_th = h.n_params
-        score = best.cost + 0.5 * (n_th + (0 if h.kind == "none" else 1)) * np.log(n_y)
+        score = best.cost + self._occam(best.jac, cols, lb, ub, n_y)
         onset = float(x[lay["tf"].start]) if h.kind != "none" else float("nan")
         fit = HypothesisFit(h, float(best.cost), float(score), onset,
                             tuple(float(v) for v in params), tuple(std), bool(best.success))
         return (fit, x) if full else fit
+
+    def _occam(self, J: np.ndarray, cols: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+               n_y: int) -> float:
+        """Minus the log Occam factor of a fit (Laplace approximation of the evidence):
+        ``1/2 log det(H_post) - 1/2 log det(H_prior)`` over every free column.
+
+        ``H_post = J' J + P_u`` is the Gauss-Newton information at the optimum (the rows
+        of ``J`` past the ``n_y`` measurement rows are the Gaussian priors of the initial
+        state and the input noise); ``H_prior`` is the prior information alone. The
+        onset and the hypothesis' parameters have uniform priors over their bounds, each
+        represented for this volume by the Gaussian of the same variance,
+        ``P_u = 12 / (hi - lo)^2``. Both matrices are positive definite, and the
+        penalty is non-negative: it is what a hypothesis pays for every direction the
+        data pin down more tightly than its prior did."""
+        J = np.asarray(J, float)
+        uni = cols >= self._layout["tf"].start
+        P_u = np.zeros(len(cols))
+        width = ub[uni] - lb[uni]
+        P_u[uni] = 12.0 / width ** 2
+        Jp = J[n_y:]
+        H_post = J.T @ J + np.diag(P_u)
+        H_prior = Jp.T @ Jp + np.diag(P_u)
+        s_post, ld_post = np.linalg.slogdet(H_post)
+        s_prior, ld_prior = np.linalg.slogdet(H_prior)
+        if s_post <= 0 or s_prior <= 0:
+            return float("inf")
+        return 0.5 * float(ld_post - ld_prior)
 
     @staticmethod
     def _param_std(J: np.ndarray, cols: np.ndarray, lay) -> List[float]:

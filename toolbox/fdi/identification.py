@@ -16,8 +16,8 @@ import numpy as np
 
 from toolbox.errors import InputError
 
-__all__ = ["step_response_matrix", "IdentificationResult", "identify_input_offsets",
-           "identify_with_unknown_onset"]
+__all__ = ["step_response_matrix", "input_response", "IdentificationResult",
+           "identify_input_offsets", "identify_with_unknown_onset"]
 
 
 def _ss_matrices(sys):
@@ -54,6 +54,25 @@ def step_response_matrix(sys, dt_s: float, n_steps: int, inputs: Sequence[int]) 
     for k in range(int(n_steps)):
         out[k] = C @ X + D[:, idx]
         X = Ad @ X + Bd[:, idx]
+    return out
+
+
+def input_response(sys, U: np.ndarray, dt_s: float) -> np.ndarray:
+    """Sampled output response, from zero state, to inputs ``U`` (n, m), each held over
+    its sample interval (zero-order hold): row ``k`` is the output at the end of
+    interval ``k``, as the plant's measurements are sampled."""
+    from toolbox.fdi.kalman import discretize_zoh
+
+    A, B, C, D = _ss_matrices(sys)
+    U = np.asarray(U, float)
+    if U.ndim != 2 or U.shape[1] != B.shape[1]:
+        raise InputError(f"inputs must be (n, {B.shape[1]}), got {U.shape}")
+    Ad, Bd = discretize_zoh(A, B, dt_s)
+    x = np.zeros(A.shape[0])
+    out = np.empty((U.shape[0], C.shape[0]))
+    for k, u in enumerate(U):
+        x = Ad @ x + Bd @ u
+        out[k] = C @ x + D @ u
     return out
 
 

@@ -433,7 +433,10 @@ _LOCK_CODES = {tuple(s for s, on in zip(("elevator", "aileron", "rudder"), v) if
 def fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
     """Hypothesis-fit isolation of one run at its first alarm that leaves room for the
     fit's window: the chosen hypothesis (as a source fault code where it is a lock), its
-    parameters with standard deviations, the runner-up and the log-likelihood ratio."""
+    parameters with standard deviations, the runner-up and the log Bayes factor between
+    them, and the plausible hypotheses (evidence within the margin of the best's); when
+    more than one is plausible, ``ambiguous`` is true and the run is isolated as
+    ``"ambiguous"``."""
     bank = hypothesis_bank_for(cfg)
     for t in alarm_times(det):
         k0, k1 = bank.window(t)
@@ -441,10 +444,15 @@ def fit_isolation(cfg: FDIConfig, Y: np.ndarray, det) -> Dict[str, Any]:
             res = bank.fit(Y, t)
             h = res.best.hypothesis
             code = _LOCK_CODES.get(h.targets, h.name) if h.kind == "lock" else h.name
-            return {"isolated_as": code, "hypothesis": h.name, "params": list(res.best.params),
+            runner = res.runner_up
+            return {"isolated_as": "ambiguous" if res.ambiguous else code,
+                    "hypothesis": h.name, "params": list(res.best.params),
                     "params_std": list(res.best.params_std), "onset_s": res.best.onset_s,
-                    "runner_up": res.runner_up.hypothesis.name,
+                    "runner_up": None if runner is None else runner.hypothesis.name,
                     "log_likelihood_ratio": res.log_likelihood_ratio,
+                    "ambiguous": res.ambiguous,
+                    "plausible": [f.hypothesis.name for f in res.plausible],
+                    "ambiguity_margin": res.ambiguity_margin,
                     "glr_vs_none": res.glr_vs_none, "isolation_time_s": float(t)}
     return {"isolated_as": NO_FAULT, "hypothesis": None, "isolation_time_s": float("nan")}
 

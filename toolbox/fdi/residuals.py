@@ -169,23 +169,29 @@ class FDIPlant:
         return np.repeat(w, self.hold, axis=0), v
 
     def measurements(self, rngs: Sequence[np.random.Generator],
-                     faults: Sequence[Iterable[ActuatorFault]], with_alpha_beta: bool = False):
+                     faults: Sequence[Iterable[ActuatorFault]], with_alpha_beta: bool = False,
+                     commands: Optional[np.ndarray] = None):
         """Measured outputs (B, n_samples, 6) of B plant runs (deg, deg/s).
 
         Each run draws its noise from its own generator, in a fixed order, so a run
         depends only on its generator. With ``with_alpha_beta`` also the true alpha and
-        beta (rad) at the sample times, shape (B, n_samples, 2).
+        beta (rad) at the sample times, shape (B, n_samples, 2). ``commands``
+        (n_samples, 4) or (B, n_samples, 4) are known command deviations from trim
+        (thrust lbf, elevator, aileron, rudder deg; a manoeuvre, a test input), each
+        held over its sample interval; the nominal model (:attr:`nominal`) does not
+        include them.
         """
         if len(rngs) != len(faults):
             raise InputError("give one generator and one fault list per run")
         B = len(rngs)
+        U = self.command_steps(commands, B)
         t = self._t_steps[:-1]
         cmd = np.empty((B, self.n_steps, 4))
         flt = np.empty((B, self.n_steps, 12))
         V = np.empty((B, self.n_samples, 6))
         for b, (rng, f) in enumerate(zip(rngs, faults)):
             w, v = self.draw(rng)
-            cmd[b] = self.op.u + w
+            cmd[b] = self.op.u + w + U[b]
             V[b] = v
             flt[b] = fault_input(tuple(f), t, self.model.channels)
             for fa in f:
@@ -198,6 +204,21 @@ class FDIPlant:
         if with_alpha_beta:
             return Y, Z[:, self.hold::self.hold][:, :, [7, 8]]
         return Y
+
+    def command_steps(self, commands: Optional[np.ndarray], runs: int = 1) -> np.ndarray:
+        """Known command deviations per sample (n_samples, 4) or (runs, n_samples, 4),
+        checked, as (runs, n_steps, 4) held over each sample interval (zeros if None)."""
+        if commands is None:
+            return np.zeros((runs, self.n_steps, 4))
+        U = np.asarray(commands, float)
+        if U.ndim == 2:
+            U = np.broadcast_to(U, (runs,) + U.shape)
+        if U.shape != (runs, self.n_samples, 4):
+            raise InputError(f"commands must be (n_samples, 4) = ({self.n_samples}, 4) or "
+                             f"({runs}, {self.n_samples}, 4), got {np.shape(commands)}")
+        if not np.all(np.isfinite(U)):
+            raise InputError("commands must be finite")
+        return np.repeat(U, self.hold, axis=1)
 
     def open_loop_residuals(self, Y: np.ndarray) -> np.ndarray:
         """The source's residual: plant minus nominal model."""
