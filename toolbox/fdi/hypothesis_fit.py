@@ -425,9 +425,10 @@ class HypothesisBank:
         A lock of the faulty surfaces plus a spare one (held where it already was) fits
         the data as well as the true lock and screens far better when the true lock's
         screening fit stops far from its optimum (an aileron and rudder lock screened at
-        a cost of 150,000 while the triple lock with the elevator at its trim position
-        reached 43): without this descent the true hypothesis is never refined, and no
-        ranking criterion can choose it."""
+        a cost above 150,000 while the triple lock with the elevator at its trim position
+        reached 43; refitted from the triple's solution, the pair reaches 38): without
+        this descent the true hypothesis is never refined, and no ranking criterion can
+        choose it."""
         work = [h for h in refined if h.kind == "lock" and len(h.targets) > 1]
         bank = set(self.hypotheses)
         while work:
