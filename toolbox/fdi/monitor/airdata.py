@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from toolbox.errors import InputError
+from toolbox.fdi.monitor.sensors import NominalSignals
 from toolbox.flight.control import MEAS_NAMES
 
 __all__ = ["AirDataOptions", "AirDataMonitor"]
@@ -103,7 +104,7 @@ def _nz_function(model):
     return compile_function(f.map(_CHUNK), True)
 
 
-class AirDataMonitor:
+class AirDataMonitor(NominalSignals):
     """The force and vertical monitors of one configuration (built once by the design).
 
     Parameters
@@ -154,17 +155,6 @@ class AirDataMonitor:
         u = ca.SX.sym("u", 4)
         y = model.dynamics(x, u)[1]
         return [x, u], [ca.vertcat(y[13], y[14])]
-
-    def _sig(self, M, name):
-        a = M[:, :, MEAS_NAMES.index(name)]
-        d = int(self.delay[MEAS_NAMES.index(name)])
-        if d:
-            a = np.concatenate([a[:, d:], np.repeat(a[:, -1:], d, axis=1)], axis=1)
-        return a
-
-    def _sd(self, name):
-        s = self.sensors.spec(name)
-        return s.noise_sd * (1.0 + s.noise_tolerance) * self.to_model[name]
 
     def _n_per_block(self, name, B):
         return max(1, B // int(self.period[MEAS_NAMES.index(name)]))

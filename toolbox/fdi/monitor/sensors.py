@@ -141,7 +141,27 @@ def stuck_alarms(M: np.ndarray, period: Sequence[int], updates: int) -> np.ndarr
     return out
 
 
-class SensorMonitor:
+class NominalSignals:
+    """What the sensor and air-data monitors share: the measured signals aligned by their
+    sensors' nominal delays, and the stated bounds of their noise. A subclass sets
+    ``delay`` (samples per measured signal), ``sensors`` (the nominal suite) and
+    ``to_model`` (the factor from a signal's sensor units to model units)."""
+
+    def _sig(self, M, name):
+        """A signal shifted back by its sensor's nominal delay (the last value held)."""
+        a = M[:, :, MEAS_NAMES.index(name)]
+        d = int(self.delay[MEAS_NAMES.index(name)])
+        if d:
+            a = np.concatenate([a[:, d:], np.repeat(a[:, -1:], d, axis=1)], axis=1)
+        return a
+
+    def _sd(self, name):
+        """The stated upper bound of a signal's noise sd, model units."""
+        s = self.sensors.spec(name)
+        return s.noise_sd * (1.0 + s.noise_tolerance) * self.to_model[name]
+
+
+class SensorMonitor(NominalSignals):
     """The sensor monitors of one configuration (built once by the design).
 
     Parameters
@@ -190,19 +210,6 @@ class SensorMonitor:
         self.kin_threshold = glr_windows_threshold(per_test, self.T, len(options.windows))
 
     # ------------------------------------------------------------------ signals
-    def _sig(self, M, name):
-        """A signal shifted back by its sensor's nominal delay (the last value held)."""
-        a = M[:, :, MEAS_NAMES.index(name)]
-        d = int(self.delay[MEAS_NAMES.index(name)])
-        if d:
-            a = np.concatenate([a[:, d:], np.repeat(a[:, -1:], d, axis=1)], axis=1)
-        return a
-
-    def _sd(self, name):
-        """The stated upper bound of a signal's noise sd, model units."""
-        s = self.sensors.spec(name)
-        return s.noise_sd * (1.0 + s.noise_tolerance) * self.to_model[name]
-
     # ------------------------------------------------------------------ noise
     def noise_tests(self, M):
         """Per run and gyro: the first step of a noise alarm (-1: none)."""
