@@ -229,10 +229,11 @@ def test_isolation_oscillation_bounded_by_travel_and_runaway_named(prepared):
     assert osc and all(h.estimate <= 0.5 * (hi - lo) + 1e-9 for h in osc)
 
 
-def test_two_windows_share_the_budget_and_thresholds_come_from_the_tails(prepared):
+def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(prepared):
     """The 0.2 s and 1 s windows' statistics are the sums of the whitened innovations'
-    squares over their windows; each threshold is its calibrated tail's level at half
-    the budget (never below the calibration's largest statistic)."""
+    squares over their windows; they and the matched tests share the budget, each
+    threshold its calibrated tail's level at its share (never below the calibration's
+    largest statistic)."""
     from toolbox.fdi.augmented.tail import TailModel
 
     _, kn, d = prepared
@@ -254,12 +255,121 @@ def test_two_windows_share_the_budget_and_thresholds_come_from_the_tails(prepare
         k = n - 1
         assert st[0, k] == pytest.approx(q[0, k - N + 1:k + 1].sum(), rel=1e-9)
         assert np.isnan(st[:, :N - 1]).all()
-    tails = tuple(TailModel(100.0 * (w + 1), 50.0, 10.0, 0.0, 200, 3.0) for w in range(2))
+    ns = len(d.gaps)
+    assert ns == 2 + len(d.glr_windows_s) and len(sts) == ns
+    tails = tuple(TailModel(100.0 * (w + 1), 50.0, 10.0, 0.0, 200, 3.0) for w in range(ns))
     saved = (d.tails, d.floors)
     try:
-        d.tails, d.floors = tails, (0.0, 1e6)
-        assert d.window_budget == pytest.approx(d.false_alarms_per_hour / 2)
-        assert d.thresholds[0] == pytest.approx(tails[0].level_at(d.false_alarms_per_hour / 2))
+        d.tails, d.floors = tails, (0.0, 1e6) + (0.0,) * (ns - 2)
+        share = d.false_alarms_per_hour / ns
+        assert d.window_budget == pytest.approx(share)
+        assert d.thresholds[0] == pytest.approx(tails[0].level_at(share))
         assert d.thresholds[1] == 1e6
+        assert d.thresholds[-1] == pytest.approx(tails[-1].level_at(share))
     finally:
         d.tails, d.floors = saved
+
+
+def test_step_templates_are_the_impulse_responses_summed():
+    """A step signature is the sum of the impulse responses from its onset on, each
+    impulse's at its own step's parity."""
+    from toolbox.fdi.augmented.glr import step_templates
+
+    rng = np.random.default_rng(3)
+    bank = rng.standard_normal((2, 2, 12, 7, 9))
+    st = step_templates(bank, 5)
+    assert st.shape == (2, 2, 3, 5, 9)
+    for p in (0, 1):
+        want = sum(np.pad(bank[1, (p + m) % 2, 1, :5 - m], ((m, 0), (0, 0))) for m in range(5))
+        assert np.allclose(st[1, p, 1], want)
+
+
+def test_matched_statistic_is_the_signature_projection():
+    """The matched statistic at step k is the largest over the surfaces of
+    (s'z)^2/(s's) for the step beginning at k - M + 1, and finds a step buried in
+    noise at the onset it was put at."""
+    from toolbox.fdi.augmented.glr import glr_statistic
+
+    rng = np.random.default_rng(4)
+    M, n = 6, 60
+    T = rng.standard_normal((2, 2, 3, M, 9))
+    z = rng.standard_normal((1, n, 9)) * 0.1
+    j = 33                                     # in the second bank point's span (>= 30)
+    z[0, j:j + M] += 4.0 * T[1, j % 2, 2]
+    g = glr_statistic(z, T, np.array([0, 30]))
+    k = j + M - 1
+    s = T[1, j % 2]
+    want = max(float((s[i] * z[0, j:j + M]).sum()) ** 2 / float((s[i] ** 2).sum())
+               for i in range(3))
+    assert g[0, k] == pytest.approx(want)
+    assert int(np.nanargmax(g[0])) == k
+    assert np.isnan(g[0, :M - 1]).all()
+
+
+def test_fault_free_profile_evens_a_manoeuvre_out():
+    """Fault-free statistics twice as large in a stretch of the run (a manoeuvre) get a
+    profile of about two there and one elsewhere."""
+    from toolbox.fdi.augmented.glr import fault_free_profile
+
+    rng = np.random.default_rng(5)
+    X = rng.chisquare(1, (400, 300))
+    X[:, 100:150] *= 2.0
+    prof = fault_free_profile(list(X), 5)
+    assert prof.min() >= 1.0
+    assert np.median(prof[:80]) < 1.15 and np.median(prof[200:]) < 1.15
+    assert 1.6 < np.median(prof[110:140]) < 2.5
+
+
+def test_stuck_sensor_found_by_its_samples():
+    """A signal whose fresh samples stop changing is found at the step of the
+    ``repeats``-th equal sample, and only there; noise never repeats."""
+    from toolbox.fdi.augmented.glr import stuck_onsets
+
+    rng = np.random.default_rng(6)
+    runs, n = 3, 200
+    raw = rng.standard_normal((runs, n, 9))
+    fresh = np.ones((n, 9), bool)
+    fresh[:, 4] = np.arange(n) % 2 == 0
+    raw[1, 120:, 4] = raw[1, 120, 4]            # stuck from 120 (fresh every 2 steps)
+    first, which = stuck_onsets(raw, fresh, np.full(runs, n), 4)
+    assert list(which) == [-1, 4, -1]
+    assert first[1] == 120 + 2 * 4
+    first, _ = stuck_onsets(raw, fresh, np.array([n, 125, n]), 4)
+    assert first[1] == -1                        # after the run was cut: not flown
+
+
+@pytest.mark.slow
+def test_jams_during_the_roll_doublet_detected_within_a_second():
+    """Rudder and aileron jams beginning in the roll doublet (where the filter's
+    disturbance states move fast and take most of a fault into themselves): with the
+    matched tests on the surfaces' signatures each is detected within 1 s; the
+    chi-square windows alone, calibrated on the same fault-free flights, take longer
+    for every one of them."""
+    from toolbox.fdi.augmented.calibrate import calibrate
+    from toolbox.fdi.benchmark.campaign import BenchmarkCampaign
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+    from toolbox.fdi.benchmark.runner import calibration_flights
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+    from toolbox.flight.failures import ActuatorFailure
+    from toolbox.flight.range import simulate_scenario_batch
+
+    camp = BenchmarkCampaign(calibration_runs=64, seed=77)
+    kn = DesignerKnowledge.from_range(camp.rcfg)
+    flights = calibration_flights(camp, progress=False)
+    cases = (("rudder", 15.3, 4.0), ("aileron", 14.6, -4.0), ("rudder", 14.7, -3.0))
+    fails = [((ActuatorFailure("jam", (s,), onset_s=on, offset_deg=off),), ())
+             for s, on, off in cases]
+    meas, truth = simulate_scenario_batch(camp.rcfg, 909, len(fails), block=len(fails),
+                                          progress=False, failures=fails, on_departure="hold")
+    batch = RunBatch.from_simulation(kn, meas, truth)
+    delays = {}
+    for glr in ((0.3, 1.0), ()):
+        d = AugmentedKFDesign(0.01)
+        d.glr_windows_s = glr
+        d.prepare(kn)
+        calibrate(d, flights, grid=((1.0, 30.0),))
+        delays[glr] = [v.alarm_starts_s[0] - on if v.alarm_starts_s else np.inf
+                       for v, (_, on, _) in zip(d.diagnose(batch), cases)]
+    assert all(0.0 <= x < 1.0 for x in delays[(0.3, 1.0)])
+    assert all(x > 1.0 for x in delays[()])

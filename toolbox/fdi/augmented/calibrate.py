@@ -45,6 +45,8 @@ TAIL_EPISODES = 200
 STEP_DEG = 2.0
 #: the predicted margin looks at windows ending up to this long after the step (s)
 DELAY_S = 0.3
+#: the matched tests' fault-free profile: at least this many steps either side
+PROFILE_WIDTH = 25
 
 
 @dataclass(frozen=True)
@@ -182,13 +184,25 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
     design.build(replace(base, disturbance_scale=best["disturbance_scale"],
                          manoeuvre_scale=best["manoeuvre_scale"]))
     # every window's tail on every calibration flight
-    per_window = [[] for _ in design.windows]
+    from toolbox.fdi.augmented.glr import fault_free_profile
+
+    design.glr_profiles = None
+    per_window = [[] for _ in design.gaps]
     for b in _pieces(batches):
         sts, _ = design.statistics(b)
-        for w, (N, st) in enumerate(zip(design.windows, sts)):
+        for w, (N, st) in enumerate(zip(design.gaps, sts)):
             per_window[w].extend(list(st[:, N:]))
+    # the matched tests: their fault-free profile along the run, then their tails
+    nw = len(design.windows)
+    profiles = []
+    for j, M in enumerate(design.glr_lengths):
+        N = design.gaps[nw + j]
+        prof = np.r_[np.ones(N), fault_free_profile(per_window[nw + j], max(M, PROFILE_WIDTH))]
+        profiles.append(prof)
+        per_window[nw + j] = [s / prof[N:N + s.size] for s in per_window[nw + j]]
+    design.glr_profiles = tuple(profiles) if profiles else None
     design.tails = tuple(fit_tail(st, design.view.dt_s, gap=N, base_episodes=TAIL_EPISODES)
-                         for N, st in zip(design.windows, per_window))
+                         for N, st in zip(design.gaps, per_window))
     design.floors = tuple(float(max(np.nanmax(s) for s in st)) for st in per_window)
     summary = tuple(rows)
     return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"], design.tails,

@@ -36,6 +36,7 @@ import numpy as np
 from toolbox.fdi.augmented.model import SIGNALS
 
 __all__ = ["IsolationOptions", "Hypothesis", "isolate_alarm", "signature_operator",
+           "rank_directions",
            "window_bounds", "SURFACES", "INPUTS"]
 
 SURFACES = ("elevator", "aileron", "rudder")
@@ -111,7 +112,7 @@ def _ramp_to(start, target: float, rate, bw, dt: float, n: int) -> np.ndarray:
 def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarray,
                   pos: np.ndarray, k0: int, ka: int, dt_s: float, actuators,
                   to_model: np.ndarray, opts: IsolationOptions = IsolationOptions(),
-                  pred: np.ndarray = None) -> List[Hypothesis]:
+                  pred: np.ndarray = None, inputs=None) -> List[Hypothesis]:
     """The hypotheses ranked best first (each label once, at its best onset) for one
     alarm.
 
@@ -119,7 +120,10 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
     ``z`` the window's whitened innovations (L, 9) (0 where not fresh); ``fresh``
     (L, 9); ``raw`` the window's measurements (L, 9), model units; ``pos`` the nominal
     actuators' positions (L, 4); ``ka`` the alarm's run step; ``pred`` (L, 9) the
-    filter's predicted measurements, model units (default ``raw``).
+    filter's predicted measurements, model units (default ``raw``). ``inputs``: the
+    indices (into :data:`INPUTS`) of ``T``'s operators, already ranked by the
+    directions' step (:func:`rank_directions`), best first; default ``T`` holds every
+    input and the directions are ranked here.
     """
     pred = raw if pred is None else pred
     L = z.shape[0]
@@ -139,7 +143,7 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
     def resp(i, u):
         """Responses (ntau, L*9) of input i to ``u`` (L,) or (ntau, L), from each onset."""
         if i not in Tm:
-            Tm[i] = np.ascontiguousarray(T[i].transpose(1, 0, 2)).reshape(L, -1)
+            Tm[i] = np.ascontiguousarray(T[row[i]].transpose(1, 0, 2)).reshape(L, -1)
         U = np.where(on, u, 0.0)
         return U @ Tm[i]
 
@@ -166,8 +170,13 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
 
     # 1. directions: step signatures and their single-column pseudo-inverses
     ones = np.ones(L)
-    explained = np.array([one(resp(i, ones))[0].max() for i in range(len(INPUTS))])
-    keep = [int(i) for i in np.argsort(explained)[::-1][:max(1, opts.directions)]]
+    if inputs is None:
+        row = {i: i for i in range(len(INPUTS))}
+        explained = np.array([one(resp(i, ones))[0].max() for i in range(len(INPUTS))])
+        keep = [int(i) for i in np.argsort(explained)[::-1][:max(1, opts.directions)]]
+    else:
+        keep = [int(i) for i in inputs]
+        row = {i: r for r, i in enumerate(keep)}
 
     # 2. hypothesis fits on the kept directions
     tt = np.arange(L) * dt_s
@@ -273,6 +282,26 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             seen.add(h.label)
             ranked.append(h)
     return ranked
+
+
+def rank_directions(steps: np.ndarray, z: np.ndarray, w: np.ndarray, k0: int, ka: int,
+                    dt_s: float, opts: IsolationOptions = IsolationOptions()) -> List[int]:
+    """The fault inputs ranked by the part of the window's innovations a step from the
+    best onset explains, ``max_tau (s' z)^2 / (s' s)`` (step 1 of
+    :func:`isolate_alarm`), best ``opts.directions`` first: from the step signatures
+    ``steps`` (2, 12, M, 9) (:func:`toolbox.fdi.augmented.glr.step_templates` of every
+    input), the window's whitened innovations ``z`` (L, 9) and its weights ``w`` (L, 9),
+    without building the window's operators."""
+    L = z.shape[0]
+    step = max(1, int(round(opts.onset_step_s / dt_s)))
+    best = np.zeros(steps.shape[1])
+    for tau in range(0, max(ka - k0, 0) + 1, step):
+        m = min(L - tau, steps.shape[2])
+        R = steps[(k0 + tau) % 2, :, :m, :] * w[None, tau:tau + m]
+        num = np.einsum("ilc,lc->i", R, z[tau:tau + m])
+        den = np.einsum("ilc,ilc->i", R, R)
+        best = np.maximum(best, np.where(den > 0, num ** 2 / np.where(den > 0, den, 1.0), 0.0))
+    return [int(i) for i in np.argsort(best, kind="stable")[::-1][:max(1, opts.directions)]]
 
 
 def window_bounds(ka: int, n_valid: int, dt_s: float, opts: IsolationOptions

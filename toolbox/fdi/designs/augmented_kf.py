@@ -30,8 +30,10 @@ from scipy import stats
 
 from toolbox.errors import InputError
 from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput
+from toolbox.fdi.augmented.glr import glr_statistic, step_templates, stuck_onsets
 from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
-                                             signature_operator, window_bounds)
+                                             rank_directions, signature_operator,
+                                             window_bounds)
 from toolbox.fdi.augmented.tail import alarm_starts
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
                                          expected_rates, manoeuvre_activity)
@@ -65,6 +67,15 @@ class AugmentedKFDesign(Design):
     #: disturbance states soon absorb, small but lasting, shows in a longer sum); each
     #: window gets half the budget. ``None``: the short window alone
     long_window_s: Optional[float] = 1.0
+    #: the matched tests' lengths (s) on the surfaces' step signatures
+    #: (:mod:`toolbox.fdi.augmented.glr`), each a statistic of its own beside the
+    #: chi-square windows, its threshold from its own tail at its share of the budget;
+    #: ``()``: none
+    glr_windows_s: tuple = (0.3, 1.0)
+    #: a signal whose fresh samples are exactly equal this many times running is a
+    #: stuck unit (its own alarm and name; the stated noise makes it impossible for a
+    #: live one); 0: no such test
+    stuck_repeats: int = 4
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
@@ -82,6 +93,9 @@ class AugmentedKFDesign(Design):
         self.tails = None
         self.floors = None
         self.calibration = None
+        #: the matched tests' fault-free profiles along the run
+        #: (:func:`toolbox.fdi.augmented.glr.fault_free_profile`), set by calibration
+        self.glr_profiles = None
 
     # ------------------------------------------------------------------ building
     def prepare(self, knowledge) -> None:
@@ -109,6 +123,18 @@ class AugmentedKFDesign(Design):
                                         for k in self.signature_steps])
         self.signatures = self.signature_bank[min(len(self.signature_steps) - 1,
                                                   int(10.0 / self.signature_every_s))]
+        # every input's step signature (the isolation's directions)
+        self.step_bank = step_templates(self.signature_bank, M, range(self.signature_bank.shape[2]))
+        self.glr_lengths = tuple(max(1, min(M, int(round(w / v.dt_s))))
+                                 for w in self.glr_windows_s)
+        self.glr_templates = tuple(step_templates(self.signature_bank, L)
+                                   for L in self.glr_lengths)
+
+    @property
+    def gaps(self) -> tuple:
+        """Every statistic's declustering gap (steps): the chi-square windows', then the
+        matched tests' lengths."""
+        return tuple(self.windows) + tuple(self.glr_lengths)
 
     @property
     def window_dof(self) -> int:
@@ -117,7 +143,7 @@ class AugmentedKFDesign(Design):
     @property
     def window_budget(self) -> float:
         """Each window's share of the budget (alarms per hour)."""
-        return self.false_alarms_per_hour / len(self.windows)
+        return self.false_alarms_per_hour / len(self.gaps)
 
     def chi2_threshold(self, N: Optional[int] = None) -> float:
         """A window's (``N`` steps, default the short one) threshold for white
@@ -132,7 +158,9 @@ class AugmentedKFDesign(Design):
         the budget, never below the calibration flights' largest statistic; uncalibrated
         the chi-square's."""
         if self.tails is None:
-            return tuple(self.chi2_threshold(N) for N in self.windows)
+            pf = self.window_budget * self.view.dt_s / 3600.0
+            return tuple(self.chi2_threshold(N) for N in self.windows) + tuple(
+                float(stats.chi2.isf(pf / 3.0, 1)) for _ in self.glr_lengths)
         return tuple(max(t.level_at(self.window_budget), f)
                      for t, f in zip(self.tails, self.floors))
 
@@ -149,8 +177,8 @@ class AugmentedKFDesign(Design):
         return stats_[0], out
 
     def statistics(self, batch: RunBatch):
-        """Every window's statistic (a tuple of ``(runs, n)`` arrays, in
-        :attr:`windows` order) and the filter's output."""
+        """Every statistic (a tuple of ``(runs, n)`` arrays, in :attr:`gaps` order: the
+        chi-square windows, then the matched tests) and the filter's output."""
         if batch.knowledge != self.knowledge:
             raise InputError("the batch's designer's knowledge is not the one this design was "
                              "prepared for")
@@ -173,6 +201,13 @@ class AugmentedKFDesign(Design):
                 stat[:, N:] = c[:, N:] - c[:, :-N]
             stat[~np.isfinite(q)] = np.nan
             res.append(stat)
+        if self.glr_lengths:
+            zm = np.nan_to_num(out.whitened_nominal) * out.weights
+            for j, T in enumerate(self.glr_templates):
+                g = glr_statistic(zm, T, self.signature_steps, out.valid)
+                if self.glr_profiles is not None:
+                    g = g / self.glr_profiles[j][None, :g.shape[1]]
+                res.append(g)
         return tuple(res), out
 
     def diagnose(self, batch: RunBatch) -> List[Verdict]:
@@ -189,9 +224,24 @@ class AugmentedKFDesign(Design):
             above |= np.nan_to_num(st, nan=-np.inf) > thr
         dt = self.view.dt_s
         raw = _select(batch.measurements)
+        n = above.shape[1]
+        n_valid = np.where(out.valid.all(axis=1), n, np.argmin(out.valid, axis=1))
+        stuck_at, stuck_sig = (stuck_onsets(raw, self.filter.fresh, n_valid, self.stuck_repeats)
+                               if self.stuck_repeats else (np.full(batch.runs, -1), None))
         verdicts = []
         for i in range(batch.runs):
             starts = alarm_starts(above[i], self.window)
+            ks = int(stuck_at[i])
+            if ks >= 0 and (not starts.size or ks <= starts[0] + int(round(
+                    self.isolation.after_s / dt))):
+                # a unit that stopped moving: named by its samples, not by a fit
+                c = int(stuck_sig[i])
+                starts = np.union1d(starts, [ks])
+                verdicts.append(Verdict(
+                    alarm_starts_s=tuple(float(k * dt) for k in starts),
+                    isolated=f"sensor:{SIGNALS[c]}:stuck",
+                    estimate=float(raw[i, ks, c] / self.model.to_model[c])))
+                continue
             if not starts.size:
                 verdicts.append(Verdict())
                 continue
@@ -218,17 +268,19 @@ class AugmentedKFDesign(Design):
             return []
         b = int(np.clip(np.searchsorted(self.signature_steps, k0, side="right") - 1, 0,
                         len(self.signature_steps) - 1))
-        T = signature_operator(self.signature_bank[b], k0, L)
         # the sensors' tolerances weigh each sample down as the detection's whitening does
         w = out.weights[run, k0:k1]
-        T *= w[None, :, None, :]
         z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
+        keep = rank_directions(self.step_bank[b], z, w, k0, ka, self.view.dt_s,
+                               self.isolation)
+        T = signature_operator(self.signature_bank[b][:, keep], k0, L)
+        T *= w[None, :, None, :]
         fresh = self.filter.fresh[k0:k1]
         r = raw[run, k0:k1]
         pred = r - np.nan_to_num(out.innovations[run, k0:k1])
         return isolate_alarm(T, z, fresh, r, out.positions[run, k0:k1],
                              k0, ka, self.view.dt_s, self.model.actuators,
-                             self.model.to_model, self.isolation, pred)
+                             self.model.to_model, self.isolation, pred, inputs=keep)
 
     # ------------------------------------------------------------------ calibration
     def calibrate(self, flights) -> None:
