@@ -8,7 +8,12 @@ each variant on the campaign's own fault-free calibration flights (its calibrati
 stream) and scores it on the campaign's scored runs:
 
 * ``full``: the shipped design (``augmented_kf``), calibrated;
-* ``short window only``: the 0.2 s window alone (the whole budget), no 1 s window;
+* ``no matched tests``: the chi-square windows alone (no matched tests on the surfaces'
+  step signatures, :mod:`toolbox.fdi.augmented.glr`);
+* ``no stuck test``: no alarm from exactly repeated samples (a stuck unit is then left
+  to the chi-square and the hypothesis fits);
+* ``short window only``: the 0.2 s window alone (the whole budget), no 1 s window, no
+  matched tests;
 * ``no gust states``, ``no bias states``, ``no disturbance states``: the same design
   with that part of the filter's model removed, calibrated the same way;
 * ``no calibration``: the full filter with its default scalings and each window's
@@ -48,8 +53,8 @@ QUICK_GRID = ((1.0, 10.0), (1.0, 30.0))
 TAIL_SIZES = {False: (1260, 1260), True: (420, 840)}
 #: the predicted rates (alarms per flight hour) --tail compares
 TAIL_RATES = (30.0, 10.0, 3.0, 1.0, 0.3, 0.1)
-VARIANTS = ("full", "short window only", "no gust states", "no bias states",
-            "no disturbance states", "no calibration")
+VARIANTS = ("full", "no matched tests", "no stuck test", "short window only",
+            "no gust states", "no bias states", "no disturbance states", "no calibration")
 
 
 def _variant(name: str, knowledge, flights, grid=None):
@@ -65,6 +70,11 @@ def _variant(name: str, knowledge, flights, grid=None):
     d = AugmentedKFDesign(BUDGET, options=opts)
     if name == "short window only":
         d.long_window_s = None
+        d.glr_windows_s = ()
+    elif name == "no matched tests":
+        d.glr_windows_s = ()
+    elif name == "no stuck test":
+        d.stuck_repeats = 0
     d.prepare(knowledge)
     if name != "no calibration":
         if grid is None:
@@ -159,22 +169,23 @@ def tail_check(quick: bool = False) -> dict:
                               **({"grid": QUICK_GRID} if quick else {}))
     held = flight_batches(calibration_flights(BenchmarkCampaign(seed=SEED + 1), nheld,
                                               progress=False))
-    per_window = [[] for _ in d.windows]
+    per_window = [[] for _ in d.gaps]
     for b in held:
         for a in range(0, b.runs, 128):
             part = replace(b, measurements=b.measurements[a:a + 128],
                            commands=b.commands[a:a + 128], valid_steps=b.valid_steps[a:a + 128])
             sts, _ = d.statistics(part)
-            for w, (N, st) in enumerate(zip(d.windows, sts)):
+            for w, (N, st) in enumerate(zip(d.gaps, sts)):
                 per_window[w].append(st[:, N:])
     rows = []
-    for w, (N, tail) in enumerate(zip(d.windows, d.tails)):
+    for w, (N, tail) in enumerate(zip(d.gaps, d.tails)):
         st = np.concatenate(per_window[w])
         rates = TAIL_RATES + (d.window_budget,)
         for r in rates:
             level = tail.level_at(r)
             n, hours, _ = observed_rate(st, level, d.view.dt_s, gap=N)
-            rows.append({"window_s": N * d.view.dt_s, "predicted_per_h": r, "level": level,
+            rows.append({"statistic": d.statistic_names[w], "window_s": N * d.view.dt_s,
+                         "predicted_per_h": r, "level": level,
                          "held_out_hours": hours, "predicted_alarms": r * hours,
                          "observed_alarms": n, "observed_per_h": n / hours,
                          "threshold": bool(r == d.window_budget)})
@@ -188,9 +199,9 @@ def tail_check(quick: bool = False) -> dict:
 def _tail_table(res: dict) -> str:
     lines = [f"calibrated on {res['calibration_flights']} flights, held out "
              f"{res['held_out_flights']}; thresholds {', '.join(f'{t:.1f}' for t in res['thresholds'])}",
-             "window s  predicted/h     level  held-out h  predicted  observed"]
+             "statistic          predicted/h     level  held-out h  predicted  observed"]
     for r in res["rows"]:
-        lines.append(f"{r['window_s']:8.2f}  {r['predicted_per_h']:11.3g}  {r['level']:8.1f}  "
+        lines.append(f"{r['statistic']:<17} {r['predicted_per_h']:11.3g}  {r['level']:8.1f}  "
                      f"{r['held_out_hours']:10.2f}  {r['predicted_alarms']:9.2f}  "
                      f"{r['observed_alarms']:8d}" + ("  (threshold)" if r["threshold"] else ""))
     return "\n".join(lines)

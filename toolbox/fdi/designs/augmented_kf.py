@@ -131,6 +131,13 @@ class AugmentedKFDesign(Design):
                                    for L in self.glr_lengths)
 
     @property
+    def statistic_names(self) -> tuple:
+        """Each statistic's name, in :attr:`gaps` order."""
+        dt = self.view.dt_s
+        return tuple(f"chi-square {N * dt:g} s" for N in self.windows) + tuple(
+            f"matched {M * dt:g} s" for M in self.glr_lengths)
+
+    @property
     def gaps(self) -> tuple:
         """Every statistic's declustering gap (steps): the chi-square windows', then the
         matched tests' lengths."""
