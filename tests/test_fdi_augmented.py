@@ -343,8 +343,8 @@ def test_jams_during_the_roll_doublet_detected_within_a_second():
     """Rudder and aileron jams beginning in the roll doublet (where the filter's
     disturbance states move fast and take most of a fault into themselves): with the
     matched tests on the surfaces' signatures each is detected within 1 s; the
-    chi-square windows alone, calibrated on the same fault-free flights, take longer
-    for every one of them."""
+    chi-square windows alone (the same calibration, each window at half the budget)
+    take longer for every one of them."""
     from toolbox.fdi.augmented.calibrate import calibrate
     from toolbox.fdi.benchmark.campaign import BenchmarkCampaign
     from toolbox.fdi.benchmark.design import RunBatch
@@ -363,13 +363,49 @@ def test_jams_during_the_roll_doublet_detected_within_a_second():
     meas, truth = simulate_scenario_batch(camp.rcfg, 909, len(fails), block=len(fails),
                                           progress=False, failures=fails, on_departure="hold")
     batch = RunBatch.from_simulation(kn, meas, truth)
-    delays = {}
-    for glr in ((0.3, 1.0), ()):
-        d = AugmentedKFDesign(0.01)
-        d.glr_windows_s = glr
-        d.prepare(kn)
-        calibrate(d, flights, grid=((1.0, 30.0),))
-        delays[glr] = [v.alarm_starts_s[0] - on if v.alarm_starts_s else np.inf
-                       for v, (_, on, _) in zip(d.diagnose(batch), cases)]
-    assert all(0.0 <= x < 1.0 for x in delays[(0.3, 1.0)])
-    assert all(x > 1.0 for x in delays[()])
+    d = AugmentedKFDesign(0.01)
+    d.prepare(kn)
+    calibrate(d, flights, grid=((1.0, 30.0),))
+    assert len(d.gaps) == 4
+    onsets = np.array([on for _, on, _ in cases])
+    got = np.array([v.alarm_starts_s[0] if v.alarm_starts_s else np.inf
+                    for v in d.diagnose(batch)])
+    assert np.all((got >= onsets) & (got < onsets + 1.0))
+    # the chi-square windows alone: the same calibrated tails, each at half the budget
+    sts, _ = d.statistics(batch)
+    above = np.zeros(sts[0].shape, bool)
+    for w in range(2):
+        thr = max(d.tails[w].level_at(d.false_alarms_per_hour / 2), d.floors[w])
+        above |= np.nan_to_num(sts[w], nan=-np.inf) > thr
+    first = np.array([np.argmax(a) * kn.dt_s if a.any() else np.inf for a in above])
+    assert np.all(first > onsets + 1.0)
+
+
+def test_a_gyro_stuck_at_its_value_is_detected_and_named(prepared):
+    """A q gyro that freezes at the value it read (in level flight its innovations stay
+    small: the window chi-square has nothing to see) is alarmed at its fourth repeated
+    sample and named a stuck q gyro; without the stuck test it is missed."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    meas, truth = simulate_scenario_batch(rc, 515, 3, block=3, progress=False,
+                                          on_departure="hold")
+    j = MEAS_NAMES.index("q")
+    k0 = int(4.0 / kn.dt_s)
+    m = np.array(meas)
+    m[:, k0:, j] = m[:, k0:k0 + 1, j]
+    b = RunBatch.from_simulation(kn, m, truth)
+    verdicts = d.diagnose(b)
+    period = int(d.model.period[list(d.sensors).index("q")])
+    for v in verdicts:
+        assert v.isolated == "sensor:q:stuck"
+        assert v.alarm_starts_s[0] == pytest.approx(4.0 + 4 * period * kn.dt_s, abs=1e-9)
+    saved = d.stuck_repeats
+    try:
+        d.stuck_repeats = 0
+        assert not any(v.isolated == "sensor:q:stuck" and v.alarm_starts_s
+                       and v.alarm_starts_s[0] < 4.5 for v in d.diagnose(b))
+    finally:
+        d.stuck_repeats = saved

@@ -47,6 +47,8 @@ STEP_DEG = 2.0
 DELAY_S = 0.3
 #: the matched tests' fault-free profile: at least this many steps either side
 PROFILE_WIDTH = 25
+#: below twice this many flights the profile is not cross-fitted
+PROFILE_MIN_FLIGHTS = 32
 
 
 @dataclass(frozen=True)
@@ -192,14 +194,27 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
         sts, _ = design.statistics(b)
         for w, (N, st) in enumerate(zip(design.gaps, sts)):
             per_window[w].extend(list(st[:, N:]))
-    # the matched tests: their fault-free profile along the run, then their tails
+    # the matched tests: their fault-free profile along the run, then their tails. The
+    # profile is cross-fitted: each half of the flights is divided by the other half's
+    # profile for the tail fit (a profile divides its own flights' peaks away: fitted on
+    # them, the tail was lighter than on other flights), the design keeps the mean of the
+    # two halves' profiles
     nw = len(design.windows)
     profiles = []
     for j, M in enumerate(design.glr_lengths):
         N = design.gaps[nw + j]
-        prof = np.r_[np.ones(N), fault_free_profile(per_window[nw + j], max(M, PROFILE_WIDTH))]
-        profiles.append(prof)
-        per_window[nw + j] = [s / prof[N:N + s.size] for s in per_window[nw + j]]
+        runs_j = per_window[nw + j]
+        width = max(M, PROFILE_WIDTH)
+        if len(runs_j) >= 2 * PROFILE_MIN_FLIGHTS:
+            halves = (runs_j[0::2], runs_j[1::2])
+            pa, pb = (fault_free_profile(h, width) for h in halves)
+            per_window[nw + j] = [s / pb[:s.size] for s in halves[0]] + \
+                [s / pa[:s.size] for s in halves[1]]
+            prof = 0.5 * (pa + pb)
+        else:
+            prof = fault_free_profile(runs_j, width)
+            per_window[nw + j] = [s / prof[:s.size] for s in runs_j]
+        profiles.append(np.r_[np.ones(N), prof])
     design.glr_profiles = tuple(profiles) if profiles else None
     design.tails = tuple(fit_tail(st, design.view.dt_s, gap=N, base_episodes=TAIL_EPISODES)
                          for N, st in zip(design.gaps, per_window))
