@@ -296,9 +296,48 @@ def _common_to_pandas(stat, threshold, dt_s, t0_s, name):
                          "threshold": threshold, "alarm": np.nan_to_num(s.ravel(), nan=-np.inf) > threshold})
 
 
+# --------------------------------------------------------------------------- shared
+class _StatisticResult:
+    """Methods shared by the results of a statistic compared with one threshold.
+
+    Subclasses are frozen dataclasses with ``statistic``, ``threshold``, ``dt_s``, ``t0_s``
+    and ``detection_time_s`` fields and a ``_statistic_label`` for the plot's axis.
+    """
+
+    _statistic_label = "statistic (-)"
+
+    @property
+    def batched(self) -> bool:
+        return np.ndim(self.statistic) == 2
+
+    def to_pandas(self):
+        """Long table: run, time_s, statistic, threshold, alarm."""
+        return _common_to_pandas(self.statistic, self.threshold, self.dt_s, self.t0_s, "statistic")
+
+    def _plot(self, ax, title):
+        return _plot_statistic(self.statistic, self.threshold, self.dt_s, self.t0_s,
+                               self.detection_time_s, self._statistic_label, title, ax)
+
+
+def _first_alarm(stat: np.ndarray, threshold: float, arm_time_s: float, dt_s: float,
+                 t0_s: float, single_run: bool):
+    """``(detected, index, time_s)`` of the first crossing at or after arming."""
+    n_steps = stat.shape[-1]
+    arm = _arm_index(arm_time_s, dt_s, t0_s)
+    if arm >= n_steps:
+        raise InputError(f"arm_time_s = {arm_time_s} s is after the end of the run "
+                         f"({t0_s + (n_steps - 1) * dt_s:g} s)")
+    idx = first_crossing(stat, threshold, arm)
+    det = idx >= 0
+    tdet = np.where(det, t0_s + dt_s * idx, np.nan)
+    if single_run:
+        return bool(det), int(idx), float(tdet)
+    return det, idx, tdet
+
+
 # --------------------------------------------------------------------------- chi-square test
 @dataclass(frozen=True, eq=False)
-class DetectionResult:
+class DetectionResult(_StatisticResult):
     """Outcome of the windowed chi-square test.
 
     Attributes
@@ -335,9 +374,7 @@ class DetectionResult:
     detection_index: Union[int, np.ndarray]
     detection_time_s: Union[float, np.ndarray]
 
-    @property
-    def batched(self) -> bool:
-        return np.ndim(self.statistic) == 2
+    _statistic_label = "I(k) (-)"
 
     @property
     def window_s(self) -> float:
@@ -348,10 +385,6 @@ class DetectionResult:
         t = self.arm_time_s if start_time_s is None else start_time_s
         n = count_alarm_episodes(self.statistic, self.threshold, _arm_index(t, self.dt_s, self.t0_s))
         return n if self.batched else int(n)
-
-    def to_pandas(self):
-        """Long table: run, time_s, statistic, threshold, alarm."""
-        return _common_to_pandas(self.statistic, self.threshold, self.dt_s, self.t0_s, "statistic")
 
     def summary(self):
         """One row per run: detected, detection_time_s, threshold, dof, window_s, pf."""
@@ -364,8 +397,7 @@ class DetectionResult:
 
     def plot(self, ax=None, title: str = "windowed chi-square statistic"):
         """Plot ``I(k)`` against time with the threshold; returns the axes."""
-        return _plot_statistic(self.statistic, self.threshold, self.dt_s, self.t0_s,
-                               self.detection_time_s, "I(k) (-)", title, ax)
+        return self._plot(ax, title)
 
 
 def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Optional[int] = None,
@@ -403,15 +435,7 @@ def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Opti
     dof = N * p
     eps = chi2_threshold(pf, dof)
     stat = windowed_statistic(r, V, N)
-    arm = _arm_index(arm_time_s, dt_s, t0_s)
-    if arm >= n_steps:
-        raise InputError(f"arm_time_s = {arm_time_s} s is after the end of the run "
-                         f"({t0_s + (n_steps - 1) * dt_s:g} s)")
-    idx = first_crossing(stat, eps, arm)
-    det = idx >= 0
-    tdet = np.where(det, t0_s + dt_s * idx, np.nan)
-    if r.ndim == 2:
-        det, idx, tdet = bool(det), int(idx), float(tdet)
+    det, idx, tdet = _first_alarm(stat, eps, arm_time_s, dt_s, t0_s, r.ndim == 2)
     return DetectionResult(stat, eps, dof, float(pf), N, float(dt_s), float(t0_s),
                            float(arm_time_s), det, idx, tdet)
 
@@ -525,7 +549,7 @@ def _cusum_threshold(mtbfa_s: float, dt_s: float, p: int, variance_ratio: float,
 
 
 @dataclass(frozen=True, eq=False)
-class CusumResult:
+class CusumResult(_StatisticResult):
     """Outcome of the sequential chi-square CUSUM (see module docstring)."""
 
     statistic: np.ndarray
@@ -541,17 +565,11 @@ class CusumResult:
     detection_index: Union[int, np.ndarray]
     detection_time_s: Union[float, np.ndarray]
 
-    @property
-    def batched(self) -> bool:
-        return np.ndim(self.statistic) == 2
-
-    def to_pandas(self):
-        """Long table: run, time_s, statistic, threshold, alarm."""
-        return _common_to_pandas(self.statistic, self.threshold, self.dt_s, self.t0_s, "statistic")
+    _statistic_label = "S(k) (-)"
 
     def plot(self, ax=None, title: str = "chi-square CUSUM"):
-        return _plot_statistic(self.statistic, self.threshold, self.dt_s, self.t0_s,
-                               self.detection_time_s, "S(k) (-)", title, ax)
+        """Plot ``S(k)`` against time with the threshold; returns the axes."""
+        return self._plot(ax, title)
 
 
 def cusum_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, mtbfa_s: float = 3600.0,
@@ -573,20 +591,13 @@ def cusum_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, mtbfa_s: fl
     if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
         raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
     r = as_residuals(residuals, missing=True)
-    p, n_steps = r.shape[-1], r.shape[-2]
+    p = r.shape[-1]
     h, lorden = cusum_threshold(mtbfa_s, dt_s, p, variance_ratio)
     if threshold is not None:
         if not np.isfinite(threshold) or threshold <= 0:
             raise InputError(f"CUSUM threshold must be positive, got {threshold}")
         h = float(threshold)
     stat = cusum_statistic(r, V, variance_ratio)
-    arm = _arm_index(arm_time_s, dt_s, t0_s)
-    if arm >= n_steps:
-        raise InputError(f"arm_time_s = {arm_time_s} s is after the end of the run")
-    idx = first_crossing(stat, h, arm)
-    det = idx >= 0
-    tdet = np.where(det, t0_s + dt_s * idx, np.nan)
-    if r.ndim == 2:
-        det, idx, tdet = bool(det), int(idx), float(tdet)
+    det, idx, tdet = _first_alarm(stat, h, arm_time_s, dt_s, t0_s, r.ndim == 2)
     return CusumResult(stat, h, lorden, float(variance_ratio), float(mtbfa_s), p, float(dt_s),
                        float(t0_s), float(arm_time_s), det, idx, tdet)
