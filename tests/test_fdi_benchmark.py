@@ -16,6 +16,7 @@ from toolbox.fdi.benchmark.scoring import (detection_by_size, score_verdict, sum
 from toolbox.fdi.thesis.summaries import clopper_pearson, poisson_interval
 from toolbox.flight.failures import ActuatorFailure
 from toolbox.flight.range import RangeConfig, fly, simulate_scenario_batch
+from fdi_toy_design import position_gap_verdicts
 
 
 def run(capsys, *argv):
@@ -250,16 +251,7 @@ class OracleFreeDesign(Design):
         self.k = MEAS_NAMES.index("elevator")        # its measured position, deg
 
     def diagnose(self, batch):
-        out = []
-        for i in range(batch.runs):
-            n = batch.valid_steps[i]
-            e = batch.measurements[i, :n, self.k]
-            above = np.abs(batch.commands[i, :n, 1] - e) > 2.0
-            up = np.flatnonzero(above & ~np.r_[False, above[:-1]])
-            starts = tuple(float(t) for t in batch.time_s[up])
-            out.append(Verdict(starts, "elevator:jam" if starts else None,
-                               float(e[-1]) if starts and n else None))
-        return out
+        return position_gap_verdicts(batch, self.k)
 
 
 @pytest.fixture

@@ -6,16 +6,16 @@ import inspect
 import pkgutil
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 import toolbox.fdi.designs as designs_package
 from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import default_campaign
-from toolbox.fdi.benchmark.design import (DESIGNS, Design, Verdict, make_design,
+from toolbox.fdi.benchmark.design import (DESIGNS, Design, make_design,
                                           register_design, unregister_design)
 from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
 from toolbox.flight.control import MEAS_NAMES
+from fdi_toy_design import position_gap_verdicts
 
 ROLES = ("residuals", "decision", "isolation", "analysis", "monitor", "augmented", "benchmark",
          "designs", "thesis")
@@ -35,16 +35,7 @@ class SurfaceGap(Design):
         self.k = MEAS_NAMES.index("elevator")
 
     def diagnose(self, batch):
-        out = []
-        for i in range(batch.runs):
-            n = batch.valid_steps[i]
-            e = batch.measurements[i, :n, self.k]
-            above = np.abs(batch.commands[i, :n, 1] - e) > 2.0
-            up = np.flatnonzero(above & ~np.r_[False, above[:-1]])
-            starts = tuple(float(t) for t in batch.time_s[up])
-            out.append(Verdict(starts, "elevator:jam" if starts else None,
-                               float(e[-1]) if starts else None))
-        return out
+        return position_gap_verdicts(batch, self.k)
 
 
 class NotADesign:
