@@ -236,8 +236,14 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     largest statistic)."""
     from toolbox.fdi.augmented.tail import TailModel
 
-    _, kn, d = prepared
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+
+    _, kn, d0 = prepared
+    d = AugmentedKFDesign(0.01)
+    d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
+    d.prepare(kn)
     assert len(d.windows) == 2 and d.windows[1] == int(round(1.0 / kn.dt_s))
+    assert d0.gaps == d0.windows and len(d.gaps) == 4
     f, m = d.filter, d.model
     n = f.n_steps
     rng = np.random.default_rng(5)
@@ -364,6 +370,7 @@ def test_jams_during_the_roll_doublet_detected_within_a_second():
                                           progress=False, failures=fails, on_departure="hold")
     batch = RunBatch.from_simulation(kn, meas, truth)
     d = AugmentedKFDesign(0.01)
+    d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
     d.prepare(kn)
     calibrate(d, flights, grid=((1.0, 30.0),))
     assert len(d.gaps) == 4

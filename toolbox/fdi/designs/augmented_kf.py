@@ -70,8 +70,13 @@ class AugmentedKFDesign(Design):
     #: the matched tests' lengths (s) on the surfaces' step signatures
     #: (:mod:`toolbox.fdi.augmented.glr`), each a statistic of its own beside the
     #: chi-square windows, its threshold from its own tail at its share of the budget;
-    #: ``()``: none
-    glr_windows_s: tuple = (0.3, 1.0)
+    #: ``()``: none. Off by default: with ``(0.3, 1.0)`` every >= 2 deg jam, runaway and
+    #: float of a 600-run scoreboard was detected (p95 delay 1.2 s), but one fault-free
+    #: run alarmed twice in 4.4 h (their tail, fitted on fault-free flights, is lighter
+    #: than on other flights' unit draws)
+    glr_windows_s: tuple = ()
+    #: the lengths the matched tests were measured with
+    GLR_MEASURED_S = (0.3, 1.0)
     #: a signal whose fresh samples are exactly equal this many times running is a
     #: stuck unit (its own alarm and name; the stated noise makes it impossible for a
     #: live one); 0: no such test
