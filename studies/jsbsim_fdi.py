@@ -79,8 +79,10 @@ def run(out_dir: Path, quick: bool = False, progress=None, workers: Optional[int
 
 
 def run_study(out_dir: Path, quick: bool = False, progress=None,
-              workers: Optional[int] = None, designs=None, sizes=None):
-    """``(report, study)``: the report section and the study's figures (``study.json``)."""
+              workers: Optional[int] = None, designs=None, sizes=None, identify: bool = True):
+    """``(report, study)``: the report section and the study's figures (``study.json``);
+    ``identify=False`` calibrates the designs that use a model identified from the
+    fault-free flights on the designer's model instead."""
     from toolbox.flight.jsbsim_truth import jsbsim_available
 
     why = jsbsim_available()
@@ -108,7 +110,7 @@ def run_study(out_dir: Path, quick: bool = False, progress=None,
                    name="jsbsim (the benchmark's flight)")
     js, js_scores = run_jsbsim_benchmark(camp, names, false_alarms_per_hour=BUDGET,
                                          calibration_runs=int(n_cal), workers=workers,
-                                         progress=progress)
+                                         progress=progress, identify=identify)
     # on the range too, the designs that calibrate get as many fault-free flights
     rng = run_benchmark(replace(base.scaled(int(n_range)), calibration_runs=int(n_cal)), names,
                         false_alarms_per_hour=BUDGET, workers=workers, progress=progress)
@@ -154,7 +156,8 @@ def run_study(out_dir: Path, quick: bool = False, progress=None,
     write_csv(jt, str(out_dir / "jams_2deg.csv"))
     write_csv(js_scores, str(out_dir / "jsbsim_runs.csv"), index=False)
     write_csv(rng.scores, str(out_dir / "range_runs.csv"), index=False)
-    study = {"quick": bool(quick), "budget": BUDGET, "targets": TARGETS, "verdict": verdict,
+    study = {"quick": bool(quick), "identified_model": bool(identify), "budget": BUDGET,
+             "targets": TARGETS, "verdict": verdict,
              "jsbsim": js, "range_designs": rjs["designs"], "range_flight_hours": rjs["flight_hours"],
              "elapsed_s": time.perf_counter() - t0}
     write_text(json.dumps(_clean(study), indent=2) + "\n", str(out_dir / "study.json"))
@@ -252,13 +255,16 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default=None, metavar="CAL,FREE,FAULTED,RANGE",
                     help="calibration, fault-free and faulted JSBSim runs and range runs "
                          f"(default {','.join(map(str, SIZES[False]))})")
+    ap.add_argument("--nominal-model", action="store_true",
+                    help="calibrate on the designer's model (no model identified from the "
+                         "fault-free flights)")
     args = ap.parse_args(argv)
     names = None if args.designs is None else [s.strip() for s in args.designs.split(",") if s.strip()]
     sizes = None if args.sizes is None else tuple(int(x) for x in args.sizes.split(","))
     if sizes is not None and len(sizes) != 4:
         raise SystemExit("--sizes needs four numbers")
     rep, study = run_study(args.out, args.quick, None, args.workers, designs=names,
-                           sizes=sizes)
+                           sizes=sizes, identify=not args.nominal_model)
     for b in rep.blocks:
         if hasattr(b, "frame"):
             print(f"\n## {b.caption}\n{b.frame.to_string()}")

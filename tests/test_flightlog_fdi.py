@@ -138,9 +138,9 @@ def test_a_calibration_of_another_format_is_one_line(logs, tmp_path, capsys):
     save_calibration(cal, str(tmp_path / "cal"))
     f = tmp_path / "cal" / "calibration.json"
     s = json.loads(f.read_text())
-    s["format"] = 1                 # a folder written before the objects it pickles changed
+    s["format"] = 2                 # a folder written before the knowledge held a model
     f.write_text(json.dumps(s))
-    with pytest.raises(DataError, match="has format 1; this faultcast reads format 2"):
+    with pytest.raises(DataError, match="has format 2; this faultcast reads format 3"):
         load_calibration(str(tmp_path / "cal"))
     assert main(["fdi", "detect", "--log", str(logs / "jam.csv"), "--calibration",
                  str(tmp_path / "cal")]) == 2

@@ -26,6 +26,9 @@ def register_calibrate_command(fsub) -> None:
     p.add_argument("--turbulence", choices=("none", "light", "moderate", "severe"),
                    default="moderate", help="the turbulence level the logs were flown in "
                                             "(stated: a log does not say it)")
+    p.add_argument("--nominal-model", action="store_true",
+                   help="keep the designer's model: no trim and control effectiveness "
+                        "identified from the logs (for the designs that use them)")
     p.add_argument("--out", required=True, metavar="CAL", help="the calibration folder (new)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_calibrate)
@@ -59,7 +62,8 @@ def cmd_calibrate(args) -> int:
     if not out.parent.is_dir():
         raise InputError(f"--out {args.out}: folder {out.parent} does not exist")
     logs = read_logs(args.logs)
-    cal = calibrate_logs(logs, args.design, args.false_alarms_per_hour, args.turbulence)
+    cal = calibrate_logs(logs, args.design, args.false_alarms_per_hour, args.turbulence,
+                         identify=not args.nominal_model)
     files = save_calibration(cal, args.out)
     js = dict(cal.settings(), out=str(args.out), files=files)
     if args.json:
@@ -75,6 +79,11 @@ def cmd_calibrate(args) -> int:
           f"{kn.alt_ft:.0f} ft (alpha {cal.trim['alpha_deg']:.3f} deg, elevator "
           f"{cal.trim['elevator_deg']:.3f} deg, thrust {cal.trim['thrust_lbf']:.0f} lbf)"
           + ("; calibrated on the logs" if cal.calibrated else "") + f"; {cal.seconds:.1f} s")
+    if cal.identification:
+        ctl = {(r["input"], r["row"]): r for r in cal.identification["control"]}
+        print("  identified from the logs (trim above), control power identified/nominal: "
+              + ", ".join(f"{s} {ctl[(s, row)]['ratio']:.3f}" for s, row in
+                          (("elevator", "dq/dt"), ("aileron", "dp/dt"), ("rudder", "dr/dt"))))
     print(f"  wrote {args.out}")
     return 0
 

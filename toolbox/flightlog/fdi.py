@@ -9,10 +9,15 @@ labelled logs.
 * :func:`logs_batch`: logs as the design contract's
   :class:`~toolbox.fdi.benchmark.design.RunBatch` (model units, NaN for a signal a log
   lacks; logs shorter than the batch are cut with ``valid_steps``).
-* :func:`calibrate_logs`: prepares a design from that knowledge and, if it calibrates,
+* :func:`calibrate_logs`: for a design that uses an identified model
+  (``uses_model_correction``), first identifies the trim and a linear model of the
+  logs' aircraft (:func:`toolbox.flightlog.identify.identify_logs`) and adds it to the
+  knowledge (``model_correction``); prepares the design from that knowledge and, if it
+  calibrates,
   calibrates it on the logs as :class:`~toolbox.fdi.benchmark.knowledge.FaultFreeFlights` (a
   labelled faulted log is refused); :func:`save_calibration` writes the folder
-  (``calibration.json``: settings, the trim, the columns, every log's fingerprint;
+  (``calibration.json``: settings, the trim, the columns, the identification's figures,
+  every log's fingerprint;
   ``knowledge.pkl``: the designer's knowledge; ``design.pkl``: the prepared design whole
   - its arrays, its CasADi Functions by CasADi's serialisation, python-control models
   as their matrices (a cached one left to be computed again) - so loading prepares
@@ -53,7 +58,7 @@ DEFAULT_LOG_DESIGN = "augmented_kf"
 CALIBRATION_FILE = "calibration.json"
 # the layout of a calibration folder and of the objects pickled in it; a folder of
 # another format is refused on loading rather than half read
-CALIBRATION_FORMAT = 2
+CALIBRATION_FORMAT = 3
 DESIGN_FILE = "design.pkl"
 KNOWLEDGE_FILE = "knowledge.pkl"
 #: the residual sample the designs decide on (a log's length is cut to whole samples)
@@ -157,6 +162,8 @@ class LogCalibration:
     calibrated: bool = False
     seconds: float = 0.0
     folder: Optional[str] = None
+    #: the identification's figures (:meth:`Identification.summary`), None without one
+    identification: Optional[Dict[str, object]] = None
 
     def settings(self) -> Dict[str, object]:
         kn = self.knowledge
@@ -168,10 +175,20 @@ class LogCalibration:
                                      "heading_deg": kn.heading_deg, "dt_s": kn.dt_s,
                                      "duration_s": kn.duration_s,
                                      "design_aero": kn.design_aero},
-                "trim": self.trim, "logs": self.logs, "seconds": self.seconds}
+                "trim": self.trim, "identification": self.identification,
+                "logs": self.logs, "seconds": self.seconds}
 
 
 def _trim(knowledge) -> Dict[str, float]:
+    """The trim the design works about: the identified one where the knowledge has a
+    model correction, else the designer's model's."""
+    c = getattr(knowledge, "model_correction", None)
+    if c is not None:
+        x = dict(zip(c.states, c.x_trim))
+        u = dict(zip(c.inputs, c.u_trim))
+        return {"alpha_deg": float(np.degrees(x["alpha"])),
+                "theta_deg": float(np.degrees(x["theta"])),
+                "elevator_deg": float(u["elevator"]), "thrust_lbf": float(u["thrust"])}
     from toolbox.flight.trim import trim
 
     op = trim(knowledge.vt_fps, knowledge.alt_ft)
@@ -185,8 +202,10 @@ def _labels(logs: Sequence[FlightLog]) -> List[Optional[str]]:
 
 def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
                    false_alarms_per_hour: float = 0.01,
-                   turbulence: str = "moderate") -> LogCalibration:
-    """Prepare (and calibrate) a design on fault-free logs (see the module docstring)."""
+                   turbulence: str = "moderate", identify: bool = True) -> LogCalibration:
+    """Prepare (and calibrate) a design on fault-free logs (see the module docstring);
+    ``identify=False`` keeps the designer's model for a design that would use an
+    identified one."""
     from toolbox.fdi.benchmark.design import make_design
     from toolbox.fdi.benchmark.runner import resolve_designs
     from toolbox.fdi.benchmark.knowledge import CalibrationError, FaultFreeFlights
@@ -205,6 +224,15 @@ def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
     for l in logs:
         l.require(cols, f"design {name} reads it")
     kn = logs_knowledge(logs, turbulence)
+    ident = None
+    if identify and getattr(d, "uses_model_correction", False):
+        from dataclasses import replace
+
+        from toolbox.flightlog.identify import identify_logs
+
+        found = identify_logs(logs, kn)
+        kn = replace(kn, model_correction=found.correction)
+        ident = found.summary()
     d.prepare(kn)
     calibrated = False
     if getattr(d, "needs_calibration", False):
@@ -213,7 +241,7 @@ def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
         calibrated = True
     return LogCalibration(name, float(false_alarms_per_hour), kn, d, cols,
                           [l.summary() for l in logs], _trim(kn), turbulence, calibrated,
-                          time.perf_counter() - t0)
+                          time.perf_counter() - t0, identification=ident)
 
 
 def _json(obj):
@@ -381,7 +409,7 @@ def load_calibration(folder: str) -> LogCalibration:
     return LogCalibration(name, budget, kn, design, columns, list(s.get("logs", [])),
                           dict(s.get("trim", {})), str(s.get("turbulence", "")),
                           bool(s.get("calibrated_on_logs")), float(s.get("seconds", 0.0)),
-                          str(p))
+                          str(p), s.get("identification"))
 
 
 def _check_log(log: FlightLog, cal: LogCalibration) -> None:

@@ -55,9 +55,10 @@ def _free_cfg(campaign):
 
 def calibrate_on_jsbsim(campaign, designs: Sequence[str], budget: float,
                         runs: int = DEFAULT_CALIBRATION_RUNS, workers: Optional[int] = 1,
-                        progress: Optional[bool] = None):
+                        progress: Optional[bool] = None, identify: bool = True):
     """Each design calibrated on ``runs`` fault-free JSBSim flights: ``{name:
-    LogCalibration}`` and the flight hours they took."""
+    LogCalibration}`` and the flight hours they took (``identify``: as
+    :func:`~toolbox.flightlog.fdi.calibrate_logs`)."""
     from toolbox.fdi.benchmark.runner import CALIBRATION_STREAM
     from toolbox.flightlog.fdi import calibrate_logs
     from toolbox.parallel import parallel_map
@@ -71,7 +72,7 @@ def calibrate_on_jsbsim(campaign, designs: Sequence[str], budget: float,
                          chunksize=1, desc="jsbsim calibration", progress=progress)
     logs = [l for p in parts for l in p]
     sev = str(getattr(campaign.rcfg.turbulence, "severity", "none"))
-    cals = {n: calibrate_logs(logs, n, budget, sev) for n in designs}
+    cals = {n: calibrate_logs(logs, n, budget, sev, identify=identify) for n in designs}
     hours = sum(l.duration_s for l in logs) / 3600.0
     return cals, hours
 
@@ -124,7 +125,7 @@ def _score_job(job):
 def run_jsbsim_benchmark(campaign, designs: Sequence[str], *, false_alarms_per_hour: float = 0.01,
                          calibration_runs: int = DEFAULT_CALIBRATION_RUNS,
                          workers: Optional[int] = 1, block: int = 16,
-                         progress: Optional[bool] = None):
+                         progress: Optional[bool] = None, identify: bool = True):
     """Calibrate every design on fault-free JSBSim flights, score it on the campaign flown
     on JSBSim: the scoreboard's JSON and the scored rows."""
     from toolbox.fdi.benchmark.runner import resolve_designs
@@ -134,7 +135,7 @@ def run_jsbsim_benchmark(campaign, designs: Sequence[str], *, false_alarms_per_h
     t_start = time.perf_counter()
     names = resolve_designs(designs)
     cals, cal_hours = calibrate_on_jsbsim(campaign, names, false_alarms_per_hour,
-                                          calibration_runs, workers, progress)
+                                          calibration_runs, workers, progress, identify)
     shipped = []
     for n, c in cals.items():
         try:
@@ -162,6 +163,8 @@ def run_jsbsim_benchmark(campaign, designs: Sequence[str], *, false_alarms_per_h
     js.update({"truth": "jsbsim", "fcs": "jsbsim", "calibration_runs": int(calibration_runs),
                "calibration_flight_hours": cal_hours,
                "calibrated_on_logs": {n: c.calibrated for n, c in cals.items()},
+               "identification": {n: c.identification for n, c in cals.items()
+                                  if c.identification is not None},
                "departures": int(scores[scores["design"] == names[0]]["recorded_s"].lt(
                    float(campaign.rcfg.duration_s) - 1e-9).sum()),
                "fly_s": fly_s, "fly_ms_per_run": 1e3 * fly_s / max(runs, 1),

@@ -41,7 +41,7 @@ from scipy.linalg import expm, solve_continuous_lyapunov
 from toolbox.errors import InputError
 
 __all__ = ["SIGNALS", "DesignerView", "designer_view", "AugmentedModel", "build_model",
-           "actuator_positions", "FilterOptions", "manoeuvre_activity", "expected_rates"]
+           "actuator_positions", "corrected_linear", "FilterOptions", "manoeuvre_activity", "expected_rates"]
 
 #: the motion sensors the filter reads, in its measurement order
 SIGNALS = ("p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz")
@@ -111,6 +111,10 @@ class DesignerView:
     #: the stated turbulence's Dryden intensities (ft/s) and scale lengths (ft), u v w
     gust_sigma_fps: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_scale_ft: Tuple[float, float, float] = (1750.0, 1750.0, 1750.0)
+    #: a linear model identified from fault-free flights
+    #: (:class:`~toolbox.fdi.benchmark.knowledge.ModelCorrection`), used in place of the
+    #: linearisation's aircraft rows and trim (:func:`corrected_linear`); None: nominal
+    correction: object = None
 
 
 #: manoeuvre activity's decay time (s) and the disturbance groups it inflates
@@ -194,7 +198,7 @@ def designer_view(knowledge) -> DesignerView:
                         tuple((n, tuple(float(x) for x in v)) for n, v in acts),
                         tuple(k.manoeuvres), tuple(float(v) for v in k.modes),
                         float(k.heading_deg), tuple(float(x) for x in sig),
-                        tuple(float(x) for x in L))
+                        tuple(float(x) for x in L), getattr(k, "model_correction", None))
 
 
 def actuator_positions(commands: np.ndarray, u0: np.ndarray, actuators, dt_s: float
@@ -360,6 +364,25 @@ def _uncertainty_effects(model, op, half_widths, perturbations):
     return np.array(out)
 
 
+def corrected_linear(correction, Aa, Ba, Ca, Da, x_trim, u_trim, y_trim):
+    """The aircraft part of the model with an identified correction: its ``A``, ``B``
+    and trim replace the linearisation's for the states it names, its ``C``, ``D`` rows
+    and trim the outputs it names (in :data:`SIGNALS`); the rest stays nominal."""
+    c = correction
+    Aa, Ba, Ca, Da = Aa.copy(), Ba.copy(), Ca.copy(), Da.copy()
+    x_trim, u_trim, y_trim = x_trim.copy(), u_trim.copy(), y_trim.copy()
+    si = [AIRCRAFT_STATES.index(s) for s in c.states]
+    Aa[np.ix_(si, si)] = c.matrix("A")
+    Ba[si] = c.matrix("B")
+    x_trim[si] = c.matrix("x_trim")
+    u_trim[:] = c.matrix("u_trim")
+    oi = [SIGNALS.index(s) for s in c.outputs]
+    Ca[np.ix_(oi, si)] = c.matrix("C")
+    Da[oi] = c.matrix("D")
+    y_trim[oi] = c.matrix("y_trim")
+    return Aa, Ba, Ca, Da, x_trim, u_trim, y_trim
+
+
 def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> AugmentedModel:
     """The augmented model of a designer's view (see the module docstring)."""
     from toolbox.flight.linearize import linearize
@@ -376,6 +399,12 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     rows = [_OUT_ROW[s] for s in SIGNALS]
     Ca, Da = C0[np.ix_(rows, si)], D0[rows]
     na, ns = len(si), len(SIGNALS)
+    x_trim = op.x[si].copy()
+    u_trim = op.u.copy()
+    y_trim = np.array([op.y[_OUT_ROW[s]] for s in SIGNALS])
+    if getattr(view, "correction", None) is not None:
+        Aa, Ba, Ca, Da, x_trim, u_trim, y_trim = corrected_linear(
+            view.correction, Aa, Ba, Ca, Da, x_trim, u_trim, y_trim)
 
     # continuous part: aircraft, gusts, disturbances
     blocks_A, names = [Aa], list(AIRCRAFT_STATES)
@@ -528,8 +557,7 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     if nb:
         P0[nc:nc + nb, nc:nc + nb] = np.diag(bias ** 2 + 1e-16)
     R = np.diag(noise ** 2 + 1e-16)
-    y_trim = np.array([op.y[_OUT_ROW[s]] for s in SIGNALS])
-    return AugmentedModel(F, Bm, Bn, H, Dn, Q, R, P0, period, y_trim, op.u.copy(),
+    return AugmentedModel(F, Bm, Bn, H, Dn, Q, R, P0, period, y_trim, u_trim,
                           tuple(names), noise, bias, to_model, dt, view.actuators,
-                          op.x[list(_STATE_IDX)].copy(), Aa[:2].copy(), opts.extended,
+                          x_trim, Aa[:2].copy(), opts.extended,
                           Q_dist, groups, float(opts.manoeuvre_scale), delay_var, scale_var)

@@ -30,7 +30,7 @@ import numpy as np
 
 from toolbox.errors import InputError
 
-__all__ = ["ActuatorSpec", "DesignerKnowledge", "TruthLeakError", "CalibrationError",
+__all__ = ["ActuatorSpec", "ModelCorrection", "DesignerKnowledge", "TruthLeakError", "CalibrationError",
            "FaultFreeFlights", "check_knowledge", "SURFACES"]
 
 SURFACES = ("elevator", "aileron", "rudder")
@@ -103,6 +103,59 @@ class ActuatorSpec:
 
 
 @dataclass(frozen=True)
+class ModelCorrection:
+    """A linear model of the aircraft identified from fault-free flights (commands and
+    motion-sensor responses), replacing the designer's linearisation about its trim.
+
+    Knowledge learned from fault-free data only (:mod:`toolbox.flightlog.identify`), in
+    the model's units (rad, rad/s, ft/s, g; thrust lbf, surfaces deg). Matrices are
+    tuples of rows (so the knowledge stays comparable and hashable).
+
+    Attributes
+    ----------
+    states : tuple of str
+        The aircraft states, in the order of ``x_trim`` and of ``A``'s rows and columns.
+    inputs : tuple of str
+        The inputs (thrust, elevator, aileron, rudder), ``u_trim`` and ``B``'s columns.
+    outputs : tuple of str
+        The measured outputs whose rows are identified (``C``, ``D``, ``y_trim``).
+    x_trim, u_trim, y_trim : tuple of float
+        The trim: states, actuator positions and those outputs.
+    A, B, C, D : tuple of tuples
+        ``dx/dt = A (x - x_trim) + B (u - u_trim)``, ``y = y_trim + C (x - x_trim) + D (u
+        - u_trim)``.
+    source : str
+        What it was identified from (for the record).
+    """
+
+    states: Tuple[str, ...]
+    inputs: Tuple[str, ...]
+    outputs: Tuple[str, ...]
+    x_trim: Tuple[float, ...]
+    u_trim: Tuple[float, ...]
+    y_trim: Tuple[float, ...]
+    A: Tuple[Tuple[float, ...], ...]
+    B: Tuple[Tuple[float, ...], ...]
+    C: Tuple[Tuple[float, ...], ...]
+    D: Tuple[Tuple[float, ...], ...]
+    source: str = ""
+
+    def __post_init__(self):
+        ns, nu, no = len(self.states), len(self.inputs), len(self.outputs)
+        shapes = {"x_trim": (ns,), "u_trim": (nu,), "y_trim": (no,), "A": (ns, ns),
+                  "B": (ns, nu), "C": (no, ns), "D": (no, nu)}
+        for k, shape in shapes.items():
+            a = np.asarray(getattr(self, k), float)
+            if a.shape != shape or not np.all(np.isfinite(a)):
+                raise InputError(f"ModelCorrection.{k} must be {shape} finite numbers, got "
+                                 f"shape {a.shape}")
+
+    def matrix(self, name: str) -> np.ndarray:
+        """``A``, ``B``, ``C``, ``D``, ``x_trim``, ``u_trim`` or ``y_trim`` as an array."""
+        return np.asarray(getattr(self, name), float)
+
+
+@dataclass(frozen=True)
 class DesignerKnowledge:
     """Everything a design may know (see the module docstring). Units in the names.
 
@@ -132,6 +185,10 @@ class DesignerKnowledge:
         The stated bounds of the aircraft's uncertainty (uniform half-widths about
         nominal, :data:`toolbox.flight.range.DEFAULT_UNCERTAINTY`); empty when the
         aircraft flown is stated to be the nominal one.
+    model_correction : ModelCorrection or None
+        A linear model identified from fault-free flights of the aircraft flown
+        (:mod:`toolbox.flightlog.identify`), for the designs that use one in place of the
+        designer's linearisation; None: the designer's model alone.
     """
 
     vt_fps: float = 500.0
@@ -151,6 +208,7 @@ class DesignerKnowledge:
     wind_kt: float = 0.0
     wind_from_deg: float = 0.0
     uncertainty_half_widths: Tuple[Tuple[str, float], ...] = ()
+    model_correction: Optional[ModelCorrection] = None
 
     def __post_init__(self):
         from toolbox.flight.sensors import SensorSuite
@@ -164,6 +222,9 @@ class DesignerKnowledge:
         for n, a in self.actuators:
             if not isinstance(a, ActuatorSpec) or a.surface != n:
                 raise InputError(f"DesignerKnowledge.actuators: {n!r} needs its ActuatorSpec")
+        if self.model_correction is not None and not isinstance(self.model_correction,
+                                                                ModelCorrection):
+            raise InputError("DesignerKnowledge.model_correction must be a ModelCorrection")
 
     @property
     def steps(self) -> int:

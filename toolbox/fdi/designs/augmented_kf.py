@@ -59,6 +59,9 @@ class AugmentedKFDesign(Design):
                    "flights, signature pseudo-inverse and hypothesis-fit isolation")
     sensors = SIGNALS
     needs_calibration = True
+    #: on flight logs, the model identified from the fault-free logs replaces the
+    #: linearisation's aircraft rows and trim (``DesignerKnowledge.model_correction``)
+    uses_model_correction = True
     #: the chi-square window (s): the source's short window
     window_s = 0.2
     #: the second, longer window (s) beside it (a fault whose innovations the filter's
