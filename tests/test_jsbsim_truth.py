@@ -286,3 +286,26 @@ def test_a_jam_with_faultcast_fcs_holds_the_surface_against_its_actuator():
                                                    offset_deg=2.0)])
     p = run.positions[:, 2]
     assert abs(p[-1] - (p[100] + 2.0)) < 1e-9 and np.ptp(p[120:]) == 0.0
+
+
+@pytest.mark.slow
+def test_detection_on_a_jsbsim_log_with_a_jam_after_an_identified_calibration():
+    """The augmented filter calibrated on fault-free JSBSim logs (level flight, calm air)
+    with the model identified from them - JSBSim's trim, not the textbook's - alarms
+    2-deg jams of each surface within 0.2 s; fault-free logs of other runs stay quiet."""
+    from toolbox.flightlog.fdi import calibrate_logs, detect_log
+    from toolbox.flightlog.jsbsim_bench import jsbsim_logs
+
+    cfg = RangeConfig(duration_s=20.0)
+    cal = calibrate_logs(jsbsim_logs(cfg, 11, range(24)), "augmented_kf", 0.1, "none")
+    c = cal.knowledge.model_correction
+    assert c is not None and cal.design.model.u_trim[1] == pytest.approx(c.u_trim[1])
+    assert cal.trim["elevator_deg"] == pytest.approx(-1.352, abs=0.1)    # JSBSim's trim
+    assert cal.trim["alpha_deg"] == pytest.approx(4.129, abs=0.1)
+    for surface in ("elevator", "aileron", "rudder"):
+        jam = jsbsim_logs(cfg, 5, [3], [[ActuatorFailure("jam", (surface,), onset_s=12.0,
+                                                          offset_deg=2.0)]])[0]
+        res, _ = detect_log(jam, cal)
+        assert res["first_alarm_s"] is not None and 12.0 <= res["first_alarm_s"] <= 12.2, surface
+    for i in (4, 5):
+        assert detect_log(jsbsim_logs(cfg, 5, [i])[0], cal)[0]["alarms"] == 0

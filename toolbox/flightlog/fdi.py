@@ -12,7 +12,9 @@ labelled logs.
 * :func:`calibrate_logs`: for a design that uses an identified model
   (``uses_model_correction``), first identifies the trim and a linear model of the
   logs' aircraft (:func:`toolbox.flightlog.identify.identify_logs`) and adds it to the
-  knowledge (``model_correction``); prepares the design from that knowledge and, if it
+  knowledge (``model_correction``), its unexplained disturbance and measurement parts
+  matched to the design's own filter on the logs
+  (:func:`~toolbox.flightlog.identify.match_noise`); prepares the design from that knowledge and, if it
   calibrates,
   calibrates it on the logs as :class:`~toolbox.fdi.benchmark.knowledge.FaultFreeFlights` (a
   labelled faulted log is refused); :func:`save_calibration` writes the folder
@@ -228,11 +230,14 @@ def calibrate_logs(logs: Sequence[FlightLog], design: Optional[str] = None,
     if identify and getattr(d, "uses_model_correction", False):
         from dataclasses import replace
 
-        from toolbox.flightlog.identify import identify_logs
+        from toolbox.flightlog.identify import identify_logs, match_noise
 
         found = identify_logs(logs, kn)
-        kn = replace(kn, model_correction=found.correction)
-        ident = found.summary()
+        corr = match_noise(found.correction, kn, logs)
+        kn = replace(kn, model_correction=corr)
+        ident = dict(found.summary(),
+                     rate_noise=dict(zip(corr.states, corr.rate_noise)),
+                     output_noise=dict(zip(corr.outputs, corr.output_noise)))
     d.prepare(kn)
     calibrated = False
     if getattr(d, "needs_calibration", False):

@@ -25,9 +25,10 @@ learns those differences from fault-free logs only, as the knowledge a design ma
   linear regression on the eight states, the four inputs and a constant (the trim's
   residual offset). Rows ``ny nz`` regress the smoothed outputs on the same states and
   the positions at the step's start. Each row is a Bayesian least-squares fit with the
-  designer's linearisation as the prior mean (prior sd the larger of the nominal
-  entry's size and the regressor's natural scale, times ``prior_scale``: weak, so the
-  data decide wherever the flights excite them, the nominal model where they do not);
+  designer's linearisation as the prior mean (prior sd the nominal entry's size - or,
+  where the designer has a zero, the row's largest entry of its kind - times
+  ``prior_scale``: weak where the flights excite an entry, so the data decide wherever the flights excite them, the nominal model where they do not:
+  the control table's ``by_data`` says where the posterior sd is under half the prior's);
   the noise variance is the fit's residual variance, and the covariance is inflated by
   ``(1 + rho) / (1 - rho)``, ``rho`` the residuals' lag-one correlation (turbulence
   makes them coloured). The kinematic rows ``phi theta`` stay the designer's.
@@ -48,7 +49,7 @@ import pandas as pd
 
 from toolbox.errors import DataError, InputError
 
-__all__ = ["IdentifyOptions", "Identification", "identify_logs", "nominal_linear",
+__all__ = ["IdentifyOptions", "Identification", "identify_logs", "match_noise", "nominal_linear",
            "DYNAMIC_ROWS", "FORCE_ROWS", "INPUTS", "STATE_COLUMNS"]
 
 #: the aircraft states (the augmented filter's order) and the log columns they come from
@@ -57,6 +58,9 @@ STATE_COLUMNS = ("phi_deg", "theta_deg", "vt_fps", "alpha_deg", "beta_deg", "p_d
                  "q_dps", "r_dps")
 #: the rows identified: the force and moment equations, and the measured specific forces
 DYNAMIC_ROWS = ("vt", "alpha", "beta", "p", "q", "r")
+#: the rows whose unexplained part becomes the correction's white disturbance: the
+#: moment equations (the designer's gust model acts on the air-relative velocity only)
+NOISE_ROWS = ("p", "q", "r")
 FORCE_ROWS = ("ny", "nz")
 FORCE_COLUMNS = ("ny_g", "nz_g")
 INPUTS = ("thrust", "elevator", "aileron", "rudder")
@@ -102,7 +106,8 @@ class Identification:
     ``correction`` the identified model (the knowledge a design uses); ``nominal`` the
     designer's linearisation (``A B C D`` over :data:`STATES`, :data:`INPUTS` and the
     outputs, ``x_trim u_trim y_trim``); ``sd`` the identified entries' standard
-    deviations (same keys, 0 where not identified); ``offset`` each identified row's
+    deviations (same keys, 0 where not identified; ``sd["prior"]`` the prior's);
+    ``offset`` each identified row's
     constant (model units per s for the rates, g for the forces); ``residual_sd`` per row;
     ``holdout`` per row: the one-step and multi-step RMS errors on the held-out logs,
     nominal and identified.
@@ -132,13 +137,17 @@ class Identification:
                 nom, idf = self.nominal["B"][i, j], c.matrix("B")[i, j]
                 rows.append({"input": inp, "row": f"d{r}/dt", "nominal": nom,
                              "identified": idf, "sd": self.sd["B"][i, j],
-                             "ratio": idf / nom if abs(nom) > 1e-12 else np.nan})
+                             "ratio": idf / nom if abs(nom) > 1e-12 else np.nan,
+                             "by_data": bool(self.sd["B"][i, j]
+                                             < 0.5 * self.sd["prior"]["B"][i, j])})
             for r in FORCE_ROWS:
                 i = c.outputs.index(r)
                 nom, idf = self.nominal["D"][i, j], c.matrix("D")[i, j]
                 rows.append({"input": inp, "row": r, "nominal": nom, "identified": idf,
                              "sd": self.sd["D"][i, j],
-                             "ratio": idf / nom if abs(nom) > 1e-12 else np.nan})
+                             "ratio": idf / nom if abs(nom) > 1e-12 else np.nan,
+                             "by_data": bool(self.sd["D"][i, j]
+                                             < 0.5 * self.sd["prior"]["D"][i, j])})
         return pd.DataFrame(rows).set_index(["input", "row"])
 
     def trim_table(self) -> pd.DataFrame:
@@ -171,6 +180,7 @@ class Identification:
                "trim_nominal": self.trim_table()["nominal"].to_dict(),
                "control": ct.to_dict(orient="records"),
                "offset": dict(self.offset), "residual_sd": dict(self.residual_sd),
+               "rate_noise": dict(zip(STATES, self.correction.rate_noise)),
                "seconds": self.seconds}
         if self.holdout is not None:
             out["holdout"] = self.holdout.reset_index().to_dict(orient="records")
@@ -285,10 +295,11 @@ def _fit_row(P1: np.ndarray, y: np.ndarray, prior: np.ndarray, row: str, scale: 
     use = np.r_[_regressors(row), True]
     yy = y - P1[:, ~use] @ prior[~use]
     P = P1[:, use]
-    th, cov, s, _ = _bayes_row(P, yy, prior[use], _prior_sd(P, yy, prior[use], scale))
-    theta, sd = prior.copy(), np.zeros(prior.size)
-    theta[use], sd[use] = th, np.sqrt(np.diag(cov))
-    return theta, sd, s
+    psd = _prior_sd(prior, yy, scale)[use]
+    th, cov, s, _ = _bayes_row(P, yy, prior[use], psd)
+    theta, sd, full = prior.copy(), np.zeros(prior.size), np.zeros(prior.size)
+    theta[use], sd[use], full[use] = th, np.sqrt(np.diag(cov)), psd
+    return theta, sd, s, full
 
 
 def _bayes_row(P: np.ndarray, y: np.ndarray, prior: np.ndarray, prior_sd: np.ndarray
@@ -312,11 +323,17 @@ def _bayes_row(P: np.ndarray, y: np.ndarray, prior: np.ndarray, prior_sd: np.nda
     return theta, cov, float(np.sqrt(s2)), rho
 
 
-def _prior_sd(P: np.ndarray, y: np.ndarray, prior: np.ndarray, scale: float) -> np.ndarray:
-    sp = P.std(axis=0)
-    natural = np.where(sp > 0, y.std() / np.maximum(sp, 1e-30), 1.0)
-    sd = np.maximum(np.abs(prior), natural) * scale
-    sd[-1] = max(10.0 * y.std(), 1e-12)             # the constant: practically free
+def _prior_sd(prior: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
+    """The prior's sd over (8 states, 4 inputs, the constant): ``scale`` times the
+    nominal entry's size, or for an entry the designer has at zero the largest nominal
+    entry of its kind (states, inputs) in the row; the constant practically free."""
+    sd = np.abs(prior).astype(float)
+    for a, b in ((0, 8), (8, 12)):
+        part = sd[a:b]
+        top = float(part.max()) if part.size else 0.0
+        sd[a:b] = np.where(part > 1e-9 * max(top, 1e-300), part, top)
+    sd *= scale
+    sd[-1] = max(10.0 * float(np.std(y)), 1e-12)
     return np.maximum(sd, 1e-12)
 
 
@@ -333,19 +350,23 @@ def _fit(data: Sequence[_LogData], nom, opts: IdentifyOptions):
     P1, Po1 = np.hstack([P, ones]), np.hstack([Po, ones])
     A, B, C, D = A0.copy(), B0.copy(), C0.copy(), D0.copy()
     sd = {k: np.zeros_like(v) for k, v in (("A", A0), ("B", B0), ("C", C0), ("D", D0))}
+    psd = {k: np.zeros_like(v) for k, v in sd.items()}
     offset, res_sd = {}, {}
     for r in DYNAMIC_ROWS:
         i = STATES.index(r)
         prior = np.r_[A0[i], B0[i], 0.0]
-        th, e, s = _fit_row(P1, R[:, i], prior, r, opts.prior_scale)
+        th, e, s, ps = _fit_row(P1, R[:, i], prior, r, opts.prior_scale)
         A[i], B[i], sd["A"][i], sd["B"][i] = th[:8], th[8:12], e[:8], e[8:12]
+        psd["A"][i], psd["B"][i] = ps[:8], ps[8:12]
         offset[r], res_sd[r] = float(th[12]), s
     for j, r in enumerate(FORCE_ROWS):
         i = outputs.index(r)
         prior = np.r_[C0[i], D0[i], 0.0]
-        th, e, s = _fit_row(Po1, Yo[:, j], prior, r, opts.prior_scale)
+        th, e, s, ps = _fit_row(Po1, Yo[:, j], prior, r, opts.prior_scale)
         C[i], D[i], sd["C"][i], sd["D"][i] = th[:8], th[8:12], e[:8], e[8:12]
+        psd["C"][i], psd["D"][i] = ps[:8], ps[8:12]
         offset[r], res_sd[r] = float(th[12]), s
+    sd["prior"] = psd
     return {"A": A, "B": B, "C": C, "D": D}, sd, offset, res_sd, int(P.shape[0])
 
 
@@ -451,14 +472,65 @@ def identify_logs(logs: Sequence, knowledge, options: IdentifyOptions = Identify
         return tuple(tuple(float(v) for v in r) for r in a) if a.ndim == 2 else tuple(
             float(v) for v in a)
 
+    # the rows' residual as a white disturbance's intensity: a white w of intensity q on
+    # dx/dt adds q / dt * sum(k^2) to the triangular filter's (weights k) smoothed rate
+    m = max(1, int(round(options.block_s / dt)))
+    k = np.convolve(np.ones(m), np.ones(m)) / (m * m)
+    noise = tuple(float(res_sd[s] ** 2 * dt / np.sum(k ** 2)) if s in NOISE_ROWS else 0.0
+                  for s in STATES)
     corr = ModelCorrection(STATES, INPUTS, tuple(SIGNALS), tup(x_trim), tup(u_trim),
                            tup(y_trim), tup(fit["A"]), tup(fit["B"]), tup(fit["C"]),
-                           tup(fit["D"]),
+                           tup(fit["D"]), rate_noise=noise,
                            source=f"{len(logs)} fault-free logs, "
                                   f"{sum(l.duration_s for l in logs) / 3600:.3f} h")
     nominal = dict(zip(("A", "B", "C", "D", "x_trim", "u_trim", "y_trim"), nom[:7]))
     return Identification(corr, nominal, sd, offset, res_sd, holdout, len(logs), len(test),
                           samples, time.perf_counter() - t0, options)
+
+
+def match_noise(correction, knowledge, logs: Sequence, passes: int = 2, options=None):
+    """The correction with its unexplained parts matched to the design's own filter
+    (prediction error): the augmented filter (:mod:`toolbox.fdi.augmented`, ``options``
+    default its design's) is built on the correction and run over the fault-free
+    ``logs``; each signal's whitened innovations should have unit RMS. For ``p q r`` the
+    white disturbance's intensity is scaled by their mean square; for the other signals
+    whose RMS exceeds 1, the measurement's unexplained sd is set so the innovation
+    variance accounts for it. ``passes`` rounds."""
+    from dataclasses import replace
+
+    from toolbox.fdi.augmented.filter import AugmentedFilter
+    from toolbox.fdi.augmented.model import SIGNALS, build_model, designer_view
+    from toolbox.fdi.designs.augmented_kf import DEFAULT_OPTIONS, _select
+    from toolbox.flightlog.fdi import logs_batch
+
+    opts = DEFAULT_OPTIONS if options is None else options
+    c = correction
+    kn = replace(knowledge, model_correction=c)
+    batch = logs_batch(list(logs), kn)
+    Y = _select(batch.measurements)
+    n = int(round(kn.duration_s / kn.dt_s))
+    for _ in range(int(passes)):
+        kn = replace(knowledge, model_correction=c)
+        model = build_model(designer_view(kn), opts)
+        filt = AugmentedFilter(model, n)
+        out = filt.run(Y, batch.commands, batch.valid_steps)
+        w = out.whitened_nominal if out.whitened_nominal is not None else out.whitened
+        fresh = np.broadcast_to(filt.fresh[None], w.shape)
+        ms = np.array([np.nanmean(np.where(fresh[..., i], w[..., i], np.nan) ** 2)
+                       for i in range(len(SIGNALS))])
+        S = np.array([np.mean(filt.S[filt.fresh[:, i], i, i]) for i in range(len(SIGNALS))])
+        rate = np.array(c.rate_noise if len(c.rate_noise) else np.zeros(len(c.states)))
+        for s in NOISE_ROWS:
+            rate[c.states.index(s)] *= ms[SIGNALS.index(s)]
+        outn = dict(zip(c.outputs, c.output_noise if len(c.output_noise)
+                        else np.zeros(len(c.outputs))))
+        for i, s in enumerate(SIGNALS):
+            if s in NOISE_ROWS or s not in outn or not np.isfinite(ms[i]):
+                continue
+            outn[s] = float(np.sqrt(max(outn[s] ** 2 + (ms[i] - 1.0) * S[i], 0.0)))
+        c = replace(c, rate_noise=tuple(float(v) for v in rate),
+                    output_noise=tuple(float(outn[s]) for s in c.outputs))
+    return c
 
 
 def main(argv=None) -> int:

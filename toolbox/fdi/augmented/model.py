@@ -492,6 +492,13 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     if nd:
         Qc_base[nw - nd:, nw - nd:] = 0.0
     Fc, Qd = _van_loan(A, G, Qc_base, dt)
+    corr = getattr(view, "correction", None)
+    if corr is not None and len(getattr(corr, "rate_noise", ())):
+        # the identified model's unexplained white disturbance on the aircraft states
+        E = np.zeros((nc, len(corr.states)))
+        for j, s in enumerate(corr.states):
+            E[AIRCRAFT_STATES.index(s), j] = 1.0
+        Qd = Qd + _van_loan(A, E, np.diag(corr.matrix("rate_noise")), dt)[1]
     _, Bd = _zoh(A, B, dt)
 
     # sensors
@@ -499,6 +506,10 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     to_model = np.array([TO_MODEL[s] for s in SIGNALS])
     # a unit's noise is up to (1 + noise_tolerance) times the nominal: R at that bound
     noise = np.array([spec[s][0] * (1.0 + spec[s][4]) for s in SIGNALS]) * to_model
+    if corr is not None and len(getattr(corr, "output_noise", ())):
+        # what the identified model leaves unexplained in a measurement
+        extra = dict(zip(corr.outputs, corr.output_noise))
+        noise = np.sqrt(noise ** 2 + np.array([extra.get(s, 0.0) for s in SIGNALS]) ** 2)
     # a unit's delay is off by up to delay_tolerance_s (whole steps, uniform) and its
     # scale by up to scale_tolerance (uniform): variances per (signal rate)^2 and per
     # (signal deviation)^2, which the detection's whitening adds run by run

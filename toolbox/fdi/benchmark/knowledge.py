@@ -124,6 +124,13 @@ class ModelCorrection:
     A, B, C, D : tuple of tuples
         ``dx/dt = A (x - x_trim) + B (u - u_trim)``, ``y = y_trim + C (x - x_trim) + D (u
         - u_trim)``.
+    rate_noise : tuple of float
+        Per state, the intensity (power spectral density, model units^2 per s) of a
+        white disturbance on its derivative that the identified model leaves unexplained
+        (e.g. the turbulence's rotary part); empty: none.
+    output_noise : tuple of float
+        Per output, the standard deviation (model units) of what the identified model
+        leaves unexplained in that measurement, beyond the sensor's noise; empty: none.
     source : str
         What it was identified from (for the record).
     """
@@ -138,17 +145,25 @@ class ModelCorrection:
     B: Tuple[Tuple[float, ...], ...]
     C: Tuple[Tuple[float, ...], ...]
     D: Tuple[Tuple[float, ...], ...]
+    rate_noise: Tuple[float, ...] = ()
+    output_noise: Tuple[float, ...] = ()
     source: str = ""
 
     def __post_init__(self):
         ns, nu, no = len(self.states), len(self.inputs), len(self.outputs)
         shapes = {"x_trim": (ns,), "u_trim": (nu,), "y_trim": (no,), "A": (ns, ns),
                   "B": (ns, nu), "C": (no, ns), "D": (no, nu)}
+        if len(self.rate_noise):
+            shapes["rate_noise"] = (ns,)
+        if len(self.output_noise):
+            shapes["output_noise"] = (no,)
         for k, shape in shapes.items():
             a = np.asarray(getattr(self, k), float)
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise InputError(f"ModelCorrection.{k} must be {shape} finite numbers, got "
                                  f"shape {a.shape}")
+        if len(self.rate_noise) and min(self.rate_noise) < 0:
+            raise InputError("ModelCorrection.rate_noise must be >= 0")
 
     def matrix(self, name: str) -> np.ndarray:
         """``A``, ``B``, ``C``, ``D``, ``x_trim``, ``u_trim`` or ``y_trim`` as an array."""
