@@ -57,7 +57,7 @@ def test_stuck_alarm_is_exact():
 #: before the roll doublet that shows it)
 CASES = [("q", "bias", 1.0, 12.0), ("p", "drift", 0.3, 15.0), ("r", "stuck", 0.0, 12.0),
          ("q", "noise", 10.0, 16.0), ("p", "scale", 1.35, 11.0), ("alpha", "bias", -2.0, 12.0),
-         ("beta", "bias", 2.0, 17.0)]
+         ("beta", "bias", 2.0, 17.0), ("nx", "bias", 0.08, 14.0), ("nx", "drift", 0.015, 14.0)]
 
 
 @pytest.mark.parametrize("signal,kind,size,onset", CASES,
@@ -166,3 +166,42 @@ def test_air_data_monitor_can_be_left_out():
     M, tr = simulate_scenario_batch(cfg, seed=11, runs=1, on_departure="hold")
     (v,) = d.diagnose(RunBatch.from_simulation(DesignerKnowledge.from_range(cfg), M, tr))
     assert v.isolated != "sensor:alpha:bias"
+
+
+def test_longitudinal_force_check_has_its_budget_share_and_regressors():
+    """The air-data monitor's share is split over its three force axes; the nx axis
+    carries the thrust's share (at the stated mass bound) and the model floor; every
+    axis carries the accelerometer's and the vane's own delay at the sample rate."""
+    from toolbox.fdi.monitor.residual import glr_windows_threshold
+
+    d = _design()
+    ad = d.airdata
+    share = d.false_alarms_per_hour * d.options.sensor_share / 7
+    assert ad.th_force == pytest.approx(glr_windows_threshold(share / 3, ad.T,
+                                                              len(ad.opts.windows)))
+    pri = [ad.force_prior(a) for a in range(3)]
+    assert all(p.size == 6 for p in pri)
+    assert pri[0][5] == pri[1][5] == 0.0 and pri[2][5] == pytest.approx(0.05)
+    spec = d.knowledge.sensors
+    assert pri[0][3] == pytest.approx(spec.spec("nz").delay_tolerance_s + ad.dt)
+    assert pri[1][4] > spec.spec("beta").delay_tolerance_s
+    assert ad.force_sigma(2) > ad.opts.nx_floor_g
+
+
+def test_no_air_data_alarm_where_a_gust_or_a_doublet_moves_the_vane_within_a_block():
+    """Two default-campaign runs (a fault-free one through a roll doublet, a faulted one
+    before its onset through a gust) where a vane-to-accelerometer delay mismatch left a
+    one-block spike in the force residual that a delay term on the blocks' derivative
+    could not see: the sample-rate delay terms carry it, and no air-data alarm is raised
+    before any failure."""
+    from toolbox.fdi.benchmark.campaign import default_campaign
+    from toolbox.fdi.benchmark.runner import fly_block
+
+    c = default_campaign()
+    d = _design()
+    for i in (950, 3782):
+        batch, draws, _ = fly_block(c, [i])
+        with np.errstate(invalid="ignore"):
+            cand, starts = d.airdata.run(batch.measurements, batch.commands)
+        onset = draws[0].onset_s if draws[0].kind else np.inf
+        assert not [t for t in starts[0] if t < onset]

@@ -9,8 +9,11 @@ factor at the measured state and surface positions (``nz_model``); per block of
 stated prior sd ``force_offset_g``, ``force_scale``), the sensors' biases, scale factors
 and the delays' tolerance are estimated per run with their stated priors and carried in
 the statistic (:func:`toolbox.fdi.monitor.nuisance.nuisance_glr`; regressors 1,
-``nz_model - 1``, the load factor's derivative); a window-limited GLR holds the
-monitor's share of the budget.
+``nz_model - 1``, the model's load factor's derivative between blocks, and each block's
+rate of change of the accelerometer and of the vane at the sample rate - the two units'
+delays are drawn apart, and a gust or a doublet moves the vane within one block, where a
+delay mismatch the blocks' derivative cannot see leaves a one-block spike); a
+window-limited GLR holds the monitor's share of the budget.
 
 Isolation. A step (``bias``) or a ramp (``drift``) is fitted to the residual about the
 alarm. The vane, the accelerometer and the airspeed (through the dynamic pressure) all
@@ -69,6 +72,12 @@ class AirDataOptions:
         uncertainty.
     fit_s : float
         The kind's and the sensor's fits use this long after the onset.
+    nx_floor_g : float
+        The longitudinal force model's accuracy from block to block, g, added to the
+        accelerometer's noise in the nx check's sd: the x force is a small difference of
+        thrust and drag whose unmodelled dynamics (the engine, drag at the gusts'
+        frequencies) the noise bound does not cover (fault-free flights show excursions
+        of 5-10 mg over 0.4 s; an nx bias of the campaign is 66 mg or more).
     """
 
     block_s: float = 0.1
@@ -78,6 +87,7 @@ class AirDataOptions:
     force_offset_g: float = 0.15
     force_scale: float = 0.15
     fit_s: float = 3.0
+    nx_floor_g: float = 0.005
 
     def __post_init__(self):
         if not (self.block_s > 0 and self.fit_s > 0):
@@ -87,9 +97,10 @@ class AirDataOptions:
 
 
 def _nz_function(model):
-    """CasADi map (x, u) -> the model's load factors (ny, nz) and the surfaces' shares
+    """CasADi map (x, u) -> the model's load factors (ny, nz), the surfaces' shares
     (nz by the elevator, ny by the aileron and by the rudder: the model less the model
-    with that surface at 0 deg), compiled once."""
+    with that surface at 0 deg), the longitudinal load factor nx and the thrust's share of
+    it, compiled once."""
     x = ca.SX.sym("x", 12)
     u = ca.SX.sym("u", 4)
     y = model.dynamics(x, u)[1]
@@ -98,7 +109,8 @@ def _nz_function(model):
         return model.dynamics(x, ca.vertcat(*[0.0 if i == s else u[i] for i in range(4)]))[1]
 
     f = ca.Function("airdata_nz", [x, u], [ca.vertcat(
-        y[13], y[14], y[14] - without(1)[14], y[13] - without(2)[13], y[13] - without(3)[13])])
+        y[13], y[14], y[14] - without(1)[14], y[13] - without(2)[13], y[13] - without(3)[13],
+        y[12], y[12] - without(0)[12])])
     from toolbox.codegen import compile_function
 
     return compile_function(f.map(_CHUNK), True)
@@ -127,12 +139,16 @@ class AirDataMonitor(NominalSignals):
         self.period = knowledge.sensors.period_steps(self.dt)
         self.B = max(1, int(round(options.block_s / self.dt)))
         self.T = self.B * self.dt
-        self.th_force = glr_windows_threshold(float(false_alarms_per_hour), self.T,
-                                              len(options.windows))
+        # the monitor's share split evenly over its three force axes (Bonferroni)
+        self.th_force = glr_windows_threshold(float(false_alarms_per_hour) / len(self.AXES),
+                                              self.T, len(options.windows))
         self.fun = _nz_function(model)
         c = model.channels[0]
         self.thrust_law = ActuatorLaw(c.min_pos, c.max_pos, c.rate_limit, c.gain_per_s or 1e6)
         self.thrust0 = float(op.u[0])
+        #: the stated bound of the aircraft's mass scale (the thrust's share of nx)
+        self.mass_tolerance = float(dict(knowledge.uncertainty_half_widths).get(
+            "mass_scale", options.force_scale))
         # the load factor's sensitivity to alpha at trim (g per rad), for the noise and
         # the vane's estimate
         x0 = np.asarray(op.x, float)[:12].copy()
@@ -140,12 +156,13 @@ class AirDataMonitor(NominalSignals):
         d = 1e-3
         f1 = ca.Function("nz1", *self._one(model))
         sens = []
-        for ax, ix in ((1, 7), (0, 8)):               # nz by alpha, ny by beta
+        for ax, ix in ((1, 7), (0, 8), (2, 7)):       # nz by alpha, ny by beta, nx by alpha
             xp, xm = x0.copy(), x0.copy()
             xp[ix] += d
             xm[ix] -= d
             sens.append(float((f1(xp, u0)[ax] - f1(xm, u0)[ax]) / (2 * d)))
-        #: per axis (normal, lateral): the load factor's sensitivity to its angle, g/rad
+        #: per axis (normal, lateral, longitudinal): the load factor's sensitivity to its
+        #: angle, g/rad
         self.dn_dangle = tuple(sens)
         self.dnz_dalpha = sens[0]
 
@@ -154,15 +171,15 @@ class AirDataMonitor(NominalSignals):
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 4)
         y = model.dynamics(x, u)[1]
-        return [x, u], [ca.vertcat(y[13], y[14])]
+        return [x, u], [ca.vertcat(y[13], y[14], y[12])]
 
     def _n_per_block(self, name, B):
         return max(1, B // int(self.period[MEAS_NAMES.index(name)]))
 
     # ------------------------------------------------------------------ residuals
     def force_residual(self, M, C):
-        """Block residuals ``nz - nz_model`` and ``ny - ny_model`` (R, nb, 2) and their
-        regressors (R, nb, 2, 3)."""
+        """Block residuals ``nz - nz_model``, ``ny - ny_model`` and ``nx - nx_model``
+        (R, nb, 3) and their regressors (R, nb, 3, 6)."""
         from toolbox.fdi.monitor.residual import actuator_replica
 
         R, n = M.shape[0], M.shape[1]
@@ -188,7 +205,7 @@ class AirDataMonitor(NominalSignals):
         fx[bad, 6] = 500.0                        # a harmless flight state, NaN after
         fu[bad, 0] = 3000.0
         N = fx.shape[0]
-        out = np.empty((N, 5))
+        out = np.empty((N, 7))
         for a in range(0, N, _CHUNK):
             b = min(N, a + _CHUNK)
             xs = np.zeros((12, _CHUNK))
@@ -199,39 +216,71 @@ class AirDataMonitor(NominalSignals):
             us[:, :b - a] = fu[a:b].T
             out[a:b] = np.asarray(self.fun(xs, us)).T[:b - a]
         out[bad] = np.nan
+        def rate(a):
+            # each block's mean rate of change at the sample rate: (last - before first) / T
+            # (a gust or a doublet moves the vane within one block, which the blocks'
+            # central difference does not see)
+            ends = a[:, B - 1:nb * B:B]
+            before = np.concatenate([a[:, :1], a[:, B - 1:(nb - 1) * B:B]], axis=1)
+            return (ends - before) / self.T
+
         rs, phis = [], []
-        for ax, (meas, lev) in enumerate((("nz", 1.0), ("ny", 0.0))):
-            nm = out[:, 1 - ax].reshape(R, nb)
+        for ax, (meas, lev, col) in enumerate((("nz", 1.0, 1), ("ny", 0.0, 0), ("nx", 0.0, 5))):
+            nm = out[:, col].reshape(R, nb)
+            acc, ang = self.AXES[ax]
             r = bm(self._sig(M, meas)) - nm
             der = np.zeros_like(nm)
             der[:, 1:-1] = (nm[:, 2:] - nm[:, :-2]) / (2 * self.T)
             rs.append(r)
-            phis.append(np.stack([np.ones_like(nm), nm - lev, der], axis=2))
+            # delay regressors: the model's other inputs (blocks' derivative), the
+            # accelerometer's and the vane's own (their units' delays are drawn apart)
+            # the thrust's share (nx only): the true mass scales it apart from the
+            # aerodynamic force
+            thrust = out[:, 6].reshape(R, nb) if ax == 2 else np.zeros_like(nm)
+            phis.append(np.stack([np.ones_like(nm), nm - lev, der, rate(self._sig(M, acc)),
+                                  self.dn_dangle[ax] * rate(self._sig(M, ang)), thrust],
+                                 axis=2))
         #: per axis, the surfaces' shares of the model's load factor (R, nb, 2 surfaces)
         self.last_shares = (np.stack([out[:, 2].reshape(R, nb)] * 2, axis=2),
                             np.stack([out[:, 3].reshape(R, nb), out[:, 4].reshape(R, nb)],
-                                     axis=2))
+                                     axis=2), None)
         return np.stack(rs, axis=2), np.stack(phis, axis=2)
 
     #: per axis: the accelerometer and the angle it is checked against
-    AXES = (("nz", "alpha"), ("ny", "beta"))
+    AXES = (("nz", "alpha"), ("ny", "beta"), ("nx", "alpha"))
 
     def force_sigma(self, ax: int = 0):
         """Upper bound of a force residual's noise sd per block, g."""
         acc, ang = self.AXES[ax]
         v = (self._sd(acc) ** 2 / self._n_per_block(acc, self.B)
              + (self.dn_dangle[ax] * self._sd(ang)) ** 2 / self._n_per_block(ang, self.B))
+        if acc == "nx":
+            v += self.opts.nx_floor_g ** 2
         return float(np.sqrt(v))
 
     def force_prior(self, ax: int = 0):
-        """Prior sd of the force regressors' coefficients: offset (g), scale, delay (s)."""
+        """Prior sd of the force regressors' coefficients: offset (g), scale, the delays
+        (s) of the model's other inputs, the accelerometer and the vane, and (nx) the
+        thrust's share's scale."""
         o = self.opts
         acc, ang = self.AXES[ax]
         a, z = self.sensors.spec(ang), self.sensors.spec(acc)
         off = np.sqrt(o.force_offset_g ** 2 + z.bias_sd ** 2
                       + (self.dn_dangle[ax] * a.bias_sd * self.to_model[ang]) ** 2)
-        dl = a.delay_tolerance_s + z.delay_tolerance_s + self.dt
-        return np.array([off, o.force_scale + a.scale_tolerance + z.scale_tolerance, dl])
+        i_a = MEAS_NAMES.index(ang)
+        p = self._other_delay_tolerance_s()
+        # the model's other inputs (rates, attitudes, surface positions) within their
+        # units' delay tolerance; the accelerometer's and the vane's own, the vane's
+        # sample-and-hold lag (half its period) included
+        return np.array([off, o.force_scale + a.scale_tolerance + z.scale_tolerance,
+                         p + self.dt, z.delay_tolerance_s + self.dt,
+                         a.delay_tolerance_s + 0.5 * self.period[i_a] * self.dt + self.dt,
+                         self.mass_tolerance if ax == 2 else 0.0])
+
+    def _other_delay_tolerance_s(self) -> float:
+        """The largest stated delay tolerance of the model's other inputs, s."""
+        return max(self.sensors.spec(s).delay_tolerance_s
+                   for s in ("p", "q", "r", "phi", "theta", "elevator", "aileron", "rudder"))
 
     def kinematic_references(self, M):
         """Per force block: ``rho_alpha``, ``rho_beta`` (rad) and ``rho_vt`` (ft/s), the
@@ -288,7 +337,8 @@ class AirDataMonitor(NominalSignals):
         arm = int(np.ceil(o.arm_s / T))
         out = [[] for _ in range(R)]
         starts = [[] for _ in range(R)]
-        for ax in range(2):
+        first = np.full((R, len(self.AXES)), np.inf)
+        for ax in range(len(self.AXES)):
             r, ph = rf[:, :, ax], pf[:, :, ax]
             sig, prior = self.force_sigma(ax), self.force_prior(ax)
             g, th, _, _ = nuisance_glr(r, ph, sig, prior, guard, o.windows)
@@ -307,9 +357,15 @@ class AirDataMonitor(NominalSignals):
             corr = r - np.einsum("rmi,rmi->rm", ph[..., keep], th)
             for i in np.flatnonzero(hit):
                 starts[i].extend(((episode_starts(above[i]) + 1) * T).tolist())
+                first[i, ax] = (fa[i] + 1) * T
+                if ax == 2 and np.min(first[i, :2]) <= first[i, ax] + o.fit_s:
+                    # the longitudinal force moves with most failures the normal or lateral
+                    # check sees (a vane's, the airspeed's, a surface's): its alarm names
+                    # the accelerometer only where those stay silent
+                    continue
                 out[i].append(((fa[i] + 1) * T,) + self._force_kind(
                     ax, corr[i], int(fa[i]), ra[i] if ax == 0 else rb[i], rv[i], nzb[i], vb[i],
-                    self.last_shares[ax][i]))
+                    None if self.last_shares[ax] is None else self.last_shares[ax][i]))
         return [sorted(c) for c in out], starts
 
     def _force_kind(self, ax, r, alarm, ra, rv, nzb, vb, shares=None):
@@ -344,6 +400,8 @@ class AirDataMonitor(NominalSignals):
         if best is None:
             return self.AXES[ax][1], "bias", np.nan
         _, kind, c, k0 = best
+        if ax == 2:       # the longitudinal accelerometer: no kinematic reference to weigh
+            return "nx", kind, c
         if kind.startswith("loe"):
             surf = ("elevator", "elevator") if ax == 0 else ("aileron", "rudder")
             return surf[int(kind[3:])], "actuator", float(np.clip(1.0 + c, 0.0, 1.0))

@@ -234,11 +234,17 @@ def _quad(sp, Cb, guard, every):
 
 
 def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray,
-                 guard: int, windows: Sequence[int], freeze=None, every: int = 10):
+                 guard: int, windows: Sequence[int], freeze=None, every: int = 10,
+                 sigma_ends: float = 0.0):
     """Window-limited GLR of residuals ``r`` ``(R, m)`` with the nuisance regression
     (see the module docstring). Returns ``(g, theta, C, z)``: the statistic, the estimate
     in force at each sample (frozen from ``freeze[i]`` on when given), the covariance of
-    each update (every ``every`` samples) and the one-sample standardised residual."""
+    each update (every ``every`` samples) and the one-sample standardised residual.
+
+    ``sigma_ends``: a part of each sample's noise that telescopes over a window (a
+    residual made of a signal's differences: its noise enters a window's sum only at the
+    window's two ends), so a window of ``w`` samples has the noise variance
+    ``w sigma^2 + sigma_ends^2`` rather than ``w (sigma^2 + sigma_ends^2)``."""
     bad = ~(np.isfinite(r) & np.all(np.isfinite(phi), axis=-1))
     if bad.any():                       # after a run's cut: no data, no statistic
         r = np.where(bad, 0.0, r)
@@ -247,7 +253,8 @@ def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray
     phi, prior = phi[..., keep], np.asarray(prior, float)[keep]
     if guard < max(int(w) for w in windows) + every:
         raise ValueError("the guard must exceed the longest window plus the update period")
-    thb, Cb = _posterior(phi, r, sigma, prior, guard, every)
+    s1 = float(np.sqrt(sigma ** 2 + sigma_ends ** 2))      # one sample's noise sd
+    thb, Cb = _posterior(phi, r, s1, prior, guard, every)
     R, m, p = phi.shape
     bid = _per_sample(m, guard, every, thb.shape[1] - 1)
     if freeze is not None:             # the estimate in force at the first alarm, kept
@@ -267,8 +274,8 @@ def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray
         sr = cr[:, k + 1] - cr[:, a]
         sp = cp[:, k + 1] - cp[:, a]
         num = sr - (sp * th).sum(axis=-1)
-        var = ww * sigma ** 2 + _quad(sp, Cb, guard, every)
+        var = ww * sigma ** 2 + sigma_ends ** 2 + _quad(sp, Cb, guard, every)
         np.maximum(g, num * num / (2.0 * var), out=g)
-    z = (r - (phi * th).sum(axis=-1)) / sigma
+    z = (r - (phi * th).sum(axis=-1)) / s1
     g[bad] = 0.0
     return g, th, Cb, z

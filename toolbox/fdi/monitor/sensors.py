@@ -279,8 +279,10 @@ class SensorMonitor(NominalSignals):
         phi = np.stack([np.ones_like(gm), gm, der], axis=3)
         return e, phi
 
-    def _kin_sigma(self, g):
-        """Upper bound of a block residual's noise sd for gyro ``g`` (model units)."""
+    def _kin_sigma(self, g, parts: bool = False):
+        """Upper bound of a block residual's noise sd for gyro ``g`` (model units); with
+        ``parts``: the gyro's (white) and the attitude differences' (telescoping over a
+        window) apart."""
         B, T = self.B, self.T
 
         def var_rate(name):
@@ -294,6 +296,8 @@ class SensorMonitor(NominalSignals):
             v = var_rate("phi") + var_rate("psi")
         else:
             v = var_rate("theta") + var_rate("psi")
+        if parts:
+            return float(np.sqrt(v_g)), float(np.sqrt(v))
         return float(np.sqrt(v_g + v))
 
     def _kin_prior(self, g):
@@ -328,9 +332,10 @@ class SensorMonitor(NominalSignals):
         kin_starts = [[np.zeros(0, int)] * 3 for _ in range(R)]
         kin_th = np.zeros((R, 3, 3))
         for g in range(3):
-            sig = self._kin_sigma(g)
+            sig, ends = self._kin_sigma(g, parts=True)
             prior = self._kin_prior(g)
-            gg, th, _, _ = nuisance_glr(e[:, :, g], phi[:, :, g], sig, prior, guard, o.windows)
+            gg, th, _, _ = nuisance_glr(e[:, :, g], phi[:, :, g], sig, prior, guard, o.windows,
+                                        sigma_ends=ends)
             above = gg > self.kin_threshold
             above[:, :arm] = False
             hit = above.any(axis=1)
@@ -338,7 +343,7 @@ class SensorMonitor(NominalSignals):
             if hit.any():
                 rows = np.flatnonzero(hit)
                 gf, thf, _, _ = nuisance_glr(e[rows, :, g], phi[rows, :, g], sig, prior, guard,
-                                             o.windows, freeze=fa[rows])
+                                             o.windows, freeze=fa[rows], sigma_ends=ends)
                 gg[rows], th[rows] = gf, thf
                 above = gg > self.kin_threshold
                 above[:, :arm] = False
