@@ -151,8 +151,9 @@ def measure_benchmark(quick: bool = False) -> dict:
     # the set-up as the first repeat paid it (designs prepared; later repeats reuse them)
     setup_cpu = {k: v for k, v in res.stage_cpu_s.items() if k.startswith(SETUP_PREFIX)}
     run_ms = {k: statistics.median(v) for k, v in stage_ms.items()}
+    # on a local pool of WORKERS > 1 the calibration runs beside the blocks
     cpu_wall = projected_wall_s({**setup_cpu, **{k: v * c.runs / 1e3 for k, v in run_ms.items()}},
-                                c.runs, full.runs, WORKERS)
+                                c.runs, full.runs, WORKERS, overlapped=WORKERS > 1)
     out = {"benchmark_runs": c.runs, "benchmark_wall_s": res.elapsed_s,
            "benchmark_full_runs": full.runs, "benchmark_wall_full_s": wall,
            "benchmark_wall_full_s_repeats": walls, "benchmark_repeats": reps,

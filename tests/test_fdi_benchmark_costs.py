@@ -102,7 +102,7 @@ def test_run_reports_its_stages_and_json_costs(cstub, tmp_path):
     assert all(v >= 0 for v in res.stage_cpu_s.values())
     assert res.stage_seconds["fly:simulate"] > 0
     assert res.projected_cpu_wall_s(4450, 2) == pytest.approx(
-        projected_wall_s(res.stage_cpu_s, 4, 4450, 2))
+        projected_wall_s(res.stage_cpu_s, 4, 4450, 2, overlapped=True))
     costs = benchmark_json(res)["costs"]
     assert set(costs["cpu_ms_per_run"]) == {"fly:inputs", "fly:simulate", "fly:checks",
                                             "fly:record", "diagnose:cstub", "score"}

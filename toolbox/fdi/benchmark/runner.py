@@ -32,6 +32,7 @@ from toolbox.errors import InputError
 from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
 from toolbox.fdi.benchmark.costs import StageClock
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
+from toolbox.fdi.benchmark.overlap import late_design
 from toolbox.fdi.benchmark.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
@@ -295,20 +296,16 @@ def _block_job(job):
     # the truth's rows
     clock.add("fly:record", clock.wall.pop("fly:all") - sum(w for w, _ in flown.values()),
               clock.cpu.pop("fly:all") - sum(c for _, c in flown.values()))
-    for name in names:
-        d = _prepared_design(name, budget, batch.knowledge, shipped.get(name))
-        t0 = time.perf_counter()
-        with clock("diagnose:" + name):
-            verdicts = d.diagnose(batch)
-        secs[name] = time.perf_counter() - t0
-        if len(verdicts) != len(draws):
-            raise InputError(f"design {name!r} gave {len(verdicts)} verdicts for "
-                             f"{len(draws)} runs")
-        with clock("score"):
-            for r, v in zip(base, verdicts):
-                s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
-                                  "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
-                rows.append(dict(r, design=name, **s))
+    late = tuple(n for n in names if _is_late(shipped.get(n)) and late_design(shipped[n]) is None)
+    ready = [n for n in names if n not in late]
+    rows = _diagnose_designs(ready, budget, batch, base, shipped, clock, secs)
+    if late:
+        # run beside the calibration (toolbox.fdi.benchmark.overlap): the calibrated
+        # designs see this record once they arrive
+        from toolbox.fdi.benchmark.overlap import Deferred
+
+        secs["_stages"] = clock.as_dicts()
+        return Deferred(rows, secs, batch, base, late)
     secs["_stages"] = clock.as_dicts()
     return rows, secs
 
@@ -318,12 +315,44 @@ def _block_job(job):
 _COST_COLUMNS = ("cost_fly_s", "cost_diagnose_s")
 
 
-def _block_frame(job) -> pd.DataFrame:
-    """:func:`_block_job` as one frame (for a chunk store): the scored rows with the
-    block's costs spread over them."""
-    rows, secs = _block_job(job)
+def _is_late(entry) -> bool:
+    from toolbox.fdi.benchmark.overlap import LATE
+
+    return isinstance(entry, tuple) and len(entry) == 3 and entry[0] == LATE
+
+
+def _diagnose_designs(names, budget, batch, base, shipped, clock, secs) -> List[dict]:
+    """Every design of ``names`` diagnoses the block's record; the scored rows (grouped by
+    design in ``names`` order), each design's wall seconds into ``secs``."""
+    rows = []
+    for name in names:
+        entry = shipped.get(name)
+        if _is_late(entry):
+            entry = late_design(entry)
+            if entry is None:
+                raise InputError(f"design {name!r}: its calibrated state did not reach "
+                                 "this worker")
+        d = _prepared_design(name, budget, batch.knowledge, entry)
+        t0 = time.perf_counter()
+        with clock("diagnose:" + name):
+            verdicts = d.diagnose(batch)
+        secs[name] = time.perf_counter() - t0
+        if len(verdicts) != len(base):
+            raise InputError(f"design {name!r} gave {len(verdicts)} verdicts for "
+                             f"{len(base)} runs")
+        with clock("score"):
+            for r, v in zip(base, verdicts):
+                s = score_verdict(r["onset_s"], r["label"], v, r["true_value"],
+                                  "sensor_" + r["kind"] if r["sensor_fault"] else r["kind"])
+                rows.append(dict(r, design=name, **s))
+    return rows
+
+
+def _frame(rows, secs, n_runs: int) -> pd.DataFrame:
+    """A block's scored rows as one frame (for a chunk store), its costs spread over
+    them."""
     df = pd.DataFrame(rows)
-    n = max(len(job[3]), 1)
+    n = max(n_runs, 1)
     df["cost_fly_s"] = secs["_fly"] / max(len(df), 1)
     df["cost_diagnose_s"] = [secs[d] / n for d in df["design"]]
     wall, cpu = secs["_stages"]
@@ -331,6 +360,13 @@ def _block_frame(job) -> pd.DataFrame:
         df[_STAGE_COLUMN + "wall:" + k] = wall[k] / max(len(df), 1)
         df[_STAGE_COLUMN + "cpu:" + k] = cpu[k] / max(len(df), 1)
     return df
+
+
+def _block_frame(job) -> pd.DataFrame:
+    """:func:`_block_job` as one frame (for a chunk store): the scored rows with the
+    block's costs spread over them."""
+    rows, secs = _block_job(job)
+    return _frame(rows, secs, len(job[3]))
 
 
 #: a stored block's per-stage costs, spread over its rows: ``stage_s:wall:<stage>`` and
@@ -459,6 +495,9 @@ class BenchmarkRun:
     #: design's pickle (sent once per local worker)
     block_job_bytes: int = 0
     shipped_bytes: Dict[str, int] = field(default_factory=dict)
+    #: whether the calibration ran as a task beside the blocks
+    #: (:mod:`toolbox.fdi.benchmark.overlap`)
+    calibration_overlapped: bool = False
 
     def projected_wall_s(self, runs: int, workers: int) -> float:
         """The wall time ``runs`` runs would take on ``workers`` processes at this run's
@@ -470,11 +509,64 @@ class BenchmarkRun:
     def projected_cpu_wall_s(self, runs: int, workers: int) -> float:
         """The same projection from the CPU seconds of every stage
         (:func:`toolbox.fdi.benchmark.costs.projected_wall_s`): the wall time on
-        ``workers`` otherwise idle cores, whatever the load this run shared its cores
-        with."""
+        ``workers`` otherwise idle cores of a local pool (the calibration beside the
+        blocks when more than one), whatever the load this run shared its cores with."""
         from toolbox.fdi.benchmark.costs import projected_wall_s
 
-        return projected_wall_s(self.stage_cpu_s, self.campaign.runs, runs, workers)
+        return projected_wall_s(self.stage_cpu_s, self.campaign.runs, runs, workers,
+                                overlapped=int(workers) > 1)
+
+
+def _from_frames(frames, names, clock):
+    """The scores, per-design seconds and flying seconds of stored blocks."""
+    scores = pd.concat(frames, ignore_index=True)
+    secs = {n: float(scores.loc[scores["design"] == n, "cost_diagnose_s"].sum())
+            for n in names}
+    fly_s = float(scores["cost_fly_s"].sum())
+    clock.merge(*_stored_stages(scores))
+    scores = scores.drop(columns=list(_COST_COLUMNS) + [
+        c for c in scores.columns if c.startswith(_STAGE_COLUMN)])
+    return scores, secs, fly_s
+
+
+def _from_parts(parts, names, clock):
+    """The same from the blocks' ``(rows, secs)``."""
+    rows = [r for p in parts for r in p[0]]
+    secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
+    for p in parts:
+        clock.merge(*p[1]["_stages"])
+    return pd.DataFrame(rows), secs, float(sum(p[1]["_fly"] for p in parts))
+
+
+def _run_overlapped(campaign, names, calibrating, budget, jobs, store, workers, init,
+                    progress, folder, clock, shipped):
+    """The blocks with the calibration beside them (:mod:`toolbox.fdi.benchmark.overlap`);
+    the calibrated designs' pickles into ``shipped``, the calibration's stages into
+    ``clock``."""
+    from toolbox.fdi.benchmark.overlap import run_overlapped
+
+    todo = list(range(len(jobs)))
+    if store is not None:
+        done = store.done()
+        todo = [i for i in todo if i not in done]
+    results: Dict[int, tuple] = {}
+
+    def finish(i, res):
+        if store is not None:
+            store.write(i, _frame(res[0], res[1], len(jobs[i][3])))
+        else:
+            results[i] = res
+
+    blobs = run_overlapped(_block_job, jobs, todo, names, calibrating,
+                           (campaign, tuple(calibrating), budget), workers, init, finish,
+                           [len(j[3]) for j in jobs], progress, folder)
+    stages = blobs.pop("_stages")
+    if stages is not None:
+        clock.merge(*stages)
+    shipped.update(blobs)
+    if store is not None:
+        return _from_frames([store.read(i) for i in range(len(jobs))], names, clock)
+    return _from_parts([results[i] for i in range(len(jobs))], names, clock)
 
 
 def n_blocks(campaign: BenchmarkCampaign, block: int = 32) -> int:
@@ -521,7 +613,11 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
             first[n] = _prepared_design(n, false_alarms_per_hour, kn)
     shipped: Dict[str, bytes] = {}
     calibrating = [n for n, d in first.items() if getattr(d, "needs_calibration", False)]
-    if calibrating:
+    nw_local = cap_workers(workers)[0] if executor is None else 0
+    # on a local pool the calibration runs as a task beside the blocks
+    # (toolbox.fdi.benchmark.overlap); serially here otherwise
+    overlap = bool(calibrating) and executor is None and nw_local > 1 and campaign.runs > 0
+    if calibrating and not overlap:
         import pickle
 
         # flown once, shared by every design that calibrates
@@ -547,35 +643,40 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
     tags = {n: _ship(b) for n, b in shipped.items()}
     per_block = ({n: (tags[n], shipped[n]) for n in shipped} if executor is not None
                  else tags)
+    folder = None
+    if overlap:
+        from toolbox.fdi.benchmark.overlap import LATE, make_folder
+
+        folder = make_folder()
+        per_block = {n: (LATE, folder, n) for n in calibrating}
     init = (functools.partial(_install_shipped, {tags[n]: shipped[n] for n in shipped})
             if shipped and executor is None else None)
     jobs = [(campaign, names, float(false_alarms_per_hour), list(range(i, min(i + block, runs))),
              per_block) for i in range(0, runs, int(block))]
-    if store is not None:
-        if store.manifest.get("n_chunks") != len(jobs) or store.manifest.get(
-                "fingerprint") != benchmark_fingerprint(campaign, names, false_alarms_per_hour,
-                                                        block):
-            raise InputError(f"{store.path} holds a different benchmark run than this one")
+    if store is not None and (store.manifest.get("n_chunks") != len(jobs) or store.manifest.get(
+            "fingerprint") != benchmark_fingerprint(campaign, names, false_alarms_per_hour,
+                                                    block)):
+        raise InputError(f"{store.path} holds a different benchmark run than this one")
+    if overlap:
+        try:
+            scores, secs, fly_s = _run_overlapped(campaign, names, calibrating,
+                                                  float(false_alarms_per_hour), jobs, store,
+                                                  nw_local, init, progress, folder, clock,
+                                                  shipped)
+        finally:
+            from toolbox.fdi.benchmark.overlap import drop_folder
+
+            drop_folder(folder)
+    elif store is not None:
         frames = map_chunks(_block_frame, jobs, store=store, executor=executor, workers=workers,
                             desc="benchmark", progress=progress,
                             weights=[len(j[3]) for j in jobs], unit="run", initializer=init)
-        scores = pd.concat(frames, ignore_index=True)
-        secs = {n: float(scores.loc[scores["design"] == n, "cost_diagnose_s"].sum())
-                for n in names}
-        fly_s = float(scores["cost_fly_s"].sum())
-        clock.merge(*_stored_stages(scores))
-        scores = scores.drop(columns=list(_COST_COLUMNS) + [
-            c for c in scores.columns if c.startswith(_STAGE_COLUMN)])
+        scores, secs, fly_s = _from_frames(frames, names, clock)
     else:
         parts = parallel_map(_block_job, jobs, workers=workers, executor=executor, chunksize=1,
                              desc="benchmark", progress=progress,
                              weights=[len(j[3]) for j in jobs], unit="run", initializer=init)
-        rows = [r for p in parts for r in p[0]]
-        secs = {n: float(sum(p[1].get(n, 0.0) for p in parts)) for n in names}
-        scores = pd.DataFrame(rows)
-        fly_s = float(sum(p[1]["_fly"] for p in parts))
-        for p in parts:
-            clock.merge(*p[1]["_stages"])
+        scores, secs, fly_s = _from_parts(parts, names, clock)
     nw = cap_workers(workers)[0] if executor is None else -1
     wall, cpu = clock.as_dicts()
     import pickle
@@ -587,4 +688,4 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
                         setup_s, fly_s, sensors, s_isolable, mdf_s,
                         {n: bool(getattr(d, "uses_surface_positions", False))
                          for n, d in first.items()}, wall, cpu, job_bytes,
-                        {n: len(b) for n, b in shipped.items()})
+                        {n: len(b) for n, b in shipped.items()}, overlap)
