@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
 __all__ = ["calibrate_job", "finish_job", "Deferred", "run_overlapped", "late_design",
-           "MAX_DEFERRED"]
+           "run_benchmark_blocks", "MAX_DEFERRED"]
 
 #: block records held in the parent at most while the calibration runs
 MAX_DEFERRED = 16
@@ -194,6 +194,37 @@ def run_overlapped(block_fn: Callable, jobs: List[tuple], todo: Sequence[int],
 def _finish_args(job, d: Deferred):
     campaign, names, budget, indices, shipped = job
     return (campaign, d.late, budget, d.batch, d.base, shipped)
+
+
+def run_benchmark_blocks(campaign, names, calibrating, budget, jobs, store, workers, init,
+                         progress, folder, clock, shipped):
+    """The blocks with the calibration beside them (:mod:`toolbox.fdi.benchmark.overlap`);
+    the calibrated designs' pickles into ``shipped``, the calibration's stages into
+    ``clock``."""
+    from toolbox.fdi.benchmark.runner import _block_job, _frame, _from_frames, _from_parts
+
+    todo = list(range(len(jobs)))
+    if store is not None:
+        done = store.done()
+        todo = [i for i in todo if i not in done]
+    results: Dict[int, tuple] = {}
+
+    def finish(i, res):
+        if store is not None:
+            store.write(i, _frame(res[0], res[1], len(jobs[i][3])))
+        else:
+            results[i] = res
+
+    blobs = run_overlapped(_block_job, jobs, todo, names, calibrating,
+                           (campaign, tuple(calibrating), budget), workers, init, finish,
+                           [len(j[3]) for j in jobs], progress, folder)
+    stages = blobs.pop("_stages")
+    if stages is not None:
+        clock.merge(*stages)
+    shipped.update(blobs)
+    if store is not None:
+        return _from_frames([store.read(i) for i in range(len(jobs))], names, clock)
+    return _from_parts([results[i] for i in range(len(jobs))], names, clock)
 
 
 def make_folder() -> str:

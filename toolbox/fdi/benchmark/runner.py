@@ -33,6 +33,10 @@ from toolbox.fdi.benchmark.campaign import BenchmarkCampaign, draw_fault
 from toolbox.fdi.benchmark.costs import StageClock
 from toolbox.fdi.benchmark.design import DESIGNS, RunBatch, make_design
 from toolbox.fdi.benchmark.overlap import late_design
+from toolbox.fdi.benchmark.setup_analysis import (DEFAULT_SENSORS, MDF_SENSORS,  # noqa: F401
+                                                isolable_sensor_faults, isolable_surfaces,
+                                                minimum_detectable,
+                                                minimum_detectable_sensor_faults)
 from toolbox.fdi.benchmark.knowledge import DesignerKnowledge, FaultFreeFlights
 from toolbox.fdi.benchmark.scoring import score_verdict
 from toolbox.flight.failures import SURFACES
@@ -45,10 +49,6 @@ __all__ = ["available_designs", "resolve_designs", "run_benchmark", "fly_block",
 #: runs' and the faults')
 CALIBRATION_STREAM = 2_000_003
 
-DEFAULT_SENSORS = ("phi", "theta", "psi", "p", "q", "r")
-#: every sensor of the range, in the analysis' names
-MDF_SENSORS = ("p", "q", "r", "phi", "theta", "psi", "alpha", "beta", "vt", "alt", "nx", "ny",
-               "nz", "elevator_pos", "aileron_pos", "rudder_pos")
 #: largest number of simulation steps (runs x steps per run) flown side by side in a task
 MAX_BLOCK_STEPS = 96_000
 
@@ -392,75 +392,6 @@ def benchmark_fingerprint(campaign: BenchmarkCampaign, names, budget: float, blo
     return fingerprint(("fdi benchmark", repr(campaign), tuple(names), float(budget), block))
 
 
-def isolable_surfaces(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
-    """Surfaces whose faults the analysis (:mod:`toolbox.fdi.analysis.diagnosability`, rank of the fault
-    transfer matrices of the designer's linearisation at the campaign's trim) calls
-    detectable and isolable from each other surface's with ``sensors`` (``rcfg`` a range
-    configuration or the designer's knowledge: only its flight condition is used)."""
-    from toolbox.fdi.analysis.diagnosability import detectability_table, fault_model, isolability_matrix
-
-    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
-    fm = fault_model(sys, tuple(sensors), faults=SURFACES)
-    det = detectability_table(fm)
-    iso, _ = isolability_matrix(fm)
-    return tuple(s for s in SURFACES if bool(det.loc[s, "detectable"])
-                 and all(bool(iso.loc[s, o]) and bool(iso.loc[o, s]) for o in SURFACES if o != s))
-
-
-def isolable_sensor_faults(rcfg, sensors: Sequence[str] = DEFAULT_SENSORS) -> Tuple[str, ...]:
-    """Measured signals whose sensor faults the analysis calls detectable and isolable
-    from every other fault (the other sensors' and the three surfaces') with ``sensors``
-    (analysis names; the signals a design does not read are not isolable by it)."""
-    from toolbox.fdi.analysis.diagnosability import (SENSOR_FAULT_SUFFIX, detectability_table, fault_model,
-                                      isolability_matrix)
-
-    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
-    sf = tuple(s + SENSOR_FAULT_SUFFIX for s in sensors)
-    fm = fault_model(sys, tuple(sensors), faults=SURFACES + sf)
-    det = detectability_table(fm)
-    iso, _ = isolability_matrix(fm)
-    out = []
-    for s, f in zip(sensors, sf):
-        if bool(det.loc[f, "detectable"]) and all(bool(iso.loc[f, o]) and bool(iso.loc[o, f])
-                                                  for o in fm.faults if o != f):
-            out.append(s[:-len("_pos")] if s.endswith("_pos") else s)
-    return tuple(out)
-
-
-def minimum_detectable_sensor_faults(rcfg, budget: float,
-                                     sensors: Sequence[str] = MDF_SENSORS) -> Dict[str, float]:
-    """The designer's minimum detectable sensor bias per measured signal (display units)
-    at the budget, with the sensors' stated noise (``fdi analyse --range-sensors``)."""
-    from toolbox.fdi.analysis.diagnosability import SENSOR_FAULT_SUFFIX, fault_model, range_sensor_std
-    from toolbox.fdi.analysis.mdf import minimum_detectable_faults
-
-    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
-    fm = fault_model(sys, tuple(sensors), None, range_sensor_std(rcfg.sensors, sensors))
-    m = minimum_detectable_faults(sys, fm, false_alarms_per_hour=budget)
-    out = {}
-    for s in sensors:
-        name = s[:-len("_pos")] if s.endswith("_pos") else s
-        out[name] = float(m.loc[s + SENSOR_FAULT_SUFFIX, "mdf_best_window"])
-    return out
-
-
-def _designer_linear(vt_fps: float, alt_ft: float):
-    from toolbox.fdi.thesis.pipeline import FDIConfig, plant_for
-
-    return plant_for(FDIConfig(vt_fps=vt_fps, alt_ft=alt_ft)).linear
-
-
-def minimum_detectable(rcfg, budget: float, sensors: Sequence[str] = DEFAULT_SENSORS) -> Dict[str, float]:
-    """The designer's minimum detectable step fault per surface (deg) at the budget."""
-    from toolbox.fdi.analysis.diagnosability import fault_model
-    from toolbox.fdi.analysis.mdf import minimum_detectable_faults
-
-    sys = _designer_linear(float(rcfg.vt_fps), float(rcfg.alt_ft))
-    m = minimum_detectable_faults(sys, fault_model(sys, tuple(sensors), faults=SURFACES),
-                                  false_alarms_per_hour=budget)
-    return {s: float(m.loc[s, "mdf_best_window"]) for s in SURFACES}
-
-
 @dataclass(frozen=True, eq=False)
 class BenchmarkRun:
     """The raw outcome of :func:`run_benchmark` (see :mod:`toolbox.fdi.benchmark.report`)."""
@@ -536,37 +467,6 @@ def _from_parts(parts, names, clock):
     for p in parts:
         clock.merge(*p[1]["_stages"])
     return pd.DataFrame(rows), secs, float(sum(p[1]["_fly"] for p in parts))
-
-
-def _run_overlapped(campaign, names, calibrating, budget, jobs, store, workers, init,
-                    progress, folder, clock, shipped):
-    """The blocks with the calibration beside them (:mod:`toolbox.fdi.benchmark.overlap`);
-    the calibrated designs' pickles into ``shipped``, the calibration's stages into
-    ``clock``."""
-    from toolbox.fdi.benchmark.overlap import run_overlapped
-
-    todo = list(range(len(jobs)))
-    if store is not None:
-        done = store.done()
-        todo = [i for i in todo if i not in done]
-    results: Dict[int, tuple] = {}
-
-    def finish(i, res):
-        if store is not None:
-            store.write(i, _frame(res[0], res[1], len(jobs[i][3])))
-        else:
-            results[i] = res
-
-    blobs = run_overlapped(_block_job, jobs, todo, names, calibrating,
-                           (campaign, tuple(calibrating), budget), workers, init, finish,
-                           [len(j[3]) for j in jobs], progress, folder)
-    stages = blobs.pop("_stages")
-    if stages is not None:
-        clock.merge(*stages)
-    shipped.update(blobs)
-    if store is not None:
-        return _from_frames([store.read(i) for i in range(len(jobs))], names, clock)
-    return _from_parts([results[i] for i in range(len(jobs))], names, clock)
 
 
 def n_blocks(campaign: BenchmarkCampaign, block: int = 32) -> int:
@@ -659,10 +559,12 @@ def run_benchmark(campaign: BenchmarkCampaign, designs: Optional[Sequence[str]] 
         raise InputError(f"{store.path} holds a different benchmark run than this one")
     if overlap:
         try:
-            scores, secs, fly_s = _run_overlapped(campaign, names, calibrating,
-                                                  float(false_alarms_per_hour), jobs, store,
-                                                  nw_local, init, progress, folder, clock,
-                                                  shipped)
+            from toolbox.fdi.benchmark.overlap import run_benchmark_blocks
+
+            scores, secs, fly_s = run_benchmark_blocks(campaign, names, calibrating,
+                                                       float(false_alarms_per_hour), jobs,
+                                                       store, nw_local, init, progress, folder,
+                                                       clock, shipped)
         finally:
             from toolbox.fdi.benchmark.overlap import drop_folder
 

@@ -25,15 +25,15 @@ flight control system's own commands. How it decides:
 4. Sensor failures (:mod:`toolbox.fdi.monitor.sensors`, :mod:`toolbox.fdi.monitor.airdata`):
    stuck outputs of every signal read (bit-identical updates), the gyros' noise, the
    gyros against the attitude's Euler kinematics (bias, drift, scale), and the angle of
-   attack, sideslip, accelerometers and airspeed against the designer's force model,
-   the sensor named by the point-mass kinematics' signatures.
+   attack, sideslip, accelerometers and airspeed against the designer's force model
+   (normal, lateral and longitudinal), the sensor named by the point-mass kinematics'
+   signatures.
 
 Budget: ``MonitorOptions.budget_share`` of the design's per-hour budget is split evenly
 over the three position monitors, ``MonitorOptions.sensor_share`` goes to the sensor
 monitors, the rest to the effectiveness monitor.
 
-Not covered: the altimeter's drift and the longitudinal accelerometer's bias or drift
-(their stuck outputs are); an accelerometer failure fed back by the FCS can be taken for
+Not covered: the altimeter's drift (its stuck output is); an accelerometer failure fed back by the FCS can be taken for
 the elevator's (or rudder's) loss of effectiveness, which it mimics.
 """
 from __future__ import annotations
@@ -77,8 +77,7 @@ class MonitorDesign(Design):
         True).
     airdata : bool
         With them, the air-data monitor (:mod:`toolbox.fdi.monitor.airdata`; default
-        True): alpha, beta, vt and the nz, ny accelerometers' bias and drift, at the cost
-        of the false alarms its force model's mismatch makes in manoeuvres
+        True): alpha, beta, vt and the nx, ny, nz accelerometers' bias and drift
         (docs/fdi_monitor.md).
     """
 

@@ -1,5 +1,5 @@
-"""Air-data and accelerometer monitor of the ``monitor`` design: the angle of attack, the
-normal accelerometer and the airspeed against the designer's force model.
+"""Air-data and accelerometer monitor of the ``monitor`` design: the angles of attack and
+sideslip, the three accelerometers and the airspeed against the designer's force model.
 
 The normal accelerometer reads the aerodynamic normal force, which depends on the
 air-relative angle of attack the vane measures (a gust moves both alike), so the
@@ -27,6 +27,14 @@ hypothesis gets a parameter of its own. A sensor is named only where its signatu
 "no sensor failed" (the references unmoved: the aircraft itself departs from the model,
 as a surface's loss of effectiveness makes it) by a likelihood-ratio test at 1e-3;
 otherwise the alarm is left to the effectiveness monitor's verdict.
+
+The longitudinal axis (``nx - nx_model``, with the thrust's share of the model's x force
+as a regressor at the stated mass-scale bound, and ``nx_floor_g`` added to its noise sd)
+has no kinematic reference to weigh - the airspeed's integrated kinematics carry the
+longitudinal gusts - so its alarm names the nx accelerometer, and only where the normal
+and lateral checks stay silent (a vane's, the airspeed's or a surface's failure also
+moves the x force). The monitor's share of the budget is split evenly over the three
+axes.
 """
 from __future__ import annotations
 
