@@ -232,11 +232,15 @@ class AirDataMonitor(NominalSignals):
             before = np.concatenate([a[:, :1], a[:, B - 1:(nb - 1) * B:B]], axis=1)
             return (ends - before) / self.T
 
+        held = max(int(self.delay[MEAS_NAMES.index(k)]) for k in
+                   _STATE_SIGNALS + ("nx", "ny", "nz", "elevator", "aileron", "rudder"))
         rs, phis = [], []
         for ax, (meas, lev, col) in enumerate((("nz", 1.0, 1), ("ny", 0.0, 0), ("nx", 0.0, 5))):
             nm = out[:, col].reshape(R, nb)
             acc, ang = self.AXES[ax]
             r = bm(self._sig(M, meas)) - nm
+            # the run's last samples are held by the delay alignment: no residual there
+            r[:, max(0, (n - held) // B - 1):] = np.nan
             der = np.zeros_like(nm)
             der[:, 1:-1] = (nm[:, 2:] - nm[:, :-2]) / (2 * self.T)
             rs.append(r)

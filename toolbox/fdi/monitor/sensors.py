@@ -274,6 +274,10 @@ class SensorMonitor(NominalSignals):
         gy = np.stack([self._sig(M, g) for g in GYROS], axis=2)
         gm = gy[:, B:(nb + 1) * B].reshape(R, nb, B, 3).mean(axis=2)   # blocks 1 .. nb
         e = gm - kin
+        # the last samples of a run are held by the delay alignment (each signal by its
+        # own delay): the blocks that reach them carry no information
+        held = max(int(self.delay[MEAS_NAMES.index(k)]) for k in GYROS + ("phi", "theta", "psi"))
+        e[:, max(0, (n - held - h) // B - 1):] = np.nan
         der = np.zeros_like(gm)
         der[:, 1:-1] = (gm[:, 2:] - gm[:, :-2]) / (2 * T)
         phi = np.stack([np.ones_like(gm), gm, der], axis=3)
