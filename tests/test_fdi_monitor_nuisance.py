@@ -117,3 +117,21 @@ def test_drawn_units_on_the_range_no_alarm_where_the_nominal_monitor_alarms():
     naive.prepare(kn)
     assert sum(len(v.alarm_starts_s) for v in robust.diagnose(batch)) == 0
     assert sum(bool(v.alarm_starts_s) for v in naive.diagnose(batch)) >= 6
+
+
+def test_noise_that_telescopes_over_a_window_has_its_own_variance():
+    """A residual made of a signal's differences (the attitude's noise in the gyros'
+    kinematic test) enters a window's sum only at its two ends: with ``sigma_ends`` the
+    long window's statistic is standard (mean 1/2), without it far below."""
+    from toolbox.fdi.monitor.nuisance import nuisance_glr
+
+    rng = np.random.default_rng(3)
+    R, m, sw, s = 200, 400, 0.1, 1.0
+    a = rng.normal(0.0, s, (R, m + 1))
+    r = rng.normal(0.0, sw, (R, m)) + np.diff(a, axis=1)
+    phi = np.ones((R, m, 1))
+    prior = np.array([1e-9])                              # no nuisance to estimate
+    g, _, _, _ = nuisance_glr(r, phi, sw, prior, 40, (16,), sigma_ends=np.sqrt(2.0) * s)
+    assert 0.4 < g[:, 50:].mean() < 0.6
+    g0, _, _, _ = nuisance_glr(r, phi, np.sqrt(sw ** 2 + 2 * s ** 2), prior, 40, (16,))
+    assert g0[:, 50:].mean() < 0.1
