@@ -27,6 +27,27 @@ COMMAND_MODULES = [
     "toolbox.cli.range",
 ]
 
+#: the commands each command module registers, with their one-line help: the top-level
+#: parser lists them without importing the modules, and only the module of the command
+#: asked for is imported and builds its parsers (a test checks this table against them)
+COMMANDS = {
+    "toolbox.cli.flight": (
+        ("trim", "trim the F-16 at a flight condition"),
+        ("linearize", "linearise the F-16 at a trimmed flight condition"),
+        ("simulate", "simulate the F-16 from trim and write a CSV")),
+    "toolbox.cli.fdi": (
+        ("fdi", "F-16 actuator fault detection and isolation"),),
+    "toolbox.cli.markets": (
+        ("lppl", "LPPL crash-time fits, the confidence indicator and its backtest"),
+        ("ews", "early warning system for stock-market crashes (signals approach, source ch. 6)")),
+    "toolbox.cli.report": (
+        ("reproduce", "run every study of the source and write DIR/report.html and "
+                      "DIR/report.md"),
+        ("demo", "the quick reproduction of the source (same as 'reproduce --quick')")),
+    "toolbox.cli.range": (
+        ("fly", "fly a range scenario (closed loop, turbulence, failures)"),),
+}
+
 
 class UsageError(Exception):
     """Raised by the parser instead of printing usage and exiting."""
@@ -246,11 +267,33 @@ def _version() -> str:
     return toolbox.__version__
 
 
-def build_parser() -> Parser:
+def _command_of(argv) -> Optional[str]:
+    """The command ``argv`` asks for (its first word), or None (no command, ``--help``)."""
+    for tok in argv:
+        if tok == "--":
+            continue
+        return None if tok.startswith("-") else tok
+    return None
+
+
+def build_parser(argv: Optional[List[str]] = None) -> Parser:
+    """The command line's parser.
+
+    Without ``argv``, every command's parsers are built (every command module imported).
+    With ``argv``, only the module of the command it asks for is imported and builds its
+    parsers; the other commands are listed by name and help (``COMMANDS``), so that
+    ``--help`` shows them all and a light command does not pay for the others' imports.
+    """
     parser = Parser(prog="faultcast", description="Fault detection and forecast in dynamical systems.")
     parser.add_argument("--version", action="version", version=f"faultcast {_version()}")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
+    wanted = None if argv is None else _command_of(argv)
     for name in COMMAND_MODULES:
+        listed = COMMANDS.get(name)
+        if argv is not None and listed is not None and wanted not in {c for c, _ in listed}:
+            for command, help_text in listed:   # named only: its module is not imported
+                sub.add_parser(command, help=help_text, add_help=False)
+            continue
         try:
             mod = importlib.import_module(name)
         except ImportError as exc:     # say which commands are missing, and why
@@ -293,10 +336,11 @@ def main(argv: Optional[List[str]] = None) -> int:
 def _main(argv: Optional[List[str]] = None) -> int:
     from toolbox import interrupt
 
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
-        args._argv = list(sys.argv[1:] if argv is None else argv)
+        args._argv = argv
         args._parser = parser
         if not getattr(args, "func", None):
             names = ", ".join(sorted(parser._subparsers._group_actions[0].choices))

@@ -33,7 +33,7 @@ def _study_actions() -> dict:
         acts = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
         return acts[0].choices[name]
 
-    return {a.dest: a for a in sub(sub(build_parser(), "fdi"), "study")._actions}
+    return {a.dest: a for a in sub(sub(build_parser(["fdi"]), "fdi"), "study")._actions}
 
 
 def _stored_value_ok(action, value) -> bool:

@@ -7,7 +7,8 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from models.f16 import NO_FAULT
 from toolbox.errors import InputError

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from typing import Dict, Optional, Tuple
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from models.f16 import F16Model, get_model
 from toolbox.errors import InputError

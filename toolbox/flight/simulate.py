@@ -19,7 +19,8 @@ from typing import Dict, Iterable, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from models.f16 import N_FAULT, NO_FAULT, F16Model, get_model
 from models.f16.parameters import RAD2DEG

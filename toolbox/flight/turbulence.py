@@ -36,7 +36,8 @@ from functools import lru_cache
 from typing import Tuple
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_lyapunov
+from toolbox.lazy import lazy_module
+sla = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
 
@@ -105,7 +106,7 @@ def _discretise(A, B, dt):
     M[:n, :n] = -A
     M[:n, n:] = B @ B.T
     M[n:, n:] = A.T
-    F = expm(M * dt)
+    F = sla.expm(M * dt)
     Phi = F[n:, n:].T
     Q = Phi @ F[:n, n:]
     return Phi, 0.5 * (Q + Q.T)
@@ -119,7 +120,7 @@ def _filters(tau: float, first_order: bool, dt_s: float):
 
     A, B, C = _shaping(tau, first_order)
     Phi, Q = _discretise(A, B, dt_s)
-    P = solve_discrete_lyapunov(Phi, Q)
+    P = sla.solve_discrete_lyapunov(Phi, Q)
     Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(Q.shape[0]))
     out = []
     for i in range(A.shape[0]):

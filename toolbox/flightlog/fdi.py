@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from toolbox.errors import DataError, InputError
 from toolbox.flightlog.convert import log_commands, log_measurements
@@ -122,11 +123,12 @@ def logs_knowledge(logs: Sequence[FlightLog], turbulence: str = "moderate"):
     return DesignerKnowledge.from_range(rcfg)
 
 
-def logs_batch(logs: Sequence[FlightLog], knowledge):
-    """The logs as one :class:`RunBatch` for ``knowledge`` (cut or padded to its length)."""
+def logs_batch(logs: Sequence[FlightLog], knowledge, steps: Optional[int] = None):
+    """The logs as one :class:`RunBatch` for ``knowledge`` (cut or padded to its length,
+    or to ``steps`` when given, at most its length)."""
     from toolbox.fdi.benchmark.design import RunBatch
 
-    n = knowledge.steps
+    n = knowledge.steps if steps is None else min(int(steps), knowledge.steps)
     runs = len(logs)
     M = np.full((runs, n, 16), np.nan)
     C = np.full((runs, n, 4), np.nan)
@@ -140,6 +142,14 @@ def logs_batch(logs: Sequence[FlightLog], knowledge):
         C[i, :k] = log_commands(l, knowledge.vt_fps, knowledge.alt_ft)[:k]
         valid[i] = k
     return RunBatch(knowledge, M, C, np.arange(n) * knowledge.dt_s, valid)
+
+
+def _log_steps(log: FlightLog, knowledge) -> int:
+    """The steps of a batch holding ``log``: its own, rounded up to whole residual samples
+    (a calibration on longer logs does not make a short log's detection run their length;
+    the steps beyond a log are missing data either way)."""
+    per = int(round(SAMPLE_S / knowledge.dt_s))
+    return min(knowledge.steps, -(-log.steps // per) * per)
 
 
 @dataclass(eq=False)
@@ -397,7 +407,7 @@ def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], 
     design offers them (``sample_statistics``)."""
     t0 = time.perf_counter()
     _check_log(log, cal)
-    batch = logs_batch([log], cal.knowledge)
+    batch = logs_batch([log], cal.knowledge, _log_steps(log, cal.knowledge))
     v = cal.design.diagnose(batch)[0]
     stats = None
     if hasattr(cal.design, "sample_statistics"):

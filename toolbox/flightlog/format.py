@@ -31,12 +31,14 @@ from __future__ import annotations
 
 import hashlib
 import io
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from toolbox.errors import DataError
 
@@ -369,10 +371,16 @@ def frame_fingerprint(frame: pd.DataFrame) -> str:
     return hashlib.sha256(buf.getvalue().encode()).hexdigest()
 
 
+def _is_frame(obj) -> bool:
+    """Whether ``obj`` is a DataFrame (without importing pandas: no DataFrame exists
+    before pandas is imported)."""
+    return "pandas" in sys.modules and isinstance(obj, pd.DataFrame)
+
+
 def read_log(log: Union[str, Path, pd.DataFrame], source: Optional[str] = None) -> FlightLog:
     """Read and check one log: a CSV or Parquet file, or a DataFrame in the same layout
     (``time_s`` as a column or as the index)."""
-    if isinstance(log, pd.DataFrame):
+    if _is_frame(log):
         frame = log
         if TIME_COLUMN not in frame.columns and frame.index.name == TIME_COLUMN:
             frame = frame.reset_index()
@@ -430,8 +438,8 @@ def log_paths(paths: Sequence[Union[str, Path]]) -> List[Path]:
 
 def read_logs(paths: Sequence[Union[str, Path, pd.DataFrame]]) -> List[FlightLog]:
     """Read every log of ``paths`` (files, folders or DataFrames)."""
-    frames = [p for p in paths if isinstance(p, pd.DataFrame)]
-    files = [p for p in paths if not isinstance(p, pd.DataFrame)]
+    frames = [p for p in paths if _is_frame(p)]
+    files = [p for p in paths if not _is_frame(p)]
     logs = [read_log(f, f"<DataFrame {i}>") for i, f in enumerate(frames)]
     if files:
         logs += [read_log(p) for p in log_paths(files)]

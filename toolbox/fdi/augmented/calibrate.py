@@ -29,7 +29,8 @@ from dataclasses import dataclass, replace
 from typing import Dict, Sequence, Tuple
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 

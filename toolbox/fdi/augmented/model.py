@@ -36,7 +36,8 @@ from dataclasses import dataclass
 from typing import Dict, Tuple
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
+from toolbox.lazy import lazy_module
+sla = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
 
@@ -245,7 +246,7 @@ def _van_loan(A, G, Qc, dt):
     M[:n, :n] = -A
     M[:n, n:] = G @ Qc @ G.T
     M[n:, n:] = A.T
-    E = expm(M * dt)
+    E = sla.expm(M * dt)
     F = E[n:, n:].T
     Q = F @ E[:n, n:]
     return F, 0.5 * (Q + Q.T)
@@ -255,7 +256,7 @@ def _zoh(A, B, dt):
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n], M[:n, n:] = A, B
-    E = expm(M * dt)
+    E = sla.expm(M * dt)
     return E[:n, :n], E[:n, n:]
 
 
@@ -320,7 +321,7 @@ def _dryden(view: DesignerView):
             A = np.array([[0.0, 1.0], [-1 / tau ** 2, -2 / tau]])
             B = np.array([[0.0], [1.0]])
             C = np.array([[1 / tau ** 2, np.sqrt(3) / tau]])
-        P = solve_continuous_lyapunov(A, -B @ B.T)
+        P = sla.solve_continuous_lyapunov(A, -B @ B.T)
         sd = float(np.sqrt((C @ P @ C.T)[0, 0]))
         blocks.append((A, B, C * (sig[i] / sd if sd > 0 else 0.0)))
     n = sum(b[0].shape[0] for b in blocks)
@@ -417,7 +418,7 @@ def build_model(view: DesignerView, opts: FilterOptions = FilterOptions()) -> Au
     P0c = np.zeros((nc, nc))
     P0c[:na, :na] = np.diag(np.full(na, 1e-10))
     if opts.gust_states:
-        Pg = solve_continuous_lyapunov(Ag, -Bg @ Bg.T * opts.gust_scale)
+        Pg = sla.solve_continuous_lyapunov(Ag, -Bg @ Bg.T * opts.gust_scale)
         P0c[na:k, na:k] = Pg
     if nd:
         dist = [AIRCRAFT_STATES.index(s) for s in DISTURBED]

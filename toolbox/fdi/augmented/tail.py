@@ -28,7 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 

@@ -29,7 +29,8 @@ from __future__ import annotations
 from typing import Dict, Iterable, Optional
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from toolbox.fdi.thesis.summaries import clopper_pearson, poisson_interval
 

@@ -36,7 +36,8 @@ from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.decision.windows import window_sums
@@ -370,7 +371,7 @@ class DetectionResult:
 
 def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Optional[int] = None,
                 window_s: Optional[float] = None, pf: float = 0.001, arm_time_s: float = 0.0,
-                t0_s: float = 0.0) -> DetectionResult:
+                t0_s: float = 0.0, threshold: Optional[float] = None) -> DetectionResult:
     """Windowed chi-square fault detection (source eq. 3.2-3.3).
 
     Parameters
@@ -391,6 +392,9 @@ def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Opti
         Crossings before this time are ignored for ``detected``/``detection_time_s``.
     t0_s : float
         Time of sample 0.
+    threshold : float, optional
+        ``chi2.isf(pf, N p)`` computed already (a caller that keeps it saves importing
+        SciPy's statistics); None: computed here.
     """
     if dt_s is None or not np.isfinite(dt_s) or dt_s <= 0:
         raise InputError(f"dt_s must be a positive sample time, got {dt_s}")
@@ -401,7 +405,7 @@ def chi2_detect(residuals: ArrayLike, V: ArrayLike, *, dt_s: float, window: Opti
         raise InputError(f"window of {N} samples ({N * dt_s:g} s) is longer than the run "
                          f"({n_steps} samples, {n_steps * dt_s:g} s)")
     dof = N * p
-    eps = chi2_threshold(pf, dof)
+    eps = chi2_threshold(pf, dof) if threshold is None else float(threshold)
     stat = windowed_statistic(r, V, N)
     arm = _arm_index(arm_time_s, dt_s, t0_s)
     if arm >= n_steps:

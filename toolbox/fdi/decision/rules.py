@@ -48,7 +48,10 @@ from dataclasses import dataclass
 from typing import List, Optional, Tuple
 
 import numpy as np
-from scipy import integrate, optimize, stats
+from toolbox.lazy import lazy_module
+integrate = lazy_module("scipy.integrate")
+optimize = lazy_module("scipy.optimize")
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 

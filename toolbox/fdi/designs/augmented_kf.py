@@ -26,7 +26,8 @@ from dataclasses import replace
 from typing import List, Optional
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput

@@ -81,6 +81,18 @@ class _DesignerBaseline(Design):
         z0 = np.asarray(self.plant.op.z, float).copy()
         z0[5] = np.radians(knowledge.heading_deg)
         self.z0 = z0
+        self._decisions = {}
+        self._decision(len(_OUTPUTS))     # kept (and pickled): detection needs no SciPy
+
+    def _decision(self, n_channels: int):
+        """The chi2 rule's ``(pf, threshold)`` for ``n_channels`` (computed once)."""
+        from toolbox.fdi.thesis.pipeline import chi2_decision
+
+        kept = self.__dict__.setdefault("_decisions", {})
+        p = int(n_channels)
+        if p not in kept:
+            kept[p] = chi2_decision(self.cfg, p)
+        return kept[p]
 
     # -------------------------------------------------------------- residuals
     def thesis_residuals(self, batch: RunBatch) -> np.ndarray:
@@ -132,7 +144,7 @@ class _DesignerBaseline(Design):
             if k < 1:
                 out.append(Verdict())
                 continue
-            det = detect_residuals(self.cfg, Z[i, :k], V)
+            det = detect_residuals(self.cfg, Z[i, :k], V, decision=self._decision(Z.shape[-1]))
             starts = tuple(float(t) for t in alarm_times(det))
             iso = None
             if starts:
@@ -157,7 +169,8 @@ class _DesignerBaseline(Design):
         out = []
         for i in range(batch.runs):
             k = int(min(nv[i], Z.shape[1]))
-            det = detect_residuals(self.cfg, Z[i, :k], V) if k else None
+            det = (detect_residuals(self.cfg, Z[i, :k], V, decision=self._decision(Z.shape[-1]))
+                   if k else None)
             st = np.asarray(det.statistic, float) if det is not None else np.zeros(0)
             t = (det.t0_s + det.dt_s * np.arange(st.size)) if det is not None else st
             out.append(pd.DataFrame({"statistic": st, "threshold": float(det.threshold)

@@ -70,7 +70,8 @@ import itertools
 from dataclasses import dataclass
 from typing import Dict, Optional, Sequence, Tuple
 
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from toolbox.errors import InputError
 

@@ -11,7 +11,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
+from toolbox.lazy import lazy_module
+sla = lazy_module("scipy.linalg")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError

@@ -41,12 +41,19 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy import optimize, signal, stats
+from toolbox.lazy import lazy_module
+optimize = lazy_module("scipy.optimize")
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
-from toolbox.fdi.monitor.residual import ActuatorLaw, actuator_replica
+from toolbox.fdi.monitor.residual import ActuatorLaw, actuator_replica, first_order_filter
 
 __all__ = ["IsolationOptions", "HypothesisFit", "isolate_surface", "KINDS"]
+
+#: the chi-square (1 degree of freedom) quantile exceeded with probability 1e-3,
+#: ``scipy.stats.chi2.isf(1e-3, 1)`` (a test checks it), as a number: importing SciPy's
+#: statistics for it would cost a detection most of a second
+CHI2_1DOF_AT_1E3 = 10.827566170662733
 
 KINDS = ("jam", "float", "runaway", "oscillatory", "none", "sensor_bias", "sensor_drift",
          "sensor_stuck")
@@ -227,8 +234,8 @@ def _osc_linear(pb: _Problem, t0s, freqs, base_paths):
     L = pb.steps.size
     ph = 2 * np.pi * freqs[:, None] * pb.steps[None, :] * pb.dt
     Z = np.zeros((freqs.size, 1))
-    fs0 = signal.lfilter([0.0, b], [1.0, -a], np.c_[Z, np.sin(ph)][:, :L + 1], axis=1)
-    fc0 = signal.lfilter([0.0, b], [1.0, -a], np.c_[Z, np.cos(ph)][:, :L + 1], axis=1)
+    fs0 = first_order_filter(0.0, b, a, np.c_[Z, np.sin(ph)][:, :L + 1])
+    fc0 = first_order_filter(0.0, b, a, np.c_[Z, np.cos(ph)][:, :L + 1])
     idx = pb.kx[None, :] - np.asarray(t0s)[:, None]            # (n_on, n)
     ok = idx >= 0
     idx = np.where(ok, idx, 0)
@@ -424,7 +431,7 @@ def isolate_surface(yc: np.ndarray, samp_steps: np.ndarray, delay: int, cmd: np.
     half = 1.96 * math.sqrt(s2 / yj.size + bias_sd ** 2)
     # a float is the jam that sticks at 0 deg: the jam's position parameter must earn its
     # place as a likelihood-ratio test at 1e-3 would demand, not only by ln n
-    extra = max(0.0, float(stats.chi2.isf(1e-3, 1)) - lnn)
+    extra = max(0.0, CHI2_1DOF_AT_1E3 - lnn)
     add("jam", ss, 2, t0, est, (est - half, est + half),
         {"position_deg": est, "offset_deg": est - float(pb.x_nom[t0])}, extra)
     # float: where it settles (the last quarter of the samples after the onset)

@@ -52,7 +52,8 @@ from typing import List
 
 import casadi as ca
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES

@@ -48,7 +48,8 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES
@@ -136,11 +137,40 @@ def _replica_loop(tg, x0, lo, hi, rate, gain, h):
     return x
 
 
+def first_order_filter(b0: float, b1: float, a: float, x: np.ndarray, z0=None) -> np.ndarray:
+    """The filter ``(b0 + b1 q^-1) / (1 - a q^-1)`` along the last axis of ``x``.
+
+    Computed as :func:`scipy.signal.lfilter` ``([b0, b1], [1, -a], x, zi=z0)`` computes
+    it (transposed direct form II: ``y = z + b0 x``, then ``z = b1 x - (-a) y``), so the
+    numbers are the same to the last bit, without importing :mod:`scipy.signal` (most of
+    a second). ``z0`` is the initial delay state, one per leading index (zero if None).
+    """
+    x = np.asarray(x, float)
+    n = x.shape[-1]
+    b0, b1, na = float(b0), float(b1), -float(a)
+    if x.ndim == 1:     # Python floats: the same IEEE arithmetic, faster per sample
+        z = 0.0 if z0 is None else float(np.asarray(z0, float).reshape(-1)[0])
+        out = []
+        for xk in x.tolist():
+            yk = z + b0 * xk
+            out.append(yk)
+            z = b1 * xk - na * yk
+        return np.array(out, float).reshape(n)
+    y = np.empty_like(x)
+    z = (np.zeros(x.shape[:-1]) if z0 is None
+         else np.array(np.broadcast_to(np.asarray(z0, float).reshape(x.shape[:-1]),
+                                       x.shape[:-1])))
+    for k in range(n):
+        xk = x[..., k]
+        yk = z + b0 * xk
+        y[..., k] = yk
+        z = b1 * xk - na * yk
+    return y
+
+
 def _fix_row(c, x, k, a, g, rate, h):
     """Redo one sequence in place from its first saturated step ``k``: exact scalar RK4
-    steps while the rate limit binds, the linear recursion (lfilter) in between."""
-    from scipy import signal
-
+    steps while the rate limit binds, the linear recursion in between."""
     n = c.size
     h2, h6 = 0.5 * h, h / 6.0
     while k < n:
@@ -156,7 +186,7 @@ def _fix_row(c, x, k, a, g, rate, h):
                 break
         if k >= n:
             return
-        x[k + 1:] = signal.lfilter([1.0 - a], [1.0, -a], c[k:], zi=[a * x[k]])[0]
+        x[k + 1:] = first_order_filter(1.0 - a, 0.0, a, c[k:], a * x[k])
         sat = np.abs(g * (c[k:] - x[k:n])) > rate * (1 + 1e-9)
         if not sat.any():
             return
@@ -174,7 +204,7 @@ def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s:
     ``fast``: for long runs. While ``|gain (target - x)|`` stays within the rate limit no
     RK4 stage saturates (each later stage is smaller), so the step is the linear
     recursion ``x+ = a x + (1 - a) target`` (``a`` the RK4 polynomial of ``gain dt``),
-    run by :func:`scipy.signal.lfilter`; where a sequence reaches the rate limit it is
+    run by :func:`first_order_filter`; where a sequence reaches the rate limit it is
     stepped exactly until the limit lets go, then filtered again.
     """
     tg = np.asarray(targets, float)
@@ -186,8 +216,6 @@ def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s:
     h = float(dt_s)
     if not fast:
         return _replica_loop(tg, x0, lo, hi, rate, gain, h)
-    from scipy import signal
-
     shp = tg.shape
     S, n = shp[-1], shp[-2]
     T = tg.reshape(-1, n, S)
@@ -197,8 +225,7 @@ def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s:
     for j in range(S):
         gh = gain[j] * h
         a = 1 - gh + gh ** 2 / 2 - gh ** 3 / 6 + gh ** 4 / 24
-        x[:, 1:, j] = signal.lfilter([1.0 - a], [1.0, -a], T[:, :, j], axis=1,
-                                     zi=a * X0[:, j:j + 1])[0]
+        x[:, 1:, j] = first_order_filter(1.0 - a, 0.0, a, T[:, :, j], a * X0[:, j])
         sat = np.abs(gain[j] * (T[:, :, j] - x[:, :-1, j])) > rate[j] * (1 + 1e-9)
         for r in np.flatnonzero(sat.any(axis=1)):
             _fix_row(T[r, :, j], x[r, :, j], int(np.argmax(sat[r])), a, gain[j], rate[j], h)

@@ -46,7 +46,8 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy import stats
+from toolbox.lazy import lazy_module
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES

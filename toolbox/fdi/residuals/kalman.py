@@ -25,7 +25,8 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy import linalg
+from toolbox.lazy import lazy_module
+linalg = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
 

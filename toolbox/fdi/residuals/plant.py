@@ -25,7 +25,8 @@ from functools import cached_property
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
-import scipy.linalg as sla
+from toolbox.lazy import lazy_module
+sla = lazy_module("scipy.linalg")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError

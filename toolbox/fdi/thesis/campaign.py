@@ -35,7 +35,8 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from toolbox.errors import InputError
 

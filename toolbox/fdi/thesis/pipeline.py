@@ -25,10 +25,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import lru_cache, partial
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import pandas as pd
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.fdi.thesis.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs, outcome_from_detection, run_campaign)
@@ -154,33 +155,48 @@ class FDIConfig:
         return self.noise.sample_s
 
 
+def chi2_decision(cfg: FDIConfig, n_channels: int) -> Tuple[float, float]:
+    """The chi2 rule's per-test false-alarm probability and the threshold it gives for
+    ``n_channels`` at the configuration's budget (``cfg.decision == "chi2"``, a budget per
+    hour): what :func:`detect_residuals` tests with, for a design to compute once (SciPy's
+    statistics and a root search) and keep."""
+    from toolbox.fdi.decision.detection import chi2_threshold
+    from toolbox.fdi.decision.rules import Decision
+    from scipy import stats
+
+    p = int(n_channels)
+    rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
+    eta = rule.threshold(p)
+    pf = float(stats.chi2.sf(eta, cfg.window * p))
+    if not pf > 0:
+        raise InputError(f"a budget of {cfg.false_alarms_per_hour:g} false alarms per hour "
+                         "gives a test probability below what a float can hold")
+    return pf, float(chi2_threshold(pf, int(cfg.window) * p))
+
+
 def detect_residuals(cfg: FDIConfig, residuals: np.ndarray, V: np.ndarray, *,
-                     arm_time_s: float = 0.0):
+                     arm_time_s: float = 0.0, decision: Optional[Tuple[float, float]] = None):
     """The configuration's decision rule on residuals ``(n, p)`` or ``(B, n, p)``.
 
     Returns a :class:`toolbox.fdi.decision.detection.DetectionResult` for every rule (for CUSUM
     and GLR ``dof`` is the number of channels and ``pf`` the per-sample false-alarm
     probability the budget implies), so isolation and the campaign summaries treat all
-    rules alike.
+    rules alike. ``decision``: the chi2 rule's ``(pf, threshold)`` for these residuals'
+    channels as :func:`chi2_decision` gives them, if computed already.
     """
     from toolbox.fdi.decision.rules import Decision
     from toolbox.fdi.decision.detection import DetectionResult, as_residuals
-    from scipy import stats
 
     if cfg.false_alarms_per_hour is None:
         return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=cfg.pf,
                            t0_s=cfg.sample_s, arm_time_s=arm_time_s)
     r = as_residuals(residuals, missing=True)
     p = r.shape[-1]
-    rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
     if cfg.decision == "chi2":
-        eta = rule.threshold(p)
-        pf = float(stats.chi2.sf(eta, cfg.window * p))
-        if not pf > 0:
-            raise InputError(f"a budget of {cfg.false_alarms_per_hour:g} false alarms per hour "
-                             "gives a test probability below what a float can hold")
+        pf, eps = chi2_decision(cfg, p) if decision is None else decision
         return chi2_detect(residuals, V, dt_s=cfg.sample_s, window=cfg.window, pf=pf,
-                           t0_s=cfg.sample_s, arm_time_s=arm_time_s)
+                           t0_s=cfg.sample_s, arm_time_s=arm_time_s, threshold=eps)
+    rule = Decision(cfg.decision, float(cfg.false_alarms_per_hour), cfg.sample_s, int(cfg.window))
     res = rule.detect(residuals, V, arm_time_s=arm_time_s, t0_s=cfg.sample_s)
     alarms = np.atleast_2d(res.alarms)
     first = np.array([int(np.argmax(a)) if a.any() else -1 for a in alarms])

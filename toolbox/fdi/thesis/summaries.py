@@ -8,8 +8,9 @@ from __future__ import annotations
 from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
-import pandas as pd
-from scipy import stats
+from toolbox.lazy import lazy_module
+pd = lazy_module("pandas")
+stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.thesis.campaign import NO_FAULT
