@@ -10,8 +10,10 @@
 * the cost of ``fly --truth jsbsim``: over ``N`` runs (default 10) of the benchmark's
   flight (30 s at 100 Hz, moderate turbulence, pitch and roll doublets), the median time
   inside JSBSim's own stepping (``FGFDMExec.run``), its loading and trim, and the whole
-  run, and what the adapter adds as a share of the stepping. The machine is shared:
-  quote ``uptime`` with the figures.
+  run, and what the adapter adds as a share of the stepping (the median over the runs
+  of each run's share); and the largest difference between a run's record read through
+  the adapter's property nodes and read property by property by name (0: the same
+  numbers). The machine is shared: quote ``uptime`` with the figures.
 """
 from __future__ import annotations
 
@@ -57,6 +59,7 @@ def stepping(runs: int = 10):
     cfg = default_range_config()
     fly_jsbsim(cfg, 0, 0)      # warm: imports, first load
     rec = [fly_jsbsim(cfg, 0, i) for i in range(int(runs))]
+    agree = by_name_difference(cfg)
     step = np.array([r.step_s for r in rec])
     own = np.array([r.jsbsim_s for r in rec])
     total = np.array([r.total_s for r in rec])
@@ -67,7 +70,30 @@ def stepping(runs: int = 10):
             "adapter_s": float(np.median(total - own)),
             "adapter_share_of_stepping": float(np.median((total - own) / step)),
             "adapter_share_of_jsbsim": float(np.median((total - own) / own)),
+            "adapter_share_of_stepping_runs": [float(x) for x in (total - own) / step],
+            "record_vs_by_name_max_abs": agree,
             "load_average_1min": _load()}
+
+
+def by_name_difference(cfg) -> float:
+    """The largest difference between a run's record read through the adapter's cached
+    property nodes and the same run read property by property by name (JSBSim's own
+    lookup), over every recorded array, fault-free and with an elevator jam (0: the
+    same numbers)."""
+    import numpy as np
+
+    from toolbox.flight.failures import ActuatorFailure
+    from toolbox.flight.jsbsim_truth import JSBSimF16, fly_jsbsim
+
+    worst = 0.0
+    for fails in ((), [ActuatorFailure("jam", ("elevator",), onset_s=10.0, offset_deg=2.0)]):
+        ref = JSBSimF16(cfg.dt_s)
+        ref.read_by_name()
+        a = fly_jsbsim(cfg, 0, 1, failures=fails)
+        b = fly_jsbsim(cfg, 0, 1, failures=fails, executive=ref)
+        for k in ("truth", "measurements", "commands", "positions", "thrust_lbf", "intended"):
+            worst = max(worst, float(np.max(np.abs(getattr(a, k) - getattr(b, k)))))
+    return worst
 
 
 def _load():
@@ -111,6 +137,8 @@ def main(argv=None) -> int:
           f"of the stepping ({100 * cost['adapter_share_of_jsbsim']:.0f}% of JSBSim's own time)"
           + (f"; load average {cost['load_average_1min']:.1f}"
              if cost["load_average_1min"] is not None else ""))
+    print(f"  the record by property nodes against by property name: largest difference "
+          f"{cost['record_vs_by_name_max_abs']:.3g}")
     return 0
 
 

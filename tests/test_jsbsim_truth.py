@@ -117,6 +117,22 @@ def test_failures_act_on_the_aerodynamics_surface(kind, surface, extra, check):
     assert np.abs(run.commands[150:, 1 + j] - p[150:]).max() > 0.5
 
 
+def test_the_record_read_by_nodes_is_jsbsim_properties_read_by_name():
+    """The step loop's reads through cached property nodes give what JSBSim's lookup by
+    property name gives, bit for bit, with and without a failure holding a surface."""
+    from toolbox.flight.jsbsim_truth import JSBSimF16, fly_jsbsim
+
+    cfg = RangeConfig(duration_s=3.0, turbulence=Turbulence(severity="moderate"))
+    for fails in ((), [ActuatorFailure("jam", ("elevator",), onset_s=1.0, offset_deg=2.0)]):
+        ref = JSBSimF16(0.01)
+        ref.read_by_name()
+        a = fly_jsbsim(cfg, 5, 1, failures=fails)
+        b = fly_jsbsim(cfg, 5, 1, failures=fails, executive=ref)
+        for k in ("truth", "measurements", "commands", "positions", "thrust_lbf", "intended"):
+            assert np.array_equal(getattr(a, k), getattr(b, k)), k
+        assert a.truth.shape == (300, 13) and np.ptp(a.truth[:, 1]) > 0
+
+
 def test_a_held_surface_is_written_only_when_it_moves():
     """A jam moves the surface at the actuator's rate to its offset, then holds it: the
     adapter writes JSBSim's property on those few steps only, and the hold stays

@@ -98,6 +98,14 @@ STATE_PROPS = (("p", "velocities/p-rad_sec"), ("q", "velocities/q-rad_sec"),
                ("nz", "accelerations/Nz"))
 
 
+def _reader(getters):
+    """One function returning ``tuple(g() for g in getters)``, its calls written out."""
+    names = [f"g{i}" for i in range(len(getters))]
+    src = (f"lambda {', '.join(f'{n}={n}' for n in names)}: "
+           f"({', '.join(n + '()' for n in names)},)")
+    return eval(src, {"__builtins__": {}}, dict(zip(names, getters)))   # noqa: S307
+
+
 class JSBSimF16:
     """One JSBSim executive with the installed F-16 loaded (reused across runs).
 
@@ -147,6 +155,19 @@ class JSBSimF16:
         if any(nd is None for nd in self.read_nodes + self.write_nodes + [self.hdot_node]):
             raise InputError("JSBSim's f16 lacks a property this adapter reads")
         self.getters = [nd.get_double_value for nd in self.read_nodes]
+        # the whole record of a step in one call, as a tuple (20 or 22 bound reads
+        # without a loop or a list in between: this call is most of the adapter's cost)
+        self.read_all = _reader(self.getters)
+        self.read_free = _reader(self.getters[:20])
+        self.read_names = tuple(names)
+
+    def read_by_name(self) -> None:
+        """Make this executive's step loop read its record property by property by name
+        (``fdm[name]``, JSBSim's own lookup) instead of by the cached nodes: slower, the
+        reference the node reads are checked against (bench.jsbsim, the tests)."""
+        fdm, names = self.fdm, self.read_names
+        self.read_all = lambda: tuple(fdm[p] for p in names)
+        self.read_free = lambda: tuple(fdm[p] for p in names[:20])
 
     # ------------------------------------------------------------------ set-up
     def reset(self, vt_fps: float, alt_ft: float, heading_deg: float = 0.0,
@@ -408,6 +429,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     step_s = 0.0
     # without a failure the aerodynamics reads the FCS's positions: no need to read both
     getters = ex.getters if fails else ex.getters[:20]
+    read = ex.read_all if fails else ex.read_free
     hdot = ex.hdot_node.get_double_value
     w_pitch, w_roll, w_th = (nd.set_double_value for nd in ex.write_nodes)
     consts = np.array([[np.degrees(SURFACE_PROPS[s][3]), SURFACE_PROPS[s][4]] for s in SURFACES])
@@ -440,7 +462,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         injector = _Injector(ex, fails, dt, consts) if fails else None
         m = n                                    # samples recorded
         for k in range(n):
-            v = [g() for g in getters]
+            v = read()
             put(v)
             if not k % every:
                 # the envelope (checked at the pilot's rate; the record is cut at the first
