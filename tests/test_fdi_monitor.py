@@ -289,3 +289,27 @@ def test_fault_free_rate_over_many_flight_hours():
         hours += 60 * 60.0 / 3600
     assert n_alarm == 0
     assert 60.0 < n_hi / hours < 300.0
+
+
+def test_first_order_filter_is_lfilter_to_the_bit():
+    """The monitor's filters without scipy.signal: the same numbers as
+    ``scipy.signal.lfilter`` (missing samples included), 1-D and batched, with and
+    without an initial state; the jam's likelihood-ratio constant is SciPy's."""
+    from scipy import signal
+
+    from toolbox.fdi.monitor.isolation import CHI2_1DOF_AT_1E3
+    from toolbox.fdi.monitor.residual import first_order_filter
+
+    rng = np.random.default_rng(4)
+    a, b = 0.83, 0.17
+    for shape in ((9,), (3, 400), (2, 3, 50), (12, 40)):   # few rows, and a batch
+        x = rng.normal(size=shape)
+        x.flat[4] = np.nan
+        z0 = rng.normal(size=shape[:-1] or (1,))
+        zi = (a * z0).reshape(shape[:-1] + (1,))
+        ref = signal.lfilter([1 - a], [1, -a], x, axis=-1, zi=zi)[0]
+        assert np.array_equal(first_order_filter(1 - a, 0.0, a, x, a * z0), ref,
+                              equal_nan=True)
+        assert np.array_equal(first_order_filter(0.0, b, a, x),
+                              signal.lfilter([0.0, b], [1, -a], x, axis=-1), equal_nan=True)
+    assert CHI2_1DOF_AT_1E3 == float(stats.chi2.isf(1e-3, 1))

@@ -49,6 +49,46 @@ def test_parquet_and_dataframe_read_the_same(tmp_path):
     assert np.array_equal(log_measurements(a), log_measurements(b), equal_nan=True)
 
 
+@pytest.mark.parametrize("extra", [
+    {},
+    {"fault_onset_s": 1.0, "fault_kind": "jam", "fault_target": "elevator",
+     "fault_size": 2.0, "fault_value": -0.5, "range_mode": "hold"},
+    {"fault_onset_s": np.nan, "fault_kind": np.nan, "fault_target": np.nan},
+    {"elevator_deg": 0.1, "note": "x y"},
+])
+def test_a_plain_csv_reads_as_pandas_reads_it(tmp_path, extra):
+    """A plain CSV is read without pandas (the command line's start-up): the same log,
+    to the bit, as pandas' reading of the same file, labels included; a file that is not
+    plain (here a blank cell) is read, and refused, the pandas way."""
+    import hashlib
+    import io
+
+    import toolbox.flightlog.format as fmt
+
+    rng = np.random.default_rng(2)
+    f = _frame(p_dps=rng.normal(size=200) * 1e-7, q_dps=rng.normal(size=200) * 3.3, **extra)
+    p = _csv(tmp_path, f)
+    data = p.read_bytes()
+    fp = hashlib.sha256(data).hexdigest()
+    plain = fmt._plain_csv(data, str(p), fp)
+    ref = fmt._from_frame(pd.read_csv(io.BytesIO(data), skipinitialspace=True,
+                                      low_memory=False, index_col=False), str(p), True, fp)
+    assert plain is not None
+    assert plain.signals.keys() == ref.signals.keys()
+    assert all(np.array_equal(plain.signals[k], ref.signals[k]) for k in ref.signals)
+    assert np.array_equal(plain.time_s, ref.time_s) and plain.dt_s == ref.dt_s
+    assert (plain.label, plain.extras, plain.notes, plain.fingerprint) == (
+        ref.label, ref.extras, ref.notes, ref.fingerprint)
+    text = data.decode().splitlines()
+    cells = text[5].split(",")
+    cells[1] = ""
+    text[5] = ",".join(cells)
+    (tmp_path / "blank.csv").write_text("\n".join(text) + "\n")
+    assert fmt._plain_csv((tmp_path / "blank.csv").read_bytes(), "b", "") is None
+    with pytest.raises(DataError, match="line 6: p_dps is not a finite number"):
+        read_log(tmp_path / "blank.csv")
+
+
 def test_throttle_and_thrust_are_inverse():
     th = np.linspace(0.0, 1.0, 41)
     T = throttle_to_thrust(th, 500.0, 15000.0)

@@ -101,6 +101,35 @@ def test_calibrate_detect_and_benchmark_through_the_command_line(logs, tmp_path,
         (6 + 6 + 3) / 3600.0)
 
 
+def test_detection_on_a_log_imports_no_scipy_statistics(logs, tmp_path):
+    """``fdi detect --log`` with the monitor's and the EKF's calibrations, as a new
+    process: neither SciPy's statistics nor its signal processing is imported (they
+    cost a detection most of a second), and the verdict is the in-process one."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    free = [read_log(p) for p in sorted((logs / "free").iterdir())]
+    for name in ("monitor", "ekf"):
+        cal = tmp_path / name
+        save_calibration(calibrate_logs(free, name), str(cal))
+        code = (f"import sys, json; sys.path.insert(0, {str(root)!r})\n"
+                "from toolbox.cli import main\n"
+                f"rc = main(['fdi', 'detect', '--log', {str(logs / 'jam.csv')!r}, "
+                f"'--calibration', {str(cal)!r}, '--json'])\n"
+                "print(json.dumps({'rc': rc, 'mods': sorted(sys.modules)}))\n")
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=root, timeout=600)
+        lines = r.stdout.strip().splitlines()
+        det, js = json.loads(lines[-2]), json.loads(lines[-1])
+        assert js["rc"] == 0, r.stderr
+        heavy = {"scipy.stats", "scipy.signal", "scipy.optimize", "control"} & set(js["mods"])
+        assert not heavy, (name, sorted(heavy))
+        ref, _ = detect_log(read_log(logs / "jam.csv"), load_calibration(str(cal)))
+        assert det["alarm_starts_s"] == ref["alarm_starts_s"] and det["isolated"] == ref["isolated"]
+
+
 def test_a_calibration_from_other_columns_is_refused(logs, tmp_path, capsys):
     """Calibrated with the surface positions, a log without them is refused naming the
     first missing column; so is calibrating on logs without a column the design reads."""

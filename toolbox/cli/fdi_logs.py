@@ -95,7 +95,7 @@ def cmd_detect_log(args) -> int:
         check_output_path(out)
     log = read_log(args.log)
     cal = load_calibration(args.calibration)
-    res, frame = detect_log(log, cal)
+    res, frame = detect_log(log, cal, frame=out is not None)
     if out is not None:
         write_csv(frame, out, index=False)
         res["out"] = str(out)

@@ -401,16 +401,18 @@ def _check_log(log: FlightLog, cal: LogCalibration) -> None:
                         f"is {cal.knowledge.dt_s:g} s")
 
 
-def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], pd.DataFrame]:
+def detect_log(log: FlightLog, cal: LogCalibration, frame: bool = True
+               ) -> Tuple[Dict[str, object], Optional[pd.DataFrame]]:
     """The design's verdict on one log and its per-sample statistics: ``time_s``, the
     alarms started so far, and the design's decision statistic and threshold where the
-    design offers them (``sample_statistics``)."""
+    design offers them (``sample_statistics``); with ``frame=False`` the verdict alone
+    (None for the statistics: neither computed nor pandas imported)."""
     t0 = time.perf_counter()
     _check_log(log, cal)
     batch = logs_batch([log], cal.knowledge, _log_steps(log, cal.knowledge))
     v = cal.design.diagnose(batch)[0]
     stats = None
-    if hasattr(cal.design, "sample_statistics"):
+    if frame and hasattr(cal.design, "sample_statistics"):
         stats = cal.design.sample_statistics(batch)[0]
     starts = [float(s) + log.t0_s for s in v.alarm_starts_s]
     res = {"log": log.source, "design": cal.design_name,
@@ -428,6 +430,9 @@ def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], 
         res["label"] = log.label.label
         res["score"] = {k: s[k] for k in ("false_alarms", "detected", "delay_s",
                                           "isolation_correct")}
+    if not frame:
+        res["seconds"] = time.perf_counter() - t0
+        return _json(res), None
     t = log.time_s[:batch.knowledge.steps] + log.t0_s
     frame = pd.DataFrame({"time_s": t})
     frame["alarms_started"] = np.searchsorted(np.asarray(starts), t, side="right")

@@ -333,6 +333,19 @@ def _from_frame(frame: pd.DataFrame, source: str, csv: bool, fingerprint: str) -
         raise DataError(f"log {source} has no time_s column")
     number_cols = [c for c in NUMBER_COLUMNS if c in cols]
     vals = {c: _numbers(frame, c, source, csv) for c in number_cols}
+    return _checked(cols, vals, frame, source, csv, fingerprint)
+
+
+def _checked(cols: List[str], vals: Dict[str, np.ndarray], frame, source: str, csv: bool,
+             fingerprint: str, plain: bool = False) -> FlightLog:
+    """The log from its columns' names and number columns (and the frame or the plain
+    CSV's label cells, for the labels; None: no label columns): the checks after the
+    numbers are read."""
+    if plain:
+        _check_names(cols, source)
+        if TIME_COLUMN not in cols:
+            raise DataError(f"log {source} has no time_s column")
+    vals = dict(vals)
     t = vals.pop(TIME_COLUMN)
     dt, uniform = _grid(t, source, csv)
     if "throttle" in vals:
@@ -341,7 +354,7 @@ def _from_frame(frame: pd.DataFrame, source: str, csv: bool, fingerprint: str) -
         if bad.any():
             i = int(np.argmax(bad))
             raise DataError(f"{_where(source, csv, i)}: throttle {th[i]:g} is outside 0..1")
-    label = _labels(frame, source, csv)
+    label = _labels(frame, source, csv) if frame is not None else None
     notes = []
     t0 = float(t[0])
     if uniform:
@@ -369,6 +382,93 @@ def frame_fingerprint(frame: pd.DataFrame) -> str:
     buf = io.StringIO()
     frame.to_csv(buf, index=False)
     return hashlib.sha256(buf.getvalue().encode()).hexdigest()
+
+
+#: the characters of a plain decimal number (what :func:`_plain_csv` reads itself)
+_NUMBER_CHARS = frozenset("0123456789+-.eE ")
+
+
+def _plain_csv(data: bytes, name: str, fp: str) -> Optional[FlightLog]:
+    """A plain CSV log read without pandas (whose import costs a detection a large part
+    of a second), or None for pandas to read and refuse it as :func:`read_log` does.
+
+    Plain: UTF-8 without quotes, a header of distinct non-empty names, every line with
+    the header's number of fields, every number column of the format made of finite
+    numbers only (NumPy's reader), each label column constant. Whatever is not plain -
+    a blank or text cell, NaN, a ragged line, a label that changes - goes the pandas
+    way, so every refusal keeps its one wording. The numbers and labels are the ones
+    pandas reads (tested).
+    """
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    if text.startswith("\ufeff") or '"' in text or "\r" in text:
+        return None
+    lines = text.split("\n")
+    while lines and lines[-1] == "":
+        lines.pop()
+    if len(lines) < 3 or any(not ln.strip() for ln in lines):
+        return None
+    header = [h.lstrip(" ") for h in lines[0].split(",")]
+    w = len(header)
+    if (len(set(header)) != w or any(not c.strip() for c in header)
+            or any(ln.count(",") != w - 1 for ln in lines)):
+        return None
+    n = len(lines) - 1
+    wanted = [j for j, c in enumerate(header) if c in NUMBER_COLUMNS]
+    try:
+        num = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, usecols=wanted,
+                         dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        return None
+    if num.shape != (n, len(wanted)) or not np.isfinite(num).all():
+        return None
+    vals = {header[j]: num[:, i].copy() for i, j in enumerate(wanted)}
+    labels = _plain_labels(header, lines[1:], n)
+    if labels is False:
+        return None
+    return _checked(header, vals, labels, name, True, fp, plain=True)
+
+
+class _LabelCells(dict):
+    """A plain log's label columns as :func:`_labels` reads a frame's: column -> values."""
+
+    @property
+    def columns(self):
+        return list(self)
+
+
+def _plain_labels(header, body, n):
+    """The label columns of a plain CSV as pandas types them (blank: NaN; a number: a
+    float; else the text), each constant over the log; None without label columns,
+    False where only pandas should read them (a label that changes, a number where a
+    name belongs)."""
+    present = [j for j, c in enumerate(header) if c in LABEL_COLUMNS + LABEL_FIGURES]
+    if not present:
+        return None
+    out = _LabelCells()
+    last = max(present)
+    rows = [ln.split(",", last + 1) for ln in body]
+    for j in present:
+        c = header[j]
+        first = rows[0][j]
+        if any(r[j] != first for r in rows):
+            return False
+        text = first.strip()
+        if not text:
+            value = float("nan")
+        elif set(text) <= _NUMBER_CHARS:
+            if c in ("fault_kind", "fault_target"):
+                return False
+            try:
+                value = float(text)
+            except ValueError:
+                return False
+        else:
+            value = text
+        out[c] = [value] * n
+    return out
 
 
 def _is_frame(obj) -> bool:
@@ -404,6 +504,9 @@ def read_log(log: Union[str, Path, pd.DataFrame], source: Optional[str] = None) 
         if TIME_COLUMN not in frame.columns and frame.index.name == TIME_COLUMN:
             frame = frame.reset_index()
         return _from_frame(frame, name, False, fp)
+    fast = _plain_csv(data, name, fp)
+    if fast is not None:
+        return fast
     try:
         frame = pd.read_csv(io.BytesIO(data), skipinitialspace=True, low_memory=False,
                             index_col=False)

@@ -156,6 +156,14 @@ def first_order_filter(b0: float, b1: float, a: float, x: np.ndarray, z0=None) -
             out.append(yk)
             z = b1 * xk - na * yk
         return np.array(out, float).reshape(n)
+    lead = x.shape[:-1]
+    rows = int(np.prod(lead))
+    if rows <= 8:       # a few sequences (one log): each in Python floats
+        zs = (np.zeros(rows) if z0 is None
+              else np.broadcast_to(np.asarray(z0, float).reshape(lead), lead).reshape(rows))
+        flat = x.reshape(rows, n)
+        return np.stack([first_order_filter(b0, b1, a, flat[i], zs[i:i + 1])
+                         for i in range(rows)]).reshape(x.shape) if rows else x.copy()
     y = np.empty_like(x)
     z = (np.zeros(x.shape[:-1]) if z0 is None
          else np.array(np.broadcast_to(np.asarray(z0, float).reshape(x.shape[:-1]),
@@ -186,11 +194,21 @@ def _fix_row(c, x, k, a, g, rate, h):
                 break
         if k >= n:
             return
-        x[k + 1:] = first_order_filter(1.0 - a, 0.0, a, c[k:], a * x[k])
-        sat = np.abs(g * (c[k:] - x[k:n])) > rate * (1 + 1e-9)
-        if not sat.any():
+        # the linear recursion (first_order_filter's arithmetic) up to the next sample
+        # where the rate limit binds again, sample by sample: filtering the whole rest
+        # at every saturation would cost the square of the run's length
+        b0, lim = 1.0 - a, rate * (1 + 1e-9)
+        z = a * float(x[k])
+        while k < n:
+            ck = float(c[k])
+            if abs(g * (ck - float(x[k]))) > lim:
+                break
+            yk = z + b0 * ck
+            x[k + 1] = yk
+            z = 0.0 * ck + a * yk
+            k += 1
+        else:
             return
-        k += int(np.argmax(sat))
 
 
 def actuator_replica(targets: np.ndarray, x0, laws: Sequence[ActuatorLaw], dt_s: float,
