@@ -53,12 +53,13 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from models.f16 import F16Model, get_model
 from models.f16.atmosphere import air_data
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 
 class _LazyControl:

@@ -7,13 +7,14 @@ from typing import Dict, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from models.f16 import NO_FAULT
 from toolbox.errors import InputError
 from toolbox.flight.control import (DEG, ct, MEAS_NAMES, MEAS_Y_INDEX, N_XC, FCSDesign,
                                     fcs_function, get_design, reference_vector)
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 
 #: mode configurations analysed: full autopilot, and the stability augmentation alone

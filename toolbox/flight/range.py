@@ -25,8 +25,6 @@ from dataclasses import dataclass, field
 from typing import Dict, Optional, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from models.f16 import F16Model, get_model
 from toolbox.errors import InputError
@@ -39,6 +37,9 @@ from toolbox.flight.manoeuvres import Manoeuvre, pilot_script
 from toolbox.flight.sensors import DISPLAY_UNITS, TO_MODEL, SensorSuite
 from toolbox.flight.truth import NOMINAL_UNC, UNC_NAMES
 from toolbox.flight.turbulence import Turbulence, Wind
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 AERO_MODELS = ("lofi", "hifi")
 #: default uncertainty of the true aircraft (uniform, +- half-widths about nominal)

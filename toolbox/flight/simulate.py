@@ -19,8 +19,6 @@ from typing import Dict, Iterable, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from models.f16 import N_FAULT, NO_FAULT, F16Model, get_model
 from models.f16.parameters import RAD2DEG
@@ -30,6 +28,9 @@ from toolbox.errors import InputError, SimulationError
 from toolbox.fdi.thesis.faults import ActuatorFault, fault_input
 from toolbox.flight.validity import (cvodes_message, extrapolation_allowed, quiet_native_output,
                                      run_departure, run_violation)
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 CHUNK = 50
 #: CVODES integrates this many samples per call, checking the run between calls

@@ -36,10 +36,11 @@ from functools import lru_cache
 from typing import Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-sla = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+sla = lazy_module("scipy.linalg")
 
 KT_TO_FPS = 1.6878098571
 SEVERITIES = ("none", "light", "moderate", "severe")

@@ -19,11 +19,12 @@ from __future__ import annotations
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.flightlog.format import (INPUT_COLUMNS, POSITION_COLUMNS, SENSOR_COLUMNS,
                                       THRUST_COLUMN, FlightLog)
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = ["throttle_to_thrust", "thrust_to_throttle", "log_measurements", "log_commands",
            "range_log_frame", "failure_label_columns", "DEG_SIGNALS"]

@@ -36,13 +36,14 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.errors import DataError, InputError
 from toolbox.flightlog.convert import log_commands, log_measurements
 from toolbox.flightlog.format import (INPUT_COLUMNS, POSITION_COLUMNS, SENSOR_COLUMNS,
                                       FlightLog)
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = ["DEFAULT_LOG_DESIGN", "design_columns", "logs_knowledge", "logs_batch",
            "LogCalibration", "calibrate_logs", "save_calibration", "load_calibration",

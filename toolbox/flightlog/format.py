@@ -37,10 +37,11 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.errors import DataError
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = ["TIME_COLUMN", "SENSOR_COLUMNS", "INPUT_COLUMNS", "POSITION_COLUMNS",
            "LABEL_COLUMNS", "LABEL_FIGURES", "THRUST_COLUMN", "MAX_GAP_S", "LOG_SUFFIXES", "LogLabel",

@@ -29,10 +29,11 @@ from dataclasses import dataclass, replace
 from typing import Dict, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["CalibrationResult", "calibrate", "flight_batches", "GRID", "GRID_FLIGHTS"]
 

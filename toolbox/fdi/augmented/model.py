@@ -36,10 +36,11 @@ from dataclasses import dataclass
 from typing import Dict, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-sla = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+sla = lazy_module("scipy.linalg")
 
 __all__ = ["SIGNALS", "DesignerView", "designer_view", "AugmentedModel", "build_model",
            "actuator_positions", "FilterOptions", "manoeuvre_activity", "expected_rates"]

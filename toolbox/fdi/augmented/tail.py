@@ -28,10 +28,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["TailModel", "fit_tail", "excursion_peaks", "observed_rate", "alarm_starts"]
 

@@ -29,10 +29,11 @@ from __future__ import annotations
 from typing import Dict, Iterable, Optional
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.fdi.thesis.summaries import clopper_pearson, poisson_interval
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 #: two-sided level whose ends are the one-sided 95% bounds
 _ONE_SIDED_95 = 0.90

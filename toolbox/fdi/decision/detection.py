@@ -36,11 +36,12 @@ from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.decision.windows import window_sums
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 ArrayLike = Union[np.ndarray, Sequence]
 

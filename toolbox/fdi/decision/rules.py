@@ -48,12 +48,13 @@ from dataclasses import dataclass
 from typing import List, Optional, Tuple
 
 import numpy as np
+
+from toolbox.errors import InputError
 from toolbox.lazy import lazy_module
+
 integrate = lazy_module("scipy.integrate")
 optimize = lazy_module("scipy.optimize")
 stats = lazy_module("scipy.stats")
-
-from toolbox.errors import InputError
 
 __all__ = ["RULES", "Decision", "DecisionResult", "chi2_upcrossing_probability",
            "chi2_rate_threshold", "chi2_false_alarms_per_hour", "glr_statistic", "glr_threshold", "poisson_rate_interval",

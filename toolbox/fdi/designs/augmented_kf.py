@@ -26,8 +26,6 @@ from dataclasses import replace
 from typing import List, Optional
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.augmented.filter import AugmentedFilter, FilterOutput
@@ -37,6 +35,9 @@ from toolbox.fdi.augmented.tail import alarm_starts
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
                                          expected_rates, manoeuvre_activity)
 from toolbox.fdi.benchmark.design import Design, RunBatch, Verdict
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["AugmentedKFDesign"]
 

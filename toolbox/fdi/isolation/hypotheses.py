@@ -70,10 +70,11 @@ import itertools
 from dataclasses import dataclass
 from typing import Dict, Optional, Sequence, Tuple
 
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = ["Hypothesis", "default_hypotheses", "HypothesisFit", "IsolationByFit"]
 

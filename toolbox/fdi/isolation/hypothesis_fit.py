@@ -11,13 +11,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import casadi as ca
 import numpy as np
-from toolbox.lazy import lazy_module
-sla = lazy_module("scipy.linalg")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
 from toolbox.fdi.isolation.hypotheses import (KINDS, SURFACES, Hypothesis, HypothesisFit, IsolationByFit,
                                     default_hypotheses)
+from toolbox.lazy import lazy_module
+
+sla = lazy_module("scipy.linalg")
 
 __all__ = ["HypothesisBank"]
 

@@ -41,12 +41,13 @@ from dataclasses import dataclass
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-optimize = lazy_module("scipy.optimize")
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.monitor.residual import ActuatorLaw, actuator_replica, first_order_filter
+from toolbox.lazy import lazy_module
+
+optimize = lazy_module("scipy.optimize")
+stats = lazy_module("scipy.stats")
 
 __all__ = ["IsolationOptions", "HypothesisFit", "isolate_surface", "KINDS"]
 

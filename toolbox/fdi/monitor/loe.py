@@ -52,11 +52,12 @@ from typing import List
 
 import casadi as ca
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["LOEOptions", "LOEResult", "LOEMonitor"]
 

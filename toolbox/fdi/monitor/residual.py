@@ -48,11 +48,12 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["SURFACE_CHANNELS", "ActuatorLaw", "actuator_laws", "actuator_replica",
            "MonitorOptions", "PositionResiduals", "position_residuals", "glr_windows_statistic",

@@ -46,11 +46,12 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.flight.control import MEAS_NAMES
+from toolbox.lazy import lazy_module
+
+stats = lazy_module("scipy.stats")
 
 __all__ = ["SensorMonitorOptions", "SensorAlarms", "SensorMonitor", "stuck_alarms",
            "GYROS", "STUCK_SIGNALS"]

@@ -25,10 +25,11 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
-from toolbox.lazy import lazy_module
-linalg = lazy_module("scipy.linalg")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+linalg = lazy_module("scipy.linalg")
 
 __all__ = ["discretize_zoh", "observable_subsystem", "undetectable_modes", "SteadyStateKalman",
            "InnovationResult", "design_kalman"]

@@ -25,13 +25,14 @@ from functools import cached_property
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
-from toolbox.lazy import lazy_module
-sla = lazy_module("scipy.linalg")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.errors import InputError
 from toolbox.fdi.thesis.faults import ActuatorFault, fault_input
 from toolbox.flight.simulate import get_simulator, time_grid
+from toolbox.lazy import lazy_module
+
+sla = lazy_module("scipy.linalg")
 
 #: the six residual outputs, their plant-state indices and units
 RESIDUAL_OUTPUTS = ("phi", "theta", "psi", "p", "q", "r")

@@ -35,10 +35,11 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from toolbox.errors import InputError
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = [
     "FAULT_TYPES", "RunSpec", "RunOutcome", "make_specs", "fault_free_specs", "outcome_from_detection", "run_campaign", "campaign_chunks", "check_specs",

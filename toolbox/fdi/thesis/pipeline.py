@@ -28,8 +28,6 @@ from functools import lru_cache, partial
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
 
 from models.f16.parameters import RAD2DEG
 from toolbox.fdi.thesis.campaign import (NO_FAULT, RunOutcome, RunSpec, fault_free_specs, make_specs, outcome_from_detection, run_campaign)
@@ -41,6 +39,9 @@ from toolbox.fdi.isolation.signatures import (ResidualThresholds, build_isolator
                                signatures_from_runs, thresholds_from_fault_free)
 from toolbox.parallel import run_rng
 from toolbox.fdi.residuals.plant import RESIDUAL_OUTPUTS, FDIPlant, NoiseModel
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 RESIDUAL_KINDS = ("open-loop", "kalman")
 CALIBRATION_SEED = 2 ** 31 - 1

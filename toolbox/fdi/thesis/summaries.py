@@ -8,12 +8,13 @@ from __future__ import annotations
 from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
-from toolbox.lazy import lazy_module
-pd = lazy_module("pandas")
-stats = lazy_module("scipy.stats")
 
 from toolbox.errors import InputError
 from toolbox.fdi.thesis.campaign import NO_FAULT
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
+stats = lazy_module("scipy.stats")
 
 __all__ = ["clopper_pearson", "poisson_interval", "detection_summary", "isolation_summary", "confusion_matrix", "false_alarm_summary", "signatures_from_campaign", "isolate_campaign", "summary_json"]
 
