@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         t1 = time.perf_counter()
         c = load_calibration(a.time[1])
         t2 = time.perf_counter()
-        res, _ = detect_log(log, c)
+        res, _ = detect_log(log, c, frame=False)   # as fdi detect --json does
         t3 = time.perf_counter()
         print(json.dumps({"read_s": t1 - t0, "load_s": t2 - t1, "detect_s": t3 - t2,
                           "total_s": t3 - t0, "first_alarm_s": res["first_alarm_s"],
