@@ -446,7 +446,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     ths = []                                 # the throttle of each pilot step
     vt_int = 0.0
     th = th_trim
-    last = [None, None, None]                # the pilot's last writes (write on change)
+    last_pitch = last_roll = last_th = None  # the pilot's last writes (write on change)
     run = fdm.run
     clock = time.perf_counter
     a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
@@ -458,7 +458,9 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         fc = fly_faultcast_loop(ex, cfg, trim, P, M, fails, bias, noise, delay, period)
         V, step_s = fc["V"], fc["step_s"]
     else:
-        script = iter(zip(P[::every].tolist(), M[::every].tolist()))
+        # per pilot step the commands and modes it reads, as one flat tuple
+        script = iter([(pk[0], pk[1], pk[2], pk[4], pk[5], pk[6], pk[7], *mk[:4])
+                       for pk, mk in zip(P[::every].tolist(), M[::every].tolist())])
         injector = _Injector(ex, fails, dt, consts) if fails else None
         m = n                                    # samples recorded
         for k in range(n):
@@ -472,35 +474,35 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
                     m = k + 1
                     break
                 # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
-                pk, mk = next(script)
-                nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
-                if mk[0]:
+                (nz_c, p_c, phi_c, alt_c, hdot_c, psi_c, vt_c, alt_hold, hdg_hold, bank_hold,
+                 athr) = next(script)
+                if alt_hold:
                     nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - hdot())
                 pitch = (nz_c - nz_trim) / gps
                 pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
-                if mk[1]:
+                if hdg_hold:
                     dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
                     phi_c = kpsi * dpsi
                     phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
-                if mk[1] or mk[2]:
+                if hdg_hold or bank_hold:
                     p_c = kphi * (phi_c - v[3] * r2d)
                 roll = p_c / pps
                 roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
                 th = th_trim
-                if mk[3]:
+                if athr:
                     th = th_trim + kv * (vt_c - v[8]) + vt_int
                     vt_int += kiv * (vt_c - v[8]) * dt * every
                     vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
                 th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
-                if pitch != last[0]:
+                if pitch != last_pitch:
                     w_pitch(pitch)
-                    last[0] = pitch
-                if roll != last[1]:
+                    last_pitch = pitch
+                if roll != last_roll:
                     w_roll(roll)
-                    last[1] = roll
-                if th != last[2]:
+                    last_roll = roll
+                if th != last_th:
                     w_th(th)
-                    last[2] = th
+                    last_th = th
                 ths.append(th)
             # failures act on the step about to be flown (t[k] .. t[k] + dt)
             if injector is not None:
