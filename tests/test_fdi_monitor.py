@@ -291,14 +291,17 @@ def test_fault_free_rate_over_many_flight_hours():
     assert 60.0 < n_hi / hours < 300.0
 
 
-def test_first_order_filter_is_lfilter_to_the_bit():
+def test_first_order_filter_is_lfilter_to_the_bit(monkeypatch):
     """The monitor's filters without scipy.signal: the same numbers as
     ``scipy.signal.lfilter`` (missing samples included), 1-D and batched, with and
     without an initial state; the jam's likelihood-ratio constant is SciPy's."""
     from scipy import signal
 
+    import toolbox.fdi.monitor.residual as residual
     from toolbox.fdi.monitor.isolation import CHI2_1DOF_AT_1E3
     from toolbox.fdi.monitor.residual import first_order_filter
+
+    monkeypatch.setattr(residual, "_compiled_filter", lambda size: False)   # Python's loops
 
     rng = np.random.default_rng(4)
     a, b = 0.83, 0.17
@@ -313,3 +316,11 @@ def test_first_order_filter_is_lfilter_to_the_bit():
         assert np.array_equal(first_order_filter(0.0, b, a, x),
                               signal.lfilter([0.0, b], [1, -a], x, axis=-1), equal_nan=True)
     assert CHI2_1DOF_AT_1E3 == float(stats.chi2.isf(1e-3, 1))
+    # the replica through the Python loops is the replica through SciPy's
+    laws = (residual.ActuatorLaw(-25.0, 25.0, 60.0, 20.2),
+            residual.ActuatorLaw(-21.5, 21.5, 80.0, 20.2))
+    T = np.cumsum(rng.normal(scale=1.5, size=(2, 800, 2)), axis=1)
+    T[:, 300:305] += 20.0                      # the rate limit binds
+    mine = actuator_replica(T, np.zeros((2, 2)), laws, 0.01, fast=True)
+    monkeypatch.setattr(residual, "_compiled_filter", lambda size: True)
+    assert np.array_equal(mine, actuator_replica(T, np.zeros((2, 2)), laws, 0.01, fast=True))

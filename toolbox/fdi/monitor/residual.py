@@ -44,6 +44,7 @@ Decision
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
@@ -138,6 +139,17 @@ def _replica_loop(tg, x0, lo, hi, rate, gain, h):
     return x
 
 
+#: the most samples :func:`first_order_filter` runs in Python (one log's detection): a
+#: larger batch imports scipy.signal once and runs its compiled loop
+_PYTHON_FILTER_MAX = 20_000
+
+
+def _compiled_filter(size: int) -> bool:
+    """Whether a filter of ``size`` samples runs in scipy.signal (imported already, or a
+    batch worth importing it for) rather than in Python."""
+    return size > _PYTHON_FILTER_MAX or "scipy.signal" in sys.modules
+
+
 def first_order_filter(b0: float, b1: float, a: float, x: np.ndarray, z0=None) -> np.ndarray:
     """The filter ``(b0 + b1 q^-1) / (1 - a q^-1)`` along the last axis of ``x``.
 
@@ -149,6 +161,13 @@ def first_order_filter(b0: float, b1: float, a: float, x: np.ndarray, z0=None) -
     x = np.asarray(x, float)
     n = x.shape[-1]
     b0, b1, na = float(b0), float(b1), -float(a)
+    if _compiled_filter(x.size):
+        from scipy import signal     # a batch: SciPy's compiled loop (same numbers)
+
+        zi = None if z0 is None else np.asarray(z0, float).reshape(x.shape[:-1] + (1,))
+        if zi is None:
+            return signal.lfilter([b0, b1], [1.0, -float(a)], x, axis=-1)
+        return signal.lfilter([b0, b1], [1.0, -float(a)], x, axis=-1, zi=zi)[0]
     if x.ndim == 1:     # Python floats: the same IEEE arithmetic, faster per sample
         z = 0.0 if z0 is None else float(np.asarray(z0, float).reshape(-1)[0])
         out = []
@@ -198,6 +217,13 @@ def _fix_row(c, x, k, a, g, rate, h):
         # the linear recursion (first_order_filter's arithmetic) up to the next sample
         # where the rate limit binds again, sample by sample: filtering the whole rest
         # at every saturation would cost the square of the run's length
+        if _compiled_filter(0):   # compiled: the whole rest, then the next bind
+            x[k + 1:] = first_order_filter(1.0 - a, 0.0, a, c[k:], a * x[k])
+            sat = np.abs(g * (c[k:] - x[k:n])) > rate * (1 + 1e-9)
+            if not sat.any():
+                return
+            k += int(np.argmax(sat))
+            continue
         b0, lim = 1.0 - a, rate * (1 + 1e-9)
         z = a * float(x[k])
         while k < n:
