@@ -28,19 +28,28 @@ Figures (seconds are wall-clock medians on the machine that runs it):
   beside them ``indicator_fits_per_s_per_core`` (the multi-start indicator on the
   920-fit grid, the same measure; the comparison with ``lppls`` below is measured its
   way, on wall clock); ``engine_share_at_optimum``: on
-  ``engine_share_windows`` (200) randomly drawn DJIA windows, the share whose engine SSE
-  is at most 1e-6 relative above a dense-grid reference optimum
-  (:func:`~toolbox.markets.lppl.engine.share_at_optimum`), with
-  ``engine_share_max_rel_excess`` and ``engine_share_below_reference`` (the engine
-  found a lower optimum than the reference), ``engine_share_at_optimum_reference_inside``
+  ``engine_share_windows`` (200; 20 with ``--quick``) randomly drawn DJIA windows, the
+  share whose engine SSE is at most 1e-6 relative above the global reference optimum
+  (:func:`~toolbox.markets.lppl.reference.share_at_optimum`: a dense grid of the
+  profiled cost over the whole box, with a cell in every gap between observations
+  before t2, its 64 best local minima polished; the final reference is the lower of it
+  and the engine's optimum; ``engine_share_reference`` names its settings), with
+  ``engine_share_max_rel_excess``, ``engine_share_within_1e-4`` and ``..._1e-2``, and
+  ``engine_share_below_reference`` (the engine more than 1e-6 below the dense search's
+  own optimum: how often that search alone was not global),
+  ``engine_share_at_optimum_reference_inside``
   and ``engine_share_at_optimum_both_inside`` (the same share over the windows whose
   reference optimum, or both optima, lie inside the box: an optimum on the box's edge
   never qualifies, so these are the fits whose verdict the search decides;
   ``--reference-cache`` keeps the reference optima between runs, since they do not
   depend on the engine);
-  ``engine_projected_djia_minutes_1_core``
+  ``engine_projected_djia_minutes_1_core``, ``engine_projected_djia_minutes_2_cores``
   and ``engine_projected_djia_hours_2_cores``: the full DJIA history at every trading
-  day at the measured rate; ``engine_kernel_build``: which build of the compiled kernels
+  day (``djia_fits_full_history`` = days with 750 days of history x 126 windows) over
+  the measured rate (fits per CPU-second of one process, on chunks of 20 end dates as
+  the indicator runs them, warm-start chains included), on 2 cores = 2 workers each
+  given a whole core; ``engine_cold_days`` and ``engine_hops`` (gaps, starts, rounds)
+  name the warm starts and the basin hops of tc; ``engine_kernel_build``: which build of the compiled kernels
   ran (``simd``: AVX2 with glibc's vector math, ``scalar``, or ``numpy`` without a
   compiler), and ``engine_fits_per_s_per_core_by_build``: the simd, scalar and numpy
   paths on the same three chunks, interleaved in one process (null for a build this
@@ -222,20 +231,29 @@ def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> 
     from toolbox.markets.lppl import decimal_year
     from toolbox.errors import FitError
     from toolbox.markets.lppl import native
-    from toolbox.markets.lppl.engine import EngineOptions, fit_end_dates, share_at_optimum
+    from toolbox.markets.lppl.engine import EngineOptions, fit_end_dates
+    from toolbox.markets.lppl.reference import ReferenceOptions, share_at_optimum
 
     dj = load_index("djia")
     lengths = list(range(750, 124, -5))
     opts = EngineOptions.preset(preset)
     t = decimal_year(dj.index)
     p = dj.to_numpy()
-    n_chunks, days = (2, 5) if quick else (8, 10)
-    starts = np.linspace(800, dj.size - days, n_chunks).astype(int)
+    # chunks of the indicator's size (MultiScaleOptions.chunk_days): with warm starts a
+    # chunk that starts inside a week fits the days since its cold day too, as there
+    n_chunks, days = (2, 20) if quick else (8, 20)
+    starts = np.linspace(800, dj.size - 3 * days, n_chunks).astype(int)
+    # the chunks as the indicator cuts them (toolbox.markets.lppl.scale.chunk_ends): with
+    # warm starts each begins on a cold day and runs to the first cold day after `days`
+    from toolbox.markets.lppl.scale import chunk_ends
+
+    spans = [chunk_ends(np.arange(s0, dj.size), days, dj.index, opts.cold_days)[1 if opts.cold_days else 0]
+             for s0 in starts]
     fit_end_dates(dj.index, p, t, [starts[0]], lengths, opts)  # warm-up (imports, allocations)
     rates, n, cpu_all, wall_all = [], 0, 0.0, 0.0
-    for s0 in starts:  # chunks of consecutive end dates, as the indicator runs them
+    for span in spans:  # chunks of consecutive end dates, as the indicator runs them
         c0, w0 = time.process_time(), time.perf_counter()
-        k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + days), lengths, opts))
+        k = len(fit_end_dates(dj.index, p, t, span, lengths, opts))
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
         rates.append(k / cpu)
         n += k
@@ -253,7 +271,7 @@ def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> 
                 with ctx:
                     for s0 in sub:
                         c0 = time.process_time()
-                        k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + days), lengths, o))
+                        k = len(fit_end_dates(dj.index, p, t, np.arange(s0, s0 + 5), lengths, o))
                         by_build.setdefault(name, []).append(k / (time.process_time() - c0))
             except FitError:
                 by_build[name] = None  # that build does not exist where the benchmark ran
@@ -267,19 +285,24 @@ def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> 
     total = (dj.size - 749) * len(lengths)
     n_win = 20 if quick else 200
     df = share_at_optimum(dj, lengths, n_windows=n_win, seed=0, options=opts, reference_cache=reference_cache)
-    rows = fit_end_dates(dj.index, p, t, np.arange(starts[0], starts[0] + days), lengths, opts)
+    rows = fit_end_dates(dj.index, p, t, spans[0], lengths, opts)
     edge = np.array([r["on_edge"] for r in rows])
     qual = np.array([r["qualified"] for r in rows])
     return {"filter": preset, "search_box": opts.bounds.describe(),
             "engine_share_on_search_edge": float(edge.mean()),
             "qualified_on_search_edge": int((edge & qual).sum()), "engine_qualified_fits": int(qual.sum()),
-            "engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": int(days),
+            "engine_fits": n, "engine_chunks": int(n_chunks), "engine_days_per_chunk": float(np.mean([len(s) for s in spans])),
             "engine_fits_per_s_per_core": rate, "engine_fits_per_s_per_core_chunks": [round(r, 1) for r in rates],
             "engine_fits_per_s_wall": n / wall_all,
             "engine_ipopt_polish_fits_per_s_per_core": ipopt_rate,
             "engine_share_at_optimum": float(df["at_optimum"].mean()),
             "engine_share_windows": int(len(df)), "engine_share_max_rel_excess": float(df["rel_excess"].max()),
-            "engine_share_below_reference": float((df["rel_excess"] < -1e-6).mean()),
+            # the engine below the reference search's own optimum (the final reference is
+            # the lower of the two): how often the dense search alone was not global
+            "engine_share_below_reference": float(df["engine_below_dense"].mean()),
+            "engine_share_within_1e-4": float((df["rel_excess"] <= 1e-4).mean()),
+            "engine_share_within_1e-2": float((df["rel_excess"] <= 1e-2).mean()),
+            "engine_share_reference": "dense_reference: " + ReferenceOptions().key(opts.bounds),
             # the windows whose reference optimum lies inside the box (where a fit can qualify)
             "engine_share_windows_reference_inside": int((~df["reference_on_edge"]).sum()),
             "engine_share_at_optimum_reference_inside": float(df.loc[~df["reference_on_edge"], "at_optimum"].mean()),
@@ -289,10 +312,13 @@ def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> 
             "engine_fits_per_s_per_core_by_build": {k: (None if v is None else statistics.median(v))
                                                     for k, v in by_build.items()},
             "engine_polish": opts.polish, "engine_neighbours": opts.neighbours,
+            "engine_cold_days": opts.cold_days,
+            "engine_hops": [opts.hop_gaps, opts.hop_starts, opts.hop_rounds],
             "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
             "djia_fits_full_history": int(total),
             "engine_projected_djia_minutes_1_core": total / rate / 60,
             "engine_projected_djia_hours_2_cores": total / (2 * rate) / 3600,
+            "engine_projected_djia_minutes_2_cores": total / (2 * rate) / 60,
             "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
 
 

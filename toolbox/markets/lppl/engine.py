@@ -38,7 +38,7 @@ from toolbox.markets.lppl.common import (DAYS_PER_YEAR, DEFAULT_FILTER, WIDE_BOX
                                         Window, filter_preset, on_search_edge, search_box)
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
 from toolbox.markets.lppl.native import KERNELS, screen_sse, use_native
-from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _near, _newton_windows, _run_newton
+from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _gap_hops, _near, _newton_windows, _run_newton
 
 __all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", "share_at_optimum", "FIT_COLUMNS"]
 
@@ -82,6 +82,10 @@ class EngineOptions:
     neighbours: int = 4
     neighbour_sep: float = 0.02
     neighbour_margin: float = 0.0
+    hop_gaps: int = 4
+    hop_starts: int = 1
+    hop_rounds: int = 2
+    cold_days: int = 7
     fallback_ipopt: bool = True
     tol: float = 1e-7
     max_iter: int = 200
@@ -99,11 +103,14 @@ class EngineOptions:
         if box.tc_frac_min is None:
             # the legacy grid (n_tc_before is unused in a box without tc before t2; pinned
             # so that the legacy settings, and so its results folders, stay as they were)
-            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, **kw}
+            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, "cold_days": 0, **kw}
         return cls(bounds=box, filters=filter_preset(name), **kw)
 
     def check(self) -> None:
         self.bounds.check()
+        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days"):
+            if int(getattr(self, nm)) < 0:
+                raise InputError(f"{nm} must be a non-negative integer, got {getattr(self, nm)}")
         for nm in ("n_tc", "n_m", "n_omega", "n_tc_before", "polish", "max_iter", "pad_bucket"):
             if int(getattr(self, nm)) < 1:
                 raise InputError(f"{nm} must be a positive integer, got {getattr(self, nm)}")
@@ -143,7 +150,7 @@ def _axes(opts: EngineOptions, span_max: float) -> Tuple[np.ndarray, np.ndarray,
     return dtc, m, om
 
 
-def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: EngineOptions):
+def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: EngineOptions, axes=None):
     """The slaved LPPLS cost of every window length on the screen grid.
 
     Parameters
@@ -153,6 +160,9 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
         ``max(lengths)`` points).
     lengths : sequence of int
         Window lengths (observations).
+    axes : (dtc, m, omega), optional
+        The grid's cells (``tc - t2`` in years ascending, ``m``, ``omega``) instead of the
+        options' grid.
 
     Returns
     -------
@@ -178,7 +188,7 @@ def screen_end_date(t: np.ndarray, y: np.ndarray, lengths: Sequence[int], opts: 
     yy = y[-Lmax:][::-1] - y[-1]
     t2 = float(tt[0])
     spans = t2 - t[-lengths]  # t1 of each window is t[-L]
-    dtc, m, om = _axes(opts, float(spans.max()))
+    dtc, m, om = _axes(opts, float(spans.max())) if axes is None else (np.asarray(a, float) for a in axes)
     inbox = dtc[None, :] <= opts.bounds.tc_frac_max * spans[:, None] * (1 + 1e-12)   # (K, T)
     if opts.bounds.tc_frac_min is not None:
         inbox &= dtc[None, :] >= opts.bounds.tc_frac_min * spans[:, None] * (1 + 1e-12)
@@ -337,13 +347,18 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
                   only: Optional[Sequence[int]] = None) -> List[Dict[str, object]]:
     """Fit every window length ending at each of the positions ``ends`` of ``dates``; one
     row (dict of :data:`FIT_COLUMNS`) per end date and length, in the order of ``ends``
-    then ``lengths``. ``only`` restricts the polish (and the rows) to some of the lengths;
-    the screen still covers all.
+    then ``lengths``. ``only`` restricts the rows (and, without warm starts, the polish)
+    to some of the lengths; the screen still covers all.
 
     Each end date is screened on its own; the Newton polish of all the end dates' windows
     runs in shared batches (each problem's iterations are its own, so the fits do not
     depend on which windows share a batch); windows none of whose starts converged are
     polished again by IPOPT (``fallback_ipopt``), which is kept when it does better.
+    With ``cold_days`` (warm starts, :mod:`toolbox.markets.lppl.warm`) only the first
+    trading day of each block of ``cold_days`` calendar days is screened; the others
+    start from the previous day's optima, and the days since the block's first are
+    fitted as well when asked for a day inside it, so that a day's fits depend on the
+    prices and the options alone.
 
     Raises
     ------
@@ -351,6 +366,19 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
         When ``should_stop()`` turns true (checked between end dates, polish batches and
         IPOPT solves).
     """
+    if opts.method == "newton" and opts.cold_days > 0:
+        from toolbox.markets.lppl.warm import fit_warm
+
+        return fit_warm(dates, price, t, ends, lengths, opts, should_stop, only)
+    return _fit_batch(dates, price, t, ends, lengths, opts, should_stop, only)
+
+
+def _fit_batch(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: Sequence[int],
+               lengths: Sequence[int], opts: EngineOptions, should_stop: Optional[Callable[[], bool]] = None,
+               only: Optional[Sequence[int]] = None, warm: Optional[Dict[int, np.ndarray]] = None
+               ) -> List[Dict[str, object]]:
+    """:func:`fit_end_dates` on its own end dates (``warm``: per end date, the starts of
+    every length as absolute ``(tc, m, omega)`` rows, instead of its screen)."""
     y = np.log(price)
     rows: List[Dict[str, object]] = []
     wins: List[dict] = []
@@ -358,6 +386,17 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
         e = int(e)
         if should_stop is not None and should_stop():
             raise Interrupted("stopped between end dates")
+        if warm is not None and e in warm:   # no screen: the previous day's optima
+            from toolbox.markets.lppl.warm import warm_windows
+
+            sel = [k for k, L in enumerate(lengths) if only is None or L in only]
+            want = set(sel)
+            near = sel if only is None else sorted(set(sel) | {j for k in sel
+                                                              for j in _near(lengths, k, opts.neighbours)})
+            for wn in warm_windows(e, t, y, lengths, near, warm[e], opts):
+                wn["want"] = wn["k"] in want
+                wins.append(wn)
+            continue
         sse, axes = screen_end_date(t[:e + 1], y[:e + 1], lengths, opts)
         native = opts.method != "ipopt" and use_native(opts.kernel)
         lmin = None if native else _local_minima(sse)
@@ -367,7 +406,8 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
                                       should_stop, opts.polish))
         else:
             want = set(sel)
-            near = sorted(set(sel) | {j for k in sel for j in _near(lengths, k, opts.neighbours)})
+            near = sel if only is None else sorted(set(sel) | {j for k in sel
+                                                              for j in _near(lengths, k, opts.neighbours)})
             for wn in _newton_windows(e, t, y, lengths, near, sse, lmin, axes, opts):
                 wn["want"] = wn["k"] in want
                 wins.append(wn)
@@ -376,6 +416,8 @@ def fit_end_dates(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, end
     best = _run_newton(wins, opts, should_stop)
     if opts.neighbours > 0:
         best = _from_neighbours(wins, best, lengths, opts, should_stop)
+    # a warm day starts from optima the previous day's hops reached: one round of hops
+    best = _gap_hops(wins, best, opts, should_stop, rounds=1 if warm else None)
     fopts = opts.fit_options()
     dv = dates.to_numpy()
     for wn, (x, f, beta, converged) in zip(wins, best):
@@ -404,91 +446,9 @@ def fit_end_date(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, leng
     return fit_end_dates(dates, price, t, [len(dates) - 1], lengths, opts, should_stop, only)
 
 
-def share_at_optimum(series: pd.Series, lengths: Sequence[int], n_windows: int = 200, seed: int = 0,
-                     options: Optional[EngineOptions] = None, reference: Optional[LpplsOptions] = None,
-                     rtol: float = 1e-6, reference_cache=None) -> pd.DataFrame:
-    """The engine against a dense-grid reference optimum on randomly drawn windows.
+def share_at_optimum(*args, **kw):
+    """The engine against the dense global reference on random windows: see
+    :func:`toolbox.markets.lppl.reference.share_at_optimum`."""
+    from toolbox.markets.lppl.reference import share_at_optimum as _share
 
-    Windows: ``n_windows`` (end date, length) pairs drawn with
-    ``numpy.random.default_rng(seed)`` among the end dates with ``max(lengths)`` of
-    history and the given lengths. For each, the engine runs the screen of all
-    ``lengths`` at that end date and polishes that length; the reference is
-    :func:`~toolbox.markets.lppl.lppls.fit_lppls` with a dense start grid over the same
-    box (default 6 x 4 x 12 = 288 starts on the legacy box, 8 x 6 x 40 = 1,920 on the
-    wide box, the 24 best-ranked polished by IPOPT). Columns:
-    end, n_obs, sse_engine, sse_reference, engine_on_edge, reference_on_edge (the
-    optimum on the edge of the box: such a fit never qualifies under the published
-    presets), rel_excess, at_optimum
-    (``sse_engine <= sse_reference (1 + rtol)``).
-
-    ``reference_cache``: a CSV file of reference optima (end, n_obs, the reference's
-    settings, sse_reference, reference_on_edge). The reference does not depend on the
-    engine, so the optima found there for the same window and settings are read instead
-    of refitted (minutes each on the wide box); the others are fitted and the file is
-    written again with them (through :mod:`toolbox.output`).
-    """
-    from toolbox.markets.lppl.common import decimal_year
-    from toolbox.markets.lppl.lppls import fit_lppls
-
-    opts = options or EngineOptions()
-    # the legacy box: 6 x 4 x 12 starts; the wide box (omega over [1, 50]): 8 x 6 x 40
-    grid = (6, 4, 12) if opts.bounds.tc_frac_min is None else (8, 6, 40)
-    ref = reference or LpplsOptions(bounds=opts.bounds, grid=grid, polish=24, tol=opts.tol, min_obs=8,
-                                    filters=opts.filters)
-    lengths = [int(v) for v in lengths]
-    dates = series.index
-    price = series.to_numpy(float)
-    t = decimal_year(dates)
-    rng = np.random.default_rng(int(seed))
-    lo = max(lengths) - 1
-    if dates.size <= lo:
-        raise FitError(f"{dates.size} observations, fewer than the longest window of {max(lengths)}")
-    ends = rng.integers(lo, dates.size, size=int(n_windows))
-    Ls = rng.choice(lengths, size=int(n_windows))
-    key = _reference_key(ref)
-    cache = _read_reference_cache(reference_cache)
-    rows, new = [], []
-    for e, L in zip(ends, Ls):
-        e, L = int(e), int(L)
-        r = fit_end_date(dates[:e + 1], price[:e + 1], t[:e + 1], lengths, opts, only=[L])[0]
-        hit = cache.get((str(dates[e].date()), L, key))
-        if hit is None:
-            f = fit_lppls(series.iloc[e + 1 - L:e + 1], options=ref)
-            hit = (float(f.sse), bool(f.active_bounds))
-            new.append({"end": str(dates[e].date()), "n_obs": L, "reference": key, "sse_reference": hit[0],
-                        "reference_on_edge": hit[1]})
-            cache[(new[-1]["end"], L, key)] = hit
-        rows.append({"end": dates[e], "n_obs": L, "sse_engine": r["sse"], "sse_reference": hit[0],
-                     "engine_on_edge": bool(r["on_edge"]), "reference_on_edge": hit[1]})
-    if reference_cache is not None and new:
-        from toolbox.output import write_csv
-
-        out = pd.DataFrame([{"end": k[0], "n_obs": k[1], "reference": k[2], "sse_reference": v[0],
-                             "reference_on_edge": v[1]} for k, v in cache.items()])
-        write_csv(out, str(reference_cache), flag="reference cache", float_format="%.17g", index=False)
-    df = pd.DataFrame(rows)
-    df["rel_excess"] = df["sse_engine"] / df["sse_reference"] - 1.0
-    df["at_optimum"] = df["rel_excess"] <= rtol
-    return df
-
-
-def _reference_key(ref: LpplsOptions) -> str:
-    """The settings a reference optimum depends on, as one string (box, grid, polish, tol)."""
-    b = ref.bounds
-    return (f"tc[{b.tc_frac_min},{b.tc_frac_max}] gap{b.tc_gap_days} m{list(b.m)} omega{list(b.omega)} "
-            f"grid{list(ref.grid)} polish{ref.polish} tol{ref.tol:g}")
-
-
-def _read_reference_cache(path) -> Dict[tuple, tuple]:
-    """(end, n_obs, settings) -> (sse, on_edge) from a reference cache file (empty when
-    there is none); a file that is not one is an InputError."""
-    from pathlib import Path
-
-    if path is None or not Path(path).is_file():
-        return {}
-    try:
-        df = pd.read_csv(path, dtype={"end": str, "reference": str})
-        return {(str(r.end), int(r.n_obs), str(r.reference)): (float(r.sse_reference), bool(r.reference_on_edge))
-                for r in df.itertuples(index=False)}
-    except (ValueError, AttributeError, KeyError, pd.errors.ParserError) as exc:
-        raise InputError(f"{path}: not a reference cache of share_at_optimum ({exc})") from None
+    return _share(*args, **kw)

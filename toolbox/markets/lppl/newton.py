@@ -186,13 +186,18 @@ def profile_derivatives(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarr
 
 
 def profile_value(x: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray, native: bool = False,
-                  data_sums=None) -> np.ndarray:
+                  data_sums=None, rows=None) -> np.ndarray:
     """The concentrated cost alone at ``x`` (B, 3): the eleven channel sums, no
     derivative factors (about half the work of :func:`profile_derivatives`);
-    ``data_sums`` as ``sums`` in :func:`newton_polish`."""
-    B, N = s.shape
+    ``data_sums`` as ``sums`` in :func:`newton_polish`; ``rows``: problem ``i`` on the
+    data row ``rows[i]`` (one row per problem when None)."""
+    if data_sums is None and rows is not None:
+        data_sums = tuple(v[rows] for v in (w.sum(1), (w * y).sum(1), (w * y * y).sum(1)))
     if native:
-        return _value_from_sums(_native.moments(x, s, y, w, factors=False), y, w, data_sums)
+        return _value_from_sums(_native.moments(x, s, y, w, rows, factors=False), y, w, data_sums)
+    if rows is not None:
+        s, y, w = s[rows], y[rows], w[rows]
+    B, N = s.shape
     cb = max(1, min(B, _BLOCK_POINTS // N))
     sums = np.empty((B, 11))
     ch_all = np.empty((cb, 11, N))
@@ -281,12 +286,15 @@ def _eval_u(u, lo, hi, s, y, w, sums, rows=None, native=False):
 
 
 def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray, y: np.ndarray, w: np.ndarray,
-                  rtol: float = 1e-10, max_iter: int = 60, native: bool = False, sums=None) -> NewtonResult:
+                  rtol: float = 1e-10, max_iter: int = 60, native: bool = False, sums=None,
+                  data_rows=None) -> NewtonResult:
     """Refine every problem from ``x0`` (B, 3 scaled ``s_c, m, omega``) inside its box
     ``[lb, ub]`` (B, 3; tc on either side of t2) on its data ``s, y, w`` (B, N).
     ``sums``: ``(sum w, sum w y, sum w y^2)`` per problem (B each), computed from the
     rows when None; given from the unpadded data, a problem's numbers do not depend on
-    how far its rows are padded.
+    how far its rows are padded. ``data_rows``: problem ``i`` runs on the data row
+    ``data_rows[i]`` (several starts of one window share its row; one row per problem
+    when None; ``sums`` are then required).
 
     Returns
     -------
@@ -298,9 +306,12 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
     lo = np.column_stack([tc_var(lb[:, 0]), lb[:, 1], lb[:, 2]])
     hi = np.column_stack([tc_var(ub[:, 0]), ub[:, 1], ub[:, 2]])
     if sums is None:
+        if data_rows is not None:
+            raise ValueError("newton_polish: data_rows needs the per-problem sums")
         sums = (w.sum(1), (w * y).sum(1), (w * y * y).sum(1))
+    dr = None if data_rows is None else np.asarray(data_rows, np.int64)
     u = _to_u(np.clip(x0, lb, ub), lo, hi)
-    f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums, native=native)
+    f, g, H, beta = _eval_u(u, lo, hi, s, y, w, sums, dr, native=native)
     lam = np.full(B, 1e-4)
     conv = np.zeros(B, bool)
     dead = np.zeros(B, bool)
@@ -334,7 +345,8 @@ def newton_polish(x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, s: np.ndarray,
         un = np.clip(ua + step, 0.0, 1.0)
         du = un - ua
         pred = -(np.einsum("bi,bi->b", ga, du) + 0.5 * np.einsum("bi,bij,bj->b", du, Ha, du))
-        fn, gn, Hn, bn = _eval_u(un, lo[act], hi[act], s, y, w, tuple(v[act] for v in sums), act, native)
+        fn, gn, Hn, bn = _eval_u(un, lo[act], hi[act], s, y, w, tuple(v[act] for v in sums),
+                                act if dr is None else dr[act], native)
         ok = np.isfinite(fn) & (fn <= fa) & np.isfinite(gn).all(1) & np.isfinite(Hn).all((1, 2))
         iters[act] += 1
         rho = np.where(pred > 0, (fa - fn) / np.where(pred > 0, pred, 1.0), 0.0)

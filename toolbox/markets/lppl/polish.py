@@ -59,8 +59,13 @@ def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
         c = ok[q]
         X0 = np.column_stack([dtc[it[q, c]] / span, m[im[q, c]], om[iw[q, c]]])
         out.append({"e": e, "k": k, "L": L, "span": span, "ymean": ymean, "s": (tw - tw[-1]) / span,
-                    "y": yw - ymean, "lb": lb, "ub": ub, "x0": X0})
+                    "y": yw - ymean, "sums": _window_sums(yw - ymean), "lb": lb, "ub": ub, "x0": X0})
     return out
+
+
+def _window_sums(yc):
+    """``(sum w, sum w y, sum w y^2)`` of a window's centred prices (weights 1)."""
+    return float(yc.size), float(yc.sum()), float((yc * yc).sum())
 
 
 def _run_newton(wins, opts, should_stop):
@@ -101,7 +106,7 @@ def _groups(lengths, opts) -> Dict[int, list]:
 def _newton_batch(items, ids, npad, opts, best):
     S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
     res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter,
-                        native=use_native(opts.kernel), sums=_data_sums(items, owner))
+                        native=use_native(opts.kernel), sums=_data_sums(items, owner), data_rows=owner)
     for q, wid in enumerate(ids):
         j = np.flatnonzero(owner == q)
         ok = j[res.converged[j]]
@@ -113,26 +118,28 @@ def _newton_batch(items, ids, npad, opts, best):
 def _data_sums(items, owner):
     """Per problem ``(sum w, sum w y, sum w y^2)`` over its window's own points (not its
     padded row), so that its numbers do not depend on the batch it shares."""
-    per = np.array([[float(it["L"]), float(it["y"].sum()), float((it["y"] * it["y"]).sum())] for it in items])
+    per = np.array([it["sums"] if "sums" in it else
+                    (float(it["L"]), float(it["y"].sum()), float((it["y"] * it["y"]).sum())) for it in items])
     per = per[owner]
     return per[:, 0], per[:, 1], per[:, 2]
 
 
 def _stack(items, npad):
-    """The windows' starts as padded problem arrays: data, starts, boxes, owner index."""
+    """The windows as padded data rows (one per window) and their starts as problems:
+    data, starts, boxes, and each problem's window (its data row)."""
     nprob = sum(len(it["x0"]) for it in items)
-    S = np.empty((nprob, npad))
-    Yb = np.zeros((nprob, npad))
-    Wb = np.zeros((nprob, npad))
+    S = np.empty((len(items), npad))
+    Yb = np.zeros((len(items), npad))
+    Wb = np.zeros((len(items), npad))
     X0, LB, UB = np.empty((nprob, 3)), np.empty((nprob, 3)), np.empty((nprob, 3))
-    owner = np.empty(nprob, int)
+    owner = np.empty(nprob, np.int64)
     i = 0
     for q, it in enumerate(items):
         n, L = len(it["x0"]), it["L"]
-        S[i:i + n, :L] = it["s"]
-        S[i:i + n, L:] = it["s"][0]  # padding: weight 0, still before tc
-        Yb[i:i + n, :L] = it["y"]
-        Wb[i:i + n, :L] = 1.0
+        S[q, :L] = it["s"]
+        S[q, L:] = it["s"][0]  # padding: weight 0, still before tc
+        Yb[q, :L] = it["y"]
+        Wb[q, :L] = 1.0
         X0[i:i + n], LB[i:i + n], UB[i:i + n] = it["x0"], it["lb"], it["ub"]
         owner[i:i + n] = q
         i += n
@@ -191,7 +198,8 @@ def _from_neighbours(wins, best, lengths, opts, should_stop):
     for npad, qs in _groups([wins[i]["L"] for i in I], opts).items():
         items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
         S, Yb, Wb, X0, _, _, owner = _stack(items, npad)
-        f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(items, owner))
+        f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(items, owner),
+                               rows=owner)
     better = f0 < F[I] * (1 + opts.neighbour_margin)
     if not better.any():
         return best
@@ -213,3 +221,59 @@ _BATCH_POINTS = 400_000
 #: problems per Newton batch with the compiled kernels (each problem's points are
 #: streamed in blocks, so the batch's size is bounded by its per-problem arrays only)
 _NATIVE_BATCH = 4096
+
+
+def _gap_hops(wins, best, opts, should_stop, gaps=None, starts=None, rounds=None):
+    """Basin hops of tc across the observations: with ``|tc - t|`` the cost has a kink
+    wherever tc crosses an observation, so for tc inside the window every gap between
+    two consecutive observations can hold its own local minimum, and a polish ends in
+    the gap it started in or next to it. For each wanted window whose best optimum has
+    tc before t2, the cost is evaluated at the midpoints of the ``gaps`` gaps on each
+    side of the optimum's (inside the box; the optimum's m and omega), the ``starts``
+    lowest are polished, and a better converged result replaces the window's; repeated
+    ``rounds`` times from the windows that improved."""
+    G = opts.hop_gaps if gaps is None else gaps
+    S = opts.hop_starts if starts is None else starts
+    R = opts.hop_rounds if rounds is None else rounds
+    out = list(best)
+    todo = [i for i, wn in enumerate(wins) if wn.get("want", True)]
+    for _ in range(R if G > 0 and S > 0 else 0):
+        items, owner = [], []
+        for i in todo:
+            x = out[i][0]
+            if not x[0] < 0:
+                continue
+            s = wins[i]["s"]
+            mids = 0.5 * (s[:-1] + s[1:])
+            g = int(np.searchsorted(s, x[0])) - 1          # s[g] < s_c <= s[g + 1]
+            js = [j for j in range(g - G, g + G + 1) if j != g and 0 <= j < mids.size and mids[j] >= wins[i]["lb"][0]]
+            if not js:
+                continue
+            C = np.column_stack([mids[js], np.full(len(js), x[1]), np.full(len(js), x[2])])
+            items.append(dict(wins[i], x0=C))
+            owner.append(i)
+        if not items:
+            break
+        if should_stop is not None and should_stop():
+            raise Interrupted("stopped between polish batches")
+        vals = [None] * len(items)
+        for npad, qs in _groups([it["L"] for it in items], opts).items():
+            grp = [items[q] for q in qs]
+            Sb, Yb, Wb, X0, _, _, own = _stack(grp, npad)
+            f0 = profile_value(X0, Sb, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(grp, own), rows=own)
+            for r, q in enumerate(qs):
+                vals[q] = f0[own == r]
+        again = []
+        for it, v in zip(items, vals):
+            v = np.where(np.isfinite(v), v, np.inf)
+            pick = np.argsort(v, kind="stable")[:S]
+            again.append(dict(it, x0=it["x0"][pick]))
+        best2 = _run_newton(again, opts, should_stop)
+        todo = []
+        for i, b2 in zip(owner, best2):
+            if b2[3] and b2[1] < out[i][1] * (1 - 1e-12):
+                out[i] = b2
+                todo.append(i)
+        if not todo:
+            break
+    return out

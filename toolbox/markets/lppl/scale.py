@@ -41,7 +41,7 @@ from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _sto
                                         stop_requested)
 from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_dates
 
-__all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
+__all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask", "chunk_ends",
            "confidence_table", "stop_requested"]
 
 SEED = 0  #: the engine draws no random numbers; recorded beside the results for the contract
@@ -194,6 +194,29 @@ def _end_positions(n_total: int, p0: int, p1: int, opts: MultiScaleOptions, date
                        f"{opts.window_max} (choose a later end or a shorter window_max)")
     lo = max(p0, first_full)
     return np.arange(p1, lo - 1, -opts.day_step)[::-1]
+
+
+def chunk_ends(ends: np.ndarray, chunk_days: int, dates, cold_days: int = 0) -> List[np.ndarray]:
+    """The end positions cut into chunks of ``chunk_days``; with warm starts
+    (``cold_days``) each chunk but the first begins at the first end date of a block
+    (a cold day, :mod:`toolbox.markets.lppl.warm`), so that no chunk refits the days
+    before it in its first block: a chunk runs from its start to the first block start at
+    or after ``chunk_days`` end dates. The fits do not depend on the cut."""
+    ends = np.asarray(ends)
+    n = int(chunk_days)
+    if cold_days <= 0 or ends.size == 0:
+        return [ends[i:i + n] for i in range(0, ends.size, n)]
+    from toolbox.markets.lppl.warm import cold_day_blocks
+
+    blk = cold_day_blocks(pd.DatetimeIndex(dates)[ends], cold_days)
+    starts = np.flatnonzero(np.r_[True, np.diff(blk) != 0])
+    out, i = [], 0
+    while i < ends.size:
+        q = int(np.searchsorted(starts, i + n))
+        k = int(starts[q]) if q < starts.size else ends.size
+        out.append(ends[i:k])
+        i = k
+    return out
 
 
 def _chunk_path(out: Path, i: int) -> Path:
@@ -352,12 +375,14 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
               "start": str(dates[p0].date()), "end": str(dates[p1].date()), "seed": SEED,
               "columns": list(FIT_COLUMNS)}
     folder = _prepare_out(out, resume, config)
-    chunks = [ends[i:i + opts.chunk_days] for i in range(0, ends.size, opts.chunk_days)]
-    lo_pad = opts.window_max - 1
+    chunks = chunk_ends(ends, opts.chunk_days, dates, opts.engine.cold_days)
+    # the history of the longest window, and with warm starts that of the block's cold
+    # day too (a block of n calendar days holds at most n trading days)
+    lo_pad = opts.window_max - 1 + max(0, int(opts.engine.cold_days))
 
     def task(i):
         ch = chunks[i]
-        a = int(ch[0]) - lo_pad
+        a = max(0, int(ch[0]) - lo_pad)
         return ChunkTask(i, dates[a:int(ch[-1]) + 1].to_numpy(), price[a:int(ch[-1]) + 1], ch - a, lengths,
                          opts.engine)
 
