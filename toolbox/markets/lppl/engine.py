@@ -21,10 +21,14 @@ from the optima of its ``neighbours`` nearest lengths at the same end date that 
 own (:mod:`toolbox.markets.lppl.polish`); the best is the window's fit. Windows none of
 whose starts converged are polished again by the exact-derivative IPOPT fit of
 :mod:`toolbox.markets.lppl.lppls`, and ``method="ipopt"`` polishes every start with
-IPOPT (the previous engine, kept as the reference).
+IPOPT (the previous engine, kept as the reference). Optima with tc before t2 then hop
+across the observations (the cost has a kink at each; :func:`~toolbox.markets.lppl.polish._gap_hops`),
+and with warm starts (``cold_days``) only the first day of each week is screened
+(:mod:`toolbox.markets.lppl.warm`).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -67,6 +71,16 @@ class EngineOptions:
         The screen's and the Newton polish's inner loops: compiled C
         (:mod:`toolbox.markets.lppl.native`; ``"auto"`` when a C compiler works) or numpy.
         Both give the same results to rounding.
+    neighbours, neighbour_sep, neighbour_margin : the restarts of each window from the
+        optima of its nearest lengths at the same end date (:mod:`toolbox.markets.lppl.polish`).
+    hop_gaps, hop_starts, hop_rounds : the basin hops of tc across the observations for
+        an optimum with tc before t2 (gaps on each side, starts polished, rounds;
+        :func:`toolbox.markets.lppl.polish._gap_hops`); 0 turns them off.
+    cold_days : int
+        Warm starts (:mod:`toolbox.markets.lppl.warm`): only the first trading day of
+        each block of ``cold_days`` calendar days is screened, the others start from the
+        previous day's optima (0: every day screened; the legacy preset).
+    warm_hop_rounds, warm_neighbours : the hop rounds and neighbours of a warm day.
     bounds, filters : the box and the qualification filters (:meth:`preset` gives a
         preset's filters with its box; the default is ``sornette2015`` in
         :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
@@ -86,6 +100,8 @@ class EngineOptions:
     hop_starts: int = 1
     hop_rounds: int = 2
     cold_days: int = 7
+    warm_hop_rounds: int = 1
+    warm_neighbours: int = 4
     fallback_ipopt: bool = True
     tol: float = 1e-7
     max_iter: int = 200
@@ -108,7 +124,7 @@ class EngineOptions:
 
     def check(self) -> None:
         self.bounds.check()
-        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days"):
+        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days", "warm_hop_rounds", "warm_neighbours"):
             if int(getattr(self, nm)) < 0:
                 raise InputError(f"{nm} must be a non-negative integer, got {getattr(self, nm)}")
         for nm in ("n_tc", "n_m", "n_omega", "n_tc_before", "polish", "max_iter", "pad_bucket"):
@@ -414,10 +430,11 @@ def _fit_batch(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: 
     if opts.method == "ipopt":
         return rows
     best = _run_newton(wins, opts, should_stop)
-    if opts.neighbours > 0:
-        best = _from_neighbours(wins, best, lengths, opts, should_stop)
-    # a warm day starts from optima the previous day's hops reached: one round of hops
-    best = _gap_hops(wins, best, opts, should_stop, rounds=1 if warm else None)
+    # a warm day starts from optima the previous day's neighbours and hops reached
+    nopts = dataclasses.replace(opts, neighbours=opts.warm_neighbours) if warm else opts
+    if nopts.neighbours > 0:
+        best = _from_neighbours(wins, best, lengths, nopts, should_stop)
+    best = _gap_hops(wins, best, opts, should_stop, rounds=opts.warm_hop_rounds if warm else None)
     fopts = opts.fit_options()
     dv = dates.to_numpy()
     for wn, (x, f, beta, converged) in zip(wins, best):

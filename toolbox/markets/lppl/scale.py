@@ -40,6 +40,7 @@ from toolbox.errors import DataError, FitError, InputError
 from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _stop, decimal_year, prepare_window,
                                         stop_requested)
 from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_dates
+from toolbox.markets.lppl.warm import chunk_ends
 
 __all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask", "chunk_ends",
            "confidence_table", "stop_requested"]
@@ -194,29 +195,6 @@ def _end_positions(n_total: int, p0: int, p1: int, opts: MultiScaleOptions, date
                        f"{opts.window_max} (choose a later end or a shorter window_max)")
     lo = max(p0, first_full)
     return np.arange(p1, lo - 1, -opts.day_step)[::-1]
-
-
-def chunk_ends(ends: np.ndarray, chunk_days: int, dates, cold_days: int = 0) -> List[np.ndarray]:
-    """The end positions cut into chunks of ``chunk_days``; with warm starts
-    (``cold_days``) each chunk but the first begins at the first end date of a block
-    (a cold day, :mod:`toolbox.markets.lppl.warm`), so that no chunk refits the days
-    before it in its first block: a chunk runs from its start to the first block start at
-    or after ``chunk_days`` end dates. The fits do not depend on the cut."""
-    ends = np.asarray(ends)
-    n = int(chunk_days)
-    if cold_days <= 0 or ends.size == 0:
-        return [ends[i:i + n] for i in range(0, ends.size, n)]
-    from toolbox.markets.lppl.warm import cold_day_blocks
-
-    blk = cold_day_blocks(pd.DatetimeIndex(dates)[ends], cold_days)
-    starts = np.flatnonzero(np.r_[True, np.diff(blk) != 0])
-    out, i = [], 0
-    while i < ends.size:
-        q = int(np.searchsorted(starts, i + n))
-        k = int(starts[q]) if q < starts.size else ends.size
-        out.append(ends[i:k])
-        i = k
-    return out
 
 
 def _chunk_path(out: Path, i: int) -> Path:

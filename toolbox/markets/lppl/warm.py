@@ -25,7 +25,7 @@ import pandas as pd
 
 from toolbox.markets.lppl.polish import _window_sums
 
-__all__ = ["cold_day_blocks", "fit_warm", "warm_windows"]
+__all__ = ["cold_day_blocks", "chunk_ends", "fit_warm", "warm_windows"]
 
 _MONDAY = 4  # 1970-01-01 was a Thursday: days since 1970-01-05 = days since epoch - 4
 
@@ -34,6 +34,27 @@ def cold_day_blocks(dates, cold_days: int) -> np.ndarray:
     """The block of ``cold_days`` calendar days of every date (an integer each)."""
     d = pd.DatetimeIndex(dates).to_numpy().astype("datetime64[D]").astype(np.int64)
     return (d - _MONDAY) // int(cold_days)
+
+
+def chunk_ends(ends: np.ndarray, chunk_days: int, dates, cold_days: int = 0) -> List[np.ndarray]:
+    """The end positions cut into chunks of ``chunk_days``; with warm starts
+    (``cold_days``) each chunk but the first begins at the first end date of a block
+    (a cold day, :mod:`toolbox.markets.lppl.warm`), so that no chunk refits the days
+    before it in its first block: a chunk runs from its start to the first block start at
+    or after ``chunk_days`` end dates. The fits do not depend on the cut."""
+    ends = np.asarray(ends)
+    n = int(chunk_days)
+    if cold_days <= 0 or ends.size == 0:
+        return [ends[i:i + n] for i in range(0, ends.size, n)]
+    blk = cold_day_blocks(pd.DatetimeIndex(dates)[ends], cold_days)
+    starts = np.flatnonzero(np.r_[True, np.diff(blk) != 0])
+    out, i = [], 0
+    while i < ends.size:
+        q = int(np.searchsorted(starts, i + n))
+        k = int(starts[q]) if q < starts.size else ends.size
+        out.append(ends[i:k])
+        i = k
+    return out
 
 
 def warm_windows(e: int, t: np.ndarray, y: np.ndarray, lengths: Sequence[int], sel, start: np.ndarray, opts):
