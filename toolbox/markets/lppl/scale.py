@@ -40,8 +40,9 @@ from toolbox.errors import DataError, FitError, InputError
 from toolbox.markets.lppl.common import (Filters, LpplsBounds, _interrupts, _stop, decimal_year, prepare_window,
                                         stop_requested)
 from toolbox.markets.lppl.engine import FIT_COLUMNS, EngineOptions, Interrupted, fit_end_dates
+from toolbox.markets.lppl.warm import chunk_ends
 
-__all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask",
+__all__ = ["MultiScaleOptions", "MultiScaleIndicator", "multiscale_indicator", "fit_chunk", "ChunkTask", "chunk_ends",
            "confidence_table", "stop_requested"]
 
 SEED = 0  #: the engine draws no random numbers; recorded beside the results for the contract
@@ -352,12 +353,14 @@ def multiscale_indicator(series: pd.Series, start=None, end=None, options: Optio
               "start": str(dates[p0].date()), "end": str(dates[p1].date()), "seed": SEED,
               "columns": list(FIT_COLUMNS)}
     folder = _prepare_out(out, resume, config)
-    chunks = [ends[i:i + opts.chunk_days] for i in range(0, ends.size, opts.chunk_days)]
-    lo_pad = opts.window_max - 1
+    chunks = chunk_ends(ends, opts.chunk_days, dates, opts.engine.cold_days)
+    # the history of the longest window, and with warm starts that of the block's cold
+    # day too (a block of n calendar days holds at most n trading days)
+    lo_pad = opts.window_max - 1 + max(0, int(opts.engine.cold_days))
 
     def task(i):
         ch = chunks[i]
-        a = int(ch[0]) - lo_pad
+        a = max(0, int(ch[0]) - lo_pad)
         return ChunkTask(i, dates[a:int(ch[-1]) + 1].to_numpy(), price[a:int(ch[-1]) + 1], ch - a, lengths,
                          opts.engine)
 
