@@ -98,6 +98,14 @@ STATE_PROPS = (("p", "velocities/p-rad_sec"), ("q", "velocities/q-rad_sec"),
                ("nz", "accelerations/Nz"))
 
 
+def _reader(getters):
+    """One function returning ``tuple(g() for g in getters)``, its calls written out."""
+    names = [f"g{i}" for i in range(len(getters))]
+    src = (f"lambda {', '.join(f'{n}={n}' for n in names)}: "
+           f"({', '.join(n + '()' for n in names)},)")
+    return eval(src, {"__builtins__": {}}, dict(zip(names, getters)))   # noqa: S307
+
+
 class JSBSimF16:
     """One JSBSim executive with the installed F-16 loaded (reused across runs).
 
@@ -147,6 +155,19 @@ class JSBSimF16:
         if any(nd is None for nd in self.read_nodes + self.write_nodes + [self.hdot_node]):
             raise InputError("JSBSim's f16 lacks a property this adapter reads")
         self.getters = [nd.get_double_value for nd in self.read_nodes]
+        # the whole record of a step in one call, as a tuple (20 or 22 bound reads
+        # without a loop or a list in between: this call is most of the adapter's cost)
+        self.read_all = _reader(self.getters)
+        self.read_free = _reader(self.getters[:20])
+        self.read_names = tuple(names)
+
+    def read_by_name(self) -> None:
+        """Make this executive's step loop read its record property by property by name
+        (``fdm[name]``, JSBSim's own lookup) instead of by the cached nodes: slower, the
+        reference the node reads are checked against (bench.jsbsim, the tests)."""
+        fdm, names = self.fdm, self.read_names
+        self.read_all = lambda: tuple(fdm[p] for p in names)
+        self.read_free = lambda: tuple(fdm[p] for p in names[:20])
 
     # ------------------------------------------------------------------ set-up
     def reset(self, vt_fps: float, alt_ft: float, heading_deg: float = 0.0,
@@ -408,6 +429,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     step_s = 0.0
     # without a failure the aerodynamics reads the FCS's positions: no need to read both
     getters = ex.getters if fails else ex.getters[:20]
+    read = ex.read_all if fails else ex.read_free
     hdot = ex.hdot_node.get_double_value
     w_pitch, w_roll, w_th = (nd.set_double_value for nd in ex.write_nodes)
     consts = np.array([[np.degrees(SURFACE_PROPS[s][3]), SURFACE_PROPS[s][4]] for s in SURFACES])
@@ -424,7 +446,7 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     ths = []                                 # the throttle of each pilot step
     vt_int = 0.0
     th = th_trim
-    last = [None, None, None]                # the pilot's last writes (write on change)
+    last_pitch = last_roll = last_th = None  # the pilot's last writes (write on change)
     run = fdm.run
     clock = time.perf_counter
     a_lo, a_hi, b_hi = np.radians(-10.0), np.radians(45.0), np.radians(30.0)
@@ -436,11 +458,13 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         fc = fly_faultcast_loop(ex, cfg, trim, P, M, fails, bias, noise, delay, period)
         V, step_s = fc["V"], fc["step_s"]
     else:
-        script = iter(zip(P[::every].tolist(), M[::every].tolist()))
+        # per pilot step the commands and modes it reads, as one flat tuple
+        script = iter([(pk[0], pk[1], pk[2], pk[4], pk[5], pk[6], pk[7], *mk[:4])
+                       for pk, mk in zip(P[::every].tolist(), M[::every].tolist())])
         injector = _Injector(ex, fails, dt, consts) if fails else None
         m = n                                    # samples recorded
         for k in range(n):
-            v = [g() for g in getters]
+            v = read()
             put(v)
             if not k % every:
                 # the envelope (checked at the pilot's rate; the record is cut at the first
@@ -450,35 +474,35 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
                     m = k + 1
                     break
                 # the pilot (JSBSimPilot's loops, inlined: this loop is the adapter's cost)
-                pk, mk = next(script)
-                nz_c, p_c, phi_c, _, alt_c, hdot_c, psi_c, vt_c, _ = pk
-                if mk[0]:
+                (nz_c, p_c, phi_c, alt_c, hdot_c, psi_c, vt_c, alt_hold, hdg_hold, bank_hold,
+                 athr) = next(script)
+                if alt_hold:
                     nz_c = 1.0 + kh * (alt_c - v[9]) + khd * (hdot_c - hdot())
                 pitch = (nz_c - nz_trim) / gps
                 pitch = 1.0 if pitch > 1.0 else -1.0 if pitch < -1.0 else pitch
-                if mk[1]:
+                if hdg_hold:
                     dpsi = (psi_c - v[5] * r2d + 180.0) % 360.0 - 180.0
                     phi_c = kpsi * dpsi
                     phi_c = bmax if phi_c > bmax else -bmax if phi_c < -bmax else phi_c
-                if mk[1] or mk[2]:
+                if hdg_hold or bank_hold:
                     p_c = kphi * (phi_c - v[3] * r2d)
                 roll = p_c / pps
                 roll = 1.0 if roll > 1.0 else -1.0 if roll < -1.0 else roll
                 th = th_trim
-                if mk[3]:
+                if athr:
                     th = th_trim + kv * (vt_c - v[8]) + vt_int
                     vt_int += kiv * (vt_c - v[8]) * dt * every
                     vt_int = 0.5 if vt_int > 0.5 else -0.5 if vt_int < -0.5 else vt_int
                 th = 1.0 if th > 1.0 else 0.0 if th < 0.0 else th
-                if pitch != last[0]:
+                if pitch != last_pitch:
                     w_pitch(pitch)
-                    last[0] = pitch
-                if roll != last[1]:
+                    last_pitch = pitch
+                if roll != last_roll:
                     w_roll(roll)
-                    last[1] = roll
-                if th != last[2]:
+                    last_roll = roll
+                if th != last_th:
                     w_th(th)
-                    last[2] = th
+                    last_th = th
                 ths.append(th)
             # failures act on the step about to be flown (t[k] .. t[k] + dt)
             if injector is not None:

@@ -43,12 +43,14 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import pandas as pd
 
 from toolbox.errors import DataError, InputError
 from toolbox.flightlog.convert import log_commands, log_measurements
 from toolbox.flightlog.format import (INPUT_COLUMNS, POSITION_COLUMNS, SENSOR_COLUMNS,
                                       FlightLog)
+from toolbox.lazy import lazy_module
+
+pd = lazy_module("pandas")
 
 __all__ = ["DEFAULT_LOG_DESIGN", "design_columns", "logs_knowledge", "logs_batch",
            "LogCalibration", "calibrate_logs", "save_calibration", "load_calibration",
@@ -129,11 +131,12 @@ def logs_knowledge(logs: Sequence[FlightLog], turbulence: str = "moderate"):
     return DesignerKnowledge.from_range(rcfg)
 
 
-def logs_batch(logs: Sequence[FlightLog], knowledge):
-    """The logs as one :class:`RunBatch` for ``knowledge`` (cut or padded to its length)."""
+def logs_batch(logs: Sequence[FlightLog], knowledge, steps: Optional[int] = None):
+    """The logs as one :class:`RunBatch` for ``knowledge`` (cut or padded to its length,
+    or to ``steps`` when given, at most its length)."""
     from toolbox.fdi.benchmark.design import RunBatch
 
-    n = knowledge.steps
+    n = knowledge.steps if steps is None else min(int(steps), knowledge.steps)
     runs = len(logs)
     M = np.full((runs, n, 16), np.nan)
     C = np.full((runs, n, 4), np.nan)
@@ -147,6 +150,14 @@ def logs_batch(logs: Sequence[FlightLog], knowledge):
         C[i, :k] = log_commands(l, knowledge.vt_fps, knowledge.alt_ft)[:k]
         valid[i] = k
     return RunBatch(knowledge, M, C, np.arange(n) * knowledge.dt_s, valid)
+
+
+def _log_steps(log: FlightLog, knowledge) -> int:
+    """The steps of a batch holding ``log``: its own, rounded up to whole residual samples
+    (a calibration on longer logs does not make a short log's detection run their length;
+    the steps beyond a log are missing data either way)."""
+    per = int(round(SAMPLE_S / knowledge.dt_s))
+    return min(knowledge.steps, -(-log.steps // per) * per)
 
 
 @dataclass(eq=False)
@@ -424,16 +435,18 @@ def _check_log(log: FlightLog, cal: LogCalibration) -> None:
                         f"is {cal.knowledge.dt_s:g} s")
 
 
-def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], pd.DataFrame]:
+def detect_log(log: FlightLog, cal: LogCalibration, frame: bool = True
+               ) -> Tuple[Dict[str, object], Optional[pd.DataFrame]]:
     """The design's verdict on one log and its per-sample statistics: ``time_s``, the
     alarms started so far, and the design's decision statistic and threshold where the
-    design offers them (``sample_statistics``)."""
+    design offers them (``sample_statistics``); with ``frame=False`` the verdict alone
+    (None for the statistics: neither computed nor pandas imported)."""
     t0 = time.perf_counter()
     _check_log(log, cal)
-    batch = logs_batch([log], cal.knowledge)
+    batch = logs_batch([log], cal.knowledge, _log_steps(log, cal.knowledge))
     v = cal.design.diagnose(batch)[0]
     stats = None
-    if hasattr(cal.design, "sample_statistics"):
+    if frame and hasattr(cal.design, "sample_statistics"):
         stats = cal.design.sample_statistics(batch)[0]
     starts = [float(s) + log.t0_s for s in v.alarm_starts_s]
     res = {"log": log.source, "design": cal.design_name,
@@ -451,6 +464,9 @@ def detect_log(log: FlightLog, cal: LogCalibration) -> Tuple[Dict[str, object], 
         res["label"] = log.label.label
         res["score"] = {k: s[k] for k in ("false_alarms", "detected", "delay_s",
                                           "isolation_correct")}
+    if not frame:
+        res["seconds"] = time.perf_counter() - t0
+        return _json(res), None
     t = log.time_s[:batch.knowledge.steps] + log.t0_s
     frame = pd.DataFrame({"time_s": t})
     frame["alarms_started"] = np.searchsorted(np.asarray(starts), t, side="right")
