@@ -337,15 +337,18 @@ def _prior_sd(prior: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
     return np.maximum(sd, 1e-12)
 
 
+def _stacked(data: Sequence[_LogData]):
+    """The logs' regressors, state rates, output regressors and outputs, stacked."""
+    return (np.vstack([d.phi for d in data]), np.vstack([d.rate for d in data]),
+            np.vstack([d.phi_out for d in data]), np.vstack([d.out for d in data]))
+
+
 def _fit(data: Sequence[_LogData], nom, opts: IdentifyOptions):
     """The identified rows on ``data``: dict of arrays (A, B, C, D and their sd, the
     offsets and residual sds)."""
     A0, B0, C0, D0 = nom[:4]
     outputs = nom[7]
-    P = np.vstack([d.phi for d in data])
-    R = np.vstack([d.rate for d in data])
-    Po = np.vstack([d.phi_out for d in data])
-    Yo = np.vstack([d.out for d in data])
+    P, R, Po, Yo = _stacked(data)
     ones = np.ones((P.shape[0], 1))
     P1, Po1 = np.hstack([P, ones]), np.hstack([Po, ones])
     A, B, C, D = A0.copy(), B0.copy(), C0.copy(), D0.copy()
@@ -400,10 +403,7 @@ def _multi_step(data: Sequence[_LogData], A, B, c, dt: float, H: int) -> np.ndar
 def _holdout_table(test: Sequence[_LogData], nom, fit, offset, dt, opts) -> pd.DataFrame:
     A0, B0, C0, D0 = nom[:4]
     outputs = nom[7]
-    P = np.vstack([d.phi for d in test])
-    R = np.vstack([d.rate for d in test])
-    Po = np.vstack([d.phi_out for d in test])
-    Yo = np.vstack([d.out for d in test])
+    P, R, Po, Yo = _stacked(test)
     H = max(1, int(round(opts.horizon_s / dt)))
     c = np.array([offset.get(s, 0.0) for s in STATES])
     ms_nom = _multi_step(test, A0, B0, np.zeros(8), dt, H)
