@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from toolbox.fdi.decision.detection import (chi2_threshold, count_alarm_episodes, cusum_detect,
+from toolbox.fdi.decision.cusum import cusum_detect
+from toolbox.fdi.decision.detection import (chi2_threshold, count_alarm_episodes,
                                             disjoint_window_statistic, whiten)
 from toolbox.fdi.thesis.campaign import fault_free_specs, make_specs
 from toolbox.fdi.thesis.faults import FAULT_CODES

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from toolbox.fdi.decision import cusum as cu
 from toolbox.fdi.decision import detection as d
 from toolbox.errors import InputError
 
@@ -151,7 +152,7 @@ def test_cusum_recursion():
     rng = np.random.default_rng(5)
     r = rng.standard_normal((60, 2))
     rho = 3.0
-    s = d.cusum_statistic(r, np.eye(2), rho)
+    s = cu.cusum_statistic(r, np.eye(2), rho)
     a, b = 0.5 * (1 - 1 / rho), np.log(rho)
     acc, ref = 0.0, []
     for k in range(60):
@@ -162,10 +163,10 @@ def test_cusum_recursion():
 
 def test_cusum_arl_matches_monte_carlo():
     h, p, rho = 3.0, 6, 4.0
-    arl = d.cusum_arl(h, p, rho)
+    arl = cu.cusum_arl(h, p, rho)
     rng = np.random.default_rng(6)
     z = rng.standard_normal((2000, 2000, p))
-    idx = d.first_crossing(d.cusum_statistic(z, np.eye(p), rho), h)
+    idx = d.first_crossing(cu.cusum_statistic(z, np.eye(p), rho), h)
     assert (idx >= 0).all()                      # all chains alarmed: no censoring
     rl = idx + 1
     se = rl.std() / np.sqrt(rl.size)
@@ -173,21 +174,21 @@ def test_cusum_arl_matches_monte_carlo():
 
 
 def test_cusum_threshold_from_mtbfa():
-    h, lorden = d.cusum_threshold(3600.0, 0.02, 6, 4.0)
-    assert d.cusum_arl(h, 6, 4.0) == pytest.approx(3600.0 / 0.02, rel=1e-6)
+    h, lorden = cu.cusum_threshold(3600.0, 0.02, 6, 4.0)
+    assert cu.cusum_arl(h, 6, 4.0) == pytest.approx(3600.0 / 0.02, rel=1e-6)
     assert lorden == pytest.approx(np.log(3600.0 / 0.02))
     assert h <= lorden                           # Lorden: ARL0 >= exp(h) is conservative
     with pytest.raises(InputError):
-        d.cusum_threshold(0.01, 0.02, 6)
+        cu.cusum_threshold(0.01, 0.02, 6)
     with pytest.raises(InputError, match="variance_ratio"):
-        d.cusum_threshold(100.0, 0.02, 6, 1.0)
+        cu.cusum_threshold(100.0, 0.02, 6, 1.0)
 
 
 def test_cusum_detects_bias():
     rng = np.random.default_rng(7)
     r = rng.standard_normal((4, 3000, 6))
     r[:, 2000:] += 1.5
-    res = d.cusum_detect(r, np.eye(6), dt_s=0.02, mtbfa_s=3600.0, arm_time_s=1.0)
+    res = cu.cusum_detect(r, np.eye(6), dt_s=0.02, mtbfa_s=3600.0, arm_time_s=1.0)
     assert res.detected.all()
     assert (res.detection_time_s >= 40.0).all() and (res.detection_time_s < 41.0).all()
     assert res.plot().get_ylabel() == "S(k) (-)"

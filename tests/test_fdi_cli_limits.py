@@ -9,7 +9,7 @@ import pytest
 from toolbox.cli import main
 from toolbox.errors import InputError
 from toolbox.fdi.decision.rules import Decision
-from toolbox.fdi.decision.detection import CUSUM_MAX_ARL_SAMPLES, cusum_arl, cusum_threshold
+from toolbox.fdi.decision.cusum import CUSUM_MAX_ARL_SAMPLES, cusum_arl, cusum_threshold
 
 
 def _run(capsys, argv):

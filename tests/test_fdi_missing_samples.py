@@ -7,7 +7,8 @@ import pytest
 
 from toolbox.cli import main
 from toolbox.fdi.decision.rules import Decision, glr_statistic
-from toolbox.fdi.decision.detection import cusum_statistic, window_sums, windowed_statistic
+from toolbox.fdi.decision.cusum import cusum_statistic
+from toolbox.fdi.decision.detection import window_sums, windowed_statistic
 
 
 @pytest.fixture(autouse=True)

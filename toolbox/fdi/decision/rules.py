@@ -32,7 +32,7 @@ with their covariance ``S``; for other residuals measure the rate on fault-free 
     The chi-square CUSUM of :mod:`toolbox.fdi.decision.detection` (covariance inflation
     ``variance_ratio``), restarted at zero after each alarm, so alarms form a renewal
     process with mean spacing ARL0: ``h`` solves ``ARL0(h) dt = 3600 / budget`` by the
-    Brook & Evans chain (:func:`toolbox.fdi.decision.detection.cusum_threshold`).
+    Brook & Evans chain (:func:`toolbox.fdi.decision.cusum.cusum_threshold`).
 ``"glr"`` (window-limited GLR for a mean shift of unknown size and direction)
     ``g(k) = max_{1 <= w <= M} |sum_{i=k-w+1..k} z_i|^2 / (2 w)`` (over the windows that
     hold no NaN sample; NaN at a NaN sample); each term is
@@ -315,11 +315,11 @@ class Decision:
         any simulation; the same messages as the solvers)."""
         r = float(self.false_alarms_per_hour)
         if self.rule == "cusum":
-            from toolbox.fdi.decision.detection import CUSUM_MAX_ARL_SAMPLES
+            from toolbox.fdi.decision.cusum import CUSUM_MAX_ARL_SAMPLES
 
             arl = _HOUR_S / (r * self.dt_s)
             if arl > CUSUM_MAX_ARL_SAMPLES:
-                from toolbox.fdi.decision.detection import cusum_threshold
+                from toolbox.fdi.decision.cusum import cusum_threshold
 
                 cusum_threshold(_HOUR_S / r, self.dt_s, 1)   # raises, naming the limit
             return
@@ -347,7 +347,7 @@ class Decision:
             return chi2_rate_threshold(float(self.false_alarms_per_hour), float(self.dt_s),
                                        int(self.window), self.stride, p)
         if self.rule == "cusum":
-            from toolbox.fdi.decision.detection import cusum_threshold
+            from toolbox.fdi.decision.cusum import cusum_threshold
 
             return cusum_threshold(_HOUR_S / self.false_alarms_per_hour, self.dt_s, p,
                                    self.variance_ratio)[0]
@@ -391,7 +391,8 @@ class Decision:
         arm_time_s : float
             Alarms before this time are ignored.
         """
-        from toolbox.fdi.decision.detection import _cusum_coeffs, as_residuals, whiten
+        from toolbox.fdi.decision.cusum import _cusum_coeffs
+        from toolbox.fdi.decision.detection import as_residuals, whiten
 
         r = as_residuals(residuals, missing=True)
         z = whiten(r, V) if V is not None else r
