@@ -100,7 +100,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         log = read_log(a.time[0])
         t1 = time.perf_counter()
-        c = load_calibration(a.time[1])
+        c = load_calibration(a.time[1], log)      # as fdi detect --log loads it
         t2 = time.perf_counter()
         res, _ = detect_log(log, c, frame=False)   # as fdi detect --json does
         t3 = time.perf_counter()
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
         out["designs"][name] = dict(
             m, wall_minus_casadi_floor_s=m["wall_s"] - floor["wall_s"],
             cpu_minus_casadi_floor_s=m["cpu_s"] - floor["cpu_s"], in_process=inside,
-            calibration_mb=sum(f.stat().st_size for f in folder.iterdir()) / 1e6,
+            calibration_mb=sum(f.stat().st_size for f in folder.rglob("*") if f.is_file()) / 1e6,
             calibration=str(folder))
     out["load_average_1min_end"] = _load()
     if a.json:

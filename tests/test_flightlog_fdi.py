@@ -169,7 +169,7 @@ def test_a_calibration_of_another_format_is_one_line(logs, tmp_path, capsys):
     s = json.loads(f.read_text())
     s["format"] = 2                 # a folder written before the knowledge held a model
     f.write_text(json.dumps(s))
-    with pytest.raises(DataError, match="has format 2; this faultcast reads format 3"):
+    with pytest.raises(DataError, match="has format 2; this faultcast reads format 4"):
         load_calibration(str(tmp_path / "cal"))
     assert main(["fdi", "detect", "--log", str(logs / "jam.csv"), "--calibration",
                  str(tmp_path / "cal")]) == 2

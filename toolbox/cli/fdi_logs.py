@@ -103,7 +103,7 @@ def cmd_detect_log(args) -> int:
     if out is not None:
         check_output_path(out)
     log = read_log(args.log)
-    cal = load_calibration(args.calibration)
+    cal = load_calibration(args.calibration, log)
     res, frame = detect_log(log, cal, frame=out is not None)
     if out is not None:
         write_csv(frame, out, index=False)

@@ -62,7 +62,7 @@ DEFAULT_LOG_DESIGN = "augmented_kf"
 CALIBRATION_FILE = "calibration.json"
 # the layout of a calibration folder and of the objects pickled in it; a folder of
 # another format is refused on loading rather than half read
-CALIBRATION_FORMAT = 3
+CALIBRATION_FORMAT = 4
 DESIGN_FILE = "design.pkl"
 KNOWLEDGE_FILE = "knowledge.pkl"
 #: the residual sample the designs decide on (a log's length is cut to whole samples)
@@ -177,6 +177,8 @@ class LogCalibration:
     folder: Optional[str] = None
     #: the identification's figures (:meth:`Identification.summary`), None without one
     identification: Optional[Dict[str, object]] = None
+    #: loaded for one log: the filter's steps read from the folder (None: all of them)
+    steps_loaded: Optional[int] = None
 
     def settings(self) -> Dict[str, object]:
         kn = self.knowledge
@@ -283,11 +285,18 @@ def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
         raise InputError(f"--out {folder} is a folder that is not empty; give a new one")
     if not out.parent.is_dir():
         raise InputError(f"--out {folder}: folder {out.parent} does not exist")
+    from toolbox.flightlog.calstore import split_design, write_arrays
+
+    if cal.steps_loaded is not None:
+        raise InputError("this calibration was loaded for one log's steps only; load it "
+                         "whole to save it")
     knowledge_blob = _dumps(cal.knowledge)
+    # the filter's per-step arrays go beside the pickle, in chunks (calstore)
+    slim, arrays = split_design(cal.design)
     try:
-        design_blob = _dumps(cal.design)
+        design_blob = _dumps(slim)
     except Exception:       # a design that does not pickle is prepared again on loading
-        design_blob = None
+        design_blob, arrays = None, []
     if cal.calibrated and design_blob is None:
         raise InputError(f"design {cal.design_name} calibrated but does not pickle; its "
                          "calibration cannot be stored")
@@ -310,6 +319,7 @@ def save_calibration(cal: LogCalibration, folder: str) -> Dict[str, str]:
         if design_blob is not None:
             write_file(str(tmp / DESIGN_FILE), lambda fh: fh.write(design_blob), binary=True)
             files["design"] = str(out / DESIGN_FILE)
+        settings["arrays"] = write_arrays(arrays, cal.design, tmp, write_file) if arrays else []
         write_text(json.dumps(_json(settings), indent=2) + "\n", str(tmp / CALIBRATION_FILE))
         files["calibration"] = str(out / CALIBRATION_FILE)
         os.chmod(tmp, 0o777 & ~_umask())
@@ -380,9 +390,12 @@ def _umask() -> int:
     return m
 
 
-def load_calibration(folder: str) -> LogCalibration:
-    """Read a calibration folder written by :func:`save_calibration`."""
+def load_calibration(folder: str, log: Optional[FlightLog] = None) -> LogCalibration:
+    """Read a calibration folder written by :func:`save_calibration`; with ``log``, only
+    as much of the design's per-step arrays as detection on that log reads
+    (:mod:`toolbox.flightlog.calstore`: the same numbers, fewer bytes read)."""
     from toolbox.fdi.benchmark.design import make_design
+    from toolbox.flightlog.calstore import restore_arrays
 
     p = Path(folder)
     f = p / CALIBRATION_FILE
@@ -419,13 +432,18 @@ def load_calibration(folder: str) -> LogCalibration:
         except Exception as exc:   # e.g. written by a version whose modules have moved
             raise DataError(f"calibration {folder}: {s['design_file']} does not load "
                             f"({type(exc).__name__}: {exc}); calibrate again") from None
+        steps = None
+        if log is not None and abs(log.dt_s - kn.dt_s) <= 1e-9:
+            steps = _log_steps(log, kn)
+        loaded = restore_arrays(design, s.get("arrays", []), p, steps)
     else:
         design = make_design(name, budget)
         design.prepare(kn)
+        loaded = None
     return LogCalibration(name, budget, kn, design, columns, list(s.get("logs", [])),
                           dict(s.get("trim", {})), str(s.get("turbulence", "")),
                           bool(s.get("calibrated_on_logs")), float(s.get("seconds", 0.0)),
-                          str(p), s.get("identification"))
+                          str(p), s.get("identification"), loaded)
 
 
 def _check_log(log: FlightLog, cal: LogCalibration) -> None:
@@ -433,6 +451,9 @@ def _check_log(log: FlightLog, cal: LogCalibration) -> None:
     if abs(log.dt_s - cal.knowledge.dt_s) > 1e-9:
         raise DataError(f"log {log.source}: sample interval {log.dt_s:g} s, the calibration's "
                         f"is {cal.knowledge.dt_s:g} s")
+    if cal.steps_loaded is not None and _log_steps(log, cal.knowledge) > cal.steps_loaded:
+        raise InputError(f"log {log.source}: the calibration was loaded for "
+                         f"{cal.steps_loaded} steps (another log's); load it for this one")
 
 
 def detect_log(log: FlightLog, cal: LogCalibration, frame: bool = True
@@ -533,6 +554,9 @@ def scoreboard_json(frames: Dict[str, pd.DataFrame], designs: Dict[str, object],
 def benchmark_logs(logs: Sequence[FlightLog], cal: LogCalibration):
     """The scoreboard's JSON on labelled logs and the scored rows."""
     t0 = time.perf_counter()
+    if cal.steps_loaded is not None:
+        raise InputError("this calibration was loaded for one log's steps only; load it "
+                         "whole (load_calibration(folder)) to score logs")
     for l in logs:
         if l.label is None:
             raise DataError(f"log {l.source} has no label columns (fault_onset_s, fault_kind, "
