@@ -38,10 +38,10 @@ surfaces (the inputs of its surface actuators), the throttle JSBSim's.
 """
 from __future__ import annotations
 
-import array
 import os
 import time
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
@@ -368,6 +368,11 @@ class JSBSimRun:
         return pd.DataFrame(out)
 
 
+def _record(rows, width: int) -> np.ndarray:
+    """The step loop's tuples as one ``(steps, width)`` array."""
+    return np.fromiter(chain.from_iterable(rows), float, len(rows) * width).reshape(-1, width)
+
+
 def jsbsim_trim(vt_fps: float = 500.0, alt_ft: float = 15000.0) -> Dict[str, float]:
     """JSBSim's F-16 trimmed level at a condition (still air): alpha, elevator, thrust,
     throttle, weight, cg (inches and fraction of the chord behind the reference point)."""
@@ -441,8 +446,8 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
     bmax, pps, kv, kiv = pl.max_bank_deg, pl.p_dps_per_stick, pl.k_vt_per_fps, pl.ki_vt_per_fps_s
     every = max(1, int(round(1.0 / (pl.pilot_hz * dt))))
     nr = len(getters)
-    rec = array.array("d")                   # the record, row after row (no per-row array)
-    put = rec.extend
+    rec = []                                 # the record: each step's tuple of reads
+    put = rec.append                         # (flattened once after the run)
     ths = []                                 # the throttle of each pilot step
     vt_int = 0.0
     th = th_trim
@@ -459,8 +464,8 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
         V, step_s = fc["V"], fc["step_s"]
     else:
         # per pilot step the commands and modes it reads, as one flat tuple
-        script = iter([(pk[0], pk[1], pk[2], pk[4], pk[5], pk[6], pk[7], *mk[:4])
-                       for pk, mk in zip(P[::every].tolist(), M[::every].tolist())])
+        script = iter(list(zip(*[P[::every, j].tolist() for j in (0, 1, 2, 4, 5, 6, 7)],
+                               *[M[::every, j].tolist() for j in range(4)])))
         injector = _Injector(ex, fails, dt, consts) if fails else None
         m = n                                    # samples recorded
         for k in range(n):
@@ -512,10 +517,10 @@ def fly_jsbsim(cfg, seed: int = 0, index: int = 0, *, failures: Optional[Sequenc
             step_s += clock() - t0
             if not ok:
                 m = k + 1
-                if _outside(np.frombuffer(rec).reshape(-1, nr)).any():
+                if _outside(_record(rec, nr)).any():
                     break
                 raise InputError(f"JSBSim stopped at t = {t[k]:.2f} s")
-        V = np.frombuffer(rec).reshape(-1, nr)[:m]
+        V = _record(rec, nr)[:m]
     bad = _outside(V)
     if bad.any():
         departure = int(np.argmax(bad))
