@@ -148,7 +148,7 @@ def test_calibration_on_logs_identifies_and_keeps_the_correction(tmp_path):
     assert ratio[("aileron", "dp/dt")] == pytest.approx(0.5, abs=0.06)
     save_calibration(cal, str(tmp_path / "cal"))
     s = json.loads((tmp_path / "cal" / "calibration.json").read_text())
-    assert s["format"] == 3 and s["identification"]["logs"] == 16
+    assert s["format"] == 4 and s["identification"]["logs"] == 16
     back = load_calibration(str(tmp_path / "cal"))
     assert back.knowledge.model_correction == c
     assert back.identification["control"] == s["identification"]["control"]
