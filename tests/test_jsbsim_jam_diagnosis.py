@@ -45,3 +45,19 @@ def test_the_record_is_the_reads_of_every_step():
     rows = [tuple(float(10 * k + j) for j in range(3)) for k in range(4)]
     np.testing.assert_array_equal(_record(rows, 3), np.arange(40, dtype=float).reshape(
         4, 10)[:, :3])
+
+
+def test_the_diagnosis_refuses_a_calibration_of_another_design(tmp_path, capsys):
+    from toolbox.cli import main as cli
+    from toolbox.flightlog.fdi import calibrate_logs, save_calibration
+    from toolbox.flightlog.format import read_log
+    from toolbox.flightlog.jam_diagnosis import main
+
+    (tmp_path / "s.toml").write_text('name = "t"\nduration_s = 3\nseed = 1\n')
+    assert cli(["fly", str(tmp_path / "s.toml"), "--save", str(tmp_path / "f.csv")]) == 0
+    save_calibration(calibrate_logs([read_log(tmp_path / "f.csv")], "monitor"),
+                     str(tmp_path / "cal"))
+    capsys.readouterr()
+    assert main(["--calibration", str(tmp_path / "cal"), "--runs", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a calibrated augmented_kf, not" in err[0] and "monitor" in err[0]
