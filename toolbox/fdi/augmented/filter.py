@@ -130,15 +130,19 @@ class AugmentedFilter:
                         e = e + m.Bm[:, 1 + inp] + m.Bn[:, 1 + inp]
         return out
 
-    def _kinematics(self, x: np.ndarray) -> np.ndarray:
+    def _kinematics(self, x: np.ndarray, out: np.ndarray = None) -> np.ndarray:
         """The step's change of (phi, theta) by the exact Euler kinematics less the
         linearisation's, at the estimate ``x`` (the manoeuvres bank to 30 deg: the linear
-        ``theta_dot = q`` misses ``-r sin(phi)`` of the coordinated turn)."""
+        ``theta_dot = q`` misses ``-r sin(phi)`` of the coordinated turn). ``out``: a
+        ``(runs, 2)`` array to write the exact kinematics into (the same numbers)."""
         m = self.model
-        xa = x[:, :8] + m.x_trim
-        phi, th, p, q, r = xa[:, 0], xa[:, 1], xa[:, 5], xa[:, 6], xa[:, 7]
+        xt = m.x_trim
+        phi, th = x[:, 0] + xt[0], x[:, 1] + xt[1]
+        p, q, r = x[:, 5] + xt[5], x[:, 6] + xt[6], x[:, 7] + xt[7]
         sp, cp = np.sin(phi), np.cos(phi)
-        nl = np.stack([p + np.tan(th) * (q * sp + r * cp), q * cp - r * sp], axis=1)
+        nl = np.empty((x.shape[0], 2)) if out is None else out
+        np.add(p, np.tan(th) * (q * sp + r * cp), out=nl[:, 0])
+        np.subtract(q * cp, r * sp, out=nl[:, 1])
         return m.dt_s * (nl - x[:, :8] @ m.A_kin.T)
 
     def run(self, measurements: np.ndarray, commands: np.ndarray,
@@ -169,16 +173,20 @@ class AugmentedFilter:
         FT, HT = m.F.T, m.H.T
         HTm = HT[None] * self.fresh[:n, None, :]                     # masked output rows
         ext = bool(m.extended)
+        nl = np.empty((runs, 2))
+        K = self.K
         for k in range(n):
             e = dY[:, k] - x @ HTm[k]
             nu[:, k] = e
-            x = x + e @ self.K[k].T
+            x += e @ K[k].T
             if ext:
-                corr = self._kinematics(x)
-                x = x @ FT + Ub[:, k]
+                corr = self._kinematics(x, nl)
+                x = x @ FT
+                x += Ub[:, k]
                 x[:, :2] += corr
             else:
-                x = x @ FT + Ub[:, k]
+                x = x @ FT
+                x += Ub[:, k]
         z = np.einsum("rkc,kdc->rkd", nu, self.W[:n])
         za, wt = self._adaptive_whitening(nu, np.where(bad, 0.0, Y - m.y_trim), n)
         for a in (nu, z, za):

@@ -212,24 +212,45 @@ def _per_sample(m, guard, every, nb):
     return np.clip((np.arange(m) - guard + 1) // every, 0, nb)
 
 
-def _quad(sp, Cb, guard, every):
-    """``sp_k' C_(b(k)) sp_k`` per sample, one matrix product per block of samples."""
+def _quad(sp, Cb, guard, every, blocks=None):
+    """``sp_k' C_(b(k)) sp_k`` per sample, one matrix product per block of samples;
+    ``blocks``: :func:`_quad_blocks` of ``Cb`` (the same for every window: taken once)."""
     R, m, p = sp.shape
-    nb1 = Cb.shape[1]
-    off = guard - 1
+    head, nfull, Cs, b = _quad_blocks(Cb, m, guard, every) if blocks is None else blocks
     out = np.empty((R, m))
-    head = min(off + every, m)                    # samples before the first update: block 0
     out[:, :head] = (np.matmul(sp[:, :head], Cb[:, 0]) * sp[:, :head]).sum(axis=-1)
-    nfull = (m - head) // every
     if nfull > 0:
         lo, hi = head, head + nfull * every
         blk = sp[:, lo:hi].reshape(R, nfull, every, p)
-        Cs = Cb[:, np.clip(np.arange(1, nfull + 1), 0, nb1 - 1)]
         out[:, lo:hi] = (np.matmul(blk, Cs) * blk).sum(axis=-1).reshape(R, -1)
     rest = head + nfull * every
     if rest < m:
-        b = min(1 + nfull, nb1 - 1)
         out[:, rest:] = (np.matmul(sp[:, rest:], Cb[:, b]) * sp[:, rest:]).sum(axis=-1)
+    return out
+
+
+def _quad_blocks(Cb, m, guard, every):
+    """:func:`_quad`'s blocks: the samples before the first update, the number of whole
+    blocks after them, each whole block's covariance ``(R, nfull, p, p)`` and the
+    covariance of the samples after the last whole block."""
+    nb1 = Cb.shape[1]
+    off = guard - 1
+    head = min(off + every, m)                    # samples before the first update: block 0
+    nfull = (m - head) // every
+    Cs = Cb[:, np.clip(np.arange(1, nfull + 1), 0, nb1 - 1)] if nfull > 0 else None
+    return head, nfull, Cs, min(1 + nfull, nb1 - 1)
+
+
+def _window_sums(c: np.ndarray, w: int) -> np.ndarray:
+    """``c[:, k + 1] - c[:, max(k - w + 1, 0)]`` for every ``k`` of ``c`` ``(R, m + 1,
+    ...)`` (running sums with a leading zero): the sums over windows of ``w`` samples
+    (fewer at the start), from slices (the same subtractions as the gathered indices)."""
+    m = c.shape[1] - 1
+    out = np.empty((c.shape[0], m) + c.shape[2:])
+    head = min(w - 1, m)                 # samples whose window starts at the run's start
+    np.subtract(c[:, 1:head + 1], c[:, :1], out=out[:, :head])
+    if head < m:
+        np.subtract(c[:, w:], c[:, :m + 1 - w], out=out[:, head:])
     return out
 
 
@@ -268,13 +289,14 @@ def nuisance_glr(r: np.ndarray, phi: np.ndarray, sigma: float, prior: np.ndarray
     cp = np.concatenate([np.zeros((R, 1, p)), np.cumsum(phi, axis=1)], axis=1)
     g = np.zeros((R, m))
     k = np.arange(m)
+    blocks = _quad_blocks(Cb, m, guard, every)
     for w in windows:
         a = np.clip(k - int(w) + 1, 0, None)
         ww = (k - a + 1).astype(float)
-        sr = cr[:, k + 1] - cr[:, a]
-        sp = cp[:, k + 1] - cp[:, a]
+        sr = _window_sums(cr, int(w))
+        sp = _window_sums(cp, int(w))
         num = sr - (sp * th).sum(axis=-1)
-        var = ww * sigma ** 2 + sigma_ends ** 2 + _quad(sp, Cb, guard, every)
+        var = ww * sigma ** 2 + sigma_ends ** 2 + _quad(sp, Cb, guard, every, blocks)
         np.maximum(g, num * num / (2.0 * var), out=g)
     z = (r - (phi * th).sum(axis=-1)) / s1
     g[bad] = 0.0

@@ -1,0 +1,136 @@
+"""The scoreboard's faster paths give the numbers of the code they replace, to the last bit:
+the nominal actuators of the augmented filter in one compiled loop, the filter's step
+loop, the monitor's window sums from slices and its block covariances taken once."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+ACTS = (("thrust", (1000.0, 19000.0, 10000.0, 1.0)), ("elevator", (-25.0, 25.0, 60.0, 20.2)),
+        ("aileron", (-21.5, 21.5, 80.0, 20.2)), ("rudder", (-30.0, 30.0, 120.0, 20.2)))
+
+
+def _commands(runs, n, rng):
+    """Steps past the rate limits and the travel, small noise, a NaN tail (a cut run)."""
+    c = np.empty((runs, n, 4))
+    c[..., 0] = 2000.0 + 500.0 * rng.standard_normal((runs, 1))
+    for j, amp in ((1, 30.0), (2, 25.0), (3, 40.0)):
+        steps = rng.uniform(-amp, amp, (runs, n // 50 + 1)).repeat(50, axis=1)[:, :n]
+        c[..., j] = steps + 0.1 * rng.standard_normal((runs, n))
+    c[0, n // 2:] = np.nan
+    return c
+
+
+def _positions_reference(cmd, u0, acts, h):
+    """The numpy loop the compiled actuators replace (as written before)."""
+    lo, hi, rate, gain = (np.array([a[1][i] for a in acts]) for i in range(4))
+    runs, n = cmd.shape[:2]
+    out = np.empty((runs, n + 1, 4))
+    a = np.broadcast_to(np.asarray(u0, float), (runs, 4)).copy()
+    out[:, 0] = a
+    tgt_all = np.clip(np.nan_to_num(cmd, nan=0.0), lo, hi)
+    for k in range(n):
+        tgt = tgt_all[:, k]
+        k1 = np.clip(gain * (tgt - a), -rate, rate)
+        k2 = np.clip(gain * (tgt - a - h / 2 * k1), -rate, rate)
+        k3 = np.clip(gain * (tgt - a - h / 2 * k2), -rate, rate)
+        k4 = np.clip(gain * (tgt - a - h * k3), -rate, rate)
+        a = a + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[:, k + 1] = a
+    return out
+
+
+def test_compiled_nominal_actuators_equal_the_numpy_loop_bit_for_bit():
+    from toolbox.fdi.augmented.model import _actuator_loop, actuator_positions
+
+    rng = np.random.default_rng(11)
+    cmd = _commands(5, 700, rng)
+    u0 = np.array([2000.0, -2.0, 0.5, 0.0])
+    ref = _positions_reference(cmd, u0, ACTS, 0.01)
+    got = actuator_positions(cmd, u0, ACTS, 0.01)
+    if _actuator_loop() is None:
+        pytest.skip("no C compiler: the numpy loop runs")
+    assert got.shape == (5, 701, 4)
+    np.testing.assert_array_equal(got, ref)
+    # the rate limit and the travel bind somewhere, so both branches were exercised
+    d = np.abs(np.diff(got[..., 1], axis=1)) / 0.01
+    assert d.max() == pytest.approx(60.0) and got[..., 3].max() == pytest.approx(30.0, abs=1e-3)
+    # per-run trims (a flight log's) as well
+    u0s = u0 + rng.standard_normal((5, 4))
+    np.testing.assert_array_equal(actuator_positions(cmd, u0s, ACTS, 0.01),
+                                  _positions_reference(cmd, u0s, ACTS, 0.01))
+
+
+def test_filter_loop_gives_the_innovations_of_the_loop_it_replaces():
+    from toolbox.fdi.augmented.model import SIGNALS
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+    from toolbox.flight.range import RangeConfig
+
+    kn = DesignerKnowledge.from_range(RangeConfig(duration_s=4.0))
+    d = AugmentedKFDesign(0.01)
+    d.prepare(kn)
+    f, m = d.filter, d.model
+    assert m.extended
+    n = f.n_steps
+    rng = np.random.default_rng(5)
+    Y = m.y_trim + rng.standard_normal((4, n, len(SIGNALS))) * m.noise_sd * 30
+    C = np.broadcast_to(m.u_trim, (4, n, 4)) + rng.standard_normal((4, n, 4)) * [10, 3, 3, 3]
+    out = f.run(Y, C)
+    # the loop as written before: a fresh array per operation, the kinematics stacked
+    pos = _positions_reference(C, m.u_trim, tuple(("", a[1] if isinstance(a[0], str) else a)
+                                                  for a in m.actuators), m.dt_s)
+    np.testing.assert_array_equal(out.positions, pos)
+    du = pos - m.u_trim
+    um, un = 0.5 * (du[:, :-1] + du[:, 1:]), du[:, :-1]
+    dY = (Y - m.y_trim) - un @ m.Dn.T
+    dY[:, ~f.fresh[:n]] = 0.0
+    Ub = um @ m.Bm.T + un @ m.Bn.T
+    HTm = m.H.T[None] * f.fresh[:n, None, :]
+    x = np.zeros((4, m.nx))
+    nu = np.empty((4, n, len(SIGNALS)))
+    for k in range(n):
+        e = dY[:, k] - x @ HTm[k]
+        nu[:, k] = e
+        x = x + e @ f.K[k].T
+        xa = x[:, :8] + m.x_trim
+        phi, th, p, q, r = xa[:, 0], xa[:, 1], xa[:, 5], xa[:, 6], xa[:, 7]
+        sp, cp = np.sin(phi), np.cos(phi)
+        nl = np.stack([p + np.tan(th) * (q * sp + r * cp), q * cp - r * sp], axis=1)
+        corr = m.dt_s * (nl - x[:, :8] @ m.A_kin.T)
+        x = x @ m.F.T + Ub[:, k]
+        x[:, :2] += corr
+    np.testing.assert_array_equal(out.innovations, nu)
+
+
+@pytest.mark.parametrize("w", [1, 2, 7, 64, 299, 300, 305])
+def test_window_sums_from_slices_equal_the_gathered_indices(w):
+    from toolbox.fdi.monitor.nuisance import _window_sums
+
+    rng = np.random.default_rng(w)
+    m = 300
+    for shape in ((3, m + 1), (3, m + 1, 4)):
+        c = np.concatenate([np.zeros((3, 1) + shape[2:]),
+                            np.cumsum(rng.standard_normal((3, m) + shape[2:]), axis=1)], axis=1)
+        k = np.arange(m)
+        a = np.clip(k - w + 1, 0, None)
+        np.testing.assert_array_equal(_window_sums(c, w), c[:, k + 1] - c[:, a])
+
+
+def test_block_covariances_taken_once_give_each_window_its_quadratic_form():
+    from toolbox.fdi.monitor.nuisance import _quad, _quad_blocks
+
+    rng = np.random.default_rng(2)
+    R, m, p, guard, every = 3, 437, 5, 100, 10
+    nb = -(-m // every)
+    A = rng.standard_normal((R, nb + 1, p, p))
+    Cb = A @ np.swapaxes(A, -1, -2)
+    blocks = _quad_blocks(Cb, m, guard, every)
+    for _ in range(3):
+        sp = rng.standard_normal((R, m, p))
+        np.testing.assert_array_equal(_quad(sp, Cb, guard, every, blocks),
+                                      _quad(sp, Cb, guard, every))
+        # the quadratic form itself, sample by sample
+        b = np.clip((np.arange(m) - guard + 1) // every, 0, nb)
+        want = np.einsum("rki,rkij,rkj->rk", sp, Cb[:, b], sp)
+        np.testing.assert_allclose(_quad(sp, Cb, guard, every, blocks), want, rtol=1e-12)
