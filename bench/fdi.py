@@ -8,7 +8,7 @@ chi-square, isolation after any alarm) through :func:`toolbox.fdi.thesis.pipelin
 output). Calibration is timed separately: a campaign needs it once.
 
 Then the FDI scoreboard (``faultcast fdi benchmark``): the default benchmark campaign
-(:mod:`toolbox.fdi.benchmark`, 4,450 runs, every available design) on 2 workers, timed
+(:mod:`toolbox.fdi.benchmark`, 4,880 runs, every available design) on 2 workers, timed
 against a target of 5 minutes; its scoreboard joins the figures. ``--quick`` flies 16
 runs of it in one process three times and projects the full campaign's wall time on 2
 workers from the cost per run (perfect scaling assumed; said so), quoting the medians;
