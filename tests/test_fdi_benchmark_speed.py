@@ -134,3 +134,75 @@ def test_block_covariances_taken_once_give_each_window_its_quadratic_form():
         b = np.clip((np.arange(m) - guard + 1) // every, 0, nb)
         want = np.einsum("rki,rkij,rkj->rk", sp, Cb[:, b], sp)
         np.testing.assert_allclose(_quad(sp, Cb, guard, every, blocks), want, rtol=1e-12)
+
+
+def _small_design():
+    from toolbox.fdi.benchmark.knowledge import DesignerKnowledge
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+    from toolbox.flight.manoeuvres import Manoeuvre
+    from toolbox.flight.range import RangeConfig
+
+    kn = DesignerKnowledge.from_range(RangeConfig(
+        duration_s=4.0, manoeuvres=(Manoeuvre("doublet", 1.0, "nz_g", 1.0, width_s=1.0),)))
+    d = AugmentedKFDesign(0.01)
+    d.prepare(kn)
+    return d
+
+
+def test_gains_and_signatures_are_those_of_the_per_step_and_per_input_loops():
+    from toolbox.fdi.augmented.filter import AugmentedFilter
+    from toolbox.fdi.augmented.model import SIGNALS, expected_rates, manoeuvre_activity
+
+    d = _small_design()
+    m, f = d.model, d.filter
+    n, nx, ns = f.n_steps, m.nx, len(SIGNALS)
+    assert len({f.fresh[i].tobytes() for i in range(n)}) > 1     # several fresh patterns
+    # the Riccati recursion as written step by step (indices taken at every step)
+    act = manoeuvre_activity(d.view, n)
+    R_extra = m.delay_var * expected_rates(d.view, n) ** 2
+    K, W, S_ = np.zeros((n, nx, ns)), np.zeros((n, ns, ns)), np.zeros((n, ns, ns))
+    P = m.P0.copy()
+    for i in range(n):
+        fr = np.flatnonzero(f.fresh[i])
+        Hf = m.H[fr]
+        Rf = m.R[np.ix_(fr, fr)] + np.diag(R_extra[i, fr])
+        S = Hf @ P @ Hf.T + Rf
+        S = 0.5 * (S + S.T)
+        L = np.linalg.cholesky(S)
+        Kf = np.linalg.solve(S, Hf @ P).T
+        K[i][:, fr] = Kf
+        W[i][np.ix_(fr, fr)] = np.linalg.inv(L)
+        S_[i][np.ix_(fr, fr)] = S
+        IKH = np.eye(nx) - Kf @ Hf
+        P = IKH @ P @ IKH.T + Kf @ Rf @ Kf.T
+        w = 1.0 + m.manoeuvre_scale * act[i, np.asarray(m.dist_groups, int)] ** 2
+        P = m.F @ P @ m.F.T + (m.Q + np.tensordot(w, m.Q_dist, axes=1))
+        P = 0.5 * (P + P.T)
+    g = AugmentedFilter(m, n, act, expected_rates(d.view, n))
+    for a, b in ((g.K, K), (g.W, W), (g.S, S_), (g.P_end, P)):
+        np.testing.assert_array_equal(a, b)
+    # the impulse responses input by input, as written before
+    M, at = 60, 101
+    ref = np.zeros((2, 3 + ns, M, ns))
+    base = min(max(at, 0), n - M - 2)
+    base -= base % 2
+    for par in (0, 1):
+        for inp in range(3 + ns):
+            e = np.zeros(nx)
+            for lag in range(M):
+                k = base + par + lag
+                nu = m.H @ e
+                if lag == 0:
+                    if inp < 3:
+                        nu = nu + m.Dn[:, 1 + inp]
+                    else:
+                        nu = nu.copy()
+                        nu[inp - 3] += 1.0
+                nu = np.where(g.fresh[k], nu, 0.0)
+                ref[par, inp, lag] = g.W[k] @ nu
+                e = m.F @ (e - g.K[k] @ nu)
+                if lag == 0 and inp < 3:
+                    e = e + m.Bm[:, 1 + inp] + m.Bn[:, 1 + inp]
+    got = g.impulse_responses(M, at)
+    np.testing.assert_array_equal(got, ref)
+    assert np.abs(got[:, :3]).max() > 0 and np.abs(got[:, 3:]).max() > 0

@@ -71,17 +71,24 @@ class AugmentedFilter:
         self.R_extra = (np.zeros((n, ns)) if rates is None
                         else dv * np.asarray(rates, float)[:n] ** 2)
         I = np.eye(nx)
+        # per pattern of fresh signals (a few, repeating): its indices, rows and blocks
+        patterns = {}
         for i in range(n):
-            f = np.flatnonzero(self.fresh[i])
-            Hf = H[f]
-            Rf = R[np.ix_(f, f)] + np.diag(self.R_extra[i, f])
+            key = self.fresh[i].tobytes()
+            pat = patterns.get(key)
+            if pat is None:
+                f = np.flatnonzero(self.fresh[i])
+                ixf = np.ix_(f, f)
+                pat = patterns[key] = (f, H[f], R[ixf], ixf)
+            f, Hf, Rff, ixf = pat
+            Rf = Rff + np.diag(self.R_extra[i, f])
             S = Hf @ P @ Hf.T + Rf
             S = 0.5 * (S + S.T)
             L = np.linalg.cholesky(S)
             Kf = np.linalg.solve(S, Hf @ P).T
             self.K[i][:, f] = Kf
-            self.W[i][np.ix_(f, f)] = np.linalg.inv(L)
-            self.S[i][np.ix_(f, f)] = S
+            self.W[i][ixf] = np.linalg.inv(L)
+            self.S[i][ixf] = S
             IKH = I - Kf @ Hf
             P = IKH @ P @ IKH.T + Kf @ Rf @ Kf.T
             Qk = Q
@@ -110,24 +117,23 @@ class AugmentedFilter:
         last = n - M - 2
         base = last if at_step is None else min(max(int(at_step), 0), last)
         base -= base % 2
+        ni = 3 + ns
+        # every input side by side: a stack of matrix-vector products, each the one a
+        # single input's recursion makes (the same numbers)
         for par in (0, 1):
             j0 = base + par
-            for inp in range(3 + ns):
-                e = np.zeros(m.nx)
-                for lag in range(M):
-                    k = j0 + lag
-                    nu = m.H @ e
-                    if lag == 0:
-                        if inp < 3:
-                            nu = nu + m.Dn[:, 1 + inp]
-                        else:
-                            nu = nu.copy()
-                            nu[inp - 3] += 1.0
-                    nu = np.where(self.fresh[k], nu, 0.0)
-                    out[par, inp, lag] = self.W[k] @ nu
-                    e = m.F @ (e - self.K[k] @ nu)
-                    if lag == 0 and inp < 3:
-                        e = e + m.Bm[:, 1 + inp] + m.Bn[:, 1 + inp]
+            e = np.zeros((ni, m.nx, 1))
+            for lag in range(M):
+                k = j0 + lag
+                nu = np.matmul(m.H, e)
+                if lag == 0:
+                    nu[:3, :, 0] = nu[:3, :, 0] + m.Dn[:, 1:4].T
+                    nu[3 + np.arange(ns), np.arange(ns), 0] += 1.0
+                nu = np.where(self.fresh[k][:, None], nu, 0.0)
+                out[par, :, lag] = np.matmul(self.W[k], nu)[:, :, 0]
+                e = np.matmul(m.F, e - np.matmul(self.K[k], nu))
+                if lag == 0:
+                    e[:3, :, 0] = e[:3, :, 0] + m.Bm[:, 1:4].T + m.Bn[:, 1:4].T
         return out
 
     def _kinematics(self, x: np.ndarray, out: np.ndarray = None) -> np.ndarray:
