@@ -33,6 +33,8 @@ from toolbox.fdi.augmented.glr import glr_statistic, step_templates, stuck_onset
 from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
                                              rank_directions, signature_operator,
                                              window_bounds)
+from toolbox.fdi.augmented.sensor_tests import (READ_SIGNALS, SensorTestOptions, SensorTests,
+                                                stuck_units)
 from toolbox.fdi.augmented.tail import alarm_starts
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
                                          expected_rates, manoeuvre_activity)
@@ -61,7 +63,9 @@ class AugmentedKFDesign(Design):
                    "disturbances, sensor biases and delays, FCS commands through the nominal "
                    "actuators), motion sensors only, window chi-square calibrated on fault-free "
                    "flights, signature pseudo-inverse and hypothesis-fit isolation")
-    sensors = SIGNALS
+    #: the filter's signals and, for the sensor tests, the attitude's heading, the air data
+    #: and the longitudinal accelerometer (no surface position)
+    sensors = READ_SIGNALS
     needs_calibration = True
     #: on flight logs, the model identified from the fault-free logs replaces the
     #: linearisation's aircraft rows and trim (``DesignerKnowledge.model_correction``)
@@ -86,6 +90,12 @@ class AugmentedKFDesign(Design):
     #: stuck unit (its own alarm and name; the stated noise makes it impossible for a
     #: live one); 0: no such test
     stuck_repeats: int = 4
+    #: the gyros' kinematic test (:mod:`toolbox.fdi.augmented.sensor_tests`; ``None``:
+    #: none), its share of the budget taken from the other statistics'
+    sensor_options: Optional[SensorTestOptions] = SensorTestOptions()
+    #: a kinematic alarm up to this long after the other statistics' first alarm names
+    #: the fault (the gyro and kind)
+    sensor_confirm_s: float = 1.0
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
@@ -111,6 +121,9 @@ class AugmentedKFDesign(Design):
     def prepare(self, knowledge) -> None:
         self.knowledge = knowledge
         self.view = designer_view(knowledge)
+        self.sensor_tests = (None if self.sensor_options is None else
+                             SensorTests(knowledge, self.false_alarms_per_hour,
+                                         self.sensor_options))
         self.build(self.options)
 
     def build(self, options: FilterOptions) -> None:
@@ -159,8 +172,10 @@ class AugmentedKFDesign(Design):
 
     @property
     def window_budget(self) -> float:
-        """Each window's share of the budget (alarms per hour)."""
-        return self.false_alarms_per_hour / len(self.gaps)
+        """Each window's share of the budget (alarms per hour): the budget less the
+        sensor tests' share, split evenly."""
+        left = 1.0 if self.sensor_options is None else 1.0 - self.sensor_options.share
+        return self.false_alarms_per_hour * left / len(self.gaps)
 
     def chi2_threshold(self, N: Optional[int] = None) -> float:
         """A window's (``N`` steps, default the short one) threshold for white
@@ -245,6 +260,17 @@ class AugmentedKFDesign(Design):
         n_valid = np.where(out.valid.all(axis=1), n, np.argmin(out.valid, axis=1))
         stuck_at, stuck_sig = (stuck_onsets(raw, self.filter.fresh, n_valid, self.stuck_repeats)
                                if self.stuck_repeats else (np.full(batch.runs, -1), None))
+        names = list(SIGNALS)
+        units = self.model.to_model
+        if self.stuck_repeats:
+            stuck_at, stuck_sig, names, units = self._stuck_extra(batch, n_valid, stuck_at,
+                                                                  stuck_sig)
+        kin = self.sensor_tests
+        if kin is not None and kin.tail is not None:
+            kin_at, evidence = kin.alarms(batch.measurements, n_valid)
+        else:
+            kin_at, evidence = np.full(batch.runs, -1), None
+        confirm = int(round(self.sensor_confirm_s / dt))
         verdicts = []
         for i in range(batch.runs):
             starts = alarm_starts(above[i], self.window)
@@ -256,8 +282,16 @@ class AugmentedKFDesign(Design):
                 starts = np.union1d(starts, [ks])
                 verdicts.append(Verdict(
                     alarm_starts_s=tuple(float(k * dt) for k in starts),
-                    isolated=f"sensor:{SIGNALS[c]}:stuck",
-                    estimate=float(raw[i, ks, c] / self.model.to_model[c])))
+                    isolated=f"sensor:{names[c]}:stuck",
+                    estimate=float(self._raw_value(batch, i, ks, names[c]) / units[c])))
+                continue
+            kk = int(kin_at[i])
+            if kk >= 0 and (not starts.size or kk <= starts[0] + confirm):
+                # the gyros' kinematics name the unit and the kind
+                label, est = kin.name_fault(batch.measurements, evidence, i, kk)
+                starts = np.union1d(starts, [kk])
+                verdicts.append(Verdict(alarm_starts_s=tuple(float(k * dt) for k in starts),
+                                        isolated=label, estimate=est))
                 continue
             if not starts.size:
                 verdicts.append(Verdict())
@@ -269,9 +303,72 @@ class AugmentedKFDesign(Design):
                 continue
             best = iso[0]
             runner = iso[1].label if len(iso) > 1 and iso[0].score - iso[1].score < 3.0 else None
-            verdicts.append(Verdict(alarm_starts_s=times, isolated=best.label,
-                                    estimate=best.estimate, runner_up=runner))
+            label, est = self._sensor_check(batch, evidence, i, int(starts[0]), kk,
+                                            best.label, best.estimate)
+            verdicts.append(Verdict(alarm_starts_s=times, isolated=label,
+                                    estimate=est, runner_up=runner))
         return verdicts
+
+    #: a fit naming a gyro's or an attitude's failure is checked by the kinematic test up
+    #: to this long after the first alarm (s): it names the gyro and kind if it alarms
+    sensor_kinematic_s: float = 3.0
+
+    def _sensor_check(self, batch, evidence, run: int, ka: int, kk: int, label, estimate):
+        """The hypothesis fits' sensor verdicts checked by the sensor tests: a gyro's or
+        an attitude's failure is the kinematic test's to name (the exact kinematics tell a
+        gyro from an attitude); a noise increase the unit's samples do not show is a
+        bias; the noisiest of the gyros and attitudes where it does."""
+        kin = self.sensor_tests
+        if kin is None or not label or not str(label).startswith("sensor:"):
+            return label, estimate
+        _, sig, kind = str(label).split(":")[:3]
+        motion = ("p", "q", "r", "phi", "theta")
+        if sig in motion and kk >= 0 and evidence is not None and \
+                kk <= ka + int(round(self.sensor_kinematic_s / self.view.dt_s)):
+            return kin.name_fault(batch.measurements, evidence, run, kk)
+        if kind == "noise":
+            M = batch.measurements
+            cands = motion if sig in motion else (sig,)
+            ratios = {s: kin.noise_ratio(M, run, ka, s) for s in cands}
+            ratios = {s: r for s, r in ratios.items() if np.isfinite(r)}
+            if ratios:
+                s_best = max(ratios, key=ratios.get)
+                if ratios[s_best] > kin.options.noise_ratio:
+                    return f"sensor:{s_best}:noise", ratios[s_best]
+                if sig in ratios:
+                    return f"sensor:{sig}:bias", float("nan")
+        return label, estimate
+
+    #: the signals beside the filter's that the stuck test watches
+    STUCK_EXTRA = ("psi", "vt", "alt", "nx")
+
+    def _stuck_extra(self, batch, n_valid, stuck_at, stuck_sig):
+        """The stuck test on :attr:`STUCK_EXTRA` too: the earliest stuck unit of all."""
+        from toolbox.flight.control import MEAS_NAMES
+        from toolbox.flight.sensors import TO_MODEL
+
+        specs = dict(self.knowledge.sensors.specs)
+        extra = [s for s in self.STUCK_EXTRA if s in specs]
+        names = list(SIGNALS) + extra
+        units = np.r_[self.model.to_model, [TO_MODEL[s] for s in extra]]
+        if not extra:
+            return stuck_at, stuck_sig, names, units
+        M = np.asarray(batch.measurements, float)[:, :, [MEAS_NAMES.index(s) for s in extra]]
+        k = np.arange(M.shape[1])
+        per = [max(1, int(round(1.0 / (specs[s].rate_hz * self.view.dt_s)))) for s in extra]
+        fresh = (k[:, None] % np.array(per)[None, :]) == 0
+        at2, sig2 = stuck_units(M, fresh, n_valid, self.stuck_repeats)
+        take = (at2 >= 0) & ((stuck_at < 0) | (at2 < stuck_at))
+        stuck_at = np.where(take, at2, stuck_at)
+        base = np.full(len(stuck_at), -1) if stuck_sig is None else np.asarray(stuck_sig)
+        stuck_sig = np.where(take, len(SIGNALS) + np.asarray(sig2), base)
+        return stuck_at, stuck_sig, names, units
+
+    @staticmethod
+    def _raw_value(batch, run: int, step: int, name: str) -> float:
+        from toolbox.flight.control import MEAS_NAMES
+
+        return float(batch.measurements[run, step, MEAS_NAMES.index(name)])
 
     def isolate(self, out, raw: np.ndarray, run: int, ka: int):
         """The ranked hypotheses for run ``run``'s alarm at step ``ka``."""
@@ -306,3 +403,7 @@ class AugmentedKFDesign(Design):
         from toolbox.fdi.augmented.calibrate import calibrate
 
         self.calibration = calibrate(self, flights)
+        if self.sensor_tests is not None:
+            from toolbox.fdi.augmented.calibrate import flight_batches
+
+            self.sensor_tests.calibrate(flight_batches(flights))
