@@ -36,7 +36,9 @@ def test_registered_and_reads_no_surface_position():
     d = make_design("augmented_kf", 0.01)
     assert d.needs_calibration
     assert not d.uses_surface_positions
-    assert set(d.sensors) == {"p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz"}
+    # the filter's signals, and for the sensor tests the heading, air data and nx
+    assert set(d.sensors) == {"p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz",
+                              "psi", "vt", "alt", "nx"}
 
 
 def test_refuses_the_range_configuration():
@@ -267,7 +269,7 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     saved = (d.tails, d.floors)
     try:
         d.tails, d.floors = tails, (0.0, 1e6) + (0.0,) * (ns - 2)
-        share = d.false_alarms_per_hour / ns
+        share = d.false_alarms_per_hour * (1.0 - d.sensor_options.share) / ns
         assert d.window_budget == pytest.approx(share)
         assert d.thresholds[0] == pytest.approx(tails[0].level_at(share))
         assert d.thresholds[1] == 1e6
@@ -416,3 +418,35 @@ def test_a_gyro_stuck_at_its_value_is_detected_and_named(prepared):
                        and v.alarm_starts_s[0] < 4.5 for v in d.diagnose(b))
     finally:
         d.stuck_repeats = saved
+
+
+def test_air_data_stuck_named_and_gyro_bias_named_by_the_kinematic_test(prepared):
+    """The stuck test watches the air data too (an airspeed frozen at its value is named
+    a stuck vt); the gyros' kinematic test, calibrated on fault-free flights, names a
+    q-gyro bias that the filter's bias state would take up, and its kind."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    meas, truth = simulate_scenario_batch(rc, 616, 3, block=3, progress=False,
+                                          on_departure="hold")
+    k0 = int(4.5 / kn.dt_s)
+    m = np.array(meas)
+    j = MEAS_NAMES.index("vt")
+    m[:, k0:, j] = m[:, k0:k0 + 1, j]
+    for v in d.diagnose(RunBatch.from_simulation(kn, m, truth)):
+        assert v.isolated == "sensor:vt:stuck" and v.alarm_starts_s[0] > 4.5
+    cal, ctruth = simulate_scenario_batch(rc, 717, 40, block=40, progress=False,
+                                          on_departure="hold")
+    saved = d.sensor_tests.tail
+    try:
+        d.sensor_tests.calibrate([RunBatch.from_simulation(kn, cal, ctruth)])
+        m = np.array(meas)
+        m[:, k0:, MEAS_NAMES.index("q")] += 1.5 * np.pi / 180.0
+        for v in d.diagnose(RunBatch.from_simulation(kn, m, truth)):
+            assert v.isolated == "sensor:q:bias"
+            assert 4.5 <= v.alarm_starts_s[0] < 6.0
+            assert v.estimate == pytest.approx(1.5, rel=0.3)
+    finally:
+        d.sensor_tests.tail = saved
