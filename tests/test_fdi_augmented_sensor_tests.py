@@ -171,3 +171,27 @@ def test_uncalibrated_refused_and_bad_options():
         SensorTestOptions(share=0.0)
     with pytest.raises(InputError):
         st.calibrate([SimpleNamespace(measurements=_flights(2, 5))])
+
+
+def test_innovation_test_names_a_lasting_offset_drift_and_a_brief_one_bias():
+    """The per-signal innovation sums, calibrated on white innovations: a lasting offset
+    of one watched signal's innovations from 15 s is alarmed after it and named a drift
+    of that signal; an offset the filter takes up within a second a bias; white runs stay
+    silent."""
+    from toolbox.fdi.augmented.model import SIGNALS
+    from toolbox.fdi.augmented.sensor_tests import InnovationTests
+
+    fresh = np.ones((N, len(SIGNALS)), bool)
+    it = InnovationTests(SIGNALS, fresh, DT, 0.01)
+    rng = np.random.default_rng(11)
+    it.calibrate(rng.standard_normal((64, N, len(SIGNALS))) for _ in range(1))
+    assert it.budget_per_h == pytest.approx(0.01 * it.options.share)
+    first, _ = it.alarms(rng.standard_normal((8, N, len(SIGNALS))), np.full(8, N))
+    assert (first < 0).all()
+    z = rng.standard_normal((2, N, len(SIGNALS)))
+    c = SIGNALS.index("beta")
+    z[0, 1500:, c] += 0.6                                  # lasting
+    z[1, 1500:1600, c] += 3.0                              # taken up within a second
+    first, labels = it.alarms(z, np.full(2, N))
+    assert (first >= 1500).all()
+    assert labels == ["sensor:beta:drift", "sensor:beta:bias"]

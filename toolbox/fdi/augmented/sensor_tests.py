@@ -415,3 +415,120 @@ class SensorTests:
         if kind != "bias" and fits[kind][0] > o.other_kind_rss * fits["bias"][0]:
             kind = "bias"
         return f"sensor:{name}:{kind}", float(fits[kind][1])
+
+
+# ---------------------------------------------------------------------- innovations
+@dataclass(frozen=True)
+class InnovationTestOptions:
+    """The per-signal innovation test's settings (:class:`InnovationTests`)."""
+
+    #: the signals it watches (the vanes and accelerometers: no kinematic check)
+    signals: Tuple[str, ...] = ("alpha", "beta", "ny", "nz")
+    #: the window (s) of the innovations' sum, and the grid the statistic is kept on (s)
+    window_s: float = 3.0
+    every_s: float = 0.1
+    start_s: float = 4.0
+    #: the test's share of the design's budget
+    share: float = 0.05
+    #: a drift: the window sum ``window_s + drift_after_s`` after the alarm (a window
+    #: that holds none of the alarm's samples) still at least this share of it
+    drift_persist: float = 0.7
+    drift_after_s: float = 1.0
+    profile_width: int = 3
+
+
+class InnovationTests:
+    """One signal's whitened innovations summed over a long window: a vane's or an
+    accelerometer's slow failure, which the filter's bias and disturbance states take up
+    bit by bit, keeps the innovations of its own signal on one side. Per signal, the
+    window sum over the root of its fresh samples' count, divided by its fault-free
+    spread at that point of the run (:func:`fault_free_profile`, cross-fitted); the
+    statistic is the largest square over the signals, its threshold from its tail on
+    the fault-free calibration flights at the test's share of the budget. The alarm
+    names the signal with the largest normalised sum; a drift where the sum is still
+    :attr:`InnovationTestOptions.drift_persist` of its alarm value a window and
+    :attr:`~InnovationTestOptions.drift_after_s` later, else a bias."""
+
+    def __init__(self, filter_signals: Sequence[str], fresh: np.ndarray, dt_s: float,
+                 budget_per_h: float, options: InnovationTestOptions = InnovationTestOptions()):
+        self.options = options
+        self.cols = [list(filter_signals).index(s) for s in options.signals]
+        self.fresh = np.asarray(fresh, bool)[:, self.cols]
+        self.dt_s = float(dt_s)
+        self.budget_per_h = float(budget_per_h) * options.share
+        self.W = max(1, int(round(options.window_s / dt_s)))
+        self.every = max(1, int(round(options.every_s / dt_s)))
+        self.profile = self.tail = self.floor = None
+
+    def sums(self, whitened: np.ndarray) -> np.ndarray:
+        """``(runs, n_grid, k)``: the window sums at every :attr:`every_s` (NaN before
+        :attr:`start_s` and once a run is lost)."""
+        z = np.asarray(whitened, float)[:, :, self.cols]
+        lost = ~np.isfinite(z).all(axis=2)
+        z = np.nan_to_num(z)
+        n = z.shape[1]
+        c = np.concatenate([np.zeros((z.shape[0], 1, z.shape[2])), np.cumsum(z, axis=1)], 1)
+        f = np.concatenate([np.zeros((1, z.shape[2])), np.cumsum(self.fresh[:n], axis=0)], 0)
+        k = np.arange(self.every - 1, n, self.every)
+        lo = np.maximum(k + 1 - self.W, 0)
+        s = (c[:, k + 1] - c[:, lo]) / np.sqrt(np.maximum(f[k + 1] - f[lo], 1.0))[None]
+        s[:, k < int(round(self.options.start_s / self.dt_s))] = np.nan
+        s[lost[:, k]] = np.nan
+        return s
+
+    def _stat(self, s, prof):
+        z = s / prof[None, :s.shape[1]]
+        with np.errstate(all="ignore"):
+            st = np.nanmax(z ** 2, axis=2)
+        st[~np.isfinite(z).any(axis=2)] = np.nan
+        return st, z
+
+    def calibrate(self, whitened_runs: Sequence[np.ndarray]) -> None:
+        """Profiles and tail from the fault-free flights' whitened innovations (a list of
+        ``(runs, n, 9)`` arrays)."""
+        from toolbox.fdi.augmented.tail import fit_tail
+
+        S = np.concatenate([self.sums(w) for w in whitened_runs])
+        if S.shape[0] < 4:
+            raise InputError("the innovation test needs at least four fault-free flights")
+        a, b = S[0::2], S[1::2]
+        pa, pb = (fault_free_profile(h, self.options.profile_width) for h in (a, b))
+        st = list(self._stat(a, pb)[0]) + list(self._stat(b, pa)[0])
+        self.profile = 0.5 * (pa + pb)
+        gap = max(1, self.W // self.every)
+        self.tail = fit_tail(st, self.every * self.dt_s, gap=gap,
+                             base_episodes=min(200, max(30, len(st) // 4)))
+        self.floor = float(max(np.nanmax(x) for x in st))
+
+    @property
+    def threshold(self) -> float:
+        if self.tail is None:
+            raise InputError("the innovation test is not calibrated")
+        return max(self.tail.level_at(self.budget_per_h), self.floor)
+
+    def alarms(self, whitened: np.ndarray, n_valid: np.ndarray):
+        """Per run the first alarm step (-1: none) and ``(labels, estimates)``."""
+        from toolbox.fdi.augmented.tail import alarm_starts
+
+        st, z = self._stat(self.sums(whitened), self.profile)
+        thr = self.threshold
+        gap = max(1, self.W // self.every)
+        o = self.options
+        lag = max(1, int(round((o.window_s + o.drift_after_s) / o.every_s)))
+        first = np.full(st.shape[0], -1)
+        labels = [None] * st.shape[0]
+        for i in range(st.shape[0]):
+            a = alarm_starts(np.nan_to_num(st[i], nan=-np.inf) > thr, gap)
+            if not a.size:
+                continue
+            j = int(a[0])
+            k = (j + 1) * self.every - 1
+            if k >= int(n_valid[i]):
+                continue
+            c = int(np.nanargmax(np.nan_to_num(z[i, j] ** 2, nan=-1.0)))
+            later = z[i, min(j + lag, z.shape[1] - 1), c]
+            persist = np.isfinite(later) and later * z[i, j, c] > 0 and \
+                abs(later) >= self.options.drift_persist * abs(z[i, j, c])
+            first[i] = k
+            labels[i] = f"sensor:{self.options.signals[c]}:{'drift' if persist else 'bias'}"
+        return first, labels

@@ -33,7 +33,8 @@ from toolbox.fdi.augmented.glr import glr_statistic, step_templates, stuck_onset
 from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
                                              rank_directions, signature_operator,
                                              window_bounds)
-from toolbox.fdi.augmented.sensor_tests import (READ_SIGNALS, SensorTestOptions, SensorTests,
+from toolbox.fdi.augmented.sensor_tests import (READ_SIGNALS, InnovationTestOptions,
+                                                InnovationTests, SensorTestOptions, SensorTests,
                                                 stuck_units)
 from toolbox.fdi.augmented.tail import alarm_starts
 from toolbox.fdi.augmented.model import (SIGNALS, FilterOptions, build_model, designer_view,
@@ -93,6 +94,10 @@ class AugmentedKFDesign(Design):
     #: the gyros' kinematic test (:mod:`toolbox.fdi.augmented.sensor_tests`; ``None``:
     #: none), its share of the budget taken from the other statistics'
     sensor_options: Optional[SensorTestOptions] = SensorTestOptions()
+    #: the vanes' and accelerometers' innovation test
+    #: (:class:`~toolbox.fdi.augmented.sensor_tests.InnovationTests`; ``None``: none), its
+    #: share of the budget likewise; it names the fault where it alarms first
+    innovation_options: Optional[InnovationTestOptions] = InnovationTestOptions()
     #: a kinematic alarm up to this long after the other statistics' first alarm names
     #: the fault (the gyro and kind)
     sensor_confirm_s: float = 1.0
@@ -152,6 +157,11 @@ class AugmentedKFDesign(Design):
                                  for w in self.glr_windows_s)
         self.glr_templates = tuple(step_templates(self.signature_bank, L)
                                    for L in self.glr_lengths)
+        # the innovation test belongs to the filter built: calibrated after the build
+        self.innovation_tests = (None if self.innovation_options is None else
+                                 InnovationTests(SIGNALS, self.filter.fresh, v.dt_s,
+                                                 self.false_alarms_per_hour,
+                                                 self.innovation_options))
 
     @property
     def statistic_names(self) -> tuple:
@@ -174,7 +184,8 @@ class AugmentedKFDesign(Design):
     def window_budget(self) -> float:
         """Each window's share of the budget (alarms per hour): the budget less the
         sensor tests' share, split evenly."""
-        left = 1.0 if self.sensor_options is None else 1.0 - self.sensor_options.share
+        left = 1.0 - sum(o.share for o in (self.sensor_options, self.innovation_options)
+                         if o is not None)
         return self.false_alarms_per_hour * left / len(self.gaps)
 
     def chi2_threshold(self, N: Optional[int] = None) -> float:
@@ -270,10 +281,18 @@ class AugmentedKFDesign(Design):
             kin_at, evidence = kin.alarms(batch.measurements, n_valid)
         else:
             kin_at, evidence = np.full(batch.runs, -1), None
+        inn = self.innovation_tests
+        if inn is not None and inn.tail is not None:
+            inn_at, inn_label = inn.alarms(out.whitened, n_valid)
+        else:
+            inn_at, inn_label = np.full(batch.runs, -1), [None] * batch.runs
         confirm = int(round(self.sensor_confirm_s / dt))
         verdicts = []
         for i in range(batch.runs):
             starts = alarm_starts(above[i], self.window)
+            chi_first = int(starts[0]) if starts.size else -1
+            # every sensor test's alarm is an alarm
+            starts = np.union1d(starts, [k for k in (int(kin_at[i]), int(inn_at[i])) if k >= 0])
             ks = int(stuck_at[i])
             if ks >= 0 and (not starts.size or ks <= starts[0] + int(round(
                     self.isolation.after_s / dt))):
@@ -286,7 +305,8 @@ class AugmentedKFDesign(Design):
                     estimate=float(self._raw_value(batch, i, ks, names[c]) / units[c])))
                 continue
             kk = int(kin_at[i])
-            if kk >= 0 and (not starts.size or kk <= starts[0] + confirm):
+            if kk >= 0 and (chi_first < 0 or kk <= chi_first + confirm) and \
+                    kk <= starts[0] + confirm:
                 # the gyros' kinematics name the unit and the kind
                 label, est = kin.name_fault(batch.measurements, evidence, i, kk)
                 starts = np.union1d(starts, [kk])
@@ -297,13 +317,23 @@ class AugmentedKFDesign(Design):
                 verdicts.append(Verdict())
                 continue
             times = tuple(float(k * dt) for k in starts)
-            iso = self.isolate(out, raw, i, int(starts[0]))
+            ki = int(inn_at[i])
+            if ki >= 0 and (chi_first < 0 or ki < chi_first):
+                # a vane's or accelerometer's slow failure, before the other statistics
+                verdicts.append(Verdict(alarm_starts_s=times,
+                                        isolated=self._innovation_label(out, i, ki,
+                                                                        inn_label[i])))
+                continue
+            if chi_first < 0:
+                verdicts.append(Verdict(alarm_starts_s=times))
+                continue
+            iso = self.isolate(out, raw, i, chi_first)
             if not iso:
                 verdicts.append(Verdict(alarm_starts_s=times))
                 continue
             best = iso[0]
             runner = iso[1].label if len(iso) > 1 and iso[0].score - iso[1].score < 3.0 else None
-            label, est = self._sensor_check(batch, evidence, i, int(starts[0]), kk,
+            label, est = self._sensor_check(batch, evidence, i, chi_first, kk,
                                             best.label, best.estimate)
             verdicts.append(Verdict(alarm_starts_s=times, isolated=label,
                                     estimate=est, runner_up=runner))
@@ -338,6 +368,27 @@ class AugmentedKFDesign(Design):
                 if sig in ratios:
                     return f"sensor:{sig}:bias", float("nan")
         return label, estimate
+
+    def _innovation_label(self, out, run: int, k: int, label: str) -> str:
+        """The innovation test's verdict with its signal chosen by the model's
+        signatures: the watched signal whose step signature (summed over its lags, the
+        whitened innovations' direction of a lasting offset of that sensor) is closest in
+        angle to the innovations' sum over the test's window (a lateral accelerometer's
+        offset moves the sideslip's innovations most: the largest channel is not the
+        unit)."""
+        inn = self.innovation_tests
+        kind = str(label).rsplit(":", 1)[-1]
+        k0 = max(0, k + 1 - inn.W)
+        zsum = np.nansum(out.whitened_nominal[run, k0:k + 1], axis=0)
+        b = int(np.clip(np.searchsorted(self.signature_steps, k0, side="right") - 1, 0,
+                        len(self.signature_steps) - 1))
+        best, name = -np.inf, None
+        for s in inn.options.signals:
+            d = self.step_bank[b][:, 3 + SIGNALS.index(s)].sum(axis=(0, 1))
+            c = abs(float(d @ zsum)) / max(np.linalg.norm(d) * np.linalg.norm(zsum), 1e-300)
+            if c > best:
+                best, name = c, s
+        return f"sensor:{name}:{kind}"
 
     #: the signals beside the filter's that the stuck test watches
     STUCK_EXTRA = ("psi", "vt", "alt", "nx")
@@ -407,3 +458,8 @@ class AugmentedKFDesign(Design):
             from toolbox.fdi.augmented.calibrate import flight_batches
 
             self.sensor_tests.calibrate(flight_batches(flights))
+        if self.innovation_tests is not None:
+            from toolbox.fdi.augmented.calibrate import _pieces, flight_batches
+
+            self.innovation_tests.calibrate(self.statistics(p)[1].whitened
+                                            for p in _pieces(flight_batches(flights)))
