@@ -269,7 +269,8 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     saved = (d.tails, d.floors)
     try:
         d.tails, d.floors = tails, (0.0, 1e6) + (0.0,) * (ns - 2)
-        share = d.false_alarms_per_hour * (1.0 - d.sensor_options.share) / ns
+        share = d.false_alarms_per_hour * (1.0 - d.sensor_options.share
+                                           - d.innovation_options.share) / ns
         assert d.window_budget == pytest.approx(share)
         assert d.thresholds[0] == pytest.approx(tails[0].level_at(share))
         assert d.thresholds[1] == 1e6
