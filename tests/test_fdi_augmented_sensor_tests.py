@@ -195,3 +195,17 @@ def test_innovation_test_names_a_lasting_offset_drift_and_a_brief_one_bias():
     first, labels = it.alarms(z, np.full(2, N))
     assert (first >= 1500).all()
     assert labels == ["sensor:beta:drift", "sensor:beta:bias"]
+
+
+def test_flights_without_the_heading_leave_the_kinematic_test_out():
+    """A source without a heading (NaN) gives the kinematic test nothing to fit: its
+    calibration is refused with a named error (the design's calibration catches it and
+    leaves the test out, saying why in ``sensor_tests_off``)."""
+    from toolbox.fdi.augmented.sensor_tests import SensorTests
+    from toolbox.flight.control import MEAS_NAMES
+
+    M = _flights(6, 8)
+    M[:, :, MEAS_NAMES.index("psi")] = np.nan
+    st = SensorTests(_knowledge(), 0.01)
+    with pytest.raises(InputError):
+        st.calibrate([SimpleNamespace(measurements=M)])

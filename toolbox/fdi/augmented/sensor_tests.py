@@ -315,6 +315,8 @@ class SensorTests:
                 sums.extend(list(s))
         if len(sums) < 4:
             raise InputError("the sensor tests need at least four fault-free flights")
+        if not any(np.isfinite(x).any() for x in sums):
+            raise InputError("the sensor tests' signals are missing from every flight")
         halves = (sums[0::2], sums[1::2])
         pa, pb = (fault_free_profile(h, self.options.profile_width) for h in halves)
         stats_ = []
@@ -491,6 +493,8 @@ class InnovationTests:
         S = np.concatenate([self.sums(w) for w in whitened_runs])
         if S.shape[0] < 4:
             raise InputError("the innovation test needs at least four fault-free flights")
+        if not np.isfinite(S).any():
+            raise InputError("the innovation test's signals are missing from every flight")
         a, b = S[0::2], S[1::2]
         pa, pb = (fault_free_profile(h, self.options.profile_width) for h in (a, b))
         st = list(self._stat(a, pb)[0]) + list(self._stat(b, pa)[0])

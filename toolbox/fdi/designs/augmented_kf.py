@@ -454,12 +454,20 @@ class AugmentedKFDesign(Design):
         from toolbox.fdi.augmented.calibrate import calibrate
 
         self.calibration = calibrate(self, flights)
-        if self.sensor_tests is not None:
-            from toolbox.fdi.augmented.calibrate import flight_batches
+        from toolbox.fdi.augmented.calibrate import _pieces, flight_batches
 
-            self.sensor_tests.calibrate(flight_batches(flights))
-        if self.innovation_tests is not None:
-            from toolbox.fdi.augmented.calibrate import _pieces, flight_batches
-
-            self.innovation_tests.calibrate(self.statistics(p)[1].whitened
-                                            for p in _pieces(flight_batches(flights)))
+        batches = flight_batches(flights)
+        #: why a sensor test was left out (a source without its signals: no statistic
+        #: to fit on), by test
+        self.sensor_tests_off = {}
+        for name, test, data in (
+                ("kinematic", self.sensor_tests, lambda: batches),
+                ("innovation", self.innovation_tests,
+                 lambda: (self.statistics(p)[1].whitened for p in _pieces(batches)))):
+            if test is None:
+                continue
+            try:
+                test.calibrate(data())
+            except InputError as exc:
+                test.tail = None
+                self.sensor_tests_off[name] = str(exc)
