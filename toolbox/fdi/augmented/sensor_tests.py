@@ -43,6 +43,7 @@ manoeuvre's jerk does not count).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
@@ -230,7 +231,8 @@ def fault_free_profile(sums: Sequence[np.ndarray], width: int = 3) -> np.ndarray
     flights, the largest within ``width`` blocks either side, never below half its median
     along the run. ``sums`` a list of ``(nb, 3, k)`` arrays (or one stacked array)."""
     S = np.asarray(sums, float)
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN
         lo, hi = np.nanpercentile(S, [16.0, 84.0], axis=0)
     sp = 0.5 * (hi - lo)
     nb = sp.shape[0]
@@ -292,7 +294,8 @@ class SensorTests:
         s, resid, rate = self.sums(measurements)
         nb = min(s.shape[1], prof.shape[0])
         z = s[:, :nb] / prof[None, :nb]
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN
             stat = np.nanmax((z ** 2).reshape(z.shape[0], nb, -1), axis=2)
         stat[~np.isfinite(z).any(axis=(2, 3))] = np.nan
         return stat, z, resid, rate
@@ -323,7 +326,8 @@ class SensorTests:
         for h, p in ((halves[0], pb), (halves[1], pa)):
             for s in h:
                 z = s / p
-                with np.errstate(all="ignore"):
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN
                     st = np.nanmax((z ** 2).reshape(z.shape[0], -1), axis=1)
                 st[~np.isfinite(z).any(axis=(1, 2))] = np.nan
                 stats_.append(st)
@@ -480,7 +484,8 @@ class InnovationTests:
 
     def _stat(self, s, prof):
         z = s / prof[None, :s.shape[1]]
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN
             st = np.nanmax(z ** 2, axis=2)
         st[~np.isfinite(z).any(axis=2)] = np.nan
         return st, z
