@@ -98,8 +98,8 @@ class AugmentedKFDesign(Design):
     #: (:class:`~toolbox.fdi.augmented.sensor_tests.InnovationTests`; ``None``: none), its
     #: share of the budget likewise; it names the fault where it alarms first
     innovation_options: Optional[InnovationTestOptions] = InnovationTestOptions()
-    #: a kinematic alarm up to this long after the other statistics' first alarm names
-    #: the fault (the gyro and kind)
+    #: a kinematic alarm before the chi-square's (or alone) names the fault (the gyro and
+    #: kind) if it is at most this long after the first alarm of all
     sensor_confirm_s: float = 1.0
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
@@ -305,8 +305,7 @@ class AugmentedKFDesign(Design):
                     estimate=float(self._raw_value(batch, i, ks, names[c]) / units[c])))
                 continue
             kk = int(kin_at[i])
-            if kk >= 0 and (chi_first < 0 or kk <= chi_first + confirm) and \
-                    kk <= starts[0] + confirm:
+            if kk >= 0 and (chi_first < 0 or kk <= chi_first) and kk <= starts[0] + confirm:
                 # the gyros' kinematics name the unit and the kind
                 label, est = kin.name_fault(batch.measurements, evidence, i, kk)
                 starts = np.union1d(starts, [kk])
@@ -318,22 +317,25 @@ class AugmentedKFDesign(Design):
                 continue
             times = tuple(float(k * dt) for k in starts)
             ki = int(inn_at[i])
-            if ki >= 0 and (chi_first < 0 or ki < chi_first):
+            first_inn = ki >= 0 and (chi_first < 0 or ki < chi_first)
+            ka = ki if first_inn else chi_first
+            if ka < 0:
+                verdicts.append(Verdict(alarm_starts_s=times))
+                continue
+            iso = self.isolate(out, raw, i, ka)
+            if first_inn and (not iso or str(iso[0].label).startswith("sensor:")):
                 # a vane's or accelerometer's slow failure, before the other statistics
+                # and not a surface's by the hypothesis fits
                 verdicts.append(Verdict(alarm_starts_s=times,
                                         isolated=self._innovation_label(out, i, ki,
                                                                         inn_label[i])))
                 continue
-            if chi_first < 0:
-                verdicts.append(Verdict(alarm_starts_s=times))
-                continue
-            iso = self.isolate(out, raw, i, chi_first)
             if not iso:
                 verdicts.append(Verdict(alarm_starts_s=times))
                 continue
             best = iso[0]
             runner = iso[1].label if len(iso) > 1 and iso[0].score - iso[1].score < 3.0 else None
-            label, est = self._sensor_check(batch, evidence, i, chi_first, kk,
+            label, est = self._sensor_check(batch, evidence, i, ka, kk,
                                             best.label, best.estimate)
             verdicts.append(Verdict(alarm_starts_s=times, isolated=label,
                                     estimate=est, runner_up=runner))
