@@ -123,6 +123,13 @@ def test_sensor_faults_are_scored_per_sensor_and_kind_with_look_alikes():
     assert cm.loc["sensor:q:bias", "elevator:jam"] == 1 and cm.loc["elevator:jam", "elevator:jam"] == 1
     t = targets(df, ("elevator",), sensor_isolable=("q", "alpha"))
     assert t["sensor_detection_rate"] == {"value": pytest.approx(2 / 3), "target": 0.95, "met": False}
+    # a design that never reads the vane: its stuck vane is counted apart, not as a miss
+    r = summarise(df, ("elevator",), ("q", "alpha"), sensors_read=("p", "q", "r"))
+    assert r["sensor_faulted_runs"] == 2 and r["sensor_faulted_runs_unread"] == 1
+    assert r["sensor_detection_rate"] == 1.0
+    assert r["sensor_detection_rate_all_signals"] == pytest.approx(2 / 3)
+    t = targets(df, ("elevator",), sensor_isolable=("q", "alpha"), sensors_read=("q",))
+    assert t["sensor_detection_rate"]["value"] == 1.0 and t["sensor_detection_rate"]["met"]
 
 
 def test_poisson_bound_of_the_default_hours_is_under_the_target():

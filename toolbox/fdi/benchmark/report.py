@@ -47,18 +47,25 @@ def _s_iso(run, name: str):
     return getattr(run, "sensor_isolable", {}).get(name, ())
 
 
+def _read(run, name: str):
+    """The signals design ``name`` reads (None when the run does not say)."""
+    s = getattr(run, "sensors", {}).get(name)
+    return tuple(s) if s else None
+
+
 def scoreboard(run) -> pd.DataFrame:
     """One row per design (in the order asked; the thesis first when present), the
     leading columns first."""
     order = sorted(run.designs, key=lambda n: (n != "thesis", run.designs.index(n)))
     rows = []
     for n in order:
-        s = summarise(_design_frame(run, n), run.isolable[n], _s_iso(run, n))
+        s = summarise(_design_frame(run, n), run.isolable[n], _s_iso(run, n), _read(run, n))
         rows.append(dict({"design": n}, **{k: s.get(k) for k in SCOREBOARD_KEYS},
                          false_alarms=s["false_alarms"], loe_error_median=s.get("loe_error_median"),
                          surface_accuracy=s.get("surface_accuracy"),
                          isolation_runs=s.get("isolation_runs"),
                          sensor_detection_rate=s.get("sensor_detection_rate"),
+                         sensor_detection_rate_all_signals=s.get("sensor_detection_rate_all_signals"),
                          sensor_isolation_accuracy=s.get("sensor_isolation_accuracy")))
     return pd.DataFrame(rows).set_index("design")
 
@@ -73,7 +80,7 @@ def benchmark_json(run) -> Dict[str, object]:
     for n in order:
         df = _design_frame(run, n)
         si = _s_iso(run, n)
-        s = summarise(df, run.isolable[n], si)
+        s = summarise(df, run.isolable[n], si, _read(run, n))
         hours = s["flight_hours"]
         designs[n] = dict({k: s.get(k) for k in SCOREBOARD_KEYS},
                           **{k: v for k, v in s.items() if k not in SCOREBOARD_KEYS
@@ -91,7 +98,7 @@ def benchmark_json(run) -> Dict[str, object]:
         per_sensor[n] = {f"{sig}:{kind}": summarise_by(g, "kind", None, si, sensors=True)[f"sensor:{kind}"]
                          for (sig, kind), g in sens.groupby(["surface", "kind"], sort=True)}
         by_size[n] = detection_by_size(df).to_dict(orient="records")
-        tg[n] = targets(df, run.isolable[n], run.elapsed_s, si)
+        tg[n] = targets(df, run.isolable[n], run.elapsed_s, si, _read(run, n))
         cm = confusion(df)
         conf[n] = {str(t): {str(i): int(v) for i, v in row.items() if v}
                    for t, row in cm.iterrows()} if len(cm) else {}

@@ -19,7 +19,12 @@ design's sensors; ``estimate_error_median`` is the median jam/float position err
 deg (``loe_error_median`` the effectiveness error). These are over the actuator faults;
 the same figures over the sensor faults carry the prefix ``sensor_``
 (``sensor_detection_rate``, ``sensor_isolation_accuracy`` over the detected sensor
-faults of signals the analysis calls isolable with the design's sensors, ...).
+faults of signals the analysis calls isolable with the design's sensors, ...). Given the
+signals a design reads (``sensors_read``), the sensor figures are over the faults of
+those signals: a failed unit that a design never reads neither reaches it nor can be
+seen by it. ``sensor_faulted_runs_unread`` counts the others and
+``sensor_detection_rate_all_signals`` is the detection rate over every sensor fault,
+both reported beside.
 :func:`confusion` counts true labels against isolated ones, :func:`look_alikes` the
 runs where a sensor fault was named an actuator fault or the reverse (a q-gyro bias and
 an elevator offset move the pitch axis alike).
@@ -128,11 +133,13 @@ def _fault_figures(f: pd.DataFrame, iso_set) -> Dict[str, object]:
 
 
 def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None,
-              sensor_isolable: Optional[Iterable[str]] = None) -> Dict[str, object]:
+              sensor_isolable: Optional[Iterable[str]] = None,
+              sensors_read: Optional[Iterable[str]] = None) -> Dict[str, object]:
     """The scoreboard row of one design's scored runs (columns of :func:`score_verdict`
     plus ``faulty``, ``sensor_fault``, ``kind``, ``surface``, ``fault_free_s``): the false
     alarms over all runs, the actuator faults' figures, and the sensor faults' with the
-    prefix ``sensor_``."""
+    prefix ``sensor_`` (over the faults of ``sensors_read`` when given: see the module
+    docstring)."""
     hours = float(df["fault_free_s"].sum()) / 3600.0
     fa = int(df["false_alarms"].sum())
     hi = poisson_interval(fa, hours, _ONE_SIDED_95)[1] if hours > 0 else np.nan
@@ -143,6 +150,12 @@ def summarise(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None,
            "false_alarms_per_hour_upper95": _num(hi), "faulted_runs": int(len(f))}
     out.update(_fault_figures(f, isolable))
     fs = df[df["faulty"] & sens]
+    if len(fs):
+        out["sensor_detection_rate_all_signals"] = float(fs["detected"].mean())
+    if sensors_read is not None:
+        read = fs["surface"].isin(set(sensors_read))
+        out["sensor_faulted_runs_unread"] = int((~read).sum())
+        fs = fs[read]
     out["sensor_faulted_runs"] = int(len(fs))
     for k, v in _fault_figures(fs, sensor_isolable if sensor_isolable is not None else ()).items():
         if k not in ("faulted_runs", "loe_error_median"):
@@ -224,14 +237,16 @@ def detection_by_size(df: pd.DataFrame, bins: int = 5) -> pd.DataFrame:
 
 def targets(df: pd.DataFrame, isolable: Optional[Iterable[str]] = None,
             elapsed_s: Optional[float] = None,
-            sensor_isolable: Optional[Iterable[str]] = None) -> Dict[str, object]:
+            sensor_isolable: Optional[Iterable[str]] = None,
+            sensors_read: Optional[Iterable[str]] = None) -> Dict[str, object]:
     """Which of the targets one design meets on these runs: ``{name: {"value",
     "target", "met"}}``. The detection targets use jams, runaways and floats of at least
     2 deg (size) only; the isolation target the runs :func:`summarise` uses; the sensor
     targets every sensor-faulted run of the campaign (whose sizes start at twice the
-    minimum detectable, :mod:`toolbox.fdi.benchmark.campaign`)."""
+    minimum detectable, :mod:`toolbox.fdi.benchmark.campaign`) on the signals in
+    ``sensors_read`` (all when None)."""
     T = TARGETS
-    s = summarise(df, isolable, sensor_isolable)
+    s = summarise(df, isolable, sensor_isolable, sensors_read)
     act = df[df["faulty"] & ~_sensor_rows(df)]
     sub = act[act["kind"].isin(TARGET_KINDS) & (act["size"] >= T["min_size_deg"])]
     d = sub["delay_s"].dropna()
