@@ -42,7 +42,8 @@ from toolbox.markets.lppl.common import (DAYS_PER_YEAR, DEFAULT_FILTER, WIDE_BOX
                                         Window, filter_preset, on_search_edge, search_box)
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
 from toolbox.markets.lppl.native import KERNELS, screen_sse, use_native
-from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _gap_hops, _near, _newton_windows, _run_newton
+from toolbox.markets.lppl.polish import (Interrupted, _from_neighbours, _gap_hops, _near, _newton_windows, _run_newton,
+                                        share_rows)
 
 __all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", "share_at_optimum", "FIT_COLUMNS"]
 
@@ -63,7 +64,13 @@ class EngineOptions:
         log-spaced before it (on half days, never on an observation), ``m`` and ``omega``
         evenly spaced over their box, end points included.
     polish : int
-        Best local minima of the screen refined by IPOPT in each window.
+        Best local minima of the screen refined in each window.
+    polish_sides : bool
+        In a box that lets tc fall before t2: besides the ``polish`` best local minima,
+        the best local minimum of the screen on each side of t2 (tc before it, tc after
+        it) is polished too when it is not among them. The two sides are different
+        families of fits (a critical time inside the window or ahead of it) whose
+        screened costs are often close, and the coarse screen ranks them unreliably.
     tol, max_iter, mu_init : IPOPT settings (``mu_init`` small: polish in the basin).
     pad_bucket : int
         Windows are padded to multiples of this length (one solver per padded length).
@@ -96,6 +103,7 @@ class EngineOptions:
     neighbours: int = 4
     neighbour_sep: float = 0.02
     neighbour_margin: float = 0.0
+    polish_sides: bool = True
     hop_gaps: int = 4
     hop_starts: int = 1
     hop_rounds: int = 2
@@ -429,6 +437,7 @@ def _fit_batch(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: 
                 wins.append(wn)
     if opts.method == "ipopt":
         return rows
+    share_rows(wins, opts)
     best = _run_newton(wins, opts, should_stop)
     # a warm day starts from optima the previous day's neighbours and hops reached
     nopts = dataclasses.replace(opts, neighbours=opts.warm_neighbours) if warm else opts

@@ -47,6 +47,9 @@ def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
         cells, ok = best_minima(sse[sel], opts.polish)
     else:
         cells, ok = _best_cells(sse[sel], lmin[sel], opts.polish)
+    nb = int(np.searchsorted(dtc, 0.0))      # tc cells before t2
+    if getattr(opts, "polish_sides", False) and 0 < nb < T:
+        cells, ok = _with_sides(sse[sel], None if lmin is None else lmin[sel], nb, cells, ok)
     it, im, iw = np.unravel_index(cells, (T, Mm, W))
     out = []
     te, ye = t[:e + 1], y[:e + 1]
@@ -61,6 +64,35 @@ def _newton_windows(e, t, y, lengths, sel, sse, lmin, axes, opts):
         out.append({"e": e, "k": k, "L": L, "span": span, "ymean": ymean, "s": (tw - tw[-1]) / span,
                     "y": yw - ymean, "sums": _window_sums(yw - ymean), "lb": lb, "ub": ub, "x0": X0})
     return out
+
+
+def _with_sides(sse, lmin, nb, cells, ok):
+    """``cells``/``ok`` (K, n) of each window's starts, with the best local minimum of
+    each side of t2 (the tc cells ``[:nb]`` before it, ``[nb:]`` after it; a minimum of
+    a side alone, its cut edge open) appended where it is not among them already."""
+    K, T, M, W = sse.shape
+    extra = []
+    for lo, hi in ((0, nb), (nb, T)):
+        part = np.ascontiguousarray(sse[:, lo:hi])
+        if lmin is None:
+            c, o = best_minima(part, 1)
+        else:
+            c, o = _best_cells(part, _side_minima(part), 1)
+        it, im, iw = np.unravel_index(c[:, 0], (hi - lo, M, W))
+        flat = np.ravel_multi_index((it + lo, im, iw), (T, M, W))
+        have = (cells == flat[:, None]) & ok
+        fin = np.isfinite(sse.reshape(K, -1)[np.arange(K), flat])
+        extra.append((flat, o[:, 0] & fin & ~have.any(1)))
+    cells = np.column_stack([cells] + [f for f, _ in extra])
+    ok = np.column_stack([ok] + [o for _, o in extra])
+    return cells, ok
+
+
+def _side_minima(part):
+    """The local-minimum mask of one side's cells (numpy path)."""
+    from toolbox.markets.lppl.engine import _local_minima
+
+    return _local_minima(part)
 
 
 def _window_sums(yc):
@@ -104,9 +136,9 @@ def _groups(lengths, opts) -> Dict[int, list]:
 
 
 def _newton_batch(items, ids, npad, opts, best):
-    S, Yb, Wb, X0, LB, UB, owner = _stack(items, npad)
+    S, Yb, Wb, X0, LB, UB, owner, rows = _stack(items, npad)
     res = newton_polish(X0, LB, UB, S, Yb, Wb, rtol=opts.newton_rtol, max_iter=opts.newton_max_iter,
-                        native=use_native(opts.kernel), sums=_data_sums(items, owner), data_rows=owner)
+                        native=use_native(opts.kernel), sums=_data_sums(items, owner), data_rows=rows)
     for q, wid in enumerate(ids):
         j = np.flatnonzero(owner == q)
         ok = j[res.converged[j]]
@@ -124,10 +156,44 @@ def _data_sums(items, owner):
     return per[:, 0], per[:, 1], per[:, 2]
 
 
+def share_rows(wins, opts) -> None:
+    """With the compiled kernels: stack the data rows of all the windows ``wins`` once
+    (padded to the longest; the kernels skip a row's zero padding) and let every polish
+    problem of them (starts, neighbour restarts, hops) read its window's row there, instead
+    of copying the rows again for each batch. The same numbers either way."""
+    if not wins or not use_native(opts.kernel):
+        return
+    npad = max(_pad(wn["L"], opts.pad_bucket) for wn in wins)
+    S = np.empty((len(wins), npad))
+    Yb = np.zeros((len(wins), npad))
+    Wb = np.zeros((len(wins), npad))
+    for q, wn in enumerate(wins):
+        L = wn["L"]
+        S[q, :L] = wn["s"]
+        S[q, L:] = wn["s"][0]
+        Yb[q, :L] = wn["y"]
+        Wb[q, :L] = 1.0
+        wn["_data"], wn["_row"] = (S, Yb, Wb), q
+
+
 def _stack(items, npad):
     """The windows as padded data rows (one per window) and their starts as problems:
-    data, starts, boxes, and each problem's window (its data row)."""
+    data, starts, boxes, each problem's item (window) and each problem's data row (its
+    window's row: in the rows of :func:`share_rows` when the items carry them)."""
     nprob = sum(len(it["x0"]) for it in items)
+    shared = items[0].get("_data") if items else None
+    if shared is not None and all(it.get("_data") is shared for it in items):
+        X0, LB, UB = np.empty((nprob, 3)), np.empty((nprob, 3)), np.empty((nprob, 3))
+        owner = np.empty(nprob, np.int64)
+        rows = np.empty(nprob, np.int64)
+        i = 0
+        for q, it in enumerate(items):
+            n = len(it["x0"])
+            X0[i:i + n], LB[i:i + n], UB[i:i + n] = it["x0"], it["lb"], it["ub"]
+            owner[i:i + n] = q
+            rows[i:i + n] = it["_row"]
+            i += n
+        return shared[0], shared[1], shared[2], X0, LB, UB, owner, rows
     S = np.empty((len(items), npad))
     Yb = np.zeros((len(items), npad))
     Wb = np.zeros((len(items), npad))
@@ -143,7 +209,7 @@ def _stack(items, npad):
         X0[i:i + n], LB[i:i + n], UB[i:i + n] = it["x0"], it["lb"], it["ub"]
         owner[i:i + n] = q
         i += n
-    return S, Yb, Wb, X0, LB, UB, owner
+    return S, Yb, Wb, X0, LB, UB, owner, owner
 
 
 def _near(lengths, k, n) -> List[int]:
@@ -197,9 +263,9 @@ def _from_neighbours(wins, best, lengths, opts, should_stop):
     f0 = np.empty(I.size)
     for npad, qs in _groups([wins[i]["L"] for i in I], opts).items():
         items = [dict(wins[I[q]], x0=C[q:q + 1]) for q in qs]
-        S, Yb, Wb, X0, _, _, owner = _stack(items, npad)
+        S, Yb, Wb, X0, _, _, owner, rows = _stack(items, npad)
         f0[qs] = profile_value(X0, S, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(items, owner),
-                               rows=owner)
+                               rows=rows)
     better = f0 < F[I] * (1 + opts.neighbour_margin)
     if not better.any():
         return best
@@ -259,8 +325,8 @@ def _gap_hops(wins, best, opts, should_stop, gaps=None, starts=None, rounds=None
         vals = [None] * len(items)
         for npad, qs in _groups([it["L"] for it in items], opts).items():
             grp = [items[q] for q in qs]
-            Sb, Yb, Wb, X0, _, _, own = _stack(grp, npad)
-            f0 = profile_value(X0, Sb, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(grp, own), rows=own)
+            Sb, Yb, Wb, X0, _, _, own, rows = _stack(grp, npad)
+            f0 = profile_value(X0, Sb, Yb, Wb, native=use_native(opts.kernel), data_sums=_data_sums(grp, own), rows=rows)
             for r, q in enumerate(qs):
                 vals[q] = f0[own == r]
         again = []
