@@ -96,7 +96,7 @@ class EngineOptions:
     n_m: int = 9
     n_omega: int = 49
     n_tc_before: int = 16
-    polish: int = 2
+    polish: int = 1
     method: str = "newton"
     newton_rtol: float = 1e-10
     newton_max_iter: int = 60
@@ -105,7 +105,7 @@ class EngineOptions:
     neighbour_margin: float = 0.0
     polish_sides: bool = True
     hop_gaps: int = 4
-    hop_starts: int = 1
+    hop_starts: int = 2
     hop_rounds: int = 2
     cold_days: int = 7
     warm_hop_rounds: int = 1
@@ -127,7 +127,8 @@ class EngineOptions:
         if box.tc_frac_min is None:
             # the legacy grid (n_tc_before is unused in a box without tc before t2; pinned
             # so that the legacy settings, and so its results folders, stay as they were)
-            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, "cold_days": 0, **kw}
+            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, "cold_days": 0, "polish": 2, "hop_starts": 1,
+                  **kw}
         return cls(bounds=box, filters=filter_preset(name), **kw)
 
     def check(self) -> None:
