@@ -48,7 +48,9 @@ Figures (seconds are wall-clock medians on the machine that runs it):
   day (``djia_fits_full_history`` = days with 750 days of history x 126 windows) over
   the measured rate (fits per CPU-second of one process, on chunks of 20 end dates as
   the indicator runs them, warm-start chains included), on 2 cores = 2 workers each
-  given a whole core; ``engine_cold_days`` and ``engine_hops`` (gaps, starts, rounds)
+  given a whole core; ``engine_polish`` and ``engine_polish_sides`` (the screen minima
+  polished, and whether the best of each side of t2 is added), ``engine_cold_days`` and
+  ``engine_hops`` (gaps, starts, rounds; ``engine_warm_hop_starts`` on a warm day)
   name the warm starts and the basin hops of tc; ``engine_kernel_build``: which build of the compiled kernels
   ran (``simd``: AVX2 with glibc's vector math, ``scalar``, or ``numpy`` without a
   compiler), and ``engine_fits_per_s_per_core_by_build``: the simd, scalar and numpy
@@ -311,9 +313,9 @@ def _engine(quick: bool, preset: str = "sornette2015", reference_cache=None) -> 
             "engine_kernel_build": native.build(),
             "engine_fits_per_s_per_core_by_build": {k: (None if v is None else statistics.median(v))
                                                     for k, v in by_build.items()},
-            "engine_polish": opts.polish, "engine_neighbours": opts.neighbours,
+            "engine_polish": opts.polish, "engine_polish_sides": opts.polish_sides, "engine_neighbours": opts.neighbours,
             "engine_cold_days": opts.cold_days,
-            "engine_hops": [opts.hop_gaps, opts.hop_starts, opts.hop_rounds],
+            "engine_hops": [opts.hop_gaps, opts.hop_starts, opts.hop_rounds], "engine_warm_hop_starts": opts.warm_hop_starts,
             "engine_grid": [opts.n_tc, opts.n_m, opts.n_omega],
             "djia_fits_full_history": int(total),
             "engine_projected_djia_minutes_1_core": total / rate / 60,

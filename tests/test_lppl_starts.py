@@ -83,3 +83,20 @@ def test_shared_rows_give_the_same_fits_as_copied_rows(djia, monkeypatch):
     copied = pd.DataFrame(fit_end_dates(djia.index, p, t, ends, lengths, opts))
     assert calls                                  # the copied path really ran
     pd.testing.assert_frame_equal(shared, copied, check_exact=True)
+
+
+def test_warm_days_hop_with_their_own_number_of_starts(djia, monkeypatch):
+    seen = []
+    real = polish._gap_hops
+
+    def spy(wins, best, opts, should_stop, **kw):
+        seen.append(kw.get("starts"))
+        return real(wins, best, opts, should_stop, **kw)
+
+    monkeypatch.setattr("toolbox.markets.lppl.engine._gap_hops", spy)
+    # 2001-01-22 is a Monday (its week's cold day); the Tuesday is a warm day
+    e = int(djia.index.get_loc(pd.Timestamp("2001-01-23")))
+    t = decimal_year(djia.index)
+    fit_end_dates(djia.index, djia.to_numpy(), t, [e], [200, 150], EngineOptions.preset(
+        "sornette2015", hop_starts=3, warm_hop_starts=1))
+    assert seen == [None, 1]          # the cold day: hop_starts (3); the warm day: 1

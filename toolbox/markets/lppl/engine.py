@@ -87,7 +87,8 @@ class EngineOptions:
         Warm starts (:mod:`toolbox.markets.lppl.warm`): only the first trading day of
         each block of ``cold_days`` calendar days is screened, the others start from the
         previous day's optima (0: every day screened; the legacy preset).
-    warm_hop_rounds, warm_neighbours : the hop rounds and neighbours of a warm day.
+    warm_hop_rounds, warm_hop_starts, warm_neighbours : the hop rounds, hop starts and
+        neighbours of a warm day.
     bounds, filters : the box and the qualification filters (:meth:`preset` gives a
         preset's filters with its box; the default is ``sornette2015`` in
         :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
@@ -109,6 +110,7 @@ class EngineOptions:
     hop_rounds: int = 2
     cold_days: int = 7
     warm_hop_rounds: int = 1
+    warm_hop_starts: int = 1
     warm_neighbours: int = 4
     fallback_ipopt: bool = True
     tol: float = 1e-7
@@ -133,7 +135,8 @@ class EngineOptions:
 
     def check(self) -> None:
         self.bounds.check()
-        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days", "warm_hop_rounds", "warm_neighbours"):
+        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days", "warm_hop_rounds", "warm_hop_starts",
+                   "warm_neighbours"):
             if int(getattr(self, nm)) < 0:
                 raise InputError(f"{nm} must be a non-negative integer, got {getattr(self, nm)}")
         for nm in ("n_tc", "n_m", "n_omega", "n_tc_before", "polish", "max_iter", "pad_bucket"):
@@ -444,7 +447,8 @@ def _fit_batch(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: 
     nopts = dataclasses.replace(opts, neighbours=opts.warm_neighbours) if warm else opts
     if nopts.neighbours > 0:
         best = _from_neighbours(wins, best, lengths, nopts, should_stop)
-    best = _gap_hops(wins, best, opts, should_stop, rounds=opts.warm_hop_rounds if warm else None)
+    best = _gap_hops(wins, best, opts, should_stop, starts=opts.warm_hop_starts if warm else None,
+                     rounds=opts.warm_hop_rounds if warm else None)
     fopts = opts.fit_options()
     dv = dates.to_numpy()
     for wn, (x, f, beta, converged) in zip(wins, best):
