@@ -243,7 +243,7 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
     d.prepare(kn)
     assert len(d.windows) == 2 and d.windows[1] == int(round(1.0 / kn.dt_s))
-    assert d0.gaps == d0.windows and len(d.gaps) == 4
+    assert d0.gaps == d0.windows + d0.glr_lengths and len(d.gaps) == 4
     f, m = d.filter, d.model
     n = f.n_steps
     rng = np.random.default_rng(5)
@@ -416,3 +416,32 @@ def test_a_gyro_stuck_at_its_value_is_detected_and_named(prepared):
                        and v.alarm_starts_s[0] < 4.5 for v in d.diagnose(b))
     finally:
         d.stuck_repeats = saved
+
+
+def test_matched_tests_on_and_their_tails_fitted_to_the_runs_maxima(prepared, monkeypatch):
+    """The shipped design runs the matched tests beside the chi-square windows; its
+    calibration fits the chi-square windows' tails to the pooled excursions and the
+    matched tests' to the calibration runs' maxima."""
+    import toolbox.fdi.augmented.tail as tail
+    from toolbox.fdi.augmented.calibrate import calibrate
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.fdi.benchmark.knowledge import FaultFreeFlights
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, _ = prepared
+    d = AugmentedKFDesign(0.01)
+    assert d.glr_windows_s == AugmentedKFDesign.GLR_MEASURED_S
+    d.prepare(kn)
+    assert len(d.gaps) == 4 and d.gaps[2:] == d.glr_lengths
+    meas, truth = simulate_scenario_batch(rc, 31, 40, block=40, progress=False,
+                                          on_departure="hold")
+    flights = FaultFreeFlights.from_labelled([RunBatch.from_simulation(kn, meas, truth)],
+                                             [None] * 40)
+    seen = []
+    real = tail.fit_run_tail
+    monkeypatch.setattr(tail, "fit_run_tail",
+                        lambda *a, **k: seen.append(a[2]) or real(*a, **k))
+    calibrate(d, flights, grid=((1.0, 10.0),))
+    assert seen == list(d.glr_lengths)
+    assert all(np.isfinite(t) and t > 0 for t in d.thresholds)

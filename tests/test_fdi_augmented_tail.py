@@ -87,3 +87,39 @@ def test_too_few_excursions_refused():
     s[0, 100] = 5.0
     with pytest.raises(InputError):
         fit_tail(s, DT, gap=N, min_episodes=30)
+
+
+def test_run_tail_counts_alarms_and_fits_the_runs_maxima():
+    """The tail of the runs' maxima: its base level is just below the ``base_runs``-th
+    largest run maximum, and its base rate counts alarms (a run crossing twice counts
+    twice), not runs."""
+    from toolbox.fdi.augmented.tail import fit_run_tail
+
+    rng = np.random.default_rng(11)
+    runs, n = 60, 3000
+    s = rng.uniform(0.0, 1.0, (runs, n))
+    peaks = 10.0 + rng.exponential(2.0, runs)
+    s[:, 500] = peaks
+    s[:, 2000] = peaks - 0.5                  # a second excursion in every run
+    t = fit_run_tail(s, DT, gap=N, base_runs=40)
+    kth = np.sort(peaks)[::-1][39]
+    assert t.base_level == pytest.approx(kth, abs=1e-6)
+    hours = runs * n * DT / 3600.0
+    above = int((peaks > t.base_level).sum() + (peaks - 0.5 > t.base_level).sum())
+    assert t.episodes == above and above > 40
+    assert t.base_rate_per_h == pytest.approx(above / hours)
+    assert fit_tail(s, DT, gap=N, base_episodes=40, by_run=True) == t
+    with pytest.raises(InputError):
+        fit_run_tail(s[:10], DT, gap=N, min_runs=30)
+
+
+def test_run_tail_holds_where_runs_differ():
+    """Runs whose noise levels differ (each run's scale a log-normal draw, as flown units
+    differ): the tail of the runs' maxima, fitted on some runs, does not predict fewer
+    alarms than runs it never saw show, at rates well below its base level's."""
+    fit = _window_chi2(600, 3000, seed=7, heavy=0.2)
+    held = _window_chi2(1800, 3000, seed=8, heavy=0.2)
+    t = fit_tail(fit, DT, gap=N, by_run=True)
+    for rate in (3.0, 1.0):
+        alarms, hours, _ = observed_rate(held, t.level_at(rate), DT, gap=N)
+        assert alarms <= rate * hours + 3.0 * np.sqrt(rate * hours)

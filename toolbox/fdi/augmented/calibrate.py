@@ -18,6 +18,10 @@ What the design cannot derive from the model and the specification:
   short window); the chosen candidate's tails - the short window's and the long
   window's, each at its share of the budget - are then fitted on every calibration
   flight.
+* the matched tests' thresholds (:mod:`toolbox.fdi.augmented.glr`): their statistic is
+  divided by its fault-free profile along the run (cross-fitted on two halves of the
+  flights), and its tail is fitted to the runs' largest values
+  (:data:`MATCHED_TAIL_BY_RUN`).
 
 The flights must be fault free: :class:`toolbox.fdi.benchmark.knowledge.FaultFreeFlights` is the
 only way to hand them over (it refuses a faulted run); a list of batches is accepted
@@ -51,6 +55,12 @@ DELAY_S = 0.3
 PROFILE_WIDTH = 25
 #: below twice this many flights the profile is not cross-fitted
 PROFILE_MIN_FLIGHTS = 32
+#: the matched tests' tails fitted to the calibration runs' maxima
+#: (:func:`toolbox.fdi.augmented.tail.fit_run_tail`), not to the pooled excursions: on
+#: fault-free flights their largest excursions all lie along the rudder's signature, in
+#: runs whose whole statistic runs two to three times the fleet's median (the units a
+#: run flies), and the pooled fit's far tail was lighter than on held-out flights
+MATCHED_TAIL_BY_RUN = True
 
 
 @dataclass(frozen=True)
@@ -218,8 +228,11 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
             per_window[nw + j] = [s / prof[:s.size] for s in runs_j]
         profiles.append(np.r_[np.ones(N), prof])
     design.glr_profiles = tuple(profiles) if profiles else None
-    design.tails = tuple(fit_tail(st, design.view.dt_s, gap=N, base_episodes=TAIL_EPISODES)
-                         for N, st in zip(design.gaps, per_window))
+    # the chi-square windows' tails from the pooled excursions; the matched tests' from
+    # the runs' maxima (their far tail is carried by a few runs: see MATCHED_TAIL_BY_RUN)
+    design.tails = tuple(fit_tail(st, design.view.dt_s, gap=N, base_episodes=TAIL_EPISODES,
+                                  by_run=MATCHED_TAIL_BY_RUN and w >= nw)
+                         for w, (N, st) in enumerate(zip(design.gaps, per_window)))
     design.floors = tuple(float(max(np.nanmax(s) for s in st)) for st in per_window)
     summary = tuple(rows)
     return CalibrationResult(best["disturbance_scale"], best["manoeuvre_scale"], design.tails,

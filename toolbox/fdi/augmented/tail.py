@@ -34,7 +34,7 @@ from toolbox.lazy import lazy_module
 
 stats = lazy_module("scipy.stats")
 
-__all__ = ["TailModel", "fit_tail", "excursion_peaks", "observed_rate", "alarm_starts"]
+__all__ = ["TailModel", "fit_tail", "fit_run_tail", "excursion_peaks", "observed_rate", "alarm_starts"]
 
 
 @dataclass(frozen=True)
@@ -128,18 +128,22 @@ def observed_rate(statistic, level: float, dt_s: float, gap: int = 1) -> tuple:
 
 
 def fit_tail(statistic, dt_s: float, gap: int, base_episodes: int = 200,
-             min_episodes: int = 30) -> TailModel:
+             min_episodes: int = 30, by_run: bool = False) -> TailModel:
     """Fit the tail model of the module docstring to fault-free runs of a statistic.
 
     ``base_episodes``: how many of the largest excursions the Pareto law is fitted to
     (the base level is set just below the smallest of them); fewer than
     ``min_episodes`` excursions in the flights is refused (:class:`InputError`).
+    ``by_run``: the law fitted to the runs' largest values instead (see
+    :func:`fit_run_tail`).
     """
     runs = _as_runs(statistic)
     steps = sum(int(np.isfinite(np.asarray(s, float)).sum()) for s in runs)
     hours = steps * float(dt_s) / 3600.0
     if hours <= 0:
         raise InputError("the tail fit needs flown steps")
+    if by_run:
+        return fit_run_tail(runs, dt_s, gap, base_episodes, min_episodes)
     x = np.concatenate([np.asarray(s, float).ravel() for s in runs])
     x = np.sort(x[np.isfinite(x)])[::-1]
     # search the base level down the order statistics until it has enough excursions
@@ -166,3 +170,47 @@ def fit_tail(statistic, dt_s: float, gap: int, base_episodes: int = 200,
         shape, scale = 0.0, float(exc.mean())
     return TailModel(base_level=u, base_rate_per_h=n_u / hours, scale=float(scale),
                      shape=float(shape), episodes=n_u, flight_hours=hours)
+
+
+def _pareto(exc: np.ndarray) -> tuple:
+    """Maximum-likelihood generalised Pareto ``(shape, scale)`` of excesses over 0; a
+    bounded tail (negative shape) is replaced by the exponential law's MLE."""
+    shape, _, scale = stats.genpareto.fit(exc, floc=0.0)
+    if shape < 0.0:
+        shape, scale = 0.0, float(exc.mean())
+    return float(shape), float(scale)
+
+
+def fit_run_tail(statistic, dt_s: float, gap: int, base_runs: int = 200,
+                 min_runs: int = 30) -> TailModel:
+    """The tail model fitted to each run's largest value rather than to the pooled
+    excursions.
+
+    Runs differ (every run flies its own units: sensors' scale, delay and bias, the
+    actuators' bandwidth and rate): a few runs carry most of a statistic's far tail, and
+    the pooled excursions - dominated by the many ordinary runs - extrapolate it too
+    light. A run's largest value carries its own level, so the law of the runs' maxima
+    (the ``base_runs`` largest, generalised Pareto over the base level just below the
+    smallest of them) holds across runs. The base rate is the alarms (declustered
+    excursions, :func:`alarm_starts`) above the base level per flight hour, not the
+    runs above it: a run that crosses a level once often crosses it again, and the
+    budget counts alarms. The rate above ``x`` is then that rate times the runs'
+    exceedance law at ``x`` (the clustering of the base level kept: conservative,
+    since a run's crossings of a higher level are fewer)."""
+    runs = _as_runs(statistic)
+    steps = sum(int(np.isfinite(np.asarray(s, float)).sum()) for s in runs)
+    hours = steps * float(dt_s) / 3600.0
+    if hours <= 0:
+        raise InputError("the tail fit needs flown steps")
+    mx = np.array([np.nanmax(s) if np.isfinite(s).any() else np.nan
+                   for s in (np.asarray(r, float) for r in runs)])
+    mx = np.sort(mx[np.isfinite(mx)])[::-1]
+    k = min(max(int(base_runs), int(min_runs)), mx.size)
+    if k < int(min_runs):
+        raise InputError(f"{mx.size} flown runs: the tail fit on the runs' maxima needs at "
+                         f"least {int(min_runs)}")
+    u = float(mx[k - 1]) - 1e-9 * max(1.0, abs(float(mx[k - 1])))
+    shape, scale = _pareto(mx[:k] - u)
+    n_u = int(excursion_peaks(runs, u, gap).size)
+    return TailModel(base_level=u, base_rate_per_h=n_u / hours, scale=scale, shape=shape,
+                     episodes=n_u, flight_hours=hours)

@@ -75,11 +75,9 @@ class AugmentedKFDesign(Design):
     #: the matched tests' lengths (s) on the surfaces' step signatures
     #: (:mod:`toolbox.fdi.augmented.glr`), each a statistic of its own beside the
     #: chi-square windows, its threshold from its own tail at its share of the budget;
-    #: ``()``: none. Off by default: with ``(0.3, 1.0)`` every >= 2 deg jam, runaway and
-    #: float of a 600-run scoreboard was detected (p95 delay 1.2 s), but one fault-free
-    #: run alarmed twice in 4.4 h (their tail, fitted on fault-free flights, is lighter
-    #: than on other flights' unit draws)
-    glr_windows_s: tuple = ()
+    #: ``()``: none. Their tails are fitted to the calibration runs' maxima
+    #: (:data:`toolbox.fdi.augmented.calibrate.MATCHED_TAIL_BY_RUN`)
+    glr_windows_s: tuple = (0.3, 1.0)
     #: the lengths the matched tests were measured with
     GLR_MEASURED_S = (0.3, 1.0)
     #: a signal whose fresh samples are exactly equal this many times running is a
