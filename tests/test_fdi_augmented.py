@@ -445,3 +445,68 @@ def test_matched_tests_on_and_their_tails_fitted_to_the_runs_maxima(prepared, mo
     calibrate(d, flights, grid=((1.0, 10.0),))
     assert seen == list(d.glr_lengths)
     assert all(np.isfinite(t) and t > 0 for t in d.thresholds)
+
+
+def test_a_jam_fitted_at_zero_within_the_model_tolerance_is_a_float(prepared):
+    """Innovations of the model's signatures of a rudder at 3 deg driven to 0 deg
+    through the actuator's lag, 10 % larger than the model says (within the stated
+    effectiveness bounds): named a float at 0 deg; a jam 6 deg from 3 deg (at -3
+    deg) stays a jam."""
+    from dataclasses import replace
+
+    from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
+                                                 signature_operator)
+
+    _, kn, d = prepared
+    dt = d.view.dt_s
+    k0, L, tau = 400, 91, 40
+    T = signature_operator(d.signature_bank[0], k0, L)
+    lo, hi, rate, bw = d.model.actuators[3][1]
+    a0 = 3.0
+    pos = np.broadcast_to(d.model.u_trim, (L, 4)).copy()
+    pos[:, 3] = a0
+    fresh = d.filter.fresh[k0:k0 + L]
+    rng = np.random.default_rng(12)
+    raw = np.tile(d.model.y_trim, (L, 1)) + rng.standard_normal((L, T.shape[3])) * 1e-3
+    noise = rng.standard_normal((L, T.shape[3]))
+    t = np.arange(L - tau) * dt
+    labels = {}
+    for p, scale in ((0.0, 1.1), (-3.0, 1.0)):
+        u = np.zeros(L)
+        u[tau:] = scale * (p - a0) * (1.0 - np.exp(-bw * (t + dt)))
+        z = (np.einsum("j,kjc->kc", u, T[2]) + noise) * fresh
+        for tol in (0.2, 0.0):
+            hyps = isolate_alarm(T, z, fresh, raw, pos, k0, k0 + tau + 10, dt,
+                                 d.model.actuators, d.model.to_model,
+                                 replace(IsolationOptions(), float_tolerance=tol))
+            labels[p, tol] = hyps[0]
+    assert labels[0.0, 0.2].label == "rudder:float" and labels[0.0, 0.2].estimate == 0.0
+    assert labels[-3.0, 0.2].label == labels[-3.0, 0.0].label == "rudder:jam"
+    assert abs(labels[-3.0, 0.2].estimate + 3.0) < 0.3
+
+
+def test_isolation_signatures_from_the_window_start(prepared, monkeypatch):
+    """The hypothesis fits use the filter's responses from the isolation window's own
+    start, not the signature bank's point before it."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.failures import ActuatorFailure
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    fails = [((ActuatorFailure("jam", ("rudder",), onset_s=5.0, offset_deg=4.0),), ())]
+    meas, truth = simulate_scenario_batch(rc, 616, 1, block=1, progress=False,
+                                          failures=fails, on_departure="hold")
+    b = RunBatch.from_simulation(kn, meas, truth)
+    from toolbox.fdi.designs.augmented_kf import _select
+
+    _, out = d.statistics(b)
+    raw = _select(b.measurements)
+    asked = []
+    real = d.filter.impulse_responses
+    monkeypatch.setattr(d.filter, "impulse_responses",
+                        lambda M, at=None: asked.append(at) or real(M, at))
+    ka = int(round(5.2 / kn.dt_s))
+    hyps = d.isolate(out, raw, 0, ka)
+    k0 = ka - int(round(d.isolation.before_s / kn.dt_s))
+    assert asked == [k0] and k0 not in set(d.signature_steps)
+    assert hyps[0].label == "rudder:jam"

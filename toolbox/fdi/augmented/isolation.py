@@ -17,8 +17,9 @@ After an alarm, in a window from ``before_s`` before it to ``after_s`` after it:
    candidate onsets): a surface jammed at an unknown position ``p`` (``u_j = p - a_j``,
    ``a`` the nominal actuator's position the commands give), a runaway to either limit
    and a float to 0 deg (the surface moving there at a rate taken from a grid about the
-   nominal rate limit: the unit's tolerance, not a parameter of the fault), a
-   loss of effectiveness ``e`` (``u_j = (e - 1) a_j``), an oscillation (sine and cosine
+   nominal rate limit: the unit's tolerance, not a parameter of the fault; a jam
+   fitted at 0 deg within the model's tolerance of its movement is a float, its
+   position known), a loss of effectiveness ``e`` (``u_j = (e - 1) a_j``), an oscillation (sine and cosine
    over a grid of frequencies); a sensor bias ``b`` (a step), a drift (a ramp), a stuck
    sensor (its fresh samples exactly constant from the onset: the specification's noise
    makes that impossible for a live sensor) and a noise increase (the variance of its
@@ -70,6 +71,11 @@ class IsolationOptions:
     #: :data:`MOVE_GAIN` (the linear signature's error at a large deflection, the
     #: load's loss of authority), one parameter
     move_gain: bool = True
+    #: a jam fitted within this fraction of its movement of 0 deg is a float (the float
+    #: is the jam at 0 deg, its position known: no parameter): the stated bounds of the
+    #: moment effectiveness (10 %) and of the actuator's load position loss (10 %) put
+    #: a fitted movement within 20 % of the true one. 0: no such rule
+    float_tolerance: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -191,7 +197,13 @@ def isolate_alarm(T: np.ndarray, z: np.ndarray, fresh: np.ndarray, raw: np.ndarr
             E = np.exp(-bw * np.clip(tt[None, :] - tt[taus][:, None], 0.0, None))
             R1, R0 = resp(i, 1.0 - E), resp(i, a0[:, None] * E - a[None, :])
             g, c = one(R1, R0)
-            add(f"{name}:jam", g, np.clip(c, lo, hi), pen1)
+            p_hat = np.clip(c, lo, hi)
+            add(f"{name}:jam", g, p_hat, pen1)
+            b = int(np.argmax(g))
+            if abs(p_hat[b]) <= opts.float_tolerance * abs(p_hat[b] - a0[b]):
+                # the surface stopped at 0 deg within the model's tolerance: a float,
+                # the same fit with its position known
+                found.append((f"{name}:float", 0.0, float(g[b]), 0.0, float(t_on[b])))
             for kind, target in (("runaway", hi), ("runaway", lo), ("float", 0.0)):
                 # a unit's rate limit and bandwidth within tolerance, the load's loss of
                 # rate: the movement's speed is fitted on a grid (one parameter)

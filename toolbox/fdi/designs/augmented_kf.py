@@ -87,6 +87,9 @@ class AugmentedKFDesign(Design):
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
+    #: the isolation's hypothesis fits on signatures computed at the window's start
+    #: (else the bank's point at or before it)
+    signatures_at_window: bool = True
     #: runs filtered side by side (memory)
     chunk_runs = 64
 
@@ -288,7 +291,12 @@ class AugmentedKFDesign(Design):
         z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
         keep = rank_directions(self.step_bank[b], z, w, k0, ka, self.view.dt_s,
                                self.isolation)
-        T = signature_operator(self.signature_bank[b][:, keep], k0, L)
+        # the hypothesis fits on the responses from the window's own start: the gains
+        # change within a second in the manoeuvres (raised process noise), the bank's
+        # point can be two seconds earlier
+        h = (self.filter.impulse_responses(self.signature_bank.shape[3], k0)
+             if self.signatures_at_window else self.signature_bank[b])
+        T = signature_operator(h[:, keep], k0, L)
         T *= w[None, :, None, :]
         fresh = self.filter.fresh[k0:k1]
         r = raw[run, k0:k1]
