@@ -7,10 +7,10 @@ within their specification - from seed :data:`SEED`, never the scoreboard's), ca
 each variant on the campaign's own fault-free calibration flights (its calibration
 stream) and scores it on the campaign's scored runs:
 
-* ``full``: the shipped design (``augmented_kf``), calibrated;
-* ``with matched tests``: the matched tests on the surfaces' step signatures
-  (:mod:`toolbox.fdi.augmented.glr`, 0.3 s and 1 s) beside the chi-square windows (off
-  in the shipped design);
+* ``full``: the shipped design (``augmented_kf``), calibrated: the chi-square windows
+  and the matched tests on the surfaces' step signatures
+  (:mod:`toolbox.fdi.augmented.glr`, 0.3 s and 1 s);
+* ``no matched tests``: the chi-square windows alone (each at half the budget);
 * ``no stuck test``: no alarm from exactly repeated samples (a stuck unit is then left
   to the chi-square and the hypothesis fits);
 * ``short window only``: the 0.2 s window alone (the whole budget), no 1 s window, no
@@ -54,7 +54,7 @@ QUICK_GRID = ((1.0, 10.0), (1.0, 30.0))
 TAIL_SIZES = {False: (1260, 1260), True: (420, 840)}
 #: the predicted rates (alarms per flight hour) --tail compares
 TAIL_RATES = (30.0, 10.0, 3.0, 1.0, 0.3, 0.1)
-VARIANTS = ("full", "with matched tests", "no stuck test", "short window only",
+VARIANTS = ("full", "no matched tests", "no stuck test", "short window only",
             "no gust states", "no bias states", "no disturbance states", "no calibration")
 
 
@@ -72,8 +72,8 @@ def _variant(name: str, knowledge, flights, grid=None):
     if name == "short window only":
         d.long_window_s = None
         d.glr_windows_s = ()
-    elif name == "with matched tests":
-        d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
+    elif name == "no matched tests":
+        d.glr_windows_s = ()
     elif name == "no stuck test":
         d.stuck_repeats = 0
     d.prepare(knowledge)
