@@ -445,6 +445,15 @@ def test_matched_tests_on_and_their_tails_fitted_to_the_runs_maxima(prepared, mo
     calibrate(d, flights, grid=((1.0, 10.0),))
     assert seen == list(d.glr_lengths)
     assert all(np.isfinite(t) and t > 0 for t in d.thresholds)
+    # too few flights to fit the matched tests' tails (a few flight logs): calibrated
+    # with the chi-square windows alone, each at half the budget
+    import toolbox.fdi.augmented.calibrate as cal
+
+    monkeypatch.setattr(cal, "RUN_TAIL_MIN_FLIGHTS", 41)
+    seen.clear()
+    calibrate(d, flights, grid=((1.0, 10.0),))
+    assert seen == [] and d.glr_lengths == () and len(d.thresholds) == 2
+    assert d.window_budget == pytest.approx(d.false_alarms_per_hour / 2)
 
 
 def test_a_jam_fitted_at_zero_within_the_model_tolerance_is_a_float(prepared):

@@ -61,6 +61,10 @@ PROFILE_MIN_FLIGHTS = 32
 #: runs whose whole statistic runs two to three times the fleet's median (the units a
 #: run flies), and the pooled fit's far tail was lighter than on held-out flights
 MATCHED_TAIL_BY_RUN = True
+#: below this many calibration flights (a few flight logs) the matched tests' tails
+#: cannot be fitted (too few runs' maxima, too few excursions of their smooth
+#: statistic): the design is calibrated with the chi-square windows alone
+RUN_TAIL_MIN_FLIGHTS = 30
 
 
 @dataclass(frozen=True)
@@ -187,6 +191,8 @@ def calibrate(design, flights, grid: Sequence[Tuple[float, float]] = GRID
     hours = sum(float(b.measurements.shape[0] * b.measurements.shape[1]) for b in batches) \
         * design.view.dt_s / 3600.0
     base = design.options
+    if runs < RUN_TAIL_MIN_FLIGHTS and design.glr_windows_s:
+        design.glr_windows_s = ()
     head = _subset(batches, GRID_FLIGHTS)
     rows = []
     for ds, ms in grid:
