@@ -80,11 +80,9 @@ class AugmentedKFDesign(Design):
     #: the matched tests' lengths (s) on the surfaces' step signatures
     #: (:mod:`toolbox.fdi.augmented.glr`), each a statistic of its own beside the
     #: chi-square windows, its threshold from its own tail at its share of the budget;
-    #: ``()``: none. Off by default: with ``(0.3, 1.0)`` every >= 2 deg jam, runaway and
-    #: float of a 600-run scoreboard was detected (p95 delay 1.2 s), but one fault-free
-    #: run alarmed twice in 4.4 h (their tail, fitted on fault-free flights, is lighter
-    #: than on other flights' unit draws)
-    glr_windows_s: tuple = ()
+    #: ``()``: none. Their tails are fitted to the calibration runs' maxima
+    #: (:data:`toolbox.fdi.augmented.calibrate.MATCHED_TAIL_BY_RUN`)
+    glr_windows_s: tuple = (0.3, 1.0)
     #: the lengths the matched tests were measured with
     GLR_MEASURED_S = (0.3, 1.0)
     #: a signal whose fresh samples are exactly equal this many times running is a
@@ -104,6 +102,9 @@ class AugmentedKFDesign(Design):
     #: how long the isolation's signatures run (s), and how often along the run
     signature_s = 1.7
     signature_every_s = 2.0
+    #: the isolation's hypothesis fits on signatures computed at the window's start
+    #: (else the bank's point at or before it)
+    signatures_at_window: bool = True
     #: runs filtered side by side (memory)
     chunk_runs = 64
 
@@ -440,7 +441,12 @@ class AugmentedKFDesign(Design):
         z = np.nan_to_num(out.whitened_nominal[run, k0:k1]) * w
         keep = rank_directions(self.step_bank[b], z, w, k0, ka, self.view.dt_s,
                                self.isolation)
-        T = signature_operator(self.signature_bank[b][:, keep], k0, L)
+        # the hypothesis fits on the responses from the window's own start: the gains
+        # change within a second in the manoeuvres (raised process noise), the bank's
+        # point can be two seconds earlier
+        h = (self.filter.impulse_responses(self.signature_bank.shape[3], k0)
+             if self.signatures_at_window else self.signature_bank[b])
+        T = signature_operator(h[:, keep], k0, L)
         T *= w[None, :, None, :]
         fresh = self.filter.fresh[k0:k1]
         r = raw[run, k0:k1]
