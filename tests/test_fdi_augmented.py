@@ -36,7 +36,9 @@ def test_registered_and_reads_no_surface_position():
     d = make_design("augmented_kf", 0.01)
     assert d.needs_calibration
     assert not d.uses_surface_positions
-    assert set(d.sensors) == {"p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz"}
+    # the filter's signals, and for the sensor tests the heading, air data and nx
+    assert set(d.sensors) == {"p", "q", "r", "phi", "theta", "alpha", "beta", "ny", "nz",
+                              "psi", "vt", "alt", "nx"}
 
 
 def test_refuses_the_range_configuration():
@@ -243,7 +245,7 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
     d.prepare(kn)
     assert len(d.windows) == 2 and d.windows[1] == int(round(1.0 / kn.dt_s))
-    assert d0.gaps == d0.windows and len(d.gaps) == 4
+    assert d0.gaps == d0.windows + d0.glr_lengths and len(d.gaps) == 4
     f, m = d.filter, d.model
     n = f.n_steps
     rng = np.random.default_rng(5)
@@ -267,7 +269,8 @@ def test_windows_and_matched_tests_share_the_budget_thresholds_from_the_tails(pr
     saved = (d.tails, d.floors)
     try:
         d.tails, d.floors = tails, (0.0, 1e6) + (0.0,) * (ns - 2)
-        share = d.false_alarms_per_hour / ns
+        share = d.false_alarms_per_hour * (1.0 - d.sensor_options.share
+                                           - d.innovation_options.share) / ns
         assert d.window_budget == pytest.approx(share)
         assert d.thresholds[0] == pytest.approx(tails[0].level_at(share))
         assert d.thresholds[1] == 1e6
@@ -416,3 +419,141 @@ def test_a_gyro_stuck_at_its_value_is_detected_and_named(prepared):
                        and v.alarm_starts_s[0] < 4.5 for v in d.diagnose(b))
     finally:
         d.stuck_repeats = saved
+
+
+def test_matched_tests_on_and_their_tails_fitted_to_the_runs_maxima(prepared, monkeypatch):
+    """The shipped design runs the matched tests beside the chi-square windows; its
+    calibration fits the chi-square windows' tails to the pooled excursions and the
+    matched tests' to the calibration runs' maxima."""
+    import toolbox.fdi.augmented.tail as tail
+    from toolbox.fdi.augmented.calibrate import calibrate
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.fdi.benchmark.knowledge import FaultFreeFlights
+    from toolbox.fdi.designs.augmented_kf import AugmentedKFDesign
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, _ = prepared
+    d = AugmentedKFDesign(0.01)
+    assert d.glr_windows_s == AugmentedKFDesign.GLR_MEASURED_S
+    d.prepare(kn)
+    assert len(d.gaps) == 4 and d.gaps[2:] == d.glr_lengths
+    meas, truth = simulate_scenario_batch(rc, 31, 40, block=40, progress=False,
+                                          on_departure="hold")
+    flights = FaultFreeFlights.from_labelled([RunBatch.from_simulation(kn, meas, truth)],
+                                             [None] * 40)
+    seen = []
+    real = tail.fit_run_tail
+    monkeypatch.setattr(tail, "fit_run_tail",
+                        lambda *a, **k: seen.append(a[2]) or real(*a, **k))
+    calibrate(d, flights, grid=((1.0, 10.0),))
+    assert seen == list(d.glr_lengths)
+    assert all(np.isfinite(t) and t > 0 for t in d.thresholds)
+    # too few flights to fit the matched tests' tails (a few flight logs): calibrated
+    # with the chi-square windows alone, each at half the budget
+    import toolbox.fdi.augmented.calibrate as cal
+
+    monkeypatch.setattr(cal, "RUN_TAIL_MIN_FLIGHTS", 41)
+    seen.clear()
+    calibrate(d, flights, grid=((1.0, 10.0),))
+    assert seen == [] and d.glr_lengths == () and len(d.thresholds) == 2
+    alone = d.window_budget
+    d.glr_windows_s = AugmentedKFDesign.GLR_MEASURED_S
+    d.build(d.options)
+    assert alone == pytest.approx(2.0 * d.window_budget)
+
+
+def test_a_jam_fitted_at_zero_within_the_model_tolerance_is_a_float(prepared):
+    """Innovations of the model's signatures of a rudder at 3 deg driven to 0 deg
+    through the actuator's lag, 10 % larger than the model says (within the stated
+    effectiveness bounds): named a float at 0 deg; a jam 6 deg from 3 deg (at -3
+    deg) stays a jam."""
+    from dataclasses import replace
+
+    from toolbox.fdi.augmented.isolation import (IsolationOptions, isolate_alarm,
+                                                 signature_operator)
+
+    _, kn, d = prepared
+    dt = d.view.dt_s
+    k0, L, tau = 400, 91, 40
+    T = signature_operator(d.signature_bank[0], k0, L)
+    lo, hi, rate, bw = d.model.actuators[3][1]
+    a0 = 3.0
+    pos = np.broadcast_to(d.model.u_trim, (L, 4)).copy()
+    pos[:, 3] = a0
+    fresh = d.filter.fresh[k0:k0 + L]
+    rng = np.random.default_rng(12)
+    raw = np.tile(d.model.y_trim, (L, 1)) + rng.standard_normal((L, T.shape[3])) * 1e-3
+    noise = rng.standard_normal((L, T.shape[3]))
+    t = np.arange(L - tau) * dt
+    labels = {}
+    for p, scale in ((0.0, 1.1), (-3.0, 1.0)):
+        u = np.zeros(L)
+        u[tau:] = scale * (p - a0) * (1.0 - np.exp(-bw * (t + dt)))
+        z = (np.einsum("j,kjc->kc", u, T[2]) + noise) * fresh
+        for tol in (0.2, 0.0):
+            hyps = isolate_alarm(T, z, fresh, raw, pos, k0, k0 + tau + 10, dt,
+                                 d.model.actuators, d.model.to_model,
+                                 replace(IsolationOptions(), float_tolerance=tol))
+            labels[p, tol] = hyps[0]
+    assert labels[0.0, 0.2].label == "rudder:float" and labels[0.0, 0.2].estimate == 0.0
+    assert labels[-3.0, 0.2].label == labels[-3.0, 0.0].label == "rudder:jam"
+    assert abs(labels[-3.0, 0.2].estimate + 3.0) < 0.3
+
+
+def test_isolation_signatures_from_the_window_start(prepared, monkeypatch):
+    """The hypothesis fits use the filter's responses from the isolation window's own
+    start, not the signature bank's point before it."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.failures import ActuatorFailure
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    fails = [((ActuatorFailure("jam", ("rudder",), onset_s=5.0, offset_deg=4.0),), ())]
+    meas, truth = simulate_scenario_batch(rc, 616, 1, block=1, progress=False,
+                                          failures=fails, on_departure="hold")
+    b = RunBatch.from_simulation(kn, meas, truth)
+    from toolbox.fdi.designs.augmented_kf import _select
+
+    _, out = d.statistics(b)
+    raw = _select(b.measurements)
+    asked = []
+    real = d.filter.impulse_responses
+    monkeypatch.setattr(d.filter, "impulse_responses",
+                        lambda M, at=None: asked.append(at) or real(M, at))
+    ka = int(round(5.2 / kn.dt_s))
+    hyps = d.isolate(out, raw, 0, ka)
+    k0 = ka - int(round(d.isolation.before_s / kn.dt_s))
+    assert asked == [k0] and k0 not in set(d.signature_steps)
+    assert hyps[0].label == "rudder:jam"
+
+
+def test_air_data_stuck_named_and_gyro_bias_named_by_the_kinematic_test(prepared):
+    """The stuck test watches the air data too (an airspeed frozen at its value is named
+    a stuck vt); the gyros' kinematic test, calibrated on fault-free flights, names a
+    q-gyro bias that the filter's bias state would take up, and its kind."""
+    from toolbox.fdi.benchmark.design import RunBatch
+    from toolbox.flight.control import MEAS_NAMES
+    from toolbox.flight.range import simulate_scenario_batch
+
+    rc, kn, d = prepared
+    meas, truth = simulate_scenario_batch(rc, 616, 3, block=3, progress=False,
+                                          on_departure="hold")
+    k0 = int(4.5 / kn.dt_s)
+    m = np.array(meas)
+    j = MEAS_NAMES.index("vt")
+    m[:, k0:, j] = m[:, k0:k0 + 1, j]
+    for v in d.diagnose(RunBatch.from_simulation(kn, m, truth)):
+        assert v.isolated == "sensor:vt:stuck" and v.alarm_starts_s[0] > 4.5
+    cal, ctruth = simulate_scenario_batch(rc, 717, 40, block=40, progress=False,
+                                          on_departure="hold")
+    saved = d.sensor_tests.tail
+    try:
+        d.sensor_tests.calibrate([RunBatch.from_simulation(kn, cal, ctruth)])
+        m = np.array(meas)
+        m[:, k0:, MEAS_NAMES.index("q")] += 1.5 * np.pi / 180.0
+        for v in d.diagnose(RunBatch.from_simulation(kn, m, truth)):
+            assert v.isolated == "sensor:q:bias"
+            assert 4.5 <= v.alarm_starts_s[0] < 6.0
+            assert v.estimate == pytest.approx(1.5, rel=0.3)
+    finally:
+        d.sensor_tests.tail = saved

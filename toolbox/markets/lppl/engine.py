@@ -42,7 +42,8 @@ from toolbox.markets.lppl.common import (DAYS_PER_YEAR, DEFAULT_FILTER, WIDE_BOX
                                         Window, filter_preset, on_search_edge, search_box)
 from toolbox.markets.lppl.lppls import _LpplsProblem, _make_fit
 from toolbox.markets.lppl.native import KERNELS, screen_sse, use_native
-from toolbox.markets.lppl.polish import Interrupted, _from_neighbours, _gap_hops, _near, _newton_windows, _run_newton
+from toolbox.markets.lppl.polish import (Interrupted, _from_neighbours, _gap_hops, _near, _newton_windows, _run_newton,
+                                        share_rows)
 
 __all__ = ["EngineOptions", "screen_end_date", "fit_end_date", "fit_end_dates", "share_at_optimum", "FIT_COLUMNS"]
 
@@ -63,7 +64,13 @@ class EngineOptions:
         log-spaced before it (on half days, never on an observation), ``m`` and ``omega``
         evenly spaced over their box, end points included.
     polish : int
-        Best local minima of the screen refined by IPOPT in each window.
+        Best local minima of the screen refined in each window.
+    polish_sides : bool
+        In a box that lets tc fall before t2: besides the ``polish`` best local minima,
+        the best local minimum of the screen on each side of t2 (tc before it, tc after
+        it) is polished too when it is not among them. The two sides are different
+        families of fits (a critical time inside the window or ahead of it) whose
+        screened costs are often close, and the coarse screen ranks them unreliably.
     tol, max_iter, mu_init : IPOPT settings (``mu_init`` small: polish in the basin).
     pad_bucket : int
         Windows are padded to multiples of this length (one solver per padded length).
@@ -80,7 +87,8 @@ class EngineOptions:
         Warm starts (:mod:`toolbox.markets.lppl.warm`): only the first trading day of
         each block of ``cold_days`` calendar days is screened, the others start from the
         previous day's optima (0: every day screened; the legacy preset).
-    warm_hop_rounds, warm_neighbours : the hop rounds and neighbours of a warm day.
+    warm_hop_rounds, warm_hop_starts, warm_neighbours : the hop rounds, hop starts and
+        neighbours of a warm day.
     bounds, filters : the box and the qualification filters (:meth:`preset` gives a
         preset's filters with its box; the default is ``sornette2015`` in
         :data:`~toolbox.markets.lppl.common.WIDE_BOX`).
@@ -89,18 +97,20 @@ class EngineOptions:
     n_m: int = 9
     n_omega: int = 49
     n_tc_before: int = 16
-    polish: int = 2
+    polish: int = 1
     method: str = "newton"
     newton_rtol: float = 1e-10
     newton_max_iter: int = 60
     neighbours: int = 4
     neighbour_sep: float = 0.02
     neighbour_margin: float = 0.0
+    polish_sides: bool = True
     hop_gaps: int = 4
-    hop_starts: int = 1
+    hop_starts: int = 2
     hop_rounds: int = 2
     cold_days: int = 7
     warm_hop_rounds: int = 1
+    warm_hop_starts: int = 1
     warm_neighbours: int = 4
     fallback_ipopt: bool = True
     tol: float = 1e-7
@@ -119,12 +129,14 @@ class EngineOptions:
         if box.tc_frac_min is None:
             # the legacy grid (n_tc_before is unused in a box without tc before t2; pinned
             # so that the legacy settings, and so its results folders, stay as they were)
-            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, "cold_days": 0, **kw}
+            kw = {"n_tc": 20, "n_m": 5, "n_omega": 13, "n_tc_before": 8, "cold_days": 0, "polish": 2, "hop_starts": 1,
+                  **kw}
         return cls(bounds=box, filters=filter_preset(name), **kw)
 
     def check(self) -> None:
         self.bounds.check()
-        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days", "warm_hop_rounds", "warm_neighbours"):
+        for nm in ("hop_gaps", "hop_starts", "hop_rounds", "cold_days", "warm_hop_rounds", "warm_hop_starts",
+                   "warm_neighbours"):
             if int(getattr(self, nm)) < 0:
                 raise InputError(f"{nm} must be a non-negative integer, got {getattr(self, nm)}")
         for nm in ("n_tc", "n_m", "n_omega", "n_tc_before", "polish", "max_iter", "pad_bucket"):
@@ -429,12 +441,14 @@ def _fit_batch(dates: pd.DatetimeIndex, price: np.ndarray, t: np.ndarray, ends: 
                 wins.append(wn)
     if opts.method == "ipopt":
         return rows
+    share_rows(wins, opts)
     best = _run_newton(wins, opts, should_stop)
     # a warm day starts from optima the previous day's neighbours and hops reached
     nopts = dataclasses.replace(opts, neighbours=opts.warm_neighbours) if warm else opts
     if nopts.neighbours > 0:
         best = _from_neighbours(wins, best, lengths, nopts, should_stop)
-    best = _gap_hops(wins, best, opts, should_stop, rounds=opts.warm_hop_rounds if warm else None)
+    best = _gap_hops(wins, best, opts, should_stop, starts=opts.warm_hop_starts if warm else None,
+                     rounds=opts.warm_hop_rounds if warm else None)
     fopts = opts.fit_options()
     dv = dates.to_numpy()
     for wn, (x, f, beta, converged) in zip(wins, best):
