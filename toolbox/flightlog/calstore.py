@@ -157,5 +157,12 @@ def restore_arrays(design, manifest, folder: Path, steps: Optional[int] = None) 
         f.n_steps = n
         if bank is not None:
             design.signature_steps = np.asarray(bank)[:n_entries]
+            # tuples of per-entry arrays kept in the pickle (e.g. the matched tests'
+            # templates): their first entries, as the banks'
+            for attr, v in list(vars(design).items()):
+                if (isinstance(v, tuple) and v and all(
+                        isinstance(a, np.ndarray) and a.ndim >= 3 and a.shape[0] == len(bank)
+                        for a in v)):
+                    setattr(design, attr, tuple(a[:n_entries] for a in v))
         return n
     return None
