@@ -22,22 +22,14 @@ def _commands(runs, n, rng):
 
 
 def _positions_reference(cmd, u0, acts, h):
-    """The numpy loop the compiled actuators replace (as written before)."""
+    """The numpy loop the compiled actuators replace (kept as the path without a
+    compiler), on the commands saturated as it expects."""
+    from toolbox.fdi.augmented.model import _actuator_positions_numpy
+
     lo, hi, rate, gain = (np.array([a[1][i] for a in acts]) for i in range(4))
-    runs, n = cmd.shape[:2]
-    out = np.empty((runs, n + 1, 4))
-    a = np.broadcast_to(np.asarray(u0, float), (runs, 4)).copy()
-    out[:, 0] = a
+    a0 = np.broadcast_to(np.asarray(u0, float), (cmd.shape[0], 4)).copy()
     tgt_all = np.clip(np.nan_to_num(cmd, nan=0.0), lo, hi)
-    for k in range(n):
-        tgt = tgt_all[:, k]
-        k1 = np.clip(gain * (tgt - a), -rate, rate)
-        k2 = np.clip(gain * (tgt - a - h / 2 * k1), -rate, rate)
-        k3 = np.clip(gain * (tgt - a - h / 2 * k2), -rate, rate)
-        k4 = np.clip(gain * (tgt - a - h * k3), -rate, rate)
-        a = a + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out[:, k + 1] = a
-    return out
+    return _actuator_positions_numpy(tgt_all, a0, rate, gain, h)
 
 
 def test_compiled_nominal_actuators_equal_the_numpy_loop_bit_for_bit():
