@@ -69,7 +69,7 @@ def test_calibration_takes_only_fault_free_flights(prepared):
 
 
 def test_nominal_actuator_lag_and_rate_limit():
-    from toolbox.fdi.augmented.model import actuator_positions
+    from toolbox.fdi.augmented.actuators import actuator_positions
 
     acts = (("thrust", (1000.0, 19000.0, 10000.0, 1.0)), ("elevator", (-25.0, 25.0, 60.0, 20.2)),
             ("aileron", (-21.5, 21.5, 80.0, 20.2)), ("rudder", (-30.0, 30.0, 120.0, 20.2)))

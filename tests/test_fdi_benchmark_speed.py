@@ -24,7 +24,7 @@ def _commands(runs, n, rng):
 def _positions_reference(cmd, u0, acts, h):
     """The numpy loop the compiled actuators replace (kept as the path without a
     compiler), on the commands saturated as it expects."""
-    from toolbox.fdi.augmented.model import _actuator_positions_numpy
+    from toolbox.fdi.augmented.actuators import _actuator_positions_numpy
 
     lo, hi, rate, gain = (np.array([a[1][i] for a in acts]) for i in range(4))
     a0 = np.broadcast_to(np.asarray(u0, float), (cmd.shape[0], 4)).copy()
@@ -33,7 +33,7 @@ def _positions_reference(cmd, u0, acts, h):
 
 
 def test_compiled_nominal_actuators_equal_the_numpy_loop_bit_for_bit():
-    from toolbox.fdi.augmented.model import _actuator_loop, actuator_positions
+    from toolbox.fdi.augmented.actuators import _actuator_loop, actuator_positions
 
     rng = np.random.default_rng(11)
     cmd = _commands(5, 700, rng)

@@ -11,7 +11,7 @@ learns those differences from fault-free logs only, as the knowledge a design ma
   ``trim_s`` (the flights start trimmed, before the first manoeuvre); the model's trim
   is their median over the logs;
 * **inputs**: the commands through the nominal actuators
-  (:func:`toolbox.fdi.augmented.model.actuator_positions`, from the log's trim), the
+  (:func:`toolbox.fdi.augmented.actuators.actuator_positions`, from the log's trim), the
   step's mean position - what the design itself feeds its model;
 * **measurements**: the aircraft states ``phi theta vt alpha beta p q r`` and the
   specific forces ``ny nz``, each shifted back by its sensor's stated delay, as
@@ -275,7 +275,7 @@ def _log_data(raw, cmd, pos, x0, u0, y0, k_trim: int, m: int, dt: float) -> _Log
 
 def _logs_data(logs, knowledge, view, opts: IdentifyOptions) -> List[_LogData]:
     """Every log's regression rows; the nominal actuators run once over all logs."""
-    from toolbox.fdi.augmented.model import actuator_positions
+    from toolbox.fdi.augmented.actuators import actuator_positions
 
     dt = float(knowledge.dt_s)
     parts = [_raw(l, knowledge, view, opts) for l in logs]

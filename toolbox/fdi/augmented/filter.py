@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from toolbox.errors import InputError
-from toolbox.fdi.augmented.model import SIGNALS, AugmentedModel, actuator_positions
+from toolbox.fdi.augmented.actuators import actuator_positions
+from toolbox.fdi.augmented.model import SIGNALS, AugmentedModel
 
 __all__ = ["AugmentedFilter", "FilterOutput"]
 
